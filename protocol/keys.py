@@ -1,0 +1,61 @@
+"""Key expressions ``rths/<run>/<node>/<stream>``.
+
+A slave's input and output streams live under the slave's own node name:
+``rths/<run>/actuator/target`` (master -> actuator: targets and control),
+``rths/<run>/actuator/feedback`` (actuator -> master), likewise for ``table``;
+``rths/<run>/master/state`` (master -> recorder: states, control), and per node
+``rths/<run>/<node>/hello`` (handshake queryable) and ``rths/<run>/<node>/alive`` (liveliness).
+"""
+
+from __future__ import annotations
+
+ROOT = "rths"
+SLAVES = ("actuator", "table")
+NODES = ("master", "actuator", "table", "recorder")
+_BAD = set("/*$#?@ \t")
+
+
+def _check(part: str, what: str) -> str:
+    if not part or set(part) & _BAD:
+        raise ValueError(f"{what} {part!r} is not a valid key chunk")
+    return part
+
+
+def key(run: str, node: str, stream: str) -> str:
+    return f"{ROOT}/{_check(run, 'run')}/{_check(node, 'node')}/{_check(stream, 'stream')}"
+
+
+def target(run: str, slave: str) -> str:
+    return key(run, slave, "target")
+
+
+def feedback(run: str, slave: str) -> str:
+    return key(run, slave, "feedback")
+
+
+def state(run: str) -> str:
+    return key(run, "master", "state")
+
+
+def hello(run: str, node: str) -> str:
+    return key(run, node, "hello")
+
+
+def alive(run: str, node: str) -> str:
+    return key(run, node, "alive")
+
+
+def all_of_run(run: str) -> str:
+    return f"{ROOT}/{_check(run, 'run')}/**"
+
+
+def hello_all(run: str) -> str:
+    return f"{ROOT}/{_check(run, 'run')}/*/hello"
+
+
+def split(k: str) -> tuple[str, str, str]:
+    """``rths/<run>/<node>/<stream>`` -> (run, node, stream)."""
+    parts = k.split("/")
+    if len(parts) != 4 or parts[0] != ROOT:
+        raise ValueError(f"not an rths key: {k!r}")
+    return parts[1], parts[2], parts[3]

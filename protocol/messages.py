@@ -1,0 +1,129 @@
+"""Versioned messages. The pydantic models are the schema (and the JSON-schema source); the
+hot path encodes and decodes them with ``protocol.codec`` as msgpack arrays
+
+    [type_id, version, field_0, field_1, ...]
+
+in the models' field order. Times are int nanoseconds; everything else is SI.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any, ClassVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from protocol import PROTOCOL_VERSION
+
+
+class _Msg(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    TYPE_ID: ClassVar[int]
+
+
+class Target(_Msg):
+    """Master -> slave, one per step: what the slave must reproduce at step ``seq``."""
+
+    TYPE_ID: ClassVar[int] = 1
+    seq: int = Field(description="step index k")
+    t_ns: int = Field(description="master send time [ns]")
+    disp_m: float = Field(description="desired displacement (specimen delta, or table y) [m]")
+    vel_mps: float = Field(description="desired velocity [m/s]")
+    accel_mps2: float = Field(description="desired acceleration [m/s^2]")
+    force_n: float = Field(description="desired AMD reaction on the floor [N] (table only)")
+
+
+class Feedback(_Msg):
+    """Slave -> master, one per target, echoing its seq."""
+
+    TYPE_ID: ClassVar[int] = 2
+    seq: int = Field(description="seq of the target answered")
+    t_rx_ns: int = Field(description="slave receive time of the target [ns]")
+    t_tx_ns: int = Field(description="slave send time [ns]")
+    disp_m: float = Field(description="measured displacement [m]")
+    vel_mps: float = Field(description="measured velocity [m/s]")
+    accel_mps2: float = Field(description="measured acceleration [m/s^2]")
+    force_n: float = Field(description="measured force: specimen force or AMD reaction [N]")
+    cmd_m: float = Field(description="command sent to the plant [m]")
+    ctrl_p: float = Field(description="PID proportional term [m]")
+    ctrl_i: float = Field(description="PID integral term [m]")
+    ctrl_d: float = Field(description="PID derivative term [m]")
+    ctrl_ff: float = Field(description="TSC-predicted reference r_hat [m]")
+    amd_stroke_m: float = Field(description="AMD mass stroke relative to the table [m]")
+    amd_vel_mps: float = Field(description="AMD mass velocity relative to the table [m/s]")
+    flags: int = Field(description="bit flags, see protocol.messages.FLAG_*")
+
+
+class State(_Msg):
+    """Master -> recorder, one per step: the numerical substructure after step ``seq``."""
+
+    TYPE_ID: ClassVar[int] = 3
+    seq: int
+    t_ns: int = Field(description="master time at the end of the step [ns]")
+    disp_m: float = Field(description="story drift x [m]")
+    vel_mps: float = Field(description="x' [m/s]")
+    accel_mps2: float = Field(description="x'' relative [m/s^2]")
+    ground_accel_mps2: float = Field(description="z'' [m/s^2]")
+    ground_disp_m: float = Field(description="z [m]")
+    force_meas_n: float = Field(description="measured specimen force f_m [N]")
+    force_corr_n: float = Field(description="corrected specimen force f~_m [N]")
+    restoring_n: float = Field(description="story restoring force R on the model [N]")
+    amd_force_n: float = Field(description="AMD force on the model [N]")
+    amd_cmd_n: float = Field(description="desired control force u = -G x' on the model [N]")
+    rtt_actuator_ns: int = Field(description="round trip of the actuator exchange [ns]; -1 miss")
+    rtt_table_ns: int = Field(description="round trip of the table exchange [ns]; -1 miss")
+    misses_actuator: int = Field(description="consecutive misses of the actuator")
+    misses_table: int = Field(description="consecutive misses of the table")
+    flags: int
+
+
+class Control(_Msg):
+    """Lifecycle commands, sent in order on the target streams and on the state stream."""
+
+    TYPE_ID: ClassVar[int] = 4
+    seq: int
+    t_ns: int
+    command: str = Field(description="arm | start | end | abort")
+    reason: str = Field("", description="why (abort)")
+
+
+class Hello(_Msg):
+    """Handshake: each node answers ``rths/<run>/<node>/hello`` with this."""
+
+    TYPE_ID: ClassVar[int] = 5
+    node: str
+    protocol_version: int = PROTOCOL_VERSION
+    config_hash: str
+    pid: int
+    host: str
+    info: str = Field("{}", description="JSON: limits and versions")
+
+
+MESSAGE_TYPES: tuple[type[_Msg], ...] = (Target, Feedback, State, Control, Hello)
+BY_ID: dict[int, type[_Msg]] = {m.TYPE_ID: m for m in MESSAGE_TYPES}
+BY_NAME: dict[str, type[_Msg]] = {m.__name__: m for m in MESSAGE_TYPES}
+
+# Feedback / State flags
+FLAG_HELD = 1 << 0  # value held from the previous step (deadline miss)
+FLAG_SATURATED = 1 << 1  # command or force saturated
+FLAG_VEL_LIMIT = 1 << 2  # AMD velocity limit active
+FLAG_LIMIT_SWITCH = 1 << 3  # AMD limit sensor tripped (motor off)
+FLAG_STOPPER = 1 << 4  # AMD on a stopper
+FLAG_STROKE = 1 << 5  # actuator / table stroke limit reached
+FLAG_SAFE = 1 << 6  # slave ramping to its safe state
+
+
+def json_schema(model: type[_Msg]) -> dict[str, Any]:
+    """JSON schema of the object form, with the wire array order under ``x-rths-wire``."""
+    schema = model.model_json_schema()
+    schema["x-rths-wire"] = {
+        "encoding": "msgpack array [type_id, version, *fields]",
+        "type_id": model.TYPE_ID,
+        "version": PROTOCOL_VERSION,
+        "fields": list(model.model_fields),
+    }
+    return schema
+
+
+def json_schema_text(model: type[_Msg]) -> str:
+    return json.dumps(json_schema(model), separators=(",", ":"))

@@ -1,0 +1,169 @@
+"""The transport interface the nodes use, and an in-memory implementation for tests.
+
+A node only ever: declares publishers once and ``put``s bytes; subscribes to a key expression
+and blocks on ``recv()`` of a bounded FIFO channel; answers one handshake queryable; queries
+the others' handshakes; declares a liveliness token. ``protocol.zenoh_transport`` implements
+the same interface over Zenoh; the step code cannot tell them apart.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+
+class TransportClosed(Exception):
+    """The channel or the session was closed while waiting."""
+
+
+@dataclass(frozen=True, slots=True)
+class Received:
+    key: str
+    payload: bytes
+    t_rx_ns: int  # local receive time (time.time_ns) when known, else when dequeued
+
+
+class Publisher(Protocol):
+    def put(self, payload: bytes) -> None: ...
+
+
+class Channel(Protocol):
+    def recv(self) -> Received: ...
+    def try_recv(self) -> Received | None: ...
+    def close(self) -> None: ...
+
+
+class Transport(Protocol):
+    def publisher(self, key: str, *, realtime: bool = True, block: bool = False) -> Publisher: ...
+    def subscribe(self, key_expr: str, capacity: int = 1024) -> Channel: ...
+    def serve(self, key: str, reply: Callable[[], bytes]) -> None: ...
+    def query(self, selector: str, timeout_s: float) -> list[tuple[str, bytes]]: ...
+    def liveliness(self, key: str) -> None: ...
+    def close(self) -> None: ...
+
+
+def key_matches(expr: str, key: str) -> bool:
+    """Zenoh key-expression match for the forms we use: literal chunks, ``*`` and ``**``."""
+    e = expr.split("/")
+    k = key.split("/")
+
+    def m(i: int, j: int) -> bool:
+        if i == len(e):
+            return j == len(k)
+        if e[i] == "**":
+            return any(m(i + 1, jj) for jj in range(j, len(k) + 1))
+        if j == len(k):
+            return False
+        return (e[i] == "*" or e[i] == k[j]) and m(i + 1, j + 1)
+
+    return m(0, 0)
+
+
+class _MemChannel:
+    __slots__ = ("q", "closed")
+
+    _CLOSED = object()
+
+    def __init__(self, capacity: int) -> None:
+        self.q: queue.Queue = queue.Queue(maxsize=capacity)
+        self.closed = False
+
+    def recv(self) -> Received:
+        item = self.q.get()
+        if item is self._CLOSED:
+            self.q.put(item)
+            raise TransportClosed
+        return item
+
+    def try_recv(self) -> Received | None:
+        try:
+            item = self.q.get_nowait()
+        except queue.Empty:
+            return None
+        if item is self._CLOSED:
+            self.q.put(item)
+            raise TransportClosed
+        return item
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            try:
+                self.q.put_nowait(self._CLOSED)
+            except queue.Full:
+                pass
+
+
+class MemoryBus:
+    """A process-local bus shared by several ``MemoryTransport``s (one per node)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.subs: list[tuple[str, _MemChannel]] = []
+        self.servers: dict[str, Callable[[], bytes]] = {}
+
+    def deliver(self, key: str, payload: bytes, block: bool) -> None:
+        t = time.time_ns()
+        with self.lock:
+            targets = [ch for expr, ch in self.subs if not ch.closed and key_matches(expr, key)]
+        item = Received(key, payload, t)
+        for ch in targets:
+            if block:
+                ch.q.put(item)
+            else:
+                try:
+                    ch.q.put_nowait(item)
+                except queue.Full:
+                    pass  # dropped, as Zenoh's CongestionControl.DROP would
+
+
+class _MemPublisher:
+    __slots__ = ("bus", "key", "block")
+
+    def __init__(self, bus: MemoryBus, key: str, block: bool) -> None:
+        self.bus, self.key, self.block = bus, key, block
+
+    def put(self, payload: bytes) -> None:
+        self.bus.deliver(self.key, payload, self.block)
+
+
+class MemoryTransport:
+    def __init__(self, bus: MemoryBus) -> None:
+        self.bus = bus
+        self._mine: list[_MemChannel] = []
+        self._served: list[str] = []
+
+    def publisher(self, key: str, *, realtime: bool = True, block: bool = False) -> _MemPublisher:
+        return _MemPublisher(self.bus, key, block)
+
+    def subscribe(self, key_expr: str, capacity: int = 1024) -> _MemChannel:
+        ch = _MemChannel(capacity)
+        with self.bus.lock:
+            self.bus.subs.append((key_expr, ch))
+        self._mine.append(ch)
+        return ch
+
+    def serve(self, key: str, reply: Callable[[], bytes]) -> None:
+        with self.bus.lock:
+            self.bus.servers[key] = reply
+        self._served.append(key)
+
+    def query(self, selector: str, timeout_s: float) -> list[tuple[str, bytes]]:
+        with self.bus.lock:
+            servers = [(k, f) for k, f in self.bus.servers.items() if key_matches(selector, k)]
+        return [(k, f()) for k, f in servers]
+
+    def liveliness(self, key: str) -> None:
+        pass
+
+    def close(self) -> None:
+        for ch in self._mine:
+            ch.close()
+        with self.bus.lock:
+            self.bus.subs = [(e, c) for e, c in self.bus.subs if c not in self._mine]
+            for k in self._served:
+                self.bus.servers.pop(k, None)

@@ -1,0 +1,163 @@
+"""Zenoh implementation of ``protocol.transport.Transport``: peer mode, explicit endpoints,
+multicast scouting off. Hot-path rules (DESIGN.md section 4): publishers declared once with
+``express=True`` and ``Priority.REAL_TIME``; receiving through a FIFO handler channel with a
+blocking ``recv()`` (releases the GIL; never spin).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+
+import zenoh
+
+from protocol.transport import Received, TransportClosed
+
+
+def zenoh_config(listen: list[str], connect: list[str]) -> zenoh.Config:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("listen/endpoints", json.dumps(listen))
+    conf.insert_json5("connect/endpoints", json.dumps(connect))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return conf
+
+
+_CLOSE_CHUNK = "_close_"
+_CLOSE_PAYLOAD = b"\xc1close"  # 0xc1 is never used by msgpack: cannot be a real message
+
+
+def _concrete(key_expr: str) -> str:
+    """A concrete key matched by ``key_expr`` (wildcards replaced by a reserved chunk)."""
+    return "/".join(_CLOSE_CHUNK if c in ("*", "**") else c for c in key_expr.split("/"))
+
+
+class _ZChannel:
+    """FIFO subscriber channel. An undeclared subscriber does not wake a blocked ``recv()``,
+    so ``close()`` first puts a session-local sentinel that ``recv()`` turns into
+    ``TransportClosed``."""
+
+    __slots__ = ("sub", "session", "key_expr", "_time", "closed")
+
+    def __init__(self, session: zenoh.Session, sub: zenoh.Subscriber, key_expr: str) -> None:
+        self.session = session
+        self.sub = sub
+        self.key_expr = key_expr
+        self._time = time.time_ns
+        self.closed = False
+
+    def _wrap(self, s: zenoh.Sample) -> Received:
+        payload = s.payload.to_bytes()
+        if payload == _CLOSE_PAYLOAD and _CLOSE_CHUNK in str(s.key_expr):
+            raise TransportClosed("channel closed")
+        return Received(str(s.key_expr), payload, self._time())
+
+    def recv(self) -> Received:
+        if self.closed:
+            raise TransportClosed("channel closed")
+        try:
+            s = self.sub.recv()
+        except Exception as exc:
+            raise TransportClosed(str(exc)) from None
+        return self._wrap(s)
+
+    def try_recv(self) -> Received | None:
+        try:
+            s = self.sub.try_recv()
+        except Exception as exc:
+            raise TransportClosed(str(exc)) from None
+        return None if s is None else self._wrap(s)
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.session.put(_concrete(self.key_expr), _CLOSE_PAYLOAD,
+                             allowed_destination=zenoh.Locality.SESSION_LOCAL)
+        except Exception:
+            pass
+
+
+class _ZPublisher:
+    __slots__ = ("pub", "put")
+
+    def __init__(self, pub: zenoh.Publisher) -> None:
+        self.pub = pub
+        self.put = pub.put
+
+
+class ZenohTransport:
+    """One Zenoh session per node. Use as a context manager so the session is always closed."""
+
+    def __init__(self, listen: list[str], connect: list[str]) -> None:
+        self.session = zenoh.open(zenoh_config(listen, connect))
+        self._entities: list = []
+        self._channels: list[_ZChannel] = []
+
+    def __enter__(self) -> ZenohTransport:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def publisher(self, key: str, *, realtime: bool = True, block: bool = False) -> _ZPublisher:
+        pub = self.session.declare_publisher(
+            key,
+            express=realtime,
+            priority=zenoh.Priority.REAL_TIME if realtime else zenoh.Priority.DATA,
+            congestion_control=(
+                zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+            ),
+        )
+        self._entities.append(pub)
+        return _ZPublisher(pub)
+
+    def subscribe(self, key_expr: str, capacity: int = 1024) -> _ZChannel:
+        sub = self.session.declare_subscriber(key_expr, zenoh.handlers.FifoChannel(capacity))
+        self._entities.append(sub)
+        ch = _ZChannel(self.session, sub, key_expr)
+        self._channels.append(ch)
+        return ch
+
+    def serve(self, key: str, reply: Callable[[], bytes]) -> None:
+        def on_query(query: zenoh.Query) -> None:
+            try:
+                query.reply(key, reply())
+            except Exception:
+                pass
+
+        self._entities.append(self.session.declare_queryable(key, on_query))
+
+    def query(self, selector: str, timeout_s: float) -> list[tuple[str, bytes]]:
+        out = []
+        for r in self.session.get(selector, timeout=timeout_s):
+            if r.ok is not None:
+                out.append((str(r.ok.key_expr), r.ok.payload.to_bytes()))
+        return out
+
+    def liveliness(self, key: str) -> None:
+        self._entities.append(self.session.liveliness().declare_token(key))
+
+    def close(self) -> None:
+        for ch in self._channels:
+            ch.close()
+        for e in reversed(self._entities):
+            try:
+                e.undeclare()
+            except Exception:
+                pass
+        self._entities.clear()
+        try:
+            self.session.close()
+        except Exception:
+            pass
+
+
+def open_node(node: str, endpoints: dict[str, str]) -> ZenohTransport:
+    """Open ``node``'s session: listen on its own endpoint, connect to all the others."""
+    if node not in endpoints:
+        raise ValueError(f"no endpoint configured for node {node!r}")
+    others = [ep for n, ep in endpoints.items() if n != node]
+    return ZenohTransport([endpoints[node]], others)

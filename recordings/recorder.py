@@ -1,0 +1,169 @@
+"""The recorder node: subscribes to ``rths/<run>/**`` and logs every message to one MCAP.
+
+Wire bytes are logged verbatim (message encoding ``msgpack``, a ``jsonschema`` per message
+type); log_time = receive time, publish_time = the sender's time stamp, sequence = step.
+It counts what it loses: per topic, a gap in the seq of Target / Feedback / State messages is
+counted as lost; undecodable messages are still logged (as type ``Invalid``) and counted.
+The MCAP writer lives here, never in the master loop: its chunk flushes block for
+milliseconds. The file is closed on end/abort, on SIGTERM/SIGINT, and after a transport
+failure, so an aborted run always leaves a readable recording.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import signal
+import socket
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import msgpack
+
+from protocol import PROTOCOL_VERSION, keys
+from protocol.codec import encode_model
+from protocol.messages import MESSAGE_TYPES, Control, Feedback, Hello, State, Target, json_schema
+from protocol.transport import Transport, TransportClosed
+from recordings.mcap_io import McapLogWriter
+
+_NAMES = {m.TYPE_ID: m.__name__ for m in MESSAGE_TYPES}
+# index of (seq, time) in the decoded array for each type
+_SEQ_T = {
+    Target.TYPE_ID: (2, 3),
+    Feedback.TYPE_ID: (2, 4),  # t_tx_ns
+    State.TYPE_ID: (2, 3),
+    Control.TYPE_ID: (2, 3),
+}
+_GAP_COUNTED = (Target.TYPE_ID, Feedback.TYPE_ID, State.TYPE_ID)
+INVALID_SCHEMA = {"type": "string", "description": "bytes that did not decode as a message"}
+
+
+@dataclass
+class RecorderStats:
+    path: str
+    messages: int = 0
+    lost: int = 0
+    invalid: int = 0
+    topics: int = 0
+    end: str = ""
+
+
+class Recorder:
+    def __init__(self, transport: Transport, run: str, path: Path, metadata: dict[str, dict],
+                 config_hash: str, *, idle_after_end_s: float = 0.5,
+                 capacity: int = 200_000) -> None:
+        self.t = transport
+        self.run_id = run
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.writer = McapLogWriter(self.path)
+        for m in MESSAGE_TYPES:
+            self.writer.add_schema(m.__name__, json_schema(m))
+        self.writer.add_schema("Invalid", INVALID_SCHEMA)
+        for name, data in metadata.items():
+            self.writer.add_metadata(name, {k: str(v) for k, v in data.items()})
+        self.stats = RecorderStats(path=str(self.path))
+        self.config_hash = config_hash
+        self.idle_after_end_s = idle_after_end_s
+        self._last_seq: dict[str, int] = {}
+        self._stop = threading.Event()
+        self._closed = False
+        # subscribe first, then announce: a hello answer means the subscriber is live
+        self.chan = transport.subscribe(keys.all_of_run(run), capacity=capacity)
+        transport.serve(keys.hello(run, "recorder"), self._hello)
+        transport.liveliness(keys.alive(run, "recorder"))
+
+    def _hello(self) -> bytes:
+        return encode_model(Hello(node="recorder", config_hash=self.config_hash,
+                                  pid=os.getpid(), host=socket.gethostname(),
+                                  info=json.dumps({"path": str(self.path)})))
+
+    def _log(self, topic: str, payload: bytes, t_rx: int) -> str | None:
+        """Write one message; returns the control command it carries, if any."""
+        try:
+            obj = msgpack.unpackb(payload, raw=False)
+            tid = obj[0]
+            name = _NAMES[tid]
+            i_seq, i_t = _SEQ_T.get(tid, (None, None))
+            seq = obj[i_seq] if i_seq is not None else 0
+            t_pub = obj[i_t] if i_t is not None else t_rx
+            if type(seq) is not int or type(t_pub) is not int:
+                raise TypeError("seq/time not int")
+        except Exception:
+            self.stats.invalid += 1
+            self.writer.write(topic, "Invalid", payload, t_rx, t_rx, 0)
+            self.stats.messages += 1
+            return None
+        if tid in _GAP_COUNTED:
+            last = self._last_seq.get(topic)
+            if last is not None and seq > last + 1:
+                self.stats.lost += seq - last - 1
+            if last is None or seq > last:
+                self._last_seq[topic] = seq
+        self.writer.write(topic, name, payload, t_rx, max(t_pub, 0), max(seq, 0))
+        self.stats.messages += 1
+        if tid == Control.TYPE_ID and topic.endswith("/master/state"):
+            return obj[4]
+        return None
+
+    def run(self) -> RecorderStats:
+        """Record until the master's end/abort (then drain for a moment) or until stopped."""
+        ended_at = None
+        try:
+            while not self._stop.is_set():
+                if ended_at is not None:
+                    rx = self.chan.try_recv()
+                    if rx is None:
+                        if time.monotonic() - ended_at > self.idle_after_end_s:
+                            break
+                        time.sleep(0.01)
+                        continue
+                else:
+                    rx = self.chan.recv()
+                cmd = self._log(rx.key, rx.payload, rx.t_rx_ns)
+                if cmd in ("end", "abort"):
+                    self.stats.end = cmd
+                    ended_at = time.monotonic()
+        except TransportClosed:
+            self.stats.end = self.stats.end or "transport closed"
+        finally:
+            self.close()
+        return self.stats
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.chan.close()
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.stats.topics = len(self._last_seq)
+            self.writer.close()
+
+
+def host_metadata() -> dict[str, str]:
+    import mcap
+    import zenoh
+    return {
+        "host": socket.gethostname(), "platform": platform.platform(),
+        "python": sys.version.split()[0], "protocol_version": str(PROTOCOL_VERSION),
+        "zenoh": getattr(zenoh, "__version__", "?"), "mcap": getattr(mcap, "__version__", "?"),
+        "started_ns": str(time.time_ns()),
+    }
+
+
+def install_signal_handlers(rec: Recorder) -> None:
+    def handler(signum: int, frame: object) -> None:
+        rec.stats.end = f"signal {signal.Signals(signum).name}"
+        rec.stop()
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+
+
+def write_stats(stats: RecorderStats, path: Path) -> None:
+    Path(path).write_text(json.dumps(asdict(stats), indent=2))

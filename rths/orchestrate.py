@@ -1,0 +1,196 @@
+"""``rths run``: the four nodes as separate OS processes on this machine, over Zenoh.
+
+Writes the resolved config (with free loopback ports unless ``ports="config"``) to the run
+folder, starts recorder, actuator, table and master (``spawn``-style: fresh interpreters),
+shows the master's progress, waits, and merges the recorder's statistics into the summary.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from rths.config import Config, validate_config
+
+
+def free_ports(n: int) -> list[int]:
+    socks = []
+    try:
+        for _ in range(n):
+            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            s.bind(("127.0.0.1", 0))
+            socks.append(s)
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def new_run_id(name: str) -> str:
+    return f"{name}-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid() % 10000:04d}"
+
+
+@dataclass
+class RunPaths:
+    run_dir: Path
+    config: Path
+    mcap: Path
+    summary: Path
+    recorder_stats: Path
+    logs: Path
+
+
+def plan_paths(cfg: Config, run_id: str, out: Path | None, summary: Path | None) -> RunPaths:
+    run_dir = Path(cfg.run.out_dir) / run_id
+    return RunPaths(
+        run_dir=run_dir, config=run_dir / "config.json",
+        mcap=Path(out) if out else run_dir / "recording.mcap",
+        summary=Path(summary) if summary else run_dir / "summary.json",
+        recorder_stats=run_dir / "recorder_stats.json", logs=run_dir / "logs",
+    )
+
+
+def with_loopback_ports(cfg: Config) -> Config:
+    ports = free_ports(4)
+    data = cfg.model_dump(mode="json")
+    data["network"]["endpoints"] = {
+        n: f"tcp/127.0.0.1:{p}" for n, p in zip(("master", "actuator", "table", "recorder"),
+                                                  ports, strict=True)}
+    return validate_config(data, "<resolved>")
+
+
+def _node_cmd(role: str, cfg_path: Path, run_id: str, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "rths.cli", "node", role, str(cfg_path), "--run-id", run_id,
+            *extra]
+
+
+class Progress:
+    """Progress display: a rich bar on a terminal, a line every few seconds otherwise."""
+
+    def __init__(self, total: int, quiet: bool = False) -> None:
+        from rich.console import Console
+        self.console = Console(stderr=True)
+        self.quiet = quiet
+        self.total = total
+        self.live = self.console.is_terminal and not quiet
+        self._last_line = 0.0
+        if self.live:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+            self.p = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                              TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
+                              console=self.console, transient=False)
+            self.task = self.p.add_task("steps", total=total, info="waiting for nodes")
+            self.p.start()
+
+    def update(self, d: dict) -> None:
+        info = (f"step {d['step']}/{d['steps']}  t {d['t_s']:6.2f} s  drift "
+                f"{d['drift_mm']:+7.2f} mm  rtt {d['rtt_ms']:.3f} ms  misses {d['misses']}")
+        if self.live:
+            self.p.update(self.task, completed=d["step"], info=info)
+        elif not self.quiet and (time.monotonic() - self._last_line > 5 or d.get("done")):
+            self._last_line = time.monotonic()
+            print(info, file=sys.stderr, flush=True)
+
+    def stop(self) -> None:
+        if self.live:
+            self.p.stop()
+
+
+def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = None,
+                    summary: Path | None = None, ports: str = "auto", quiet: bool = False,
+                    node_timeout_s: float = 30.0) -> tuple[int, dict]:
+    """Run a test with four processes; returns (exit code, summary dict)."""
+    if ports == "auto":
+        cfg = with_loopback_ports(cfg)
+    run_id = new_run_id(cfg.run.name)
+    paths = plan_paths(cfg, run_id, out, summary)
+    paths.logs.mkdir(parents=True, exist_ok=True)
+    paths.mcap.parent.mkdir(parents=True, exist_ok=True)
+    paths.config.write_text(cfg.model_dump_json(indent=2))
+    env = dict(os.environ)
+    env["PYTHONUNBUFFERED"] = "1"
+    procs: dict[str, subprocess.Popen] = {}
+    logs = {}
+
+    def start(role: str, *extra: str, stdout=None) -> None:
+        logs[role] = open(paths.logs / f"{role}.log", "w")  # noqa: SIM115
+        procs[role] = subprocess.Popen(
+            _node_cmd(role, paths.config, run_id, *extra), env=env,
+            stdout=stdout or logs[role], stderr=logs[role], text=True)
+
+    start("recorder", "--out", str(paths.mcap), "--stats", str(paths.recorder_stats))
+    start("actuator")
+    start("table")
+    start("master", "--summary", str(paths.summary), "--progress", "jsonl",
+          *(["--pace", pace] if pace else []), stdout=subprocess.PIPE)
+    from rths_master.ground import prepare_ground
+    n_steps = len(prepare_ground(cfg)[0]) - 1
+    prog = Progress(n_steps, quiet=quiet)
+    master = procs["master"]
+    try:
+        assert master.stdout is not None
+        for line in master.stdout:
+            try:
+                prog.update(json.loads(line))
+            except (json.JSONDecodeError, KeyError):
+                pass
+        master.wait()
+    except KeyboardInterrupt:
+        master.terminate()
+        master.wait(10)
+    finally:
+        prog.stop()
+    # the slaves and the recorder end on the master's end/abort; give them time, then stop
+    deadline = time.monotonic() + node_timeout_s
+    for role in ("recorder", "actuator", "table"):
+        p = procs[role]
+        try:
+            p.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.terminate()
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    for f in logs.values():
+        f.close()
+    result = _merge(paths, procs, run_id)
+    code = 0 if result.get("status") == "completed" else 2
+    return code, result
+
+
+def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str) -> dict:
+    try:
+        summary = json.loads(paths.summary.read_text())
+    except (OSError, json.JSONDecodeError):
+        tail = _tail(paths.logs / "master.log")
+        summary = {"status": "aborted",
+                   "abort_reason": f"master exited with code {procs['master'].returncode} "
+                                   f"without a summary: {tail}", "steps": 0}
+    try:
+        st = json.loads(paths.recorder_stats.read_text())
+        summary["recording"] = {"path": str(paths.mcap), "messages": st["messages"],
+                                "lost": st["lost"], "invalid": st["invalid"]}
+    except (OSError, json.JSONDecodeError, KeyError):
+        summary["recording"] = {"path": str(paths.mcap), "messages": 0, "lost": -1,
+                                "error": "recorder wrote no statistics: "
+                                         + _tail(paths.logs / "recorder.log")}
+    summary["run_id"] = run_id
+    summary["run_dir"] = str(paths.run_dir)
+    summary["exit_codes"] = {r: p.returncode for r, p in procs.items()}
+    paths.summary.write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def _tail(path: Path, n: int = 3) -> str:
+    try:
+        lines = path.read_text().strip().splitlines()
+    except OSError:
+        return "(no log)"
+    return " | ".join(lines[-n:]) if lines else "(empty log)"
