@@ -14,7 +14,7 @@ spring-damper beyond ± stopper_m.
 
 Integration: velocity Verlet (kick-drift-kick leapfrog, symplectic) at h = dt_s / n_sub.
 It is exact for a constant force and stable for the stopper contact when h·√(k/m) < 2; we
-require h·√(k/m) <= 1 and h·c/m <= 1.
+require h·√(k/m) <= 0.2 and h·c/m <= 0.5 (default: 10 sub-steps of 0.2 ms at dt = 2 ms).
 """
 
 from __future__ import annotations
@@ -36,6 +36,11 @@ FLAG_FORCE_SATURATED = 1  # bit 0: the motor force command exceeded ± max_force
 FLAG_VELOCITY_LIMITED = 2  # bit 1: the speed limiter reduced the motor force
 FLAG_LIMIT_TRIPPED = 4  # bit 2: the limit sensor has latched the motor off
 FLAG_ON_STOPPER = 8  # bit 3: the mass touched a stopper during the step
+
+# Sub-step bounds for the stopper contact: >= ~30 sub-steps per contact period 2π/√(k/m)
+# (leapfrog is stable up to 2; 0.2 keeps the rebound energy error small), explicit damping.
+_MAX_OMEGA_H = 0.2
+_MAX_DAMP_H = 0.5
 
 
 def volts_to_newtons(volts: float, drive_n_per_v: float = 260.0) -> float:
@@ -100,13 +105,16 @@ class ActiveMassDamper:
             raise ValueError(f"dt_s must be finite and > 0, got {dt_s}")
         h = dt_s / params.n_sub
         m = params.moving_mass_kg
-        if h * math.sqrt(params.stopper_stiffness_n_per_m / m) > 1.0:
+        wh = h * math.sqrt(params.stopper_stiffness_n_per_m / m)
+        if wh > _MAX_OMEGA_H:
             raise ValueError(
-                "n_sub too small for the stopper contact: need dt_s/n_sub·sqrt(k/m) <= 1, got "
-                f"{h * math.sqrt(params.stopper_stiffness_n_per_m / m):.3g}"
+                f"n_sub too small for the stopper contact: need dt_s/n_sub·sqrt(k/m) <= "
+                f"{_MAX_OMEGA_H}, got {wh:.3g}"
             )
-        if h * params.stopper_damping_n_s_per_m / m > 1.0:
-            raise ValueError("n_sub too small for the stopper damping: need dt_s/n_sub·c/m <= 1")
+        if h * params.stopper_damping_n_s_per_m / m > _MAX_DAMP_H:
+            raise ValueError(
+                f"n_sub too small for the stopper damping: need dt_s/n_sub·c/m <= {_MAX_DAMP_H}"
+            )
         self.params = params
         self.dt_s = float(dt_s)
         self._h = h

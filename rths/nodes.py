@@ -8,6 +8,7 @@ run, 2 on an aborted one, 1 on an error (the message says what and where).
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -47,6 +48,10 @@ def run_recorder(cfg: Config, run_id: str, out: Path, stats_path: Path | None) -
     from protocol.zenoh_transport import open_node
     from recordings.recorder import Recorder, host_metadata, write_stats
 
+    try:
+        os.nice(10)  # the recorder must never take the CPU from the step loop (DESIGN.md 4)
+    except OSError:
+        pass
     meta = {
         "config": {"json": cfg.model_dump_json(), "hash": config_hash(cfg)},
         "run": {"run_id": run_id, "name": cfg.run.name, "pace": cfg.run.pace},
@@ -100,6 +105,7 @@ def run_master(cfg: Config, run_id: str, summary_path: Path | None, pace: str | 
     summary = build_summary(cfg, pace, res.status, res.abort_reason, res.steps, loop.rec,
                             loop.rtt, sum(res.misses), res.wall_s)
     summary["latency"]["late_feedback"] = int(sum(res.late))
+    summary["latency"]["overruns"] = res.overruns
     summary["rejected_messages"] = res.rejected
     _write(summary_path, summary)
     if res.abort_reason:

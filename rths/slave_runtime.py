@@ -80,7 +80,7 @@ class SlaveRuntime:
         self._stop_watchdog = threading.Event()
         # declared once (configure)
         self.chan = transport.subscribe(keys.target(run, node), capacity=4096)
-        self.pub = transport.publisher(keys.feedback(run, node))
+        self.pub = transport.publisher(keys.feedback(run, node), block=True)
         self._self_pub = transport.publisher(keys.target(run, node), realtime=False)
         transport.serve(keys.hello(run, node), self._hello)
         transport.liveliness(keys.alive(run, node))

@@ -118,6 +118,7 @@ class RunResult:
     misses: list[int] = field(default_factory=lambda: [0, 0])
     late: list[int] = field(default_factory=lambda: [0, 0])
     rejected: int = 0
+    overruns: int = 0  # realtime: times the loop fell more than a period behind its clock
     wall_s: float = 0.0
     hellos: dict = field(default_factory=dict)
 
@@ -146,8 +147,8 @@ class MasterLoop:
         self.rtt = np.full((2, n + 1), -1, dtype=np.int64)
         self.period_ns = np.zeros(n + 1, dtype=np.int64)
         # declared once
-        self.pub_t = [transport.publisher(keys.target(run, s)) for s in SLAVES]
-        self.pub_state = transport.publisher(keys.state(run))
+        self.pub_t = [transport.publisher(keys.target(run, s), block=True) for s in SLAVES]
+        self.pub_state = transport.publisher(keys.state(run), block=True)
         self.fb_chan = transport.subscribe(f"rths/{run}/*/feedback", capacity=4096)
         self.collector = FeedbackCollector(self.fb_chan, run)
         transport.serve(keys.hello(run, "master"), self._hello)
@@ -249,10 +250,13 @@ class MasterLoop:
                 seq = model.predict()
                 col.arm(seq)
                 t_send = now()
+                t_sent_mono = mono()
                 put_a(encode_target(seq, t_send, act_t[0], act_t[1], act_t[2], act_t[3]))
                 put_t(encode_target(seq, t_send, tab_t[0], tab_t[1], tab_t[2], tab_t[3]))
                 if realtime:
-                    rem = (t_tick + deadline_ns - mono()) * 1e-9
+                    # the feedback window is measured from the send, so a step that starts
+                    # late (the master was descheduled) still gives the slaves their window
+                    rem = (t_sent_mono + deadline_ns - mono()) * 1e-9
                     ok = wait(rem) if rem > 0 else col.event.is_set()
                 else:
                     ok = wait(afap_timeout)
@@ -345,6 +349,11 @@ class MasterLoop:
                     progress(self._progress_dict(seq, misses))
                 if realtime:
                     t_tick += dt_ns
+                    if t_m - t_tick > dt_ns:
+                        # more than a period behind: re-anchor the clock instead of running
+                        # catch-up steps back to back (each step keeps its full window)
+                        res.overruns += 1
+                        t_tick = t_m
                     rem = t_tick - mono()
                     if rem > spin_ns:
                         sleep((rem - spin_ns) * 1e-9)

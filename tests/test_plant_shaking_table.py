@@ -15,7 +15,9 @@ from plant_emulators.transfer_function import TransferFunctionParams
 DT = 0.002
 
 
-def _run_sine(table: ShakingTable, f_hz: float, amp: float, seconds: float) -> dict[str, np.ndarray]:
+def _run_sine(
+    table: ShakingTable, f_hz: float, amp: float, seconds: float
+) -> dict[str, np.ndarray]:
     w = 2 * math.pi * f_hz
     n = int(round(seconds / DT))
     out = {k: np.empty(n) for k in ("d", "v", "a")}
