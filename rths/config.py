@@ -74,11 +74,20 @@ class CouplingConfig(_Frozen):
 class AmdControlConfig(_Frozen):
     enabled: bool = Field(True, description="velocity feedback u = -G x' through the AMD")
     gain_n_s_per_m: NonNeg = Field(120_000.0, description="G [N s/m], on the model")
+    abort_on_limit_sensor: bool = Field(
+        False, description="abort the test when the AMD limit sensor cuts the motor; else go on "
+        "with the motor off (the device protects itself) and report it")
 
 
 class ForceCorrectionConfig(_Frozen):
-    kind: Literal["none", "hpf"] = Field("hpf", description="correction of the measured force")
+    kind: Literal["none", "hpf", "phase_lead"] = Field(
+        "hpf", description="correction of the measured force: none, the paper's HPF, or a "
+        "DC-preserving lead-lag (1 + a tau s) / (1 + tau s)")
     cutoff_hz: Positive = Field(0.2, description="HPF(s) = s / (s + 2 pi f_c) corner [Hz]")
+    lead_s: Positive = Field(
+        0.008, description="phase_lead: low-frequency time lead (a - 1) tau [s]")
+    lead_ratio: float = Field(
+        4.0, gt=1.0, description="phase_lead: a = zero/pole time-constant ratio (HF gain) [-]")
 
 
 class PidConfig(_Frozen):
@@ -92,6 +101,20 @@ class PidConfig(_Frozen):
     output_limit_m: Positive = Field(0.05, description="anti-windup clamp on the command [m]")
     tsc_order: Literal[0, 1, 2] = Field(1, description="time series compensator order")
     tsc_tau_s: NonNeg = Field(0.007, description="TSC lead: r(t+tau) ~ r + r' tau [s]")
+    compensator: Literal["tsc", "ats"] = Field(
+        "tsc", description="reference compensator: tsc = Taylor series (tsc_order, tsc_tau_s), "
+        "PID on TSC(r) - y_m; ats = adaptive time series (Chae et al. 2013), "
+        "u = a0 r + a1 r' + a2 r'' (+ PID on r - y_m if enabled)")
+    ats_window_s: Positive = Field(1.0, description="ATS least-squares moving window [s]")
+    ats_a0_bounds: tuple[float, float] = Field((0.5, 2.0), description="ATS a0 range [-]")
+    ats_a1_bounds_s: tuple[float, float] = Field((0.0, 0.1), description="ATS a1 range [s]")
+    ats_a2_bounds_s2: tuple[float, float] = Field(
+        (0.0, 0.002), description="ATS a2 range [s^2]")
+    ats_rate_per_s: tuple[float, float, float] = Field(
+        (0.5, 0.05, 0.002), description="ATS max |da0/dt| [1/s], |da1/dt| [-], |da2/dt| [s]")
+    ats_min_rms_m: NonNeg = Field(
+        1e-4, description="ATS: coefficients update only while RMS(x_m) over the window "
+        "exceeds this [m]")
 
 
 class HydraulicPlantConfig(_Frozen):
@@ -101,6 +124,13 @@ class HydraulicPlantConfig(_Frozen):
     stroke_m: Positive = Field(0.05, description="actuator stroke limit [m]")
     noise_std_m: NonNeg = Field(0.0, description="displacement sensor noise [m]")
     quantization_m: NonNeg = Field(0.0, description="ADC step [m]")
+    tf_num: tuple[float, ...] = Field(
+        (), description="custom plant N(s), highest power first; () = alpha / (T s + 1)")
+    tf_den: tuple[float, ...] = Field(
+        (), description="custom plant D(s), highest power first; dead_time_s still applies")
+    substeps: int = Field(
+        1, ge=1, le=64, description="inner-loop sub-steps per master step (rate substeps/dt); "
+        "the reference is interpolated linearly between targets")
 
 
 class RCColumnConfig(_Frozen):
@@ -124,6 +154,15 @@ class TablePlantConfig(_Frozen):
     gain: Positive = 1.0
     stroke_m: Positive = Field(0.15, description="table stroke limit [m]")
     noise_std_mps2: NonNeg = Field(0.0, description="accelerometer noise [m/s^2]")
+    disp_noise_std_m: NonNeg = Field(0.0, description="table displacement sensor noise [m]")
+    quantization_m: NonNeg = Field(0.0, description="table displacement ADC step [m]")
+    tf_num: tuple[float, ...] = Field(
+        (), description="custom plant N(s), highest power first; () = 2nd-order servo")
+    tf_den: tuple[float, ...] = Field(
+        (), description="custom plant D(s), highest power first; dead_time_s still applies")
+    substeps: int = Field(
+        1, ge=1, le=64, description="inner-loop sub-steps per master step (rate substeps/dt); "
+        "the reference is interpolated linearly between targets")
 
 
 class AmdPlantConfig(_Frozen):

@@ -50,6 +50,7 @@ def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",
     t0 = time.monotonic()
     status, reason = "completed", None
     steps = 0
+    tripped_at = None
     stroke_x = cfg.actuator.plant.stroke_m / cfg.coupling.disp_scale
     for _ in range(n):
         seq = model.predict()
@@ -88,9 +89,11 @@ def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",
                          seq)
         if progress is not None and seq % 500 == 0:
             progress(seq, n)
-        if amd.limit_tripped:
-            status, reason = "aborted", f"AMD limit sensor tripped at step {seq}"
-            break
+        if amd.limit_tripped and tripped_at is None:
+            tripped_at = seq
+            if cfg.amd_control.abort_on_limit_sensor:
+                status, reason = "aborted", f"AMD limit sensor tripped at step {seq}"
+                break
         if abs(integ.x) > stroke_x:
             status, reason = "aborted", f"drift exceeds the actuator stroke at step {seq}"
             break
@@ -98,6 +101,7 @@ def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",
     if writer is not None:
         writer.close()
     summary = build_summary(cfg, "simulate", status, reason, steps, rec, None, 0, wall)
+    summary["amd_limit_tripped_step"] = tripped_at
     summary["latency"] = {"budget_ms": 2.0, "rtt_p50_ms": 0.0, "rtt_p99_ms": 0.0,
                           "rtt_p999_ms": 0.0, "rtt_max_ms": 0.0, "deadline_misses": 0}
     summary["recording"] = {"path": str(out) if out else None,

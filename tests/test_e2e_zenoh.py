@@ -1,0 +1,146 @@
+"""Full runs over real Zenoh sessions on loopback: four OS processes (recorder, master,
+actuator, table), peer mode, explicit endpoints, multicast scouting off."""
+
+import json
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from protocol.codec import decode, to_dict
+from recordings.mcap_io import read_messages, read_metadata
+from rths.config import load_config
+from rths.orchestrate import _node_cmd, new_run_id, run_distributed, with_loopback_ports
+
+DURATION = "6.0"  # s of simulated time (5 s of lead-in + 1 s of record) -> 3000 steps
+
+
+def short_cfg(tmp_path, *extra):
+    return load_config(None, [f"run.duration_s={DURATION}", f"run.out_dir='{tmp_path}'",
+                              "run.name='e2e'", *extra])
+
+
+def states(path):
+    out = []
+    for m in read_messages(path, topics=None):
+        if m.msg_type == "State":
+            d = to_dict(decode(m.payload))
+            out.append((d["seq"], d["disp_m"], d["vel_mps"], d["accel_mps2"], d["force_meas_n"],
+                        d["force_corr_n"], d["amd_force_n"]))
+    return out
+
+
+@pytest.fixture(scope="module")
+def two_afap_runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("afap")
+    runs = []
+    for i in range(2):
+        cfg = short_cfg(tmp)
+        code, summary = run_distributed(cfg, pace="afap", out=tmp / f"run{i}.mcap",
+                                        summary=tmp / f"run{i}.json", quiet=True)
+        runs.append((code, summary, tmp / f"run{i}.mcap"))
+    return runs
+
+
+def test_run_completes_with_no_loss(two_afap_runs):
+    code, s, _ = two_afap_runs[0]
+    assert code == 0, s
+    assert s["status"] == "completed"
+    assert s["abort_reason"] is None
+    assert s["steps"] == 3000
+    assert s["recording"]["lost"] == 0
+    assert s["latency"]["deadline_misses"] == 0
+    for key in ("peak_drift_m", "peak_abs_floor_accel_mps2", "tracking", "latency", "dt_s"):
+        assert key in s
+    for slave in ("actuator", "table"):
+        assert set(s["tracking"][slave]) == {"J1_mm", "J2", "J3", "delay_s"}
+    assert s["exit_codes"] == {"recorder": 0, "actuator": 0, "table": 0, "master": 0}
+
+
+def test_mcap_holds_one_target_feedback_state_per_step(two_afap_runs):
+    _, s, path = two_afap_runs[0]
+    counts: dict[tuple[str, str], list[int]] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        for schema, channel, message in reader.iter_messages():
+            assert channel.message_encoding == "msgpack"
+            assert schema.encoding == "jsonschema"
+            counts.setdefault((channel.topic, schema.name), []).append(message.sequence)
+    run = s["run_id"]
+    steps = list(range(1, s["steps"] + 1))
+    for topic in (f"rths/{run}/actuator/target", f"rths/{run}/table/target",
+                  f"rths/{run}/actuator/feedback", f"rths/{run}/table/feedback"):
+        name = "Target" if topic.endswith("target") else "Feedback"
+        assert sorted(counts[(topic, name)]) == steps, topic
+    assert sorted(counts[(f"rths/{run}/master/state", "State")]) == steps
+    meta = read_metadata(path)
+    assert json.loads(meta["config"]["json"])["run"]["name"] == "e2e"
+
+
+def test_afap_runs_are_deterministic(two_afap_runs):
+    a = states(two_afap_runs[0][2])
+    b = states(two_afap_runs[1][2])
+    assert len(a) == len(b) == 3000
+    assert a == b  # bit for bit
+    assert max(abs(r[1]) for r in a) > 1e-5  # the structure moved
+
+
+def test_killed_slave_aborts_safely_and_leaves_a_readable_recording(tmp_path):
+    """A node that dies mid-test: the master notices, aborts, the recording stays readable."""
+    cfg = with_loopback_ports(load_config(None, ["run.duration_s=30", f"run.out_dir='{tmp_path}'",
+                                                 "run.name='kill'", "timing.afap_timeout_s=1.0"]))
+    cfg_path = tmp_path / "config.json"
+    cfg_path.write_text(cfg.model_dump_json())
+    run_id = new_run_id("kill")
+    mcap = tmp_path / "kill.mcap"
+    summ = tmp_path / "kill.json"
+    logs = {r: open(tmp_path / f"{r}.log", "w") for r in ("recorder", "actuator", "table",
+                                                          "master")}
+    procs = {
+        "recorder": subprocess.Popen(_node_cmd("recorder", cfg_path, run_id, "--out", str(mcap),
+                                               "--stats", str(tmp_path / "st.json")),
+                                     stdout=logs["recorder"], stderr=logs["recorder"]),
+        "actuator": subprocess.Popen(_node_cmd("actuator", cfg_path, run_id),
+                                     stdout=logs["actuator"], stderr=logs["actuator"]),
+        "table": subprocess.Popen(_node_cmd("table", cfg_path, run_id),
+                                  stdout=logs["table"], stderr=logs["table"]),
+        "master": subprocess.Popen(_node_cmd("master", cfg_path, run_id, "--summary", str(summ),
+                                             "--pace", "realtime"),
+                                   stdout=logs["master"], stderr=logs["master"]),
+    }
+    try:
+        # wait until the run is under way: the table has logged that it is serving targets
+        t_end = time.monotonic() + 60
+        while time.monotonic() < t_end:
+            if "handshake ok" in (tmp_path / "master.log").read_text():
+                break
+            time.sleep(0.1)
+        else:
+            pytest.fail("the run did not start: " + (tmp_path / "master.log").read_text())
+        time.sleep(1.0)  # let it run ~500 steps
+        procs["table"].send_signal(signal.SIGKILL)
+        assert procs["master"].wait(60) == 2
+        procs["recorder"].wait(30)
+        procs["actuator"].wait(30)
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+        for f in logs.values():
+            f.close()
+    s = json.loads(summ.read_text())
+    assert s["status"] == "aborted"
+    assert "table" in s["abort_reason"]
+    assert 100 < s["steps"] < 15000
+    st = states(mcap)
+    assert len(st) == s["steps"]  # every state up to the abort is in the recording
+    assert [r[0] for r in st] == list(range(1, s["steps"] + 1))
+    assert procs["actuator"].returncode == 2  # it was told to abort and went safe
+    assert "abort" in (tmp_path / "actuator.log").read_text()
+    arr = np.array([r[1] for r in st])
+    assert np.all(np.isfinite(arr))
