@@ -1,9 +1,12 @@
 """Hydraulic-actuator slave: PID + TSC displacement loop driving the actuator that deforms the
 RC column specimen; measures specimen deformation and force (load cell).
 
-Per target (one dt):  r_hat = TSC(r);  u = PID(r_hat - y_m);  y_m = plant(u);  f_m = column(y).
-The plant is an adapter: here the emulators of ``plant_emulators``; in a lab, hardware I/O
-with the same ``step``.
+Per target (one dt), in N = plant.substeps inner steps of dt/N (N = 1: one step per target):
+    r_j = r_prev + (r - r_prev) j / N      (linear interpolation between targets)
+    u_j = Tracker(r_j, y_m)                (PID + TSC, or ATS [+ PID]; rths.numerics.control)
+    y_m = plant(u_j)                       (any TF + dead time at dt/N, noise, ADC)
+then f_m = column(y). The plant is an adapter: here the emulators of ``plant_emulators``; in a
+lab, hardware I/O with the same ``step``.
 """
 
 from __future__ import annotations
@@ -12,9 +15,10 @@ import random
 
 from plant_emulators.hydraulic_actuator import HydraulicActuator, HydraulicActuatorParams
 from plant_emulators.rc_column import RCColumn, RCColumnParams
+from plant_emulators.transfer_function import TransferFunctionParams
 from protocol.messages import FLAG_SAFE, FLAG_SATURATED, FLAG_STROKE
 from rths.config import ActuatorSlaveConfig
-from rths.numerics.control import Pid, Tsc
+from rths.numerics.control import Tracker
 
 
 class LinearSpring:
@@ -39,23 +43,28 @@ def make_specimen(cfg: ActuatorSlaveConfig) -> RCColumn | LinearSpring:
 
 
 def make_actuator(cfg: ActuatorSlaveConfig, dt_s: float, seed: int) -> HydraulicActuator:
+    """The emulated actuator at the step ``dt_s`` (the inner step when sub-stepping)."""
     p = cfg.plant
+    tf = (TransferFunctionParams(num=tuple(p.tf_num), den=tuple(p.tf_den),
+                                 dead_time_s=p.dead_time_s) if p.tf_den else None)
     return HydraulicActuator(HydraulicActuatorParams(
         lag_s=p.lag_s, dead_time_s=p.dead_time_s, gain=p.gain, stroke_m=p.stroke_m,
-        noise_std_m=p.noise_std_m, quantization_m=p.quantization_m, seed=seed), dt_s)
+        noise_std_m=p.noise_std_m, quantization_m=p.quantization_m, seed=seed, tf=tf), dt_s)
 
 
 class ActuatorLoop:
     """Implements ``rths.slave_runtime.SlaveLoop``."""
 
     def __init__(self, cfg: ActuatorSlaveConfig, dt_s: float, seed: int = 0) -> None:
-        c = cfg.controller
         self.cfg = cfg
         self.dt = dt_s
-        self.tsc = Tsc(c.tsc_order, c.tsc_tau_s, dt_s)
-        self.pid = Pid(c.p_gain, c.ti_s, c.td_s, c.derivative_filter_s, dt_s,
-                       c.output_limit_m, enabled=c.enabled)
-        self.plant = make_actuator(cfg, dt_s, seed)
+        self.substeps = cfg.plant.substeps
+        self._inv_n = 1.0 / self.substeps
+        dti = dt_s / self.substeps
+        self.ctrl = Tracker(cfg.controller, dti)
+        self.pid = self.ctrl.pid
+        self.plant = make_actuator(cfg, dti, seed)
+        self._r_prev = 0.0
         self.specimen = make_specimen(cfg)
         self.force_noise = cfg.specimen.force_noise_std_n
         self._rng = random.Random(seed + 1)
@@ -69,10 +78,18 @@ class ActuatorLoop:
         return {"stroke_m": self._stroke, "output_limit_m": self.pid.limit}
 
     def step(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> None:
-        r_hat = self.tsc.step(disp_m)
+        ctrl = self.ctrl
+        plant = self.plant
         pid = self.pid
-        u = pid.step(r_hat - self.y_m) if pid.enabled else pid.step(0.0, r_hat)
-        y = self.plant.step(u)
+        n = self.substeps
+        r0 = self._r_prev
+        dr = (disp_m - r0) * self._inv_n
+        y = self.y_m
+        u = 0.0
+        for j in range(1, n + 1):
+            u = ctrl.step(r0 + dr * j if j < n else disp_m, y)
+            y = plant.step(u)
+        self._r_prev = disp_m
         self.y_m = y
         f = self.specimen.force(self.plant.true_disp_m)
         if self.force_noise > 0.0:
@@ -83,10 +100,10 @@ class ActuatorLoop:
         self._y_prev = y
         out[3] = f
         out[4] = u
-        out[5] = pid.p
-        out[6] = pid.i
-        out[7] = pid.d
-        out[8] = r_hat
+        out[5] = ctrl.p
+        out[6] = ctrl.i
+        out[7] = ctrl.d
+        out[8] = ctrl.ff
         flags = 0
         if u >= pid.limit or u <= -pid.limit:
             flags |= FLAG_SATURATED
@@ -100,7 +117,9 @@ class ActuatorLoop:
         du = 0.01 * self.dt
         u = 0.0 if abs(u) <= du else (u - du if u > 0 else u + du)
         self.out[4] = u
-        y = self.plant.step(u)
+        for _ in range(self.substeps):
+            y = self.plant.step(u)
+        self.y_m = y
         self.out[0] = y
         self.out[3] = self.specimen.force(self.plant.true_disp_m)
         self.out[11] = FLAG_SAFE

@@ -7,6 +7,10 @@ AMD drive: the master asks for a reaction q_d on the floor (q_d = u / s_amd, u =
 The motor pushes the moving mass with f = -q_d - m_d (w_c^2 s + 2 zeta_c w_c s') (the second
 term is the AMD controller's own stroke-centering loop, slow compared to 2 Hz), limited by the
 device (1.5 kN, 1.5 m/s, limit sensor at +-395 mm, stoppers at +-408 mm).
+
+Inner loop: N = plant.substeps steps of dt/N per target (reference interpolated linearly
+between targets; table, displacement sensor and AMD all advance at dt/N); the controller is a
+``rths.numerics.control.Tracker`` (PID + TSC, or ATS [+ PID]).
 """
 
 from __future__ import annotations
@@ -14,7 +18,9 @@ from __future__ import annotations
 import math
 
 from plant_emulators.amd import ActiveMassDamper, ActiveMassDamperParams
+from plant_emulators.sensor import Sensor
 from plant_emulators.shaking_table import ShakingTable, ShakingTableParams
+from plant_emulators.transfer_function import TransferFunctionParams
 from protocol.messages import (
     FLAG_LIMIT_SWITCH,
     FLAG_SAFE,
@@ -24,15 +30,18 @@ from protocol.messages import (
     FLAG_VEL_LIMIT,
 )
 from rths.config import TableSlaveConfig
-from rths.numerics.control import Pid, Tsc
+from rths.numerics.control import Tracker
 
 
 def make_table(cfg: TableSlaveConfig, dt_s: float, seed: int) -> ShakingTable:
+    """The emulated table at the step ``dt_s`` (the inner step when sub-stepping)."""
     p = cfg.plant
+    tf = (TransferFunctionParams(num=tuple(p.tf_num), den=tuple(p.tf_den),
+                                 dead_time_s=p.dead_time_s) if p.tf_den else None)
     return ShakingTable(ShakingTableParams(
         natural_freq_hz=p.natural_freq_hz, damping_ratio=p.damping_ratio,
         dead_time_s=p.dead_time_s, gain=p.gain, stroke_m=p.stroke_m,
-        noise_std_mps2=p.noise_std_mps2, seed=seed), dt_s)
+        noise_std_mps2=p.noise_std_mps2, seed=seed, tf=tf), dt_s)
 
 
 def make_amd(cfg: TableSlaveConfig, dt_s: float) -> ActiveMassDamper:
@@ -67,14 +76,17 @@ class TableLoop:
     """Implements ``rths.slave_runtime.SlaveLoop``."""
 
     def __init__(self, cfg: TableSlaveConfig, dt_s: float, seed: int = 0) -> None:
-        c = cfg.controller
         self.cfg = cfg
         self.dt = dt_s
-        self.tsc = Tsc(c.tsc_order, c.tsc_tau_s, dt_s)
-        self.pid = Pid(c.p_gain, c.ti_s, c.td_s, c.derivative_filter_s, dt_s,
-                       c.output_limit_m, enabled=c.enabled)
-        self.table = make_table(cfg, dt_s, seed)
-        self.drive = AmdDrive(cfg, dt_s)
+        self.substeps = cfg.plant.substeps
+        self._inv_n = 1.0 / self.substeps
+        dti = dt_s / self.substeps
+        self.ctrl = Tracker(cfg.controller, dti)
+        self.pid = self.ctrl.pid
+        self.table = make_table(cfg, dti, seed)
+        self.sensor = Sensor(cfg.plant.disp_noise_std_m, cfg.plant.quantization_m, seed + 2)
+        self.drive = AmdDrive(cfg, dti)
+        self._r_prev = 0.0
         self.amd = self.drive.amd
         self.y_m = 0.0
         self._stroke = cfg.plant.stroke_m
@@ -86,14 +98,22 @@ class TableLoop:
                 "amd_force_n": a.max_force_n, "amd_velocity_mps": a.max_velocity_mps}
 
     def step(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> None:
-        r_hat = self.tsc.step(disp_m)
-        pid = self.pid
-        u = pid.step(r_hat - self.y_m) if pid.enabled else pid.step(0.0, r_hat)
+        ctrl = self.ctrl
         table = self.table
-        table.step(u)
-        y = table.disp_m
+        drive = self.drive
+        read = self.sensor.read
+        n = self.substeps
+        r0 = self._r_prev
+        dr = (disp_m - r0) * self._inv_n
+        y = self.y_m
+        u = q = 0.0
+        for j in range(1, n + 1):
+            u = ctrl.step(r0 + dr * j if j < n else disp_m, y)
+            table.step(u)
+            y = read(table.disp_m)
+            q = drive.step(force_n, table.accel_mps2)
+        self._r_prev = disp_m
         self.y_m = y
-        q = self.drive.step(force_n, table.accel_mps2)
         amd = self.amd
         out = self.out
         out[0] = y
@@ -101,10 +121,10 @@ class TableLoop:
         out[2] = table.measured_accel_mps2
         out[3] = q
         out[4] = u
-        out[5] = pid.p
-        out[6] = pid.i
-        out[7] = pid.d
-        out[8] = r_hat
+        out[5] = ctrl.p
+        out[6] = ctrl.i
+        out[7] = ctrl.d
+        out[8] = ctrl.ff
         out[9] = amd.stroke_m
         out[10] = amd.vel_mps
         af = amd.flags
@@ -127,8 +147,9 @@ class TableLoop:
         du = 0.02 * self.dt
         u = 0.0 if abs(u) <= du else (u - du if u > 0 else u + du)
         self.out[4] = u
-        self.table.step(u)
+        for _ in range(self.substeps):
+            self.table.step(u)
+            self.out[3] = self.drive.step(0.0, self.table.accel_mps2)
         self.out[0] = self.table.disp_m
-        self.out[3] = self.drive.step(0.0, self.table.accel_mps2)
         self.out[11] = FLAG_SAFE
         return u == 0.0 and abs(self.table.vel_mps) < 1e-4

@@ -91,3 +91,207 @@ class Pid:
             self._integ = integ
         self.i = kp * self._integ
         return u
+
+
+class Ats:
+    """Adaptive time series compensator (ATS) of Chae et al. (2013), allocation-free.
+
+    Command from the reference r [m] with backward differences at the step dt:
+
+        u_k = a0 r_k + a1 r'_k + a2 r''_k,
+        r'_k = (r_k - r_{k-1}) / dt,   r''_k = (r_k - 2 r_{k-1} + r_{k-2}) / dt^2
+
+    Adaptation: ``step(r_k, y_prev)`` gets the measurement y_{k-1} [m] that followed the
+    command u_{k-1} (the loop's reported response to r_{k-1}). The coefficients are the
+    least-squares fit over a moving window of W = window_s / dt samples of
+
+        u_j = a0 y_j + a1 y'_j + a2 y''_j,   j = k-2, k-3, ..., k-1-W
+        y'_j = (y_{j+1} - y_{j-1}) / (2 dt),  y''_j = (y_{j+1} - 2 y_j + y_{j-1}) / dt^2
+
+    (central differences: one sample late, O(dt^2)), i.e. the inverse of the plant seen as a
+    Taylor series in time. The normal equations (running sums, re-summed every W steps against
+    round-off drift) are solved with Jacobi scaling and Cramer's rule; the solution is clamped
+    to the bounds, and the coefficients move towards it at most ``rate * dt`` per step. No update
+    while RMS(y) over the window is below ``min_rms_m`` (no excitation) or the system is
+    singular. Initial coefficients: (1, a1_0, 0).
+    """
+
+    __slots__ = ("dt", "a0", "a1", "a2", "_lo", "_hi", "_rate", "_min_ms", "_w", "_bu", "_bx",
+                 "_bv", "_ba", "_head", "_fill", "_since", "_s", "_r1", "_r2", "_y1", "_y2",
+                 "_y3", "_u1", "_u2", "_n", "ff", "_init")
+
+    def __init__(self, dt_s: float, window_s: float, a0_bounds: tuple[float, float],
+                 a1_bounds_s: tuple[float, float], a2_bounds_s2: tuple[float, float],
+                 rate_per_s: tuple[float, float, float], min_rms_m: float = 1e-4,
+                 a1_init_s: float = 0.0) -> None:
+        bounds = (a0_bounds, a1_bounds_s, a2_bounds_s2)
+        if dt_s <= 0 or window_s < 10 * dt_s or any(lo > hi for lo, hi in bounds):
+            raise ValueError("dt_s > 0, window_s >= 10 dt_s, bounds as (lo, hi) with lo <= hi")
+        if any(r < 0 for r in rate_per_s) or min_rms_m < 0:
+            raise ValueError("rates and min_rms_m must be >= 0")
+        self.dt = dt_s
+        self._lo = [b[0] for b in bounds]
+        self._hi = [b[1] for b in bounds]
+        self._rate = [r * dt_s for r in rate_per_s]
+        self._min_ms = min_rms_m * min_rms_m
+        self._w = int(round(window_s / dt_s))
+        w = self._w
+        self._bu = [0.0] * w
+        self._bx = [0.0] * w
+        self._bv = [0.0] * w
+        self._ba = [0.0] * w
+        # sums: xx, xv, xa, vv, va, aa, ux, uv, ua
+        self._s = [0.0] * 9
+        self._init = (min(max(1.0, self._lo[0]), self._hi[0]),
+                      min(max(a1_init_s, self._lo[1]), self._hi[1]),
+                      min(max(0.0, self._lo[2]), self._hi[2]))
+        self.reset()
+
+    def reset(self) -> None:
+        self.a0, self.a1, self.a2 = self._init
+        for buf in (self._bu, self._bx, self._bv, self._ba):
+            for i in range(self._w):
+                buf[i] = 0.0
+        for i in range(9):
+            self._s[i] = 0.0
+        self._head = self._fill = self._since = 0
+        self._r1 = self._r2 = 0.0
+        self._y1 = self._y2 = self._y3 = 0.0
+        self._u1 = self._u2 = 0.0
+        self._n = 0
+        self.ff = 0.0
+
+    def _add(self, u: float, x: float, v: float, a: float, sign: float) -> None:
+        s = self._s
+        s[0] += sign * x * x
+        s[1] += sign * x * v
+        s[2] += sign * x * a
+        s[3] += sign * v * v
+        s[4] += sign * v * a
+        s[5] += sign * a * a
+        s[6] += sign * u * x
+        s[7] += sign * u * v
+        s[8] += sign * u * a
+
+    def _push(self, u: float, x: float, v: float, a: float) -> None:
+        h = self._head
+        if self._fill == self._w:
+            self._add(self._bu[h], self._bx[h], self._bv[h], self._ba[h], -1.0)
+        else:
+            self._fill += 1
+        self._bu[h] = u
+        self._bx[h] = x
+        self._bv[h] = v
+        self._ba[h] = a
+        self._add(u, x, v, a, 1.0)
+        self._head = 0 if h + 1 == self._w else h + 1
+        self._since += 1
+        if self._since >= self._w:  # re-sum against round-off drift of the running sums
+            self._since = 0
+            for i in range(9):
+                self._s[i] = 0.0
+            for i in range(self._fill):
+                self._add(self._bu[i], self._bx[i], self._bv[i], self._ba[i], 1.0)
+
+    def _adapt(self) -> None:
+        s = self._s
+        if self._fill < self._w or s[0] < self._min_ms * self._fill:
+            return
+        if s[3] <= 0.0 or s[5] <= 0.0:
+            return
+        # Jacobi scaling: z_i = d_i a_i, normalized matrix has a unit diagonal
+        d0, d1, d2 = s[0] ** 0.5, s[3] ** 0.5, s[5] ** 0.5
+        m01, m02, m12 = s[1] / (d0 * d1), s[2] / (d0 * d2), s[4] / (d1 * d2)
+        b0, b1, b2 = s[6] / d0, s[7] / d1, s[8] / d2
+        det = 1.0 + 2.0 * m01 * m02 * m12 - m01 * m01 - m02 * m02 - m12 * m12
+        if det < 1e-9:
+            return
+        c01, c02, c12 = m02 * m12 - m01, m01 * m12 - m02, m01 * m02 - m12  # adjugate
+        z0 = ((1.0 - m12 * m12) * b0 + c01 * b1 + c02 * b2) / det
+        z1 = (c01 * b0 + (1.0 - m02 * m02) * b1 + c12 * b2) / det
+        z2 = (c02 * b0 + c12 * b1 + (1.0 - m01 * m01) * b2) / det
+        lo, hi, rate = self._lo, self._hi, self._rate
+        self.a0 = _toward(self.a0, min(max(z0 / d0, lo[0]), hi[0]), rate[0])
+        self.a1 = _toward(self.a1, min(max(z1 / d1, lo[1]), hi[1]), rate[1])
+        self.a2 = _toward(self.a2, min(max(z2 / d2, lo[2]), hi[2]), rate[2])
+
+    def step(self, r: float, y_prev: float) -> float:
+        """Return the command u_k [m] for the reference r_k, given y_{k-1} [m]."""
+        dt = self.dt
+        n = self._n
+        if n >= 3:  # regress u_{k-2} on y at k-2 (central differences need y_{k-1})
+            y1, y2, y3 = y_prev, self._y1, self._y2
+            v = (y1 - y3) / (2.0 * dt)
+            a = (y1 - 2.0 * y2 + y3) / (dt * dt)
+            self._push(self._u2, y2, v, a)
+            self._adapt()
+        rd = (r - self._r1) / dt if n >= 1 else 0.0
+        rdd = (r - 2.0 * self._r1 + self._r2) / (dt * dt) if n >= 2 else 0.0
+        u = self.a0 * r + self.a1 * rd + self.a2 * rdd
+        self._r2 = self._r1
+        self._r1 = r
+        self._y3 = self._y2
+        self._y2 = self._y1
+        self._y1 = y_prev
+        self._u2 = self._u1
+        self._u1 = u
+        if n < 3:
+            self._n = n + 1
+        self.ff = u
+        return u
+
+
+def _toward(a: float, target: float, max_step: float) -> float:
+    """Move a towards target by at most max_step."""
+    d = target - a
+    if d > max_step:
+        return a + max_step
+    if d < -max_step:
+        return a - max_step
+    return target
+
+
+class Tracker:
+    """A slave's displacement controller r -> u at its inner step dt [s], chosen by config.
+
+    compensator "tsc":  u = PID(TSC(r) - y_m)          (PID off: u = TSC(r))
+    compensator "ats":  u = ATS(r) + PID(r - y_m)      (PID off: u = ATS(r))
+
+    ``c`` is a ``rths.config.PidConfig``. After ``step`` the terms p, i, d (PID, already times
+    P) and ff (the TSC reference or the ATS command) [m] are available for recording.
+    """
+
+    __slots__ = ("pid", "tsc", "ats", "p", "i", "d", "ff", "_ats_on", "limit")
+
+    def __init__(self, c, dt_s: float) -> None:
+        self.pid = Pid(c.p_gain, c.ti_s, c.td_s, c.derivative_filter_s, dt_s, c.output_limit_m,
+                       enabled=c.enabled)
+        self.limit = c.output_limit_m
+        self.tsc = Tsc(c.tsc_order, c.tsc_tau_s, dt_s)
+        self._ats_on = c.compensator == "ats"
+        self.ats = (Ats(dt_s, c.ats_window_s, c.ats_a0_bounds, c.ats_a1_bounds_s,
+                        c.ats_a2_bounds_s2, c.ats_rate_per_s, c.ats_min_rms_m,
+                        a1_init_s=c.tsc_tau_s) if self._ats_on else None)
+        self.p = self.i = self.d = self.ff = 0.0
+
+    def reset(self) -> None:
+        self.pid.reset()
+        self.tsc.reset()
+        if self.ats is not None:
+            self.ats.reset()
+        self.p = self.i = self.d = self.ff = 0.0
+
+    def step(self, r: float, y_m: float) -> float:
+        """Command u [m] for the reference r [m] given the latest measurement y_m [m]."""
+        pid = self.pid
+        if self._ats_on:
+            ff = self.ats.step(r, y_m)
+            u = pid.step(r - y_m, ff) if pid.enabled else pid.step(0.0, ff)
+        else:
+            ff = self.tsc.step(r)
+            u = pid.step(ff - y_m) if pid.enabled else pid.step(0.0, ff)
+        self.ff = ff
+        self.p = pid.p
+        self.i = pid.i
+        self.d = pid.d
+        return u

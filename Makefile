@@ -1,0 +1,40 @@
+# rths — quick start:  make demo   (runs the paper's El Centro 20 % + AMD test)
+#                      make test   (the test suite)
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+RECORDS ?= ../shared/ground_motions
+
+.PHONY: venv demo demo-realtime test bench lint clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+# The paper's case, four OS processes over Zenoh on loopback, lockstep (deterministic).
+demo: venv
+	$(BIN)/rths run examples/paper/elcentro20_amd.toml --pace afap \
+		--out runs/demo/recording.mcap --summary runs/demo/summary.json
+	$(BIN)/rths info runs/demo/recording.mcap
+
+# The same on the absolute 2 ms clock (a noisy shared VM may miss deadlines: see README).
+demo-realtime: venv
+	$(BIN)/rths run examples/paper/elcentro20_amd.toml --pace realtime \
+		--out runs/demo-realtime/recording.mcap --summary runs/demo-realtime/summary.json
+
+test: venv
+	RTHS_RECORDS=$(RECORDS) $(BIN)/pytest -q
+
+bench: venv
+	$(BIN)/python -m bench.run_bench
+
+lint: venv
+	$(BIN)/ruff check .
+
+clean:
+	rm -rf runs .pytest_cache
