@@ -1,0 +1,44 @@
+"""Allocate in configure, compute in step: the per-step paths keep no new memory."""
+
+import math
+import tracemalloc
+
+import numpy as np
+
+from rths.config import Config
+from rths_master.model import MasterModel
+from rths_slave_actuator.loop import ActuatorLoop
+from rths_slave_table.loop import TableLoop
+
+N = 10_000
+
+
+def growth(step, n=N, warmup=500):
+    for i in range(warmup):
+        step(i)
+    tracemalloc.start()
+    snap0 = tracemalloc.take_snapshot()
+    for i in range(warmup, warmup + n):
+        step(i)
+    snap1 = tracemalloc.take_snapshot()
+    tracemalloc.stop()
+    return sum(s.size_diff for s in snap1.compare_to(snap0, "filename"))
+
+
+def test_master_model_and_slave_loops_do_not_grow():
+    cfg = Config()
+    t = np.arange(N + 600) * cfg.run.dt_s
+    ag = 0.5 * np.sin(2 * math.pi * 2 * t)
+    model = MasterModel(cfg, ag, -ag / (2 * math.pi * 2) ** 2)
+    act = ActuatorLoop(cfg.actuator, cfg.run.dt_s)
+    tab = TableLoop(cfg.table, cfg.run.dt_s)
+
+    def step(_i):
+        model.predict()
+        a, tt = model.act_target, model.tab_target
+        act.step(a[0], a[1], a[2], a[3])
+        tab.step(tt[0], tt[1], tt[2], tt[3])
+        model.correct(act.out[3], tab.out[3])
+
+    assert growth(step) < 2048
+    assert abs(model.integ.x) > 1e-4  # it really ran
