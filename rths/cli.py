@@ -4,7 +4,7 @@
     rths simulate CONFIG [--out FILE.mcap] [--summary FILE.json] [--set k=v]
     rths config show CONFIG [--set k=v] | rths config schema
     rths node master|actuator|table|recorder CONFIG --run-id ID ...   (one node, one machine)
-    rths info FILE.mcap | rths recover IN OUT | rths export IN OUT
+    rths info FILE.mcap | rths recover IN OUT | rths export IN OUT | rths replay FILE.mcap
 
 Exit codes: 0 completed, 2 aborted (the summary says why), 1 error (bad config, bad file).
 """
@@ -150,6 +150,17 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    from recordings.replay import replay
+    rep = replay(Path(args.file), args.records)
+    ok = rep.mismatches == 0
+    print(f"replayed {rep.steps} steps: "
+          + ("states identical to the recording (bit for bit)" if ok else
+             f"{rep.mismatches} steps differ, first at step {rep.first_mismatch}, max |dx| "
+             f"{rep.max_abs_diff_m:.3e} m"))
+    return 0 if ok else 2
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="rths", description="Real-time hybrid simulation runtime")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -197,6 +208,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("src")
     p.add_argument("dst")
     p.set_defaults(fn=cmd_recover)
+    p = sub.add_parser("replay", help="re-run the model on a recording's measurements and "
+                                      "check the states bit for bit")
+    p.add_argument("file")
+    p.add_argument("--records", metavar="DIR", help="records folder if not El Centro")
+    p.set_defaults(fn=cmd_replay)
     p = sub.add_parser("export", help="rewrite a recording with JSON encoding (Foxglove)")
     p.add_argument("src")
     p.add_argument("dst")

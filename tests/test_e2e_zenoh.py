@@ -144,3 +144,35 @@ def test_killed_slave_aborts_safely_and_leaves_a_readable_recording(tmp_path):
     assert "abort" in (tmp_path / "actuator.log").read_text()
     arr = np.array([r[1] for r in st])
     assert np.all(np.isfinite(arr))
+
+
+def test_replay_reproduces_the_recorded_states(two_afap_runs):
+    from recordings.replay import replay
+
+    rep = replay(two_afap_runs[0][2])
+    assert rep.steps == 3000
+    assert rep.mismatches == 0
+
+
+def test_replay_detects_a_different_model(two_afap_runs, tmp_path):
+    """Replaying with another damping must not reproduce the states (the check can fail)."""
+    import json as _json
+
+    from recordings.mcap_io import McapLogWriter, read_messages, read_metadata, read_schemas
+    from recordings.replay import replay
+
+    src = two_afap_runs[0][2]
+    meta = read_metadata(src)
+    cfg = _json.loads(meta["config"]["json"])
+    cfg["structure"]["damping_n_s_per_m"] = 250_000.0
+    meta["config"]["json"] = _json.dumps(cfg)
+    dst = tmp_path / "tampered.mcap"
+    with McapLogWriter(dst) as w:
+        for name, schema in read_schemas(src).items():
+            w.add_schema(name, schema)
+        for name, data in meta.items():
+            w.add_metadata(name, data)
+        for m in read_messages(src):
+            w.write(m.topic, m.msg_type, m.payload, m.log_time_ns, m.publish_time_ns, m.sequence)
+    rep = replay(dst)
+    assert rep.mismatches > 0

@@ -1,0 +1,64 @@
+"""Replay a recording: re-run the numerical substructure against the recorded measurements.
+
+The config is read from the recording's metadata; for every step the measured specimen force
+f_m and AMD reaction q_m the master used (``State.force_meas_n``, ``State.amd_force_n`` /
+s_amd) are fed to a fresh ``MasterModel``; the replayed states must equal the recorded ones
+bit for bit (same code, same inputs, IEEE arithmetic). A mismatch means the recording and
+this code disagree (another version, a different config, a corrupted file).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from protocol.codec import STATE_I, decode
+from recordings.mcap_io import RecordingError, read_messages, read_metadata
+from rths.config import validate_config
+
+
+@dataclass
+class ReplayReport:
+    steps: int
+    mismatches: int
+    first_mismatch: int | None
+    max_abs_diff_m: float
+
+
+def replay(path: Path, records_dir: str | None = None) -> ReplayReport:
+    from rths_master.ground import prepare_ground
+    from rths_master.model import MasterModel
+
+    meta = read_metadata(path)
+    if "config" not in meta:
+        raise RecordingError(path, "no config metadata: not an rths recording")
+    data = json.loads(meta["config"]["json"])
+    if records_dir:
+        data["ground_motion"]["records_dir"] = records_dir
+    cfg = validate_config(data, f"{path} (metadata)")
+    ag, zg = prepare_ground(cfg)
+    model = MasterModel(cfg, ag, zg)
+    i_seq, i_x, i_v, i_a = (STATE_I[k] for k in ("seq", "disp_m", "vel_mps", "accel_mps2"))
+    i_f, i_amd = STATE_I["force_meas_n"], STATE_I["amd_force_n"]
+    s_amd = cfg.coupling.amd_force_scale
+    mismatches, first, worst, steps = 0, None, 0.0, 0
+    for m in read_messages(path):
+        if m.msg_type != "State":
+            continue
+        st = decode(m.payload)
+        seq = model.predict()
+        if seq != st[i_seq]:
+            raise RecordingError(path, f"state seq {st[i_seq]} where {seq} was expected "
+                                       f"(gap in the recording?)")
+        q_m = st[i_amd] / s_amd if cfg.amd_control.enabled else 0.0
+        model.correct(st[i_f], q_m)
+        integ = model.integ
+        steps = seq
+        d = abs(integ.x - st[i_x])
+        worst = max(worst, d)
+        if integ.x != st[i_x] or integ.v != st[i_v] or integ.a != st[i_a]:
+            mismatches += 1
+            if first is None:
+                first = seq
+    return ReplayReport(steps, mismatches, first, worst)
