@@ -4,7 +4,8 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-RECORDS ?= ../shared/ground_motions
+# ground-motion records for the tests (JMA Kobe, JR Takatori): the workplace's shared folder
+RECORDS ?= $(abspath $(firstword $(wildcard ../shared/ground_motions /work/shared/ground_motions)))
 
 .PHONY: venv demo demo-realtime test bench lint clean
 
