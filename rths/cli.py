@@ -78,6 +78,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     code, summary = run_distributed(cfg, pace=args.pace, out=args.out, summary=args.summary,
                                     ports=args.ports, quiet=args.quiet)
     _print_summary(summary)
+    if not args.no_report and summary.get("steps", 0) > 10:
+        from recordings.report import make_report
+        try:
+            figs = make_report(Path(summary["recording"]["path"]))
+            print("figures: " + ", ".join(str(f) for f in figs), file=sys.stderr)
+        except Exception as exc:  # a report must never hide the run's result
+            print(f"rths: no figures: {exc}", file=sys.stderr)
     print(f"summary: {summary.get('run_dir')}/summary.json" if not args.summary
           else f"summary: {args.summary}", file=sys.stderr)
     return code
@@ -150,6 +157,13 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from recordings.report import make_report
+    for f in make_report(Path(args.file), Path(args.out) if args.out else None):
+        print(f)
+    return 0
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     from recordings.replay import replay
     rep = replay(Path(args.file), args.records)
@@ -173,6 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ports", choices=("auto", "config"), default="auto",
                    help="auto: free loopback ports; config: the endpoints in the config")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--no-report", action="store_true", help="skip the figures")
     p.set_defaults(fn=cmd_run)
 
     p = sub.add_parser("simulate", help="pure numerical simulation (ideal actuators)")
@@ -208,6 +223,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("src")
     p.add_argument("dst")
     p.set_defaults(fn=cmd_recover)
+    p = sub.add_parser("report", help="figures of a recording (response, tracking, "
+                                      "hysteresis loops, latency)")
+    p.add_argument("file")
+    p.add_argument("--out", help="folder for the PNGs (default: next to the recording)")
+    p.set_defaults(fn=cmd_report)
     p = sub.add_parser("replay", help="re-run the model on a recording's measurements and "
                                       "check the states bit for bit")
     p.add_argument("file")

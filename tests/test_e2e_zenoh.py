@@ -176,3 +176,16 @@ def test_replay_detects_a_different_model(two_afap_runs, tmp_path):
             w.write(m.topic, m.msg_type, m.payload, m.log_time_ns, m.publish_time_ns, m.sequence)
     rep = replay(dst)
     assert rep.mismatches > 0
+
+
+def test_report_draws_the_figures(two_afap_runs, tmp_path):
+    from recordings.report import load_series, make_report
+
+    files = make_report(two_afap_runs[0][2], tmp_path)
+    assert [f.name for f in files] == ["response.png", "tracking.png", "hysteresis.png",
+                                       "latency.png"]
+    for f in files:
+        assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    s = load_series(two_afap_runs[0][2])
+    assert np.isfinite(s.state["disp_m"][1:]).all()
+    assert np.isfinite(s.feedback["actuator"]["force_n"][1:]).all()
