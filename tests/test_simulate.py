@@ -1,0 +1,67 @@
+"""Pure numerical simulation of the paper's cases (ideal actuators, no network)."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from recordings.mcap_io import read_messages
+from rths.config import load_config
+from rths.simulate import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "examples" / "paper"
+RECORDS = Path(os.environ.get("RTHS_RECORDS", "/work/shared/ground_motions"))
+
+
+def sim(name, *sets, out=None):
+    cfg = load_config(PAPER / f"{name}.toml", [f"ground_motion.records_dir='{RECORDS}'", *sets])
+    return simulate(cfg, out)
+
+
+def test_amd_lowers_drift_and_floor_acceleration_el_centro_20():
+    with_amd, _ = sim("elcentro20_amd")
+    without, _ = sim("elcentro20_nocontrol")
+    assert with_amd["status"] == without["status"] == "completed"
+    assert with_amd["peak_drift_m"] < 0.95 * without["peak_drift_m"]
+    assert with_amd["peak_abs_floor_accel_mps2"] < 0.95 * without["peak_abs_floor_accel_mps2"]
+    # the DESIGN.md estimate for El Centro 20 %: drift ~ 12 mm, AMD stroke ~ 0.1 m
+    assert 0.006 < without["peak_drift_m"] < 0.018
+    assert 0.05 < with_amd["peak_amd_stroke_m"] < 0.2
+
+
+@pytest.mark.skipif(not (RECORDS / "kobe_takatori_1995_ns.csv").exists(),
+                    reason="the shared ground-motion records are not on this machine")
+def test_takatori_from_the_records_folder():
+    with_amd, _ = sim("takatori10_amd")
+    without, _ = sim("takatori10_nocontrol")
+    assert with_amd["status"] == "completed"
+    assert with_amd["peak_drift_m"] < without["peak_drift_m"]
+
+
+def test_simulate_writes_the_same_messages(tmp_path):
+    summary, rec = sim("elcentro20_amd", "run.duration_s=7", out=tmp_path / "s.mcap")
+    n = summary["steps"]
+    types = {}
+    for m in read_messages(tmp_path / "s.mcap"):
+        types[m.msg_type] = types.get(m.msg_type, 0) + 1
+    assert types == {"Target": 2 * n, "Feedback": 2 * n, "State": n}
+    assert summary["recording"]["messages"] == 5 * n
+
+
+def test_cli_simulate_and_unknown_record(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "rths.cli", "simulate",
+                          str(PAPER / "elcentro20_amd.toml"), "--set", "run.duration_s=6",
+                          "--out", str(tmp_path / "a.mcap"), "--summary",
+                          str(tmp_path / "a.json")], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    s = json.loads((tmp_path / "a.json").read_text())
+    assert s["pace"] == "simulate" and s["status"] == "completed"
+    bad = subprocess.run([sys.executable, "-m", "rths.cli", "simulate", "--set",
+                          "ground_motion.record='no_such_quake'"], capture_output=True,
+                         text=True, cwd=ROOT, env={**os.environ, "RTHS_RECORDS": str(tmp_path)})
+    assert bad.returncode == 1
+    assert "no_such_quake" in bad.stderr
