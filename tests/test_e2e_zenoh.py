@@ -189,3 +189,32 @@ def test_report_draws_the_figures(two_afap_runs, tmp_path):
     s = load_series(two_afap_runs[0][2])
     assert np.isfinite(s.state["disp_m"][1:]).all()
     assert np.isfinite(s.feedback["actuator"]["force_n"][1:]).all()
+
+
+def _direct_states(cfg):
+    """Step the same code directly, no transport: master model + both slave loops."""
+    from rths_master.ground import prepare_ground
+    from rths_master.model import MasterModel
+    from rths_slave_actuator.loop import ActuatorLoop
+    from rths_slave_table.loop import TableLoop
+
+    ag, zg = prepare_ground(cfg)
+    model = MasterModel(cfg, ag, zg)
+    act = ActuatorLoop(cfg.actuator, cfg.run.dt_s, seed=cfg.run.seed)
+    tab = TableLoop(cfg.table, cfg.run.dt_s, seed=cfg.run.seed + 100)
+    out = []
+    for _ in range(model.n_steps):
+        seq = model.predict()
+        a, t = model.act_target, model.tab_target
+        act.step(a[0], a[1], a[2], a[3])
+        tab.step(t[0], t[1], t[2], t[3])
+        model.correct(act.out[3], tab.out[3])
+        i = model.integ
+        out.append((seq, i.x, i.v, i.a, model.f_m, model.f_corr, model.f_amd))
+    return out
+
+
+def test_network_run_equals_direct_stepping(two_afap_runs, tmp_path):
+    """Zenoh between the nodes changes nothing: the states equal stepping the code directly."""
+    cfg = short_cfg(tmp_path)
+    assert states(two_afap_runs[0][2]) == _direct_states(cfg)

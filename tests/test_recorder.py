@@ -1,0 +1,62 @@
+"""The recorder node on the in-memory transport: every message logged, gaps and invalid
+messages counted, the file readable after an end, an abort or a stop."""
+
+import threading
+
+from protocol.codec import encode_control, encode_target
+from protocol.transport import MemoryBus, MemoryTransport
+from recordings.mcap_io import read_messages, read_metadata
+from recordings.recorder import Recorder
+
+RUN = "r1"
+
+
+def start(tmp_path, name="rec.mcap"):
+    bus = MemoryBus()
+    rec = Recorder(MemoryTransport(bus), RUN, tmp_path / name, {"config": {"json": "{}"}}, "h",
+                   idle_after_end_s=0.05)
+    th = threading.Thread(target=rec.run)
+    th.start()
+    return bus, rec, th, MemoryTransport(bus)
+
+
+def test_logs_everything_counts_gaps_and_invalid(tmp_path):
+    bus, rec, th, t = start(tmp_path)
+    pub = t.publisher(f"rths/{RUN}/actuator/target", block=True)
+    state = t.publisher(f"rths/{RUN}/master/state", block=True)
+    for seq in (1, 2, 3, 7, 8):  # 4, 5, 6 lost
+        pub.put(encode_target(seq, 1000 + seq, 0.001 * seq, 0.0, 0.0, 0.0))
+    pub.put(b"\x93garbage")
+    state.put(encode_control(8, 2000, "end"))
+    th.join(10)
+    assert not th.is_alive()
+    assert rec.stats.lost == 3
+    assert rec.stats.invalid == 1
+    assert rec.stats.messages == 7
+    assert rec.stats.end == "end"
+    msgs = list(read_messages(tmp_path / "rec.mcap"))
+    assert [m.msg_type for m in msgs].count("Target") == 5
+    inv = [m for m in msgs if m.msg_type == "Invalid"]
+    assert inv[0].payload == b"\x93garbage"  # logged verbatim: nothing is lost
+    tgt = [m for m in msgs if m.msg_type == "Target"]
+    assert [m.sequence for m in tgt] == [1, 2, 3, 7, 8]
+    assert [m.publish_time_ns for m in tgt] == [1001, 1002, 1003, 1007, 1008]
+    assert read_metadata(tmp_path / "rec.mcap")["config"]["json"] == "{}"
+
+
+def test_stop_leaves_a_readable_file(tmp_path):
+    """What SIGTERM does (via the node's signal handler): stop and close the file."""
+    bus, rec, th, t = start(tmp_path, "stopped.mcap")
+    pub = t.publisher(f"rths/{RUN}/table/target", block=True)
+    for seq in range(1, 501):
+        pub.put(encode_target(seq, seq, 0.0, 0.0, 0.0, 0.0))
+    # wait until the recorder has taken all of them off its channel, then stop it
+    for _ in range(1000):
+        if rec.stats.messages == 500:
+            break
+        threading.Event().wait(0.005)
+    rec.stop()
+    th.join(10)
+    assert not th.is_alive()
+    msgs = list(read_messages(tmp_path / "stopped.mcap"))
+    assert len(msgs) == 500
