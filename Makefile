@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # ground-motion records for the tests (JMA Kobe, JR Takatori): the workplace's shared folder
 RECORDS ?= $(abspath $(firstword $(wildcard ../shared/ground_motions /work/shared/ground_motions)))
 
-.PHONY: venv demo demo-realtime test bench lint clean
+.PHONY: venv sysdeps demo demo-realtime test bench lint clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -28,7 +28,12 @@ demo-realtime: venv
 	$(BIN)/rths run examples/paper/elcentro20_amd.toml --pace realtime \
 		--out runs/demo-realtime/recording.mcap --summary runs/demo-realtime/summary.json
 
-test: venv
+# system packages the tests need: iproute2 for the network-namespace tests
+sysdeps:
+	@command -v ip >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && apt-get update -qq && \
+		apt-get install -y -qq iproute2 >/dev/null; } || echo "iproute2 missing: netns tests skip"
+
+test: venv sysdeps
 	RTHS_RECORDS=$(RECORDS) $(BIN)/pytest -q
 
 bench: venv
