@@ -4,6 +4,7 @@
     rths simulate CONFIG [--out FILE.mcap] [--summary FILE.json] [--set k=v]
     rths config show CONFIG [--set k=v] | rths config schema
     rths node master|actuator|table|recorder CONFIG --run-id ID ...   (one node, one machine)
+    rths identify CONFIG [--slave actuator|table] [--json F] | rths delay CONFIG [--json F]
     rths info FILE.mcap | rths recover IN OUT | rths export IN OUT | rths replay FILE.mcap
 
 Exit codes: 0 completed, 2 aborted (the summary says why), 1 error (bad config, bad file).
@@ -150,8 +151,8 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from recordings.export import export_json
     from recordings.decode import decode_for_export
+    from recordings.export import export_json
     n = export_json(Path(args.src), Path(args.dst), decode_for_export)
     print(f"exported {n} messages as JSON -> {args.dst}")
     return 0
@@ -215,6 +216,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="recorder: MCAP path")
     p.add_argument("--stats", help="recorder: statistics JSON path")
     p.set_defaults(fn=cmd_node)
+
+    from rths.delay_test import add_delay_parser
+    from rths.identify import add_identify_parser
+    add_identify_parser(sub)
+    add_delay_parser(sub)
 
     p = sub.add_parser("info", help="describe an MCAP recording")
     p.add_argument("file")

@@ -117,6 +117,14 @@ class PidConfig(_Frozen):
         "exceeds this [m]")
 
 
+def _check_tf(num: tuple[float, ...], den: tuple[float, ...]) -> None:
+    """tf_num and tf_den: both empty (built-in model) or a proper rational TF."""
+    if bool(num) != bool(den):
+        raise ValueError("give both tf_num and tf_den (or neither)")
+    if den and (den[0] == 0.0 or len(num) > len(den)):
+        raise ValueError("tf_den[0] must be non-zero and deg tf_num <= deg tf_den")
+
+
 class HydraulicPlantConfig(_Frozen):
     lag_s: Positive = Field(0.030, description="first-order lag T [s]")
     dead_time_s: NonNeg = Field(0.014, description="dead time L [s]")
@@ -131,6 +139,11 @@ class HydraulicPlantConfig(_Frozen):
     substeps: int = Field(
         1, ge=1, le=64, description="inner-loop sub-steps per master step (rate substeps/dt); "
         "the reference is interpolated linearly between targets")
+
+    @model_validator(mode="after")
+    def _tf(self):
+        _check_tf(self.tf_num, self.tf_den)
+        return self
 
 
 class RCColumnConfig(_Frozen):
@@ -163,6 +176,11 @@ class TablePlantConfig(_Frozen):
     substeps: int = Field(
         1, ge=1, le=64, description="inner-loop sub-steps per master step (rate substeps/dt); "
         "the reference is interpolated linearly between targets")
+
+    @model_validator(mode="after")
+    def _tf(self):
+        _check_tf(self.tf_num, self.tf_den)
+        return self
 
 
 class AmdPlantConfig(_Frozen):

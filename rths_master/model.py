@@ -6,7 +6,8 @@ Equation of motion of the story (relative drift x, ground z):
 
 Coupling (Fig. 4 of the paper, both factors in config):
     specimen deformation    delta = s_d x            (s_d = 1/2)
-    story restoring force   R     = s_f f~_m         (s_f = 4), f~_m = HPF(f_m) or f_m
+    story restoring force   R     = s_f f~_m         (s_f = 4), f~_m = HPF(f_m), a DC-
+                                                     preserving lead-lag, or f_m
     table target            y     = x + z
     AMD law                 u     = -G x'            (desired force on the model)
     AMD command             q_d   = u / s_amd        (desired reaction on the floor, physical)
@@ -21,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from rths.config import Config
-from rths.numerics.filters import HighPass1, Passthrough
+from rths.numerics.filters import Passthrough, make_force_correction
 from rths.numerics.integrators import ChenRicles, SdofParams
 
 
@@ -37,8 +38,7 @@ class MasterModel:
         self.cfg = cfg
         self.integ = ChenRicles(SdofParams(s.mass_kg, s.damping_n_s_per_m, s.stiffness_n_per_m),
                                 dt)
-        fc = cfg.force_correction
-        self.corr = (HighPass1(fc.cutoff_hz, dt) if force_correction and fc.kind == "hpf"
+        self.corr = (make_force_correction(cfg.force_correction, dt) if force_correction
                      else Passthrough())
         if len(ground_accel_mps2) != len(ground_disp_m):
             raise ValueError("ground acceleration and displacement differ in length")

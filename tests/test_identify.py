@@ -1,0 +1,61 @@
+"""rths.identify: step test on the emulators, FOPDT fits, proposed gains."""
+
+import json
+
+import numpy as np
+import pytest
+
+from rths.config import Config, load_config
+from rths.identify import add_identify_parser, fit_least_squares, fit_tangent, fopdt_step, identify
+
+
+def test_default_emulator_gives_the_papers_l_and_t():
+    res = identify(Config())
+    assert res["L_s"] == pytest.approx(0.014, rel=0.10)
+    assert res["T_s"] == pytest.approx(0.030, rel=0.10)
+    assert res["gain"] == pytest.approx(1.0, rel=0.01)
+    ls = res["least_squares"]
+    assert ls["L_s"] == pytest.approx(0.014, rel=0.02)
+    assert ls["T_s"] == pytest.approx(0.030, rel=0.02)
+    # the paper's rule: P = 0.9 T / L ~ 1.93, Ti = L / 0.3 ~ 0.047 s
+    assert res["P"] == pytest.approx(1.93, rel=0.10)
+    assert res["Ti_s"] == pytest.approx(0.047, rel=0.10)
+    assert res["Td_s"] == 0.0
+    # TSC lead = delay left by the PID alone; with it the residual is small
+    assert 0.010 < res["tsc_tau_s"] < 0.035
+    assert abs(res["residual_delay_2hz_s"]) < 0.005
+
+
+def test_fits_recover_a_known_fopdt():
+    t = np.arange(0, 0.6, 1e-4)
+    y = fopdt_step(t, 2.0, 0.020, 0.050)
+    tan = fit_tangent(t, y)
+    assert tan["gain"] == pytest.approx(2.0, rel=1e-3)
+    assert tan["L_s"] == pytest.approx(0.020, rel=0.02)
+    assert tan["T_s"] == pytest.approx(0.050, rel=0.02)
+    ls = fit_least_squares(t, y, tan)
+    assert ls["L_s"] == pytest.approx(0.020, rel=1e-3)
+    assert ls["T_s"] == pytest.approx(0.050, rel=1e-3)
+
+
+def test_other_plants_and_the_table():
+    cfg = load_config(None, ["actuator.plant.lag_s=0.05", "actuator.plant.dead_time_s=0.02",
+                             "actuator.plant.gain=0.8"])
+    res = identify(cfg)
+    assert res["least_squares"]["T_s"] == pytest.approx(0.05, rel=0.02)
+    assert res["gain"] == pytest.approx(0.8, rel=0.01)
+    assert res["P"] == pytest.approx(0.9 * 0.05 / (0.8 * 0.02), rel=0.1)
+    tab = identify(Config(), "table")
+    assert 0.005 < tab["L_s"] < 0.03 and tab["T_s"] > 0
+
+
+def test_cli_writes_json(tmp_path):
+    import argparse
+    ap = argparse.ArgumentParser()
+    add_identify_parser(ap.add_subparsers())
+    out = tmp_path / "id.json"
+    args = ap.parse_args(["identify", "--json", str(out)])
+    assert args.fn(args) == 0
+    d = json.loads(out.read_text())
+    for k in ("L_s", "T_s", "gain", "P", "Ti_s", "Td_s", "tsc_tau_s", "least_squares"):
+        assert k in d
