@@ -207,7 +207,8 @@ class AmdPlantConfig(_Frozen):
 
 
 class TableSlaveConfig(_Frozen):
-    controller: PidConfig = PidConfig(p_gain=1.0, ti_s=0.05, tsc_tau_s=0.012, output_limit_m=0.15)
+    # P and tau from `rths delay --slave table`: about 11 ms left at 2 Hz, like the actuator
+    controller: PidConfig = PidConfig(p_gain=1.5, ti_s=0.05, tsc_tau_s=0.012, output_limit_m=0.15)
     plant: TablePlantConfig = TablePlantConfig()
     amd: AmdPlantConfig = AmdPlantConfig()
 
