@@ -26,6 +26,8 @@ import time
 import numpy as np
 import zenoh
 
+from protocol.clock import apply_os_scheduling
+
 PING_SIZE = 53  # len(encode_target(...)) for a typical step
 PONG_SIZE = 128  # len(encode_fields(Feedback...))
 
@@ -50,6 +52,7 @@ def pong(args: argparse.Namespace) -> None:
         sub = s.declare_subscriber(f"bench/{args.id}/ping", zenoh.handlers.FifoChannel(1024))
         pub = _pub(s, f"bench/{args.id}/pong")
         out = bytearray(PONG_SIZE)
+        apply_os_scheduling()  # RTHS_NICE / RTHS_CPUS, as the nodes do
         print("ready", flush=True)
         gc.disable()
         while True:
@@ -80,12 +83,13 @@ def ping(args: argparse.Namespace) -> dict:
                 raise SystemExit("ponger did not answer within 20 s")
             pub.put(pack(-2) + pad)
             time.sleep(0.01)
-        for k in range(200):
+        for _ in range(200):
             pub.put(pack(-2) + pad)
             time.sleep(0.002)
         time.sleep(0.05)
         while sub.try_recv() is not None:
             pass
+        sched = apply_os_scheduling()
         recv = sub.recv
         put = pub.put
         mono = time.monotonic_ns
@@ -127,7 +131,7 @@ def ping(args: argparse.Namespace) -> dict:
         gc.unfreeze()
         put(b"\xff" * 8 + pad)
     r = rtt[:count] * 1e-6
-    out = {"rate_hz": rate, "rounds": int(count), "wall_s": wall,
+    out = {"rate_hz": rate, "rounds": int(count), "os_scheduling": sched, "wall_s": wall,
            "round_trips_per_s": count / wall if wall > 0 else 0.0, **rtt_stats(r)}
     if rate > 0:
         per = periods[1:count] * 1e-6

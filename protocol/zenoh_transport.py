@@ -21,7 +21,16 @@ def zenoh_config(listen: list[str], connect: list[str]) -> zenoh.Config:
     conf.insert_json5("listen/endpoints", json.dumps(listen))
     conf.insert_json5("connect/endpoints", json.dumps(connect))
     conf.insert_json5("scouting/multicast/enabled", "false")
+    # Per-link tx queue (in batches) of the priorities we publish on. With express every message
+    # is its own batch, so Zenoh's default of 2 lets one briefly descheduled receiver (the
+    # recorder, at nice 10) make a BLOCK publisher wait once its socket buffer is full; 16
+    # absorbs such hiccups. Batches are allocated lazily.
+    for prio in ("control", "real_time", "data"):
+        conf.insert_json5(f"transport/link/tx/queue/size/{prio}", str(TX_QUEUE_BATCHES))
     return conf
+
+
+TX_QUEUE_BATCHES = 16
 
 
 _CLOSE_CHUNK = "_close_"
@@ -49,9 +58,10 @@ class _ZChannel:
 
     def _wrap(self, s: zenoh.Sample) -> Received:
         payload = s.payload.to_bytes()
-        if payload == _CLOSE_PAYLOAD and _CLOSE_CHUNK in str(s.key_expr):
+        key = str(s.key_expr)
+        if payload == _CLOSE_PAYLOAD and _CLOSE_CHUNK in key:
             raise TransportClosed("channel closed")
-        return Received(str(s.key_expr), payload, self._time())
+        return Received(key, payload, self._time())
 
     def recv(self) -> Received:
         if self.closed:

@@ -5,6 +5,7 @@
     rths config show CONFIG [--set k=v] | rths config schema
     rths node master|actuator|table|recorder CONFIG --run-id ID ...   (one node, one machine)
     rths identify CONFIG [--slave actuator|table] [--json F] | rths delay CONFIG [--json F]
+    rths latency --serve --listen EP --name NODE | rths latency --connect EP ... [--rate HZ]
     rths info FILE.mcap | rths recover IN OUT | rths export IN OUT | rths replay FILE.mcap
 
 Exit codes: 0 completed, 2 aborted (the summary says why), 1 error (bad config, bad file).
@@ -219,8 +220,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     from rths.delay_test import add_delay_parser
     from rths.identify import add_identify_parser
+    from rths.latency import add_latency_parser
     add_identify_parser(sub)
     add_delay_parser(sub)
+    add_latency_parser(sub)
 
     p = sub.add_parser("info", help="describe an MCAP recording")
     p.add_argument("file")

@@ -222,6 +222,12 @@ class TimingConfig(_Frozen):
     afap_timeout_s: Positive = Field(5.0, description="afap: a slave silent this long aborts")
     handshake_timeout_s: Positive = Field(30.0, description="wait for all nodes before arming")
     spin_s: NonNeg = Field(0.0002, description="realtime: short spin before each tick [s]")
+    nice: int | None = Field(
+        None, ge=-20, le=19, description="optional nice value of the master and slaves' threads "
+        "(< 0 needs root); also env RTHS_NICE")
+    cpus: list[int] | None = Field(
+        None, description="optional CPU affinity of the master and slaves (isolated cores on a "
+        "lab machine); also env RTHS_CPUS=0,1")
 
 
 class NetworkConfig(_Frozen):

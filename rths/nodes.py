@@ -34,7 +34,8 @@ def run_slave(node: str, cfg: Config, run_id: str) -> int:
         raise ValueError(f"unknown slave {node!r}")
     with open_node(node, cfg.network.endpoints) as t:
         rt = SlaveRuntime(node, run_id, loop, t, config_hash(cfg),
-                          watchdog_s=max(5.0, 2 * cfg.timing.afap_timeout_s))
+                          watchdog_s=max(5.0, 2 * cfg.timing.afap_timeout_s),
+                          nice=cfg.timing.nice, cpus=cfg.timing.cpus)
 
         def stop(sig: str) -> None:
             _log(node, f"{sig}: stopping")
@@ -104,6 +105,9 @@ def run_master(cfg: Config, run_id: str, summary_path: Path | None, pace: str | 
         loop.close()
     summary = build_summary(cfg, pace, res.status, res.abort_reason, res.steps, loop.rec,
                             loop.rtt, sum(res.misses), res.wall_s)
+    summary["latency"].update(loop.latency_section(res.steps))
+    summary["latency"]["os_scheduling"] = res.os_scheduling
+    summary["amd_limit_tripped_step"] = res.amd_limit_tripped_step
     summary["latency"]["late_feedback"] = int(sum(res.late))
     summary["latency"]["overruns"] = res.overruns
     summary["rejected_messages"] = res.rejected

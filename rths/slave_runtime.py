@@ -7,6 +7,8 @@ runtime connects it to a transport:
 * blocks on ``recv()`` of its target channel (targets and control arrive in order on the one
   stream), runs exactly one step of its loop per target and answers with a feedback that echoes
   the seq and carries its receive and send times;
+* optional OS scheduling (``nice``, ``cpus``; env ``RTHS_NICE`` / ``RTHS_CPUS``) is applied to
+  every thread when the loop starts (``protocol.clock.apply_os_scheduling``);
 * a watchdog thread notices a silent master (no target for ``watchdog_s`` once running) and
   wakes the loop with a local abort; on abort/end the loop ramps to its safe state.
 """
@@ -24,6 +26,7 @@ from collections.abc import Callable
 from typing import Protocol
 
 from protocol import PROTOCOL_VERSION, keys
+from protocol.clock import apply_os_scheduling
 from protocol.codec import (
     CONTROL_I,
     TARGET_I,
@@ -64,7 +67,8 @@ _I_REASON = CONTROL_I["reason"]
 class SlaveRuntime:
     def __init__(self, node: str, run: str, loop: SlaveLoop, transport: Transport,
                  config_hash: str, *, watchdog_s: float = 5.0,
-                 log: Callable[[str], None] | None = None) -> None:
+                 log: Callable[[str], None] | None = None, nice: int | None = None,
+                 cpus: list[int] | None = None) -> None:
         self.node = node
         self.run_id = run
         self.loop = loop
@@ -85,6 +89,8 @@ class SlaveRuntime:
         transport.serve(keys.hello(run, node), self._hello)
         transport.liveliness(keys.alive(run, node))
         self._fb = [0] * (len(Feedback.model_fields))
+        self._sched = (nice, cpus)
+        self.os_scheduling: dict = {}
 
     def _hello(self) -> bytes:
         return encode_model(Hello(
@@ -109,6 +115,9 @@ class SlaveRuntime:
         """Run until end/abort; returns the reason. The hot loop allocates nothing it keeps."""
         wd = threading.Thread(target=self._watchdog, name=f"{self.node}-watchdog", daemon=True)
         wd.start()
+        self.os_scheduling = apply_os_scheduling(*self._sched)
+        if self.os_scheduling:
+            self.log(f"OS scheduling: {self.os_scheduling}")
         self.log("configured; waiting for targets")
         loop = self.loop
         out = loop.out

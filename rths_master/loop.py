@@ -9,7 +9,12 @@ Per step k -> k+1:
 
 Feedback is received by one thread blocking on the feedback channel (``recv()`` releases the
 GIL); it hands each sample to the loop through per-slave slots and a ``threading.Event``.
-Everything the loop stores goes into arrays preallocated in ``__init__``.
+Everything the loop stores goes into arrays preallocated in ``__init__``, including the four
+time stamps of every exchange (master send, slave receive / send, master receive):
+``latency_section`` turns them into per-slave RTT, processing time, one-way estimates and the
+NTP-style clock offset (``protocol.clock``) for the summary. ``timing.nice`` / ``timing.cpus``
+(optional; or env ``RTHS_NICE`` / ``RTHS_CPUS``) are applied to every thread at run start and
+reported in ``RunResult.os_scheduling``.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from protocol import PROTOCOL_VERSION, keys
+from protocol.clock import apply_os_scheduling
 from protocol.codec import (
     FEEDBACK_I,
     DecodeError,
@@ -50,6 +56,8 @@ _FB = Feedback.TYPE_ID
 _ST = State.TYPE_ID
 _SEQ = FEEDBACK_I["seq"]
 _FB_BASE = FEEDBACK_I["disp_m"]
+_TRX = FEEDBACK_I["t_rx_ns"]
+_TTX = FEEDBACK_I["t_tx_ns"]
 N_FB = len(Feedback.model_fields) - 3  # disp_m .. flags
 SLAVES = ("actuator", "table")
 
@@ -121,6 +129,8 @@ class RunResult:
     overruns: int = 0  # realtime: times the loop fell more than a period behind its clock
     wall_s: float = 0.0
     hellos: dict = field(default_factory=dict)
+    amd_limit_tripped_step: int | None = None  # first step the AMD limit sensor cut the motor
+    os_scheduling: dict = field(default_factory=dict)  # what apply_os_scheduling set
 
 
 class MasterLoop:
@@ -146,6 +156,11 @@ class MasterLoop:
         }
         self.rtt = np.full((2, n + 1), -1, dtype=np.int64)
         self.period_ns = np.zeros(n + 1, dtype=np.int64)
+        # the four time stamps of every exchange (protocol.clock): t1 master send, t2/t3 slave
+        # receive/send (slave clock), t4 = t1 + rtt
+        self.t_send = np.zeros(n + 1, dtype=np.int64)
+        self.t_slave_rx = np.zeros((2, n + 1), dtype=np.int64)
+        self.t_slave_tx = np.zeros((2, n + 1), dtype=np.int64)
         # declared once
         self.pub_t = [transport.publisher(keys.target(run, s), block=True) for s in SLAVES]
         self.pub_state = transport.publisher(keys.state(run), block=True)
@@ -157,9 +172,10 @@ class MasterLoop:
         self.stop_reason: str | None = None  # set from another thread to stop the run
 
     def _hello(self) -> bytes:
-        from protocol.codec import encode_model
         import os
         import socket
+
+        from protocol.codec import encode_model
         return encode_model(Hello(node="master", config_hash=self.config_hash, pid=os.getpid(),
                                   host=socket.gethostname(), info="{}"))
 
@@ -215,6 +231,9 @@ class MasterLoop:
             rec["q_m"]
         r_st, r_u = rec["amd_stroke"], rec["u"]
         rtt0, rtt1 = self.rtt[0], self.rtt[1]
+        t_sends = self.t_send
+        srx0, srx1 = self.t_slave_rx[0], self.t_slave_rx[1]
+        stx0, stx1 = self.t_slave_tx[0], self.t_slave_tx[1]
         periods = self.period_ns
         act_t, tab_t = model.act_target, model.tab_target
         put_a, put_t = self.pub_t[0].put, self.pub_t[1].put
@@ -228,6 +247,7 @@ class MasterLoop:
         spin_ns = int(cfg.timing.spin_s * 1e9)
         afap_timeout = cfg.timing.afap_timeout_s
         max_miss = cfg.timing.max_consecutive_misses
+        abort_on_limit = cfg.amd_control.abort_on_limit_sensor
         stroke_x = cfg.actuator.plant.stroke_m / cfg.coupling.disp_scale
         last = [[0.0] * N_FB, [0.0] * N_FB]
         consec = [0, 0]
@@ -239,6 +259,8 @@ class MasterLoop:
         next_prog = mono() + prog_every_ns
         n = self.n
         abort = None
+        res.os_scheduling = apply_os_scheduling(getattr(cfg.timing, "nice", None),
+                                                getattr(cfg.timing, "cpus", None))
         gc.collect()
         gc.freeze()
         gc.disable()
@@ -266,9 +288,12 @@ class MasterLoop:
                     m0, m1 = col.slot[0], col.slot[1]
                     tr0, tr1 = col.t_rx[0], col.t_rx[1]
                 flags = 0
+                t_sends[seq] = t_send
                 if got0:
                     last[0][:] = m0[_FB_BASE:]
                     rtt0[seq] = tr0 - t_send
+                    srx0[seq] = m0[_TRX]
+                    stx0[seq] = m0[_TTX]
                     consec[0] = 0
                 else:
                     misses[0] += 1
@@ -277,6 +302,8 @@ class MasterLoop:
                 if got1:
                     last[1][:] = m1[_FB_BASE:]
                     rtt1[seq] = tr1 - t_send
+                    srx1[seq] = m1[_TRX]
+                    stx1[seq] = m1[_TTX]
                     consec[1] = 0
                 else:
                     misses[1] += 1
@@ -319,6 +346,9 @@ class MasterLoop:
                 state[14] = consec[0]
                 state[15] = consec[1]
                 state[16] = flags
+                # published here, after the exchange: a put while the slaves answer competes
+                # with them for the two cores (measured: deferring it into the next step's
+                # wait made afap 0-25 % slower)
                 put_s(encode_fields(_ST, state))
                 res.steps = seq
                 # safety: misses, AMD limit sensor, drift beyond the actuator's stroke
@@ -331,9 +361,11 @@ class MasterLoop:
                         abort = (f"{max_miss} consecutive deadline misses of {' and '.join(who)} "
                                  f"at step {seq}")
                     break
-                if int(ft[11]) & FLAG_LIMIT_SWITCH:
-                    abort = f"AMD limit sensor tripped (stroke {ft[9]:+.3f} m) at step {seq}"
-                    break
+                if int(ft[11]) & FLAG_LIMIT_SWITCH and res.amd_limit_tripped_step is None:
+                    res.amd_limit_tripped_step = seq
+                    if abort_on_limit:
+                        abort = f"AMD limit sensor tripped (stroke {ft[9]:+.3f} m) at step {seq}"
+                        break
                 if abs(x) > stroke_x or int(fa[11]) & FLAG_STROKE:
                     abort = (f"drift {x * 1e3:+.1f} mm exceeds what the actuator stroke allows "
                              f"({stroke_x * 1e3:.0f} mm) at step {seq}: unstable test stopped")
@@ -378,6 +410,24 @@ class MasterLoop:
         if progress is not None:
             progress(self._progress_dict(res.steps, misses) | {"done": True})
         return res
+
+    def latency_section(self, steps: int) -> dict:
+        """Per-slave RTT, processing time, one-way estimates and clock offset (protocol.clock)
+        over steps 1..``steps``; the summary's ``latency.per_slave``."""
+        from protocol.clock import exchange_stats
+        per = {}
+        for i, name in enumerate(SLAVES):
+            r = self.rtt[i, 1:steps + 1]
+            ok = r >= 0
+            t1 = self.t_send[1:steps + 1][ok]
+            per[name] = exchange_stats(t1, self.t_slave_rx[i, 1:steps + 1][ok],
+                                       self.t_slave_tx[i, 1:steps + 1][ok], t1 + r[ok])
+        p = self.period_ns[1:steps + 1]
+        p = p[p > 0] * 1e-6
+        jitter = {"period_jitter_ms": float(np.std(p)) if p.size else 0.0,
+                  "period_max_dev_ms": (float(np.abs(p - self.cfg.run.dt_s * 1e3).max())
+                                        if p.size else 0.0)}
+        return {"per_slave": per, **jitter}
 
     def _progress_dict(self, seq: int, misses: list[int]) -> dict:
         dt = self.cfg.run.dt_s

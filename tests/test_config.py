@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from pydantic import ValidationError
 
 from rths.config import Config, ConfigError, config_hash, load_config
 
@@ -15,7 +16,7 @@ EXAMPLES = sorted((ROOT / "examples" / "paper").glob("*.toml"))
 
 def test_defaults_validate_and_are_frozen():
     c = Config()
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError, match="frozen"):
         c.run.dt_s = 0.001  # type: ignore[misc]
 
 

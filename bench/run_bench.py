@@ -1,0 +1,404 @@
+"""``make bench``: the runtime's timing against the bare Zenoh floor, measured in the same run.
+
+    .venv/bin/python -m bench.run_bench [--quick] [--out bench/results.json] [--rates 500,1000]
+
+1. bare zenoh-python ping-pong (``bench.pingpong``: two processes, Target/Feedback-sized
+   payloads, blocking ``recv()``, sleep-then-short-spin pacing) at each rate; half of it runs
+   just before and half just after the step loop at that rate, pooled, so slow drifts of this
+   noisy VM's load hit both alike;
+2. the real step loop (``rths.orchestrate.run_distributed``: master, both emulated slaves and the
+   recorder as four processes) in realtime for ``--loop-s`` (30 s) per rate: RTT p50/p99/p99.9/
+   max (the step's slower exchange), per-slave RTT / processing / one-way estimates, step-period
+   jitter (from the recorded states), deadline misses, overruns, recorder losses;
+3. afap throughput: steps per second of the whole El Centro run vs. bare round trips per second;
+4. codec encode+decode time per message; pure numerical steps per second (``rths.simulate``).
+
+Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate (same
+criterion: RTT > deadline_fraction * dt, per exchange), p99 <= 1.5x, p50 <= 1.5x; afap >= 0.6x
+bare round trips per second; codec < 10 us per message. Writes ``bench/results.json`` and prints
+a table. ``--quick``: a one-minute smoke version (short runs; the figures are indicative only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+PY = sys.executable
+
+
+def _cpu_busy() -> tuple[int, int]:
+    """(busy, total) jiffies of the whole machine, from /proc/stat."""
+    try:
+        f = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except OSError:
+        return 0, 0
+    idle = f[3] + f[4]
+    return sum(f) - idle, sum(f)
+
+
+class CpuMeter:
+    """Machine CPU use over a phase (all processes, ours included), and steal time."""
+
+    def __enter__(self) -> CpuMeter:
+        self.b0, self.t0 = _cpu_busy()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        b1, t1 = _cpu_busy()
+        self.busy_frac = (b1 - self.b0) / (t1 - self.t0) if t1 > self.t0 else 0.0
+
+
+def free_port() -> int:
+    from rths.orchestrate import free_ports
+    return free_ports(1)[0]
+
+
+def bare(rate: float, duration: float, tag: str, prefix: list[str] | None = None) -> dict:
+    """One bare ping-pong run (two processes); returns the pinger's JSON."""
+    port = free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    pre = prefix or []
+    pong = subprocess.Popen([*pre, PY, "-m", "bench.pingpong", "--role", "pong", "--id", tag,
+                             "--listen", ep], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        assert pong.stdout is not None
+        pong.stdout.readline()  # "ready"
+        with CpuMeter() as cpu:
+            out = subprocess.run([*pre, PY, "-m", "bench.pingpong", "--role", "ping", "--id", tag,
+                                  "--connect", ep, "--rate", str(rate), "--duration",
+                                  str(duration)], cwd=ROOT, capture_output=True, text=True,
+                                 timeout=duration * 3 + 60, check=True)
+        res = json.loads(out.stdout.strip().splitlines()[-1])
+        res["cpu_busy_frac"] = cpu.busy_frac
+        return res
+    finally:
+        try:
+            pong.wait(5)
+        except subprocess.TimeoutExpired:
+            pong.kill()
+
+
+def pool_bare(a: dict, b: dict) -> dict:
+    """Pool two bare runs: counts add, percentiles are averaged (same rate and length)."""
+    out = {}
+    for k, v in a.items():
+        if k in ("rounds", "overruns"):
+            out[k] = a[k] + b[k]
+        elif k == "rtt_max_ms" or k == "period_max_dev_ms":
+            out[k] = max(a[k], b[k])
+        elif isinstance(v, float):
+            out[k] = (a[k] + b[k]) / 2
+        else:
+            out[k] = v
+    out["halves"] = [a, b]
+    return out
+
+
+def _cfg(sets: list[str]):
+    from rths.config import load_config
+    return load_config(None, sets)
+
+
+def step_loop(rate: float, duration: float, out_dir: Path, max_miss: int) -> dict:
+    """A realtime run of the four processes; the summary plus jitter from the recording."""
+    from rths.orchestrate import run_distributed
+    dt = 1.0 / rate
+    cfg = _cfg([f"run.dt_s={dt}", f"run.duration_s={duration}", "run.tail_s=0",
+                "ground_motion.scale=0.2", f"run.out_dir={json.dumps(str(out_dir))}",
+                f"run.name=bench{int(rate)}", f"timing.max_consecutive_misses={max_miss}"])
+    with CpuMeter() as cpu:
+        code, s = run_distributed(cfg, pace="realtime", quiet=True)
+    lat = s.get("latency", {})
+    steps = int(s.get("steps", 0))
+    res = {"rate_hz": rate, "status": s.get("status"), "abort_reason": s.get("abort_reason"),
+           "steps": steps, "cpu_busy_frac": cpu.busy_frac, "run_dir": s.get("run_dir"),
+           "recording_lost": s.get("recording", {}).get("lost"),
+           "recording_messages": s.get("recording", {}).get("messages")}
+    for k in ("rtt_p50_ms", "rtt_p99_ms", "rtt_p999_ms", "rtt_max_ms", "deadline_misses",
+              "overruns", "late_feedback", "per_slave"):
+        if k in lat:
+            res[k] = lat[k]
+    misses = int(lat.get("deadline_misses", 0))
+    res["miss_rate"] = misses / (2 * steps) if steps else 1.0  # per exchange
+    res |= recorded_timing(Path(s["recording"]["path"]), dt) if s.get("recording") else {}
+    return res
+
+
+def recorded_timing(mcap: Path, dt: float) -> dict:
+    """From the recording: step-period jitter (State t_ns), miss bursts (State misses_*), and
+    per slave RTT / processing / one-way / clock offset (``protocol.clock.exchange_stats`` over
+    Target t_ns, Feedback t_rx_ns / t_tx_ns and the State's RTT)."""
+    import msgpack
+
+    from protocol.clock import exchange_stats
+    from recordings.mcap_io import read_messages
+    slaves = ("actuator", "table")
+    t_state: list[int] = []
+    t1: dict[str, dict[int, int]] = {n: {} for n in slaves}
+    t23: dict[str, dict[int, tuple[int, int]]] = {n: {} for n in slaves}
+    rtt: dict[str, dict[int, int]] = {n: {} for n in slaves}
+    bursts = {n: 0 for n in slaves}
+    longest = {n: 0 for n in slaves}
+    try:
+        for m in read_messages(mcap):
+            o = msgpack.unpackb(m.payload)
+            node = m.topic.split("/")[2]
+            if o[0] == 3:
+                t_state.append(o[3])
+                for j, n in enumerate(slaves):
+                    rtt[n][o[2]] = o[14 + j]
+                    c = o[16 + j]
+                    longest[n] = max(longest[n], c)
+                    bursts[n] += int(c == 10)
+            elif o[0] == 1 and node in t1:
+                t1[node][o[2]] = o[3]
+            elif o[0] == 2 and node in t23:
+                t23[node][o[2]] = (o[3], o[4])
+    except Exception as exc:  # a damaged recording should not sink the benchmark
+        return {"recording_error": str(exc)}
+    out: dict = {"longest_miss_burst": longest, "bursts_of_10_misses": bursts}
+    # the step's RTT (slower exchange) with a miss counted as infinitely late, so percentiles
+    # compare like for like with the bare run (whose late rounds are in its percentiles)
+    seqs = sorted(rtt["actuator"])
+    if seqs:
+        r = np.array([[rtt[n][k] for n in slaves] for k in seqs], dtype=np.float64)
+        r[r < 0] = np.inf
+        step = r.max(axis=1) * 1e-6
+        q = np.percentile(step, [50, 99, 99.9], method="nearest")
+        # None: that percentile is a miss (no answer within the deadline)
+        out["rtt_with_misses"] = {f"rtt_{n}_ms": float(v) if np.isfinite(v) else None
+                                  for n, v in zip(("p50", "p99", "p999"), q, strict=True)}
+    if len(t_state) > 2:
+        per = np.diff(np.asarray(t_state, dtype=np.int64)) * 1e-6
+        out["period_jitter_ms"] = float(np.std(per))
+        out["period_max_dev_ms"] = float(np.abs(per - dt * 1e3).max())
+    out["slaves"] = {}
+    for n in slaves:
+        seqs = [k for k, r in rtt[n].items() if r >= 0 and k in t1[n] and k in t23[n]]
+        a1 = np.array([t1[n][k] for k in seqs], dtype=np.int64)
+        a2 = np.array([t23[n][k][0] for k in seqs], dtype=np.int64)
+        a3 = np.array([t23[n][k][1] for k in seqs], dtype=np.int64)
+        a4 = a1 + np.array([rtt[n][k] for k in seqs], dtype=np.int64)
+        out["slaves"][n] = exchange_stats(a1, a2, a3, a4)
+    return out
+
+
+def afap(out_dir: Path, duration: float | None) -> dict:
+    from rths.orchestrate import run_distributed
+    sets = [f"run.out_dir={json.dumps(str(out_dir))}", "run.name=benchafap"]
+    if duration:
+        sets.append(f"run.duration_s={duration}")
+    with CpuMeter() as cpu:
+        _, s = run_distributed(_cfg(sets), pace="afap", quiet=True)
+    wall = s.get("wall_s", 0.0)
+    return {"status": s.get("status"), "steps": s.get("steps", 0), "wall_s": wall,
+            "steps_per_s": s.get("steps", 0) / wall if wall else 0.0,
+            "recording_lost": s.get("recording", {}).get("lost"), "cpu_busy_frac": cpu.busy_frac}
+
+
+def codec_bench(n: int = 50_000) -> dict:
+    from protocol.codec import decode, encode_fields, encode_target
+    from protocol.messages import Feedback
+    fb = [123456, time.time_ns(), time.time_ns()] + [0.123456789] * 11 + [0]
+    fid = Feedback.TYPE_ID
+
+    def tgt() -> None:
+        decode(encode_target(123456, 1765600000000000000, 0.01, 0.1, 1.0, 1000.0), 1)
+
+    def feed() -> None:
+        decode(encode_fields(fid, fb), fid)
+
+    out = {}
+    for name, f in (("target", tgt), ("feedback", feed)):
+        best = float("inf")
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                f()
+            best = min(best, (time.perf_counter() - t0) / n)
+        out[f"{name}_us"] = best * 1e6
+    return out
+
+
+def numerics_bench() -> dict:
+    from rths.simulate import simulate
+    cfg = _cfg([])
+    t0 = time.perf_counter()
+    s, _ = simulate(cfg, None)
+    wall = time.perf_counter() - t0
+    return {"steps": s["steps"], "wall_s": wall, "steps_per_s": s["steps"] / wall}
+
+
+def _ratio(a: float, b: float) -> float:
+    return a / b if b > 0 else float("inf") if a > 0 else 0.0
+
+
+def evaluate(r: dict) -> list[dict]:
+    """The issue's targets, PASS/FAIL each."""
+    checks = []
+    for key, loop in r["loop"].items():
+        b = r["bare"][key]
+        n = b["rounds"]
+        bare_late = max(b["deadline_frac"], 1.0 / n)  # at least one in the run: no 0/0
+        p99m = loop.get("rtt_with_misses", {}).get("rtt_p99_ms")
+        p99m = float("inf") if p99m is None else p99m
+        checks += [
+            {"target": f"{key} miss rate <= 2x bare late", "value": loop["miss_rate"],
+             "bare": b["deadline_frac"], "ratio": _ratio(loop["miss_rate"], bare_late),
+             "limit": 2.0},
+            {"target": f"{key} p99 <= 1.5x bare", "value": loop.get("rtt_p99_ms", 0.0),
+             "bare": b["rtt_p99_ms"], "ratio": _ratio(loop.get("rtt_p99_ms", 0), b["rtt_p99_ms"]),
+             "limit": 1.5},
+            {"target": f"{key} p99 counting misses <= 1.5x bare", "value": p99m,
+             "bare": b["rtt_p99_ms"], "ratio": _ratio(p99m, b["rtt_p99_ms"]), "limit": 1.5},
+            {"target": f"{key} p50 <= 1.5x bare", "value": loop.get("rtt_p50_ms", 0.0),
+             "bare": b["rtt_p50_ms"], "ratio": _ratio(loop.get("rtt_p50_ms", 0), b["rtt_p50_ms"]),
+             "limit": 1.5},
+            {"target": f"{key} run completed", "value": loop["status"], "bare": "",
+             "ratio": float(loop["status"] == "completed"), "limit": None},
+        ]
+    a, ba = r["afap"], r["bare"]["afap"]
+    checks.append({"target": "afap >= 0.6x bare round trips/s", "value": a["steps_per_s"],
+                   "bare": ba["round_trips_per_s"],
+                   "ratio": _ratio(a["steps_per_s"], ba["round_trips_per_s"]), "limit": 0.6})
+    c = max(r["codec"]["target_us"], r["codec"]["feedback_us"])
+    checks.append({"target": "codec < 10 us/message", "value": c, "bare": "", "ratio": c,
+                   "limit": 10.0})
+    for ch in checks:
+        lim = ch["limit"]
+        if lim is None:
+            ok = ch["ratio"] == 1.0
+        elif ch["target"].startswith("afap"):
+            ok = ch["ratio"] >= lim
+        else:
+            ok = ch["ratio"] <= lim
+        ch["pass"] = bool(ok)
+    return checks
+
+
+def _finite(x: object) -> object:
+    """Strict JSON: non-finite floats (a percentile that is a miss, a ratio over 0) -> None."""
+    if isinstance(x, float):
+        return x if np.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_finite(v) for v in x]
+    return x
+
+
+def print_table(r: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+    c = Console(width=150)
+    t = Table(title="rths bench: step loop vs bare zenoh ping-pong (same run)")
+    for col in ("", "bare p50/p99/p99.9/max ms", "loop p50/p99/p99.9/max ms", "bare late",
+                "loop misses", "jitter ms (bare/loop)", "overruns (b/l)"):
+        t.add_column(col, justify="right")
+    for key, lp in r["loop"].items():
+        b = r["bare"][key]
+        t.add_row(
+            key,
+            f"{b['rtt_p50_ms']:.3f}/{b['rtt_p99_ms']:.3f}/{b['rtt_p999_ms']:.2f}/"
+            f"{b['rtt_max_ms']:.1f}",
+            f"{lp.get('rtt_p50_ms', 0):.3f}/{lp.get('rtt_p99_ms', 0):.3f}/"
+            f"{lp.get('rtt_p999_ms', 0):.2f}/{lp.get('rtt_max_ms', 0):.1f}",
+            f"{b['deadline_frac'] * 100:.2f}% ({b['late_frac'] * 100:.2f}% >dt)",
+            f"{lp['miss_rate'] * 100:.2f}% ({lp.get('deadline_misses', 0)}/{2 * lp['steps']})",
+            f"{b['period_jitter_ms']:.3f}/{lp.get('period_jitter_ms', 0):.3f}",
+            f"{b['overruns']}/{lp.get('overruns', 0)}",
+        )
+    c.print(t)
+    for key, lp in r["loop"].items():
+        for n, v in lp.get("slaves", {}).items():
+            if "processing_p50_ms" not in v:
+                continue
+            c.print(f"  {key} {n:<8} rtt p50 {v['rtt_p50_ms']:.3f} p99 {v['rtt_p99_ms']:.3f} | "
+                    f"processing p50 {v['processing_p50_ms']:.3f} | one-way up "
+                    f"{v['one_way_up_p50_ms']:.3f} down {v['one_way_down_p50_ms']:.3f} | offset "
+                    f"{v['clock_offset_ms']:.3f} ms | longest miss burst "
+                    f"{lp.get('longest_miss_burst', {}).get(n, '?')}, bursts of 10: "
+                    f"{lp.get('bursts_of_10_misses', {}).get(n, '?')}")
+        c.print(f"  {key}: {lp['status']} after {lp['steps']} steps"
+                + (f" ({lp['abort_reason']})" if lp.get("abort_reason") else "")
+                + f"; recorder lost {lp.get('recording_lost')} of {lp.get('recording_messages')}"
+                + f"; machine CPU busy {lp['cpu_busy_frac'] * 100:.0f} % (bare "
+                + f"{r['bare'][key]['cpu_busy_frac'] * 100:.0f} %)")
+    a, ba = r["afap"], r["bare"]["afap"]
+    c.print(f"afap: {a['steps_per_s']:.0f} steps/s ({a['steps']} steps, {a['status']}) vs bare "
+            f"{ba['round_trips_per_s']:.0f} round trips/s; codec target "
+            f"{r['codec']['target_us']:.2f} us, feedback {r['codec']['feedback_us']:.2f} us; "
+            f"numerics {r['numerics']['steps_per_s']:.0f} steps/s")
+    t2 = Table(title="targets")
+    for col in ("target", "value", "bare", "ratio", "limit", "result"):
+        t2.add_column(col, justify="right")
+    def fmt(v: object) -> str:
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+    for ch in r["checks"]:
+        t2.add_row(ch["target"], fmt(ch["value"]), fmt(ch["bare"]), fmt(ch["ratio"]),
+                   fmt(ch["limit"]), "PASS" if ch["pass"] else "FAIL")
+    c.print(t2)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="bench.run_bench", description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="one-minute smoke version")
+    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results.json")
+    ap.add_argument("--rates", default="500,1000", help="comma-separated step rates [Hz]")
+    ap.add_argument("--loop-s", type=float, help="realtime loop run per rate [s] (default 30)")
+    ap.add_argument("--bare-s", type=float, help="bare ping-pong per rate [s] (default 20)")
+    ap.add_argument("--max-miss", type=int, default=50,
+                    help="timing.max_consecutive_misses for the loop runs (the default 10 aborts "
+                         "on this VM's 20 ms stalls; bursts of 10 are counted from the recording)")
+    args = ap.parse_args(argv)
+    os.chdir(ROOT)
+    loop_s = args.loop_s or (6.0 if args.quick else 30.0)
+    bare_s = args.bare_s or (4.0 if args.quick else 20.0)
+    rates = [float(x) for x in args.rates.split(",") if x]
+    out_dir = Path("/tmp") / f"rths-bench-{os.getpid()}"
+    t_start = time.monotonic()
+    r: dict = {"started": time.strftime("%Y-%m-%dT%H:%M:%S"), "quick": args.quick,
+               "host": {"platform": platform.platform(), "cpus": os.cpu_count(),
+                        "python": sys.version.split()[0]},
+               "settings": {"loop_s": loop_s, "bare_s": bare_s, "max_miss": args.max_miss,
+                            "nice": os.environ.get("RTHS_NICE", ""),
+                            "cpus": os.environ.get("RTHS_CPUS", "")},
+               "bare": {}, "loop": {}}
+    for rate in rates:
+        key = f"{int(rate)}Hz"
+        print(f"[bench] {key}: bare ping-pong {bare_s / 2:.0f} s", file=sys.stderr, flush=True)
+        b1 = bare(rate, bare_s / 2, f"b{int(rate)}a")
+        print(f"[bench] {key}: step loop {loop_s:.0f} s (4 processes)", file=sys.stderr,
+              flush=True)
+        r["loop"][key] = step_loop(rate, loop_s, out_dir, args.max_miss)
+        print(f"[bench] {key}: bare ping-pong {bare_s / 2:.0f} s", file=sys.stderr, flush=True)
+        b2 = bare(rate, bare_s / 2, f"b{int(rate)}b")
+        r["bare"][key] = pool_bare(b1, b2)
+    print("[bench] afap: El Centro run and bare back-to-back round trips", file=sys.stderr,
+          flush=True)
+    r["bare"]["afap"] = bare(0, 2.0 if args.quick else 5.0, "bafap")
+    r["afap"] = afap(out_dir, 4.0 if args.quick else None)
+    r["codec"] = codec_bench(10_000 if args.quick else 50_000)
+    r["numerics"] = numerics_bench()
+    r["checks"] = evaluate(r)
+    r["wall_s"] = time.monotonic() - t_start
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(_finite(r), indent=2))
+    print_table(r)
+    print(f"[bench] {r['wall_s']:.0f} s; results -> {args.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,277 @@
+"""``rths latency``: a pre-flight check of the network between the master and its slaves.
+
+On each slave machine, start a responder (it answers until stopped with Ctrl-C):
+
+    rths latency --serve --listen tcp/0.0.0.0:7460 [--name actuator]
+
+On the master machine, ping all of them at the test's rate for a while:
+
+    rths latency --connect tcp/10.0.0.2:7460 --connect tcp/10.0.0.3:7460 --rate 500 \
+        --duration 10 [--budget-ms 1.7] [--max-miss-rate 0.005]
+
+Protocol (its own keys, nothing of a test's run is touched): the master publishes one ping per
+tick on ``rths/latency/ping`` (a Target-sized payload: seq, master send time t1); every
+responder answers on ``rths/latency/<name>/pong`` with a Feedback-sized payload carrying the
+seq, t1, and its own receive and send times t2, t3 (its clock). The master stamps the arrival
+t4, so per responder it reports the RTT (t4 - t1), the responder's processing time, one-way
+estimates and the clock offset (``protocol.clock``), the RTT jitter and the misses: pings not
+answered within the budget (default: the feedback window, ``deadline_fraction`` x dt).
+Publishers are express / real-time priority; both sides receive from FIFO channels with a
+blocking ``recv()``; the master's sends are paced on absolute ticks like the step loop.
+Exit code 0 if every responder answered and its miss rate is within ``--max-miss-rate``, 3 if
+the budget fails, 1 on errors (no responder answered).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import socket
+import struct
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+PING_KEY = "rths/latency/ping"
+PONG_EXPR = "rths/latency/*/pong"
+_PING = struct.Struct("<qq")  # seq, t1
+_PONG = struct.Struct("<qqqq")  # seq, t1, t2, t3
+PING_SIZE = 53  # bytes: as a Target on the wire
+PONG_SIZE = 128  # as a Feedback
+_WARMUP = -2
+_STOP = -1
+
+
+def pong_key(name: str) -> str:
+    return f"rths/latency/{name}/pong"
+
+
+def serve(listen: list[str], connect: list[str], name: str, *,
+          stop: threading.Event | None = None) -> int:
+    """Responder: answer every ping until ``stop`` is set (or the channel closes).
+
+    Returns the number of pings answered. Runs in the calling thread; ``cmd_latency`` runs it
+    off the main thread so Ctrl-C still works (a native ``recv()`` blocks signal handlers).
+    """
+    from protocol.transport import TransportClosed
+    from protocol.zenoh_transport import ZenohTransport
+
+    n = 0
+    with ZenohTransport(listen, connect) as t:
+        chan = t.subscribe(PING_KEY, capacity=1024)
+        pub = t.publisher(pong_key(name), block=True)
+        if stop is not None:
+            threading.Thread(target=lambda: (stop.wait(), chan.close()), daemon=True).start()
+        out = bytearray(PONG_SIZE)
+        now = time.time_ns
+        while True:
+            try:
+                rx = chan.recv()
+            except TransportClosed:
+                break
+            t2 = now()
+            if len(rx.payload) < _PING.size:
+                continue
+            seq, t1 = _PING.unpack_from(rx.payload)
+            _PONG.pack_into(out, 0, seq, t1, t2, now())
+            pub.put(bytes(out))
+            n += 1
+    return n
+
+
+@dataclass
+class PingResult:
+    rate_hz: float
+    sent: int
+    budget_ms: float
+    per_responder: dict[str, dict]
+    send_jitter_ms: float
+    ok: bool
+    reason: str
+
+
+def ping(connect: list[str], listen: list[str], *, rate_hz: float = 500.0,
+         duration_s: float = 10.0, budget_ms: float | None = None, expect: int = 1,
+         max_miss_rate: float = 0.005, spin_s: float = 0.0002,
+         wait_s: float = 10.0) -> PingResult:
+    """Ping ``expect`` responders at ``rate_hz`` for ``duration_s``; statistics per responder.
+
+    A receiver thread stamps every pong into arrays preallocated per responder (index = seq);
+    the pacing thread only sends, so a lost or late pong never stalls the schedule. A ping
+    counts as a miss for a responder when its pong is missing or its RTT exceeds the budget.
+    """
+    from protocol.clock import exchange_stats
+    from protocol.transport import TransportClosed
+    from protocol.zenoh_transport import ZenohTransport
+
+    dt_ns = int(round(1e9 / rate_hz))
+    budget_ms = budget_ms if budget_ms is not None else 0.85 * dt_ns * 1e-6
+    n = max(1, int(duration_s * rate_hz))
+    names: dict[str, int] = {}
+    t_rx = np.full((expect, n), -1, dtype=np.int64)
+    t_sl = np.zeros((2, expect, n), dtype=np.int64)
+    t_tx = np.zeros(n, dtype=np.int64)
+    extra: list[str] = []
+    with ZenohTransport(listen, connect) as t:
+        chan = t.subscribe(PONG_EXPR, capacity=4096)
+        pub = t.publisher(PING_KEY, block=True)
+
+        def receive() -> None:
+            now = time.time_ns
+            while True:
+                try:
+                    rx = chan.recv()
+                except TransportClosed:
+                    return
+                t4 = now()
+                if len(rx.payload) < _PONG.size:
+                    continue
+                name = rx.key.split("/")[2]
+                i = names.get(name)
+                if i is None:
+                    if len(names) >= expect:
+                        if name not in extra:
+                            extra.append(name)
+                        continue
+                    i = names[name] = len(names)
+                seq, _t1, t2, t3 = _PONG.unpack_from(rx.payload)
+                if 0 <= seq < n:
+                    t_rx[i, seq] = t4
+                    t_sl[0, i, seq] = t2
+                    t_sl[1, i, seq] = t3
+
+        rx_thread = threading.Thread(target=receive, name="latency-rx", daemon=True)
+        rx_thread.start()
+        pad = bytes(PING_SIZE - _PING.size)
+        t_end = time.monotonic() + wait_s
+        while len(names) < expect:  # discover the responders
+            if time.monotonic() > t_end:
+                chan.close()
+                found = ", ".join(sorted(names)) or "none"
+                return PingResult(rate_hz, 0, budget_ms, {}, 0.0, False,
+                                  f"{len(names)} of {expect} responders answered within "
+                                  f"{wait_s:.0f} s ({found}); is `rths latency --serve` running "
+                                  f"there and are the endpoints {connect} reachable?")
+            pub.put(_PING.pack(_WARMUP, time.time_ns()) + pad)
+            time.sleep(0.02)
+        time.sleep(0.2)
+        put = pub.put
+        now = time.time_ns
+        mono = time.monotonic_ns
+        sleep = time.sleep
+        spin_ns = int(spin_s * 1e9)
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        try:
+            t_tick = mono()
+            for seq in range(n):
+                t1 = now()
+                t_tx[seq] = t1
+                put(_PING.pack(seq, t1) + pad)
+                t_tick += dt_ns
+                t_m = mono()
+                if t_m - t_tick > dt_ns:
+                    t_tick = t_m  # re-anchor after an overrun, as the master does
+                rem = t_tick - mono()
+                if rem > spin_ns:
+                    sleep((rem - spin_ns) * 1e-9)
+                while mono() < t_tick:
+                    pass
+        finally:
+            gc.enable()
+            gc.unfreeze()
+        time.sleep(max(0.2, 3 * budget_ms * 1e-3))  # let the last pongs arrive
+        chan.close()
+        rx_thread.join(2)
+    per: dict[str, dict] = {}
+    worst = 0.0
+    for name, i in sorted(names.items(), key=lambda kv: kv[1]):
+        got = t_rx[i] >= 0
+        rtt = (t_rx[i] - t_tx) * 1e-6
+        miss = int((~got).sum() + (rtt[got] > budget_ms).sum())
+        s = exchange_stats(t_tx[got], t_sl[0, i][got], t_sl[1, i][got], t_rx[i][got])
+        s |= {"lost": int((~got).sum()), "misses": miss, "miss_rate": miss / n,
+              "rtt_jitter_ms": float(np.std(rtt[got])) if got.any() else 0.0}
+        per[name] = s
+        worst = max(worst, miss / n)
+    send_jitter = float(np.std(np.diff(t_tx) * 1e-6 - dt_ns * 1e-6)) if n > 2 else 0.0
+    ok = worst <= max_miss_rate
+    reason = (f"worst miss rate {worst * 100:.3f} % {'<=' if ok else '>'} "
+              f"{max_miss_rate * 100:.3f} % allowed (budget {budget_ms:.3f} ms)")
+    if extra:
+        reason += f"; ignored unexpected responders {', '.join(extra)}"
+    return PingResult(rate_hz, n, budget_ms, per, send_jitter, ok, reason)
+
+
+def format_result(r: PingResult) -> str:
+    lines = [f"rths latency: {r.sent} pings at {r.rate_hz:g} Hz, budget {r.budget_ms:.3f} ms, "
+             f"send-period jitter {r.send_jitter_ms:.3f} ms",
+             f"{'responder':<14}{'p50':>8}{'p99':>8}{'p99.9':>8}{'max':>9}{'jitter':>8}"
+             f"{'proc p50':>9}{'up p50':>8}{'down p50':>9}{'offset':>10}{'misses':>14}"]
+    for name, s in r.per_responder.items():
+        lines.append(
+            f"{name:<14}{s['rtt_p50_ms']:8.3f}{s['rtt_p99_ms']:8.3f}{s['rtt_p999_ms']:8.3f}"
+            f"{s['rtt_max_ms']:9.3f}{s['rtt_jitter_ms']:8.3f}{s['processing_p50_ms']:9.3f}"
+            f"{s['one_way_up_p50_ms']:8.3f}{s['one_way_down_p50_ms']:9.3f}"
+            f"{s['clock_offset_ms']:10.3f}{s['misses']:>7} {s['miss_rate'] * 100:5.2f}%")
+    lines.append("(all times in ms; offset = responder clock minus master clock)")
+    lines.append(("PASS: " if r.ok else "FAIL: ") + r.reason)
+    return "\n".join(lines)
+
+
+def cmd_latency(args: argparse.Namespace) -> int:
+    if args.serve:
+        from rths.process import run_with_signals
+        stop = threading.Event()
+        name = args.name or socket.gethostname().split(".")[0]
+        listen = args.listen or ["tcp/0.0.0.0:7460"]
+        print(f"rths latency: responder {name!r} listening on {', '.join(listen)}; Ctrl-C stops",
+              file=sys.stderr, flush=True)
+        n = run_with_signals(lambda: serve(listen, args.connect, name, stop=stop),
+                             lambda sig: stop.set())
+        print(f"rths latency: answered {n} pings", file=sys.stderr)
+        return 0
+    if not args.connect:
+        print("rths latency: give --connect ENDPOINT (one per responder) or --serve",
+              file=sys.stderr)
+        return 1
+    r = ping(args.connect, args.listen, rate_hz=args.rate, duration_s=args.duration,
+             budget_ms=args.budget_ms, expect=args.expect or len(args.connect),
+             max_miss_rate=args.max_miss_rate)
+    if args.json:
+        print(json.dumps({"rate_hz": r.rate_hz, "sent": r.sent, "budget_ms": r.budget_ms,
+                          "send_jitter_ms": r.send_jitter_ms, "ok": r.ok, "reason": r.reason,
+                          "per_responder": r.per_responder}, indent=2))
+    else:
+        print(format_result(r))
+    if not r.per_responder:
+        return 1
+    return 0 if r.ok else 3
+
+
+def add_latency_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``rths latency`` to the ``rths`` command line (``build_parser`` calls this)."""
+    p = subparsers.add_parser(
+        "latency", help="pre-flight ping-pong between the master and the slave machines",
+        description=(__doc__ or "").split("\n\n")[0])
+    p.add_argument("--serve", action="store_true", help="run a responder (on a slave machine)")
+    p.add_argument("--name", help="responder name (default: host name)")
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to connect to, e.g. tcp/10.0.0.2:7460 (repeat per responder)")
+    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to listen on (responder default tcp/0.0.0.0:7460)")
+    p.add_argument("--rate", type=float, default=500.0, help="ping rate = step rate [Hz]")
+    p.add_argument("--duration", type=float, default=10.0, help="[s]")
+    p.add_argument("--budget-ms", type=float,
+                   help="answer within this [ms] (default 0.85 / rate, the feedback window)")
+    p.add_argument("--max-miss-rate", type=float, default=0.005,
+                   help="largest acceptable fraction of pings missing their budget")
+    p.add_argument("--expect", type=int, help="responders to wait for (default: --connect count)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(fn=cmd_latency)
+    return p

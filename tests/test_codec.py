@@ -1,0 +1,125 @@
+"""protocol.codec: round trips (hypothesis) and rejection of malformed bytes."""
+
+from __future__ import annotations
+
+import math
+
+import msgpack
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from protocol import PROTOCOL_VERSION
+from protocol.codec import (
+    FEEDBACK_I,
+    TARGET_I,
+    DecodeError,
+    RejectCounter,
+    decode,
+    encode_control,
+    encode_fields,
+    encode_model,
+    encode_target,
+    to_dict,
+    to_model,
+)
+from protocol.messages import MESSAGE_TYPES, Control, Feedback, Hello, State, Target
+
+i64 = st.integers(min_value=-(2**63), max_value=2**63 - 1)
+finite = st.floats(allow_nan=False, allow_infinity=False)
+text = st.text(max_size=50)
+
+
+def _strategy(model):
+    kinds = {int: i64, float: finite, str: text}
+    return st.builds(model, **{n: kinds[f.annotation] for n, f in model.model_fields.items()})
+
+
+@pytest.mark.parametrize("model", MESSAGE_TYPES, ids=lambda m: m.__name__)
+@given(data=st.data())
+def test_round_trip_every_message_type(model, data):
+    msg = data.draw(_strategy(model))
+    wire = encode_model(msg)
+    d = decode(wire, expect=model.TYPE_ID)
+    assert d[0] == model.TYPE_ID and d[1] == PROTOCOL_VERSION
+    assert to_model(d) == msg
+    assert to_dict(d) == msg.model_dump()
+
+
+@given(seq=i64, t=i64, a=finite, b=finite, c=finite, f=finite)
+def test_encode_target_matches_model(seq, t, a, b, c, f):
+    d = decode(encode_target(seq, t, a, b, c, f), expect=Target.TYPE_ID)
+    assert d[TARGET_I["seq"]] == seq and d[TARGET_I["t_ns"]] == t
+    assert [d[TARGET_I[k]] for k in ("disp_m", "vel_mps", "accel_mps2", "force_n")] == [a, b, c, f]
+
+
+def test_feedback_fast_path_and_control():
+    fields = [7, 10, 20] + [0.5] * 11 + [3]
+    d = decode(encode_fields(Feedback.TYPE_ID, fields), expect=Feedback.TYPE_ID)
+    assert d[FEEDBACK_I["seq"]] == 7 and d[FEEDBACK_I["flags"]] == 3
+    c = to_model(decode(encode_control(5, 9, "abort", "why")))
+    assert c == Control(seq=5, t_ns=9, command="abort", reason="why")
+
+
+def test_whole_floats_sent_as_ints_are_accepted_as_floats():
+    d = decode(msgpack.packb([1, PROTOCOL_VERSION, 1, 2, 3, 0.0, 0.0, 0.0]))
+    assert type(d[TARGET_I["disp_m"]]) is float
+
+
+GOOD = encode_target(1, 2, 0.1, 0.2, 0.3, 0.4)
+
+
+def _raw(*items):
+    return msgpack.packb(list(items), use_bin_type=True)
+
+
+@pytest.mark.parametrize(
+    ("data", "reason"),
+    [
+        (b"", "not msgpack"),
+        (GOOD[:-3], "not msgpack"),  # truncated
+        (GOOD[: len(GOOD) // 2], "not msgpack"),
+        (b"\xc1\x00", "not msgpack"),  # reserved byte
+        (msgpack.packb({"a": 1}), "not a message array"),
+        (msgpack.packb([1]), "not a message array"),
+        (_raw(99, PROTOCOL_VERSION, 1, 2), "unknown message type"),
+        (_raw("1", PROTOCOL_VERSION, 1, 2, 0.1, 0.2, 0.3, 0.4), "unknown message type"),
+        (_raw(1, PROTOCOL_VERSION + 1, 1, 2, 0.1, 0.2, 0.3, 0.4), "protocol version"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, 0.1, 0.2, 0.3), "fields, expected"),  # arity
+        (_raw(1, PROTOCOL_VERSION, 1, 2, 0.1, 0.2, 0.3, 0.4, 0.5), "fields, expected"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, math.nan, 0.2, 0.3, 0.4), "not finite"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, 0.1, math.inf, 0.3, 0.4), "not finite"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, 0.1, 0.2, -math.inf, 0.4), "not finite"),
+        (_raw(1, PROTOCOL_VERSION, 1.0, 2, 0.1, 0.2, 0.3, 0.4), "not an integer"),
+        (_raw(1, PROTOCOL_VERSION, "1", 2, 0.1, 0.2, 0.3, 0.4), "not an integer"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, "x", 0.2, 0.3, 0.4), "not a number"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, None, 0.2, 0.3, 0.4), "not a number"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, b"\x00", 0.2, 0.3, 0.4), "not a number"),
+        (_raw(4, PROTOCOL_VERSION, 1, 2, 3, ""), "not a string"),
+    ],
+)
+def test_malformed_bytes_are_rejected(data, reason):
+    with pytest.raises(DecodeError, match=reason):
+        decode(data)
+
+
+def test_wrong_expected_type_is_rejected():
+    with pytest.raises(DecodeError, match="expected type 2, got 1"):
+        decode(GOOD, expect=Feedback.TYPE_ID)
+
+
+@given(st.binary(max_size=200))
+def test_random_bytes_never_crash(data):
+    try:
+        d = decode(data)
+    except DecodeError:
+        return
+    assert d[0] in (Target.TYPE_ID, Feedback.TYPE_ID, State.TYPE_ID, Control.TYPE_ID,
+                    Hello.TYPE_ID)
+
+
+def test_reject_counter_keeps_first_reasons():
+    rc = RejectCounter()
+    for i in range(15):
+        rc.add(str(i))
+    assert rc.count == 15 and rc.first == [str(i) for i in range(10)]

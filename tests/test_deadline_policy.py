@@ -1,0 +1,92 @@
+"""Deadline policy: a slave that answers late causes counted misses, then a safe abort whose
+reason is in the summary. Real master loop and real slave runtimes on the in-memory transport;
+the slow slave's loop is wrapped so it cannot answer until the test releases it (the injected
+delay is unbounded, so the counts are exact, not timing luck)."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+
+from protocol.transport import MemoryBus, MemoryTransport
+from rths.config import config_hash, load_config
+from rths.slave_runtime import SlaveRuntime
+from rths_master.ground import prepare_ground
+from rths_master.loop import MasterLoop
+from rths_master.model import MasterModel
+from rths_master.summary import build_summary
+from rths_slave_actuator.loop import ActuatorLoop
+from rths_slave_table.loop import TableLoop
+
+MAX_MISS = 4
+
+
+class HeldLoop:
+    """Wraps a real slave loop: each ``step`` first waits for ``release`` (the injected delay)."""
+
+    def __init__(self, inner, release: threading.Event) -> None:
+        self.inner = inner
+        self.release = release
+        self.out = inner.out
+        self.steps_started = 0
+
+    def step(self, *args: float) -> None:
+        self.steps_started += 1
+        self.release.wait()
+        self.inner.step(*args)
+
+    def safe_step(self) -> bool:
+        return self.inner.safe_step()
+
+    def limits(self) -> dict:
+        return self.inner.limits()
+
+
+@pytest.mark.parametrize("pace", ["realtime", "afap"])
+def test_late_slave_is_counted_then_aborts(pace):
+    # 200 Hz: a 0.85 * 5 ms window keeps the prompt slave inside its deadline
+    cfg = load_config(None, ["run.dt_s=0.005", "run.duration_s=2", "run.tail_s=0",
+                             f"timing.max_consecutive_misses={MAX_MISS}",
+                             "timing.afap_timeout_s=0.05"])
+    h = config_hash(cfg)
+    bus = MemoryBus()
+    release = threading.Event()
+    held = HeldLoop(ActuatorLoop(cfg.actuator, cfg.run.dt_s), release)
+    slaves = [
+        SlaveRuntime("actuator", "t", held, MemoryTransport(bus), h, log=lambda m: None),
+        SlaveRuntime("table", "t", TableLoop(cfg.table, cfg.run.dt_s), MemoryTransport(bus), h,
+                     log=lambda m: None),
+    ]
+    reasons: dict[str, str] = {}
+    threads = [threading.Thread(target=lambda s=s: reasons.setdefault(s.node, s.serve_forever()))
+               for s in slaves]
+    for t in threads:
+        t.start()
+    ag, zg = prepare_ground(cfg)
+    model = MasterModel(cfg, ag, zg)
+    loop = MasterLoop(cfg, model, MemoryTransport(bus), "t", h, pace=pace)
+    try:
+        loop.handshake(("actuator", "table"), timeout_s=5)
+        res = loop.run()
+    finally:
+        release.set()  # let the held slave drain its queue and see the abort
+        for t in threads:
+            t.join(10)
+        loop.close()
+    assert res.status == "aborted"
+    assert res.steps == MAX_MISS
+    assert res.misses[0] == MAX_MISS  # every step of the held actuator missed, counted
+    assert res.misses[1] < MAX_MISS  # the prompt slave is not what stopped the test
+    assert f"{MAX_MISS} consecutive deadline misses of actuator" in res.abort_reason or (
+        pace == "afap" and "actuator silent" in res.abort_reason)
+    assert (loop.rtt[0, 1:MAX_MISS + 1] == -1).all()  # held values, no RTT
+    s = build_summary(cfg, pace, res.status, res.abort_reason, res.steps, loop.rec, loop.rtt,
+                      sum(res.misses), res.wall_s)
+    assert s["status"] == "aborted" and "actuator" in s["abort_reason"]
+    assert s["latency"]["deadline_misses"] == MAX_MISS + res.misses[1]
+    # both slaves got the abort and ramped to their safe state
+    assert all(not t.is_alive() for t in threads)
+    assert reasons["actuator"].startswith("abort") and reasons["table"].startswith("abort")
+    assert all(sl.state == "safe" for sl in slaves)
+    assert held.steps_started == MAX_MISS
