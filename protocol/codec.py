@@ -24,7 +24,19 @@ class DecodeError(ValueError):
 
 
 def _kind(annotation: Any) -> str:
-    return {int: "i", float: "f", str: "s"}[annotation]
+    if annotation in (int, float, str):
+        return {int: "i", float: "f", str: "s"}[annotation]
+    return "b"  # Bundle.items: list of (str, int, bytes)
+
+
+def _check_items(v: Any) -> bool:
+    if type(v) is not list:
+        return False
+    for it in v:
+        if (type(it) is not list or len(it) != 3 or type(it[0]) is not str
+                or type(it[1]) is not int or type(it[2]) is not bytes):
+            return False
+    return True
 
 
 _KINDS: dict[int, tuple[str, ...]] = {
@@ -100,6 +112,10 @@ def decode(data: bytes | bytearray | memoryview, expect: int | None = None) -> l
         elif k == "i":
             if tv is not int:
                 raise DecodeError(f"type {tid}: field {_FIELDS[tid][i - 2]} is not an integer")
+        elif k == "b":
+            if not _check_items(v):
+                raise DecodeError(f"type {tid}: field {_FIELDS[tid][i - 2]} is not a list of "
+                                  f"(key, time, bytes)")
         elif tv is not str:
             raise DecodeError(f"type {tid}: field {_FIELDS[tid][i - 2]} is not a string")
         i += 1

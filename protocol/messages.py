@@ -99,7 +99,19 @@ class Hello(_Msg):
     info: str = Field("{}", description="JSON: limits and versions")
 
 
-MESSAGE_TYPES: tuple[type[_Msg], ...] = (Target, Feedback, State, Control, Hello)
+class Bundle(_Msg):
+    """Master -> recorder, one per step: the step's exchange messages, wire bytes verbatim, so
+    the recorder need not subscribe to (and slow down) the hot streams."""
+
+    TYPE_ID: ClassVar[int] = 6
+    seq: int
+    t_ns: int = Field(description="master time when the bundle was sent [ns]")
+    items: list[tuple[str, int, bytes]] = Field(
+        description="(stream key below rths/<run>/, master send or receive time [ns], wire "
+                    "bytes of the message)")
+
+
+MESSAGE_TYPES: tuple[type[_Msg], ...] = (Target, Feedback, State, Control, Hello, Bundle)
 BY_ID: dict[int, type[_Msg]] = {m.TYPE_ID: m for m in MESSAGE_TYPES}
 BY_NAME: dict[str, type[_Msg]] = {m.__name__: m for m in MESSAGE_TYPES}
 

@@ -4,6 +4,10 @@ Wire bytes are logged verbatim (message encoding ``msgpack``, a ``jsonschema`` p
 type); log_time = receive time, publish_time = the sender's time stamp, sequence = step.
 It counts what it loses: per topic, a gap in the seq of Target / Feedback / State messages is
 counted as lost; undecodable messages are still logged (as type ``Invalid``) and counted.
+With ``recording.mode = "bundle"`` (default) it subscribes to ``rths/<run>/master/**`` only:
+the master forwards each step's targets and feedbacks (their wire bytes, with its send and
+receive times) in one Bundle after the exchange, which the recorder unpacks onto the
+messages' own topics; the hot streams then have a single subscriber each.
 The MCAP writer lives here, never in the master loop: its chunk flushes block for
 milliseconds. The file is closed on end/abort, on SIGTERM/SIGINT, and after a transport
 failure, so an aborted run always leaves a readable recording.
@@ -26,7 +30,16 @@ import msgpack
 
 from protocol import PROTOCOL_VERSION, keys
 from protocol.codec import encode_model
-from protocol.messages import MESSAGE_TYPES, Control, Feedback, Hello, State, Target, json_schema
+from protocol.messages import (
+    MESSAGE_TYPES,
+    Bundle,
+    Control,
+    Feedback,
+    Hello,
+    State,
+    Target,
+    json_schema,
+)
 from protocol.transport import Transport, TransportClosed
 from recordings.mcap_io import McapLogWriter
 
@@ -55,7 +68,7 @@ class RecorderStats:
 class Recorder:
     def __init__(self, transport: Transport, run: str, path: Path, metadata: dict[str, dict],
                  config_hash: str, *, idle_after_end_s: float = 0.5,
-                 capacity: int = 200_000) -> None:
+                 capacity: int = 200_000, key_expr: str | None = None) -> None:
         self.t = transport
         self.run_id = run
         self.path = Path(path)
@@ -69,11 +82,14 @@ class Recorder:
         self.stats = RecorderStats(path=str(self.path))
         self.config_hash = config_hash
         self.idle_after_end_s = idle_after_end_s
-        self._last_seq: dict[str, int] = {}
+        self._seqs: dict[str, list[int]] = {}  # topic -> [lowest seq, highest seq, count]
         self._stop = threading.Event()
         self._closed = False
         # subscribe first, then announce: a hello answer means the subscriber is live
-        self.chan = transport.subscribe(keys.all_of_run(run), capacity=capacity)
+        self._prefix = f"{keys.ROOT}/{run}/"
+        # everything of the run (recording.mode = "all"), or the master's streams only, where
+        # the master forwards each step's exchange in a Bundle (recording.mode = "bundle")
+        self.chan = transport.subscribe(key_expr or keys.all_of_run(run), capacity=capacity)
         transport.serve(keys.hello(run, "recorder"), self._hello)
         transport.liveliness(keys.alive(run, "recorder"))
 
@@ -82,11 +98,32 @@ class Recorder:
                                   pid=os.getpid(), host=socket.gethostname(),
                                   info=json.dumps({"path": str(self.path)})))
 
+    def _log_bundle(self, obj: list, t_rx: int, payload: bytes, topic: str) -> None:
+        """Unpack a master's Bundle: log each message on its own topic, wire bytes as sent."""
+        items = obj[4] if len(obj) > 4 else None
+        if type(items) is not list:
+            self._invalid(topic, payload, t_rx)
+            return
+        for it in items:
+            if (type(it) is not list or len(it) != 3 or type(it[0]) is not str
+                    or type(it[1]) is not int or type(it[2]) is not bytes):
+                self._invalid(topic, payload, t_rx)
+                continue
+            self._log(f"{self._prefix}{it[0]}", it[2], it[1])
+
+    def _invalid(self, topic: str, payload: bytes, t_rx: int) -> None:
+        self.stats.invalid += 1
+        self.writer.write(topic, "Invalid", payload, t_rx, t_rx, 0)
+        self.stats.messages += 1
+
     def _log(self, topic: str, payload: bytes, t_rx: int) -> str | None:
         """Write one message; returns the control command it carries, if any."""
         try:
             obj = msgpack.unpackb(payload, raw=False)
             tid = obj[0]
+            if tid == Bundle.TYPE_ID:
+                self._log_bundle(obj, t_rx, payload, topic)
+                return None
             name = _NAMES[tid]
             i_seq, i_t = _SEQ_T.get(tid, (None, None))
             seq = obj[i_seq] if i_seq is not None else 0
@@ -94,21 +131,29 @@ class Recorder:
             if type(seq) is not int or type(t_pub) is not int:
                 raise TypeError("seq/time not int")
         except Exception:
-            self.stats.invalid += 1
-            self.writer.write(topic, "Invalid", payload, t_rx, t_rx, 0)
-            self.stats.messages += 1
+            self._invalid(topic, payload, t_rx)
             return None
         if tid in _GAP_COUNTED:
-            last = self._last_seq.get(topic)
-            if last is not None and seq > last + 1:
-                self.stats.lost += seq - last - 1
-            if last is None or seq > last:
-                self._last_seq[topic] = seq
+            # per topic: lowest and highest seq and how many; the messages may arrive out of
+            # order (a late feedback forwarded in a later bundle), so gaps are counted at the end
+            span = self._seqs.get(topic)
+            if span is None:
+                self._seqs[topic] = [seq, seq, 1]
+            else:
+                if seq < span[0]:
+                    span[0] = seq
+                elif seq > span[1]:
+                    span[1] = seq
+                span[2] += 1
         self.writer.write(topic, name, payload, t_rx, max(t_pub, 0), max(seq, 0))
         self.stats.messages += 1
         if tid == Control.TYPE_ID and topic.endswith("/master/state"):
             return obj[4]
         return None
+
+    def _lost(self) -> int:
+        """Messages missing from the seq ranges seen (duplicates count as received once)."""
+        return sum(max(0, hi - lo + 1 - n) for lo, hi, n in self._seqs.values())
 
     def run(self) -> RecorderStats:
         """Record until the master's end/abort (then drain for a moment) or until stopped."""
@@ -141,7 +186,8 @@ class Recorder:
     def close(self) -> None:
         if not self._closed:
             self._closed = True
-            self.stats.topics = len(self._last_seq)
+            self.stats.topics = len(self._seqs)
+            self.stats.lost = self._lost()
             self.writer.close()
 
 

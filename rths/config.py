@@ -255,6 +255,14 @@ class NetworkConfig(_Frozen):
         return v
 
 
+class RecordingConfig(_Frozen):
+    mode: Literal["bundle", "all"] = Field(
+        "bundle", description="bundle: the master forwards each step's targets and feedbacks "
+        "(wire bytes) in one message after the exchange and the recorder subscribes to "
+        "rths/<run>/master/** only, keeping it off the hot streams; all: the recorder subscribes "
+        "to rths/<run>/** (every message anyone publishes, at some cost in latency)")
+
+
 class Config(_Frozen):
     run: RunConfig = RunConfig()
     ground_motion: GroundMotionConfig = GroundMotionConfig()
@@ -266,6 +274,7 @@ class Config(_Frozen):
     table: TableSlaveConfig = TableSlaveConfig()
     timing: TimingConfig = TimingConfig()
     network: NetworkConfig = NetworkConfig()
+    recording: RecordingConfig = RecordingConfig()
 
 
 class ConfigError(ValueError):

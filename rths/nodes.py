@@ -59,7 +59,8 @@ def run_recorder(cfg: Config, run_id: str, out: Path, stats_path: Path | None) -
         "host": host_metadata(),
     }
     with open_node("recorder", cfg.network.endpoints) as t:
-        rec = Recorder(t, run_id, out, meta, config_hash(cfg))
+        key_expr = (f"rths/{run_id}/master/**" if cfg.recording.mode == "bundle" else None)
+        rec = Recorder(t, run_id, out, meta, config_hash(cfg), key_expr=key_expr)
 
         def stop(sig: str) -> None:
             rec.stats.end = f"signal {sig}"

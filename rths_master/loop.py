@@ -44,6 +44,7 @@ from protocol.messages import (
     FLAG_HELD,
     FLAG_LIMIT_SWITCH,
     FLAG_STROKE,
+    Bundle,
     Feedback,
     Hello,
     State,
@@ -54,6 +55,7 @@ from rths_master.model import MasterModel
 
 _FB = Feedback.TYPE_ID
 _ST = State.TYPE_ID
+_BUNDLE = Bundle.TYPE_ID
 _SEQ = FEEDBACK_I["seq"]
 _FB_BASE = FEEDBACK_I["disp_m"]
 _TRX = FEEDBACK_I["t_rx_ns"]
@@ -77,8 +79,12 @@ class FeedbackCollector:
         self.expected = -1
         self.got = [False, False]
         self.slot: list[list | None] = [None, None]
+        self.raw: list[bytes] = [b"", b""]
         self.t_rx = [0, 0]
         self.late = [0, 0]
+        self.streams = tuple(f"{s}/feedback" for s in SLAVES)
+        # feedback that came too late (or twice): still forwarded to the recorder
+        self.late_items: list[list] = []
         self.rejects = RejectCounter()
         self.thread = threading.Thread(target=self._run, name="feedback-rx", daemon=True)
 
@@ -110,8 +116,10 @@ class FeedbackCollector:
             with self.lock:
                 if m[_SEQ] != self.expected or self.got[i]:
                     self.late[i] += 1
+                    self.late_items.append([self.streams[i], t, rx.payload])
                     continue
                 self.slot[i] = m
+                self.raw[i] = rx.payload
                 self.t_rx[i] = t
                 self.got[i] = True
                 if self.got[0] and self.got[1]:
@@ -164,6 +172,10 @@ class MasterLoop:
         # declared once
         self.pub_t = [transport.publisher(keys.target(run, s), block=True) for s in SLAVES]
         self.pub_state = transport.publisher(keys.state(run), block=True)
+        # recording.mode = "bundle": the exchange's wire bytes go to the recorder in one message
+        self.bundle = cfg.recording.mode == "bundle"
+        self.pub_log = (transport.publisher(keys.key(run, "master", "log"), block=True)
+                        if self.bundle else None)
         self.fb_chan = transport.subscribe(f"rths/{run}/*/feedback", capacity=4096)
         self.collector = FeedbackCollector(self.fb_chan, run)
         transport.serve(keys.hello(run, "master"), self._hello)
@@ -238,6 +250,8 @@ class MasterLoop:
         act_t, tab_t = model.act_target, model.tab_target
         put_a, put_t = self.pub_t[0].put, self.pub_t[1].put
         put_s = self.pub_state.put
+        bundle = self.bundle
+        put_log = self.pub_log.put if self.pub_log is not None else None
         state = self._state
         now = time.time_ns
         mono = time.monotonic_ns
@@ -273,8 +287,10 @@ class MasterLoop:
                 col.arm(seq)
                 t_send = now()
                 t_sent_mono = mono()
-                put_a(encode_target(seq, t_send, act_t[0], act_t[1], act_t[2], act_t[3]))
-                put_t(encode_target(seq, t_send, tab_t[0], tab_t[1], tab_t[2], tab_t[3]))
+                b_a = encode_target(seq, t_send, act_t[0], act_t[1], act_t[2], act_t[3])
+                put_a(b_a)
+                b_t = encode_target(seq, t_send, tab_t[0], tab_t[1], tab_t[2], tab_t[3])
+                put_t(b_t)
                 if realtime:
                     # the feedback window is measured from the send, so a step that starts
                     # late (the master was descheduled) still gives the slaves their window
@@ -287,6 +303,11 @@ class MasterLoop:
                     got0, got1 = col.got[0], col.got[1]
                     m0, m1 = col.slot[0], col.slot[1]
                     tr0, tr1 = col.t_rx[0], col.t_rx[1]
+                    raw0, raw1 = col.raw[0], col.raw[1]
+                    if bundle and col.late_items:
+                        late_items, col.late_items = col.late_items, []
+                    else:
+                        late_items = None
                 flags = 0
                 t_sends[seq] = t_send
                 if got0:
@@ -350,6 +371,15 @@ class MasterLoop:
                 # with them for the two cores (measured: deferring it into the next step's
                 # wait made afap 0-25 % slower)
                 put_s(encode_fields(_ST, state))
+                if bundle:
+                    items = [["actuator/target", t_send, b_a], ["table/target", t_send, b_t]]
+                    if got0:
+                        items.append(["actuator/feedback", tr0, raw0])
+                    if got1:
+                        items.append(["table/feedback", tr1, raw1])
+                    if late_items:
+                        items.extend(late_items)
+                    put_log(encode_fields(_BUNDLE, (seq, now(), items)))
                 res.steps = seq
                 # safety: misses, AMD limit sensor, drift beyond the actuator's stroke
                 if consec[0] >= max_miss or consec[1] >= max_miss:

@@ -218,3 +218,15 @@ def test_network_run_equals_direct_stepping(two_afap_runs, tmp_path):
     """Zenoh between the nodes changes nothing: the states equal stepping the code directly."""
     cfg = short_cfg(tmp_path)
     assert states(two_afap_runs[0][2]) == _direct_states(cfg)
+
+
+def test_recording_mode_all_also_records_everything(tmp_path):
+    cfg = short_cfg(tmp_path, "recording.mode='all'")
+    code, s = run_distributed(cfg, pace="afap", out=tmp_path / "all.mcap",
+                              summary=tmp_path / "all.json", quiet=True)
+    assert code == 0 and s["recording"]["lost"] == 0
+    n = {}
+    for m in read_messages(tmp_path / "all.mcap"):
+        n[m.msg_type] = n.get(m.msg_type, 0) + 1
+    assert n["Target"] == n["Feedback"] == 2 * s["steps"] and n["State"] == s["steps"]
+    assert "Bundle" not in n

@@ -60,3 +60,33 @@ def test_stop_leaves_a_readable_file(tmp_path):
     assert not th.is_alive()
     msgs = list(read_messages(tmp_path / "stopped.mcap"))
     assert len(msgs) == 500
+
+
+def test_bundle_mode_logs_the_forwarded_messages_on_their_own_topics(tmp_path):
+    from protocol.codec import encode_fields
+    from protocol.messages import Bundle
+
+    bus = MemoryBus()
+    rec = Recorder(MemoryTransport(bus), RUN, tmp_path / "b.mcap", {}, "h",
+                   idle_after_end_s=0.05, key_expr=f"rths/{RUN}/master/**")
+    th = threading.Thread(target=rec.run)
+    th.start()
+    t = MemoryTransport(bus)
+    log = t.publisher(f"rths/{RUN}/master/log", block=True)
+    hot = t.publisher(f"rths/{RUN}/actuator/target", block=True)
+    for seq in (1, 2, 4):  # 3 lost
+        tgt = encode_target(seq, 100 + seq, 0.0, 0.0, 0.0, 0.0)
+        hot.put(tgt)  # the hot stream itself is not subscribed in bundle mode
+        log.put(encode_fields(Bundle.TYPE_ID, (seq, 200 + seq, [["actuator/target", 300 + seq,
+                                                                 tgt]])))
+    log.put(encode_fields(Bundle.TYPE_ID, (5, 205, [["actuator/target", 1, b"\x01junk"]])))
+    t.publisher(f"rths/{RUN}/master/state", block=True).put(encode_control(5, 9, "end"))
+    th.join(10)
+    msgs = list(read_messages(tmp_path / "b.mcap"))
+    tg = [m for m in msgs if m.msg_type == "Target"]
+    assert [m.topic for m in tg] == [f"rths/{RUN}/actuator/target"] * 3
+    assert [m.sequence for m in tg] == [1, 2, 4]
+    assert [m.log_time_ns for m in tg] == [301, 302, 304]  # the master's send time
+    assert rec.stats.lost == 1
+    assert rec.stats.invalid == 1  # the junk inside a bundle is kept verbatim too
+    assert [m.payload for m in msgs if m.msg_type == "Invalid"] == [b"\x01junk"]
