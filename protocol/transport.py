@@ -27,6 +27,11 @@ class Received:
     t_rx_ns: int  # local receive time (time.time_ns) when known, else when dequeued
 
 
+# what ``recv()`` returns after ``wake()``: lets another thread interrupt a blocking receive
+# (e.g. a watchdog) without closing the channel
+WAKE = Received("", b"", 0)
+
+
 class Publisher(Protocol):
     def put(self, payload: bytes) -> None: ...
 
@@ -35,6 +40,7 @@ class Channel(Protocol):
     def recv(self) -> Received: ...
     def try_recv(self) -> Received | None: ...
     def close(self) -> None: ...
+    def wake(self) -> None: ...
 
 
 class Transport(Protocol):
@@ -96,6 +102,12 @@ class _MemChannel:
                 self.q.put_nowait(self._CLOSED)
             except queue.Full:
                 pass
+
+    def wake(self) -> None:
+        try:
+            self.q.put_nowait(WAKE)
+        except queue.Full:
+            pass
 
 
 class MemoryBus:

@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import zenoh
 
-from protocol.transport import Received, TransportClosed
+from protocol.transport import WAKE, Received, TransportClosed
 
 
 def zenoh_config(listen: list[str], connect: list[str]) -> zenoh.Config:
@@ -35,6 +35,7 @@ TX_QUEUE_BATCHES = 16
 
 _CLOSE_CHUNK = "_close_"
 _CLOSE_PAYLOAD = b"\xc1close"  # 0xc1 is never used by msgpack: cannot be a real message
+_WAKE_PAYLOAD = b"\xc1wake"
 
 
 def _concrete(key_expr: str) -> str:
@@ -59,8 +60,11 @@ class _ZChannel:
     def _wrap(self, s: zenoh.Sample) -> Received:
         payload = s.payload.to_bytes()
         key = str(s.key_expr)
-        if payload == _CLOSE_PAYLOAD and _CLOSE_CHUNK in key:
-            raise TransportClosed("channel closed")
+        if _CLOSE_CHUNK in key:
+            if payload == _CLOSE_PAYLOAD:
+                raise TransportClosed("channel closed")
+            if payload == _WAKE_PAYLOAD:
+                return WAKE
         return Received(key, payload, self._time())
 
     def recv(self) -> Received:
@@ -85,6 +89,14 @@ class _ZChannel:
         self.closed = True
         try:
             self.session.put(_concrete(self.key_expr), _CLOSE_PAYLOAD,
+                             allowed_destination=zenoh.Locality.SESSION_LOCAL)
+        except Exception:
+            pass
+
+    def wake(self) -> None:
+        """Make a blocked ``recv()`` return ``WAKE`` (a session-local put, nothing on the wire)."""
+        try:
+            self.session.put(_concrete(self.key_expr), _WAKE_PAYLOAD,
                              allowed_destination=zenoh.Locality.SESSION_LOCAL)
         except Exception:
             pass

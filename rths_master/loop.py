@@ -49,7 +49,7 @@ from protocol.messages import (
     Hello,
     State,
 )
-from protocol.transport import Transport, TransportClosed
+from protocol.transport import WAKE, Transport, TransportClosed
 from rths.config import Config
 from rths_master.model import MasterModel
 
@@ -97,33 +97,61 @@ class FeedbackCollector:
             self.got[0] = self.got[1] = False
             self.event.clear()
 
+    def _take(self, rx, t: int) -> None:
+        """Decode one sample and keep it if it answers the expected seq (caller holds the lock
+        where another thread reads the slots)."""
+        i = self.index.get(rx.key)
+        if i is None:
+            return
+        try:
+            m = decode(rx.payload, expect=_FB)
+        except DecodeError as exc:
+            self.rejects.add(f"{rx.key}: {exc}")
+            return
+        if m[_SEQ] != self.expected or self.got[i]:
+            self.late[i] += 1
+            self.late_items.append([self.streams[i], t, rx.payload])
+            return
+        self.slot[i] = m
+        self.raw[i] = rx.payload
+        self.t_rx[i] = t
+        self.got[i] = True
+        if self.got[0] and self.got[1]:
+            self.event.set()
+
     def _run(self) -> None:
+        """Receiver thread (realtime pacing): hands the feedback to the loop via the slots."""
         now = time.time_ns
+        lock = self.lock
         while True:
             try:
                 rx = self.ch.recv()
             except TransportClosed:
                 return
             t = now()
-            i = self.index.get(rx.key)
-            if i is None:
-                continue
+            with lock:
+                self._take(rx, t)
+
+    def collect(self, timeout_s: float) -> bool:
+        """afap pacing: receive on the calling thread (no hand-off between threads) until both
+        feedbacks of the expected seq are in; False after ``timeout_s`` without them (a
+        watchdog ``wake()``s the channel so a silent slave cannot block this forever)."""
+        now = time.time_ns
+        mono = time.monotonic
+        t_end = mono() + timeout_s
+        got = self.got
+        recv = self.ch.recv
+        while not (got[0] and got[1]):
             try:
-                m = decode(rx.payload, expect=_FB)
-            except DecodeError as exc:
-                self.rejects.add(f"{rx.key}: {exc}")
+                rx = recv()
+            except TransportClosed:
+                return False
+            if rx is WAKE:
+                if mono() >= t_end:
+                    return False
                 continue
-            with self.lock:
-                if m[_SEQ] != self.expected or self.got[i]:
-                    self.late[i] += 1
-                    self.late_items.append([self.streams[i], t, rx.payload])
-                    continue
-                self.slot[i] = m
-                self.raw[i] = rx.payload
-                self.t_rx[i] = t
-                self.got[i] = True
-                if self.got[0] and self.got[1]:
-                    self.event.set()
+            self._take(rx, now())
+        return True
 
 
 @dataclass
@@ -182,6 +210,7 @@ class MasterLoop:
         transport.liveliness(keys.alive(run, "master"))
         self._state = [0] * len(State.model_fields)
         self.stop_reason: str | None = None  # set from another thread to stop the run
+        self._progress_ns = 0  # afap: monotonic time of the last completed step (watchdog)
 
     def _hello(self) -> bytes:
         import os
@@ -232,7 +261,14 @@ class MasterLoop:
         res = RunResult(hellos=hellos or {})
         model = self.model
         col = self.collector
-        col.start()
+        realtime = self.pace == "realtime"
+        wd_stop = threading.Event()
+        if realtime:
+            col.start()
+        else:
+            self._progress_ns = time.monotonic_ns()
+            threading.Thread(target=self._afap_watchdog, args=(wd_stop,), daemon=True,
+                             name="afap-watchdog").start()
         for p in self.pub_t:
             p.put(encode_control(0, time.time_ns(), "arm"))
         self.pub_state.put(encode_control(0, time.time_ns(), "start"))
@@ -256,7 +292,6 @@ class MasterLoop:
         now = time.time_ns
         mono = time.monotonic_ns
         dt_ns = int(round(cfg.run.dt_s * 1e9))
-        realtime = self.pace == "realtime"
         deadline_ns = int(cfg.timing.deadline_fraction * dt_ns)
         spin_ns = int(cfg.timing.spin_s * 1e9)
         afap_timeout = cfg.timing.afap_timeout_s
@@ -297,7 +332,8 @@ class MasterLoop:
                     rem = (t_sent_mono + deadline_ns - mono()) * 1e-9
                     ok = wait(rem) if rem > 0 else col.event.is_set()
                 else:
-                    ok = wait(afap_timeout)
+                    ok = col.collect(afap_timeout)
+                    self._progress_ns = mono()
                 with col.lock:
                     col.expected = -1  # anything arriving from now on is late
                     got0, got1 = col.got[0], col.got[1]
@@ -424,6 +460,7 @@ class MasterLoop:
         except KeyboardInterrupt:
             abort = "interrupted by the user (Ctrl-C)"
         finally:
+            wd_stop.set()
             gc.enable()
             gc.unfreeze()
             res.wall_s = (mono() - t_start) * 1e-9
@@ -458,6 +495,16 @@ class MasterLoop:
                   "period_max_dev_ms": (float(np.abs(p - self.cfg.run.dt_s * 1e3).max())
                                         if p.size else 0.0)}
         return {"per_slave": per, **jitter}
+
+    def _afap_watchdog(self, stop: threading.Event) -> None:
+        """afap: wake the blocked feedback receive once no step has completed for
+        ``afap_timeout_s``, so a dead or hung slave is noticed (``collect`` then times out)."""
+        timeout_ns = int(self.cfg.timing.afap_timeout_s * 1e9)
+        period = min(0.05, self.cfg.timing.afap_timeout_s / 5)
+        while not stop.wait(period):
+            if time.monotonic_ns() - self._progress_ns > timeout_ns:
+                self.fb_chan.wake()
+                self._progress_ns = time.monotonic_ns()
 
     def _progress_dict(self, seq: int, misses: list[int]) -> dict:
         dt = self.cfg.run.dt_s
