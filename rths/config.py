@@ -125,15 +125,11 @@ def _check_tf(num: tuple[float, ...], den: tuple[float, ...]) -> None:
         raise ValueError("tf_den[0] must be non-zero and deg tf_num <= deg tf_den")
 
 
-class HydraulicPlantConfig(_Frozen):
-    lag_s: Positive = Field(0.030, description="first-order lag T [s]")
-    dead_time_s: NonNeg = Field(0.014, description="dead time L [s]")
-    gain: Positive = Field(1.0, description="steady gain alpha [-]")
-    stroke_m: Positive = Field(0.05, description="actuator stroke limit [m]")
-    noise_std_m: NonNeg = Field(0.0, description="displacement sensor noise [m]")
-    quantization_m: NonNeg = Field(0.0, description="ADC step [m]")
+class _ServoPlantConfig(_Frozen):
+    """What every emulated servo plant accepts besides its built-in model."""
+
     tf_num: tuple[float, ...] = Field(
-        (), description="custom plant N(s), highest power first; () = alpha / (T s + 1)")
+        (), description="custom plant N(s), highest power first; () = the built-in model")
     tf_den: tuple[float, ...] = Field(
         (), description="custom plant D(s), highest power first; dead_time_s still applies")
     substeps: int = Field(
@@ -144,6 +140,16 @@ class HydraulicPlantConfig(_Frozen):
     def _tf(self):
         _check_tf(self.tf_num, self.tf_den)
         return self
+
+
+class HydraulicPlantConfig(_ServoPlantConfig):
+    """G(s) = alpha e^(-L s) / (T s + 1), or tf_num / tf_den with the same dead time."""
+    lag_s: Positive = Field(0.030, description="first-order lag T [s]")
+    dead_time_s: NonNeg = Field(0.014, description="dead time L [s]")
+    gain: Positive = Field(1.0, description="steady gain alpha [-]")
+    stroke_m: Positive = Field(0.05, description="actuator stroke limit [m]")
+    noise_std_m: NonNeg = Field(0.0, description="displacement sensor noise [m]")
+    quantization_m: NonNeg = Field(0.0, description="ADC step [m]")
 
 
 class RCColumnConfig(_Frozen):
@@ -160,7 +166,9 @@ class ActuatorSlaveConfig(_Frozen):
     specimen: RCColumnConfig = RCColumnConfig()
 
 
-class TablePlantConfig(_Frozen):
+class TablePlantConfig(_ServoPlantConfig):
+    """Y/U = alpha w^2 e^(-L s) / (s^2 + 2 zeta w s + w^2), or tf_num / tf_den."""
+
     natural_freq_hz: Positive = Field(10.0, description="table servo bandwidth [Hz] (assumed)")
     damping_ratio: Positive = 0.7
     dead_time_s: NonNeg = Field(0.010, description="[s] (assumed)")
@@ -169,18 +177,6 @@ class TablePlantConfig(_Frozen):
     noise_std_mps2: NonNeg = Field(0.0, description="accelerometer noise [m/s^2]")
     disp_noise_std_m: NonNeg = Field(0.0, description="table displacement sensor noise [m]")
     quantization_m: NonNeg = Field(0.0, description="table displacement ADC step [m]")
-    tf_num: tuple[float, ...] = Field(
-        (), description="custom plant N(s), highest power first; () = 2nd-order servo")
-    tf_den: tuple[float, ...] = Field(
-        (), description="custom plant D(s), highest power first; dead_time_s still applies")
-    substeps: int = Field(
-        1, ge=1, le=64, description="inner-loop sub-steps per master step (rate substeps/dt); "
-        "the reference is interpolated linearly between targets")
-
-    @model_validator(mode="after")
-    def _tf(self):
-        _check_tf(self.tf_num, self.tf_den)
-        return self
 
 
 class AmdPlantConfig(_Frozen):

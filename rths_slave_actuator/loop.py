@@ -18,7 +18,7 @@ from plant_emulators.rc_column import RCColumn, RCColumnParams
 from plant_emulators.transfer_function import TransferFunctionParams
 from protocol.messages import FLAG_SAFE, FLAG_SATURATED, FLAG_STROKE
 from rths.config import ActuatorSlaveConfig
-from rths.numerics.control import Tracker
+from rths.numerics.control import Tracker, ramp_to_zero
 
 
 class LinearSpring:
@@ -113,9 +113,7 @@ class ActuatorLoop:
 
     def safe_step(self) -> bool:
         """Ramp the command to zero at <= 10 mm/s, then hold; force stays measured."""
-        u = self.out[4]
-        du = 0.01 * self.dt
-        u = 0.0 if abs(u) <= du else (u - du if u > 0 else u + du)
+        u = ramp_to_zero(self.out[4], 0.01 * self.dt)
         self.out[4] = u
         for _ in range(self.substeps):
             y = self.plant.step(u)

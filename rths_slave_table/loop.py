@@ -30,7 +30,7 @@ from protocol.messages import (
     FLAG_VEL_LIMIT,
 )
 from rths.config import TableSlaveConfig
-from rths.numerics.control import Tracker
+from rths.numerics.control import Tracker, ramp_to_zero
 
 
 def make_table(cfg: TableSlaveConfig, dt_s: float, seed: int) -> ShakingTable:
@@ -143,9 +143,7 @@ class TableLoop:
 
     def safe_step(self) -> bool:
         """Ramp the table command to zero at <= 20 mm/s; the AMD only centres itself."""
-        u = self.out[4]
-        du = 0.02 * self.dt
-        u = 0.0 if abs(u) <= du else (u - du if u > 0 else u + du)
+        u = ramp_to_zero(self.out[4], 0.02 * self.dt)
         self.out[4] = u
         for _ in range(self.substeps):
             self.table.step(u)

@@ -295,3 +295,10 @@ class Tracker:
         self.i = pid.i
         self.d = pid.d
         return u
+
+
+def ramp_to_zero(u: float, du: float) -> float:
+    """One step of a rate-limited ramp of ``u`` towards 0 by at most ``du`` (safe states)."""
+    if abs(u) <= du:
+        return 0.0
+    return u - du if u > 0.0 else u + du
