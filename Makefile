@@ -23,9 +23,11 @@ demo: venv
 		--out runs/demo/recording.mcap --summary runs/demo/summary.json
 	$(BIN)/rths info runs/demo/recording.mcap
 
-# The same on the absolute 2 ms clock (a noisy shared VM may miss deadlines: see README).
+# The same on the absolute 2 ms clock. A shared VM stalls processes for 20-100 ms a few times
+# a minute, so the demo tolerates 50 consecutive misses (100 ms held) instead of the default 10.
 demo-realtime: venv
 	$(BIN)/rths run examples/paper/elcentro20_amd.toml --pace realtime \
+		--set timing.max_consecutive_misses=50 \
 		--out runs/demo-realtime/recording.mcap --summary runs/demo-realtime/summary.json
 
 # system packages the tests need: iproute2 for the network-namespace tests
