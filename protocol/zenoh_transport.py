@@ -15,6 +15,14 @@ import zenoh
 from protocol.transport import WAKE, Received, TransportClosed
 
 
+def zenoh_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("eclipse-zenoh")
+    except PackageNotFoundError:
+        return "?"
+
+
 def zenoh_config(listen: list[str], connect: list[str]) -> zenoh.Config:
     conf = zenoh.Config()
     conf.insert_json5("mode", '"peer"')

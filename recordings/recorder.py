@@ -193,11 +193,12 @@ class Recorder:
 
 def host_metadata() -> dict[str, str]:
     import mcap
-    import zenoh
+
+    from protocol.zenoh_transport import zenoh_version
     return {
         "host": socket.gethostname(), "platform": platform.platform(),
         "python": sys.version.split()[0], "protocol_version": str(PROTOCOL_VERSION),
-        "zenoh": getattr(zenoh, "__version__", "?"), "mcap": getattr(mcap, "__version__", "?"),
+        "zenoh": zenoh_version(), "mcap": getattr(mcap, "__version__", "?"),
         "started_ns": str(time.time_ns()),
     }
 
