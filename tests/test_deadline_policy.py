@@ -45,10 +45,12 @@ class HeldLoop:
 
 @pytest.mark.parametrize("pace", ["realtime", "afap"])
 def test_late_slave_is_counted_then_aborts(pace):
-    # 200 Hz: a 0.85 * 5 ms window keeps the prompt slave inside its deadline
-    cfg = load_config(None, ["run.dt_s=0.005", "run.duration_s=2", "run.tail_s=0",
+    # 20 Hz: a 0.85 * 50 ms window (and a 0.2 s afap timeout) keeps the prompt slave inside
+    # its deadline even when this shared machine stalls a process for tens of milliseconds
+    cfg = load_config(None, ["run.dt_s=0.05", "table.plant.substeps=10", "run.duration_s=2",
+                             "run.tail_s=0",
                              f"timing.max_consecutive_misses={MAX_MISS}",
-                             "timing.afap_timeout_s=0.05"])
+                             "timing.afap_timeout_s=0.2"])
     h = config_hash(cfg)
     bus = MemoryBus()
     release = threading.Event()

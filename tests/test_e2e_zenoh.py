@@ -4,7 +4,6 @@ actuator, table), peer mode, explicit endpoints, multicast scouting off."""
 import json
 import signal
 import subprocess
-import time
 
 import numpy as np
 import pytest
@@ -110,20 +109,19 @@ def test_killed_slave_aborts_safely_and_leaves_a_readable_recording(tmp_path):
         "table": subprocess.Popen(_node_cmd("table", cfg_path, run_id),
                                   stdout=logs["table"], stderr=logs["table"]),
         "master": subprocess.Popen(_node_cmd("master", cfg_path, run_id, "--summary", str(summ),
-                                             "--pace", "realtime"),
-                                   stdout=logs["master"], stderr=logs["master"]),
+                                             "--pace", "realtime", "--progress", "jsonl"),
+                                   stdout=subprocess.PIPE, stderr=logs["master"], text=True),
     }
     try:
-        # wait until the run is under way: the table has logged that it is serving targets
-        t_end = time.monotonic() + 60
-        while time.monotonic() < t_end:
-            if "handshake ok" in (tmp_path / "master.log").read_text():
+        # wait until the run is under way (the master's progress lines), then kill the table
+        for line in procs["master"].stdout:
+            if json.loads(line)["step"] >= 300:
                 break
-            time.sleep(0.1)
         else:
             pytest.fail("the run did not start: " + (tmp_path / "master.log").read_text())
-        time.sleep(1.0)  # let it run ~500 steps
         procs["table"].send_signal(signal.SIGKILL)
+        for _ in procs["master"].stdout:  # keep the pipe drained until the master exits
+            pass
         assert procs["master"].wait(60) == 2
         procs["recorder"].wait(30)
         procs["actuator"].wait(30)
@@ -136,7 +134,7 @@ def test_killed_slave_aborts_safely_and_leaves_a_readable_recording(tmp_path):
     s = json.loads(summ.read_text())
     assert s["status"] == "aborted"
     assert "table" in s["abort_reason"]
-    assert 100 < s["steps"] < 15000
+    assert 300 <= s["steps"] < 15000
     st = states(mcap)
     assert len(st) == s["steps"]  # every state up to the abort is in the recording
     assert [r[0] for r in st] == list(range(1, s["steps"] + 1))
