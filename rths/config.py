@@ -48,6 +48,9 @@ class GroundMotionConfig(_Frozen):
     scale: Positive = Field(0.2, description="amplitude scale factor on the acceleration [-]")
     records_dir: str = Field("", description="where named records are looked up (or RTHS_RECORDS)")
     highpass_hz: Positive = Field(0.1, description="baseline-correction high-pass corner [Hz]")
+    pad_s: Positive = Field(
+        5.0, description="zero padding before the record for the baseline correction; kept as a "
+        "lead-in at rest so the table starts from rest [s]")
 
 
 class StructureConfig(_Frozen):

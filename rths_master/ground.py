@@ -20,7 +20,8 @@ def prepare_ground(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     """Ground acceleration z'' [m/s^2] and displacement z [m] at k dt, k = 0..n."""
     gm = load_record(cfg.ground_motion.record, records_dir(cfg)).scaled(cfg.ground_motion.scale)
     dt = cfg.run.dt_s
-    kin = ground_kinematics(gm, dt, highpass_hz=cfg.ground_motion.highpass_hz)
+    kin = ground_kinematics(gm, dt, highpass_hz=cfg.ground_motion.highpass_hz,
+                            pad_s=cfg.ground_motion.pad_s)
     # the kinematics are zero-padded before and after so that the table starts and ends at
     # rest; keep the lead-in whole (the baseline correction ramps z slowly from 0 there) and
     # the configured tail of the padding
