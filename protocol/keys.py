@@ -3,6 +3,7 @@
 A slave's input and output streams live under the slave's own node name:
 ``rths/<run>/actuator/target`` (master -> actuator: targets and control),
 ``rths/<run>/actuator/feedback`` (actuator -> master), likewise for ``table``;
+``rths/<run>/slaves/target`` (master -> both slaves: the step's targets in one message);
 ``rths/<run>/master/state`` (master -> recorder: states, control), and per node
 ``rths/<run>/<node>/hello`` (handshake queryable) and ``rths/<run>/<node>/alive`` (liveliness).
 """
@@ -27,6 +28,11 @@ def key(run: str, node: str, stream: str) -> str:
 
 def target(run: str, slave: str) -> str:
     return key(run, slave, "target")
+
+
+def targets(run: str) -> str:
+    """The combined targets of both slaves (one put per step)."""
+    return key(run, "slaves", "target")
 
 
 def feedback(run: str, slave: str) -> str:

@@ -111,7 +111,26 @@ class Bundle(_Msg):
                     "bytes of the message)")
 
 
-MESSAGE_TYPES: tuple[type[_Msg], ...] = (Target, Feedback, State, Control, Hello, Bundle)
+class Targets(_Msg):
+    """Master -> both slaves in one put (``timing.combined_targets``): the step's targets of
+    the actuator and of the table, each slave reading its own four fields. One put instead of
+    two keeps the second slave from starting its step one put later."""
+
+    TYPE_ID: ClassVar[int] = 7
+    seq: int = Field(description="step index k")
+    t_ns: int = Field(description="master send time [ns]")
+    act_disp_m: float = Field(description="actuator: desired specimen deformation [m]")
+    act_vel_mps: float = Field(description="actuator: desired velocity [m/s]")
+    act_accel_mps2: float = Field(description="actuator: desired acceleration [m/s^2]")
+    act_force_n: float = Field(description="actuator: unused (0) [N]")
+    tab_disp_m: float = Field(description="table: desired displacement y = x + z [m]")
+    tab_vel_mps: float = Field(description="table: desired velocity [m/s]")
+    tab_accel_mps2: float = Field(description="table: desired acceleration [m/s^2]")
+    tab_force_n: float = Field(description="table: desired AMD reaction on the floor [N]")
+
+
+MESSAGE_TYPES: tuple[type[_Msg], ...] = (Target, Feedback, State, Control, Hello, Bundle,
+                                         Targets)
 BY_ID: dict[int, type[_Msg]] = {m.TYPE_ID: m for m in MESSAGE_TYPES}
 BY_NAME: dict[str, type[_Msg]] = {m.__name__: m for m in MESSAGE_TYPES}
 

@@ -38,6 +38,7 @@ from protocol.messages import (
     Hello,
     State,
     Target,
+    Targets,
     json_schema,
 )
 from protocol.transport import Transport, TransportClosed
@@ -50,8 +51,9 @@ _SEQ_T = {
     Feedback.TYPE_ID: (2, 4),  # t_tx_ns
     State.TYPE_ID: (2, 3),
     Control.TYPE_ID: (2, 3),
+    Targets.TYPE_ID: (2, 3),
 }
-_GAP_COUNTED = (Target.TYPE_ID, Feedback.TYPE_ID, State.TYPE_ID)
+_GAP_COUNTED = (Target.TYPE_ID, Feedback.TYPE_ID, State.TYPE_ID, Targets.TYPE_ID)
 INVALID_SCHEMA = {"type": "string", "description": "bytes that did not decode as a message"}
 
 

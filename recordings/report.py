@@ -35,11 +35,14 @@ def load_series(path: Path) -> RunSeries:
     rows: dict[str, dict[int, list]] = {"State": {}, "actuator/target": {}, "table/target": {},
                                         "actuator/feedback": {}, "table/feedback": {}}
     for m in read_messages(path):
-        if m.msg_type not in ("State", "Target", "Feedback"):
+        if m.msg_type not in ("State", "Target", "Feedback", "Targets"):
             continue
         d = decode(m.payload)
         if m.msg_type == "State":
             rows["State"][d[2]] = d
+        elif m.msg_type == "Targets":  # both slaves' targets in one message
+            rows["actuator/target"][d[2]] = d[:4] + d[4:8]
+            rows["table/target"][d[2]] = d[:4] + d[8:12]
         else:
             slave, stream = m.topic.split("/")[-2:]
             rows[f"{slave}/{stream}"][d[2]] = d

@@ -221,6 +221,9 @@ class TimingConfig(_Frozen):
     afap_timeout_s: Positive = Field(5.0, description="afap: a slave silent this long aborts")
     handshake_timeout_s: Positive = Field(30.0, description="wait for all nodes before arming")
     spin_s: NonNeg = Field(0.0002, description="realtime: short spin before each tick [s]")
+    combined_targets: bool = Field(
+        True, description="send both slaves' targets in one put (rths/<run>/slaves/target) "
+        "instead of one put per slave")
     nice: int | None = Field(
         None, ge=-20, le=19, description="optional nice value of the master and slaves' threads "
         "(< 0 needs root); also env RTHS_NICE")

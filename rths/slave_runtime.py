@@ -37,7 +37,7 @@ from protocol.codec import (
     encode_fields,
     encode_model,
 )
-from protocol.messages import Control, Feedback, Hello, Target
+from protocol.messages import Control, Feedback, Hello, Target, Targets
 from protocol.transport import Transport, TransportClosed
 
 
@@ -56,6 +56,7 @@ class SlaveLoop(Protocol):
 
 
 _TID = Target.TYPE_ID
+_TSID = Targets.TYPE_ID
 _CID = Control.TYPE_ID
 _FB = Feedback.TYPE_ID
 _I_SEQ = TARGET_I["seq"]
@@ -83,7 +84,11 @@ class SlaveRuntime:
         self.end_reason = ""
         self._stop_watchdog = threading.Event()
         # declared once (configure)
-        self.chan = transport.subscribe(keys.target(run, node), capacity=4096)
+        # its own target stream (targets, controls) and the combined targets of all slaves
+        self.own_key = keys.target(run, node)
+        self.shared_key = keys.targets(run)
+        self.slot = 4 * keys.SLAVES.index(node) if node in keys.SLAVES else 0
+        self.chan = transport.subscribe(f"{keys.ROOT}/{run}/*/target", capacity=4096)
         self.pub = transport.publisher(keys.feedback(run, node), block=True)
         self._self_pub = transport.publisher(keys.target(run, node), realtime=False)
         transport.serve(keys.hello(run, node), self._hello)
@@ -125,6 +130,7 @@ class SlaveRuntime:
         put = self.pub.put
         now = time.time_ns
         mono = time.monotonic
+        own_key, shared_key, slot = self.own_key, self.shared_key, self.slot
         gc.collect()
         gc.freeze()
         gc.disable()
@@ -136,6 +142,9 @@ class SlaveRuntime:
                     self.end_reason = "transport closed"
                     break
                 t_rx = now()
+                k = rx.key
+                if k != own_key and k != shared_key:
+                    continue  # another slave's own stream
                 try:
                     m = decode(rx.payload)
                 except DecodeError as exc:
@@ -147,6 +156,18 @@ class SlaveRuntime:
                         self.state = "running"
                     self.last_rx = mono()
                     loop.step(m[_I_D], m[_I_V], m[_I_A], m[_I_F])
+                    fb[0] = m[_I_SEQ]
+                    fb[1] = t_rx
+                    fb[3:] = out
+                    fb[2] = now()
+                    put(encode_fields(_FB, fb))
+                    self.steps += 1
+                elif tid == _TSID:
+                    if self.state != "running":
+                        self.state = "running"
+                    self.last_rx = mono()
+                    o = slot
+                    loop.step(m[o + 4], m[o + 5], m[o + 6], m[o + 7])
                     fb[0] = m[_I_SEQ]
                     fb[1] = t_rx
                     fb[3:] = out

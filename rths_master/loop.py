@@ -48,6 +48,7 @@ from protocol.messages import (
     Feedback,
     Hello,
     State,
+    Targets,
 )
 from protocol.transport import WAKE, Transport, TransportClosed
 from rths.config import Config
@@ -56,6 +57,7 @@ from rths_master.model import MasterModel
 _FB = Feedback.TYPE_ID
 _ST = State.TYPE_ID
 _BUNDLE = Bundle.TYPE_ID
+_TARGETS = Targets.TYPE_ID
 _SEQ = FEEDBACK_I["seq"]
 _FB_BASE = FEEDBACK_I["disp_m"]
 _TRX = FEEDBACK_I["t_rx_ns"]
@@ -199,6 +201,9 @@ class MasterLoop:
         self.t_slave_tx = np.zeros((2, n + 1), dtype=np.int64)
         # declared once
         self.pub_t = [transport.publisher(keys.target(run, s), block=True) for s in SLAVES]
+        self.combined = cfg.timing.combined_targets
+        self.pub_both = (transport.publisher(keys.targets(run), block=True) if self.combined
+                         else None)
         self.pub_state = transport.publisher(keys.state(run), block=True)
         # recording.mode = "bundle": the exchange's wire bytes go to the recorder in one message
         self.bundle = cfg.recording.mode == "bundle"
@@ -287,6 +292,8 @@ class MasterLoop:
         put_a, put_t = self.pub_t[0].put, self.pub_t[1].put
         put_s = self.pub_state.put
         bundle = self.bundle
+        combined = self.combined
+        put_both = self.pub_both.put if self.pub_both is not None else None
         put_log = self.pub_log.put if self.pub_log is not None else None
         state = self._state
         now = time.time_ns
@@ -322,10 +329,15 @@ class MasterLoop:
                 col.arm(seq)
                 t_send = now()
                 t_sent_mono = mono()
-                b_a = encode_target(seq, t_send, act_t[0], act_t[1], act_t[2], act_t[3])
-                put_a(b_a)
-                b_t = encode_target(seq, t_send, tab_t[0], tab_t[1], tab_t[2], tab_t[3])
-                put_t(b_t)
+                if combined:
+                    put_both(encode_fields(_TARGETS, (seq, t_send, act_t[0], act_t[1], act_t[2],
+                                                      act_t[3], tab_t[0], tab_t[1], tab_t[2],
+                                                      tab_t[3])))
+                else:
+                    b_a = encode_target(seq, t_send, act_t[0], act_t[1], act_t[2], act_t[3])
+                    put_a(b_a)
+                    b_t = encode_target(seq, t_send, tab_t[0], tab_t[1], tab_t[2], tab_t[3])
+                    put_t(b_t)
                 if realtime:
                     # the feedback window is measured from the send, so a step that starts
                     # late (the master was descheduled) still gives the slaves their window
@@ -408,6 +420,11 @@ class MasterLoop:
                 # wait made afap 0-25 % slower)
                 put_s(encode_fields(_ST, state))
                 if bundle:
+                    if combined:  # the recording keeps one Target per slave and step
+                        b_a = encode_target(seq, t_send, act_t[0], act_t[1], act_t[2],
+                                            act_t[3])
+                        b_t = encode_target(seq, t_send, tab_t[0], tab_t[1], tab_t[2],
+                                            tab_t[3])
                     items = [["actuator/target", t_send, b_a], ["table/target", t_send, b_t]]
                     if got0:
                         items.append(["actuator/feedback", tr0, raw0])

@@ -226,5 +226,6 @@ def test_recording_mode_all_also_records_everything(tmp_path):
     n = {}
     for m in read_messages(tmp_path / "all.mcap"):
         n[m.msg_type] = n.get(m.msg_type, 0) + 1
-    assert n["Target"] == n["Feedback"] == 2 * s["steps"] and n["State"] == s["steps"]
-    assert "Bundle" not in n
+    # every message as published: the combined targets (one per step), both feedbacks, states
+    assert n["Targets"] == n["State"] == s["steps"] and n["Feedback"] == 2 * s["steps"]
+    assert "Bundle" not in n and "Target" not in n
