@@ -26,7 +26,7 @@ import time
 import numpy as np
 import zenoh
 
-from protocol.clock import apply_os_scheduling
+from rths.process import apply_os_scheduling
 
 PING_SIZE = 53  # len(encode_target(...)) for a typical step
 PONG_SIZE = 128  # len(encode_fields(Feedback...))

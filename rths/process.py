@@ -38,3 +38,45 @@ def run_with_signals(work: Callable[[], Any], on_signal: Callable[[str], None]) 
     if "error" in result:
         raise result["error"]
     return result.get("value")
+
+
+def apply_os_scheduling(nice: int | None = None, cpus: list[int] | None = None) -> dict:
+    """Optional OS scheduling for a node's timed loop: nice value and CPU affinity of *every*
+    thread of this process (Linux applies both per thread; Zenoh's I/O threads matter as much
+    as the Python loop). Reported, never required: what the OS refuses is returned as an error.
+
+    ``nice`` < 0 (root or CAP_SYS_NICE) lets the loop preempt ordinary work on a shared
+    machine; unlike SCHED_FIFO it cannot livelock Zenoh's spin-then-yield I/O threads (on this
+    VM, whole Zenoh processes under SCHED_FIFO spun at 95 % CPU and starved each other).
+    ``cpus``: e.g. isolated cores on a lab machine (``isolcpus=``); on two shared cores pinning
+    only removes choices from the scheduler. ``None`` leaves a setting alone. The environment
+    variables ``RTHS_NICE`` (int) and ``RTHS_CPUS`` (comma list) override the arguments.
+    """
+    import os
+
+    env_nice = os.environ.get("RTHS_NICE")
+    env_cpus = os.environ.get("RTHS_CPUS")
+    if env_nice:
+        nice = int(env_nice)
+    if env_cpus:
+        cpus = [int(c) for c in env_cpus.split(",") if c]
+    out: dict = {}
+    if nice is None and not cpus:
+        return out
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    for what, value in (("nice", nice), ("cpus", cpus)):
+        if value is None or value == []:
+            continue
+        try:
+            for tid in tids:
+                if what == "nice":
+                    os.setpriority(os.PRIO_PROCESS, tid, int(value))
+                else:
+                    os.sched_setaffinity(tid, value)
+            out[what] = value
+        except (OSError, AttributeError) as exc:
+            out[f"{what}_error"] = f"{type(exc).__name__}: {exc}"
+    return out

@@ -8,7 +8,7 @@ runtime connects it to a transport:
   stream), runs exactly one step of its loop per target and answers with a feedback that echoes
   the seq and carries its receive and send times;
 * optional OS scheduling (``nice``, ``cpus``; env ``RTHS_NICE`` / ``RTHS_CPUS``) is applied to
-  every thread when the loop starts (``protocol.clock.apply_os_scheduling``);
+  every thread when the loop starts (``rths.process.apply_os_scheduling``);
 * a watchdog thread notices a silent master (no target for ``watchdog_s`` once running) and
   wakes the loop with a local abort; on abort/end the loop ramps to its safe state.
 """
@@ -26,7 +26,6 @@ from collections.abc import Callable
 from typing import Protocol
 
 from protocol import PROTOCOL_VERSION, keys
-from protocol.clock import apply_os_scheduling
 from protocol.codec import (
     CONTROL_I,
     TARGET_I,
@@ -39,6 +38,7 @@ from protocol.codec import (
 )
 from protocol.messages import Control, Feedback, Hello, Target, Targets
 from protocol.transport import Transport, TransportClosed
+from rths.process import apply_os_scheduling
 
 
 class SlaveLoop(Protocol):

@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from protocol import PROTOCOL_VERSION, keys
-from protocol.clock import apply_os_scheduling
 from protocol.codec import (
     FEEDBACK_I,
     DecodeError,
@@ -52,6 +51,7 @@ from protocol.messages import (
 )
 from protocol.transport import WAKE, Transport, TransportClosed
 from rths.config import Config
+from rths.process import apply_os_scheduling
 from rths_master.model import MasterModel
 
 _FB = Feedback.TYPE_ID
@@ -315,8 +315,7 @@ class MasterLoop:
         next_prog = mono() + prog_every_ns
         n = self.n
         abort = None
-        res.os_scheduling = apply_os_scheduling(getattr(cfg.timing, "nice", None),
-                                                getattr(cfg.timing, "cpus", None))
+        res.os_scheduling = apply_os_scheduling(cfg.timing.nice, cfg.timing.cpus)
         gc.collect()
         gc.freeze()
         gc.disable()
