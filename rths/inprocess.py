@@ -22,12 +22,9 @@ from protocol.messages import FLAG_LIMIT_SWITCH, FLAG_STROKE
 from rths.config import Config
 from rths_master.ground import prepare_ground
 from rths_master.model import MasterModel
-from rths_master.summary import build_summary
+from rths_master.summary import REC_KEYS, build_summary
 from rths_slave_actuator.loop import ActuatorLoop
 from rths_slave_table.loop import TableLoop
-
-REC_KEYS = ("x", "v", "a", "a_abs", "delta_d", "delta_m", "f_m", "f_corr", "y_d", "y_m",
-            "a_table_m", "q_d", "q_m", "amd_stroke", "u")
 
 
 def run_inprocess(cfg: Config) -> tuple[dict, dict[str, np.ndarray]]:

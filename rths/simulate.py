@@ -19,12 +19,9 @@ from recordings.mcap_io import McapLogWriter
 from rths.config import Config, config_hash
 from rths_master.ground import prepare_ground
 from rths_master.model import MasterModel
-from rths_master.summary import build_summary
+from rths_master.summary import REC_KEYS, build_summary
 from rths_slave_actuator.loop import make_specimen
 from rths_slave_table.loop import AmdDrive
-
-REC_KEYS = ("x", "v", "a", "a_abs", "delta_d", "delta_m", "f_m", "f_corr", "y_d", "y_m",
-            "a_table_m", "q_d", "q_m", "amd_stroke", "u")
 
 
 def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",

@@ -60,7 +60,7 @@ _TSID = Targets.TYPE_ID
 _CID = Control.TYPE_ID
 _FB = Feedback.TYPE_ID
 _I_SEQ = TARGET_I["seq"]
-_I_D, _I_V, _I_A, _I_F = (TARGET_I[k] for k in ("disp_m", "vel_mps", "accel_mps2", "force_n"))
+_I_D = TARGET_I["disp_m"]  # then vel_mps, accel_mps2, force_n, in that order
 _I_CMD = CONTROL_I["command"]
 _I_REASON = CONTROL_I["reason"]
 
@@ -151,23 +151,13 @@ class SlaveRuntime:
                     self.rejects.add(str(exc))
                     continue
                 tid = m[0]
-                if tid == _TID:
+                if tid == _TID or tid == _TSID:
                     if self.state != "running":
                         self.state = "running"
                     self.last_rx = mono()
-                    loop.step(m[_I_D], m[_I_V], m[_I_A], m[_I_F])
-                    fb[0] = m[_I_SEQ]
-                    fb[1] = t_rx
-                    fb[3:] = out
-                    fb[2] = now()
-                    put(encode_fields(_FB, fb))
-                    self.steps += 1
-                elif tid == _TSID:
-                    if self.state != "running":
-                        self.state = "running"
-                    self.last_rx = mono()
-                    o = slot
-                    loop.step(m[o + 4], m[o + 5], m[o + 6], m[o + 7])
+                    # a Target has its fields at _I_D..; Targets has this slave's four at slot..
+                    o = _I_D if tid == _TID else _I_D + slot
+                    loop.step(m[o], m[o + 1], m[o + 2], m[o + 3])
                     fb[0] = m[_I_SEQ]
                     fb[1] = t_rx
                     fb[3:] = out

@@ -53,6 +53,7 @@ from protocol.transport import WAKE, Transport, TransportClosed
 from rths.config import Config
 from rths.process import apply_os_scheduling
 from rths_master.model import MasterModel
+from rths_master.summary import REC_KEYS
 
 _FB = Feedback.TYPE_ID
 _ST = State.TYPE_ID
@@ -187,11 +188,7 @@ class MasterLoop:
         n = model.n_steps
         self.n = n
         # per-step records (index = seq); preallocated
-        self.rec = {
-            name: np.zeros(n + 1)
-            for name in ("x", "v", "a", "a_abs", "delta_d", "delta_m", "f_m", "f_corr",
-                         "y_d", "y_m", "a_table_m", "q_d", "q_m", "amd_stroke", "u")
-        }
+        self.rec = {name: np.zeros(n + 1) for name in REC_KEYS}
         self.rtt = np.full((2, n + 1), -1, dtype=np.int64)
         self.period_ns = np.zeros(n + 1, dtype=np.int64)
         # the four time stamps of every exchange (protocol.clock): t1 master send, t2/t3 slave

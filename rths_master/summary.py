@@ -8,6 +8,9 @@ from rths.config import Config
 from rths.metrics import delay_xcorr, tracking_errors
 
 BUDGET_MS = 2.0
+# the per-step records (index = seq) every driver keeps and ``build_summary`` reads
+REC_KEYS = ("x", "v", "a", "a_abs", "delta_d", "delta_m", "f_m", "f_corr", "y_d", "y_m",
+            "a_table_m", "q_d", "q_m", "amd_stroke", "u")
 
 
 def tracking(desired_m: np.ndarray, measured_m: np.ndarray, dt_s: float) -> dict:

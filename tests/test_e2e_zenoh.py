@@ -229,3 +229,12 @@ def test_recording_mode_all_also_records_everything(tmp_path):
     # every message as published: the combined targets (one per step), both feedbacks, states
     assert n["Targets"] == n["State"] == s["steps"] and n["Feedback"] == 2 * s["steps"]
     assert "Bundle" not in n and "Target" not in n
+
+
+def test_per_slave_target_puts_give_the_same_states(two_afap_runs, tmp_path):
+    """timing.combined_targets = false (one Target put per slave) steps the same code."""
+    cfg = short_cfg(tmp_path, "timing.combined_targets=false")
+    code, s = run_distributed(cfg, pace="afap", out=tmp_path / "sep.mcap",
+                              summary=tmp_path / "sep.json", quiet=True)
+    assert code == 0 and s["recording"]["lost"] == 0
+    assert states(tmp_path / "sep.mcap") == states(two_afap_runs[0][2])
