@@ -16,7 +16,7 @@ from typing import Any
 import msgpack
 
 from protocol import PROTOCOL_VERSION
-from protocol.messages import BY_ID, MESSAGE_TYPES, Control, Feedback, State, Target
+from protocol.messages import BY_ID, MESSAGE_TYPES, Control, Feedback, State, Target, Targets
 
 
 class DecodeError(ValueError):
@@ -26,7 +26,30 @@ class DecodeError(ValueError):
 def _kind(annotation: Any) -> str:
     if annotation in (int, float, str):
         return {int: "i", float: "f", str: "s"}[annotation]
+    if annotation == list[float]:
+        return "F"  # list of finite floats (per DOF / per site)
+    if annotation == list[int]:
+        return "I"
     return "b"  # Bundle.items: list of (str, int, bytes)
+
+
+def _check_floats(v: Any) -> bool:
+    """A list of finite numbers (ints are made floats in place)."""
+    if type(v) is not list:
+        return False
+    for j, x in enumerate(v):
+        tx = type(x)
+        if tx is not float:
+            if tx is not int:
+                return False
+            v[j] = x = float(x)
+        if not _isfinite(x):
+            return False
+    return True
+
+
+def _check_ints(v: Any) -> bool:
+    return type(v) is list and all(type(x) is int for x in v)
 
 
 def _check_items(v: Any) -> bool:
@@ -53,6 +76,7 @@ TARGET_I = _index(Target)
 FEEDBACK_I = _index(Feedback)
 STATE_I = _index(State)
 CONTROL_I = _index(Control)
+TARGETS_I = _index(Targets)
 
 _packer = msgpack.Packer(use_bin_type=True, use_single_float=False)
 _pack = _packer.pack
@@ -112,6 +136,14 @@ def decode(data: bytes | bytearray | memoryview, expect: int | None = None) -> l
         elif k == "i":
             if tv is not int:
                 raise DecodeError(f"type {tid}: field {_FIELDS[tid][i - 2]} is not an integer")
+        elif k == "F":
+            if not _check_floats(v):
+                raise DecodeError(f"type {tid}: field {_FIELDS[tid][i - 2]} is not a list of "
+                                  f"finite numbers")
+        elif k == "I":
+            if not _check_ints(v):
+                raise DecodeError(f"type {tid}: field {_FIELDS[tid][i - 2]} is not a list of "
+                                  f"integers")
         elif k == "b":
             if not _check_items(v):
                 raise DecodeError(f"type {tid}: field {_FIELDS[tid][i - 2]} is not a list of "
@@ -155,5 +187,5 @@ class RejectCounter:
 __all__ = [
     "DecodeError", "decode", "encode_target", "encode_fields", "encode_model", "encode_control",
     "to_model", "to_dict", "type_name", "RejectCounter", "TARGET_I", "FEEDBACK_I", "STATE_I",
-    "CONTROL_I",
+    "CONTROL_I", "TARGETS_I",
 ]

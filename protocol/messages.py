@@ -55,26 +55,30 @@ class Feedback(_Msg):
 
 
 class State(_Msg):
-    """Master -> recorder, one per step: the numerical substructure after step ``seq``."""
+    """Master -> recorder, one per step: the numerical substructure after step ``seq``.
+
+    Per-DOF lists are in the model's DOF order (floor 1 first); per-site lists in the config's
+    site order (``sites``; the recording's ``run`` metadata names them)."""
 
     TYPE_ID: ClassVar[int] = 3
-    seq: int
+    seq: int = Field(description="step index k")
     t_ns: int = Field(description="master time at the end of the step [ns]")
-    disp_m: float = Field(description="story drift x [m]")
-    vel_mps: float = Field(description="x' [m/s]")
-    accel_mps2: float = Field(description="x'' relative [m/s^2]")
+    t_s: float = Field(description="simulated time k dt [s]")
+    disp_m: list[float] = Field(description="relative floor displacements x per DOF [m]")
+    vel_mps: list[float] = Field(description="x' per DOF [m/s]")
+    accel_mps2: list[float] = Field(description="x'' relative per DOF [m/s^2]")
+    abs_accel_mps2: list[float] = Field(description="x'' + z'' per DOF [m/s^2]")
     ground_accel_mps2: float = Field(description="z'' [m/s^2]")
     ground_disp_m: float = Field(description="z [m]")
-    force_meas_n: float = Field(description="measured specimen force f_m [N]")
-    force_corr_n: float = Field(description="corrected specimen force f~_m [N]")
-    restoring_n: float = Field(description="story restoring force R on the model [N]")
-    amd_force_n: float = Field(description="AMD force on the model [N]")
-    amd_cmd_n: float = Field(description="desired control force u = -G x' on the model [N]")
-    rtt_actuator_ns: int = Field(description="round trip of the actuator exchange [ns]; -1 miss")
-    rtt_table_ns: int = Field(description="round trip of the table exchange [ns]; -1 miss")
-    misses_actuator: int = Field(description="consecutive misses of the actuator")
-    misses_table: int = Field(description="consecutive misses of the table")
-    flags: int
+    restoring_n: list[float] = Field(description="restoring force R on the model per DOF [N]")
+    control_n: list[float] = Field(description="AMD forces on the model per DOF [N]")
+    force_meas_n: list[float] = Field(
+        description="measured force per site (specimen force f_m, AMD reaction q_m) [N]")
+    force_corr_n: list[float] = Field(
+        description="force per site after the force correction (f~_m; q_m unchanged) [N]")
+    rtt_ns: list[int] = Field(description="round trip per site [ns]; -1 miss")
+    misses: list[int] = Field(description="consecutive misses per site")
+    flags: int = Field(description="bit flags, see protocol.messages.FLAG_*")
 
 
 class Control(_Msg):
@@ -112,21 +116,15 @@ class Bundle(_Msg):
 
 
 class Targets(_Msg):
-    """Master -> both slaves in one put (``timing.combined_targets``): the step's targets of
-    the actuator and of the table, each slave reading its own four fields. One put instead of
-    two keeps the second slave from starting its step one put later."""
+    """Master -> every slave in one put (``timing.combined_targets``): the step's targets of all
+    sites, each slave reading its own four values (disp_m, vel_mps, accel_mps2, force_n, as in
+    ``Target``) at ``4 * site_index`` (the config's site order). One put instead of one per
+    site keeps the last slave from starting its step later than the first."""
 
     TYPE_ID: ClassVar[int] = 7
     seq: int = Field(description="step index k")
     t_ns: int = Field(description="master send time [ns]")
-    act_disp_m: float = Field(description="actuator: desired specimen deformation [m]")
-    act_vel_mps: float = Field(description="actuator: desired velocity [m/s]")
-    act_accel_mps2: float = Field(description="actuator: desired acceleration [m/s^2]")
-    act_force_n: float = Field(description="actuator: unused (0) [N]")
-    tab_disp_m: float = Field(description="table: desired displacement y = x + z [m]")
-    tab_vel_mps: float = Field(description="table: desired velocity [m/s]")
-    tab_accel_mps2: float = Field(description="table: desired acceleration [m/s^2]")
-    tab_force_n: float = Field(description="table: desired AMD reaction on the floor [N]")
+    values: list[float] = Field(description="per site: disp_m, vel_mps, accel_mps2, force_n")
 
 
 MESSAGE_TYPES: tuple[type[_Msg], ...] = (Target, Feedback, State, Control, Hello, Bundle,
@@ -158,3 +156,9 @@ def json_schema(model: type[_Msg]) -> dict[str, Any]:
 
 def json_schema_text(model: type[_Msg]) -> str:
     return json.dumps(json_schema(model), separators=(",", ":"))
+
+# the value fields of a site's target (after seq, t_ns) and of its feedback (after seq and the
+# two time stamps): the one place record columns, codecs and figures take their names from
+TARGET_VALUES: tuple[str, ...] = tuple(Target.model_fields)[2:]
+FEEDBACK_VALUES: tuple[str, ...] = tuple(Feedback.model_fields)[3:]
+FLAG_REFUSED = 1 << 7  # the slave refused a target beyond its limits (held instead)

@@ -1,8 +1,8 @@
 """Replay a recording: re-run the numerical substructure against the recorded measurements.
 
-The config is read from the recording's metadata; for every step the measured specimen force
-f_m and AMD reaction q_m the master used (``State.force_meas_n``, ``State.amd_force_n`` /
-s_amd) are fed to a fresh ``MasterModel``; the replayed states must equal the recorded ones
+The config is read from the recording's metadata; for every step the measured force of every
+site the master used (``State.force_meas_n``: specimen forces f_m, AMD reactions q_m) is fed
+to a fresh step core (``rths_master.core.StepCore.correct_forces``); the replayed states must equal the recorded ones
 bit for bit (same code, same inputs, IEEE arithmetic). A mismatch means the recording and
 this code disagree (another version, a different config, a corrupted file).
 """
@@ -27,8 +27,10 @@ class ReplayReport:
 
 
 def replay(path: Path, records_dir: str | None = None) -> ReplayReport:
+    import numpy as np
+
+    from rths_master.core import StepCore
     from rths_master.ground import prepare_ground
-    from rths_master.model import MasterModel
 
     meta = read_metadata(path)
     if "config" not in meta:
@@ -38,26 +40,25 @@ def replay(path: Path, records_dir: str | None = None) -> ReplayReport:
         data["ground_motion"]["records_dir"] = records_dir
     cfg = validate_config(data, f"{path} (metadata)")
     ag, zg = prepare_ground(cfg)
-    model = MasterModel(cfg, ag, zg)
+    pace = meta.get("run", {}).get("pace", "")
+    core = StepCore(cfg, ag, zg, force_correction=pace != "simulate")
     i_seq, i_x, i_v, i_a = (STATE_I[k] for k in ("seq", "disp_m", "vel_mps", "accel_mps2"))
-    i_f, i_amd = STATE_I["force_meas_n"], STATE_I["amd_force_n"]
-    s_amd = cfg.coupling.amd_force_scale
+    i_f = STATE_I["force_meas_n"]
     mismatches, first, worst, steps = 0, None, 0.0, 0
+    integ = core.integ
     for m in read_messages(path):
         if m.msg_type != "State":
             continue
         st = decode(m.payload)
-        seq = model.predict()
+        seq = core.predict()
         if seq != st[i_seq]:
             raise RecordingError(path, f"state seq {st[i_seq]} where {seq} was expected "
                                        f"(gap in the recording?)")
-        q_m = st[i_amd] / s_amd if cfg.amd_control.enabled else 0.0
-        model.correct(st[i_f], q_m)
-        integ = model.integ
+        core.correct_forces(st[i_f])
         steps = seq
-        d = abs(integ.x - st[i_x])
-        worst = max(worst, d)
-        if integ.x != st[i_x] or integ.v != st[i_v] or integ.a != st[i_a]:
+        x = integ.x.tolist()
+        worst = max(worst, float(np.max(np.abs(integ.x - np.asarray(st[i_x])))))
+        if x != st[i_x] or integ.v.tolist() != st[i_v] or integ.a.tolist() != st[i_a]:
             mismatches += 1
             if first is None:
                 first = seq

@@ -3,7 +3,7 @@
     rths run CONFIG [--pace afap|realtime] [--out FILE.mcap] [--summary FILE.json] [--set k=v]
     rths simulate CONFIG [--out FILE.mcap] [--summary FILE.json] [--set k=v]
     rths config show CONFIG [--set k=v] | rths config schema
-    rths node master|actuator|table|recorder CONFIG --run-id ID ...   (one node, one machine)
+    rths node master|recorder|SITE CONFIG --run-id ID ...   (one node, one machine)
     rths identify CONFIG [--slave actuator|table] [--json F] | rths delay CONFIG [--json F]
     rths latency --serve --listen EP --name NODE | rths latency --connect EP ... [--rate HZ]
     rths info FILE.mcap | rths recover IN OUT | rths export IN OUT | rths replay FILE.mcap
@@ -127,12 +127,15 @@ def cmd_node(args: argparse.Namespace) -> int:
         eps = dict(cfg.network.endpoints)
         eps[node] = ep
         cfg = cfg.model_copy(update={"network": cfg.network.model_copy(update={"endpoints": eps})})
-    if args.role in ("actuator", "table"):
+    if args.role not in ("master", "recorder"):
+        if args.role not in cfg.sites:
+            raise ConfigError(f"node {args.role!r}: not a site of this config (sites: "
+                              f"{', '.join(cfg.site_names())}; or master, recorder)")
         return nodes.run_slave(args.role, cfg, args.run_id)
     if args.role == "recorder":
         out = Path(args.out or Path(cfg.run.out_dir) / args.run_id / "recording.mcap")
         return nodes.run_recorder(cfg, args.run_id, out, Path(args.stats) if args.stats else None)
-    need = tuple(n for n in ("actuator", "table", "recorder") if n not in args.without)
+    need = tuple(n for n in (*cfg.site_names(), "recorder") if n not in args.without)
     return nodes.run_master(cfg, args.run_id, Path(args.summary) if args.summary else None,
                             pace=args.pace, progress=args.progress, need=need)
 
@@ -204,7 +207,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_config)
 
     p = sub.add_parser("node", help="run one node of a test (for separate machines)")
-    p.add_argument("role", choices=("master", "actuator", "table", "recorder"))
+    p.add_argument("role", metavar="NODE",
+                   help="master, recorder, or a site name of the config (actuator, table, ...)")
     _common(p)
     p.add_argument("--run-id", required=True, help="same on every node of the test")
     p.add_argument("--endpoint", action="append", default=[], metavar="NODE=ENDPOINT",

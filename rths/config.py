@@ -64,16 +64,6 @@ class StructureConfig(_Frozen):
     integrator: Literal["chen-ricles"] = "chen-ricles"
 
 
-class CouplingConfig(_Frozen):
-    """Fig. 4: specimen deformation delta = disp_scale * x, story force R = force_scale * f_m."""
-
-    disp_scale: Positive = Field(0.5, description="specimen deformation per story drift [-]")
-    force_scale: Positive = Field(4.0, description="story restoring force per specimen force [-]")
-    amd_force_scale: Positive = Field(
-        20.0, description="force on the model per newton of physical AMD reaction [-]"
-    )
-
-
 class AmdControlConfig(_Frozen):
     enabled: bool = Field(True, description="velocity feedback u = -G x' through the AMD")
     gain_n_s_per_m: NonNeg = Field(120_000.0, description="G [N s/m], on the model")
@@ -163,10 +153,23 @@ class RCColumnConfig(_Frozen):
     force_noise_std_n: NonNeg = Field(0.0, description="load cell noise [N]")
 
 
-class ActuatorSlaveConfig(_Frozen):
+class ActuatorSite(_Frozen):
+    """A hydraulic actuator that deforms a specimen standing in for one story of the model.
+
+    Setup (Fig. 4 of the paper): specimen deformation delta = disp_scale * d_s with d_s the
+    drift of story ``story`` (x_s - x_{s-1}, x_0 = 0); the story's restoring force on the model
+    is force_scale * f~_m (f~_m: the measured force after the force correction)."""
+
+    kind: Literal["actuator"] = "actuator"
+    story: int = Field(1, ge=1, description="story of the model the specimen stands in (1-based)")
+    disp_scale: Positive = Field(0.5, description="specimen deformation per story drift [-]")
+    force_scale: Positive = Field(4.0, description="story restoring force per specimen force [-]")
     controller: PidConfig = PidConfig()
     plant: HydraulicPlantConfig = HydraulicPlantConfig()
     specimen: RCColumnConfig = RCColumnConfig()
+
+
+ActuatorSlaveConfig = ActuatorSite  # the name before sites (one actuator)
 
 
 class TablePlantConfig(_ServoPlantConfig):
@@ -205,11 +208,27 @@ class AmdPlantConfig(_Frozen):
         return self
 
 
-class TableSlaveConfig(_Frozen):
+class TableSite(_Frozen):
+    """A shaking table that reproduces the absolute motion of one floor, carrying an AMD.
+
+    Setup: table target y = x_f + z (floor ``floor``), its acceleration x''_f + z''; the AMD
+    command is the desired reaction q_d = u / amd_force_scale with u = -G x'_f (``amd_control``);
+    the measured reaction q_m acts on floor f of the model as amd_force_scale * q_m."""
+
+    kind: Literal["table"] = "table"
+    floor: int = Field(1, ge=1, description="floor (model DOF, 1-based) the table reproduces")
+    amd_force_scale: Positive = Field(
+        20.0, description="force on the model per newton of physical AMD reaction [-]")
     # P and tau from `rths delay --slave table`: about 11 ms left at 2 Hz, like the actuator
     controller: PidConfig = PidConfig(p_gain=1.5, ti_s=0.05, tsc_tau_s=0.012, output_limit_m=0.15)
     plant: TablePlantConfig = TablePlantConfig()
     amd: AmdPlantConfig = AmdPlantConfig()
+
+
+TableSlaveConfig = TableSite  # the name before sites (one table)
+SiteConfig = Annotated[ActuatorSite | TableSite, Field(discriminator="kind")]
+SITE_KINDS = ("actuator", "table")
+RESERVED_NODE_NAMES = ("master", "recorder", "slaves")
 
 
 class TimingConfig(_Frozen):
@@ -232,25 +251,23 @@ class TimingConfig(_Frozen):
         "lab machine); also env RTHS_CPUS=0,1")
 
 
+def default_endpoints(nodes: list[str]) -> dict[str, str]:
+    """Loopback endpoints on consecutive ports from 7447, in node order."""
+    return {n: f"tcp/127.0.0.1:{7447 + i}" for i, n in enumerate(nodes)}
+
+
 class NetworkConfig(_Frozen):
     """Zenoh peer mode, explicit endpoints, multicast scouting off."""
 
     endpoints: dict[str, str] = Field(
-        default_factory=lambda: {
-            "master": "tcp/127.0.0.1:7447",
-            "actuator": "tcp/127.0.0.1:7448",
-            "table": "tcp/127.0.0.1:7449",
-            "recorder": "tcp/127.0.0.1:7450",
-        },
-        description="listen endpoint per node; each node connects to all the others",
-    )
+        default_factory=lambda: default_endpoints(["master", "actuator", "table", "recorder"]),
+        description="listen endpoint per node (master, every site, recorder); each node "
+        "connects to all the others. Default: loopback ports from 7447 in the order master, "
+        "sites, recorder")
 
     @field_validator("endpoints")
     @classmethod
-    def _roles(cls, v: dict[str, str]) -> dict[str, str]:
-        missing = {"master", "actuator", "table", "recorder"} - set(v)
-        if missing:
-            raise ValueError(f"missing endpoints for {sorted(missing)}")
+    def _form(cls, v: dict[str, str]) -> dict[str, str]:
         for node, ep in v.items():
             if "/" not in ep:
                 raise ValueError(f"{node}: endpoint {ep!r} is not of the form proto/host:port")
@@ -265,18 +282,102 @@ class RecordingConfig(_Frozen):
         "to rths/<run>/** (every message anyone publishes, at some cost in latency)")
 
 
+def _default_sites() -> dict[str, Any]:
+    return {"actuator": ActuatorSite(), "table": TableSite()}
+
+
+def upgrade_legacy(data: dict[str, Any]) -> dict[str, Any]:
+    """Map the one-actuator-one-table form (sections ``actuator``, ``table``, ``coupling``) onto
+    ``sites``; the result has no legacy keys. A file may mix both forms: legacy sections merge
+    into the sites of the same name (so ``--set actuator.plant.stroke_m=...`` still works)."""
+    if not isinstance(data, dict):
+        return data
+    legacy = {k: data[k] for k in ("actuator", "table", "coupling") if k in data}
+    out = {k: v for k, v in data.items() if k not in legacy}
+    sites = out.get("sites")
+    if sites is None:
+        sites = {"actuator": {"kind": "actuator"}, "table": {"kind": "table"}}
+    elif not isinstance(sites, dict):
+        return out  # pydantic reports the type error
+    sites = {name: (dict(s) if isinstance(s, dict) else s) for name, s in sites.items()}
+    for name in ("actuator", "table"):
+        if name in legacy:
+            base = sites.setdefault(name, {"kind": name})
+            if isinstance(base, dict) and isinstance(legacy[name], dict):
+                base.update(legacy[name])
+    c = legacy.get("coupling")
+    if isinstance(c, dict):
+        for key, site in (("disp_scale", "actuator"), ("force_scale", "actuator"),
+                          ("amd_force_scale", "table")):
+            if key in c and isinstance(sites.get(site), dict):
+                sites[site][key] = c[key]
+    for name, s in sites.items():
+        if isinstance(s, dict) and "kind" not in s and name in SITE_KINDS:
+            s["kind"] = name  # a site called "actuator" or "table" is of that kind
+    out["sites"] = sites
+    net = out.get("network")
+    if not isinstance(net, dict) or "endpoints" not in net:
+        net = dict(net) if isinstance(net, dict) else {}
+        net["endpoints"] = default_endpoints(["master", *sites, "recorder"])
+        out["network"] = net
+    return out
+
+
 class Config(_Frozen):
     run: RunConfig = RunConfig()
     ground_motion: GroundMotionConfig = GroundMotionConfig()
     structure: StructureConfig = StructureConfig()
-    coupling: CouplingConfig = CouplingConfig()
     amd_control: AmdControlConfig = AmdControlConfig()
     force_correction: ForceCorrectionConfig = ForceCorrectionConfig()
-    actuator: ActuatorSlaveConfig = ActuatorSlaveConfig()
-    table: TableSlaveConfig = TableSlaveConfig()
+    sites: dict[str, SiteConfig] = Field(
+        default_factory=_default_sites,
+        description="the slaves of the test by name (node name and key segment "
+        "rths/<run>/<site>/...), each of a kind with its own setup, controller, plant, limits")
     timing: TimingConfig = TimingConfig()
     network: NetworkConfig = NetworkConfig()
     recording: RecordingConfig = RecordingConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy(cls, data: Any) -> Any:
+        return upgrade_legacy(data)
+
+    @model_validator(mode="after")
+    def _sites(self) -> Config:
+        if not self.sites:
+            raise ValueError("sites: a test needs at least one site")
+        for name, site in self.sites.items():
+            bad = set(name) & set("/*$#?@ \t.")
+            if not name or bad or name in RESERVED_NODE_NAMES:
+                raise ValueError(f"sites: {name!r} is not a usable site name (key-safe, not "
+                                 f"{', '.join(RESERVED_NODE_NAMES)})")
+            if site.kind == "actuator" and site.story > self.n_stories:
+                raise ValueError(f"sites.{name}.story = {site.story}: the model has "
+                                 f"{self.n_stories} stor{'y' if self.n_stories == 1 else 'ies'}")
+            if site.kind == "table" and site.floor > self.n_dof:
+                raise ValueError(f"sites.{name}.floor = {site.floor}: the model has "
+                                 f"{self.n_dof} floor(s)")
+        stories = [s.story for s in self.sites.values() if s.kind == "actuator"]
+        dup = {s for s in stories if stories.count(s) > 1}
+        if dup:
+            raise ValueError(f"sites: more than one actuator site on story {sorted(dup)}")
+        missing = [n for n in ("master", *self.sites, "recorder")
+                   if n not in self.network.endpoints]
+        if missing:
+            raise ValueError(f"network.endpoints: no endpoint for {', '.join(missing)}")
+        return self
+
+    @property
+    def n_dof(self) -> int:
+        return 1
+
+    @property
+    def n_stories(self) -> int:
+        return 1
+
+    def site_names(self, kind: str | None = None) -> list[str]:
+        """Site names in config order (the order of per-site lists on the wire)."""
+        return [n for n, s in self.sites.items() if kind is None or s.kind == kind]
 
 
 class ConfigError(ValueError):

@@ -22,20 +22,18 @@ def _log(node: str, msg: str) -> None:
 
 def run_slave(node: str, cfg: Config, run_id: str) -> int:
     from protocol.zenoh_transport import open_node
+    from rths.site_loops import make_loop
     from rths.slave_runtime import SlaveRuntime
 
-    if node == "actuator":
-        from rths_slave_actuator.loop import ActuatorLoop
-        loop = ActuatorLoop(cfg.actuator, cfg.run.dt_s, seed=cfg.run.seed)
-    elif node == "table":
-        from rths_slave_table.loop import TableLoop
-        loop = TableLoop(cfg.table, cfg.run.dt_s, seed=cfg.run.seed + 100)
-    else:
-        raise ValueError(f"unknown slave {node!r}")
+    if node not in cfg.sites:
+        raise ValueError(f"unknown site {node!r}: the config's sites are "
+                         f"{', '.join(cfg.site_names())}")
+    loop = make_loop(cfg, node)
     with open_node(node, cfg.network.endpoints) as t:
         rt = SlaveRuntime(node, run_id, loop, t, config_hash(cfg),
                           watchdog_s=max(5.0, 2 * cfg.timing.afap_timeout_s),
-                          nice=cfg.timing.nice, cpus=cfg.timing.cpus)
+                          nice=cfg.timing.nice, cpus=cfg.timing.cpus,
+                          site_index=cfg.site_names().index(node))
 
         def stop(sig: str) -> None:
             _log(node, f"{sig}: stopping")
@@ -75,37 +73,37 @@ def run_recorder(cfg: Config, run_id: str, out: Path, stats_path: Path | None) -
 
 
 def run_master(cfg: Config, run_id: str, summary_path: Path | None, pace: str | None = None,
-               progress: str = "jsonl", need: tuple[str, ...] = ("actuator", "table",
-                                                                 "recorder")) -> int:
+               progress: str = "jsonl", need: tuple[str, ...] | None = None) -> int:
     from protocol.zenoh_transport import open_node
+    from rths_master.core import StepCore
     from rths_master.ground import prepare_ground
     from rths_master.loop import HandshakeError, MasterLoop, dump_progress_jsonl
-    from rths_master.model import MasterModel
     from rths_master.summary import build_summary
 
     pace = pace or cfg.run.pace
     ag, zg = prepare_ground(cfg)
-    model = MasterModel(cfg, ag, zg)
+    core = StepCore(cfg, ag, zg)
     with open_node("master", cfg.network.endpoints) as t:
-        loop = MasterLoop(cfg, model, t, run_id, config_hash(cfg), pace=pace,
+        loop = MasterLoop(cfg, core, t, run_id, config_hash(cfg), pace=pace,
                           progress=dump_progress_jsonl if progress == "jsonl" else None)
         try:
             hellos = loop.handshake(need)
         except HandshakeError as exc:
             _log("master", f"handshake failed: {exc}")
             summary = build_summary(cfg, pace, "aborted", f"handshake failed: {exc}", 0,
-                                    loop.rec, loop.rtt, 0, 0.0)
+                                    core.rec, loop.rtt, 0, 0.0, core.stories)
             _write(summary_path, summary)
             return 2
-        _log("master", f"handshake ok with {', '.join(sorted(hellos))}; running {model.n_steps} "
+        _log("master", f"handshake ok with {', '.join(sorted(hellos))}; running {core.n_steps} "
              f"steps at dt = {cfg.run.dt_s * 1e3:g} ms, pace {pace}")
+
         def stop(sig: str) -> None:
             loop.stop_reason = f"stopped by {sig}"
 
         res = run_with_signals(loop.run, stop)
         loop.close()
-    summary = build_summary(cfg, pace, res.status, res.abort_reason, res.steps, loop.rec,
-                            loop.rtt, sum(res.misses), res.wall_s)
+    summary = build_summary(cfg, pace, res.status, res.abort_reason, res.steps, core.rec,
+                            loop.rtt, sum(res.misses), res.wall_s, core.stories)
     summary["latency"].update(loop.latency_section(res.steps))
     summary["latency"]["os_scheduling"] = res.os_scheduling
     summary["amd_limit_tripped_step"] = res.amd_limit_tripped_step

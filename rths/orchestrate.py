@@ -1,7 +1,7 @@
 """``rths run``: the four nodes as separate OS processes on this machine, over Zenoh.
 
 Writes the resolved config (with free loopback ports unless ``ports="config"``) to the run
-folder, starts recorder, actuator, table and master (``spawn``-style: fresh interpreters),
+folder, starts the recorder, one slave per site and the master (``spawn``-style: fresh interpreters),
 shows the master's progress, waits, and merges the recorder's statistics into the summary.
 """
 
@@ -57,11 +57,11 @@ def plan_paths(cfg: Config, run_id: str, out: Path | None, summary: Path | None)
 
 
 def with_loopback_ports(cfg: Config) -> Config:
-    ports = free_ports(4)
+    nodes = ["master", *cfg.site_names(), "recorder"]
+    ports = free_ports(len(nodes))
     data = cfg.model_dump(mode="json")
     data["network"]["endpoints"] = {
-        n: f"tcp/127.0.0.1:{p}" for n, p in zip(("master", "actuator", "table", "recorder"),
-                                                  ports, strict=True)}
+        n: f"tcp/127.0.0.1:{p}" for n, p in zip(nodes, ports, strict=True)}
     return validate_config(data, "<resolved>")
 
 
@@ -125,8 +125,8 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
             stdout=stdout or logs[role], stderr=logs[role], text=True)
 
     start("recorder", "--out", str(paths.mcap), "--stats", str(paths.recorder_stats))
-    start("actuator")
-    start("table")
+    for site in cfg.site_names():
+        start(site)
     start("master", "--summary", str(paths.summary), "--progress", "jsonl",
           *(["--pace", pace] if pace else []), stdout=subprocess.PIPE)
     from rths_master.ground import prepare_ground
@@ -148,7 +148,7 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
         prog.stop()
     # the slaves and the recorder end on the master's end/abort; give them time, then stop
     deadline = time.monotonic() + node_timeout_s
-    for role in ("recorder", "actuator", "table"):
+    for role in ("recorder", *cfg.site_names()):
         p = procs[role]
         try:
             p.wait(max(0.1, deadline - time.monotonic()))

@@ -29,6 +29,7 @@ from protocol import PROTOCOL_VERSION, keys
 from protocol.codec import (
     CONTROL_I,
     TARGET_I,
+    TARGETS_I,
     DecodeError,
     RejectCounter,
     decode,
@@ -61,6 +62,7 @@ _CID = Control.TYPE_ID
 _FB = Feedback.TYPE_ID
 _I_SEQ = TARGET_I["seq"]
 _I_D = TARGET_I["disp_m"]  # then vel_mps, accel_mps2, force_n, in that order
+_I_VALUES = TARGETS_I["values"]
 _I_CMD = CONTROL_I["command"]
 _I_REASON = CONTROL_I["reason"]
 
@@ -69,7 +71,7 @@ class SlaveRuntime:
     def __init__(self, node: str, run: str, loop: SlaveLoop, transport: Transport,
                  config_hash: str, *, watchdog_s: float = 5.0,
                  log: Callable[[str], None] | None = None, nice: int | None = None,
-                 cpus: list[int] | None = None) -> None:
+                 cpus: list[int] | None = None, site_index: int = 0) -> None:
         self.node = node
         self.run_id = run
         self.loop = loop
@@ -87,7 +89,8 @@ class SlaveRuntime:
         # its own target stream (targets, controls) and the combined targets of all slaves
         self.own_key = keys.target(run, node)
         self.shared_key = keys.targets(run)
-        self.slot = 4 * keys.SLAVES.index(node) if node in keys.SLAVES else 0
+        # this site's four values in a Targets message (the config's site order)
+        self.slot = 4 * site_index
         self.chan = transport.subscribe(f"{keys.ROOT}/{run}/*/target", capacity=4096)
         self.pub = transport.publisher(keys.feedback(run, node), block=True)
         self._self_pub = transport.publisher(keys.target(run, node), realtime=False)
@@ -155,9 +158,15 @@ class SlaveRuntime:
                     if self.state != "running":
                         self.state = "running"
                     self.last_rx = mono()
-                    # a Target has its fields at _I_D..; Targets has this slave's four at slot..
-                    o = _I_D if tid == _TID else _I_D + slot
-                    loop.step(m[o], m[o + 1], m[o + 2], m[o + 3])
+                    # a Target has its fields at _I_D..; Targets has this site's four at slot..
+                    if tid == _TID:
+                        loop.step(m[_I_D], m[_I_D + 1], m[_I_D + 2], m[_I_D + 3])
+                    else:
+                        v = m[_I_VALUES]
+                        if len(v) < slot + 4:
+                            self.rejects.add(f"Targets with {len(v)} values: no site {slot // 4}")
+                            continue
+                        loop.step(v[slot], v[slot + 1], v[slot + 2], v[slot + 3])
                     fb[0] = m[_I_SEQ]
                     fb[1] = t_rx
                     fb[3:] = out

@@ -1,11 +1,15 @@
 """The master's step loop: pacing, target/feedback exchange, deadline-miss policy, states.
 
-Per step k -> k+1:
-  1. ``model.predict()``; 2. publish both targets (seq = k+1, master send time);
-  3. wait for both feedbacks until the deadline (afap: ``afap_timeout_s``; realtime:
-     ``deadline_fraction * dt`` after the tick); a missing one is a *miss*: hold its last value;
-  4. ``model.correct(f_m, q_m)``; 5. publish the state; 6. realtime: sleep to the next tick
-     t0 + (k+1) dt (sleep until ``spin_s`` before, then a short spin).
+The step itself (predict, every site's targets, correct, the safety policy, the record) is
+the step core's (``rths_master.core.StepCore``); this module only moves targets and feedback
+over the transport and keeps time. Per step k -> k+1:
+  1. ``core.predict()``; 2. publish every site's targets (seq = k+1, master send time; one
+     ``Targets`` put for all sites by default);
+  3. wait for every site's feedback until the deadline (afap: ``afap_timeout_s``; realtime:
+     ``deadline_fraction * dt`` after the send); a missing one is a *miss* (held by the core);
+  4. ``core.correct(...)``; 5. publish the state (and the recorder's bundle);
+  6. ``core.check()``; 7. realtime: sleep to the next tick t0 + (k+1) dt (sleep until
+     ``spin_s`` before, then a short spin).
 
 Feedback is received by one thread blocking on the feedback channel (``recv()`` releases the
 GIL); it hands each sample to the loop through per-slave slots and a ``threading.Event``.
@@ -36,35 +40,23 @@ from protocol.codec import (
     decode,
     encode_control,
     encode_fields,
-    encode_target,
     to_model,
 )
-from protocol.messages import (
-    FLAG_HELD,
-    FLAG_LIMIT_SWITCH,
-    FLAG_STROKE,
-    Bundle,
-    Feedback,
-    Hello,
-    State,
-    Targets,
-)
+from protocol.messages import Bundle, Feedback, Hello, State, Target, Targets
 from protocol.transport import WAKE, Transport, TransportClosed
 from rths.config import Config
 from rths.process import apply_os_scheduling
-from rths_master.model import MasterModel
-from rths_master.summary import REC_KEYS
+from rths_master.core import StepCore
 
 _FB = Feedback.TYPE_ID
 _ST = State.TYPE_ID
+_TG = Target.TYPE_ID
 _BUNDLE = Bundle.TYPE_ID
 _TARGETS = Targets.TYPE_ID
 _SEQ = FEEDBACK_I["seq"]
 _FB_BASE = FEEDBACK_I["disp_m"]
 _TRX = FEEDBACK_I["t_rx_ns"]
 _TTX = FEEDBACK_I["t_tx_ns"]
-N_FB = len(Feedback.model_fields) - 3  # disp_m .. flags
-SLAVES = ("actuator", "table")
 
 
 class HandshakeError(RuntimeError):
@@ -72,20 +64,23 @@ class HandshakeError(RuntimeError):
 
 
 class FeedbackCollector:
-    """Receiver thread: decodes feedback, keeps the one for the expected seq per slave."""
+    """Decodes feedback and keeps, per site, the one that answers the expected seq."""
 
-    def __init__(self, channel, run: str) -> None:
+    def __init__(self, channel, run: str, sites: list[str]) -> None:
         self.ch = channel
-        self.index = {keys.feedback(run, s): i for i, s in enumerate(SLAVES)}
+        n = len(sites)
+        self.n = n
+        self.index = {keys.feedback(run, s): i for i, s in enumerate(sites)}
         self.lock = threading.Lock()
         self.event = threading.Event()
         self.expected = -1
-        self.got = [False, False]
-        self.slot: list[list | None] = [None, None]
-        self.raw: list[bytes] = [b"", b""]
-        self.t_rx = [0, 0]
-        self.late = [0, 0]
-        self.streams = tuple(f"{s}/feedback" for s in SLAVES)
+        self.got = [False] * n
+        self.n_got = 0
+        self.slot: list[list | None] = [None] * n
+        self.raw: list[bytes] = [b""] * n
+        self.t_rx = [0] * n
+        self.late = [0] * n
+        self.streams = tuple(f"{s}/feedback" for s in sites)
         # feedback that came too late (or twice): still forwarded to the recorder
         self.late_items: list[list] = []
         self.rejects = RejectCounter()
@@ -97,7 +92,10 @@ class FeedbackCollector:
     def arm(self, seq: int) -> None:
         with self.lock:
             self.expected = seq
-            self.got[0] = self.got[1] = False
+            got = self.got
+            for i in range(self.n):
+                got[i] = False
+            self.n_got = 0
             self.event.clear()
 
     def _take(self, rx, t: int) -> None:
@@ -119,7 +117,8 @@ class FeedbackCollector:
         self.raw[i] = rx.payload
         self.t_rx[i] = t
         self.got[i] = True
-        if self.got[0] and self.got[1]:
+        self.n_got += 1
+        if self.n_got == self.n:
             self.event.set()
 
     def _run(self) -> None:
@@ -136,15 +135,15 @@ class FeedbackCollector:
                 self._take(rx, t)
 
     def collect(self, timeout_s: float) -> bool:
-        """afap pacing: receive on the calling thread (no hand-off between threads) until both
-        feedbacks of the expected seq are in; False after ``timeout_s`` without them (a
+        """afap pacing: receive on the calling thread (no hand-off between threads) until every
+        site's feedback of the expected seq is in; False after ``timeout_s`` without them (a
         watchdog ``wake()``s the channel so a silent slave cannot block this forever)."""
         now = time.time_ns
         mono = time.monotonic
         t_end = mono() + timeout_s
-        got = self.got
         recv = self.ch.recv
-        while not (got[0] and got[1]):
+        n = self.n
+        while self.n_got < n:
             try:
                 rx = recv()
             except TransportClosed:
@@ -162,8 +161,8 @@ class RunResult:
     status: str = "completed"
     abort_reason: str | None = None
     steps: int = 0
-    misses: list[int] = field(default_factory=lambda: [0, 0])
-    late: list[int] = field(default_factory=lambda: [0, 0])
+    misses: list[int] = field(default_factory=list)  # per site, config order
+    late: list[int] = field(default_factory=list)
     rejected: int = 0
     overruns: int = 0  # realtime: times the loop fell more than a period behind its clock
     wall_s: float = 0.0
@@ -173,41 +172,42 @@ class RunResult:
 
 
 class MasterLoop:
-    def __init__(self, cfg: Config, model: MasterModel, transport: Transport, run: str,
+    def __init__(self, cfg: Config, core: StepCore, transport: Transport, run: str,
                  config_hash: str, *, pace: str | None = None,
                  progress: Callable[[dict], None] | None = None,
                  progress_every_s: float = 0.25) -> None:
         self.cfg = cfg
-        self.model = model
+        self.core = core
         self.t = transport
         self.run_id = run
         self.config_hash = config_hash
         self.pace = pace or cfg.run.pace
         self.progress = progress
         self.progress_every_s = progress_every_s
-        n = model.n_steps
+        self.sites = list(core.names)
+        ns = len(self.sites)
+        n = core.n_steps
         self.n = n
-        # per-step records (index = seq); preallocated
-        self.rec = {name: np.zeros(n + 1) for name in REC_KEYS}
-        self.rtt = np.full((2, n + 1), -1, dtype=np.int64)
+        self.rec = core.rec
+        self.rtt = np.full((ns, n + 1), -1, dtype=np.int64)
         self.period_ns = np.zeros(n + 1, dtype=np.int64)
         # the four time stamps of every exchange (protocol.clock): t1 master send, t2/t3 slave
         # receive/send (slave clock), t4 = t1 + rtt
         self.t_send = np.zeros(n + 1, dtype=np.int64)
-        self.t_slave_rx = np.zeros((2, n + 1), dtype=np.int64)
-        self.t_slave_tx = np.zeros((2, n + 1), dtype=np.int64)
+        self.t_slave_rx = np.zeros((ns, n + 1), dtype=np.int64)
+        self.t_slave_tx = np.zeros((ns, n + 1), dtype=np.int64)
         # declared once
-        self.pub_t = [transport.publisher(keys.target(run, s), block=True) for s in SLAVES]
+        self.pub_t = [transport.publisher(keys.target(run, s), block=True) for s in self.sites]
         self.combined = cfg.timing.combined_targets
-        self.pub_both = (transport.publisher(keys.targets(run), block=True) if self.combined
-                         else None)
+        self.pub_all = (transport.publisher(keys.targets(run), block=True) if self.combined
+                        else None)
         self.pub_state = transport.publisher(keys.state(run), block=True)
         # recording.mode = "bundle": the exchange's wire bytes go to the recorder in one message
         self.bundle = cfg.recording.mode == "bundle"
         self.pub_log = (transport.publisher(keys.key(run, "master", "log"), block=True)
                         if self.bundle else None)
         self.fb_chan = transport.subscribe(f"rths/{run}/*/feedback", capacity=4096)
-        self.collector = FeedbackCollector(self.fb_chan, run)
+        self.collector = FeedbackCollector(self.fb_chan, run, self.sites)
         transport.serve(keys.hello(run, "master"), self._hello)
         transport.liveliness(keys.alive(run, "master"))
         self._state = [0] * len(State.model_fields)
@@ -223,10 +223,11 @@ class MasterLoop:
                                   host=socket.gethostname(), info="{}"))
 
     # -- handshake ---------------------------------------------------------------------------
-    def handshake(self, need: tuple[str, ...] = ("actuator", "table", "recorder"),
+    def handshake(self, need: tuple[str, ...] | None = None,
                   timeout_s: float | None = None) -> dict[str, dict]:
         """Wait until every node in ``need`` answers its hello with our version and hash."""
         timeout_s = timeout_s or self.cfg.timing.handshake_timeout_s
+        need = tuple(need) if need is not None else (*self.sites, "recorder")
         t_end = time.monotonic() + timeout_s
         seen: dict[str, dict] = {}
         while True:
@@ -260,8 +261,10 @@ class MasterLoop:
     # -- run ---------------------------------------------------------------------------------
     def run(self, hellos: dict | None = None) -> RunResult:
         cfg = self.cfg
-        res = RunResult(hellos=hellos or {})
-        model = self.model
+        core = self.core
+        names = self.sites
+        ns = len(names)
+        res = RunResult(hellos=hellos or {}, misses=core.misses)
         col = self.collector
         realtime = self.pace == "realtime"
         wd_stop = threading.Event()
@@ -274,24 +277,20 @@ class MasterLoop:
         for p in self.pub_t:
             p.put(encode_control(0, time.time_ns(), "arm"))
         self.pub_state.put(encode_control(0, time.time_ns(), "start"))
-        rec = self.rec
-        r_x, r_v, r_a, r_aabs = rec["x"], rec["v"], rec["a"], rec["a_abs"]
-        r_dd, r_dm, r_fm, r_fc = rec["delta_d"], rec["delta_m"], rec["f_m"], rec["f_corr"]
-        r_yd, r_ym, r_at, r_qd, r_qm = rec["y_d"], rec["y_m"], rec["a_table_m"], rec["q_d"], \
-            rec["q_m"]
-        r_st, r_u = rec["amd_stroke"], rec["u"]
-        rtt0, rtt1 = self.rtt[0], self.rtt[1]
+        rtt = [self.rtt[i] for i in range(ns)]
+        srx = [self.t_slave_rx[i] for i in range(ns)]
+        stx = [self.t_slave_tx[i] for i in range(ns)]
         t_sends = self.t_send
-        srx0, srx1 = self.t_slave_rx[0], self.t_slave_rx[1]
-        stx0, stx1 = self.t_slave_tx[0], self.t_slave_tx[1]
         periods = self.period_ns
-        act_t, tab_t = model.act_target, model.tab_target
-        put_a, put_t = self.pub_t[0].put, self.pub_t[1].put
+        targets, flat = core.targets, core.flat
+        puts = [p.put for p in self.pub_t]
         put_s = self.pub_state.put
         bundle = self.bundle
         combined = self.combined
-        put_both = self.pub_both.put if self.pub_both is not None else None
+        put_all = self.pub_all.put if self.pub_all is not None else None
         put_log = self.pub_log.put if self.pub_log is not None else None
+        k_target = [f"{s}/target" for s in names]
+        k_feedback = [f"{s}/feedback" for s in names]
         state = self._state
         now = time.time_ns
         mono = time.monotonic_ns
@@ -299,12 +298,9 @@ class MasterLoop:
         deadline_ns = int(cfg.timing.deadline_fraction * dt_ns)
         spin_ns = int(cfg.timing.spin_s * 1e9)
         afap_timeout = cfg.timing.afap_timeout_s
-        max_miss = cfg.timing.max_consecutive_misses
-        abort_on_limit = cfg.amd_control.abort_on_limit_sensor
-        stroke_x = cfg.actuator.plant.stroke_m / cfg.coupling.disp_scale
-        last = [[0.0] * N_FB, [0.0] * N_FB]
-        consec = [0, 0]
-        misses = res.misses
+        got = [False] * ns
+        fbs: list[list] = [[] for _ in range(ns)]
+        rtt_step = [-1] * ns
         wait = col.event.wait
         sleep = time.sleep
         progress = self.progress
@@ -321,19 +317,16 @@ class MasterLoop:
         t_prev = t_start
         try:
             for _ in range(n):
-                seq = model.predict()
+                seq = core.predict()
                 col.arm(seq)
                 t_send = now()
                 t_sent_mono = mono()
                 if combined:
-                    put_both(encode_fields(_TARGETS, (seq, t_send, act_t[0], act_t[1], act_t[2],
-                                                      act_t[3], tab_t[0], tab_t[1], tab_t[2],
-                                                      tab_t[3])))
+                    put_all(encode_fields(_TARGETS, (seq, t_send, flat)))
                 else:
-                    b_a = encode_target(seq, t_send, act_t[0], act_t[1], act_t[2], act_t[3])
-                    put_a(b_a)
-                    b_t = encode_target(seq, t_send, tab_t[0], tab_t[1], tab_t[2], tab_t[3])
-                    put_t(b_t)
+                    for i in range(ns):
+                        t = targets[i]
+                        puts[i](encode_fields(_TG, (seq, t_send, t[0], t[1], t[2], t[3])))
                 if realtime:
                     # the feedback window is measured from the send, so a step that starts
                     # late (the master was descheduled) still gives the slaves their window
@@ -344,110 +337,51 @@ class MasterLoop:
                     self._progress_ns = mono()
                 with col.lock:
                     col.expected = -1  # anything arriving from now on is late
-                    got0, got1 = col.got[0], col.got[1]
-                    m0, m1 = col.slot[0], col.slot[1]
-                    tr0, tr1 = col.t_rx[0], col.t_rx[1]
-                    raw0, raw1 = col.raw[0], col.raw[1]
-                    if bundle and col.late_items:
-                        late_items, col.late_items = col.late_items, []
-                    else:
-                        late_items = None
-                flags = 0
+                    got[:] = col.got
+                    slots = col.slot
+                    t_rx = col.t_rx
+                    raws = col.raw
+                    for i in range(ns):
+                        if got[i]:
+                            m = slots[i]
+                            fbs[i] = m[_FB_BASE:]
+                            r = t_rx[i] - t_send
+                            rtt[i][seq] = r
+                            rtt_step[i] = r
+                            srx[i][seq] = m[_TRX]
+                            stx[i][seq] = m[_TTX]
+                        else:
+                            rtt_step[i] = -1
+                    if bundle:
+                        items = [[k_target[i], t_send,
+                                  encode_fields(_TG, (seq, t_send, *targets[i]))]
+                                 for i in range(ns)]
+                        for i in range(ns):
+                            if got[i]:
+                                items.append([k_feedback[i], t_rx[i], raws[i]])
+                        if col.late_items:
+                            items.extend(col.late_items)
+                            col.late_items = []
                 t_sends[seq] = t_send
-                if got0:
-                    last[0][:] = m0[_FB_BASE:]
-                    rtt0[seq] = tr0 - t_send
-                    srx0[seq] = m0[_TRX]
-                    stx0[seq] = m0[_TTX]
-                    consec[0] = 0
-                else:
-                    misses[0] += 1
-                    consec[0] += 1
-                    flags |= FLAG_HELD
-                if got1:
-                    last[1][:] = m1[_FB_BASE:]
-                    rtt1[seq] = tr1 - t_send
-                    srx1[seq] = m1[_TRX]
-                    stx1[seq] = m1[_TTX]
-                    consec[1] = 0
-                else:
-                    misses[1] += 1
-                    consec[1] += 1
-                    flags |= FLAG_HELD
-                fa, ft = last[0], last[1]
-                model.correct(fa[3], ft[3])
-                integ = model.integ
-                x = integ.x
-                r_x[seq] = x
-                r_v[seq] = integ.v
-                r_a[seq] = integ.a
-                a_abs = integ.a + model.ag[seq]
-                r_aabs[seq] = a_abs
-                r_dd[seq] = act_t[0]
-                r_dm[seq] = fa[0]
-                r_fm[seq] = model.f_m
-                r_fc[seq] = model.f_corr
-                r_yd[seq] = tab_t[0]
-                r_ym[seq] = ft[0]
-                r_at[seq] = ft[2]
-                r_qd[seq] = tab_t[3]
-                r_qm[seq] = ft[3]
-                r_st[seq] = ft[9]
-                r_u[seq] = model.u
-                state[0] = seq
-                state[1] = now()
-                state[2] = x
-                state[3] = integ.v
-                state[4] = integ.a
-                state[5] = model.ag[seq]
-                state[6] = model.zg[seq]
-                state[7] = model.f_m
-                state[8] = model.f_corr
-                state[9] = model.restoring
-                state[10] = model.f_amd
-                state[11] = model.u
-                state[12] = int(rtt0[seq])
-                state[13] = int(rtt1[seq])
-                state[14] = consec[0]
-                state[15] = consec[1]
-                state[16] = flags
+                core.correct(fbs, got)
                 # published here, after the exchange: a put while the slaves answer competes
                 # with them for the two cores (measured: deferring it into the next step's
                 # wait made afap 0-25 % slower)
-                put_s(encode_fields(_ST, state))
+                put_s(encode_fields(_ST, core.state_fields(now(), rtt_step, state)))
                 if bundle:
-                    if combined:  # the recording keeps one Target per slave and step
-                        b_a = encode_target(seq, t_send, act_t[0], act_t[1], act_t[2],
-                                            act_t[3])
-                        b_t = encode_target(seq, t_send, tab_t[0], tab_t[1], tab_t[2],
-                                            tab_t[3])
-                    items = [["actuator/target", t_send, b_a], ["table/target", t_send, b_t]]
-                    if got0:
-                        items.append(["actuator/feedback", tr0, raw0])
-                    if got1:
-                        items.append(["table/feedback", tr1, raw1])
-                    if late_items:
-                        items.extend(late_items)
                     put_log(encode_fields(_BUNDLE, (seq, now(), items)))
                 res.steps = seq
-                # safety: misses, AMD limit sensor, drift beyond the actuator's stroke
-                if consec[0] >= max_miss or consec[1] >= max_miss:
-                    who = [SLAVES[i] for i in (0, 1) if consec[i] >= max_miss]
-                    if not ok and not realtime:
-                        abort = (f"{' and '.join(who)} silent for {afap_timeout:.1f} s "
+                abort = core.check()
+                if abort is not None:
+                    if not ok and not realtime and not all(got):
+                        silent = [names[i] for i in range(ns) if not got[i]]
+                        abort = (f"{' and '.join(silent)} silent for {afap_timeout:.1f} s "
                                  f"at step {seq} (node died or hung?)")
-                    else:
-                        abort = (f"{max_miss} consecutive deadline misses of {' and '.join(who)} "
-                                 f"at step {seq}")
                     break
-                if int(ft[11]) & FLAG_LIMIT_SWITCH and res.amd_limit_tripped_step is None:
-                    res.amd_limit_tripped_step = seq
-                    if abort_on_limit:
-                        abort = f"AMD limit sensor tripped (stroke {ft[9]:+.3f} m) at step {seq}"
-                        break
-                if abs(x) > stroke_x or int(fa[11]) & FLAG_STROKE:
-                    abort = (f"drift {x * 1e3:+.1f} mm exceeds what the actuator stroke allows "
-                             f"({stroke_x * 1e3:.0f} mm) at step {seq}: unstable test stopped")
+                if not ok and not realtime:
+                    silent = [names[i] for i in range(ns) if not got[i]]
+                    abort = (f"{' and '.join(silent)} silent for {afap_timeout:.1f} s at step "
+                             f"{seq} (node died or hung?)")
                     break
                 if self.stop_reason is not None:
                     abort = self.stop_reason
@@ -457,7 +391,7 @@ class MasterLoop:
                 t_prev = t_m
                 if progress is not None and t_m >= next_prog:
                     next_prog = t_m + prog_every_ns
-                    progress(self._progress_dict(seq, misses))
+                    progress(self._progress_dict(seq))
                 if realtime:
                     t_tick += dt_ns
                     if t_m - t_tick > dt_ns:
@@ -485,10 +419,11 @@ class MasterLoop:
         if abort:
             res.status = "aborted"
             res.abort_reason = abort
+        res.amd_limit_tripped_step = core.amd_limit_tripped_step
         res.late = list(col.late)
         res.rejected = col.rejects.count
         if progress is not None:
-            progress(self._progress_dict(res.steps, misses) | {"done": True})
+            progress(self._progress_dict(res.steps) | {"done": True})
         return res
 
     def latency_section(self, steps: int) -> dict:
@@ -496,7 +431,7 @@ class MasterLoop:
         over steps 1..``steps``; the summary's ``latency.per_slave``."""
         from protocol.clock import exchange_stats
         per = {}
-        for i, name in enumerate(SLAVES):
+        for i, name in enumerate(self.sites):
             r = self.rtt[i, 1:steps + 1]
             ok = r >= 0
             t1 = self.t_send[1:steps + 1][ok]
@@ -519,14 +454,14 @@ class MasterLoop:
                 self.fb_chan.wake()
                 self._progress_ns = time.monotonic_ns()
 
-    def _progress_dict(self, seq: int, misses: list[int]) -> dict:
+    def _progress_dict(self, seq: int) -> dict:
         dt = self.cfg.run.dt_s
-        r0, r1 = self.rtt[0][seq], self.rtt[1][seq]
+        r = self.rtt[:, seq]
         return {
             "step": int(seq), "steps": int(self.n), "t_s": seq * dt,
-            "drift_mm": float(self.rec["x"][seq] * 1e3),
-            "rtt_ms": float(max(r0, r1) * 1e-6),
-            "misses": int(misses[0] + misses[1]),
+            "drift_mm": float(self.rec.x[seq, 0] * 1e3),
+            "rtt_ms": float(r.max() * 1e-6),
+            "misses": int(sum(self.core.misses)),
         }
 
     def close(self) -> None:

@@ -6,11 +6,9 @@ import numpy as np
 
 from rths.config import Config
 from rths.metrics import delay_xcorr, tracking_errors
+from rths_master.core import StepRecord
 
 BUDGET_MS = 2.0
-# the per-step records (index = seq) every driver keeps and ``build_summary`` reads
-REC_KEYS = ("x", "v", "a", "a_abs", "delta_d", "delta_m", "f_m", "f_corr", "y_d", "y_m",
-            "a_table_m", "q_d", "q_m", "amd_stroke", "u")
 
 
 def tracking(desired_m: np.ndarray, measured_m: np.ndarray, dt_s: float) -> dict:
@@ -23,9 +21,9 @@ def tracking(desired_m: np.ndarray, measured_m: np.ndarray, dt_s: float) -> dict
 
 
 def latency(rtt_ns: np.ndarray, misses: int, budget_ms: float = BUDGET_MS) -> dict:
-    """RTT percentiles over steps where both slaves answered (the step's slower exchange)."""
+    """RTT percentiles over steps where every site answered (the step's slowest exchange)."""
     ok = (rtt_ns >= 0).all(axis=0)
-    r = rtt_ns.max(axis=0)[ok] * 1e-6
+    r = rtt_ns.max(axis=0)[ok] * 1e-6 if rtt_ns.size else np.zeros(0)
     if r.size == 0:
         p = {"rtt_p50_ms": 0.0, "rtt_p99_ms": 0.0, "rtt_p999_ms": 0.0, "rtt_max_ms": 0.0}
     else:
@@ -35,13 +33,31 @@ def latency(rtt_ns: np.ndarray, misses: int, budget_ms: float = BUDGET_MS) -> di
             "over_budget": int((r > budget_ms).sum())}
 
 
+def story_drifts(x: np.ndarray, stories: list[tuple[int, int]]) -> np.ndarray:
+    """Story drifts (rows = steps, one column per story) of floor displacements ``x``."""
+    d = np.zeros((x.shape[0], len(stories)))
+    for j, (below, above) in enumerate(stories):
+        d[:, j] = x[:, above] - (x[:, below] if below >= 0 else 0.0)
+    return d
+
+
+def _peak(a: np.ndarray) -> float:
+    return float(np.abs(a).max()) if a.size else 0.0
+
+
 def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None, steps: int,
-                  rec: dict[str, np.ndarray], rtt_ns: np.ndarray | None, misses: int,
-                  wall_s: float) -> dict:
+                  rec: StepRecord, rtt_ns: np.ndarray | None, misses: int, wall_s: float,
+                  stories: list[tuple[int, int]] | None = None) -> dict:
+    """The summary of a run from its ``StepRecord`` (rows 0..steps). Keys of the one-story
+    paper case stay as they were; ``per_story`` and ``tracking.<site>`` cover any model."""
     n = steps + 1
     dt = cfg.run.dt_s
-    x = rec["x"][:n]
-    a_abs = rec["a_abs"][:n]
+    x = rec.x[:n]
+    stories = stories if stories is not None else [(i - 1, i) for i in range(x.shape[1])]
+    drift = story_drifts(x, stories)
+    a_abs = rec.a_abs[:n]
+    act = [s for s in rec.sites if cfg.sites[s].kind == "actuator"]
+    tab = [s for s in rec.sites if cfg.sites[s].kind == "table"]
     s: dict = {
         "status": status,
         "abort_reason": abort_reason,
@@ -53,14 +69,18 @@ def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None,
         "scale": cfg.ground_motion.scale,
         "amd_control": cfg.amd_control.enabled,
         "force_correction": cfg.force_correction.kind,
-        "peak_drift_m": float(np.abs(x).max()) if n else 0.0,
-        "peak_abs_floor_accel_mps2": float(np.abs(a_abs).max()) if n else 0.0,
-        "peak_specimen_force_n": float(np.abs(rec["f_m"][:n]).max()) if n else 0.0,
-        "peak_amd_stroke_m": float(np.abs(rec["amd_stroke"][:n]).max()) if n else 0.0,
-        "tracking": {
-            "actuator": tracking(rec["delta_d"][1:n], rec["delta_m"][1:n], dt),
-            "table": tracking(rec["y_d"][1:n], rec["y_m"][1:n], dt),
-        },
+        "sites": {name: cfg.sites[name].kind for name in rec.sites},
+        "peak_drift_m": _peak(drift),
+        "peak_abs_floor_accel_mps2": _peak(a_abs),
+        "peak_specimen_force_n": max((_peak(rec.fb(a, "force_n")[:n]) for a in act),
+                                     default=0.0),
+        "peak_amd_stroke_m": max((_peak(rec.fb(t, "amd_stroke_m")[:n]) for t in tab),
+                                 default=0.0),
+        "per_story": [{"story": j + 1, "peak_drift_m": _peak(drift[:, j]),
+                       "peak_abs_floor_accel_mps2": _peak(a_abs[:, stories[j][1]])}
+                      for j in range(len(stories))],
+        "tracking": {name: tracking(rec.tgt(name, "disp_m")[1:n], rec.fb(name, "disp_m")[1:n],
+                                    dt) for name in rec.sites},
         "wall_s": wall_s,
         "realtime_factor": (steps * dt / wall_s) if wall_s > 0 else 0.0,
     }

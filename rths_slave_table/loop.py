@@ -53,6 +53,20 @@ def make_amd(cfg: TableSlaveConfig, dt_s: float) -> ActiveMassDamper:
         viscous_friction_n_s_per_m=a.friction_viscous_n_s_per_m), dt_s)
 
 
+def amd_flags(af: int) -> int:
+    """The emulated AMD's status bits as protocol flags (FLAG_*)."""
+    flags = 0
+    if af & 1:
+        flags |= FLAG_SATURATED
+    if af & 2:
+        flags |= FLAG_VEL_LIMIT
+    if af & 4:
+        flags |= FLAG_LIMIT_SWITCH
+    if af & 8:
+        flags |= FLAG_STOPPER
+    return flags
+
+
 class AmdDrive:
     """The AMD's controller: torque command for a desired floor reaction, plus centering."""
 
@@ -127,16 +141,7 @@ class TableLoop:
         out[8] = ctrl.ff
         out[9] = amd.stroke_m
         out[10] = amd.vel_mps
-        af = amd.flags
-        flags = 0
-        if af & 1:
-            flags |= FLAG_SATURATED
-        if af & 2:
-            flags |= FLAG_VEL_LIMIT
-        if af & 4:
-            flags |= FLAG_LIMIT_SWITCH
-        if af & 8:
-            flags |= FLAG_STOPPER
+        flags = amd_flags(amd.flags)
         if y >= self._stroke or y <= -self._stroke:
             flags |= FLAG_STROKE
         out[11] = flags
