@@ -375,6 +375,12 @@ class Config(_Frozen):
     def n_stories(self) -> int:
         return 1
 
+    def with_site(self, name: str, site: ActuatorSite | TableSite) -> Config:
+        """A copy with site ``name`` replaced by ``site`` (same position)."""
+        sites = dict(self.sites)
+        sites[name] = site
+        return self.model_copy(update={"sites": sites})
+
     def site_names(self, kind: str | None = None) -> list[str]:
         """Site names in config order (the order of per-site lists on the wire)."""
         return [n for n, s in self.sites.items() if kind is None or s.kind == kind]
@@ -447,7 +453,8 @@ def load_config(path: str | Path | None, overrides: list[str] | None = None) -> 
         p = Path(path)
         data = read_config_data(p)
         source = str(p)
-    data = apply_overrides(data, overrides or [], source)
+    # sites explicit first, so that --set sites.<name>.... edits a default site
+    data = apply_overrides(upgrade_legacy(data), overrides or [], source)
     return validate_config(data, source)
 
 

@@ -33,19 +33,21 @@ RANDOM_BAND_HZ = (0.1, 5.0)
 
 def uncompensated(cfg: Config, slave: str = "actuator") -> Config:
     """``cfg`` with the slave's command going straight to the plant (u = r)."""
-    sc = getattr(cfg, slave)
+    sc = cfg.sites[slave]
     c = sc.controller.model_copy(update={"enabled": False, "compensator": "tsc", "tsc_order": 0})
-    return cfg.model_copy(update={slave: sc.model_copy(update={"controller": c})})
+    return cfg.with_site(slave, sc.model_copy(update={"controller": c}))
 
 
 def make_loop(cfg: Config, slave: str):
-    if slave == "actuator":
+    """The site's own slave loop (``rths.site_loops``), seeded with ``run.seed``."""
+    if slave not in cfg.sites:
+        raise ValueError(f"unknown site {slave!r} (sites: {', '.join(cfg.site_names())})")
+    site = cfg.sites[slave]
+    if site.kind == "actuator":
         from rths_slave_actuator.loop import ActuatorLoop
-        return ActuatorLoop(cfg.actuator, cfg.run.dt_s, cfg.run.seed)
-    if slave == "table":
-        from rths_slave_table.loop import TableLoop
-        return TableLoop(cfg.table, cfg.run.dt_s, cfg.run.seed)
-    raise ValueError(f"unknown slave {slave!r}")
+        return ActuatorLoop(site, cfg.run.dt_s, cfg.run.seed)
+    from rths_slave_table.loop import TableLoop
+    return TableLoop(site, cfg.run.dt_s, cfg.run.seed)
 
 
 def drive(cfg: Config, slave: str, r: np.ndarray) -> np.ndarray:
@@ -120,7 +122,7 @@ def delay_report(cfg: Config, slave: str = "actuator", freqs_hz=SINE_FREQS_HZ,
            "delay_uncompensated_s": ru["delay_xcorr_s"], "delay_compensated_s": rc["delay_xcorr_s"],
            "delay_fd_uncompensated_s": ru["delay_fd_s"], "delay_fd_compensated_s": rc["delay_fd_s"],
            "amp_ratio_uncompensated": ru["amp_ratio"], "amp_ratio_compensated": rc["amp_ratio"]}
-    c = getattr(cfg, slave).controller
+    c = cfg.sites[slave].controller
     report = {"slave": slave, "dt_s": cfg.run.dt_s, "amp_m": amp_m,
               "controller": c.model_dump(mode="json"), "sine": sine, "random": rnd}
     return report, {"r": r, "y_unc": yu, "y_comp": yc}

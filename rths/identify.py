@@ -48,22 +48,24 @@ def step_test(cfg: Config, slave: str, sample_hz: float, duration_s: float = 0.5
     dt = 1.0 / sample_hz
     n = int(round(duration_s / dt))
     y = np.zeros(n + 1)
-    if slave == "actuator":
+    site = cfg.sites.get(slave)
+    kind = site.kind if site is not None else None
+    if kind == "actuator":
         from rths_slave_actuator.loop import make_actuator
-        act = make_actuator(cfg.actuator, dt, cfg.run.seed)
+        act = make_actuator(site, dt, cfg.run.seed)
         for k in range(n):
             y[k + 1] = act.step(step_m)
-    elif slave == "table":
+    elif kind == "table":
         from plant_emulators.sensor import Sensor
         from rths_slave_table.loop import make_table
-        p = cfg.table.plant
-        tab = make_table(cfg.table, dt, cfg.run.seed)
+        p = site.plant
+        tab = make_table(site, dt, cfg.run.seed)
         sensor = Sensor(p.disp_noise_std_m, p.quantization_m, cfg.run.seed + 2)
         for k in range(n):
             tab.step(step_m)
             y[k + 1] = sensor.read(tab.disp_m)
     else:
-        raise ValueError(f"unknown slave {slave!r} (actuator or table)")
+        raise ValueError(f"unknown site {slave!r} (sites: {', '.join(cfg.site_names())})")
     return np.arange(n + 1) * dt, y
 
 
@@ -109,9 +111,9 @@ def propose_pid(dead_time_s: float, lag_s: float, gain: float) -> dict:
 
 
 def _with_controller(cfg: Config, slave: str, **upd) -> Config:
-    sc = getattr(cfg, slave)
-    sc = sc.model_copy(update={"controller": sc.controller.model_copy(update=upd)})
-    return cfg.model_copy(update={slave: sc})
+    sc = cfg.sites[slave]
+    return cfg.with_site(slave, sc.model_copy(
+        update={"controller": sc.controller.model_copy(update=upd)}))
 
 
 def identify(cfg: Config, slave: str = "actuator", sample_hz: float = 10_000.0) -> dict:

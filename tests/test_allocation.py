@@ -6,7 +6,7 @@ import tracemalloc
 import numpy as np
 
 from rths.config import Config
-from rths_master.model import MasterModel
+from rths_master.core import StepCore
 from rths_slave_actuator.loop import ActuatorLoop
 from rths_slave_table.loop import TableLoop
 
@@ -29,16 +29,18 @@ def test_master_model_and_slave_loops_do_not_grow():
     cfg = Config()
     t = np.arange(N + 600) * cfg.run.dt_s
     ag = 0.5 * np.sin(2 * math.pi * 2 * t)
-    model = MasterModel(cfg, ag, -ag / (2 * math.pi * 2) ** 2)
-    act = ActuatorLoop(cfg.actuator, cfg.run.dt_s)
-    tab = TableLoop(cfg.table, cfg.run.dt_s)
+    core = StepCore(cfg, ag, -ag / (2 * math.pi * 2) ** 2)
+    act = ActuatorLoop(cfg.sites["actuator"], cfg.run.dt_s)
+    tab = TableLoop(cfg.sites["table"], cfg.run.dt_s)
+    outs = [act.out, tab.out]
 
     def step(_i):
-        model.predict()
-        a, tt = model.act_target, model.tab_target
+        core.predict()
+        a, tt = core.targets
         act.step(a[0], a[1], a[2], a[3])
         tab.step(tt[0], tt[1], tt[2], tt[3])
-        model.correct(act.out[3], tab.out[3])
+        core.correct(outs)
+        core.check()
 
     assert growth(step) < 2048
-    assert abs(model.integ.x) > 1e-4  # it really ran
+    assert abs(core.x[0]) > 1e-4  # it really ran

@@ -13,7 +13,7 @@ from rths.config import config_hash, load_config
 from rths.slave_runtime import SlaveRuntime
 from rths_master.ground import prepare_ground
 from rths_master.loop import MasterLoop
-from rths_master.model import MasterModel
+from rths_master.core import StepCore
 from rths_slave_actuator.loop import ActuatorLoop
 from rths_slave_table.loop import TableLoop
 
@@ -24,16 +24,16 @@ def run(abort: bool):
     h = config_hash(cfg)
     bus = MemoryBus()
     slaves = [
-        SlaveRuntime("actuator", "m", ActuatorLoop(cfg.actuator, cfg.run.dt_s),
+        SlaveRuntime("actuator", "m", ActuatorLoop(cfg.sites["actuator"], cfg.run.dt_s),
                      MemoryTransport(bus), h, log=lambda m: None),
-        SlaveRuntime("table", "m", TableLoop(cfg.table, cfg.run.dt_s), MemoryTransport(bus), h,
-                     log=lambda m: None),
+        SlaveRuntime("table", "m", TableLoop(cfg.sites["table"], cfg.run.dt_s),
+                     MemoryTransport(bus), h, log=lambda m: None, site_index=1),
     ]
     threads = [threading.Thread(target=s.serve_forever) for s in slaves]
     for t in threads:
         t.start()
     ag, zg = prepare_ground(cfg)
-    loop = MasterLoop(cfg, MasterModel(cfg, ag, zg), MemoryTransport(bus), "m", h, pace="afap")
+    loop = MasterLoop(cfg, StepCore(cfg, ag, zg), MemoryTransport(bus), "m", h, pace="afap")
     try:
         loop.handshake(("actuator", "table"), timeout_s=5)
         res = loop.run()

@@ -35,8 +35,15 @@ items = st.lists(st.tuples(text, i64, st.binary(max_size=64)), max_size=6)
 
 def _strategy(model):
     kinds = {int: i64, float: finite, str: text}
-    return st.builds(model, **{n: kinds.get(f.annotation, items)
-                               for n, f in model.model_fields.items()})
+
+    def of(annotation):
+        if annotation == list[float]:
+            return st.lists(finite, max_size=6)
+        if annotation == list[int]:
+            return st.lists(i64, max_size=6)
+        return kinds.get(annotation, items)
+
+    return st.builds(model, **{n: of(f.annotation) for n, f in model.model_fields.items()})
 
 
 @pytest.mark.parametrize("model", MESSAGE_TYPES, ids=lambda m: m.__name__)
@@ -137,3 +144,24 @@ def test_reject_counter_keeps_first_reasons():
     for i in range(15):
         rc.add(str(i))
     assert rc.count == 15 and rc.first == [str(i) for i in range(10)]
+
+
+def test_list_fields_are_checked():
+    """Per-DOF / per-site lists: numbers only, finite; ints where ints are due."""
+    st_ = State(seq=1, t_ns=2, t_s=0.002, disp_m=[0.1, 0.2], vel_mps=[0.0, 0.0],
+                accel_mps2=[0.0, 0.0], abs_accel_mps2=[0.0, 0.0], ground_accel_mps2=0.0,
+                ground_disp_m=0.0, restoring_n=[1.0, 2.0], control_n=[0.0, 0.0],
+                force_meas_n=[1.0], force_corr_n=[1.0], rtt_ns=[5], misses=[0], flags=0)
+    good = decode(encode_model(st_))
+    assert to_model(good) == st_
+    fields = list(st_.model_dump().values())
+    i = list(State.model_fields).index
+    for name, bad, why in (("disp_m", [0.1, math.nan], "finite"), ("disp_m", 0.1, "list"),
+                           ("disp_m", ["x"], "list"), ("rtt_ns", [1.5], "integers")):
+        f = list(fields)
+        f[i(name)] = bad
+        with pytest.raises(DecodeError, match=why):
+            decode(encode_fields(State.TYPE_ID, f))
+    f = list(fields)
+    f[i("disp_m")] = [1, 2]  # whole numbers may come as ints: made floats
+    assert decode(encode_fields(State.TYPE_ID, f))[2 + i("disp_m")] == [1.0, 2.0]

@@ -14,7 +14,7 @@ from rths.config import config_hash, load_config
 from rths.slave_runtime import SlaveRuntime
 from rths_master.ground import prepare_ground
 from rths_master.loop import MasterLoop
-from rths_master.model import MasterModel
+from rths_master.core import StepCore
 from rths_master.summary import build_summary
 from rths_slave_actuator.loop import ActuatorLoop
 from rths_slave_table.loop import TableLoop
@@ -47,18 +47,18 @@ class HeldLoop:
 def test_late_slave_is_counted_then_aborts(pace):
     # 20 Hz: a 0.85 * 50 ms window (and a 0.2 s afap timeout) keeps the prompt slave inside
     # its deadline even when this shared machine stalls a process for tens of milliseconds
-    cfg = load_config(None, ["run.dt_s=0.05", "table.plant.substeps=10", "run.duration_s=2",
+    cfg = load_config(None, ["run.dt_s=0.05", "sites.table.plant.substeps=10", "run.duration_s=2",
                              "run.tail_s=0",
                              f"timing.max_consecutive_misses={MAX_MISS}",
                              "timing.afap_timeout_s=0.2"])
     h = config_hash(cfg)
     bus = MemoryBus()
     release = threading.Event()
-    held = HeldLoop(ActuatorLoop(cfg.actuator, cfg.run.dt_s), release)
+    held = HeldLoop(ActuatorLoop(cfg.sites["actuator"], cfg.run.dt_s), release)
     slaves = [
         SlaveRuntime("actuator", "t", held, MemoryTransport(bus), h, log=lambda m: None),
-        SlaveRuntime("table", "t", TableLoop(cfg.table, cfg.run.dt_s), MemoryTransport(bus), h,
-                     log=lambda m: None),
+        SlaveRuntime("table", "t", TableLoop(cfg.sites["table"], cfg.run.dt_s),
+                     MemoryTransport(bus), h, log=lambda m: None, site_index=1),
     ]
     reasons: dict[str, str] = {}
     threads = [threading.Thread(target=lambda s=s: reasons.setdefault(s.node, s.serve_forever()))
@@ -66,7 +66,7 @@ def test_late_slave_is_counted_then_aborts(pace):
     for t in threads:
         t.start()
     ag, zg = prepare_ground(cfg)
-    model = MasterModel(cfg, ag, zg)
+    model = StepCore(cfg, ag, zg)
     loop = MasterLoop(cfg, model, MemoryTransport(bus), "t", h, pace=pace)
     try:
         loop.handshake(("actuator", "table"), timeout_s=5)
@@ -76,19 +76,24 @@ def test_late_slave_is_counted_then_aborts(pace):
         for t in threads:
             t.join(10)
         loop.close()
+    # realtime: every step of the held actuator misses its deadline (held, counted) until N in
+    # a row abort; afap: one afap_timeout_s of silence means a dead or hung slave: abort then
+    n_abort = MAX_MISS if pace == "realtime" else 1
     assert res.status == "aborted"
-    assert res.steps == MAX_MISS
-    assert res.misses[0] == MAX_MISS  # every step of the held actuator missed, counted
+    assert res.steps == n_abort
+    assert res.misses[0] == n_abort  # every step of the held actuator missed, counted
     assert res.misses[1] < MAX_MISS  # the prompt slave is not what stopped the test
-    assert f"{MAX_MISS} consecutive deadline misses of actuator" in res.abort_reason or (
-        pace == "afap" and "actuator silent" in res.abort_reason)
-    assert (loop.rtt[0, 1:MAX_MISS + 1] == -1).all()  # held values, no RTT
+    if pace == "realtime":
+        assert f"{MAX_MISS} consecutive deadline misses of actuator" in res.abort_reason
+    else:
+        assert res.abort_reason.startswith("actuator silent for 0.2 s at step 1")
+    assert (loop.rtt[0, 1:n_abort + 1] == -1).all()  # held values, no RTT
     s = build_summary(cfg, pace, res.status, res.abort_reason, res.steps, loop.rec, loop.rtt,
                       sum(res.misses), res.wall_s)
     assert s["status"] == "aborted" and "actuator" in s["abort_reason"]
-    assert s["latency"]["deadline_misses"] == MAX_MISS + res.misses[1]
+    assert s["latency"]["deadline_misses"] == n_abort + res.misses[1]
     # both slaves got the abort and ramped to their safe state
     assert all(not t.is_alive() for t in threads)
     assert reasons["actuator"].startswith("abort") and reasons["table"].startswith("abort")
     assert all(sl.state == "safe" for sl in slaves)
-    assert held.steps_started == MAX_MISS
+    assert held.steps_started == n_abort

@@ -28,7 +28,7 @@ def states(path):
         if m.msg_type == "State":
             d = to_dict(decode(m.payload))
             out.append((d["seq"], d["disp_m"], d["vel_mps"], d["accel_mps2"], d["force_meas_n"],
-                        d["force_corr_n"], d["amd_force_n"]))
+                        d["force_corr_n"], d["control_n"]))
     return out
 
 
@@ -190,25 +190,27 @@ def test_report_draws_the_figures(two_afap_runs, tmp_path):
 
 
 def _direct_states(cfg):
-    """Step the same code directly, no transport: master model + both slave loops."""
+    """Step the same code directly, no transport: the step core + both slave loops, by hand
+    (not through rths.local, so the driver itself is under test too)."""
+    from rths_master.core import StepCore
     from rths_master.ground import prepare_ground
-    from rths_master.model import MasterModel
     from rths_slave_actuator.loop import ActuatorLoop
     from rths_slave_table.loop import TableLoop
 
     ag, zg = prepare_ground(cfg)
-    model = MasterModel(cfg, ag, zg)
-    act = ActuatorLoop(cfg.actuator, cfg.run.dt_s, seed=cfg.run.seed)
-    tab = TableLoop(cfg.table, cfg.run.dt_s, seed=cfg.run.seed + 100)
+    core = StepCore(cfg, ag, zg)
+    act = ActuatorLoop(cfg.sites["actuator"], cfg.run.dt_s, seed=cfg.run.seed)
+    tab = TableLoop(cfg.sites["table"], cfg.run.dt_s, seed=cfg.run.seed + 100)
     out = []
-    for _ in range(model.n_steps):
-        seq = model.predict()
-        a, t = model.act_target, model.tab_target
+    for _ in range(core.n_steps):
+        seq = core.predict()
+        a, t = core.targets
         act.step(a[0], a[1], a[2], a[3])
         tab.step(t[0], t[1], t[2], t[3])
-        model.correct(act.out[3], tab.out[3])
-        i = model.integ
-        out.append((seq, i.x, i.v, i.a, model.f_m, model.f_corr, model.f_amd))
+        core.correct([act.out, tab.out])
+        i = core.integ
+        out.append((seq, i.x.tolist(), i.v.tolist(), i.a.tolist(), list(core.force_meas),
+                    list(core.force_corr), core.control.tolist()))
     return out
 
 

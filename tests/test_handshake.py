@@ -18,7 +18,7 @@ from rths.orchestrate import free_ports
 from rths.slave_runtime import SlaveRuntime
 from rths_master.ground import prepare_ground
 from rths_master.loop import HandshakeError, MasterLoop
-from rths_master.model import MasterModel
+from rths_master.core import StepCore
 from rths_slave_actuator.loop import ActuatorLoop
 
 RUN = "hs"
@@ -34,11 +34,11 @@ def sessions():
 
 def _master(cfg, t):
     ag, zg = prepare_ground(cfg)
-    return MasterLoop(cfg, MasterModel(cfg, ag, zg), t, RUN, config_hash(cfg))
+    return MasterLoop(cfg, StepCore(cfg, ag, zg), t, RUN, config_hash(cfg))
 
 
 def _slave(cfg, t):
-    return SlaveRuntime("actuator", RUN, ActuatorLoop(cfg.actuator, cfg.run.dt_s), t,
+    return SlaveRuntime("actuator", RUN, ActuatorLoop(cfg.sites["actuator"], cfg.run.dt_s), t,
                         config_hash(cfg), log=lambda m: None)
 
 

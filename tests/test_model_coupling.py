@@ -1,4 +1,5 @@
-"""Coupling signs and scales of the master model (Fig. 4 of the paper) and the AMD law."""
+"""Coupling signs and scales of the step core's site setups (Fig. 4 of the paper) and the AMD
+law, with ideal sites (the specimen deformed exactly to its target)."""
 
 import math
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 from rths.config import Config, load_config
-from rths_master.model import MasterModel
+from rths_master.core import StepCore
 
 K_SPEC = 12.5e6  # specimen stiffness [N/m]
 
@@ -16,15 +17,22 @@ def cfg(**sets):
     return load_config(None, ["force_correction.kind='none'"] + items)
 
 
-def drive(model: MasterModel, q_of=lambda m: 0.0, k_spec=K_SPEC):
+ACT, TAB = 0, 1  # the default sites: actuator, table (config order)
+
+
+def drive(core: StepCore, q_of=lambda c: 0.0, k_spec=K_SPEC):
     """Ideal slaves: the specimen is deformed exactly to the target, linear spring."""
     xs = []
-    for _ in range(model.n_steps):
-        model.predict()
-        f_m = k_spec * model.act_target[0]
-        model.correct(f_m, q_of(model))
-        xs.append(model.integ.x)
+    for _ in range(core.n_steps):
+        core.predict()
+        f_m = k_spec * core.targets[ACT][0]
+        core.correct_forces([f_m, q_of(core)])
+        xs.append(float(core.x[0]))
     return np.array(xs)
+
+
+def at_rest_with(core: StepCore, x0: float, v0: float, a0: float) -> None:
+    core.integ.reset(np.array([x0]), np.array([v0]), np.array([a0]))
 
 
 def test_defaults_are_the_papers_table_3():
@@ -33,7 +41,9 @@ def test_defaults_are_the_papers_table_3():
         == (160_000, 25_000_000, 200_000)
     assert 2 * math.pi * math.sqrt(c.structure.mass_kg / c.structure.stiffness_n_per_m) \
         == pytest.approx(0.5, rel=0.01)
-    assert (c.coupling.disp_scale, c.coupling.force_scale) == (0.5, 4.0)
+    assert list(c.sites) == ["actuator", "table"]
+    assert (c.sites["actuator"].disp_scale, c.sites["actuator"].force_scale) == (0.5, 4.0)
+    assert c.sites["actuator"].story == 1 and c.sites["table"].floor == 1
     assert c.amd_control.gain_n_s_per_m == 120_000
 
 
@@ -41,18 +51,19 @@ def test_targets_follow_signs_and_scales():
     n = 10
     ag = np.zeros(n + 1)
     zg = np.linspace(0.0, 0.01, n + 1)
-    m = MasterModel(cfg(), ag, zg)
-    m.integ.reset(0.004, 0.1, 0.0)
+    m = StepCore(cfg(), ag, zg)
+    at_rest_with(m, 0.004, 0.1, 0.0)
     seq = m.predict()
-    x, v = m.integ.x, m.integ.v
+    x, v = float(m.integ.x[0]), float(m.integ.v[0])
     assert seq == 1
-    assert m.act_target[0] == pytest.approx(0.5 * x)  # delta = x / 2
-    assert m.tab_target[0] == pytest.approx(x + zg[1])  # y = x + z
-    assert m.u == pytest.approx(-120_000 * v)  # u = -G x'
-    assert m.tab_target[3] == pytest.approx(m.u / 20.0)  # q_d = u / s_amd
-    m.correct(1000.0, 10.0)
-    assert m.restoring == pytest.approx(4000.0)  # R = 4 f_m
-    assert m.f_amd == pytest.approx(200.0)  # F = s_amd q_m
+    assert m.targets[ACT][0] == pytest.approx(0.5 * x)  # delta = x / 2
+    assert m.targets[TAB][0] == pytest.approx(x + zg[1])  # y = x + z
+    u = m.setups[TAB].u
+    assert u == pytest.approx(-120_000 * v)  # u = -G x'
+    assert m.targets[TAB][3] == pytest.approx(u / 20.0)  # q_d = u / s_amd
+    m.correct_forces([1000.0, 10.0])
+    assert m.restoring[0] == pytest.approx(4000.0)  # R = 4 f_m
+    assert m.control[0] == pytest.approx(200.0)  # F = s_amd q_m
 
 
 def test_story_stiffness_is_twice_the_specimen():
@@ -60,8 +71,8 @@ def test_story_stiffness_is_twice_the_specimen():
     dt = 0.002
     n = 3000
     ag = np.zeros(n + 1)
-    m = MasterModel(cfg(**{"structure.damping_n_s_per_m": 0.0}), ag, np.zeros(n + 1))
-    m.integ.reset(0.01, 0.0, -25e6 * 0.01 / 160_000)
+    m = StepCore(cfg(**{"structure.damping_n_s_per_m": 0.0}), ag, np.zeros(n + 1))
+    at_rest_with(m, 0.01, 0.0, -25e6 * 0.01 / 160_000)
     xs = drive(m)
     s = np.sign(xs)
     up = np.where((s[:-1] < 0) & (s[1:] >= 0))[0]
@@ -77,7 +88,7 @@ def test_ground_sine_response_matches_closed_form():
     a0 = 0.5
     t = np.arange(n + 1) * dt
     ag = a0 * np.sin(w * t)
-    m = MasterModel(cfg(), ag, -a0 / w**2 * np.sin(w * t))
+    m = StepCore(cfg(), ag, -a0 / w**2 * np.sin(w * t))
     xs = drive(m)
     M, C, K = 160_000, 200_000, 25e6
     amp = M * a0 / math.sqrt((K - M * w * w) ** 2 + (C * w) ** 2)
@@ -92,9 +103,9 @@ def test_amd_velocity_feedback_adds_about_3_percent_damping():
 
     def decrement(amd_on: bool) -> float:
         c = cfg(**{"amd_control.enabled": str(amd_on).lower()})
-        m = MasterModel(c, zeros, zeros)
-        m.integ.reset(0.01, 0.0, -25e6 * 0.01 / 160_000)
-        xs = drive(m, q_of=lambda mm: mm.tab_target[3])  # ideal AMD: q_m = q_d
+        m = StepCore(c, zeros, zeros)
+        at_rest_with(m, 0.01, 0.0, -25e6 * 0.01 / 160_000)
+        xs = drive(m, q_of=lambda mm: mm.targets[TAB][3])  # ideal AMD: q_m = q_d
         peaks = [xs[i] for i in range(1, len(xs) - 1) if xs[i - 1] < xs[i] > xs[i + 1]]
         delta = math.log(peaks[0] / peaks[4]) / 4
         return delta / math.sqrt(4 * math.pi**2 + delta**2)

@@ -34,7 +34,8 @@ def _run(*sets: str):
 
 def _loops(rec, steps):
     n = steps + 1
-    dd, dm, fm, fc = (rec[k][:n] for k in ("delta_d", "delta_m", "f_m", "f_corr"))
+    dd, dm = rec.tgt("actuator", "disp_m")[:n], rec.fb("actuator", "disp_m")[:n]
+    fm, fc = rec.fb("actuator", "force_n")[:n], rec.force_corr["actuator"][:n]
     return loop_area(dm, fm), loop_area(dd, fm), loop_area(dd, fc)
 
 
@@ -78,12 +79,19 @@ def test_an_unstable_test_is_aborted_safely():
     assert s["status"] == "aborted"
     assert "stroke" in s["abort_reason"]
     assert s["steps"] < 19000
-    assert abs(rec["x"][s["steps"]]) > 0.1
+    assert abs(rec.x[s["steps"], 0]) > 0.1
 
 
 def test_the_amd_limit_sensor_stops_el_centro_80_percent_safely():
-    s, _ = _run("ground_motion.scale=0.8", "amd_control.enabled=true")
+    # one safety policy for every driver: the in-process run aborts on the AMD limit sensor
+    # only when amd_control.abort_on_limit_sensor says so, as the Zenoh master does
+    s, _ = _run("ground_motion.scale=0.8", "amd_control.enabled=true",
+                "amd_control.abort_on_limit_sensor=true")
     assert s["status"] == "aborted" and "limit sensor" in s["abort_reason"]
+    trip = s["amd_limit_tripped_step"]
+    assert trip is not None and s["steps"] == trip
+    s, _ = _run("ground_motion.scale=0.8", "amd_control.enabled=true")
+    assert s["status"] == "completed" and s["amd_limit_tripped_step"] == trip
 
 
 def test_phase_lead_alternative_also_corrects():
@@ -112,4 +120,5 @@ def test_inprocess_is_deterministic():
     a, ra = _run("run.duration_s=3")
     b, rb = _run("run.duration_s=3")
     assert a["steps"] == b["steps"] == 1500
-    assert (ra["f_m"] == rb["f_m"]).all() and (ra["x"] == rb["x"]).all()
+    assert (ra.feedback["actuator"] == rb.feedback["actuator"]).all()
+    assert (ra.x == rb.x).all()
