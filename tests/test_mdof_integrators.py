@@ -112,6 +112,23 @@ def test_chen_ricles_is_first_order_from_a_displaced_start(building):
     assert abs(order_nm - 2.0) < 0.3
 
 
+def test_chen_ricles_velocity_lags_half_a_step(building):
+    """CR's v_{k+1} = v_k + dt alpha a_k is first order (~ v(t - dt/2)); v + dt/2 a is second
+    order. Matters where v is used downstream (AMD law -G v, energy bookkeeping)."""
+    orders = {}
+    for shift in (0.0, 0.5):
+        errs = []
+        for dt in DTS:
+            t = np.arange(int(round(4.0 / dt)) + 1) * dt
+            ag = 2.0 * np.sin(math.pi * 1.5 * t) ** 2
+            _, ve = exact_response(building, dt, ag)
+            out = integrate_response("chen-ricles", building, dt, ag)
+            errs.append(rel_err(out["v"] + shift * dt * out["a"], ve))
+        orders[shift] = float(np.polyfit(np.log(DTS), np.log(errs), 1)[0])
+    assert abs(orders[0.0] - 1.0) < 0.3
+    assert abs(orders[0.5] - 2.0) < 0.3
+
+
 # ---------------------------------------------------------------------------- stability
 
 
