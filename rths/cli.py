@@ -5,6 +5,7 @@
     rths config show CONFIG [--set k=v] | rths config schema
     rths node master|actuator|table|recorder CONFIG --run-id ID ...   (one node, one machine)
     rths identify CONFIG [--slave actuator|table] [--json F] | rths delay CONFIG [--json F]
+    rths modal CONFIG [--json F]   (periods, mode shapes, damping ratios of the model)
     rths latency --serve --listen EP --name NODE | rths latency --connect EP ... [--rate HZ]
     rths info FILE.mcap | rths recover IN OUT | rths export IN OUT | rths replay FILE.mcap
 
@@ -221,9 +222,11 @@ def build_parser() -> argparse.ArgumentParser:
     from rths.delay_test import add_delay_parser
     from rths.identify import add_identify_parser
     from rths.latency import add_latency_parser
+    from rths.modal_report import add_modal_parser
     add_identify_parser(sub)
     add_delay_parser(sub)
     add_latency_parser(sub)
+    add_modal_parser(sub)
 
     p = sub.add_parser("info", help="describe an MCAP recording")
     p.add_argument("file")

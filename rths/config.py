@@ -64,6 +64,95 @@ class StructureConfig(_Frozen):
     integrator: Literal["chen-ricles"] = "chen-ricles"
 
 
+class _FrozenFinite(_Frozen):
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+
+class DampingConfig(_FrozenFinite):
+    """Damping of a shear building: story dampers, Rayleigh C = a0 M + a1 K, or modal."""
+
+    kind: Literal["story", "rayleigh", "modal"] = "rayleigh"
+    story_damping_n_s_per_m: tuple[NonNeg, ...] = Field(
+        (), description="story: one damper per story [N s/m]")
+    ratios: tuple[NonNeg, ...] = Field(
+        (0.05, 0.05), description="rayleigh: ratios at the two modes; modal: one per mode (or "
+        "one for all) [-]")
+    modes: tuple[int, int] = Field((1, 2), description="rayleigh: the two modes (1-based)")
+
+
+class SpringConfig(_FrozenFinite):
+    """Numerical story spring for a story that is not tested; k0 = the story's stiffness."""
+
+    kind: Literal["linear", "bilinear", "bouc_wen"] = "bilinear"
+    fy_n: Positive | None = Field(None, description="bilinear, bouc_wen: yield force [N]")
+    post_yield_ratio: float = Field(0.0, ge=0, lt=1, description="post-yield / initial stiffness")
+    n: Positive = Field(2.0, description="bouc_wen: transition exponent [-]")
+    beta: float = Field(0.5, description="bouc_wen: beta [-]")
+    gamma: float = Field(0.5, description="bouc_wen: gamma [-]")
+
+    @model_validator(mode="after")
+    def _fy(self) -> SpringConfig:
+        if self.kind != "linear" and self.fy_n is None:
+            raise ValueError(f"{self.kind} spring needs fy_n")
+        if self.kind == "bouc_wen" and not (self.beta + self.gamma > 0
+                                            and self.gamma - self.beta <= 1):
+            raise ValueError("bouc_wen needs beta + gamma > 0 and gamma - beta <= 1")
+        return self
+
+
+class ModelConfig(_FrozenFinite):
+    """Numerical model M x'' + C x' + R(x) = -M iota z'' + F: an SDOF (Table 3 of the paper), an
+    N-story shear building, or M, C, K from a file (.npz / .json / .toml)."""
+
+    kind: Literal["sdof", "shear_building", "matrices"] = "sdof"
+    mass_kg: Positive = Field(160_000.0, description="sdof: floor mass [kg]")
+    stiffness_n_per_m: Positive = Field(
+        25_000_000.0, description="sdof: initial story stiffness K = 2k [N/m]")
+    damping_n_s_per_m: NonNeg = Field(200_000.0, description="sdof: damping [N s/m]")
+    masses_kg: tuple[Positive, ...] = Field(
+        (), description="shear_building: floor masses, first floor first [kg]")
+    story_stiffness_n_per_m: tuple[Positive, ...] = Field(
+        (), description="shear_building: initial story stiffnesses, first story first [N/m]")
+    damping: DampingConfig = DampingConfig()
+    matrices_file: str = Field("", description="matrices: file with M, C, K (and iota)")
+    integrator: Literal["chen-ricles", "newmark-explicit", "newmark-implicit"] = "chen-ricles"
+    story_springs: dict[str, SpringConfig] = Field(
+        default_factory=dict, description="nonlinear springs of untested stories, keyed by the "
+        "1-based story number as a string (\"2\"); other untested stories are linear")
+
+    @property
+    def n_stories(self) -> int:
+        """Stories of an sdof / shear building; 0 for general matrices."""
+        return {"sdof": 1, "shear_building": len(self.masses_kg), "matrices": 0}[self.kind]
+
+    @model_validator(mode="after")
+    def _consistent(self) -> ModelConfig:
+        if self.kind == "shear_building":
+            n = len(self.masses_kg)
+            if n == 0 or n != len(self.story_stiffness_n_per_m):
+                raise ValueError(f"shear_building needs masses_kg and story_stiffness_n_per_m of "
+                                 f"equal length >= 1 (got {n} and "
+                                 f"{len(self.story_stiffness_n_per_m)})")
+            d = self.damping
+            if d.kind == "story" and len(d.story_damping_n_s_per_m) != n:
+                raise ValueError(f"damping.story_damping_n_s_per_m: {n} values needed")
+            if d.kind == "rayleigh" and (len(d.ratios) != 2 or d.modes[0] == d.modes[1]
+                                         or not all(1 <= m <= n for m in d.modes)):
+                raise ValueError(f"rayleigh damping needs 2 ratios and two distinct modes in "
+                                 f"1..{n}")
+            if d.kind == "modal" and len(d.ratios) not in (1, n):
+                raise ValueError(f"modal damping needs 1 or {n} ratios")
+        if self.kind == "matrices" and not self.matrices_file:
+            raise ValueError("kind = 'matrices' needs matrices_file")
+        for key in self.story_springs:
+            if not key.isdigit() or not 1 <= int(key) <= self.n_stories:
+                raise ValueError(f"story_springs: {key!r} is not a story number in "
+                                 f"1..{self.n_stories}" if self.n_stories else
+                                 "story_springs need a model with stories (sdof or "
+                                 "shear_building)")
+        return self
+
+
 class CouplingConfig(_Frozen):
     """Fig. 4: specimen deformation delta = disp_scale * x, story force R = force_scale * f_m."""
 

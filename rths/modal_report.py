@@ -1,0 +1,120 @@
+"""``rths modal CONFIG``: periods, frequencies, damping ratios, effective masses, mode shapes."""
+
+from __future__ import annotations
+
+import argparse
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the parser is built on every `rths` call: heavy imports stay lazy
+    from rich.markup import escape
+    from rich.table import Table
+
+    from rths.config import Config, ModelConfig
+
+
+def model_config_of(cfg: Config) -> ModelConfig:
+    """``cfg.model`` if the config has one, else the SDOF of ``cfg.structure``."""
+    from rths.config import ModelConfig
+
+    model = getattr(cfg, "model", None)
+    if isinstance(model, ModelConfig):
+        return model
+    s = cfg.structure
+    return ModelConfig(kind="sdof", mass_kg=s.mass_kg, stiffness_n_per_m=s.stiffness_n_per_m,
+                       damping_n_s_per_m=s.damping_n_s_per_m)
+
+
+def load_model_config(path: str | None, overrides: list[str]) -> ModelConfig:
+    """The model of a config file; a [model] table is read even where Config has no such
+    field yet (validated on its own, the rest of the file as a Config)."""
+    from pathlib import Path
+
+    from pydantic import ValidationError
+
+    from rths.config import (
+        Config,
+        ConfigError,
+        ModelConfig,
+        apply_overrides,
+        read_config_data,
+        validate_config,
+    )
+
+    if "model" in Config.model_fields or path is None:
+        from rths.config import load_config
+        return model_config_of(load_config(path, overrides))
+    data = apply_overrides(read_config_data(Path(path)), overrides, path)
+    raw = data.pop("model", None)
+    cfg = validate_config(data, path)
+    if raw is None:
+        return model_config_of(cfg)
+    try:
+        return ModelConfig.model_validate(raw)
+    except ValidationError as exc:
+        lines = [f"{path}: invalid configuration"]
+        lines += [f"  model.{'.'.join(str(p) for p in e['loc'])}: {e['msg']}"
+                  for e in exc.errors()]
+        raise ConfigError("\n".join(lines)) from None
+
+
+def modal_table(model: ModelConfig, base_dir: str | None = None) -> tuple[Table, dict[str, Any]]:
+    """A rich Table and a JSON-ready dict of the modes of ``model``.
+
+    A relative ``matrices_file`` is looked up in ``base_dir`` (the config file's folder).
+    """
+    from rich.table import Table
+
+    from rths.config import ConfigError
+    from rths.numerics.structure import StructureError, modal
+    from rths.structure_model import build_structure
+
+    try:
+        md = modal(build_structure(model, base_dir))
+    except StructureError as exc:
+        raise ConfigError(f"model: {exc}") from None
+    n = md.omega_rad_s.size
+    data = {
+        "kind": model.kind,
+        "n_dof": n,
+        "integrator": model.integrator,
+        "period_s": md.period_s.tolist(),
+        "freq_hz": md.freq_hz.tolist(),
+        "omega_rad_s": md.omega_rad_s.tolist(),
+        "damping_ratio": md.damping_ratio.tolist(),
+        "participation": md.participation.tolist(),
+        "effective_mass_ratio": md.effective_mass_ratio.tolist(),
+        "shapes_mass_normalised": md.shapes.T.tolist(),  # one row per mode
+    }
+    t = Table(title=f"modes of the {model.kind} model ({n} DOF)")
+    for col in ("mode", "T [s]", "f [Hz]", "ζ [%]", "eff. mass [%]", "shape (max = 1)"):
+        t.add_column(escape(col), justify="right")  # "[s]" would be a style tag
+    for i in range(n):
+        phi = md.shapes[:, i] / md.shapes[:, i].max()
+        t.add_row(str(i + 1), f"{md.period_s[i]:.4f}", f"{md.freq_hz[i]:.3f}",
+                  f"{100 * md.damping_ratio[i]:.2f}", f"{100 * md.effective_mass_ratio[i]:.1f}",
+                  " ".join(f"{p:+.3f}" for p in phi))
+    return t, data
+
+
+def cmd_modal(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from rich.console import Console
+
+    model = load_model_config(args.config, list(args.sets))
+    base = str(Path(args.config).parent) if args.config else None
+    table, data = modal_table(model, base)
+    Console().print(table)
+    if args.json:
+        Path(args.json).write_text(json.dumps(data, indent=2))
+    return 0
+
+
+def add_modal_parser(sub: Any) -> None:
+    p = sub.add_parser("modal", help="periods, mode shapes and damping ratios of the model")
+    p.add_argument("config", nargs="?", help="TOML/JSON config (default: built-in defaults)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set model.damping.ratios=[0.02,0.02]")
+    p.add_argument("--json", metavar="F", help="also write the modes as JSON to F")
+    p.set_defaults(fn=cmd_modal)
