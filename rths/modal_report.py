@@ -6,7 +6,6 @@ import argparse
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the parser is built on every `rths` call: heavy imports stay lazy
-    from rich.markup import escape
     from rich.table import Table
 
     from rths.config import Config, ModelConfig
@@ -62,6 +61,7 @@ def modal_table(model: ModelConfig, base_dir: str | None = None) -> tuple[Table,
 
     A relative ``matrices_file`` is looked up in ``base_dir`` (the config file's folder).
     """
+    from rich.markup import escape
     from rich.table import Table
 
     from rths.config import ConfigError
