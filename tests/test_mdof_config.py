@@ -13,7 +13,7 @@ import pytest
 from pydantic import ValidationError
 
 from rths.config import ModelConfig, load_config
-from rths.modal_report import model_config_of, modal_table
+from rths.modal_report import modal_table, model_config_of
 from rths.numerics.hysteresis import Bilinear, BoucWen, LinearSpring
 from rths.numerics.structure import modal
 from rths.structure_model import build_springs, build_structure

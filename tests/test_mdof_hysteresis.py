@@ -73,7 +73,7 @@ def test_bouc_wen_virgin_curve_is_tanh_for_n2():
     for d in np.linspace(0.0, 0.03, 301)[1:]:
         exact = R * K0 * d + (1 - R) * FY * math.tanh(d / dy)
         worst = max(worst, abs(sp.force(float(d)) - exact))
-    assert worst < 1e-6 * FY  # measured ~1e-10 FY
+    assert worst < 1e-7 * FY  # measured 1.0e-9 FY
 
 
 def cyclic(sp, amp_m, cycles=3, per_cycle=400):
@@ -107,7 +107,7 @@ def test_bouc_wen_substeps_are_converged():
     dy = FY / K0
     _, f = cyclic(BoucWen(K0, FY, R, n=1.0), 3 * dy, per_cycle=40)
     _, f_ref = cyclic(BoucWen(K0, FY, R, n=1.0, substeps_per_dy=1000), 3 * dy, per_cycle=40)
-    assert np.max(np.abs(f - f_ref)) < 1e-4 * FY
+    assert np.max(np.abs(f - f_ref)) < 3e-5 * FY  # measured 3.7e-6 FY
 
 
 @pytest.mark.parametrize("make", [lambda: LinearSpring(K0), lambda: Bilinear(K0, FY, R),
