@@ -2,9 +2,9 @@
 
 The config is read from the recording's metadata; for every step the measured force of every
 site the master used (``State.force_meas_n``: specimen forces f_m, AMD reactions q_m) is fed
-to a fresh step core (``rths_master.core.StepCore.correct_forces``); the replayed states must equal the recorded ones
-bit for bit (same code, same inputs, IEEE arithmetic). A mismatch means the recording and
-this code disagree (another version, a different config, a corrupted file).
+to a fresh step core (``rths_master.core.StepCore.correct_forces``); the replayed states must
+equal the recorded ones bit for bit (same code, same inputs, IEEE arithmetic). A mismatch
+means the recording and this code disagree (another version, a different config, a corrupted file).
 """
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
-"""``rths run``: the four nodes as separate OS processes on this machine, over Zenoh.
+"""``rths run``: every node as a separate OS process on this machine, over Zenoh.
 
 Writes the resolved config (with free loopback ports unless ``ports="config"``) to the run
-folder, starts the recorder, one slave per site and the master (``spawn``-style: fresh interpreters),
-shows the master's progress, waits, and merges the recorder's statistics into the summary.
+folder, starts the recorder, one slave per site and the master (``spawn``-style: fresh
+interpreters), shows the master's progress, waits, and merges the recorder's statistics into
+the summary.
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 """Config -> the numerical substructure the step core integrates: mass matrix, ground
-influence, integrator and the numerical part of the restoring force (the stories no site
-tests). Design-time code: everything here is built once, before the first step."""
+influence, stories, integrator and the numerical part of the restoring force (the stories no
+site tests: linear, or nonlinear story springs). Design-time code: everything here is built
+once, before the first step (``rths.structure_model`` bridges config and numerics)."""
 
 from __future__ import annotations
 
@@ -9,74 +10,46 @@ from dataclasses import dataclass
 import numpy as np
 
 from rths.config import Config
-
-
-class ChenRiclesVec:
-    """Chen-Ricles for M a + C v + R = P, any number of DOFs (rths.numerics.integrators)."""
-
-    def __init__(self, M: np.ndarray, C: np.ndarray, K: np.ndarray, dt_s: float) -> None:
-        self.dt = dt_s
-        alpha = 4.0 * np.linalg.solve(4.0 * M + 2.0 * dt_s * C + dt_s * dt_s * K, M)
-        self._dta = dt_s * alpha
-        self._dt2a = dt_s * dt_s * alpha
-        self._minv = np.linalg.inv(M)
-        self._c = C
-        n = M.shape[0]
-        self.x = np.zeros(n)
-        self.v = np.zeros(n)
-        self.a = np.zeros(n)
-        self.a_pred = self.a
-        self._t = np.zeros(n)
-
-    def reset(self, x0, v0, a0) -> None:
-        self.x[:] = x0
-        self.v[:] = v0
-        self.a[:] = a0
-
-    def predict(self) -> None:
-        t = self._t
-        np.dot(self._dt2a, self.a, out=t)
-        self.x += t
-        np.multiply(self.v, self.dt, out=t)
-        self.x += t
-        np.dot(self._dta, self.a, out=t)
-        self.v += t
-
-    def correct(self, f_ext: np.ndarray, restoring: np.ndarray) -> None:
-        t = self._t
-        np.dot(self._c, self.v, out=t)
-        np.subtract(f_ext, t, out=t)
-        t -= restoring
-        np.dot(self._minv, t, out=self.a)
-
-
-class NoNumericalStories:
-    """R_num = 0: every story is tested (the paper's SDOF)."""
-
-    def reset(self) -> None:
-        pass
-
-    def compute(self, x: np.ndarray, out: np.ndarray) -> None:
-        out.fill(0.0)
+from rths.numerics.integrators import MdofIntegrator, make_integrator
+from rths.numerics.restoring import NumericalRestoring
+from rths.numerics.structure import Structure
+from rths.structure_model import build_springs, build_structure
 
 
 @dataclass
 class NumericalModel:
-    M: np.ndarray
-    iota: np.ndarray
-    integrator: ChenRiclesVec
-    numerical: NoNumericalStories
-    stories: list[tuple[int, int]]  # (DOF below or -1 = ground, DOF above) per story
+    structure: Structure
+    integrator: MdofIntegrator
+    numerical: NumericalRestoring
+
+    @property
+    def M(self) -> np.ndarray:
+        return self.structure.M
+
+    @property
+    def iota(self) -> np.ndarray:
+        return self.structure.iota
 
     @property
     def n_dof(self) -> int:
-        return self.M.shape[0]
+        return self.structure.n_dof
+
+    @property
+    def stories(self) -> list[tuple[int, int]]:
+        """(DOF below or -1 = ground, DOF above) per story; for general matrices one entry per
+        DOF relative to the ground."""
+        st = self.structure.stories
+        return list(st) if st else [(-1, i) for i in range(self.n_dof)]
 
 
 def build_model(cfg: Config) -> NumericalModel:
-    s = cfg.structure
-    M = np.array([[s.mass_kg]])
-    C = np.array([[s.damping_n_s_per_m]])
-    K = np.array([[s.stiffness_n_per_m]])
-    return NumericalModel(M=M, iota=np.ones(1), integrator=ChenRiclesVec(M, C, K, cfg.run.dt_s),
-                          numerical=NoNumericalStories(), stories=[(-1, 0)])
+    s = build_structure(cfg.model)
+    tested = {site.story - 1 for site in cfg.sites.values() if site.kind == "actuator"}
+    springs = build_springs(cfg.model, s)
+    both = sorted(k + 1 for k in tested & set(springs))
+    if both:
+        raise ValueError(f"model.story_springs: stor{'y' if len(both) == 1 else 'ies'} {both} "
+                         f"{'is' if len(both) == 1 else 'are'} tested by a site")
+    integ = make_integrator(cfg.model.integrator, s.M, s.C, s.K, cfg.run.dt_s)
+    return NumericalModel(structure=s, integrator=integ,
+                          numerical=NumericalRestoring(s, tested, springs))

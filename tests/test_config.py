@@ -24,7 +24,7 @@ def test_defaults_validate_and_are_frozen():
 def test_paper_examples_validate(path):
     c = load_config(path)
     assert c.run.name == path.stem
-    assert c.structure.mass_kg == 160_000
+    assert c.model.mass_kg == 160_000
 
 
 def test_examples_cover_the_papers_cases():
@@ -40,14 +40,14 @@ def test_error_names_file_and_field(tmp_path):
         load_config(p)
     msg = str(e.value)
     assert "bad.toml" in msg
-    assert "structure.mass_kg" in msg
+    assert "model.mass_kg" in msg
     assert "run.pace" in msg
 
 
 def test_unknown_field_is_rejected(tmp_path):
     p = tmp_path / "typo.toml"
     p.write_text("[structure]\nmas_kg = 1\n")
-    with pytest.raises(ConfigError, match="structure.mas_kg"):
+    with pytest.raises(ConfigError, match="model.mas_kg"):
         load_config(p)
 
 
@@ -82,7 +82,7 @@ def test_set_bad_value_is_a_clear_error():
 def test_hash_ignores_pace_and_network_but_not_physics():
     a = load_config(None)
     assert config_hash(a) == config_hash(load_config(None, ["run.pace=realtime"]))
-    assert config_hash(a) != config_hash(load_config(None, ["structure.mass_kg=1000"]))
+    assert config_hash(a) != config_hash(load_config(None, ["model.mass_kg=1000"]))
 
 
 def test_cli_config_show_and_schema():

@@ -16,9 +16,9 @@ from protocol.zenoh_transport import ZenohTransport
 from rths.config import config_hash, load_config
 from rths.orchestrate import free_ports
 from rths.slave_runtime import SlaveRuntime
+from rths_master.core import StepCore
 from rths_master.ground import prepare_ground
 from rths_master.loop import HandshakeError, MasterLoop
-from rths_master.core import StepCore
 from rths_slave_actuator.loop import ActuatorLoop
 
 RUN = "hs"

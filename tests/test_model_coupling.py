@@ -37,9 +37,9 @@ def at_rest_with(core: StepCore, x0: float, v0: float, a0: float) -> None:
 
 def test_defaults_are_the_papers_table_3():
     c = Config()
-    assert (c.structure.mass_kg, c.structure.stiffness_n_per_m, c.structure.damping_n_s_per_m) \
+    assert (c.model.mass_kg, c.model.stiffness_n_per_m, c.model.damping_n_s_per_m) \
         == (160_000, 25_000_000, 200_000)
-    assert 2 * math.pi * math.sqrt(c.structure.mass_kg / c.structure.stiffness_n_per_m) \
+    assert 2 * math.pi * math.sqrt(c.model.mass_kg / c.model.stiffness_n_per_m) \
         == pytest.approx(0.5, rel=0.01)
     assert list(c.sites) == ["actuator", "table"]
     assert (c.sites["actuator"].disp_scale, c.sites["actuator"].force_scale) == (0.5, 4.0)
@@ -71,7 +71,7 @@ def test_story_stiffness_is_twice_the_specimen():
     dt = 0.002
     n = 3000
     ag = np.zeros(n + 1)
-    m = StepCore(cfg(**{"structure.damping_n_s_per_m": 0.0}), ag, np.zeros(n + 1))
+    m = StepCore(cfg(**{"model.damping_n_s_per_m": 0.0}), ag, np.zeros(n + 1))
     at_rest_with(m, 0.01, 0.0, -25e6 * 0.01 / 160_000)
     xs = drive(m)
     s = np.sign(xs)
