@@ -13,7 +13,7 @@ import pytest
 from pydantic import ValidationError
 
 from rths.config import ModelConfig, load_config
-from rths.modal_report import modal_table, model_config_of
+from rths.modal_report import modal_table
 from rths.numerics.hysteresis import Bilinear, BoucWen, LinearSpring
 from rths.numerics.structure import modal
 from rths.structure_model import build_springs, build_structure
@@ -35,7 +35,7 @@ def test_default_is_the_paper_sdof_and_matches_structure_config():
         "sdof", 160_000.0, 25e6, 200_000.0)
     assert m.integrator == "chen-ricles"
     assert s.K.tolist() == [[25e6]]
-    assert model_config_of(load_config(None)) == m
+    assert load_config(None).model == m
 
 
 def test_shear_building_with_springs():
