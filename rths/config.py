@@ -47,10 +47,21 @@ class GroundMotionConfig(_Frozen):
     record: str = Field("elcentro", description="built-in name, file path, or name in records_dir")
     scale: Positive = Field(0.2, description="amplitude scale factor on the acceleration [-]")
     records_dir: str = Field("", description="where named records are looked up (or RTHS_RECORDS)")
-    highpass_hz: Positive = Field(0.1, description="baseline-correction high-pass corner [Hz]")
+    processing: Literal["baseline", "legacy"] = Field(
+        "baseline", description="baseline: the record as recorded (zero-line offset removed, "
+        "ground at rest before it, return to rest after it); legacy: the first processing "
+        "(detrend, taper, zero-phase high-pass), kept to reproduce earlier runs")
+    taper_s: NonNeg | None = Field(
+        None, description="half-cosine taper at each end of the record [s]; unset = 0 for "
+        "baseline, 1 for legacy")
+    return_s: Positive = Field(
+        5.0, description="baseline: the ground returns to rest within return_s after the "
+        "record; the run's tail lasts at least this long [s]")
+    highpass_hz: Positive = Field(
+        0.1, description="legacy: baseline-correction high-pass corner [Hz]")
     pad_s: Positive = Field(
-        5.0, description="zero padding before the record for the baseline correction; kept as a "
-        "lead-in at rest so the table starts from rest [s]")
+        5.0, description="lead-in at rest before the record (legacy: also the zero padding of "
+        "the high-pass filter) [s]")
 
 
 class StructureConfig(_Frozen):

@@ -29,12 +29,15 @@ from scipy.integrate import cumulative_trapezoid
 __all__ = [
     "G_MPS2",
     "GAL_MPS2",
+    "PROCESSINGS",
     "GroundKinematics",
     "GroundMotion",
     "RecordError",
     "RecordNotFoundError",
+    "baseline_kinematics",
     "elcentro",
     "ground_kinematics",
+    "legacy_kinematics",
     "load_record",
     "read_jma_text",
     "read_peer_at2",
@@ -726,7 +729,15 @@ def _integrate(accel: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     return vel, disp
 
 
-def ground_kinematics(
+def _check_length(value: float, what: str, positive: bool = False) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value < 0.0 or (positive and value == 0.0):
+        bound = "> 0" if positive else ">= 0"
+        raise ValueError(f"{what} must be a finite number {bound} s, got {value!r}")
+    return value
+
+
+def legacy_kinematics(
     gm: GroundMotion,
     dt_s: float,
     highpass_hz: float = 0.1,
@@ -734,7 +745,11 @@ def ground_kinematics(
     taper_s: float = 1.0,
     pad_s: float = 5.0,
 ) -> GroundKinematics:
-    """Baseline-corrected ground acceleration, velocity and displacement at step ``dt_s``.
+    """The first processing (``processing = "legacy"``): detrend, taper, zero-phase high-pass.
+
+    Kept unchanged, bit for bit, so earlier runs can be reproduced. It reshapes the record
+    (≈ 1–2 % NRMS on El Centro) and, being non-causal, moves the ground during the lead-in
+    (≈ 14 mm for El Centro 20 %); :func:`baseline_kinematics` does neither.
 
     Steps:
 
@@ -783,8 +798,8 @@ def ground_kinematics(
         raise ValueError(f"highpass_hz must be in [0, {0.5 / dt_s:g}) Hz, got {highpass_hz!r}")
     if order < 1:
         raise ValueError(f"order must be >= 1, got {order!r}")
-    if taper_s < 0.0 or pad_s < 0.0:
-        raise ValueError("taper_s and pad_s must be >= 0")
+    taper_s = _check_length(taper_s, "taper_s")
+    pad_s = _check_length(pad_s, "pad_s")
 
     g = gm if math.isclose(gm.dt_s, dt_s, rel_tol=1e-12) else gm.resampled(dt_s)
     accel = np.array(g.accel_mps2, dtype=np.float64)
@@ -829,3 +844,138 @@ def ground_kinematics(
             f"HP {highpass_hz:g} Hz order {order} zero-phase, end-corrected"
         ),
     )
+
+
+def baseline_kinematics(
+    gm: GroundMotion,
+    dt_s: float,
+    taper_s: float = 0.0,
+    pad_s: float = 5.0,
+    return_s: float = 5.0,
+) -> GroundKinematics:
+    """Ground kinematics "as recorded" (``processing = "baseline"``, the default).
+
+    The ground is at rest before the record, follows the record (shifted by its zero line)
+    while it lasts, and glides back to rest in ``return_s`` after it. With r_k the record
+    resampled to ``dt_s`` (t_k = k dt, T = its duration) and ∫ the trapezoidal rule:
+
+    1. optional half-cosine taper of ``taper_s`` at each end of r (as in the legacy path;
+       0 = none);
+    2. lead-in: ``pad_s`` of zeros before t = 0, so a = v = d = 0 for t < 0 exactly
+       (causal: nothing moves before the record starts);
+    3. zero line: a(t) = r(t) + c₀ on [0, T] with c₀ = −v_r(T) / T' (T' = ∫ of the box
+       on the record, ≈ T), so the velocity is zero at the record's end. A constant is the
+       smallest change (least squares, min ∫c² dt) that zeros the end velocity, and it
+       keeps the record's shape exactly: NRMS(a − r) = |c₀| / RMS(r) over the record;
+    4. return to rest on (T, T + P], P = ``return_s``, u = (t − T)/P:
+       a(t) = c₁ sin(π u) + c₂ sin(2π u), with c₁, c₂ solved (2×2) so that the integrated
+       velocity and displacement are zero at T + P. The sin(2π u) term carries the
+       displacement d(T) back (Δd = −c₂ P²/(2π)), the sin(π u) one absorbs the
+       half-step residue of the velocity; both vanish at u = 0 and 1;
+    5. v = ∫a dt, d = ∫v dt from v = d = 0.
+
+    The arrays satisfy the trapezoidal relations of :class:`GroundKinematics` exactly, so
+    ``(d[k+1] − 2 d[k] + d[k−1]) / dt² = (a[k−1] + 2 a[k] + a[k+1]) / 4`` ≈ a[k]: the table
+    command z and the model's input z̈ agree to discretisation accuracy.
+
+    A record with a large velocity drift that is not a zero-line offset keeps a drift of
+    the displacement until its end (returned in the tail); the table must have the stroke
+    for it (``legacy_kinematics`` high-passes it away instead, reshaping the record).
+
+    Parameters
+    ----------
+    gm : GroundMotion
+        The record (m/s²), already scaled.
+    dt_s : float
+        Output time step (s), e.g. the control step 0.002.
+    taper_s, pad_s : float
+        End taper (s, ≥ 0) and lead-in at rest before the record (s, ≥ 0).
+    return_s : float
+        Return-to-rest window after the record (s, ≥ 2 dt_s).
+
+    Returns
+    -------
+    GroundKinematics
+        Samples at ``start_s + k dt`` for t in [−pad, T + P], ``start_s = −round(pad/dt) dt``.
+    """
+    dt_s = float(dt_s)
+    if not (math.isfinite(dt_s) and dt_s > 0.0):
+        raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
+    taper_s = _check_length(taper_s, "taper_s")
+    pad_s = _check_length(pad_s, "pad_s")
+    return_s = _check_length(return_s, "return_s", positive=True)
+    n_ret = int(round(return_s / dt_s))
+    if n_ret < 2:
+        raise ValueError(f"return_s must be at least 2 steps ({2 * dt_s:g} s), got {return_s!r}")
+
+    g = gm if math.isclose(gm.dt_s, dt_s, rel_tol=1e-12) else gm.resampled(dt_s)
+    rec = np.array(g.accel_mps2, dtype=np.float64)
+    n_taper = min(int(round(taper_s / dt_s)), rec.size // 2)
+    if n_taper > 0:
+        w = 0.5 * (1.0 - np.cos(np.pi * np.arange(n_taper) / n_taper))
+        rec[:n_taper] *= w
+        rec[rec.size - n_taper :] *= w[::-1]
+
+    n_pad = int(round(pad_s / dt_s))
+    i_end = n_pad + rec.size - 1  # index of the record's last sample, t = T
+    accel = np.concatenate([np.zeros(n_pad), rec, np.zeros(n_ret)])
+
+    box = np.zeros_like(accel)
+    box[n_pad : i_end + 1] = 1.0
+    box_vel = _integrate(box, dt_s)[0][i_end]
+    offset = 0.0
+    if box_vel > 0.0:
+        offset = -_integrate(accel, dt_s)[0][i_end] / box_vel
+        accel += offset * box
+
+    u = np.arange(1, n_ret + 1) / n_ret
+    basis = np.zeros((2, accel.size))
+    basis[0, i_end + 1 :] = np.sin(np.pi * u)
+    basis[1, i_end + 1 :] = np.sin(2.0 * np.pi * u)
+    ends = np.array([_integrate(b, dt_s) for b in basis])  # (2 shapes, vel/disp, n)
+    vel, disp = _integrate(accel, dt_s)
+    coef = np.linalg.solve(ends[:, :, -1].T, -np.array([vel[-1], disp[-1]]))
+    accel = accel + coef @ basis
+    vel, disp = _integrate(accel, dt_s)
+
+    return GroundKinematics(
+        dt_s=dt_s,
+        accel_mps2=accel,
+        vel_mps=vel,
+        disp_m=disp,
+        start_s=-n_pad * dt_s,
+        source=(
+            f"{g.source}; taper {taper_s:g} s, lead-in {pad_s:g} s at rest, "
+            f"zero line {offset:+.3e} m/s2, displacement {disp[i_end]:+.4f} m returned "
+            f"in {n_ret * dt_s:g} s"
+        ),
+    )
+
+
+PROCESSINGS = ("baseline", "legacy")
+"""Names accepted by :func:`ground_kinematics` (and ``ground_motion.processing``)."""
+
+
+def ground_kinematics(
+    gm: GroundMotion,
+    dt_s: float,
+    processing: str = "baseline",
+    *,
+    taper_s: float | None = None,
+    pad_s: float = 5.0,
+    return_s: float = 5.0,
+    highpass_hz: float = 0.1,
+    order: int = 4,
+) -> GroundKinematics:
+    """Ground acceleration, velocity and displacement at ``dt_s`` by the named processing.
+
+    ``"baseline"`` → :func:`baseline_kinematics` (``taper_s``, ``pad_s``, ``return_s``);
+    ``"legacy"`` → :func:`legacy_kinematics` (``highpass_hz``, ``order``, ``taper_s``,
+    ``pad_s``). ``taper_s = None`` takes each one's default: 0 s for baseline, 1 s for legacy.
+    """
+    if processing == "baseline":
+        return baseline_kinematics(gm, dt_s, 0.0 if taper_s is None else taper_s, pad_s, return_s)
+    if processing == "legacy":
+        return legacy_kinematics(gm, dt_s, highpass_hz=highpass_hz, order=order,
+                                 taper_s=1.0 if taper_s is None else taper_s, pad_s=pad_s)
+    raise ValueError(f"processing must be one of {PROCESSINGS}, got {processing!r}")
