@@ -34,6 +34,8 @@ def replay(path: Path, records_dir: str | None = None) -> ReplayReport:
     if "config" not in meta:
         raise RecordingError(path, "no config metadata: not an rths recording")
     data = json.loads(meta["config"]["json"])
+    # a recording made before ground_motion.processing existed used the legacy processing
+    data.setdefault("ground_motion", {}).setdefault("processing", "legacy")
     if records_dir:
         data["ground_motion"]["records_dir"] = records_dir
     cfg = validate_config(data, f"{path} (metadata)")

@@ -10,6 +10,7 @@ import pytest
 from rths.ground_motion import (
     G_MPS2,
     GAL_MPS2,
+    PROCESSINGS,
     GroundMotion,
     RecordError,
     RecordNotFoundError,
@@ -305,12 +306,13 @@ def _burst(dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     return disp, accel
 
 
+@pytest.mark.parametrize("processing", PROCESSINGS)
 @pytest.mark.parametrize("record_dt_s", [0.002, 0.01])
-def test_ground_kinematics_recovers_known_displacement(record_dt_s: float) -> None:
+def test_ground_kinematics_recovers_known_displacement(record_dt_s: float, processing: str) -> None:
     disp_true, accel = _burst(record_dt_s)
     gm = GroundMotion("burst", record_dt_s, accel, "synthetic")
     dt_s = 0.002
-    kin = ground_kinematics(gm, dt_s)
+    kin = ground_kinematics(gm, dt_s, processing)  # 5 s before; 5 s pad / return after
     n_pad = int(round(5.0 / dt_s))
     assert kin.start_s == pytest.approx(-5.0)
     assert kin.n == gm.resampled(dt_s).n + 2 * n_pad
@@ -328,10 +330,13 @@ def test_ground_kinematics_recovers_known_displacement(record_dt_s: float) -> No
         ("kobe_jma_1995_ns.orig.AT2", {}),
     ],
 )
-def test_ground_kinematics_real_records_consistent(records_dir: Path, file: str, kw: dict) -> None:
+@pytest.mark.parametrize("processing", PROCESSINGS)
+def test_ground_kinematics_real_records_consistent(
+    records_dir: Path, file: str, kw: dict, processing: str
+) -> None:
     gm = read_record(records_dir / file, **kw)
     dt_s = 0.002
-    kin = ground_kinematics(gm, dt_s)
+    kin = ground_kinematics(gm, dt_s, processing)
     assert kin.accel_mps2.shape == kin.vel_mps.shape == kin.disp_m.shape
     assert kin.disp_m[0] == 0.0 and kin.vel_mps[0] == 0.0
     assert abs(kin.vel_mps[-1]) < 1e-9
@@ -343,7 +348,8 @@ def test_ground_kinematics_real_records_consistent(records_dir: Path, file: str,
     assert np.max(np.abs(kin.accel_mps2)) == pytest.approx(gm.pga_mps2, rel=0.05)
 
 
-def test_ground_kinematics_elcentro_builtin() -> None:
-    kin = ground_kinematics(elcentro().scaled(0.2), 0.002)
+@pytest.mark.parametrize("processing", PROCESSINGS)
+def test_ground_kinematics_elcentro_builtin(processing: str) -> None:
+    kin = ground_kinematics(elcentro().scaled(0.2), 0.002, processing)
     assert abs(kin.vel_mps[-1]) < 1e-9 and abs(kin.disp_m[-1]) < 1e-9
     assert 0.005 < np.max(np.abs(kin.disp_m)) < 0.05  # about 2 cm for 20 % El Centro
