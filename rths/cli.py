@@ -6,6 +6,7 @@
     rths node master|actuator|table|recorder CONFIG --run-id ID ...   (one node, one machine)
     rths identify CONFIG [--slave actuator|table] [--json F] | rths delay CONFIG [--json F]
     rths latency --serve --listen EP --name NODE | rths latency --connect EP ... [--rate HZ]
+    rths controller-emulator SITE CONFIG --listen udp/HOST:PORT [--drop P ...]   (a lab)
     rths info FILE.mcap | rths recover IN OUT | rths export IN OUT | rths replay FILE.mcap
 
 Exit codes: 0 completed, 2 aborted (the summary says why), 1 error (bad config, bad file).
@@ -77,8 +78,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rths.orchestrate import run_distributed
 
     cfg = _load(args)
+    from rths.orchestrate import udp_sites
+    emus = {site: [] for site in (udp_sites(cfg) if args.controller_emulators else [])}
     code, summary = run_distributed(cfg, pace=args.pace, out=args.out, summary=args.summary,
-                                    ports=args.ports, quiet=args.quiet)
+                                    ports=args.ports, quiet=args.quiet,
+                                    controller_emulators=emus)
     _print_summary(summary)
     if not args.no_report and summary.get("steps", 0) > 10:
         from recordings.report import make_report
@@ -128,7 +132,8 @@ def cmd_node(args: argparse.Namespace) -> int:
         eps[node] = ep
         cfg = cfg.model_copy(update={"network": cfg.network.model_copy(update={"endpoints": eps})})
     if args.role in ("actuator", "table"):
-        return nodes.run_slave(args.role, cfg, args.run_id)
+        return nodes.run_slave(args.role, cfg, args.run_id,
+                               Path(args.plant_stats) if args.plant_stats else None)
     if args.role == "recorder":
         out = Path(args.out or Path(cfg.run.out_dir) / args.run_id / "recording.mcap")
         return nodes.run_recorder(cfg, args.run_id, out, Path(args.stats) if args.stats else None)
@@ -190,6 +195,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="auto: free loopback ports; config: the endpoints in the config")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--no-report", action="store_true", help="skip the figures")
+    p.add_argument("--controller-emulators", action="store_true",
+                   help="start an `rths controller-emulator` for every site with plant.kind = "
+                        "udp (a rehearsal of the lab link)")
     p.set_defaults(fn=cmd_run)
 
     p = sub.add_parser("simulate", help="pure numerical simulation (ideal actuators)")
@@ -216,6 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="master: do not wait for this node")
     p.add_argument("--out", help="recorder: MCAP path")
     p.add_argument("--stats", help="recorder: statistics JSON path")
+    p.add_argument("--plant-stats", help="slave with plant.kind = udp: link statistics JSON path")
     p.set_defaults(fn=cmd_node)
 
     from rths.delay_test import add_delay_parser
@@ -224,6 +233,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_identify_parser(sub)
     add_delay_parser(sub)
     add_latency_parser(sub)
+    from rths.controller_emulator import add_controller_emulator_parser
+    add_controller_emulator_parser(sub)
 
     p = sub.add_parser("info", help="describe an MCAP recording")
     p.add_argument("file")

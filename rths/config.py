@@ -15,6 +15,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from protocol.udp_frame import parse_udp_address
+
 Positive = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
 
@@ -138,10 +140,24 @@ class _ServoPlantConfig(_Frozen):
     substeps: int = Field(
         1, ge=1, le=64, description="inner-loop sub-steps per master step (rate substeps/dt); "
         "the reference is interpolated linearly between targets")
+    # the plant behind the inner loop: this process's emulator, or a lab controller over UDP
+    # (one command and one measurement frame per inner step, docs/udp_frame.md)
+    kind: Literal["emulator", "udp"] = Field(
+        "emulator", description="emulator: the plant_emulators model in the slave; udp: a lab "
+        "controller (or `rths controller-emulator`) at address")
+    address: str = Field("", description="udp: the controller's address, udp/HOST:PORT")
+    timeout_s: Positive | None = Field(
+        None, description="udp: wait for each measurement frame at most this long [s]; "
+        "None = half the inner step dt / substeps")
+    max_consecutive_misses: int = Field(
+        10, ge=1, description="udp: this many inner steps in a row without a valid measurement "
+        "(held values) make the slave go safe")
 
     @model_validator(mode="after")
     def _tf(self):
         _check_tf(self.tf_num, self.tf_den)
+        if self.kind == "udp":
+            parse_udp_address(self.address)  # ValueError names the address
         return self
 
 

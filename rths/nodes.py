@@ -20,7 +20,7 @@ def _log(node: str, msg: str) -> None:
     print(f"[{node}] {msg}", file=sys.stderr, flush=True)
 
 
-def run_slave(node: str, cfg: Config, run_id: str) -> int:
+def run_slave(node: str, cfg: Config, run_id: str, plant_stats: Path | None = None) -> int:
     from protocol.zenoh_transport import open_node
     from rths.slave_runtime import SlaveRuntime
 
@@ -32,6 +32,14 @@ def run_slave(node: str, cfg: Config, run_id: str) -> int:
         loop = TableLoop(cfg.table, cfg.run.dt_s, seed=cfg.run.seed + 100)
     else:
         raise ValueError(f"unknown slave {node!r}")
+    if loop.io is not None:  # a lab controller over UDP: it must answer before the test
+        from rths.udp_plant import PlantLinkError
+        try:
+            loop.io.probe(cfg.timing.handshake_timeout_s)
+        except PlantLinkError as exc:
+            _log(node, str(exc))
+            return 1
+        _log(node, f"lab controller at {loop.io.address} answers")
     with open_node(node, cfg.network.endpoints) as t:
         rt = SlaveRuntime(node, run_id, loop, t, config_hash(cfg),
                           watchdog_s=max(5.0, 2 * cfg.timing.afap_timeout_s),
@@ -42,6 +50,12 @@ def run_slave(node: str, cfg: Config, run_id: str) -> int:
             rt.chan.close()
 
         reason = run_with_signals(rt.serve_forever, stop)
+    if loop.io is not None:
+        st = loop.io.stats()
+        _log(node, f"udp plant {json.dumps(st)}")
+        loop.io.close()
+        if plant_stats:
+            _write(plant_stats, st)
     return 0 if reason == "end" else 2
 
 

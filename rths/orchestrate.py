@@ -65,6 +65,26 @@ def with_loopback_ports(cfg: Config) -> Config:
     return validate_config(data, "<resolved>")
 
 
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def udp_sites(cfg: Config) -> list[str]:
+    """Sites whose plant is a lab controller over UDP (``plant.kind = "udp"``)."""
+    return [site for site in ("actuator", "table") if getattr(cfg, site).plant.kind == "udp"]
+
+
+def with_udp_loopback(cfg: Config, sites: list[str]) -> Config:
+    """Point the given sites' plants at free loopback UDP ports (for controller emulators)."""
+    data = cfg.model_dump(mode="json")
+    for site in sites:
+        data[site]["plant"]["kind"] = "udp"
+        data[site]["plant"]["address"] = f"udp/127.0.0.1:{free_udp_port()}"
+    return validate_config(data, "<resolved>")
+
+
 def _node_cmd(role: str, cfg_path: Path, run_id: str, *extra: str) -> list[str]:
     return [sys.executable, "-m", "rths.cli", "node", role, str(cfg_path), "--run-id", run_id,
             *extra]
@@ -104,10 +124,21 @@ class Progress:
 
 def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = None,
                     summary: Path | None = None, ports: str = "auto", quiet: bool = False,
-                    node_timeout_s: float = 30.0) -> tuple[int, dict]:
-    """Run a test with four processes; returns (exit code, summary dict)."""
+                    node_timeout_s: float = 30.0,
+                    controller_emulators: dict[str, list[str]] | None = None,
+                    ) -> tuple[int, dict]:
+    """Run a test with four processes; returns (exit code, summary dict).
+
+    ``controller_emulators``: site -> extra arguments (faults) of an ``rths controller-
+    emulator`` process started for that site (its plant then goes over UDP; with ``ports =
+    "auto"`` on a free loopback port). Their statistics and the slaves' link statistics are
+    merged into the summary under ``udp_plants``.
+    """
+    emus = dict(controller_emulators or {})
     if ports == "auto":
         cfg = with_loopback_ports(cfg)
+        if emus:
+            cfg = with_udp_loopback(cfg, list(emus))
     run_id = new_run_id(cfg.run.name)
     paths = plan_paths(cfg, run_id, out, summary)
     paths.logs.mkdir(parents=True, exist_ok=True)
@@ -124,9 +155,17 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
             _node_cmd(role, paths.config, run_id, *extra), env=env,
             stdout=stdout or logs[role], stderr=logs[role], text=True)
 
+    for site, extra in emus.items():
+        role = f"controller-{site}"
+        logs[role] = open(paths.logs / f"{role}.log", "w")  # noqa: SIM115
+        procs[role] = subprocess.Popen(
+            [sys.executable, "-m", "rths.cli", "controller-emulator", site, str(paths.config),
+             "--stats", str(paths.run_dir / f"{role}.json"), *extra],
+            env=env, stdout=logs[role], stderr=logs[role], text=True)
     start("recorder", "--out", str(paths.mcap), "--stats", str(paths.recorder_stats))
-    start("actuator")
-    start("table")
+    for role in ("actuator", "table"):
+        start(role, *(["--plant-stats", str(paths.run_dir / f"plant-{role}.json")]
+                      if role in udp_sites(cfg) else []))
     start("master", "--summary", str(paths.summary), "--progress", "jsonl",
           *(["--pace", pace] if pace else []), stdout=subprocess.PIPE)
     from rths_master.ground import prepare_ground
@@ -158,9 +197,23 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
                 p.wait(10)
             except subprocess.TimeoutExpired:
                 p.kill()
+    for role in [r for r in procs if r.startswith("controller-")]:
+        p = procs[role]
+        if p.poll() is None:  # a controller serves until told to stop
+            p.terminate()
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
     for f in logs.values():
         f.close()
     result = _merge(paths, procs, run_id)
+    if udp_sites(cfg):
+        result["udp_plants"] = {site: {
+            "slave": _read_json(paths.run_dir / f"plant-{site}.json"),
+            "controller": _read_json(paths.run_dir / f"controller-{site}.json")}
+            for site in udp_sites(cfg)}
+        paths.summary.write_text(json.dumps(result, indent=2))
     code = 0 if result.get("status") == "completed" else 2
     return code, result
 
@@ -186,6 +239,13 @@ def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str) -> 
     summary["exit_codes"] = {r: p.returncode for r, p in procs.items()}
     paths.summary.write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
 
 
 def _tail(path: Path, n: int = 3) -> str:

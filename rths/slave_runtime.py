@@ -54,6 +54,8 @@ class SlaveLoop(Protocol):
 
     def limits(self) -> dict: ...
 
+    fault: str  # "" while the plant is fine; why it must go safe otherwise (lost controller)
+
 
 _TID = Target.TYPE_ID
 _TSID = Targets.TYPE_ID
@@ -164,6 +166,9 @@ class SlaveRuntime:
                     fb[2] = now()
                     put(encode_fields(_FB, fb))
                     self.steps += 1
+                    if loop.fault:
+                        self.end_reason = f"plant fault: {loop.fault}"
+                        break
                 elif tid == _CID:
                     cmd = m[_I_CMD]
                     if cmd in ("end", "abort"):

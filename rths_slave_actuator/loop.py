@@ -5,8 +5,11 @@ Per target (one dt), in N = plant.substeps inner steps of dt/N (N = 1: one step 
     r_j = r_prev + (r - r_prev) j / N      (linear interpolation between targets)
     u_j = Tracker(r_j, y_m)                (PID + TSC, or ATS [+ PID]; rths.numerics.control)
     y_m = plant(u_j)                       (any TF + dead time at dt/N, noise, ADC)
-then f_m = column(y). The plant is an adapter: here the emulators of ``plant_emulators``; in a
-lab, hardware I/O with the same ``step``.
+then f_m = column(y). The plant is chosen by ``plant.kind``: ``emulator`` steps the
+``plant_emulators`` actuator and column here; ``udp`` sends u_j to the lab controller and reads
+back y_m and f_m every inner step (``rths.udp_plant``, docs/udp_frame.md); a missing answer
+holds the last measurement (FLAG_HELD) and ``plant.max_consecutive_misses`` in a row set
+``fault`` (the slave runtime then goes safe).
 """
 
 from __future__ import annotations
@@ -16,9 +19,11 @@ import random
 from plant_emulators.hydraulic_actuator import HydraulicActuator, HydraulicActuatorParams
 from plant_emulators.rc_column import RCColumn, RCColumnParams
 from plant_emulators.transfer_function import TransferFunctionParams
-from protocol.messages import FLAG_SAFE, FLAG_SATURATED, FLAG_STROKE
+from protocol.messages import FLAG_HELD, FLAG_SAFE, FLAG_SATURATED, FLAG_STROKE
+from protocol.udp_frame import CMD_SAFE, ST_FEEDBACK_BITS, ST_GO_SAFE
 from rths.config import ActuatorSlaveConfig
 from rths.numerics.control import Tracker, ramp_to_zero
+from rths.udp_plant import open_udp_plant
 
 
 class LinearSpring:
@@ -63,9 +68,11 @@ class ActuatorLoop:
         dti = dt_s / self.substeps
         self.ctrl = Tracker(cfg.controller, dti)
         self.pid = self.ctrl.pid
-        self.plant = make_actuator(cfg, dti, seed)
+        self.io = open_udp_plant(cfg.plant, "actuator", dt_s)  # None: the emulator, here
+        self.fault = ""  # set when the plant link fails; the runtime then goes safe
+        self.plant = make_actuator(cfg, dti, seed) if self.io is None else None
         self._r_prev = 0.0
-        self.specimen = make_specimen(cfg)
+        self.specimen = make_specimen(cfg) if self.io is None else None
         self.force_noise = cfg.specimen.force_noise_std_n
         self._rng = random.Random(seed + 1)
         self.y_m = 0.0
@@ -78,6 +85,9 @@ class ActuatorLoop:
         return {"stroke_m": self._stroke, "output_limit_m": self.pid.limit}
 
     def step(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> None:
+        if self.io is not None:
+            self._step_udp(disp_m)
+            return
         ctrl = self.ctrl
         plant = self.plant
         pid = self.pid
@@ -111,8 +121,47 @@ class ActuatorLoop:
             flags |= FLAG_STROKE
         out[11] = flags
 
+    def _step_udp(self, disp_m: float) -> None:
+        """The same inner loop with the lab controller as the plant: y_m, f_m from its frames."""
+        ctrl = self.ctrl
+        io = self.io
+        pid = self.pid
+        n = self.substeps
+        r0 = self._r_prev
+        dr = (disp_m - r0) * self._inv_n
+        y = self.y_m
+        u = 0.0
+        flags = 0
+        for j in range(1, n + 1):
+            u = ctrl.step(r0 + dr * j if j < n else disp_m, y)
+            if not io.exchange(u, 0.0, 0):
+                flags = FLAG_HELD
+            y = io.disp_m
+        self._r_prev = disp_m
+        self.y_m = y
+        out = self.out
+        out[0] = y
+        out[1] = io.vel_mps
+        out[3] = io.force_n
+        out[4] = u
+        out[5] = ctrl.p
+        out[6] = ctrl.i
+        out[7] = ctrl.d
+        out[8] = ctrl.ff
+        st = io.status
+        flags |= st & ST_FEEDBACK_BITS
+        if u >= pid.limit or u <= -pid.limit:
+            flags |= FLAG_SATURATED
+        if y >= self._stroke or y <= -self._stroke:
+            flags |= FLAG_STROKE
+        out[11] = flags
+        if io.failed or st & ST_GO_SAFE:
+            self.fault = io.fault_text()
+
     def safe_step(self) -> bool:
         """Ramp the command to zero at <= 10 mm/s, then hold; force stays measured."""
+        if self.io is not None:
+            return self._safe_step_udp()
         u = ramp_to_zero(self.out[4], 0.01 * self.dt)
         self.out[4] = u
         for _ in range(self.substeps):
@@ -122,3 +171,21 @@ class ActuatorLoop:
         self.out[3] = self.specimen.force(self.plant.true_disp_m)
         self.out[11] = FLAG_SAFE
         return u == 0.0 and abs(y) < 1e-6
+
+    def _safe_step_udp(self) -> bool:
+        """The same ramp through the lab controller (commands flagged SAFE); a lost controller
+        is told to abort (it must reach its own safe state) and the ramp ends."""
+        io = self.io
+        if io.failed:
+            io.send_abort()
+            return True
+        u = ramp_to_zero(self.out[4], 0.01 * self.dt)
+        self.out[4] = u
+        for _ in range(self.substeps):
+            io.exchange(u, 0.0, CMD_SAFE)
+        self.y_m = io.disp_m
+        self.out[0] = io.disp_m
+        self.out[3] = io.force_n
+        self.out[11] = FLAG_SAFE
+        return io.failed or (u == 0.0 and abs(io.disp_m) < 1e-6)
+

@@ -11,6 +11,12 @@ device (1.5 kN, 1.5 m/s, limit sensor at +-395 mm, stoppers at +-408 mm).
 Inner loop: N = plant.substeps steps of dt/N per target (reference interpolated linearly
 between targets; table, displacement sensor and AMD all advance at dt/N); the controller is a
 ``rths.numerics.control.Tracker`` (PID + TSC, or ATS [+ PID]).
+
+``plant.kind = "udp"``: the table, its sensors and the AMD with its drive are the lab
+controller's; each inner step sends (u_j, q_d) and reads back y_m, the table velocity and
+acceleration, the AMD reaction, stroke and velocity and the status bits (``rths.udp_plant``,
+docs/udp_frame.md); a miss holds the last measurement (FLAG_HELD), and
+``plant.max_consecutive_misses`` in a row set ``fault`` (the slave runtime then goes safe).
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from plant_emulators.sensor import Sensor
 from plant_emulators.shaking_table import ShakingTable, ShakingTableParams
 from plant_emulators.transfer_function import TransferFunctionParams
 from protocol.messages import (
+    FLAG_HELD,
     FLAG_LIMIT_SWITCH,
     FLAG_SAFE,
     FLAG_SATURATED,
@@ -29,8 +36,10 @@ from protocol.messages import (
     FLAG_STROKE,
     FLAG_VEL_LIMIT,
 )
+from protocol.udp_frame import CMD_SAFE, ST_FEEDBACK_BITS, ST_GO_SAFE
 from rths.config import TableSlaveConfig
 from rths.numerics.control import Tracker, ramp_to_zero
+from rths.udp_plant import open_udp_plant
 
 
 def make_table(cfg: TableSlaveConfig, dt_s: float, seed: int) -> ShakingTable:
@@ -83,11 +92,14 @@ class TableLoop:
         dti = dt_s / self.substeps
         self.ctrl = Tracker(cfg.controller, dti)
         self.pid = self.ctrl.pid
-        self.table = make_table(cfg, dti, seed)
-        self.sensor = Sensor(cfg.plant.disp_noise_std_m, cfg.plant.quantization_m, seed + 2)
-        self.drive = AmdDrive(cfg, dti)
+        self.io = open_udp_plant(cfg.plant, "table", dt_s)  # None: the emulators, here
+        self.fault = ""  # set when the plant link fails; the runtime then goes safe
+        if self.io is None:
+            self.table = make_table(cfg, dti, seed)
+            self.sensor = Sensor(cfg.plant.disp_noise_std_m, cfg.plant.quantization_m, seed + 2)
+            self.drive = AmdDrive(cfg, dti)
+            self.amd = self.drive.amd
         self._r_prev = 0.0
-        self.amd = self.drive.amd
         self.y_m = 0.0
         self._stroke = cfg.plant.stroke_m
         self.out: list = [0.0] * 11 + [0]
@@ -98,6 +110,9 @@ class TableLoop:
                 "amd_force_n": a.max_force_n, "amd_velocity_mps": a.max_velocity_mps}
 
     def step(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> None:
+        if self.io is not None:
+            self._step_udp(disp_m, force_n)
+            return
         ctrl = self.ctrl
         table = self.table
         drive = self.drive
@@ -141,8 +156,47 @@ class TableLoop:
             flags |= FLAG_STROKE
         out[11] = flags
 
+    def _step_udp(self, disp_m: float, force_n: float) -> None:
+        """The same inner loop with the lab controller as table + AMD: all from its frames."""
+        ctrl = self.ctrl
+        io = self.io
+        n = self.substeps
+        r0 = self._r_prev
+        dr = (disp_m - r0) * self._inv_n
+        y = self.y_m
+        u = 0.0
+        flags = 0
+        for j in range(1, n + 1):
+            u = ctrl.step(r0 + dr * j if j < n else disp_m, y)
+            if not io.exchange(u, force_n, 0):
+                flags = FLAG_HELD
+            y = io.disp_m
+        self._r_prev = disp_m
+        self.y_m = y
+        out = self.out
+        out[0] = y
+        out[1] = io.vel_mps
+        out[2] = io.accel_mps2
+        out[3] = io.force_n
+        out[4] = u
+        out[5] = ctrl.p
+        out[6] = ctrl.i
+        out[7] = ctrl.d
+        out[8] = ctrl.ff
+        out[9] = io.amd_stroke_m
+        out[10] = io.amd_vel_mps
+        st = io.status
+        flags |= st & ST_FEEDBACK_BITS
+        if y >= self._stroke or y <= -self._stroke:
+            flags |= FLAG_STROKE
+        out[11] = flags
+        if io.failed or st & ST_GO_SAFE:
+            self.fault = io.fault_text()
+
     def safe_step(self) -> bool:
         """Ramp the table command to zero at <= 20 mm/s; the AMD only centres itself."""
+        if self.io is not None:
+            return self._safe_step_udp()
         u = ramp_to_zero(self.out[4], 0.02 * self.dt)
         self.out[4] = u
         for _ in range(self.substeps):
@@ -151,3 +205,19 @@ class TableLoop:
         self.out[0] = self.table.disp_m
         self.out[11] = FLAG_SAFE
         return u == 0.0 and abs(self.table.vel_mps) < 1e-4
+
+    def _safe_step_udp(self) -> bool:
+        """The same ramp through the lab controller (commands flagged SAFE, no AMD force); a
+        lost controller is told to abort (it must reach its own safe state) and the ramp ends."""
+        io = self.io
+        if io.failed:
+            io.send_abort()
+            return True
+        u = ramp_to_zero(self.out[4], 0.02 * self.dt)
+        self.out[4] = u
+        for _ in range(self.substeps):
+            io.exchange(u, 0.0, CMD_SAFE)
+        self.out[0] = io.disp_m
+        self.out[3] = io.force_n
+        self.out[11] = FLAG_SAFE
+        return io.failed or (u == 0.0 and abs(io.vel_mps) < 1e-4)

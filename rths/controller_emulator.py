@@ -1,0 +1,289 @@
+"""``rths controller-emulator SITE CONFIG --listen udp/HOST:PORT``: a reference lab controller.
+
+It runs the project's emulated plant of the site (actuator: the hydraulic actuator and the RC
+column; table: the shaking table, its displacement sensor and the AMD with its drive — the
+same ``plant_emulators`` objects, parameters and seeds a slave with ``plant.kind =
+"emulator"`` builds) behind the UDP frame of docs/udp_frame.md: every valid command frame
+advances the plant exactly one inner step (dt / substeps) with its displacement command and
+AMD force and is answered by one measurement frame. What a lab tests its setup against, and
+what the tests use.
+
+Faults to inject (``FaultConfig``): a delay and a jitter before each answer, answers dropped or
+corrupted (one random bit flipped after the CRC is computed) with a probability, and a dead
+controller (the process exits abruptly ``die_after_s`` after the first command of a test).
+A probe (``CMD_PROBE``) is answered with the current measurement, without stepping; a command
+with seq 1 after others starts a new test (the plant is rebuilt).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import socket
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+
+from protocol import udp_frame as uf
+from rths.config import ActuatorSlaveConfig, Config, TableSlaveConfig
+
+# seed offsets of the slaves' emulators, as rths.nodes.run_slave builds them
+SEED_OFFSET = {"actuator": 0, "table": 100}
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """Faults injected into the answers (all off by default)."""
+
+    delay_s: float = 0.0  # added before every answer [s]
+    jitter_s: float = 0.0  # uniform +- jitter on the delay [s]
+    drop: float = 0.0  # probability that an answer is not sent [-]
+    corrupt: float = 0.0  # probability that one bit of an answer is flipped [-]
+    die_after_s: float = 0.0  # exit abruptly this long after a test's first command; 0 = never
+    seed: int = 0  # seed of the fault draws
+
+
+@dataclass
+class ControllerStats:
+    commands: int = 0  # valid commands that stepped the plant
+    probes: int = 0
+    answers: int = 0  # measurement frames sent (corrupted ones included)
+    dropped: int = 0
+    corrupted: int = 0
+    bad_commands: dict[str, int] = field(default_factory=dict)
+    aborts: int = 0  # commands flagged ABORT
+    tests: int = 0  # tests started (seq 1)
+    end: str = ""
+
+
+class ActuatorPlant:
+    """Hydraulic actuator deforming the RC column: command u [m] -> y_m [m], f_m [N]."""
+
+    def __init__(self, cfg: ActuatorSlaveConfig, dt_s: float, seed: int) -> None:
+        from rths_slave_actuator.loop import make_actuator, make_specimen
+
+        self.dt = dt_s
+        self.act = make_actuator(cfg, dt_s, seed)
+        self.specimen = make_specimen(cfg)
+        self.noise = cfg.specimen.force_noise_std_n
+        self.rng = random.Random(seed + 1)  # the slave loop's load-cell noise stream
+        self.stroke = cfg.plant.stroke_m
+        self.y = 0.0
+        self.meas = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)
+
+    def step(self, u_m: float, q_d_n: float) -> tuple:
+        """One inner step; returns disp, vel, accel, force, amd stroke, amd vel, status."""
+        y = self.act.step(u_m)
+        f = self.specimen.force(self.act.true_disp_m)
+        if self.noise > 0.0:
+            f += self.rng.gauss(0.0, self.noise)
+        v = (y - self.y) / self.dt
+        self.y = y
+        st = uf.ST_STROKE if (y >= self.stroke or y <= -self.stroke) else 0
+        self.meas = (y, v, 0.0, f, 0.0, 0.0, st)
+        return self.meas
+
+
+class TablePlant:
+    """Shaking table + displacement sensor + AMD with its drive: (u [m], q_d [N]) -> y_m,
+    table velocity and acceleration, AMD reaction, stroke, velocity."""
+
+    def __init__(self, cfg: TableSlaveConfig, dt_s: float, seed: int) -> None:
+        from plant_emulators.sensor import Sensor
+        from rths_slave_table.loop import AmdDrive, make_table
+
+        self.table = make_table(cfg, dt_s, seed)
+        self.sensor = Sensor(cfg.plant.disp_noise_std_m, cfg.plant.quantization_m, seed + 2)
+        self.drive = AmdDrive(cfg, dt_s)
+        self.stroke = cfg.plant.stroke_m
+        self.meas = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)
+
+    def step(self, u_m: float, q_d_n: float) -> tuple:
+        """One inner step; returns disp, vel, accel, force, amd stroke, amd vel, status."""
+        table = self.table
+        table.step(u_m)
+        y = self.sensor.read(table.disp_m)
+        q = self.drive.step(q_d_n, table.accel_mps2)
+        amd = self.drive.amd
+        af = amd.flags
+        st = ((uf.ST_SATURATED if af & 1 else 0) | (uf.ST_VEL_LIMIT if af & 2 else 0)
+              | (uf.ST_LIMIT_SWITCH if af & 4 else 0) | (uf.ST_STOPPER if af & 8 else 0)
+              | (uf.ST_STROKE if (y >= self.stroke or y <= -self.stroke) else 0))
+        self.meas = (y, table.vel_mps, table.measured_accel_mps2, q, amd.stroke_m, amd.vel_mps,
+                     st)
+        return self.meas
+
+
+def make_plant(site: str, cfg: Config) -> ActuatorPlant | TablePlant:
+    """The site's emulated plant at the inner step. The site's kind is its name for now
+    (``cfg.actuator`` / ``cfg.table``)."""
+    if site == "actuator":
+        sc = cfg.actuator
+        return ActuatorPlant(sc, cfg.run.dt_s / sc.plant.substeps, cfg.run.seed)
+    if site == "table":
+        sc = cfg.table
+        return TablePlant(sc, cfg.run.dt_s / sc.plant.substeps, cfg.run.seed + SEED_OFFSET[site])
+    raise ValueError(f"unknown site {site!r}: expected actuator or table")
+
+
+class ControllerEmulator:
+    """Serves one site's plant on a UDP socket until ``stop`` is set."""
+
+    def __init__(self, site: str, cfg: Config, listen: str, faults: FaultConfig,
+                 log=None) -> None:
+        self.site = site
+        self.cfg = cfg
+        self.kind = uf.KINDS[site]
+        self.faults = faults
+        self.log = log or (lambda m: print(f"[controller-{site}] {m}", file=sys.stderr,
+                                           flush=True))
+        self.plant = make_plant(site, cfg)
+        self.stats = ControllerStats()
+        self.stop = threading.Event()
+        host, port = uf.parse_udp_address(listen)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((host, port))
+        self.sock.settimeout(0.2)  # to notice ``stop``
+        self.address = f"udp/{host}:{self.sock.getsockname()[1]}"
+
+    def serve(self) -> ControllerStats:
+        f = self.faults
+        rng = random.Random(f.seed)
+        cmd = uf.CommandFrame(self.kind)
+        meas = uf.MeasurementFrame(self.kind)
+        rx = bytearray(uf.COMMAND.size + 64)
+        st = self.stats
+        sock = self.sock
+        i_seq, i_u, i_q, i_fl = uf.C["seq"], uf.C["disp_cmd_m"], uf.C["force_cmd_n"], uf.C["flags"]
+        last_seq = 0
+        t_first = 0.0
+        self.log(f"serving the {self.site} emulator on {self.address}")
+        while not self.stop.is_set():
+            try:
+                n, peer = sock.recvfrom_into(rx)
+            except TimeoutError:
+                continue
+            except OSError as exc:
+                st.end = f"socket error: {exc}"
+                break
+            code = cmd.decode(rx, n)
+            if code:
+                r = uf.REASONS[code]
+                st.bad_commands[r] = st.bad_commands.get(r, 0) + 1
+                continue
+            v = cmd.values
+            seq, flags = v[i_seq], v[i_fl]
+            if flags & uf.CMD_PROBE:
+                st.probes += 1
+                sock.sendto(meas.pack(seq, time.time_ns(), *self.plant.meas), peer)
+                continue
+            if flags & uf.CMD_ABORT:
+                st.aborts += 1
+                self.log(f"abort from the slave at seq {seq}: holding the plant")
+                continue
+            if seq == 1:
+                if last_seq:
+                    self.plant = make_plant(self.site, self.cfg)
+                st.tests += 1
+                t_first = time.monotonic()
+            last_seq = seq
+            if f.die_after_s and t_first and time.monotonic() - t_first > f.die_after_s:
+                self.log(f"dying as asked (--die-after-s {f.die_after_s:g}) at seq {seq}")
+                os._exit(3)
+            m = self.plant.step(v[i_u], v[i_q])
+            st.commands += 1
+            status = m[6] | (uf.ST_SAFE if flags & uf.CMD_SAFE else 0)
+            buf = meas.pack(seq, time.time_ns(), m[0], m[1], m[2], m[3], m[4], m[5], status)
+            if f.drop and rng.random() < f.drop:
+                st.dropped += 1
+                continue
+            if f.corrupt and rng.random() < f.corrupt:
+                bit = rng.randrange(8 * len(buf))
+                buf[bit >> 3] ^= 1 << (bit & 7)
+                st.corrupted += 1
+            if f.delay_s or f.jitter_s:
+                d = f.delay_s + (rng.uniform(-f.jitter_s, f.jitter_s) if f.jitter_s else 0.0)
+                if d > 0.0:
+                    time.sleep(d)
+            sock.sendto(buf, peer)
+            st.answers += 1
+        st.end = st.end or "stopped"
+        sock.close()
+        return st
+
+
+def run_controller_emulator(site: str, cfg: Config, listen: str, faults: FaultConfig,
+                            stats_path: str | None = None) -> int:
+    """The process: serve until SIGINT/SIGTERM; log (and optionally write) the statistics."""
+    from rths.process import run_with_signals
+
+    emu = ControllerEmulator(site, cfg, listen, faults)
+
+    def stop(sig: str) -> None:
+        emu.stats.end = f"signal {sig}"
+        emu.stop.set()
+
+    st = run_with_signals(emu.serve, stop)
+    d = asdict(st) | {"site": site, "address": emu.address, "faults": asdict(faults)}
+    emu.log(json.dumps(d))
+    if stats_path:
+        with open(stats_path, "w") as fh:
+            json.dump(d, fh, indent=2)
+    return 0
+
+
+def add_controller_emulator_parser(sub) -> None:
+    """``rths controller-emulator`` (called from rths.cli.build_parser)."""
+    from rths.cli import _common, _load
+
+    p = sub.add_parser("controller-emulator",
+                       help="a reference lab controller: the site's emulated plant behind the "
+                            "UDP frame (docs/udp_frame.md)")
+    p.add_argument("site", help="site name: actuator or table (its kind is its name for now)")
+    _common(p)
+    p.add_argument("--listen", help="udp/HOST:PORT (default: the site's plant.address)")
+    p.add_argument("--delay-ms", type=float, default=0.0, help="delay before each answer [ms]")
+    p.add_argument("--jitter-ms", type=float, default=0.0, help="uniform +- jitter [ms]")
+    p.add_argument("--drop", type=float, default=0.0, help="probability of a dropped answer")
+    p.add_argument("--corrupt", type=float, default=0.0,
+                   help="probability of a corrupted answer (one bit flipped)")
+    p.add_argument("--die-after-s", type=float, default=0.0,
+                   help="exit abruptly this long after a test's first command (dead controller)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the fault draws")
+    p.add_argument("--stats", help="write the statistics (JSON) here at exit")
+
+    def run(args) -> int:
+        cfg = _load(args)
+        if args.site not in uf.KINDS:
+            print(f"rths: unknown site {args.site!r}: expected one of {sorted(uf.KINDS)}",
+                  file=sys.stderr)
+            return 1
+        listen = args.listen or getattr(cfg, args.site).plant.address
+        if not listen:
+            print(f"rths: give --listen udp/HOST:PORT (the config has no "
+                  f"{args.site}.plant.address)", file=sys.stderr)
+            return 1
+        for name in ("drop", "corrupt"):
+            if not 0.0 <= getattr(args, name) <= 1.0:
+                print(f"rths: --{name} must be a probability in [0, 1]", file=sys.stderr)
+                return 1
+        if min(args.delay_ms, args.jitter_ms, args.die_after_s) < 0:
+            print("rths: --delay-ms, --jitter-ms and --die-after-s must be >= 0", file=sys.stderr)
+            return 1
+        try:
+            uf.parse_udp_address(listen)
+        except ValueError as exc:
+            print(f"rths: --listen: {exc}", file=sys.stderr)
+            return 1
+        faults = FaultConfig(delay_s=args.delay_ms * 1e-3, jitter_s=args.jitter_ms * 1e-3,
+                             drop=args.drop, corrupt=args.corrupt,
+                             die_after_s=args.die_after_s, seed=args.seed)
+        try:
+            return run_controller_emulator(args.site, cfg, listen, faults, args.stats)
+        except OSError as exc:
+            print(f"rths: cannot listen on {listen}: {exc.strerror}", file=sys.stderr)
+            return 1
+
+    p.set_defaults(fn=run)
