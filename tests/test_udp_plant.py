@@ -1,0 +1,174 @@
+"""The slave loops through the UDP link against a real `rths controller-emulator` process on
+loopback: the same numbers as the direct emulator, counted faults, the miss policy."""
+
+import json
+import math
+import subprocess
+import sys
+import time
+
+import pytest
+
+from protocol import udp_frame as uf
+from rths.config import load_config
+from rths.orchestrate import free_udp_port
+from rths.udp_plant import PlantLinkError
+from rths_slave_actuator.loop import ActuatorLoop
+from rths_slave_table.loop import TableLoop
+
+DT = 0.002
+
+
+def start_controller(site, cfg_sets, tmp_path, *extra):
+    """`rths controller-emulator` as its own process; returns (process, address, stats path)."""
+    addr = f"udp/127.0.0.1:{free_udp_port()}"
+    stats = tmp_path / f"controller-{site}.json"
+    cmd = [sys.executable, "-m", "rths.cli", "controller-emulator", site, "--listen", addr,
+           "--stats", str(stats), *[a for s in cfg_sets for a in ("--set", s)], *extra]
+    log = open(tmp_path / f"controller-{site}.log", "w")  # noqa: SIM115
+    return subprocess.Popen(cmd, stdout=log, stderr=log), addr, stats
+
+
+def stop_controller(proc, stats):
+    proc.terminate()
+    assert proc.wait(10) == 0
+    return json.loads(stats.read_text())
+
+
+def targets(n):
+    for k in range(1, n + 1):
+        t = k * DT
+        yield 0.004 * math.sin(2 * math.pi * 2 * t), 300.0 * math.sin(2 * math.pi * 1.5 * t)
+
+
+@pytest.mark.parametrize("site, loop_cls, sets", [
+    ("actuator", ActuatorLoop, []),
+    ("actuator", ActuatorLoop, ["actuator.specimen.force_noise_std_n=50.0"]),
+    ("table", TableLoop, ["table.plant.noise_std_mps2=0.01", "table.plant.quantization_m=1e-5"]),
+])
+def test_udp_loop_equals_the_direct_emulator(tmp_path, site, loop_cls, sets):
+    """Every feedback field, bit for bit, over 1500 steps (no fault injected)."""
+    proc, addr, stats = start_controller(site, sets, tmp_path)
+    try:
+        direct_cfg = load_config(None, sets)
+        udp_cfg = load_config(None, [*sets, f'{site}.plant.kind="udp"',
+                                     f'{site}.plant.address="{addr}"',
+                                     f"{site}.plant.timeout_s=0.5"])
+        seed = 0 if site == "actuator" else 100  # as rths.nodes.run_slave seeds them
+        direct = loop_cls(getattr(direct_cfg, site), DT, seed=seed)
+        udp = loop_cls(getattr(udp_cfg, site), DT, seed=seed)
+        udp.io.probe(20.0)
+        peak = 0.0
+        for r, q in targets(1500):
+            direct.step(r, 0.0, 0.0, q)
+            udp.step(r, 0.0, 0.0, q)
+            assert udp.out == direct.out
+            peak = max(peak, abs(direct.out[0]))
+        assert peak > 3e-3  # it really moved
+        s = udp.io.stats()
+        assert s["exchanges"] == 1500 and s["misses"] == 0 and s["bad_frames"] == 0
+        assert not udp.fault
+        udp.io.close()
+    finally:
+        st = stop_controller(proc, stats)
+    assert st["commands"] == 1500 and st["answers"] == 1500 and st["probes"] >= 1
+
+
+def test_dropped_and_corrupted_answers_are_counted_and_held(tmp_path):
+    proc, addr, stats = start_controller("actuator", [], tmp_path, "--drop", "0.05",
+                                         "--corrupt", "0.05", "--seed", "3")
+    try:
+        cfg = load_config(None, ['actuator.plant.kind="udp"', f'actuator.plant.address="{addr}"',
+                                 "actuator.plant.timeout_s=0.05",
+                                 "actuator.plant.max_consecutive_misses=50"])
+        loop = ActuatorLoop(cfg.actuator, DT)
+        loop.io.probe(20.0)
+        held = 0
+        for r, _ in targets(600):
+            y_before = loop.io.disp_m
+            loop.step(r, 0.0, 0.0, 0.0)
+            if loop.out[11] & 1:  # FLAG_HELD: the measurement of the last step is kept
+                held += 1
+                assert loop.out[0] == y_before
+        s = loop.io.stats()
+        loop.io.close()
+    finally:
+        st = stop_controller(proc, stats)
+    assert st["dropped"] > 10 and st["corrupted"] > 10
+    assert s["bad_frames"] == st["corrupted"]  # every flipped bit caught (CRC, magic, ...)
+    # each lost answer is one miss (plus any answer that came after its timeout: late)
+    assert s["misses"] == st["dropped"] + st["corrupted"] + s["late_frames"]
+    assert held == s["misses"]
+    assert not loop.fault  # the test went on: never 50 in a row
+
+
+def test_consecutive_misses_set_the_fault_by_policy(tmp_path):
+    proc, addr, stats = start_controller("actuator", [], tmp_path, "--drop", "0.7",
+                                         "--seed", "1")
+    try:
+        cfg = load_config(None, ['actuator.plant.kind="udp"', f'actuator.plant.address="{addr}"',
+                                 "actuator.plant.timeout_s=0.02",
+                                 "actuator.plant.max_consecutive_misses=3"])
+        loop = ActuatorLoop(cfg.actuator, DT)
+        loop.io.probe(20.0)
+        for k, (r, _) in enumerate(targets(2000)):
+            loop.step(r, 0.0, 0.0, 0.0)
+            if loop.fault:
+                break
+        assert loop.fault and "3 inner steps in a row" in loop.fault
+        assert loop.io.stats()["max_consecutive_misses"] == 3
+        assert k < 2000
+        assert loop.safe_step() is True  # the link failed: one ABORT frame, no ramp to wait for
+        loop.io.close()
+    finally:
+        st = stop_controller(proc, stats)
+    assert st["aborts"] == 1
+
+
+def test_no_controller_is_a_clear_error():
+    cfg = load_config(None, ['actuator.plant.kind="udp"',
+                             f'actuator.plant.address="udp/127.0.0.1:{free_udp_port()}"'])
+    loop = ActuatorLoop(cfg.actuator, DT)
+    t0 = time.monotonic()
+    with pytest.raises(PlantLinkError, match="no lab controller answering at udp/127.0.0.1"):
+        loop.io.probe(0.5)
+    assert time.monotonic() - t0 < 2.0
+    # a dead port during a test: refused sends end the wait at once (no timeout to sit out)
+    for _ in range(10):
+        loop.step(0.001, 0.0, 0.0, 0.0)
+    assert loop.fault and loop.io.refused > 0
+    loop.io.close()
+
+
+def test_interlock_status_makes_the_loop_go_safe():
+    """A controller (here a bare socket speaking the frame) that reports INTERLOCK."""
+    import socket
+    import threading
+
+    srv = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    srv.bind(("127.0.0.1", 0))
+    srv.settimeout(5)
+    port = srv.getsockname()[1]
+
+    def serve():
+        cmd, meas = uf.CommandFrame(uf.KIND_TABLE), uf.MeasurementFrame(uf.KIND_TABLE)
+        for k in range(3):
+            data, peer = srv.recvfrom(128)
+            assert cmd.decode(data) == uf.OK
+            status = uf.ST_INTERLOCK if k == 2 else 0
+            srv.sendto(meas.pack(cmd.values[uf.C["seq"]], 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                 status), peer)
+
+    th = threading.Thread(target=serve)
+    th.start()
+    cfg = load_config(None, ['table.plant.kind="udp"', "table.plant.timeout_s=1.0",
+                             f'table.plant.address="udp/127.0.0.1:{port}"'])
+    loop = TableLoop(cfg.table, DT)
+    loop.step(0.0, 0.0, 0.0, 0.0)
+    assert not loop.fault
+    loop.step(0.0, 0.0, 0.0, 0.0)
+    loop.step(0.0, 0.0, 0.0, 0.0)
+    assert "interlock" in loop.fault
+    th.join(5)
+    srv.close()
+    loop.io.close()
