@@ -111,13 +111,15 @@ def test_consecutive_misses_set_the_fault_by_policy(tmp_path):
                                  "actuator.plant.max_consecutive_misses=3"])
         loop = ActuatorLoop(cfg.actuator, DT)
         loop.io.probe(20.0)
-        for k, (r, _) in enumerate(targets(2000)):
+        steps = 0
+        for r, _ in targets(2000):
             loop.step(r, 0.0, 0.0, 0.0)
+            steps += 1
             if loop.fault:
                 break
         assert loop.fault and "3 inner steps in a row" in loop.fault
         assert loop.io.stats()["max_consecutive_misses"] == 3
-        assert k < 2000
+        assert steps < 2000
         assert loop.safe_step() is True  # the link failed: one ABORT frame, no ramp to wait for
         loop.io.close()
     finally:
