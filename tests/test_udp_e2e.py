@@ -1,0 +1,150 @@
+"""Full runs with the slaves' plants behind the UDP frame: `rths controller-emulator`
+processes, the four nodes, real Zenoh sessions on loopback (peer mode, explicit endpoints,
+multicast scouting off)."""
+
+import json
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from rths.config import load_config
+from rths.orchestrate import (
+    _node_cmd,
+    new_run_id,
+    run_distributed,
+    with_loopback_ports,
+    with_udp_loopback,
+)
+
+# 1 s lead-in at rest + 3 s of El Centro x 0.2: the structure moves (drift of a few mm)
+SHORT = ["run.duration_s=4", "ground_motion.pad_s=1.0"]
+# afap: the master waits for the slaves as long as it takes, so the slaves may wait long too
+# (a miss would only perturb the run; a shared VM stalls for 10-100 ms at times)
+AFAP_UDP = ["actuator.plant.timeout_s=0.2", "table.plant.timeout_s=0.2"]
+
+
+def cfg(tmp_path, *sets):
+    return load_config(None, [*SHORT, f"run.out_dir='{tmp_path}'", "run.name='udp'", *sets])
+
+
+@pytest.fixture(scope="module")
+def direct_and_udp(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("udp")
+    _, direct = run_distributed(cfg(tmp), pace="afap", quiet=True, summary=tmp / "direct.json")
+    _, udp = run_distributed(cfg(tmp, *AFAP_UDP), pace="afap", quiet=True,
+                             summary=tmp / "udp.json",
+                             controller_emulators={"actuator": [], "table": []})
+    return direct, udp
+
+
+def test_run_through_udp_matches_the_direct_emulator(direct_and_udp):
+    direct, udp = direct_and_udp
+    assert direct["status"] == udp["status"] == "completed", udp
+    assert udp["steps"] == direct["steps"] == 2000
+    assert direct["peak_drift_m"] > 1e-3
+    assert udp["peak_drift_m"] == pytest.approx(direct["peak_drift_m"], rel=0.02)
+    for site in ("actuator", "table"):
+        for j in ("J1_mm", "J2", "J3"):
+            assert udp["tracking"][site][j] == pytest.approx(direct["tracking"][site][j],
+                                                             rel=0.02), (site, j)
+        link = udp["udp_plants"][site]
+        assert link["slave"]["exchanges"] >= 2000
+        assert link["controller"]["commands"] == link["slave"]["exchanges"]
+        assert link["slave"]["bad_frames"] == 0 and not link["slave"]["failed"]
+    assert udp["exit_codes"] == {"controller-actuator": 0, "controller-table": 0,
+                                 "recorder": 0, "actuator": 0, "table": 0, "master": 0}
+
+
+def test_dropped_and_corrupted_frames_are_counted_and_the_test_goes_on(tmp_path):
+    code, s = run_distributed(
+        cfg(tmp_path, "actuator.plant.timeout_s=0.05"), pace="afap", quiet=True,
+        summary=tmp_path / "faults.json",
+        controller_emulators={"actuator": ["--drop", "0.01", "--corrupt", "0.01", "--seed", "7"]})
+    assert code == 0 and s["status"] == "completed", s
+    sl, ct = s["udp_plants"]["actuator"]["slave"], s["udp_plants"]["actuator"]["controller"]
+    assert ct["dropped"] > 5 and ct["corrupted"] > 5
+    assert sl["bad_frames"] == ct["corrupted"]
+    assert sl["misses"] == ct["dropped"] + ct["corrupted"] + sl["late_frames"]
+    assert sl["max_consecutive_misses"] < 10
+
+
+def test_too_many_misses_abort_the_test_by_policy(tmp_path):
+    code, s = run_distributed(
+        cfg(tmp_path, "actuator.plant.timeout_s=0.02", "actuator.plant.max_consecutive_misses=3",
+            "timing.afap_timeout_s=1.0"), pace="afap", quiet=True,
+        summary=tmp_path / "policy.json",
+        controller_emulators={"actuator": ["--drop", "0.6", "--seed", "1"]})
+    assert code == 2 and s["status"] == "aborted"
+    assert "actuator" in s["abort_reason"]
+    assert s["udp_plants"]["actuator"]["slave"]["failed"]
+    assert s["exit_codes"]["actuator"] == 2 and s["exit_codes"]["table"] == 2
+    log = (tmp_path / s["run_id"] / "logs" / "actuator.log").read_text()
+    assert "plant fault: lab controller at udp/127.0.0.1" in log
+
+
+def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path):
+    # realtime, the lab's case: the UDP wait is the default half inner step (1 ms); the
+    # master tolerates 50 misses in a row as `make demo-realtime` does on this shared VM (in
+    # afap it would abort only after max_consecutive_misses x afap_timeout_s)
+    c = with_udp_loopback(with_loopback_ports(cfg(tmp_path, "run.duration_s=60",
+                                                  "timing.max_consecutive_misses=50")),
+                          ["actuator"])
+    cfg_path = tmp_path / "config.json"
+    cfg_path.write_text(c.model_dump_json())
+    run_id = new_run_id("udpkill")
+    summ = tmp_path / "kill.json"
+    roles = ("controller", "recorder", "actuator", "table", "master")
+    logs = {r: open(tmp_path / f"{r}.log", "w") for r in roles}  # noqa: SIM115
+    cmds = {
+        "controller": [sys.executable, "-m", "rths.cli", "controller-emulator", "actuator",
+                       str(cfg_path)],
+        "recorder": _node_cmd("recorder", cfg_path, run_id, "--out", str(tmp_path / "k.mcap")),
+        "actuator": _node_cmd("actuator", cfg_path, run_id),
+        "table": _node_cmd("table", cfg_path, run_id),
+        "master": _node_cmd("master", cfg_path, run_id, "--summary", str(summ), "--pace",
+                            "realtime", "--progress", "jsonl"),
+    }
+    procs = {r: subprocess.Popen(cmds[r], stdout=subprocess.PIPE if r == "master" else logs[r],
+                                 stderr=logs[r], text=True) for r in roles}
+    try:
+        for line in procs["master"].stdout:
+            if json.loads(line)["step"] >= 500:
+                break
+        else:
+            pytest.fail("the run did not start: " + (tmp_path / "master.log").read_text())
+        t_kill = time.monotonic()
+        procs["controller"].send_signal(signal.SIGKILL)
+        assert procs["actuator"].wait(30) == 2  # it went safe and left
+        t_slave = time.monotonic() - t_kill
+        for _ in procs["master"].stdout:
+            pass
+        assert procs["master"].wait(30) == 2
+        t_master = time.monotonic() - t_kill
+        procs["recorder"].wait(30)
+        procs["table"].wait(30)
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+        for f in logs.values():
+            f.close()
+    s = json.loads(summ.read_text())
+    assert s["status"] == "aborted" and "actuator" in s["abort_reason"], s["abort_reason"]
+    assert s["steps"] < 15000
+    alog = (tmp_path / "actuator.log").read_text()
+    assert "plant fault: lab controller at" in alog and "10 inner steps in a row" in alog
+    # wall times include the processes' exits (Zenoh session close, summary) on a loaded
+    # machine; the exact bound is checked in steps below
+    assert t_slave < 5.0, t_slave
+    assert t_master < 10.0, (t_slave, t_master)
+    # in steps (2 ms each on the realtime clock): 10 held inner steps, then the slave stops
+    # answering; 50 steps later the master aborts
+    slave_steps = int(re.search(r"; (\d+) steps, ", alog).group(1))
+    assert s["steps"] == slave_steps + 50
+    print(f"\nkilled controller: slave safe after {t_slave * 1e3:.0f} ms, master aborted after "
+          f"{t_master * 1e3:.0f} ms (process exits included); last measurement at step "
+          f"{slave_steps - 10}, slave safe at {slave_steps}, master abort at {s['steps']}")
