@@ -174,3 +174,24 @@ def test_interlock_status_makes_the_loop_go_safe():
     th.join(5)
     srv.close()
     loop.io.close()
+
+
+def test_udp_step_keeps_no_memory(tmp_path):
+    """Allocation-light: thousands of UDP steps keep nothing (frames and buffers preallocated)."""
+    from test_allocation import growth
+
+    proc, addr, stats = start_controller("table", [], tmp_path)
+    try:
+        cfg = load_config(None, ['table.plant.kind="udp"', f'table.plant.address="{addr}"',
+                                 "table.plant.timeout_s=0.5"])
+        loop = TableLoop(cfg.table, DT)
+        loop.io.probe(20.0)
+
+        def step(k):
+            loop.step(0.004 * math.sin(2 * math.pi * 2 * k * DT), 0.0, 0.0, 100.0)
+
+        assert growth(step, n=3000) < 2048
+        assert loop.io.stats()["misses"] == 0
+        loop.io.close()
+    finally:
+        stop_controller(proc, stats)
