@@ -54,7 +54,9 @@ class SlaveLoop(Protocol):
 
     def limits(self) -> dict: ...
 
-    fault: str  # "" while the plant is fine; why it must go safe otherwise (lost controller)
+    # optional: "" while the plant is fine, else why the slave must go safe (e.g. the lab
+    # controller over UDP is lost); the runtime then stops answering and ramps to safe
+    fault: str
 
 
 _TID = Target.TYPE_ID
@@ -133,6 +135,7 @@ class SlaveRuntime:
         now = time.time_ns
         mono = time.monotonic
         own_key, shared_key, slot = self.own_key, self.shared_key, self.slot
+        has_fault = hasattr(loop, "fault")
         gc.collect()
         gc.freeze()
         gc.disable()
@@ -166,7 +169,7 @@ class SlaveRuntime:
                     fb[2] = now()
                     put(encode_fields(_FB, fb))
                     self.steps += 1
-                    if loop.fault:
+                    if has_fault and loop.fault:
                         self.end_reason = f"plant fault: {loop.fault}"
                         break
                 elif tid == _CID:
