@@ -5,7 +5,8 @@ A slave's input and output streams live under the slave's own node name:
 ``rths/<run>/actuator/feedback`` (actuator -> master), likewise for ``table``;
 ``rths/<run>/slaves/target`` (master -> both slaves: the step's targets in one message);
 ``rths/<run>/master/state`` (master -> recorder: states, control), and per node
-``rths/<run>/<node>/hello`` (handshake queryable) and ``rths/<run>/<node>/alive`` (liveliness).
+``rths/<run>/<node>/hello`` (handshake queryable), ``rths/<run>/<node>/alive`` (liveliness) and,
+for slaves, ``rths/<run>/<node>/status`` (the supervisor's lifecycle state).
 """
 
 from __future__ import annotations
@@ -49,6 +50,15 @@ def hello(run: str, node: str) -> str:
 
 def alive(run: str, node: str) -> str:
     return key(run, node, "alive")
+
+
+def status(run: str, node: str) -> str:
+    """A slave's supervisor state (protocol.messages.Status)."""
+    return key(run, node, "status")
+
+
+def status_all(run: str) -> str:
+    return f"{ROOT}/{_check(run, 'run')}/*/status"
 
 
 def all_of_run(run: str) -> str:

@@ -129,8 +129,27 @@ class Targets(_Msg):
     tab_force_n: float = Field(description="table: desired AMD reaction on the floor [N]")
 
 
+class Status(_Msg):
+    """Slave -> anyone, on ``rths/<run>/<node>/status``: the supervisor's lifecycle state, sent
+    on every change and at ``safety.status_rate_hz``. A Status with state ``safing`` or
+    ``safe`` whose reason names an abort is the slave's acknowledgement of that abort."""
+
+    TYPE_ID: ClassVar[int] = 8
+    seq: int = Field(description="last target seq executed (0 = none)")
+    t_ns: int = Field(description="slave time when sent [ns]")
+    node: str = Field(description="slave node name")
+    state: str = Field(description="waiting | armed | running | safing | safe")
+    reason: str = Field("", description="why the last transition happened")
+    executed: int = Field(0, description="targets executed since armed")
+    dropped: int = Field(0, description="targets dropped (stale, out of order, not armed)")
+    refused: int = Field(0, description="targets refused by a limit (held instead)")
+    flags: int = Field(0, description="flags of the last feedback (FLAG_*)")
+
+
+SUPERVISOR_STATES = ("waiting", "armed", "running", "safing", "safe")
+
 MESSAGE_TYPES: tuple[type[_Msg], ...] = (Target, Feedback, State, Control, Hello, Bundle,
-                                         Targets)
+                                         Targets, Status)
 BY_ID: dict[int, type[_Msg]] = {m.TYPE_ID: m for m in MESSAGE_TYPES}
 BY_NAME: dict[str, type[_Msg]] = {m.__name__: m for m in MESSAGE_TYPES}
 
@@ -142,6 +161,14 @@ FLAG_LIMIT_SWITCH = 1 << 3  # AMD limit sensor tripped (motor off)
 FLAG_STOPPER = 1 << 4  # AMD on a stopper
 FLAG_STROKE = 1 << 5  # actuator / table stroke limit reached
 FLAG_SAFE = 1 << 6  # slave ramping to its safe state
+FLAG_REFUSED = 1 << 7  # the target broke a limit: refused, the slave held its last target
+FLAG_VELOCITY = 1 << 8  # target velocity beyond the slave's limit
+FLAG_JUMP = 1 << 9  # target too far from the previous one (per-step jump)
+FLAG_ACCEL = 1 << 10  # table target acceleration beyond the limit
+FLAG_FORCE = 1 << 11  # measured force beyond the actuator's capacity
+# every flag that means "a limit of the lab was reached": the master aborts on any of them
+FLAGS_LIMIT = (FLAG_STROKE | FLAG_LIMIT_SWITCH | FLAG_STOPPER | FLAG_REFUSED | FLAG_VELOCITY
+               | FLAG_JUMP | FLAG_ACCEL | FLAG_FORCE)
 
 
 def json_schema(model: type[_Msg]) -> dict[str, Any]:

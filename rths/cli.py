@@ -128,7 +128,7 @@ def cmd_node(args: argparse.Namespace) -> int:
         eps[node] = ep
         cfg = cfg.model_copy(update={"network": cfg.network.model_copy(update={"endpoints": eps})})
     if args.role in ("actuator", "table"):
-        return nodes.run_slave(args.role, cfg, args.run_id)
+        return nodes.run_slave(args.role, cfg, args.run_id, pace=args.pace)
     if args.role == "recorder":
         out = Path(args.out or Path(cfg.run.out_dir) / args.run_id / "recording.mcap")
         return nodes.run_recorder(cfg, args.run_id, out, Path(args.stats) if args.stats else None)

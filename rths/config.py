@@ -20,7 +20,9 @@ NonNeg = Annotated[float, Field(ge=0)]
 
 
 class _Frozen(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    # allow_inf_nan=False: every float field (tuples included) must be finite; an inf mass or
+    # timeout once hung the master while the table held its position (issue 7)
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class RunConfig(_Frozen):
@@ -28,7 +30,8 @@ class RunConfig(_Frozen):
     pace: Literal["afap", "realtime"] = Field(
         "afap", description="afap: lockstep, deterministic; realtime: absolute clock t0 + k*dt"
     )
-    dt_s: Positive = Field(0.002, description="integration and communication step [s]")
+    dt_s: float = Field(0.002, ge=1e-6, le=1.0,
+                        description="integration and communication step [s], 1 us .. 1 s")
     duration_s: NonNeg = Field(0.0, description="simulated duration [s]; 0 = whole record + tail")
     tail_s: NonNeg = Field(2.0, description="free vibration after the record ends [s]")
     seed: int = Field(0, description="seed for sensor noise")
@@ -45,7 +48,8 @@ class RunConfig(_Frozen):
 
 class GroundMotionConfig(_Frozen):
     record: str = Field("elcentro", description="built-in name, file path, or name in records_dir")
-    scale: Positive = Field(0.2, description="amplitude scale factor on the acceleration [-]")
+    scale: float = Field(0.2, gt=0, le=10.0,
+                         description="amplitude scale factor on the acceleration [-], <= 10")
     records_dir: str = Field("", description="where named records are looked up (or RTHS_RECORDS)")
     highpass_hz: Positive = Field(0.1, description="baseline-correction high-pass corner [Hz]")
     pad_s: Positive = Field(
@@ -119,6 +123,16 @@ class PidConfig(_Frozen):
         1e-4, description="ATS: coefficients update only while RMS(x_m) over the window "
         "exceeds this [m]")
 
+    @model_validator(mode="after")
+    def _ats_ranges(self):
+        for name in ("ats_a0_bounds", "ats_a1_bounds_s", "ats_a2_bounds_s2"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ValueError(f"{name}: lower bound {lo} exceeds upper bound {hi}")
+        if min(self.ats_rate_per_s) < 0:
+            raise ValueError("ats_rate_per_s: rates must be >= 0")
+        return self
+
 
 def _check_tf(num: tuple[float, ...], den: tuple[float, ...]) -> None:
     """tf_num and tf_den: both empty (built-in model) or a proper rational TF."""
@@ -151,6 +165,14 @@ class HydraulicPlantConfig(_ServoPlantConfig):
     dead_time_s: NonNeg = Field(0.014, description="dead time L [s]")
     gain: Positive = Field(1.0, description="steady gain alpha [-]")
     stroke_m: Positive = Field(0.05, description="actuator stroke limit [m]")
+    # target limits checked by the slave before each step: a target beyond one is refused and
+    # held (FLAG_REFUSED + the limit's flag in the feedback); see rths.slave_runtime
+    max_velocity_mps: Positive = Field(0.5, description="refuse targets faster than this [m/s]")
+    max_step_m: Positive = Field(
+        0.005, description="refuse a target this far from the previous one (per-step jump) [m]")
+    max_force_n: Positive = Field(
+        500_000.0, description="actuator force capacity: a measured force beyond it is flagged "
+        "(FLAG_FORCE) [N]")
     noise_std_m: NonNeg = Field(0.0, description="displacement sensor noise [m]")
     quantization_m: NonNeg = Field(0.0, description="ADC step [m]")
 
@@ -173,10 +195,16 @@ class TablePlantConfig(_ServoPlantConfig):
     """Y/U = alpha w^2 e^(-L s) / (s^2 + 2 zeta w s + w^2), or tf_num / tf_den."""
 
     natural_freq_hz: Positive = Field(10.0, description="table servo bandwidth [Hz] (assumed)")
-    damping_ratio: Positive = 0.7
+    damping_ratio: float = Field(0.7, gt=0, le=10)
     dead_time_s: NonNeg = Field(0.010, description="[s] (assumed)")
     gain: Positive = 1.0
     stroke_m: Positive = Field(0.15, description="table stroke limit [m]")
+    # target limits (see HydraulicPlantConfig)
+    max_velocity_mps: Positive = Field(1.0, description="refuse targets faster than this [m/s]")
+    max_accel_mps2: Positive = Field(
+        20.0, description="refuse targets with a larger acceleration [m/s^2]")
+    max_step_m: Positive = Field(
+        0.01, description="refuse a target this far from the previous one (per-step jump) [m]")
     noise_std_mps2: NonNeg = Field(0.0, description="accelerometer noise [m/s^2]")
     disp_noise_std_m: NonNeg = Field(0.0, description="table displacement sensor noise [m]")
     quantization_m: NonNeg = Field(0.0, description="table displacement ADC step [m]")
@@ -218,8 +246,10 @@ class TimingConfig(_Frozen):
     )
     max_consecutive_misses: int = Field(10, ge=1, description="abort after N misses in a row")
     miss_policy: Literal["hold"] = "hold"
-    afap_timeout_s: Positive = Field(5.0, description="afap: a slave silent this long aborts")
-    handshake_timeout_s: Positive = Field(30.0, description="wait for all nodes before arming")
+    afap_timeout_s: float = Field(5.0, gt=0, le=3600,
+                                  description="afap: a slave silent this long aborts [s]")
+    handshake_timeout_s: float = Field(30.0, gt=0, le=3600,
+                                       description="wait for all nodes before arming [s]")
     spin_s: NonNeg = Field(0.0002, description="realtime: short spin before each tick [s]")
     combined_targets: bool = Field(
         True, description="send both slaves' targets in one put (rths/<run>/slaves/target) "
@@ -265,6 +295,21 @@ class RecordingConfig(_Frozen):
         "to rths/<run>/** (every message anyone publishes, at some cost in latency)")
 
 
+class SafetyConfig(_Frozen):
+    """The slaves' supervisor (rths.slave_runtime), always on and independent of the master."""
+
+    watchdog_steps: int = Field(
+        10, ge=1, le=100_000, description="realtime: a running slave with no valid target for "
+        "this many dt goes safe at once (afap: after timing.afap_timeout_s)")
+    fresh_steps: float = Field(
+        1.0, gt=0, le=1000, description="realtime: a target older than this many dt on arrival "
+        "(its send time, through the estimated clock offset) is stale: dropped, never executed, "
+        "and the slave goes safe")
+    status_rate_hz: float = Field(
+        10.0, gt=0, le=1000, description="rate of the slaves' Status messages (plus one on "
+        "every state change) [Hz]")
+
+
 class Config(_Frozen):
     run: RunConfig = RunConfig()
     ground_motion: GroundMotionConfig = GroundMotionConfig()
@@ -277,6 +322,7 @@ class Config(_Frozen):
     timing: TimingConfig = TimingConfig()
     network: NetworkConfig = NetworkConfig()
     recording: RecordingConfig = RecordingConfig()
+    safety: SafetyConfig = SafetyConfig()
 
 
 class ConfigError(ValueError):

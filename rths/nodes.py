@@ -20,7 +20,7 @@ def _log(node: str, msg: str) -> None:
     print(f"[{node}] {msg}", file=sys.stderr, flush=True)
 
 
-def run_slave(node: str, cfg: Config, run_id: str) -> int:
+def run_slave(node: str, cfg: Config, run_id: str, pace: str | None = None) -> int:
     from protocol.zenoh_transport import open_node
     from rths.slave_runtime import SlaveRuntime
 
@@ -34,12 +34,13 @@ def run_slave(node: str, cfg: Config, run_id: str) -> int:
         raise ValueError(f"unknown slave {node!r}")
     with open_node(node, cfg.network.endpoints) as t:
         rt = SlaveRuntime(node, run_id, loop, t, config_hash(cfg),
-                          watchdog_s=max(5.0, 2 * cfg.timing.afap_timeout_s),
+                          site_index=("actuator", "table").index(node), safety=cfg.safety,
+                          pace=pace or cfg.run.pace, afap_timeout_s=cfg.timing.afap_timeout_s,
                           nice=cfg.timing.nice, cpus=cfg.timing.cpus)
 
         def stop(sig: str) -> None:
             _log(node, f"{sig}: stopping")
-            rt.chan.close()
+            rt.stop(f"stopped by {sig}")
 
         reason = run_with_signals(rt.serve_forever, stop)
     return 0 if reason == "end" else 2

@@ -1,16 +1,41 @@
-"""The lifecycle every slave daemon shares: configure -> activate -> run -> deactivate.
+"""The supervisor every slave daemon shares, always on and independent of the master.
 
 A slave node owns a ``SlaveLoop`` (pure step code: PID + TSC against a ``Plant``) and this
 runtime connects it to a transport:
 
 * serves its handshake (``rths/<run>/<node>/hello``) and a liveliness token;
+* lifecycle ``waiting -> armed -> running -> safing -> safe``, published as a ``Status``
+  on ``rths/<run>/<node>/status`` on every change and at ``safety.status_rate_hz``;
 * blocks on ``recv()`` of its target channel (targets and control arrive in order on the one
-  stream), runs exactly one step of its loop per target and answers with a feedback that echoes
-  the seq and carries its receive and send times;
+  stream) and runs exactly one step of its loop per *valid* target, answering with a feedback
+  that echoes the seq and carries its receive and send times. A target is valid when
+
+  - the slave is armed or running, and its seq is the next one (arm seq + 1, then + 1 each);
+  - in realtime it is fresh: ``lag = (t_rx - t_send) - min(t_rx - t_send)`` is at most
+    ``safety.fresh_steps`` dt. The minimum since the arm is the clock offset (slave minus
+    master) plus the fastest one-way delay, so the test needs no synchronised clocks: on one
+    machine the offset is ~0, across machines it absorbs any constant offset (a clock drifting
+    by more than dt during a test would show up as lag; NTP keeps drift to microseconds/s).
+
+  Anything else is dropped and counted, never executed; an out-of-order or stale target
+  sends a running slave to safing (a backlog after a stall or a healed link is exactly that);
+* a target that breaks a limit of the slave (``SlaveLoop.refuse``) is not executed: the loop
+  holds its previous target for that dt and the feedback carries ``FLAG_REFUSED`` and the
+  limit's flag; the master aborts on it (``protocol.messages.FLAGS_LIMIT``);
+* watchdog in steps of dt: armed or running with no valid target for ``watchdog_steps`` dt
+  (realtime) or ``afap_timeout_s`` (afap) -> safing at once;
+* safing runs ``SlaveLoop.safe_step`` once per dt, in wall time in realtime (absolute ticks,
+  re-anchored after a stall rather than catching up: a ramp, never a jump), while draining and
+  counting whatever still arrives; then ``safe``.
+* the master's ``end`` / ``abort`` (or a signal, or a closed transport) ends the node after the
+  ramp; its Status with state ``safing``/``safe`` and the reason is the acknowledgement
+  (``rths.slave_status.abort_until_acked``). After a safing of its own (watchdog, stale) the
+  slave stays ``safe``, acknowledging aborts, until the master ends it or re-arms it
+  (``safe -> waiting -> armed``, the loop's controller reset).
+* the pace comes from the arm's reason ``pace=afap|realtime`` when given, else from the
+  constructor (``rths node --pace`` / ``run.pace``).
 * optional OS scheduling (``nice``, ``cpus``; env ``RTHS_NICE`` / ``RTHS_CPUS``) is applied to
-  every thread when the loop starts (``rths.process.apply_os_scheduling``);
-* a watchdog thread notices a silent master (no target for ``watchdog_s`` once running) and
-  wakes the loop with a local abort; on abort/end the loop ramps to its safe state.
+  every thread when the loop starts (``rths.process.apply_os_scheduling``).
 """
 
 from __future__ import annotations
@@ -32,22 +57,36 @@ from protocol.codec import (
     DecodeError,
     RejectCounter,
     decode,
-    encode_control,
     encode_fields,
     encode_model,
 )
-from protocol.messages import Control, Feedback, Hello, Target, Targets
-from protocol.transport import Transport, TransportClosed
+from protocol.messages import Control, Feedback, Hello, Status, Target, Targets
+from protocol.transport import WAKE, Transport, TransportClosed
+from rths.config import SafetyConfig
 from rths.process import apply_os_scheduling
+
+ARM_PACE_PREFIX = "pace="  # Control(command="arm", reason="pace=realtime")
+
+
+def arm_reason(pace: str) -> str:
+    """The reason of the master's ``arm`` that tells the slaves the pace of the test."""
+    return f"{ARM_PACE_PREFIX}{pace}"
 
 
 class SlaveLoop(Protocol):
     """Pure step code of a slave: no network, no clock."""
 
+    dt: float  # step [s]
     out: list  # Feedback fields from disp_m on (see protocol.messages.Feedback), preallocated
 
     def step(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> None:
         """Advance the plant exactly one dt towards the target; fill ``out``."""
+
+    def refuse(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> int:
+        """0 if the target is within the slave's limits, else FLAG_REFUSED | limit flags."""
+
+    def hold(self, flags: int) -> None:
+        """One dt holding the previous target; ``flags`` reported in ``out``."""
 
     def safe_step(self) -> bool:
         """One step of the ramp to the safe state; True once safe."""
@@ -60,43 +99,71 @@ _TSID = Targets.TYPE_ID
 _CID = Control.TYPE_ID
 _FB = Feedback.TYPE_ID
 _I_SEQ = TARGET_I["seq"]
+_I_TNS = TARGET_I["t_ns"]
 _I_D = TARGET_I["disp_m"]  # then vel_mps, accel_mps2, force_n, in that order
 _I_CMD = CONTROL_I["command"]
 _I_REASON = CONTROL_I["reason"]
+_I_CSEQ = CONTROL_I["seq"]
+_MAX_SAFE_STEPS = 100_000
+_LIVE = ("armed", "running")
 
 
 class SlaveRuntime:
     def __init__(self, node: str, run: str, loop: SlaveLoop, transport: Transport,
-                 config_hash: str, *, watchdog_s: float = 5.0,
-                 log: Callable[[str], None] | None = None, nice: int | None = None,
-                 cpus: list[int] | None = None) -> None:
+                 config_hash: str, *, site_index: int | None = None,
+                 safety: SafetyConfig | None = None, pace: str = "afap",
+                 afap_timeout_s: float = 5.0, log: Callable[[str], None] | None = None,
+                 nice: int | None = None, cpus: list[int] | None = None) -> None:
         self.node = node
         self.run_id = run
         self.loop = loop
         self.t = transport
         self.config_hash = config_hash
-        self.watchdog_s = watchdog_s
+        self.safety = safety or SafetyConfig()
+        self.pace = pace
+        self.afap_timeout_s = afap_timeout_s
         self.log = log or (lambda m: print(f"[{node}] {m}", file=sys.stderr, flush=True))
-        self.state = "configured"
+        self.state = "waiting"
+        self.reason = ""
         self.rejects = RejectCounter()
-        self.steps = 0
-        self.last_rx = 0.0
+        # counters (also in every Status)
+        self.steps = 0  # targets executed (refused ones held) since the start
+        self.refused = 0
+        self.dropped = 0
+        self.dropped_stale = 0
+        self.dropped_order = 0
+        self.dropped_idle = 0  # targets while waiting / safing / safe
+        self.max_lag_ns = 0  # largest lag of an executed target (realtime)
+        self.last_seq = 0
         self.end_reason = ""
-        self._stop_watchdog = threading.Event()
+        self.t_safing_ns = 0  # time.time_ns() when safing began (measurements, tests)
+        self._expected = 1
+        self._floor_ns = 1 << 62
+        self._last_valid = time.monotonic_ns()
+        self._stop = threading.Event()
+        self._stop_reason = ""
+        self._done = False
+        dt_ns = int(round(loop.dt * 1e9))
+        self.dt_ns = dt_ns
+        self.fresh_ns = int(self.safety.fresh_steps * dt_ns)
+        # the Targets list holds 4 values per site in the sites' order
+        if site_index is None:
+            site_index = keys.SLAVES.index(node) if node in keys.SLAVES else 0
+        self.site_index = site_index
         # declared once (configure)
         # its own target stream (targets, controls) and the combined targets of all slaves
         self.own_key = keys.target(run, node)
         self.shared_key = keys.targets(run)
-        self.slot = 4 * keys.SLAVES.index(node) if node in keys.SLAVES else 0
         self.chan = transport.subscribe(f"{keys.ROOT}/{run}/*/target", capacity=4096)
         self.pub = transport.publisher(keys.feedback(run, node), block=True)
-        self._self_pub = transport.publisher(keys.target(run, node), realtime=False)
+        self.pub_status = transport.publisher(keys.status(run, node), realtime=False)
         transport.serve(keys.hello(run, node), self._hello)
         transport.liveliness(keys.alive(run, node))
         self._fb = [0] * (len(Feedback.model_fields))
         self._sched = (nice, cpus)
         self.os_scheduling: dict = {}
 
+    # -- status ------------------------------------------------------------------------------
     def _hello(self) -> bytes:
         return encode_model(Hello(
             node=self.node, protocol_version=PROTOCOL_VERSION, config_hash=self.config_hash,
@@ -104,81 +171,251 @@ class SlaveRuntime:
             info=json.dumps({"state": self.state, "limits": self.loop.limits()}),
         ))
 
-    def _watchdog(self) -> None:
-        while not self._stop_watchdog.wait(0.1):
-            if self.state == "running" and time.monotonic() - self.last_rx > self.watchdog_s:
-                self.log(f"no target for {self.watchdog_s:.1f} s: master lost, going safe")
-                self._self_pub.put(encode_control(-1, time.time_ns(), "abort", "master silent"))
-                return
+    def status(self) -> Status:
+        return Status(seq=self.last_seq, t_ns=time.time_ns(), node=self.node, state=self.state,
+                      reason=self.reason, executed=self.steps, dropped=self.dropped,
+                      refused=self.refused, flags=int(self.loop.out[11]))
 
-    def _go_safe(self) -> None:
-        n = 0
-        while not self.loop.safe_step() and n < 100_000:
-            n += 1
+    def publish_status(self) -> None:
+        try:
+            self.pub_status.put(encode_model(self.status()))
+        except Exception:  # a closing session must not take the supervisor down
+            pass
 
+    def _set(self, state: str, reason: str | None = None) -> None:
+        """Idempotent, logged transition; published at once."""
+        if reason is not None:
+            self.reason = reason
+        if state != self.state:
+            self.log(f"{self.state} -> {state}" + (f": {self.reason}" if self.reason else ""))
+            self.state = state
+        self.publish_status()
+
+    def watchdog_ns(self) -> int:
+        if self.pace == "realtime":
+            return self.safety.watchdog_steps * self.dt_ns
+        return int(self.afap_timeout_s * 1e9)
+
+    def _supervise(self) -> None:
+        """Status at ~status_rate_hz; wake the loop when the watchdog expires."""
+        period_ns = int(1e9 / self.safety.status_rate_hz)
+        mono = time.monotonic_ns
+        next_status = mono()
+        while not self._stop.is_set():
+            now = mono()
+            if now >= next_status:
+                self.publish_status()
+                next_status = now + period_ns
+            wait_ns = next_status - now
+            if self.state in _LIVE:
+                rem = self._last_valid + self.watchdog_ns() - now
+                if rem <= 0:
+                    self.chan.wake()  # the loop re-checks and goes safing
+                    rem = self.dt_ns
+                wait_ns = min(wait_ns, rem)
+            self._stop.wait(max(wait_ns, 100_000) * 1e-9)
+
+    def stop(self, reason: str) -> None:
+        """From another thread (a signal): ramp to safe and end."""
+        self._stop_reason = reason
+        self.chan.close()
+
+    # -- the loop ----------------------------------------------------------------------------
     def serve_forever(self) -> str:
-        """Run until end/abort; returns the reason. The hot loop allocates nothing it keeps."""
-        wd = threading.Thread(target=self._watchdog, name=f"{self.node}-watchdog", daemon=True)
-        wd.start()
+        """Run until end/abort (or stop); returns the reason. The hot loop allocates nothing
+        it keeps."""
+        sup = threading.Thread(target=self._supervise, name=f"{self.node}-supervisor",
+                               daemon=True)
+        sup.start()
         self.os_scheduling = apply_os_scheduling(*self._sched)
         if self.os_scheduling:
             self.log(f"OS scheduling: {self.os_scheduling}")
-        self.log("configured; waiting for targets")
+        self._set("waiting", "configured; waiting for the master's arm")
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        try:
+            while not self._done:
+                self._serve()
+        finally:
+            gc.enable()
+            gc.unfreeze()
+            self._stop.set()
+        self.log(f"{self.end_reason}; {self.steps} steps, {self.refused} refused, "
+                 f"{self.dropped} dropped ({self.dropped_stale} stale, {self.dropped_order} out "
+                 f"of order, {self.dropped_idle} while not running), max lag "
+                 f"{self.max_lag_ns * 1e-6:.3f} ms, {self.rejects.count} rejected messages"
+                 + (f" (first: {self.rejects.first[0]})" if self.rejects.first else ""))
+        return self.end_reason
+
+    def _serve(self) -> None:
+        """Receive and execute targets until something sends the slave safing (then ramp)."""
         loop = self.loop
         out = loop.out
         fb = self._fb
         put = self.pub.put
         now = time.time_ns
-        mono = time.monotonic
-        own_key, shared_key, slot = self.own_key, self.shared_key, self.slot
-        gc.collect()
-        gc.freeze()
-        gc.disable()
-        try:
-            while True:
-                try:
-                    rx = self.chan.recv()
-                except TransportClosed:
-                    self.end_reason = "transport closed"
-                    break
-                t_rx = now()
-                k = rx.key
-                if k != own_key and k != shared_key:
-                    continue  # another slave's own stream
-                try:
-                    m = decode(rx.payload)
-                except DecodeError as exc:
-                    self.rejects.add(str(exc))
+        mono = time.monotonic_ns
+        recv = self.chan.recv
+        own_key, shared_key = self.own_key, self.shared_key
+        # one line to switch to Targets(seq, t_ns, values): vals = m[_I_VALUES]; o = 4 * index
+        o_shared = _I_D + 4 * self.site_index
+        realtime = self.pace == "realtime"
+        fresh_ns = self.fresh_ns
+        wd_ns = self.watchdog_ns()
+        while True:
+            try:
+                rx = recv()
+            except TransportClosed:
+                self._safing(self._stop_reason or "transport closed", final=True)
+                return
+            t_rx = now()
+            if rx is WAKE:
+                if self.state in _LIVE and mono() - self._last_valid >= wd_ns:
+                    self._safing(f"watchdog: no valid target for {wd_ns * 1e-6:.0f} ms "
+                                 f"(master lost or link down)")
+                    return
+                continue
+            k = rx.key
+            if k != own_key and k != shared_key:
+                continue  # another slave's own stream
+            try:
+                m = decode(rx.payload)
+            except DecodeError as exc:
+                self.rejects.add(str(exc))
+                continue
+            tid = m[0]
+            if tid == _TID or tid == _TSID:
+                st = self.state
+                if st != "running" and st != "armed":
+                    self.dropped += 1
+                    self.dropped_idle += 1
                     continue
-                tid = m[0]
-                if tid == _TID or tid == _TSID:
-                    if self.state != "running":
-                        self.state = "running"
-                    self.last_rx = mono()
-                    # a Target has its fields at _I_D..; Targets has this slave's four at slot..
-                    o = _I_D if tid == _TID else _I_D + slot
-                    loop.step(m[o], m[o + 1], m[o + 2], m[o + 3])
-                    fb[0] = m[_I_SEQ]
-                    fb[1] = t_rx
-                    fb[3:] = out
-                    fb[2] = now()
-                    put(encode_fields(_FB, fb))
-                    self.steps += 1
-                elif tid == _CID:
-                    cmd = m[_I_CMD]
-                    if cmd in ("end", "abort"):
-                        self.end_reason = cmd if not m[_I_REASON] else f"{cmd}: {m[_I_REASON]}"
-                        break
-                    if cmd == "arm":
-                        self.state = "armed"
+                seq = m[_I_SEQ]
+                if seq != self._expected:
+                    self.dropped += 1
+                    self.dropped_order += 1
+                    self._safing(f"target seq {seq} out of order (expected {self._expected})")
+                    return
+                if realtime:
+                    lag = t_rx - m[_I_TNS]
+                    if lag < self._floor_ns:
+                        self._floor_ns = lag
+                    lag -= self._floor_ns
+                    if lag > fresh_ns:
+                        self.dropped += 1
+                        self.dropped_stale += 1
+                        self._safing(f"stale target seq {seq}: {lag * 1e-6:.1f} ms late "
+                                     f"(> {fresh_ns * 1e-6:.1f} ms)")
+                        return
+                    if lag > self.max_lag_ns:
+                        self.max_lag_ns = lag
+                if st != "running":
+                    self._set("running", "first target")
+                o = _I_D if tid == _TID else o_shared
+                flags = loop.refuse(m[o], m[o + 1], m[o + 2], m[o + 3])
+                if flags:
+                    loop.hold(flags)
+                    self.refused += 1
                 else:
-                    self.rejects.add(f"unexpected message type {tid} on the target stream")
-        finally:
-            gc.enable()
-            gc.unfreeze()
-            self._stop_watchdog.set()
-            self.state = "safe"
-            self._go_safe()
-        self.log(f"{self.end_reason}; {self.steps} steps, {self.rejects.count} rejected messages"
-                 + (f" (first: {self.rejects.first[0]})" if self.rejects.first else ""))
-        return self.end_reason
+                    loop.step(m[o], m[o + 1], m[o + 2], m[o + 3])
+                self._expected = seq + 1
+                self.last_seq = seq
+                self._last_valid = mono()
+                fb[0] = seq
+                fb[1] = t_rx
+                fb[3:] = out
+                fb[2] = now()
+                put(encode_fields(_FB, fb))
+                self.steps += 1
+                if flags and self.refused == 1:
+                    self.publish_status()  # the first refusal is news; the rest at 10 Hz
+            elif tid == _CID:
+                if self._control(m):
+                    return
+            else:
+                self.rejects.add(f"unexpected message type {tid} on the target stream")
+
+    def _control(self, m: list) -> bool:
+        """Handle a Control; True when it ended the serve loop."""
+        cmd = m[_I_CMD]
+        reason = m[_I_REASON]
+        if cmd in ("end", "abort"):
+            text = f"{cmd}: {reason}" if reason else cmd
+            if self.state in _LIVE:
+                self._safing(text, final=True)
+            else:  # waiting or safe already: acknowledge and end
+                self.end_reason = text
+                self._set(self.state, text)
+                self._done = True
+            return True
+        if cmd == "arm":
+            if self.state in _LIVE:
+                self.rejects.add("arm while armed or running (ignored)")
+                return False
+            if reason.startswith(ARM_PACE_PREFIX):
+                self.pace = reason[len(ARM_PACE_PREFIX):]
+            if self.state == "safe":
+                reset = getattr(self.loop, "reset", None)
+                if reset is not None:
+                    reset()
+                self._set("waiting", "re-armed after the safe state")
+            self._expected = m[_I_CSEQ] + 1
+            self._floor_ns = 1 << 62
+            self._last_valid = time.monotonic_ns()
+            self._set("armed", f"armed by the master ({self.pace})")
+            return True  # re-read pace and watchdog in a fresh _serve
+        return False
+
+    # -- safing ------------------------------------------------------------------------------
+    def _safing(self, reason: str, final: bool = False) -> None:
+        """Ramp to the safe state, one safe_step per dt (wall time in realtime), draining the
+        channel meanwhile; ``final``: the node ends afterwards (else it waits, safe)."""
+        self.t_safing_ns = time.time_ns()
+        self._set("safing", reason)
+        loop = self.loop
+        mono = time.monotonic_ns
+        paced = self.pace == "realtime"
+        dt_ns = self.dt_ns
+        t_next = mono()
+        for _ in range(_MAX_SAFE_STEPS):
+            if loop.safe_step():
+                break
+            final |= self._drain()
+            if paced:
+                t_next += dt_ns
+                rem = t_next - mono()
+                if rem > 0:
+                    time.sleep(rem * 1e-9)
+                elif rem < -dt_ns:
+                    t_next = mono()  # re-anchor after a stall: never catch up in a burst
+        final |= self._drain()
+        self._set("safe", self.reason)
+        if final:
+            self.end_reason = self.reason
+            self._done = True
+
+    def _drain(self) -> bool:
+        """Count what arrives while safing; an end/abort is acknowledged. True if one came."""
+        ended = False
+        while True:
+            try:
+                rx = self.chan.try_recv()
+            except TransportClosed:
+                return True
+            if rx is None:
+                return ended
+            if rx is WAKE or (rx.key != self.own_key and rx.key != self.shared_key):
+                continue
+            try:
+                m = decode(rx.payload)
+            except DecodeError as exc:
+                self.rejects.add(str(exc))
+                continue
+            if m[0] == _TID or m[0] == _TSID:
+                self.dropped += 1
+                self.dropped_idle += 1
+            elif m[0] == _CID and m[_I_CMD] in ("end", "abort"):
+                r = m[_I_REASON]
+                self._set(self.state, f"{m[_I_CMD]}: {r}" if r else m[_I_CMD])  # the ack
+                ended = True

@@ -16,7 +16,15 @@ import random
 from plant_emulators.hydraulic_actuator import HydraulicActuator, HydraulicActuatorParams
 from plant_emulators.rc_column import RCColumn, RCColumnParams
 from plant_emulators.transfer_function import TransferFunctionParams
-from protocol.messages import FLAG_SAFE, FLAG_SATURATED, FLAG_STROKE
+from protocol.messages import (
+    FLAG_FORCE,
+    FLAG_JUMP,
+    FLAG_REFUSED,
+    FLAG_SAFE,
+    FLAG_SATURATED,
+    FLAG_STROKE,
+    FLAG_VELOCITY,
+)
 from rths.config import ActuatorSlaveConfig
 from rths.numerics.control import Tracker, ramp_to_zero
 
@@ -70,12 +78,36 @@ class ActuatorLoop:
         self._rng = random.Random(seed + 1)
         self.y_m = 0.0
         self._stroke = cfg.plant.stroke_m
+        self._vmax = cfg.plant.max_velocity_mps
+        self._jump = cfg.plant.max_step_m
+        self._fmax = cfg.plant.max_force_n
         # disp, vel, accel, force, cmd, p, i, d, ff, amd_stroke, amd_vel, flags
         self.out: list = [0.0] * 11 + [0]
         self._y_prev = 0.0
 
     def limits(self) -> dict:
-        return {"stroke_m": self._stroke, "output_limit_m": self.pid.limit}
+        return {"stroke_m": self._stroke, "output_limit_m": self.pid.limit,
+                "max_velocity_mps": self._vmax, "max_step_m": self._jump,
+                "max_force_n": self._fmax}
+
+    def refuse(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> int:
+        """0 if the target may be executed, else FLAG_REFUSED | the limits it breaks:
+        |delta| <= stroke, |delta'| <= max velocity, |delta - delta_prev| <= max step."""
+        f = 0
+        if disp_m > self._stroke or disp_m < -self._stroke:
+            f |= FLAG_STROKE
+        if vel_mps > self._vmax or vel_mps < -self._vmax:
+            f |= FLAG_VELOCITY
+        d = disp_m - self._r_prev
+        if d > self._jump or d < -self._jump:
+            f |= FLAG_JUMP
+        return f | FLAG_REFUSED if f else 0
+
+    def hold(self, flags: int) -> None:
+        """One dt with the previous target held (a refused target); ``flags`` are reported."""
+        r = self._r_prev
+        self.step(r, 0.0, 0.0, 0.0)
+        self.out[11] |= flags
 
     def step(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> None:
         ctrl = self.ctrl
@@ -109,7 +141,15 @@ class ActuatorLoop:
             flags |= FLAG_SATURATED
         if y >= self._stroke or y <= -self._stroke:
             flags |= FLAG_STROKE
+        if f > self._fmax or f < -self._fmax:
+            flags |= FLAG_FORCE
         out[11] = flags
+
+    def reset(self) -> None:
+        """Ready for a new test after the safe state (re-armed): controller cleared, the next
+        target's jump measured from where the plant is (the plant itself is never reset)."""
+        self.ctrl.reset()
+        self._r_prev = self.y_m
 
     def safe_step(self) -> bool:
         """Ramp the command to zero at <= 10 mm/s, then hold; force stays measured."""

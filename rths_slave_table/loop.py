@@ -22,12 +22,16 @@ from plant_emulators.sensor import Sensor
 from plant_emulators.shaking_table import ShakingTable, ShakingTableParams
 from plant_emulators.transfer_function import TransferFunctionParams
 from protocol.messages import (
+    FLAG_ACCEL,
+    FLAG_JUMP,
     FLAG_LIMIT_SWITCH,
+    FLAG_REFUSED,
     FLAG_SAFE,
     FLAG_SATURATED,
     FLAG_STOPPER,
     FLAG_STROKE,
     FLAG_VEL_LIMIT,
+    FLAG_VELOCITY,
 )
 from rths.config import TableSlaveConfig
 from rths.numerics.control import Tracker, ramp_to_zero
@@ -90,12 +94,45 @@ class TableLoop:
         self.amd = self.drive.amd
         self.y_m = 0.0
         self._stroke = cfg.plant.stroke_m
+        self._vmax = cfg.plant.max_velocity_mps
+        self._amax = cfg.plant.max_accel_mps2
+        self._jump = cfg.plant.max_step_m
         self.out: list = [0.0] * 11 + [0]
 
     def limits(self) -> dict:
         a = self.cfg.amd
         return {"stroke_m": self._stroke, "amd_stroke_m": a.limit_sensor_m,
-                "amd_force_n": a.max_force_n, "amd_velocity_mps": a.max_velocity_mps}
+                "amd_force_n": a.max_force_n, "amd_velocity_mps": a.max_velocity_mps,
+                "max_velocity_mps": self._vmax, "max_accel_mps2": self._amax,
+                "max_step_m": self._jump}
+
+    def refuse(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> int:
+        """0 if the target may be executed, else FLAG_REFUSED | the limits it breaks: table
+        |y| <= stroke, |y'| <= max velocity, |y''| <= max acceleration, |y - y_prev| <= max
+        step; and no target once the AMD's limit sensor has cut its motor or the mass touched
+        a stopper (the AMD can no longer produce the asked reaction)."""
+        f = 0
+        if disp_m > self._stroke or disp_m < -self._stroke:
+            f |= FLAG_STROKE
+        if vel_mps > self._vmax or vel_mps < -self._vmax:
+            f |= FLAG_VELOCITY
+        if accel_mps2 > self._amax or accel_mps2 < -self._amax:
+            f |= FLAG_ACCEL
+        d = disp_m - self._r_prev
+        if d > self._jump or d < -self._jump:
+            f |= FLAG_JUMP
+        af = self.amd.flags
+        if af & 4:
+            f |= FLAG_LIMIT_SWITCH
+        if af & 8:
+            f |= FLAG_STOPPER
+        return f | FLAG_REFUSED if f else 0
+
+    def hold(self, flags: int) -> None:
+        """One dt with the previous table target held and no AMD force asked (a refused
+        target); ``flags`` are reported."""
+        self.step(self._r_prev, 0.0, 0.0, 0.0)
+        self.out[11] |= flags
 
     def step(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> None:
         ctrl = self.ctrl
@@ -140,6 +177,12 @@ class TableLoop:
         if y >= self._stroke or y <= -self._stroke:
             flags |= FLAG_STROKE
         out[11] = flags
+
+    def reset(self) -> None:
+        """Ready for a new test after the safe state (re-armed): controller cleared, the next
+        target's jump measured from where the plant is (the plant itself is never reset)."""
+        self.ctrl.reset()
+        self._r_prev = self.y_m = self.table.disp_m
 
     def safe_step(self) -> bool:
         """Ramp the table command to zero at <= 20 mm/s; the AMD only centres itself."""

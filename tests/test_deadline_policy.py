@@ -29,6 +29,9 @@ class HeldLoop:
         self.inner = inner
         self.release = release
         self.out = inner.out
+        self.dt = inner.dt
+        self.refuse = inner.refuse
+        self.hold = inner.hold
         self.steps_started = 0
 
     def step(self, *args: float) -> None:
