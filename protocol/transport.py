@@ -49,6 +49,8 @@ class Transport(Protocol):
     def serve(self, key: str, reply: Callable[[], bytes]) -> None: ...
     def query(self, selector: str, timeout_s: float) -> list[tuple[str, bytes]]: ...
     def liveliness(self, key: str) -> None: ...
+    def watch_liveliness(self, key_expr: str,
+                         on_change: Callable[[str, bool], None]) -> None: ...
     def close(self) -> None: ...
 
 
@@ -117,6 +119,15 @@ class MemoryBus:
         self.lock = threading.Lock()
         self.subs: list[tuple[str, _MemChannel]] = []
         self.servers: dict[str, Callable[[], bytes]] = {}
+        self.tokens: set[str] = set()
+        self.watchers: list[tuple[str, Callable[[str, bool], None]]] = []
+
+    def token(self, key: str, alive: bool) -> None:
+        with self.lock:
+            (self.tokens.add if alive else self.tokens.discard)(key)
+            watchers = [f for e, f in self.watchers if key_matches(e, key)]
+        for f in watchers:
+            f(key, alive)
 
     def deliver(self, key: str, payload: bytes, block: bool) -> None:
         t = time.time_ns()
@@ -148,6 +159,7 @@ class MemoryTransport:
         self.bus = bus
         self._mine: list[_MemChannel] = []
         self._served: list[str] = []
+        self._tokens: list[str] = []
 
     def publisher(self, key: str, *, realtime: bool = True, block: bool = False) -> _MemPublisher:
         return _MemPublisher(self.bus, key, block)
@@ -170,9 +182,20 @@ class MemoryTransport:
         return [(k, f()) for k, f in servers]
 
     def liveliness(self, key: str) -> None:
-        pass
+        self._tokens.append(key)
+        self.bus.token(key, True)
+
+    def watch_liveliness(self, key_expr: str, on_change: Callable[[str, bool], None]) -> None:
+        with self.bus.lock:
+            self.bus.watchers.append((key_expr, on_change))
+            present = [k for k in self.bus.tokens if key_matches(key_expr, k)]
+        for k in present:
+            on_change(k, True)
 
     def close(self) -> None:
+        for k in self._tokens:
+            self.bus.token(k, False)
+        self._tokens.clear()
         for ch in self._mine:
             ch.close()
         with self.bus.lock:

@@ -170,6 +170,19 @@ class ZenohTransport:
     def liveliness(self, key: str) -> None:
         self._entities.append(self.session.liveliness().declare_token(key))
 
+    def watch_liveliness(self, key_expr: str, on_change: Callable[[str, bool], None]) -> None:
+        """Call ``on_change(key, alive)`` when a liveliness token matching ``key_expr`` appears
+        (True; tokens already there included) or disappears (False: its session closed or its
+        process died, noticed by Zenoh within milliseconds on a healthy link)."""
+        def cb(s: zenoh.Sample) -> None:
+            try:
+                on_change(str(s.key_expr), s.kind == zenoh.SampleKind.PUT)
+            except Exception:
+                pass
+
+        self._entities.append(
+            self.session.liveliness().declare_subscriber(key_expr, cb, history=True))
+
     def close(self) -> None:
         for ch in self._channels:
             ch.close()

@@ -120,6 +120,9 @@ def cmd_config(args: argparse.Namespace) -> int:
 
 def cmd_node(args: argparse.Namespace) -> int:
     from rths import nodes
+    from rths.process import die_with_parent
+
+    die_with_parent()  # a child of `rths run` never outlives it
 
     cfg = _load(args)
     for item in args.endpoint:

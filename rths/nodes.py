@@ -46,10 +46,18 @@ def run_slave(node: str, cfg: Config, run_id: str, pace: str | None = None) -> i
     return 0 if reason == "end" else 2
 
 
+MASTER_GONE_GRACE_S = 0.5  # recorder: drain this long after the master's liveliness is lost
+
+
 def run_recorder(cfg: Config, run_id: str, out: Path, stats_path: Path | None) -> int:
+    import threading
+
+    from protocol import keys
     from protocol.zenoh_transport import open_node
     from recordings.recorder import Recorder, host_metadata, write_stats
+    from rths.preflight import check_writable
 
+    check_writable(out, *([stats_path] if stats_path else []))  # before the handshake, not after
     try:
         os.nice(10)  # the recorder must never take the CPU from the step loop (DESIGN.md 4)
     except OSError:
@@ -62,6 +70,22 @@ def run_recorder(cfg: Config, run_id: str, out: Path, stats_path: Path | None) -
     with open_node("recorder", cfg.network.endpoints) as t:
         key_expr = (f"rths/{run_id}/master/**" if cfg.recording.mode == "bundle" else None)
         rec = Recorder(t, run_id, out, meta, config_hash(cfg), key_expr=key_expr)
+        seen = threading.Event()
+
+        def master_alive(key: str, alive: bool) -> None:
+            """A master that is gone without its end/abort (killed, lost): close the file after
+            a moment for what is still in flight."""
+            if alive:
+                seen.set()
+            elif seen.is_set() and not rec.stats.end:
+                def gone() -> None:
+                    if not rec.stats.end:
+                        _log("recorder", "master gone (liveliness lost): closing the recording")
+                        rec.stats.end = "master gone"
+                        rec.stop()
+                threading.Timer(MASTER_GONE_GRACE_S, gone).start()
+
+        t.watch_liveliness(keys.alive(run_id, "master"), master_alive)
 
         def stop(sig: str) -> None:
             rec.stats.end = f"signal {sig}"
@@ -79,11 +103,14 @@ def run_master(cfg: Config, run_id: str, summary_path: Path | None, pace: str | 
                progress: str = "jsonl", need: tuple[str, ...] = ("actuator", "table",
                                                                  "recorder")) -> int:
     from protocol.zenoh_transport import open_node
+    from rths.preflight import check_writable
     from rths_master.ground import prepare_ground
     from rths_master.loop import HandshakeError, MasterLoop, dump_progress_jsonl
     from rths_master.model import MasterModel
     from rths_master.summary import build_summary
 
+    if summary_path:
+        check_writable(Path(summary_path))  # at once, not after the whole test
     pace = pace or cfg.run.pace
     ag, zg = prepare_ground(cfg)
     model = MasterModel(cfg, ag, zg)

@@ -1,8 +1,11 @@
 """``rths run``: the four nodes as separate OS processes on this machine, over Zenoh.
 
-Writes the resolved config (with free loopback ports unless ``ports="config"``) to the run
-folder, starts recorder, actuator, table and master (``spawn``-style: fresh interpreters),
-shows the master's progress, waits, and merges the recorder's statistics into the summary.
+Checks everything first (output paths writable, record readable, arrays within memory:
+``rths.preflight``), writes the resolved config (with free loopback ports unless
+``ports="config"``) to the run folder, starts recorder, actuator, table and master
+(``spawn``-style: fresh interpreters, one process group, each dying with this process by
+``PR_SET_PDEATHSIG``), shows the master's progress, waits, and merges the recorder's
+statistics into the summary. Whatever fails, no child is left behind.
 """
 
 from __future__ import annotations
@@ -17,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rths.config import Config, validate_config
+from rths.preflight import preflight
+from rths.process import PARENT_ENV, stop_children
 
 
 def free_ports(n: int) -> list[int]:
@@ -110,27 +115,46 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
         cfg = with_loopback_ports(cfg)
     run_id = new_run_id(cfg.run.name)
     paths = plan_paths(cfg, run_id, out, summary)
+    preflight(cfg, [paths.config, paths.mcap, paths.summary, paths.recorder_stats,
+                    paths.logs / "master.log"])
+    from rths_master.ground import prepare_ground
+    n_steps = len(prepare_ground(cfg)[0]) - 1
     paths.logs.mkdir(parents=True, exist_ok=True)
-    paths.mcap.parent.mkdir(parents=True, exist_ok=True)
     paths.config.write_text(cfg.model_dump_json(indent=2))
     env = dict(os.environ)
     env["PYTHONUNBUFFERED"] = "1"
+    env[PARENT_ENV] = str(os.getpid())
     procs: dict[str, subprocess.Popen] = {}
     logs = {}
 
     def start(role: str, *extra: str, stdout=None) -> None:
         logs[role] = open(paths.logs / f"{role}.log", "w")  # noqa: SIM115
+        # one process group for the test's nodes (led by the first): signalled together
+        group = procs["recorder"].pid if procs else 0
         procs[role] = subprocess.Popen(
             _node_cmd(role, paths.config, run_id, *extra), env=env,
-            stdout=stdout or logs[role], stderr=logs[role], text=True)
+            stdout=stdout or logs[role], stderr=logs[role], text=True, process_group=group)
 
-    start("recorder", "--out", str(paths.mcap), "--stats", str(paths.recorder_stats))
-    start("actuator")
-    start("table")
-    start("master", "--summary", str(paths.summary), "--progress", "jsonl",
-          *(["--pace", pace] if pace else []), stdout=subprocess.PIPE)
-    from rths_master.ground import prepare_ground
-    n_steps = len(prepare_ground(cfg)[0]) - 1
+    try:
+        start("recorder", "--out", str(paths.mcap), "--stats", str(paths.recorder_stats))
+        slave_pace = ["--pace", pace] if pace else []
+        start("actuator", *slave_pace)
+        start("table", *slave_pace)
+        start("master", "--summary", str(paths.summary), "--progress", "jsonl",
+              *slave_pace, stdout=subprocess.PIPE)
+        _follow(procs, n_steps, quiet, node_timeout_s)
+    finally:
+        stop_children(list(procs.values()))  # no-op after a clean run
+        for f in logs.values():
+            f.close()
+    result = _merge(paths, procs, run_id)
+    code = 0 if result.get("status") == "completed" else 2
+    return code, result
+
+
+def _follow(procs: dict[str, subprocess.Popen], n_steps: int, quiet: bool,
+            node_timeout_s: float) -> None:
+    """Show the master's progress until it exits, then give the others time to end."""
     prog = Progress(n_steps, quiet=quiet)
     master = procs["master"]
     try:
@@ -149,20 +173,10 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
     # the slaves and the recorder end on the master's end/abort; give them time, then stop
     deadline = time.monotonic() + node_timeout_s
     for role in ("recorder", "actuator", "table"):
-        p = procs[role]
         try:
-            p.wait(max(0.1, deadline - time.monotonic()))
+            procs[role].wait(max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            p.terminate()
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-    for f in logs.values():
-        f.close()
-    result = _merge(paths, procs, run_id)
-    code = 0 if result.get("status") == "completed" else 2
-    return code, result
+            pass  # stopped by the caller (stop_children)
 
 
 def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str) -> dict:

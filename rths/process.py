@@ -80,3 +80,49 @@ def apply_os_scheduling(nice: int | None = None, cpus: list[int] | None = None) 
         except (OSError, AttributeError) as exc:
             out[f"{what}_error"] = f"{type(exc).__name__}: {exc}"
     return out
+
+
+PARENT_ENV = "RTHS_PARENT_PID"  # set by ``rths run`` for its children
+
+
+def die_with_parent() -> None:
+    """In a child of ``rths run`` (env ``RTHS_PARENT_PID``): ask the kernel to send SIGTERM
+    when the parent dies (``prctl(PR_SET_PDEATHSIG)``; a slave then ramps to safe and exits),
+    and exit at once if the parent is already gone (the race before the prctl). No-op
+    elsewhere and on systems without prctl."""
+    import ctypes
+    import os
+    import sys
+
+    want = os.environ.get(PARENT_ENV)
+    if not want:
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if str(os.getppid()) != want:
+        print(f"rths: parent {want} is gone; not starting", file=sys.stderr)
+        sys.exit(1)
+
+
+def stop_children(procs: list, grace_s: float = 10.0) -> None:
+    """SIGTERM every child still running (a slave ramps to safe on it), SIGKILL those still
+    there after ``grace_s``; reaps them all."""
+    import subprocess
+    import time
+
+    live = [p for p in procs if p.poll() is None]
+    for p in live:
+        try:
+            p.terminate()
+        except OSError:
+            pass
+    t_end = time.monotonic() + grace_s
+    for p in live:
+        try:
+            p.wait(max(0.05, t_end - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(5)
