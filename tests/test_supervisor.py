@@ -1,0 +1,239 @@
+"""The slave supervisor (rths.slave_runtime) driven by hand on the in-memory bus: lifecycle and
+Status, next-seq and freshness checks, watchdog, limits that refuse, abort acknowledgement, a
+safe ramp paced in wall time. Real slave loops and runtimes; only the master is the test."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from protocol import keys
+from protocol.codec import FEEDBACK_I, decode, encode_control, encode_target
+from protocol.messages import (
+    FLAG_ACCEL,
+    FLAG_JUMP,
+    FLAG_LIMIT_SWITCH,
+    FLAG_REFUSED,
+    FLAG_STROKE,
+    FLAG_VELOCITY,
+    FLAGS_LIMIT,
+)
+from protocol.transport import MemoryBus, MemoryTransport
+from rths.config import ConfigError, load_config
+from rths.slave_runtime import SlaveRuntime, arm_reason
+from rths.slave_status import StatusWatch, abort_until_acked
+from rths_slave_actuator.loop import ActuatorLoop
+from rths_slave_table.loop import TableLoop
+
+RUN = "sup"
+
+
+class Bench:
+    """One slave runtime in a thread; the test is its master."""
+
+    def __init__(self, node="actuator", pace="realtime", dt="0.02", *sets: str) -> None:
+        self.cfg = load_config(None, [f"run.dt_s={dt}", *sets])
+        self.bus = MemoryBus()
+        self.m = MemoryTransport(self.bus)
+        loop = (ActuatorLoop(self.cfg.actuator, self.cfg.run.dt_s) if node == "actuator"
+                else TableLoop(self.cfg.table, self.cfg.run.dt_s))
+        self.node = node
+        self.logs: list[str] = []
+        self.fb = self.m.subscribe(keys.feedback(RUN, node))
+        self.watch = StatusWatch(self.m, RUN)
+        self.rt = SlaveRuntime(node, RUN, loop, MemoryTransport(self.bus), "h",
+                               safety=self.cfg.safety, pace=pace, log=self.logs.append)
+        self.pub = self.m.publisher(keys.target(RUN, node))
+        self.reason: list[str] = []
+        self.th = threading.Thread(target=lambda: self.reason.append(self.rt.serve_forever()))
+        self.th.start()
+        assert self.watch.wait_for(lambda s: node in s, 5)
+        self.seq = 0
+
+    def arm(self, pace="realtime") -> None:
+        self.pub.put(encode_control(0, time.time_ns(), "arm", arm_reason(pace)))
+        assert self.watch.wait_for(lambda s: s[self.node].state == "armed", 5)
+
+    def target(self, d=0.0, v=0.0, a=0.0, f=0.0, t_ns=None, seq=None, wait=True):
+        self.seq = self.seq + 1 if seq is None else seq
+        self.pub.put(encode_target(self.seq, time.time_ns() if t_ns is None else t_ns, d, v, a,
+                                   f))
+        if wait:
+            return decode(self.fb.recv().payload)
+        return None
+
+    def state(self) -> str:
+        return self.watch.latest[self.node].state
+
+    def close(self) -> None:
+        if self.th.is_alive():
+            self.pub.put(encode_control(self.seq, time.time_ns(), "end"))
+        self.th.join(30)
+        self.watch.close()
+
+
+@pytest.fixture
+def bench(request):
+    b = Bench(*getattr(request, "param", ()))
+    yield b
+    b.close()
+
+
+def test_lifecycle_is_published(bench):
+    bench.arm()
+    for k in range(5):
+        bench.target(d=1e-4 * k)
+    assert bench.state() == "running" and bench.rt.steps == 5
+    bench.pub.put(encode_control(5, time.time_ns(), "end"))
+    bench.th.join(10)
+    assert bench.watch.wait_for(lambda s: s["actuator"].state == "safe", 5)
+    states = [s.state for _, s in bench.watch.history]
+    order = [s for i, s in enumerate(states) if i == 0 or s != states[i - 1]]
+    assert order == ["waiting", "armed", "running", "safing", "safe"]
+    assert bench.reason == ["end"]
+    assert bench.watch.latest["actuator"].executed == 5
+
+
+def test_status_at_about_10_hz(bench):
+    time.sleep(1.05)
+    n = sum(1 for t, s in bench.watch.history if s.state == "waiting")
+    assert 8 <= n <= 14
+
+
+def test_not_armed_targets_are_dropped(bench):
+    bench.target(d=0.001, wait=False)
+    time.sleep(0.1)
+    assert bench.rt.steps == 0 and bench.rt.dropped == 1
+    assert bench.fb.try_recv() is None
+
+
+def test_stale_target_is_dropped_and_the_slave_goes_safe(bench):
+    bench.arm()
+    for _ in range(3):
+        bench.target()
+    # a target sent 5 dt ago (a backlog after a stall): never executed
+    bench.target(d=0.001, t_ns=time.time_ns() - 5 * 20_000_000, wait=False)
+    assert bench.watch.wait_for(lambda s: s["actuator"].state == "safe", 5)
+    st = bench.watch.latest["actuator"]
+    assert st.executed == 3 and bench.rt.dropped_stale == 1
+    assert "stale target seq 4" in st.reason
+    # what follows is counted, never executed
+    for _ in range(5):
+        bench.target(wait=False)
+    time.sleep(0.1)
+    assert bench.rt.steps == 3 and bench.rt.dropped == 6
+    assert bench.fb.try_recv() is None
+
+
+def test_out_of_order_target_is_dropped(bench):
+    bench.arm()
+    bench.target()
+    bench.target(seq=3, wait=False)  # 2 is missing
+    assert bench.watch.wait_for(lambda s: s["actuator"].state == "safe", 5)
+    assert bench.rt.steps == 1 and bench.rt.dropped_order == 1
+    assert "out of order" in bench.watch.latest["actuator"].reason
+
+
+def test_watchdog_in_steps_of_dt(bench):
+    bench.arm()
+    for _ in range(3):
+        bench.target()
+    t_last = time.time_ns()
+    assert bench.watch.wait_for(lambda s: s["actuator"].state in ("safing", "safe"), 5)
+    ms = (bench.rt.t_safing_ns - t_last) * 1e-6
+    wd = bench.cfg.safety.watchdog_steps * bench.cfg.run.dt_s * 1e3
+    assert wd <= ms <= wd + bench.cfg.run.dt_s * 1e3 + 5, ms  # + one step (+ 5 ms scheduling)
+    assert "watchdog" in bench.watch.latest["actuator"].reason
+
+
+def test_afap_watchdog_uses_afap_timeout():
+    b = Bench("actuator", "afap", "0.002", "timing.afap_timeout_s=0.3")
+    try:
+        b.arm("afap")
+        b.target()
+        time.sleep(0.15)  # 75 dt: long past watchdog_steps, still inside afap_timeout_s
+        assert b.state() == "running"
+        assert b.watch.wait_for(lambda s: s["actuator"].state == "safe", 5)
+    finally:
+        b.close()
+
+
+def test_abort_is_acknowledged(bench):
+    bench.arm()
+    bench.target(d=0.002)
+    sent = []
+
+    def abort() -> None:
+        sent.append(1)
+        bench.pub.put(encode_control(1, time.time_ns(), "abort", "test"))
+
+    acks = abort_until_acked(bench.watch, ["actuator"], abort, timeout_s=5)
+    assert acks["actuator"] in ("safing", "safe")
+    assert bench.watch.latest["actuator"].reason == "abort: test"
+    bench.th.join(30)
+    assert bench.reason == ["abort: test"]
+
+
+def test_safe_ramp_runs_in_wall_time(bench):
+    bench.arm()
+    for k in range(1, 40):  # creep to 4 mm at 0.1 mm per step (inside every limit)
+        bench.target(d=1e-4 * k)
+    u0 = abs(bench.rt.loop.out[4])
+    t0 = time.monotonic()
+    bench.pub.put(encode_control(bench.seq, time.time_ns(), "abort", "ramp"))
+    bench.th.join(60)
+    wall = time.monotonic() - t0
+    # actuator ramp: 10 mm/s, one command per dt -> u0 / 10 mm/s of wall time at least
+    assert wall >= 0.9 * u0 / 0.01, (wall, u0)
+
+
+@pytest.mark.parametrize(("target", "flag"), [
+    ({"d": 0.06}, FLAG_STROKE),  # beyond the 50 mm stroke
+    ({"d": 0.001, "v": 2.0}, FLAG_VELOCITY),
+    ({"d": 0.004}, 0),  # inside every limit: executed
+    ({"d": 0.02}, FLAG_JUMP),  # 20 mm in one step
+])
+def test_actuator_limits_refuse(bench, target, flag):
+    bench.arm()
+    fb = bench.target(**target)
+    flags = fb[FEEDBACK_I["flags"]]
+    if flag:
+        assert flags & FLAG_REFUSED and flags & flag
+        assert abs(fb[FEEDBACK_I["cmd_m"]]) < 1e-3  # held at 0, not moving towards the target
+        assert bench.rt.refused == 1
+        assert flags & FLAGS_LIMIT
+    else:
+        assert not flags & FLAG_REFUSED and bench.rt.refused == 0
+
+
+@pytest.mark.parametrize("bench", [("table", "realtime", "0.02", "table.plant.substeps=10")],
+                         indirect=True)
+def test_table_limits_refuse(bench):
+    bench.arm()
+    fb = bench.target(d=0.2)  # beyond the 150 mm table stroke
+    assert fb[FEEDBACK_I["flags"]] & (FLAG_REFUSED | FLAG_STROKE) == FLAG_REFUSED | FLAG_STROKE
+    fb = bench.target(d=0.0, a=50.0)  # 5 g
+    assert fb[FEEDBACK_I["flags"]] & FLAG_ACCEL
+    # the AMD's limit sensor cut its motor: the table refuses what follows and holds
+    bench.rt.loop.amd._tripped = True  # the device's own latch (as after a trip)
+    bench.target(d=0.001)  # the step in which the device reports its trip
+    fb = bench.target(d=0.001)
+    assert fb[FEEDBACK_I["flags"]] & (FLAG_REFUSED | FLAG_LIMIT_SWITCH) == (
+        FLAG_REFUSED | FLAG_LIMIT_SWITCH)
+    assert bench.rt.refused == 3
+
+
+@pytest.mark.parametrize("item", ["structure.mass_kg=inf", "run.dt_s=nan",
+                                  "coupling.disp_scale=inf", "timing.afap_timeout_s=inf",
+                                  "actuator.controller.ats_a0_bounds=[nan, 2.0]",
+                                  "table.plant.stroke_m=-inf"])
+def test_config_rejects_inf_and_nan(item):
+    with pytest.raises(ConfigError, match="finite number|greater than"):
+        load_config(None, [item])
+
+
+def test_config_rejects_reversed_ats_range():
+    with pytest.raises(ConfigError, match="lower bound"):
+        load_config(None, ["actuator.controller.ats_a0_bounds=[2.0, 0.5]"])
