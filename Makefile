@@ -28,6 +28,7 @@ demo: venv
 demo-realtime: venv
 	$(BIN)/rths run examples/paper/elcentro20_amd.toml --pace realtime \
 		--set timing.max_consecutive_misses=50 \
+		--set safety.watchdog_steps=50 --set safety.fresh_steps=50 \
 		--out runs/demo-realtime/recording.mcap --summary runs/demo-realtime/summary.json
 
 # system packages the tests need: iproute2 for the network-namespace tests

@@ -22,7 +22,7 @@ runtime connects it to a transport:
 * a target that breaks a limit of the slave (``SlaveLoop.refuse``) is not executed: the loop
   holds its previous target for that dt and the feedback carries ``FLAG_REFUSED`` and the
   limit's flag; the master aborts on it (``protocol.messages.FLAGS_LIMIT``);
-* watchdog in steps of dt: armed or running with no valid target for ``watchdog_steps`` dt
+* watchdog in steps of dt: running with no valid target for ``watchdog_steps`` dt
   (realtime) or ``afap_timeout_s`` (afap) -> safing at once;
 * safing runs ``SlaveLoop.safe_step`` once per dt, in wall time in realtime (absolute ticks,
   re-anchored after a stall rather than catching up: a ramp, never a jump), while draining and
@@ -207,7 +207,7 @@ class SlaveRuntime:
                 self.publish_status()
                 next_status = now + period_ns
             wait_ns = next_status - now
-            if self.state in _LIVE:
+            if self.state == "running":
                 rem = self._last_valid + self.watchdog_ns() - now
                 if rem <= 0:
                     self.chan.wake()  # the loop re-checks and goes safing
@@ -271,7 +271,7 @@ class SlaveRuntime:
                 return
             t_rx = now()
             if rx is WAKE:
-                if self.state in _LIVE and mono() - self._last_valid >= wd_ns:
+                if self.state == "running" and mono() - self._last_valid >= wd_ns:
                     self._safing(f"watchdog: no valid target for {wd_ns * 1e-6:.0f} ms "
                                  f"(master lost or link down)")
                     return

@@ -1,0 +1,142 @@
+"""The supervisor with real processes over real Zenoh on loopback (explicit endpoints, multicast
+scouting off): a SIGKILLed master sends the slaves safe by their watchdog; a slave stopped
+(SIGSTOP) and continued executes none of its backlog. The test watches the slaves' Status and
+the hot streams from its own Zenoh session."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+
+import pytest
+
+from protocol import keys
+from protocol.codec import FEEDBACK_I, decode
+from protocol.messages import Feedback, Targets
+from protocol.zenoh_transport import ZenohTransport
+from rths.config import load_config
+from rths.orchestrate import _node_cmd, free_ports, new_run_id, with_loopback_ports
+from rths.slave_status import StatusWatch
+
+SLAVES = ("actuator", "table")
+
+
+class Nodes:
+    def __init__(self, tmp_path, name: str, *sets: str) -> None:
+        self.cfg = with_loopback_ports(load_config(None, [
+            "run.duration_s=60", f"run.out_dir='{tmp_path}'", f"run.name='{name}'",
+            "run.pace='realtime'", "timing.max_consecutive_misses=1000000",
+            # this shared 2-core VM deschedules processes for 10-100 ms: looser than the
+            # defaults (10 steps, 1 step) so only the injected fault sends a slave safe
+            "safety.watchdog_steps=25", "safety.fresh_steps=50", *sets]))
+        self.tmp = tmp_path
+        path = tmp_path / "config.json"
+        path.write_text(self.cfg.model_dump_json())
+        self.run = new_run_id(name)
+        self.logs = {r: open(tmp_path / f"{r}.log", "w") for r in  # noqa: SIM115
+                     ("recorder", "actuator", "table", "master")}
+        extra = {"recorder": ("--out", str(tmp_path / "r.mcap")),
+                 "master": ("--summary", str(tmp_path / "s.json"), "--progress", "jsonl")}
+        self.p = {}
+        for r in ("recorder", "actuator", "table", "master"):
+            self.p[r] = subprocess.Popen(
+                _node_cmd(r, path, self.run, *extra.get(r, ())), stderr=self.logs[r],
+                stdout=subprocess.PIPE if r == "master" else self.logs[r], text=True)
+        port = free_ports(1)[0]
+        self.z = ZenohTransport([f"tcp/127.0.0.1:{port}"],
+                                list(self.cfg.network.endpoints.values()))
+        self.watch = StatusWatch(self.z, self.run)
+
+    def wait_step(self, step: int) -> None:
+        for line in self.p["master"].stdout:
+            if json.loads(line)["step"] >= step:
+                return
+        pytest.fail("run did not start: " + (self.tmp / "master.log").read_text())
+
+    def log(self, role: str) -> str:
+        return (self.tmp / f"{role}.log").read_text()
+
+    def close(self) -> None:
+        self.watch.close()
+        self.z.close()
+        for p in self.p.values():
+            if p.poll() is None:
+                p.terminate()
+        for p in self.p.values():
+            try:
+                p.wait(30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        for f in self.logs.values():
+            f.close()
+
+
+def test_killed_master_sends_the_slaves_safe_within_the_watchdog(tmp_path):
+    n = Nodes(tmp_path, "mkill")
+    try:
+        assert n.watch.wait_for(lambda s: all(x in s for x in SLAVES), 30)
+        n.wait_step(500)
+        t_kill = time.time_ns()
+        n.p["master"].send_signal(signal.SIGKILL)
+        assert n.watch.wait_for(
+            lambda s: all(s[x].state == "safe" for x in SLAVES), 30), n.watch.latest
+        dt_ms = n.cfg.run.dt_s * 1e3
+        wd_ms = n.cfg.safety.watchdog_steps * dt_ms
+        for x in SLAVES:
+            t, st = n.watch.first(x, "safing")
+            assert st.t_ns > t_kill  # running until the kill
+            ms = (st.t_ns - t_kill) * 1e-6  # the slave's own time of going safing
+            print(f"{x}: safing {ms:.1f} ms after the master's SIGKILL "
+                  f"(watchdog {wd_ms:.0f} ms + one step {dt_ms:.0f} ms)")
+            assert ms <= wd_ms + dt_ms, (x, ms)
+            assert "watchdog" in st.reason
+        # the recorder closes a readable file once the master is gone
+        assert n.p["recorder"].wait(30) == 0
+        assert "master gone" in n.log("recorder")
+        from recordings.mcap_io import read_messages
+        assert sum(1 for m in read_messages(tmp_path / "r.mcap") if m.msg_type == "State") > 400
+    finally:
+        n.close()
+
+
+def test_stopped_slave_executes_none_of_its_backlog(tmp_path):
+    n = Nodes(tmp_path, "sstop")
+    sent: dict[int, int] = {}
+    answered: dict[int, int] = {}
+    tgt = n.z.subscribe(keys.targets(n.run), capacity=100_000)
+    fb = n.z.subscribe(keys.feedback(n.run, "actuator"), capacity=100_000)
+    try:
+        n.wait_step(500)
+        act = n.p["actuator"]
+        act.send_signal(signal.SIGSTOP)
+        time.sleep(0.5)
+        act.send_signal(signal.SIGCONT)
+        assert n.watch.wait_for(lambda s: s["actuator"].state == "safe", 30), n.watch.latest
+        time.sleep(0.3)
+        while (rx := tgt.try_recv()) is not None:
+            m = decode(rx.payload, expect=Targets.TYPE_ID)
+            sent[m[2]] = m[3]
+        while (rx := fb.try_recv()) is not None:
+            m = decode(rx.payload, expect=Feedback.TYPE_ID)
+            answered[m[FEEDBACK_I["seq"]]] = m[FEEDBACK_I["t_rx_ns"]]
+        st = n.watch.latest["actuator"]
+        lags = [answered[k] - sent[k] for k in answered if k in sent]
+        floor = min(lags)
+        late = [k for k in answered if k in sent and answered[k] - sent[k] - floor
+                > n.cfg.safety.fresh_steps * n.cfg.run.dt_s * 1e9]
+        after = max(answered)
+        print(f"actuator: {st.executed} executed, {st.dropped} dropped after a 0.5 s SIGSTOP "
+              f"({len(sent)} targets sent, {len(answered)} answered); max lag "
+              f"{(max(lags) - floor) * 1e-6:.2f} ms; stale executed: {len(late)}; reason "
+              f"{st.reason!r}")
+        assert late == []  # zero stale targets executed
+        assert st.dropped >= 50  # the backlog (0.5 s at 500 Hz ~ 250 targets) was counted
+        assert st.executed == len(answered) and after < max(sent) - 50
+        # whichever the slave noticed first after SIGCONT: the stale backlog or its watchdog
+        assert "stale" in st.reason or "watchdog" in st.reason
+    finally:
+        tgt.close()
+        fb.close()
+        n.close()
