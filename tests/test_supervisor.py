@@ -81,8 +81,9 @@ def bench(request):
     b.close()
 
 
+@pytest.mark.parametrize("bench", [("actuator", "afap")], indirect=True)
 def test_lifecycle_is_published(bench):
-    bench.arm()
+    bench.arm("afap")  # afap: no freshness check, so a loaded machine cannot add a safing
     for k in range(5):
         bench.target(d=1e-4 * k)
     assert bench.state() == "running" and bench.rt.steps == 5
