@@ -5,13 +5,14 @@ A slave's input and output streams live under the slave's own node name:
 ``rths/<run>/actuator/feedback`` (actuator -> master), likewise for ``table``;
 ``rths/<run>/slaves/target`` (master -> both slaves: the step's targets in one message);
 ``rths/<run>/master/state`` (master -> recorder: states, control), and per node
-``rths/<run>/<node>/hello`` (handshake queryable) and ``rths/<run>/<node>/alive`` (liveliness).
+``rths/<run>/<node>/hello`` (handshake queryable), ``rths/<run>/<node>/alive`` (liveliness) and,
+for slaves, ``rths/<run>/<node>/status`` (the supervisor's lifecycle state).
 """
 
 from __future__ import annotations
 
 ROOT = "rths"
-SLAVES = ("actuator", "table")
+SLAVES = ("actuator", "table")  # the paper's two sites (defaults); any site name works
 NODES = ("master", "actuator", "table", "recorder")
 _BAD = set("/*$#?@ \t")
 
@@ -49,6 +50,15 @@ def hello(run: str, node: str) -> str:
 
 def alive(run: str, node: str) -> str:
     return key(run, node, "alive")
+
+
+def status(run: str, node: str) -> str:
+    """A slave's supervisor state (protocol.messages.Status)."""
+    return key(run, node, "status")
+
+
+def status_all(run: str) -> str:
+    return f"{ROOT}/{_check(run, 'run')}/*/status"
 
 
 def all_of_run(run: str) -> str:

@@ -125,6 +125,9 @@ def cmd_config(args: argparse.Namespace) -> int:
 
 def cmd_node(args: argparse.Namespace) -> int:
     from rths import nodes
+    from rths.process import die_with_parent
+
+    die_with_parent()  # a child of `rths run` never outlives it
 
     cfg = _load(args)
     for item in args.endpoint:
@@ -137,7 +140,8 @@ def cmd_node(args: argparse.Namespace) -> int:
             raise ConfigError(f"node {args.role!r}: not a site of this config (sites: "
                               f"{', '.join(cfg.site_names())}; or master, recorder)")
         return nodes.run_slave(args.role, cfg, args.run_id,
-                               Path(args.plant_stats) if args.plant_stats else None)
+                               Path(args.plant_stats) if args.plant_stats else None,
+                               pace=args.pace)
     if args.role == "recorder":
         out = Path(args.out or Path(cfg.run.out_dir) / args.run_id / "recording.mcap")
         return nodes.run_recorder(cfg, args.run_id, out, Path(args.stats) if args.stats else None)

@@ -20,7 +20,8 @@ def _log(node: str, msg: str) -> None:
     print(f"[{node}] {msg}", file=sys.stderr, flush=True)
 
 
-def run_slave(node: str, cfg: Config, run_id: str, plant_stats: Path | None = None) -> int:
+def run_slave(node: str, cfg: Config, run_id: str, plant_stats: Path | None = None,
+              pace: str | None = None) -> int:
     from protocol.zenoh_transport import open_node
     from rths.site_loops import make_loop
     from rths.slave_runtime import SlaveRuntime
@@ -39,13 +40,13 @@ def run_slave(node: str, cfg: Config, run_id: str, plant_stats: Path | None = No
         _log(node, f"lab controller at {loop.io.address} answers")
     with open_node(node, cfg.network.endpoints) as t:
         rt = SlaveRuntime(node, run_id, loop, t, config_hash(cfg),
-                          watchdog_s=max(5.0, 2 * cfg.timing.afap_timeout_s),
-                          nice=cfg.timing.nice, cpus=cfg.timing.cpus,
-                          site_index=cfg.site_names().index(node))
+                          site_index=cfg.site_names().index(node), safety=cfg.safety,
+                          pace=pace or cfg.run.pace, afap_timeout_s=cfg.timing.afap_timeout_s,
+                          nice=cfg.timing.nice, cpus=cfg.timing.cpus)
 
         def stop(sig: str) -> None:
             _log(node, f"{sig}: stopping")
-            rt.chan.close()
+            rt.stop(f"stopped by {sig}")
 
         reason = run_with_signals(rt.serve_forever, stop)
     if loop.io is not None:
@@ -57,10 +58,18 @@ def run_slave(node: str, cfg: Config, run_id: str, plant_stats: Path | None = No
     return 0 if reason == "end" else 2
 
 
+MASTER_GONE_GRACE_S = 0.5  # recorder: drain this long after the master's liveliness is lost
+
+
 def run_recorder(cfg: Config, run_id: str, out: Path, stats_path: Path | None) -> int:
+    import threading
+
+    from protocol import keys
     from protocol.zenoh_transport import open_node
     from recordings.recorder import Recorder, host_metadata, write_stats
+    from rths.preflight import check_writable
 
+    check_writable(out, *([stats_path] if stats_path else []))  # before the handshake, not after
     try:
         os.nice(10)  # the recorder must never take the CPU from the step loop (DESIGN.md 4)
     except OSError:
@@ -73,6 +82,22 @@ def run_recorder(cfg: Config, run_id: str, out: Path, stats_path: Path | None) -
     with open_node("recorder", cfg.network.endpoints) as t:
         key_expr = (f"rths/{run_id}/master/**" if cfg.recording.mode == "bundle" else None)
         rec = Recorder(t, run_id, out, meta, config_hash(cfg), key_expr=key_expr)
+        seen = threading.Event()
+
+        def master_alive(key: str, alive: bool) -> None:
+            """A master that is gone without its end/abort (killed, lost): close the file after
+            a moment for what is still in flight."""
+            if alive:
+                seen.set()
+            elif seen.is_set() and not rec.stats.end:
+                def gone() -> None:
+                    if not rec.stats.end:
+                        _log("recorder", "master gone (liveliness lost): closing the recording")
+                        rec.stats.end = "master gone"
+                        rec.stop()
+                threading.Timer(MASTER_GONE_GRACE_S, gone).start()
+
+        t.watch_liveliness(keys.alive(run_id, "master"), master_alive)
 
         def stop(sig: str) -> None:
             rec.stats.end = f"signal {sig}"
@@ -89,11 +114,14 @@ def run_recorder(cfg: Config, run_id: str, out: Path, stats_path: Path | None) -
 def run_master(cfg: Config, run_id: str, summary_path: Path | None, pace: str | None = None,
                progress: str = "jsonl", need: tuple[str, ...] | None = None) -> int:
     from protocol.zenoh_transport import open_node
+    from rths.preflight import check_writable
     from rths_master.core import StepCore
     from rths_master.ground import prepare_ground
     from rths_master.loop import HandshakeError, MasterLoop, dump_progress_jsonl
     from rths_master.summary import build_summary
 
+    if summary_path:
+        check_writable(Path(summary_path))  # at once, not after the whole test
     pace = pace or cfg.run.pace
     ag, zg = prepare_ground(cfg)
     core = StepCore(cfg, ag, zg)
@@ -124,6 +152,8 @@ def run_master(cfg: Config, run_id: str, summary_path: Path | None, pace: str | 
     summary["latency"]["late_feedback"] = int(sum(res.late))
     summary["latency"]["overruns"] = res.overruns
     summary["rejected_messages"] = res.rejected
+    summary["abort_acks"] = loop.abort_acks
+    summary["dead_nodes"] = sorted(loop.dead)
     _write(summary_path, summary)
     if res.abort_reason:
         _log("master", f"ABORTED: {res.abort_reason}")

@@ -1,9 +1,12 @@
 """``rths run``: every node as a separate OS process on this machine, over Zenoh.
 
-Writes the resolved config (with free loopback ports unless ``ports="config"``) to the run
-folder, starts the recorder, one slave per site and the master (``spawn``-style: fresh
-interpreters), shows the master's progress, waits, and merges the recorder's statistics into
-the summary.
+Checks everything first (output paths writable, record readable, arrays within memory:
+``rths.preflight``), writes the resolved config (with free loopback ports unless
+``ports="config"``) to the run folder, starts the recorder, one slave per site and the master
+(plus a controller emulator per UDP site on request; ``spawn``-style: fresh interpreters, one
+process group, each dying with this process by ``PR_SET_PDEATHSIG``), shows the master's
+progress, waits, and merges the recorder's statistics into the summary. Whatever fails, no
+child is left behind.
 """
 
 from __future__ import annotations
@@ -18,6 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rths.config import Config, validate_config
+from rths.preflight import preflight
+from rths.process import PARENT_ENV, stop_children
 
 
 def free_ports(n: int) -> list[int]:
@@ -66,12 +71,6 @@ def with_loopback_ports(cfg: Config) -> Config:
     return validate_config(data, "<resolved>")
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def udp_sites(cfg: Config) -> list[str]:
     """Sites whose plant is a lab controller over UDP (``plant.kind = "udp"``)."""
     return [name for name, site in cfg.sites.items() if site.plant.kind == "udp"]
@@ -84,6 +83,19 @@ def with_udp_loopback(cfg: Config, sites: list[str]) -> Config:
         data["sites"][site]["plant"]["kind"] = "udp"
         data["sites"][site]["plant"]["address"] = f"udp/127.0.0.1:{free_udp_port()}"
     return validate_config(data, "<resolved>")
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
 
 
 def _node_cmd(role: str, cfg_path: Path, run_id: str, *extra: str) -> list[str]:
@@ -128,7 +140,7 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
                     node_timeout_s: float = 30.0,
                     controller_emulators: dict[str, list[str]] | None = None,
                     ) -> tuple[int, dict]:
-    """Run a test with four processes; returns (exit code, summary dict).
+    """Run a test with one process per node; returns (exit code, summary dict).
 
     ``controller_emulators``: site -> extra arguments (faults) of an ``rths controller-
     emulator`` process started for that site (its plant then goes over UDP; with ``ports =
@@ -142,35 +154,61 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
             cfg = with_udp_loopback(cfg, list(emus))
     run_id = new_run_id(cfg.run.name)
     paths = plan_paths(cfg, run_id, out, summary)
+    preflight(cfg, [paths.config, paths.mcap, paths.summary, paths.recorder_stats,
+                    paths.logs / "master.log"])
+    from rths_master.ground import prepare_ground
+    n_steps = len(prepare_ground(cfg)[0]) - 1
     paths.logs.mkdir(parents=True, exist_ok=True)
-    paths.mcap.parent.mkdir(parents=True, exist_ok=True)
     paths.config.write_text(cfg.model_dump_json(indent=2))
     env = dict(os.environ)
     env["PYTHONUNBUFFERED"] = "1"
+    env[PARENT_ENV] = str(os.getpid())
     procs: dict[str, subprocess.Popen] = {}
     logs = {}
 
-    def start(role: str, *extra: str, stdout=None) -> None:
+    def spawn(role: str, cmd: list[str], stdout=None) -> None:
         logs[role] = open(paths.logs / f"{role}.log", "w")  # noqa: SIM115
-        procs[role] = subprocess.Popen(
-            _node_cmd(role, paths.config, run_id, *extra), env=env,
-            stdout=stdout or logs[role], stderr=logs[role], text=True)
+        # one process group for the test's processes (led by the first): signalled together
+        group = next(iter(procs.values())).pid if procs else 0
+        procs[role] = subprocess.Popen(cmd, env=env, stdout=stdout or logs[role],
+                                       stderr=logs[role], text=True, process_group=group)
 
-    for site, extra in emus.items():
-        role = f"controller-{site}"
-        logs[role] = open(paths.logs / f"{role}.log", "w")  # noqa: SIM115
-        procs[role] = subprocess.Popen(
-            [sys.executable, "-m", "rths.cli", "controller-emulator", site, str(paths.config),
-             "--stats", str(paths.run_dir / f"{role}.json"), *extra],
-            env=env, stdout=logs[role], stderr=logs[role], text=True)
-    start("recorder", "--out", str(paths.mcap), "--stats", str(paths.recorder_stats))
-    for site in cfg.site_names():
-        start(site, *(["--plant-stats", str(paths.run_dir / f"plant-{site}.json")]
-                      if site in udp_sites(cfg) else []))
-    start("master", "--summary", str(paths.summary), "--progress", "jsonl",
-          *(["--pace", pace] if pace else []), stdout=subprocess.PIPE)
-    from rths_master.ground import prepare_ground
-    n_steps = len(prepare_ground(cfg)[0]) - 1
+    def start(role: str, *extra: str, stdout=None) -> None:
+        spawn(role, _node_cmd(role, paths.config, run_id, *extra), stdout=stdout)
+
+    try:
+        for site, extra in emus.items():
+            role = f"controller-{site}"
+            spawn(role, [sys.executable, "-m", "rths.cli", "controller-emulator", site,
+                         str(paths.config), "--stats", str(paths.run_dir / f"{role}.json"),
+                         *extra])
+        start("recorder", "--out", str(paths.mcap), "--stats", str(paths.recorder_stats))
+        slave_pace = ["--pace", pace] if pace else []
+        for site in cfg.site_names():
+            start(site, *slave_pace,
+                  *(["--plant-stats", str(paths.run_dir / f"plant-{site}.json")]
+                    if site in udp_sites(cfg) else []))
+        start("master", "--summary", str(paths.summary), "--progress", "jsonl",
+              *slave_pace, stdout=subprocess.PIPE)
+        _follow(procs, ["recorder", *cfg.site_names()], n_steps, quiet, node_timeout_s)
+    finally:
+        stop_children(list(procs.values()))  # stops the controllers; no-op for the rest
+        for f in logs.values():
+            f.close()
+    result = _merge(paths, procs, run_id)
+    if udp_sites(cfg):
+        result["udp_plants"] = {site: {
+            "slave": _read_json(paths.run_dir / f"plant-{site}.json"),
+            "controller": _read_json(paths.run_dir / f"controller-{site}.json")}
+            for site in udp_sites(cfg)}
+        paths.summary.write_text(json.dumps(result, indent=2))
+    code = 0 if result.get("status") == "completed" else 2
+    return code, result
+
+
+def _follow(procs: dict[str, subprocess.Popen], others: list[str], n_steps: int, quiet: bool,
+            node_timeout_s: float) -> None:
+    """Show the master's progress until it exits, then give the others time to end."""
     prog = Progress(n_steps, quiet=quiet)
     master = procs["master"]
     try:
@@ -188,35 +226,11 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
         prog.stop()
     # the slaves and the recorder end on the master's end/abort; give them time, then stop
     deadline = time.monotonic() + node_timeout_s
-    for role in ("recorder", *cfg.site_names()):
-        p = procs[role]
+    for role in others:
         try:
-            p.wait(max(0.1, deadline - time.monotonic()))
+            procs[role].wait(max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            p.terminate()
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-    for role in [r for r in procs if r.startswith("controller-")]:
-        p = procs[role]
-        if p.poll() is None:  # a controller serves until told to stop
-            p.terminate()
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-    for f in logs.values():
-        f.close()
-    result = _merge(paths, procs, run_id)
-    if udp_sites(cfg):
-        result["udp_plants"] = {site: {
-            "slave": _read_json(paths.run_dir / f"plant-{site}.json"),
-            "controller": _read_json(paths.run_dir / f"controller-{site}.json")}
-            for site in udp_sites(cfg)}
-        paths.summary.write_text(json.dumps(result, indent=2))
-    code = 0 if result.get("status") == "completed" else 2
-    return code, result
+            pass  # stopped by the caller (stop_children)
 
 
 def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str) -> dict:
@@ -240,13 +254,6 @@ def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str) -> 
     summary["exit_codes"] = {r: p.returncode for r, p in procs.items()}
     paths.summary.write_text(json.dumps(summary, indent=2))
     return summary
-
-
-def _read_json(path: Path) -> dict | None:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
 
 
 def _tail(path: Path, n: int = 3) -> str:

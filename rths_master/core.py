@@ -21,11 +21,17 @@ import numpy as np
 
 from protocol.messages import (
     FEEDBACK_VALUES,
+    FLAG_ACCEL,
+    FLAG_FORCE,
     FLAG_HELD,
+    FLAG_JUMP,
     FLAG_LIMIT_SWITCH,
     FLAG_REFUSED,
+    FLAG_SAFE,
     FLAG_STOPPER,
     FLAG_STROKE,
+    FLAG_VELOCITY,
+    FLAGS_LIMIT,
     TARGET_VALUES,
 )
 from rths.config import Config
@@ -39,6 +45,16 @@ TV_I = {name: i for i, name in enumerate(TARGET_VALUES)}
 _F = FB_I["force_n"]
 _FLAGS = FB_I["flags"]
 _STROKE = FB_I["amd_stroke_m"]
+# limit flags that always stop the test (the AMD limit sensor / stopper: per config)
+_ABORT_FLAGS = FLAGS_LIMIT & ~(FLAG_LIMIT_SWITCH | FLAG_STOPPER)
+_FLAG_NAMES = ((FLAG_STROKE, "stroke"), (FLAG_REFUSED, "target refused"),
+               (FLAG_VELOCITY, "velocity"), (FLAG_JUMP, "per-step jump"),
+               (FLAG_ACCEL, "acceleration"), (FLAG_FORCE, "force"))
+
+
+def limit_names(flags: int) -> str:
+    """The limits a feedback's flags name, e.g. 'target refused, velocity'."""
+    return ", ".join(n for f, n in _FLAG_NAMES if flags & f)
 
 
 class StepRecord:
@@ -207,9 +223,11 @@ class StepCore:
     # -- the one safety policy --------------------------------------------------------------
     def check(self) -> str | None:
         """Why the test must stop after this step, or None. Misses (``timing.
-        max_consecutive_misses`` in a row), any site's stroke or refused-target flag, the AMD
-        limit sensor / stopper (``amd_control.abort_on_limit_sensor``), and a specimen
-        deformation beyond what its actuator's stroke allows (an unstable test)."""
+        max_consecutive_misses`` in a row), a site that went safe on its own, any site's limit
+        flag (``protocol.messages.FLAGS_LIMIT``: stroke, refused target, velocity, jump,
+        acceleration, force), the AMD limit sensor / stopper (``amd_control.
+        abort_on_limit_sensor``), and a specimen deformation beyond what its actuator's stroke
+        allows (an unstable test)."""
         seq = self.k
         mm = self.max_miss
         who = [self.names[i] for i, c in enumerate(self.consec) if c >= mm]
@@ -219,8 +237,20 @@ class StepCore:
             fb = self.last[i]
             fl = int(fb[_FLAGS])
             name = setup.name
-            if fl & FLAG_REFUSED:
-                return f"{name} refused a target beyond its limits at step {seq}"
+            if fl & FLAG_SAFE:
+                return f"{name} went to its safe state on its own at step {seq}"
+            if setup.kind == "actuator" and not fl & _ABORT_FLAGS:
+                d = self.targets[i][0]
+                if abs(d) > setup.stroke_m:
+                    fl |= FLAG_STROKE  # the target alone is beyond the stroke: unstable test
+            if fl & _ABORT_FLAGS:
+                if setup.kind == "actuator" and fl & FLAG_STROKE and not fl & FLAG_REFUSED:
+                    d = self.targets[i][0]
+                    return (f"{name}: specimen deformation {d * 1e3:+.1f} mm (story drift "
+                            f"{d / setup.s_d * 1e3:+.1f} mm) at what the actuator stroke allows "
+                            f"({setup.stroke_m * 1e3:.0f} mm) at step {seq}: unstable test "
+                            f"stopped")
+                return f"{name} at its limits ({limit_names(fl)}) at step {seq}"
             if setup.kind == "table":
                 if fl & (FLAG_LIMIT_SWITCH | FLAG_STOPPER):
                     if self.amd_limit_tripped_step is None:
@@ -228,16 +258,6 @@ class StepCore:
                     if self.abort_on_limit:
                         return (f"AMD limit sensor of {name} tripped (stroke "
                                 f"{fb[_STROKE]:+.3f} m) at step {seq}")
-                if fl & FLAG_STROKE:
-                    return (f"{name} at its stroke limit ({setup.stroke_m * 1e3:.0f} mm) at "
-                            f"step {seq}")
-            else:
-                d = self.targets[i][0]
-                if abs(d) > setup.stroke_m or fl & FLAG_STROKE:
-                    return (f"{name}: specimen deformation {d * 1e3:+.1f} mm (story drift "
-                            f"{d / setup.s_d * 1e3:+.1f} mm) exceeds what the actuator stroke "
-                            f"allows ({setup.stroke_m * 1e3:.0f} mm) at step {seq}: unstable "
-                            f"test stopped")
         return None
 
     # -- the step as a State message --------------------------------------------------------

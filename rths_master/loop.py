@@ -46,6 +46,8 @@ from protocol.messages import Bundle, Feedback, Hello, State, Target, Targets
 from protocol.transport import WAKE, Transport, TransportClosed
 from rths.config import Config
 from rths.process import apply_os_scheduling
+from rths.slave_runtime import arm_reason
+from rths.slave_status import StatusWatch, abort_until_acked
 from rths_master.core import StepCore
 
 _FB = Feedback.TYPE_ID
@@ -212,7 +214,34 @@ class MasterLoop:
         transport.liveliness(keys.alive(run, "master"))
         self._state = [0] * len(State.model_fields)
         self.stop_reason: str | None = None  # set from another thread to stop the run
+        self.status = StatusWatch(transport, run)  # the slaves' supervisors (abort acks)
+        self.abort_acks: dict[str, str] = {}
+        self.dead: dict[str, int] = {}  # node -> time.time_ns() its liveliness token went
+        self._alive: set[str] = set()
+        self._watched = (*self.sites, "recorder")
+        if hasattr(transport, "watch_liveliness"):
+            transport.watch_liveliness(f"{keys.ROOT}/{run}/*/alive", self._liveliness)
         self._progress_ns = 0  # afap: monotonic time of the last completed step (watchdog)
+
+    def _liveliness(self, key: str, alive: bool) -> None:
+        """A node's liveliness token came or went (Zenoh notices a dead process within ms): a
+        node of the test that is gone once seen stops the run with a true reason."""
+        try:
+            node = keys.split(key)[1]
+        except ValueError:
+            return
+        if node not in self._watched:
+            return
+        if alive:
+            self._alive.add(node)
+        elif node in self._alive and node not in self.dead:
+            self.dead[node] = time.time_ns()
+            if node == "recorder" and not self.cfg.recording.required:
+                return
+            what = "the recording stopped" if node == "recorder" else "its session is gone"
+            self.stop_reason = (f"{node} died (liveliness lost: {what}) at step "
+                                f"{self.core.k}")
+            self.fb_chan.wake()  # afap: do not wait for the silent node's answer
 
     def _hello(self) -> bytes:
         import os
@@ -274,8 +303,8 @@ class MasterLoop:
             self._progress_ns = time.monotonic_ns()
             threading.Thread(target=self._afap_watchdog, args=(wd_stop,), daemon=True,
                              name="afap-watchdog").start()
-        for p in self.pub_t:
-            p.put(encode_control(0, time.time_ns(), "arm"))
+        for p in self.pub_t:  # the arm tells the slaves' supervisors the pace
+            p.put(encode_control(0, time.time_ns(), "arm", arm_reason(self.pace)))
         self.pub_state.put(encode_control(0, time.time_ns(), "start"))
         rtt = [self.rtt[i] for i in range(ns)]
         srx = [self.t_slave_rx[i] for i in range(ns)]
@@ -371,6 +400,9 @@ class MasterLoop:
                 if bundle:
                     put_log(encode_fields(_BUNDLE, (seq, now(), items)))
                 res.steps = seq
+                if self.stop_reason is not None:  # a dead node: the truest reason first
+                    abort = self.stop_reason
+                    break
                 abort = core.check()
                 if abort is not None:
                     if not ok and not realtime and not all(got):
@@ -412,10 +444,18 @@ class MasterLoop:
             gc.unfreeze()
             res.wall_s = (mono() - t_start) * 1e-9
             cmd, reason = ("abort", abort) if abort else ("end", "")
-            t = now()
-            for p in self.pub_t:
-                p.put(encode_control(res.steps, t, cmd, reason or ""))
-            self.pub_state.put(encode_control(res.steps, t, cmd, reason or ""))
+
+            def send() -> None:
+                t = now()
+                for p in self.pub_t:
+                    p.put(encode_control(res.steps, t, cmd, reason or ""))
+
+            if abort:  # repeated until every live slave's supervisor acknowledges it
+                live = [s for s in names if s not in self.dead]
+                self.abort_acks = abort_until_acked(self.status, live, send, timeout_s=1.0)
+            else:
+                send()
+            self.pub_state.put(encode_control(res.steps, now(), cmd, reason or ""))
         if abort:
             res.status = "aborted"
             res.abort_reason = abort
@@ -466,6 +506,7 @@ class MasterLoop:
 
     def close(self) -> None:
         self.fb_chan.close()
+        self.status.close()
 
 
 def dump_progress_jsonl(d: dict) -> None:
