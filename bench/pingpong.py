@@ -1,8 +1,10 @@
 """Bare zenoh-python ping-pong between two processes: the floor the step loop is measured against.
 
 Run as ``python -m bench.pingpong --role pong|ping ...`` (``bench.run_bench`` starts both).
-The pinger sends a Target-sized payload (53 B) on ``bench/<id>/ping``, the ponger answers with
-a Feedback-sized payload (128 B) on ``bench/<id>/pong``; both publishers are declared once with
+The pinger sends a Target-sized payload (53 B) on ``bench/<id>/ping``, each ponger answers with
+a Feedback-sized payload (128 B) on ``bench/<id>/pong/<name>``; with ``--responders N`` the
+pinger waits for all N answers of each ping (the *fan-out* floor of the step loop's topology:
+one master, N slaves, no model, no codec); both publishers are declared once with
 ``express=True``, ``Priority.REAL_TIME`` and ``CongestionControl.BLOCK`` (as the project's
 logged streams) and both sides receive from a ``FifoChannel`` with a blocking ``recv()``.
 
@@ -50,7 +52,7 @@ def pong(args: argparse.Namespace) -> None:
     """Echo every ping (its 8-byte seq first) in a PONG_SIZE payload until the ``-1`` seq."""
     with zenoh.open(_conf([args.listen], [])) as s:
         sub = s.declare_subscriber(f"bench/{args.id}/ping", zenoh.handlers.FifoChannel(1024))
-        pub = _pub(s, f"bench/{args.id}/pong")
+        pub = _pub(s, f"bench/{args.id}/pong/{args.name}")
         out = bytearray(PONG_SIZE)
         apply_os_scheduling()  # RTHS_NICE / RTHS_CPUS, as the nodes do
         print("ready", flush=True)
@@ -73,16 +75,20 @@ def ping(args: argparse.Namespace) -> dict:
     periods = np.zeros(n, dtype=np.int64)
     pack = struct.Struct("<q").pack
     pad = bytes(PING_SIZE - 8)
-    with zenoh.open(_conf([], [args.connect])) as s:
-        sub = s.declare_subscriber(f"bench/{args.id}/pong", zenoh.handlers.FifoChannel(1024))
+    n_resp = args.responders
+    with zenoh.open(_conf([], list(args.connect))) as s:
+        sub = s.declare_subscriber(f"bench/{args.id}/pong/*", zenoh.handlers.FifoChannel(1024))
         pub = _pub(s, f"bench/{args.id}/ping")
-        # warm up: ping every 10 ms until the ponger answers, then let the link settle
+        # warm up: ping every 10 ms until every ponger answers, then let the link settle
         t_end = time.monotonic() + 20
-        while sub.try_recv() is None:
+        seen: set[str] = set()
+        while len(seen) < n_resp:
             if time.monotonic() > t_end:
-                raise SystemExit("ponger did not answer within 20 s")
+                raise SystemExit(f"{n_resp - len(seen)} ponger(s) did not answer within 20 s")
             pub.put(pack(-2) + pad)
             time.sleep(0.01)
+            while (smp := sub.try_recv()) is not None:
+                seen.add(str(smp.key_expr))
         for _ in range(200):
             pub.put(pack(-2) + pad)
             time.sleep(0.002)
@@ -104,11 +110,12 @@ def ping(args: argparse.Namespace) -> dict:
         count = n
         for k in range(n):
             t0 = mono()
-            put(pack(k) + pad)
-            while True:
-                p = recv().payload.to_bytes()
-                if p[:8] == pack(k):
-                    break
+            key = pack(k)
+            put(key + pad)
+            got = 0
+            while got < n_resp:
+                if recv().payload.to_bytes()[:8] == key:
+                    got += 1
             t1 = mono()
             rtt[k] = t1 - t0
             periods[k] = t0 - t_prev
@@ -131,7 +138,8 @@ def ping(args: argparse.Namespace) -> dict:
         gc.unfreeze()
         put(b"\xff" * 8 + pad)
     r = rtt[:count] * 1e-6
-    out = {"rate_hz": rate, "rounds": int(count), "os_scheduling": sched, "wall_s": wall,
+    out = {"rate_hz": rate, "responders": n_resp, "rounds": int(count), "os_scheduling": sched,
+           "wall_s": wall,
            "round_trips_per_s": count / wall if wall > 0 else 0.0, **rtt_stats(r)}
     if rate > 0:
         per = periods[1:count] * 1e-6
@@ -157,12 +165,16 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--role", choices=("ping", "pong"), required=True)
     ap.add_argument("--id", default="pp")
     ap.add_argument("--listen", default="tcp/127.0.0.1:7460")
-    ap.add_argument("--connect", default="tcp/127.0.0.1:7460")
+    ap.add_argument("--connect", action="append", default=None,
+                    help="ponger endpoint(s); repeat for a fan-out (default tcp/127.0.0.1:7460)")
+    ap.add_argument("--name", default="a", help="pong: this responder's name")
+    ap.add_argument("--responders", type=int, default=1, help="ping: answers to wait for")
     ap.add_argument("--rate", type=float, default=500.0, help="Hz; 0 = back to back")
     ap.add_argument("--duration", type=float, default=10.0, help="[s]")
     ap.add_argument("--spin-us", type=float, default=200.0)
     ap.add_argument("--deadline-fraction", type=float, default=0.85)
     args = ap.parse_args(argv)
+    args.connect = args.connect or ["tcp/127.0.0.1:7460"]
     if args.role == "pong":
         pong(args)
     else:

@@ -63,29 +63,35 @@ def free_port() -> int:
     return free_ports(1)[0]
 
 
-def bare(rate: float, duration: float, tag: str, prefix: list[str] | None = None) -> dict:
-    """One bare ping-pong run (two processes); returns the pinger's JSON."""
-    port = free_port()
-    ep = f"tcp/127.0.0.1:{port}"
+def bare(rate: float, duration: float, tag: str, prefix: list[str] | None = None,
+         responders: int = 1) -> dict:
+    """One bare ping-pong run: one pinger and ``responders`` ponger processes (2: the fan-out
+    floor of the master + two slaves topology); returns the pinger's JSON."""
+    from rths.orchestrate import free_ports
+    eps = [f"tcp/127.0.0.1:{p}" for p in free_ports(responders)]
     pre = prefix or []
-    pong = subprocess.Popen([*pre, PY, "-m", "bench.pingpong", "--role", "pong", "--id", tag,
-                             "--listen", ep], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    pongs = [subprocess.Popen([*pre, PY, "-m", "bench.pingpong", "--role", "pong", "--id", tag,
+                               "--name", f"r{i}", "--listen", ep], cwd=ROOT,
+                              stdout=subprocess.PIPE, text=True) for i, ep in enumerate(eps)]
     try:
-        assert pong.stdout is not None
-        pong.stdout.readline()  # "ready"
+        for pong in pongs:
+            assert pong.stdout is not None
+            pong.stdout.readline()  # "ready"
+        connect = [a for ep in eps for a in ("--connect", ep)]
         with CpuMeter() as cpu:
             out = subprocess.run([*pre, PY, "-m", "bench.pingpong", "--role", "ping", "--id", tag,
-                                  "--connect", ep, "--rate", str(rate), "--duration",
-                                  str(duration)], cwd=ROOT, capture_output=True, text=True,
-                                 timeout=duration * 3 + 60, check=True)
+                                  *connect, "--responders", str(responders), "--rate", str(rate),
+                                  "--duration", str(duration)], cwd=ROOT, capture_output=True,
+                                 text=True, timeout=duration * 3 + 60, check=True)
         res = json.loads(out.stdout.strip().splitlines()[-1])
         res["cpu_busy_frac"] = cpu.busy_frac
         return res
     finally:
-        try:
-            pong.wait(5)
-        except subprocess.TimeoutExpired:
-            pong.kill()
+        for pong in pongs:
+            try:
+                pong.wait(5)
+            except subprocess.TimeoutExpired:
+                pong.kill()
 
 
 def pool_bare(a: dict, b: dict) -> dict:
@@ -115,7 +121,9 @@ def step_loop(rate: float, duration: float, out_dir: Path, max_miss: int) -> dic
     dt = 1.0 / rate
     cfg = _cfg([f"run.dt_s={dt}", f"run.duration_s={duration}", "run.tail_s=0",
                 "ground_motion.scale=0.2", f"run.out_dir={json.dumps(str(out_dir))}",
-                f"run.name=bench{int(rate)}", f"timing.max_consecutive_misses={max_miss}"])
+                f"run.name=bench{int(rate)}", f"timing.max_consecutive_misses={max_miss}",
+                # the slaves' supervisors get the same tolerance for this VM's stalls (README)
+                f"safety.watchdog_steps={max_miss}", f"safety.fresh_steps={max_miss}"])
     with CpuMeter() as cpu:
         code, s = run_distributed(cfg, pace="realtime", quiet=True)
     lat = s.get("latency", {})
@@ -206,6 +214,31 @@ def afap(out_dir: Path, duration: float | None) -> dict:
             "recording_lost": s.get("recording", {}).get("lost"), "cpu_busy_frac": cpu.busy_frac}
 
 
+def per_site_cost(out_dir: Path, duration: float) -> dict:
+    """afap steps/s of the same building with 1, 2 and 4 actuator sites (an N-story shear
+    building, one specimen per story, no table): the cost of each additional site."""
+    from rths.orchestrate import run_distributed
+    res = {}
+    for n in (1, 2, 4):
+        sets = [f"run.out_dir={json.dumps(str(out_dir))}", f"run.name=benchsites{n}",
+                f"run.duration_s={duration}", 'model.kind="shear_building"',
+                f"model.masses_kg={[160000.0 / n] * n}",
+                f"model.story_stiffness_n_per_m={[25e6] * n}",
+                'model.damping.kind="rayleigh"', "model.damping.ratios=[0.05, 0.05]",
+                f"model.damping.modes={[1, 2] if n > 1 else [1, 1]}",
+                "amd_control.enabled=false"]
+        if n == 1:
+            sets[-4:-1] = ['model.damping.kind="modal"', "model.damping.ratios=[0.05]"]
+        data = {"sites": {f"s{i + 1}": {"kind": "actuator", "story": i + 1} for i in range(n)}}
+        from rths.config import apply_overrides, validate_config
+        cfg = validate_config(apply_overrides(data, sets, "<bench>"), "<bench>")
+        _, s = run_distributed(cfg, pace="afap", quiet=True)
+        wall = s.get("wall_s", 0.0)
+        res[str(n)] = {"status": s.get("status"), "steps": s.get("steps", 0),
+                       "steps_per_s": s.get("steps", 0) / wall if wall else 0.0}
+    return res
+
+
 def codec_bench(n: int = 50_000) -> dict:
     from protocol.codec import decode, encode_fields, encode_target
     from protocol.messages import Feedback
@@ -247,6 +280,20 @@ def evaluate(r: dict) -> list[dict]:
     """The issue's targets, PASS/FAIL each."""
     checks = []
     for key, loop in r["loop"].items():
+        f = r["fanout"][key]
+        nf = f["rounds"]
+        fan_late = max(f["deadline_frac"], 1.0 / nf)
+        checks += [
+            {"target": f"{key} p50 <= 1.3x fan-out", "value": loop.get("rtt_p50_ms", 0.0),
+             "bare": f["rtt_p50_ms"], "ratio": _ratio(loop.get("rtt_p50_ms", 0), f["rtt_p50_ms"]),
+             "limit": 1.3},
+            {"target": f"{key} p99 <= 1.5x fan-out", "value": loop.get("rtt_p99_ms", 0.0),
+             "bare": f["rtt_p99_ms"], "ratio": _ratio(loop.get("rtt_p99_ms", 0), f["rtt_p99_ms"]),
+             "limit": 1.5},
+            {"target": f"{key} misses <= 2x fan-out late", "value": loop["miss_rate"],
+             "bare": f["deadline_frac"], "ratio": _ratio(loop["miss_rate"], fan_late),
+             "limit": 2.0},
+        ]
         b = r["bare"][key]
         n = b["rounds"]
         bare_late = max(b["deadline_frac"], 1.0 / n)  # at least one in the run: no 0/0
@@ -267,7 +314,10 @@ def evaluate(r: dict) -> list[dict]:
             {"target": f"{key} run completed", "value": loop["status"], "bare": "",
              "ratio": float(loop["status"] == "completed"), "limit": None},
         ]
-    a, ba = r["afap"], r["bare"]["afap"]
+    a, ba, fa = r["afap"], r["bare"]["afap"], r["fanout"]["afap"]
+    checks.append({"target": "afap >= 0.6x fan-out round trips/s", "value": a["steps_per_s"],
+                   "bare": fa["round_trips_per_s"],
+                   "ratio": _ratio(a["steps_per_s"], fa["round_trips_per_s"]), "limit": 0.6})
     checks.append({"target": "afap >= 0.6x bare round trips/s", "value": a["steps_per_s"],
                    "bare": ba["round_trips_per_s"],
                    "ratio": _ratio(a["steps_per_s"], ba["round_trips_per_s"]), "limit": 0.6})
@@ -302,18 +352,22 @@ def print_table(r: dict) -> None:
     from rich.table import Table
     c = Console(width=150)
     t = Table(title="rths bench: step loop vs bare zenoh ping-pong (same run)")
-    for col in ("", "bare p50/p99/p99.9/max ms", "loop p50/p99/p99.9/max ms", "bare late",
+    for col in ("", "bare p50/p99/p99.9/max ms", "fan-out p50/p99/p99.9/max ms",
+                "loop p50/p99/p99.9/max ms", "bare / fan-out late",
                 "loop misses", "jitter ms (bare/loop)", "overruns (b/l)"):
         t.add_column(col, justify="right")
     for key, lp in r["loop"].items():
         b = r["bare"][key]
+        f = r["fanout"][key]
         t.add_row(
             key,
             f"{b['rtt_p50_ms']:.3f}/{b['rtt_p99_ms']:.3f}/{b['rtt_p999_ms']:.2f}/"
             f"{b['rtt_max_ms']:.1f}",
+            f"{f['rtt_p50_ms']:.3f}/{f['rtt_p99_ms']:.3f}/{f['rtt_p999_ms']:.2f}/"
+            f"{f['rtt_max_ms']:.1f}",
             f"{lp.get('rtt_p50_ms', 0):.3f}/{lp.get('rtt_p99_ms', 0):.3f}/"
             f"{lp.get('rtt_p999_ms', 0):.2f}/{lp.get('rtt_max_ms', 0):.1f}",
-            f"{b['deadline_frac'] * 100:.2f}% ({b['late_frac'] * 100:.2f}% >dt)",
+            f"{b['deadline_frac'] * 100:.2f}% / {f['deadline_frac'] * 100:.2f}%",
             f"{lp['miss_rate'] * 100:.2f}% ({lp.get('deadline_misses', 0)}/{2 * lp['steps']})",
             f"{b['period_jitter_ms']:.3f}/{lp.get('period_jitter_ms', 0):.3f}",
             f"{b['overruns']}/{lp.get('overruns', 0)}",
@@ -334,11 +388,17 @@ def print_table(r: dict) -> None:
                 + f"; recorder lost {lp.get('recording_lost')} of {lp.get('recording_messages')}"
                 + f"; machine CPU busy {lp['cpu_busy_frac'] * 100:.0f} % (bare "
                 + f"{r['bare'][key]['cpu_busy_frac'] * 100:.0f} %)")
-    a, ba = r["afap"], r["bare"]["afap"]
+    a, ba, fa = r["afap"], r["bare"]["afap"], r["fanout"]["afap"]
     c.print(f"afap: {a['steps_per_s']:.0f} steps/s ({a['steps']} steps, {a['status']}) vs bare "
-            f"{ba['round_trips_per_s']:.0f} round trips/s; codec target "
+            f"{ba['round_trips_per_s']:.0f} / fan-out {fa['round_trips_per_s']:.0f} round "
+            f"trips/s; codec target "
             f"{r['codec']['target_us']:.2f} us, feedback {r['codec']['feedback_us']:.2f} us; "
             f"numerics {r['numerics']['steps_per_s']:.0f} steps/s")
+    ps = r.get("per_site", {})
+    if ps:
+        c.print("afap per site (N-story building, one actuator site per story): " + ", ".join(
+            f"{n} site{'s' if n != '1' else ''} {v['steps_per_s']:.0f} steps/s ({v['status']})"
+            for n, v in ps.items()))
     t2 = Table(title="targets")
     for col in ("target", "value", "bare", "ratio", "limit", "result"):
         t2.add_column(col, justify="right")
@@ -374,21 +434,31 @@ def main(argv: list[str] | None = None) -> int:
                "settings": {"loop_s": loop_s, "bare_s": bare_s, "max_miss": args.max_miss,
                             "nice": os.environ.get("RTHS_NICE", ""),
                             "cpus": os.environ.get("RTHS_CPUS", "")},
-               "bare": {}, "loop": {}}
+               "bare": {}, "fanout": {}, "loop": {}}
     for rate in rates:
         key = f"{int(rate)}Hz"
         print(f"[bench] {key}: bare ping-pong {bare_s / 2:.0f} s", file=sys.stderr, flush=True)
         b1 = bare(rate, bare_s / 2, f"b{int(rate)}a")
+        print(f"[bench] {key}: fan-out ping-pong (2 responders) {bare_s / 2:.0f} s",
+              file=sys.stderr, flush=True)
+        f1 = bare(rate, bare_s / 2, f"f{int(rate)}a", responders=2)
         print(f"[bench] {key}: step loop {loop_s:.0f} s (4 processes)", file=sys.stderr,
               flush=True)
         r["loop"][key] = step_loop(rate, loop_s, out_dir, args.max_miss)
         print(f"[bench] {key}: bare ping-pong {bare_s / 2:.0f} s", file=sys.stderr, flush=True)
         b2 = bare(rate, bare_s / 2, f"b{int(rate)}b")
+        print(f"[bench] {key}: fan-out ping-pong (2 responders) {bare_s / 2:.0f} s",
+              file=sys.stderr, flush=True)
+        f2 = bare(rate, bare_s / 2, f"f{int(rate)}b", responders=2)
         r["bare"][key] = pool_bare(b1, b2)
+        r["fanout"][key] = pool_bare(f1, f2)
     print("[bench] afap: El Centro run and bare back-to-back round trips", file=sys.stderr,
           flush=True)
     r["bare"]["afap"] = bare(0, 2.0 if args.quick else 5.0, "bafap")
+    r["fanout"]["afap"] = bare(0, 2.0 if args.quick else 5.0, "fafap", responders=2)
     r["afap"] = afap(out_dir, 4.0 if args.quick else None)
+    print("[bench] afap per site: 1, 2, 4 actuator sites", file=sys.stderr, flush=True)
+    r["per_site"] = per_site_cost(out_dir, 4.0 if args.quick else 10.0)
     r["codec"] = codec_bench(10_000 if args.quick else 50_000)
     r["numerics"] = numerics_bench()
     r["checks"] = evaluate(r)

@@ -306,7 +306,9 @@ class TablePlantConfig(_ServoPlantConfig):
     damping_ratio: float = Field(0.7, gt=0, le=10)
     dead_time_s: NonNeg = Field(0.010, description="[s] (assumed)")
     gain: Positive = 1.0
-    stroke_m: Positive = Field(0.15, description="table stroke limit [m]")
+    stroke_m: Positive = Field(
+        0.25, description="table stroke limit [m] (assumed; the paper gives none): El Centro "
+        "at 80 % as recorded moves the ground 170 mm")
     # target limits (see HydraulicPlantConfig)
     max_velocity_mps: Positive = Field(1.0, description="refuse targets faster than this [m/s]")
     max_accel_mps2: Positive = Field(

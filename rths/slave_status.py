@@ -25,7 +25,9 @@ class StatusWatch:
     """The latest Status of every slave of a run, and each one's receive time [ns], from a
     background receiver thread; ``history`` keeps every (t_rx_ns, Status) in order."""
 
-    def __init__(self, transport: Transport, run: str) -> None:
+    def __init__(self, transport: Transport, run: str,
+                 on_status: Callable[[Status], None] | None = None) -> None:
+        self.on_status = on_status  # called on the receiver thread with every Status
         self.chan = transport.subscribe(keys.status_all(run), capacity=4096)
         self.latest: dict[str, Status] = {}
         self.history: list[tuple[int, Status]] = []
@@ -49,6 +51,8 @@ class StatusWatch:
                 self.latest[st.node] = st
                 self.history.append((time.time_ns(), st))
                 self._cond.notify_all()
+            if self.on_status is not None:
+                self.on_status(st)
 
     def wait_for(self, pred: Callable[[dict[str, Status]], bool], timeout_s: float) -> bool:
         """Block until ``pred(latest)`` holds (True) or ``timeout_s`` passes (False)."""

@@ -7,7 +7,8 @@ over the transport and keeps time. Per step k -> k+1:
      ``Targets`` put for all sites by default);
   3. wait for every site's feedback until the deadline (afap: ``afap_timeout_s``; realtime:
      ``deadline_fraction * dt`` after the send); a missing one is a *miss* (held by the core);
-  4. ``core.correct(...)``; 5. publish the state (and the recorder's bundle);
+  4. ``core.correct(...)``; 5. publish the recorder's bundle: the step's targets, feedbacks
+     and state (``recording.mode = "all"``: the state on its own key instead);
   6. ``core.check()``; 7. realtime: sleep to the next tick t0 + (k+1) dt (sleep until
      ``spin_s`` before, then a short spin).
 
@@ -214,7 +215,10 @@ class MasterLoop:
         transport.liveliness(keys.alive(run, "master"))
         self._state = [0] * len(State.model_fields)
         self.stop_reason: str | None = None  # set from another thread to stop the run
-        self.status = StatusWatch(transport, run)  # the slaves' supervisors (abort acks)
+        # the slaves' supervisors: a slave that goes safe on its own stops the run at once;
+        # the abort's acknowledgements
+        self.status = StatusWatch(transport, run, on_status=self._on_status)
+        self._running = False
         self.abort_acks: dict[str, str] = {}
         self.dead: dict[str, int] = {}  # node -> time.time_ns() its liveliness token went
         self._alive: set[str] = set()
@@ -222,6 +226,14 @@ class MasterLoop:
         if hasattr(transport, "watch_liveliness"):
             transport.watch_liveliness(f"{keys.ROOT}/{run}/*/alive", self._liveliness)
         self._progress_ns = 0  # afap: monotonic time of the last completed step (watchdog)
+
+    def _on_status(self, st) -> None:
+        """A site's supervisor reports safing/safe for a reason of its own (watchdog, stale
+        target, plant fault, ...): the test cannot go on; stop with that reason."""
+        if (self._running and st.node in self.sites and st.state in ("safing", "safe")
+                and not st.reason.startswith(("abort", "end")) and self.stop_reason is None):
+            self.stop_reason = f"{st.node} went safe: {st.reason} (at step {self.core.k})"
+            self.fb_chan.wake()
 
     def _liveliness(self, key: str, alive: bool) -> None:
         """A node's liveliness token came or went (Zenoh notices a dead process within ms): a
@@ -338,6 +350,7 @@ class MasterLoop:
         n = self.n
         abort = None
         res.os_scheduling = apply_os_scheduling(cfg.timing.nice, cfg.timing.cpus)
+        self._running = True
         gc.collect()
         gc.freeze()
         gc.disable()
@@ -395,10 +408,15 @@ class MasterLoop:
                 core.correct(fbs, got)
                 # published here, after the exchange: a put while the slaves answer competes
                 # with them for the two cores (measured: deferring it into the next step's
-                # wait made afap 0-25 % slower)
-                put_s(encode_fields(_ST, core.state_fields(now(), rtt_step, state)))
+                # wait made afap 0-25 % slower). Bundle mode: the state travels in the bundle,
+                # so the master makes two puts per step (targets, bundle)
+                t_st = now()
+                b_state = encode_fields(_ST, core.state_fields(t_st, rtt_step, state))
                 if bundle:
+                    items.append(["master/state", t_st, b_state])
                     put_log(encode_fields(_BUNDLE, (seq, now(), items)))
+                else:
+                    put_s(b_state)
                 res.steps = seq
                 if self.stop_reason is not None:  # a dead node: the truest reason first
                     abort = self.stop_reason
@@ -440,6 +458,7 @@ class MasterLoop:
             abort = "interrupted by the user (Ctrl-C)"
         finally:
             wd_stop.set()
+            self._running = False
             gc.enable()
             gc.unfreeze()
             res.wall_s = (mono() - t_start) * 1e-9
