@@ -441,7 +441,7 @@ def _default_sites() -> dict[str, Any]:
     return {"actuator": ActuatorSite(), "table": TableSite()}
 
 
-def upgrade_legacy(data: dict[str, Any]) -> dict[str, Any]:
+def upgrade_legacy(data: dict[str, Any], *, endpoints: bool = True) -> dict[str, Any]:
     """Map the one-story, one-actuator-one-table form (sections ``structure``, ``actuator``,
     ``table``, ``coupling``) onto ``model`` and ``sites``; the result has no legacy keys. A file
     may mix both forms: legacy sections merge into the sites of the same name (so
@@ -478,7 +478,7 @@ def upgrade_legacy(data: dict[str, Any]) -> dict[str, Any]:
             s["kind"] = name  # a site called "actuator" or "table" is of that kind
     out["sites"] = sites
     net = out.get("network")
-    if not isinstance(net, dict) or "endpoints" not in net:
+    if endpoints and (not isinstance(net, dict) or "endpoints" not in net):
         net = dict(net) if isinstance(net, dict) else {}
         net["endpoints"] = default_endpoints(["master", *sites, "recorder"])
         out["network"] = net
@@ -632,7 +632,7 @@ def load_config(path: str | Path | None, overrides: list[str] | None = None) -> 
             if not f.is_absolute():
                 m["matrices_file"] = str((p.parent / f).resolve())
     # sites explicit first, so that --set sites.<name>.... edits a default site
-    data = apply_overrides(upgrade_legacy(data), overrides or [], source)
+    data = apply_overrides(upgrade_legacy(data, endpoints=False), overrides or [], source)
     return validate_config(data, source)
 
 

@@ -135,8 +135,9 @@ class TableLoop:
     def refuse(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> int:
         """0 if the target may be executed, else FLAG_REFUSED | the limits it breaks: table
         |y| <= stroke, |y'| <= max velocity, |y''| <= max acceleration, |y - y_prev| <= max
-        step; and no target once the AMD's limit sensor has cut its motor or the mass touched
-        a stopper (the AMD can no longer produce the asked reaction)."""
+        step. The AMD's limit sensor and stoppers do not refuse the table's target: the device
+        cuts its own motor and the feedback reports it (FLAG_LIMIT_SWITCH / FLAG_STOPPER); the
+        master stops the test or goes on per ``amd_control.abort_on_limit_sensor``."""
         f = 0
         if disp_m > self._stroke or disp_m < -self._stroke:
             f |= FLAG_STROKE
@@ -147,11 +148,6 @@ class TableLoop:
         d = disp_m - self._r_prev
         if d > self._jump or d < -self._jump:
             f |= FLAG_JUMP
-        af = self.amd.flags
-        if af & 4:
-            f |= FLAG_LIMIT_SWITCH
-        if af & 8:
-            f |= FLAG_STOPPER
         return f | FLAG_REFUSED if f else 0
 
     def hold(self, flags: int) -> None:

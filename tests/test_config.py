@@ -94,7 +94,7 @@ def test_cli_config_show_and_schema():
     out = subprocess.run([env_py, "-m", "rths.cli", "config", "schema"], capture_output=True,
                          text=True, check=True, cwd=ROOT)
     schema = json.loads(out.stdout)
-    assert "structure" in schema["properties"]
+    assert "model" in schema["properties"] and "sites" in schema["properties"]
     bad = subprocess.run([env_py, "-m", "rths.cli", "config", "show", "--set", "run.dt_s=0"],
                          capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 1

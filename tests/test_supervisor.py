@@ -37,8 +37,8 @@ class Bench:
         self.cfg = load_config(None, [f"run.dt_s={dt}", *sets])
         self.bus = MemoryBus()
         self.m = MemoryTransport(self.bus)
-        loop = (ActuatorLoop(self.cfg.actuator, self.cfg.run.dt_s) if node == "actuator"
-                else TableLoop(self.cfg.table, self.cfg.run.dt_s))
+        loop = (ActuatorLoop(self.cfg.sites["actuator"], self.cfg.run.dt_s) if node == "actuator"
+                else TableLoop(self.cfg.sites["table"], self.cfg.run.dt_s))
         self.node = node
         self.logs: list[str] = []
         self.fb = self.m.subscribe(keys.feedback(RUN, node))
@@ -213,17 +213,17 @@ def test_actuator_limits_refuse(bench, target, flag):
                          indirect=True)
 def test_table_limits_refuse(bench):
     bench.arm()
-    fb = bench.target(d=0.2)  # beyond the 150 mm table stroke
+    fb = bench.target(d=0.3)  # beyond the 250 mm table stroke
     assert fb[FEEDBACK_I["flags"]] & (FLAG_REFUSED | FLAG_STROKE) == FLAG_REFUSED | FLAG_STROKE
     fb = bench.target(d=0.0, a=50.0)  # 5 g
     assert fb[FEEDBACK_I["flags"]] & FLAG_ACCEL
-    # the AMD's limit sensor cut its motor: the table refuses what follows and holds
+    # the AMD's limit sensor cut its motor: the device protects itself, the table goes on
+    # tracking and every feedback reports the trip (the master's policy decides)
     bench.rt.loop.amd._tripped = True  # the device's own latch (as after a trip)
     bench.target(d=0.001)  # the step in which the device reports its trip
     fb = bench.target(d=0.001)
-    assert fb[FEEDBACK_I["flags"]] & (FLAG_REFUSED | FLAG_LIMIT_SWITCH) == (
-        FLAG_REFUSED | FLAG_LIMIT_SWITCH)
-    assert bench.rt.refused == 3
+    assert fb[FEEDBACK_I["flags"]] & (FLAG_REFUSED | FLAG_LIMIT_SWITCH) == FLAG_LIMIT_SWITCH
+    assert bench.rt.refused == 2
 
 
 @pytest.mark.parametrize("item", ["structure.mass_kg=inf", "run.dt_s=nan",

@@ -1,0 +1,99 @@
+"""The master's per-step cost on the wire: at most two puts per step (the targets of every
+site in one Targets, and one Bundle carrying the step's targets, feedbacks and state), whatever
+the number of sites; every site's Target/Feedback and the State still reach the recording."""
+
+from __future__ import annotations
+
+import threading
+from collections import Counter
+
+import pytest
+
+from protocol.codec import decode
+from protocol.messages import Bundle, State, Targets
+from protocol.transport import MemoryBus, MemoryTransport
+from rths.config import config_hash, load_config
+from rths.site_loops import make_loop
+from rths.slave_runtime import SlaveRuntime
+from rths_master.core import StepCore
+from rths_master.ground import prepare_ground
+from rths_master.loop import MasterLoop
+
+STEPS = 300
+
+
+class CountingTransport(MemoryTransport):
+    """The in-memory transport, counting every put per key (the master's only)."""
+
+    def __init__(self, bus: MemoryBus) -> None:
+        super().__init__(bus)
+        self.puts: Counter[str] = Counter()
+        self.payloads: list[tuple[str, bytes]] = []
+
+    def publisher(self, key, *, realtime=True, block=False):
+        inner = super().publisher(key, realtime=realtime, block=block)
+        outer = self
+
+        class _Counting:
+            def put(self, payload: bytes) -> None:
+                outer.puts[key] += 1
+                outer.payloads.append((key, payload))
+                inner.put(payload)
+
+        return _Counting()
+
+
+def _run(sets: list[str]):
+    cfg = load_config(None, [f"run.duration_s={STEPS * 0.002}", "run.tail_s=0", *sets])
+    h = config_hash(cfg)
+    bus = MemoryBus()
+    slaves = [SlaveRuntime(n, "p", make_loop(cfg, n), MemoryTransport(bus), h,
+                           log=lambda m: None, site_index=i, pace="afap")
+              for i, n in enumerate(cfg.site_names())]
+    threads = [threading.Thread(target=s.serve_forever) for s in slaves]
+    for t in threads:
+        t.start()
+    ag, zg = prepare_ground(cfg)
+    mt = CountingTransport(bus)
+    loop = MasterLoop(cfg, StepCore(cfg, ag, zg), mt, "p", h, pace="afap")
+    try:
+        loop.handshake(tuple(cfg.site_names()), timeout_s=5)
+        res = loop.run()
+    finally:
+        for t in threads:
+            t.join(20)
+        loop.close()
+    return cfg, res, mt
+
+
+@pytest.mark.parametrize("sites", [
+    [],  # the paper's actuator + table
+    ['model.kind="shear_building"', "model.masses_kg=[1e5, 1e5, 1e5]",
+     "model.story_stiffness_n_per_m=[25e6, 25e6, 25e6]", 'model.damping.kind="modal"',
+     "model.damping.ratios=[0.05]", 'sites.actuator.kind="actuator"', "sites.actuator.story=1",
+     'sites.a2.kind="actuator"', "sites.a2.story=2", 'sites.a3.kind="actuator"',
+     "sites.a3.story=3", "sites.table.floor=3"],
+], ids=["2 sites", "4 sites"])
+def test_two_master_puts_per_step(sites):
+    cfg, res, mt = _run(sites)
+    assert res.status == "completed" and res.steps == STEPS
+    n_sites = len(cfg.sites)
+    per_step = Counter()
+    for key, payload in mt.payloads:
+        tid = decode(payload)[0]
+        if tid in (Targets.TYPE_ID, Bundle.TYPE_ID, State.TYPE_ID):
+            per_step[tid] += 1
+    # every step: one Targets and one Bundle; no State put of its own (it is in the bundle)
+    assert per_step[Targets.TYPE_ID] == STEPS
+    assert per_step[Bundle.TYPE_ID] == STEPS
+    assert per_step[State.TYPE_ID] == 0
+    controls = sum(mt.puts.values()) - 2 * STEPS
+    assert controls <= 2 * (n_sites + 1)  # arm, start, end: not per step
+    # each bundle carries every site's target and feedback and the state
+    for key, payload in mt.payloads:
+        d = decode(payload)
+        if d[0] == Bundle.TYPE_ID:
+            streams = [it[0] for it in d[4]]
+            assert streams.count("master/state") == 1
+            for s in cfg.site_names():
+                assert f"{s}/target" in streams and f"{s}/feedback" in streams
