@@ -2,17 +2,41 @@
 multicast scouting off. Hot-path rules (DESIGN.md section 4): publishers declared once with
 ``express=True`` and ``Priority.REAL_TIME``; receiving through a FIFO handler channel with a
 blocking ``recv()`` (releases the GIL; never spin).
+
+Security (``open_node(..., security=...)`` with a ``tls_dir``): every endpoint becomes
+``tls/host:port``, mutual TLS with the node's certificate from ``rths certs``, only TLS links
+accepted, and the access control of ``protocol.access_control`` (by certificate common name).
+Every session refuses messages above ``MAX_MESSAGE_BYTES``. A user's Zenoh file named by
+``$ZENOH_CONFIG`` is read first and ours is inserted over it (mode, endpoints, scouting, TLS and
+access control always come from the rths config).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable
+from typing import Protocol
 
 import zenoh
 
+from protocol.access_control import (
+    MAX_MESSAGE_BYTES,
+    SecurityError,
+    acl_config,
+    tls_endpoint,
+    tls_files,
+    usrpwd,
+)
 from protocol.transport import WAKE, Received, TransportClosed
+
+
+class SecuritySettings(Protocol):
+    """What ``open_node`` reads of ``rths.config.SecurityConfig`` ("" = off)."""
+
+    tls_dir: str
+    auth_file: str
 
 
 def zenoh_version() -> str:
@@ -23,8 +47,19 @@ def zenoh_version() -> str:
         return "?"
 
 
+def _base_config() -> zenoh.Config:
+    """An empty config, or the user's ``$ZENOH_CONFIG`` file (ours is inserted over it)."""
+    path = os.environ.get("ZENOH_CONFIG")
+    if not path:
+        return zenoh.Config()
+    try:
+        return zenoh.Config.from_file(path)
+    except Exception as exc:
+        raise SecurityError(f"ZENOH_CONFIG={path}: not a usable Zenoh config: {exc}") from None
+
+
 def zenoh_config(listen: list[str], connect: list[str]) -> zenoh.Config:
-    conf = zenoh.Config()
+    conf = _base_config()
     conf.insert_json5("mode", '"peer"')
     conf.insert_json5("listen/endpoints", json.dumps(listen))
     conf.insert_json5("connect/endpoints", json.dumps(connect))
@@ -35,6 +70,24 @@ def zenoh_config(listen: list[str], connect: list[str]) -> zenoh.Config:
     # absorbs such hiccups. Batches are allocated lazily.
     for prio in ("control", "real_time", "data"):
         conf.insert_json5(f"transport/link/tx/queue/size/{prio}", str(TX_QUEUE_BATCHES))
+    # bounded input: a larger message is dropped by Zenoh's defragmentation, never delivered
+    conf.insert_json5("transport/link/rx/max_message_size", str(MAX_MESSAGE_BYTES))
+    return conf
+
+
+def secure_config(node: str, nodes: list[str], listen: list[str], connect: list[str],
+                  tls_dir: str, auth_file: str = "") -> zenoh.Config:
+    """``zenoh_config`` with mutual TLS (``node``'s certificate in ``tls_dir``), TLS links
+    only, access control by certificate common name for ``nodes``, optional user/password."""
+    conf = zenoh_config([tls_endpoint(e) for e in listen], [tls_endpoint(e) for e in connect])
+    for k, v in tls_files(tls_dir, node).items():
+        conf.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
+    conf.insert_json5("transport/link/tls/enable_mtls", "true")
+    conf.insert_json5("transport/link/protocols", '["tls"]')
+    conf.insert_json5("access_control", json.dumps(acl_config(nodes)))
+    if auth_file:
+        for k, v in usrpwd(auth_file, node).items():
+            conf.insert_json5(f"transport/auth/usrpwd/{k}", json.dumps(v))
     return conf
 
 
@@ -121,8 +174,13 @@ class _ZPublisher:
 class ZenohTransport:
     """One Zenoh session per node. Use as a context manager so the session is always closed."""
 
-    def __init__(self, listen: list[str], connect: list[str]) -> None:
-        self.session = zenoh.open(zenoh_config(listen, connect))
+    def __init__(self, listen: list[str], connect: list[str],
+                 conf: zenoh.Config | None = None) -> None:
+        conf = conf if conf is not None else zenoh_config(listen, connect)
+        try:
+            self.session = zenoh.open(conf)
+        except zenoh.ZError as exc:
+            raise SecurityError(f"cannot open a Zenoh session (listen {listen}): {exc}") from None
         self._entities: list = []
         self._channels: list[_ZChannel] = []
 
@@ -185,9 +243,16 @@ class ZenohTransport:
             pass
 
 
-def open_node(node: str, endpoints: dict[str, str]) -> ZenohTransport:
-    """Open ``node``'s session: listen on its own endpoint, connect to all the others."""
+def open_node(node: str, endpoints: dict[str, str],
+              security: SecuritySettings | None = None) -> ZenohTransport:
+    """Open ``node``'s session: listen on its own endpoint, connect to all the others; with
+    ``security.tls_dir`` over mutual TLS with access control for the nodes of ``endpoints``."""
     if node not in endpoints:
         raise ValueError(f"no endpoint configured for node {node!r}")
+    listen = [endpoints[node]]
     others = [ep for n, ep in endpoints.items() if n != node]
-    return ZenohTransport([endpoints[node]], others)
+    if security is None or not security.tls_dir:
+        return ZenohTransport(listen, others)
+    conf = secure_config(node, list(endpoints), listen, others, security.tls_dir,
+                         security.auth_file)
+    return ZenohTransport(listen, others, conf)

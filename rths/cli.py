@@ -127,6 +127,10 @@ def cmd_node(args: argparse.Namespace) -> int:
         eps = dict(cfg.network.endpoints)
         eps[node] = ep
         cfg = cfg.model_copy(update={"network": cfg.network.model_copy(update={"endpoints": eps})})
+    refusal = nodes.insecure_listen(cfg, args.role)
+    if refusal and not args.insecure:
+        print(f"rths: refusing to start: {refusal}", file=sys.stderr)
+        return 1
     if args.role in ("actuator", "table"):
         return nodes.run_slave(args.role, cfg, args.run_id)
     if args.role == "recorder":
@@ -216,14 +220,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="master: do not wait for this node")
     p.add_argument("--out", help="recorder: MCAP path")
     p.add_argument("--stats", help="recorder: statistics JSON path")
+    p.add_argument("--insecure", action="store_true",
+                   help="listen on a non-loopback address without TLS (isolated networks only)")
     p.set_defaults(fn=cmd_node)
 
+    from rths.certs import add_certs_parser
     from rths.delay_test import add_delay_parser
     from rths.identify import add_identify_parser
     from rths.latency import add_latency_parser
     add_identify_parser(sub)
     add_delay_parser(sub)
     add_latency_parser(sub)
+    add_certs_parser(sub)
 
     p = sub.add_parser("info", help="describe an MCAP recording")
     p.add_argument("file")
@@ -260,9 +268,10 @@ def main(argv: list[str] | None = None) -> int:
         import os
         if os.environ.get("RTHS_DEBUG"):
             raise
+        from protocol.access_control import SecurityError
         from recordings.mcap_io import RecordingError
         from rths.ground_motion import RecordError
-        if isinstance(exc, RecordError | RecordingError | FileNotFoundError):
+        if isinstance(exc, RecordError | RecordingError | FileNotFoundError | SecurityError):
             print(f"rths: {exc}", file=sys.stderr)
             return 1
         raise

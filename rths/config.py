@@ -232,6 +232,25 @@ class TimingConfig(_Frozen):
         "lab machine); also env RTHS_CPUS=0,1")
 
 
+class SecurityConfig(_Frozen):
+    """Zenoh's own mechanisms: mutual TLS and access control by certificate common name."""
+
+    tls_dir: str = Field(
+        "", description="folder made by `rths certs init` (ca.pem, <node>.pem, <node>.key); "
+        "set: every endpoint becomes tls/host:port, mutual TLS, only the master may move a "
+        "slave, each slave may only publish its own feedback and status. Relative to the "
+        "working directory")
+    auth_file: str = Field(
+        "", description="optional Zenoh user/password dictionary (lines user:password) on top "
+        "of TLS; each node authenticates as its node name")
+
+    @model_validator(mode="after")
+    def _auth_needs_tls(self) -> SecurityConfig:
+        if self.auth_file and not self.tls_dir:
+            raise ValueError("auth_file needs tls_dir: a password over plain TCP is readable")
+        return self
+
+
 class NetworkConfig(_Frozen):
     """Zenoh peer mode, explicit endpoints, multicast scouting off."""
 
@@ -244,6 +263,7 @@ class NetworkConfig(_Frozen):
         },
         description="listen endpoint per node; each node connects to all the others",
     )
+    security: SecurityConfig = SecurityConfig()
 
     @field_validator("endpoints")
     @classmethod

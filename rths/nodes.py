@@ -20,6 +20,25 @@ def _log(node: str, msg: str) -> None:
     print(f"[{node}] {msg}", file=sys.stderr, flush=True)
 
 
+LOOPBACK_HOSTS = ("localhost", "::1", "[::1]")
+
+
+def insecure_listen(cfg: Config, node: str) -> str | None:
+    """Why ``node`` must not listen as configured (``None`` = fine): a non-loopback endpoint
+    without ``network.security.tls_dir`` lets anyone who reaches the port move the slaves."""
+    if cfg.network.security.tls_dir:
+        return None
+    ep = cfg.network.endpoints.get(node, "")
+    proto, _, rest = ep.partition("/")
+    host = rest.split("#")[0].rsplit(":", 1)[0]
+    if proto.startswith("unix") or host.startswith("127.") or host in LOOPBACK_HOSTS:
+        return None
+    return (f"{node} would listen on {ep} without TLS: anyone who can reach that port could "
+            "read the test and send targets or controls. Set [network.security] tls_dir "
+            "(see `rths certs init`), listen on 127.0.0.1, or pass --insecure on an isolated "
+            "network")
+
+
 def run_slave(node: str, cfg: Config, run_id: str) -> int:
     from protocol.zenoh_transport import open_node
     from rths.slave_runtime import SlaveRuntime
@@ -32,7 +51,7 @@ def run_slave(node: str, cfg: Config, run_id: str) -> int:
         loop = TableLoop(cfg.table, cfg.run.dt_s, seed=cfg.run.seed + 100)
     else:
         raise ValueError(f"unknown slave {node!r}")
-    with open_node(node, cfg.network.endpoints) as t:
+    with open_node(node, cfg.network.endpoints, cfg.network.security) as t:
         rt = SlaveRuntime(node, run_id, loop, t, config_hash(cfg),
                           watchdog_s=max(5.0, 2 * cfg.timing.afap_timeout_s),
                           nice=cfg.timing.nice, cpus=cfg.timing.cpus)
@@ -58,7 +77,7 @@ def run_recorder(cfg: Config, run_id: str, out: Path, stats_path: Path | None) -
         "run": {"run_id": run_id, "name": cfg.run.name, "pace": cfg.run.pace},
         "host": host_metadata(),
     }
-    with open_node("recorder", cfg.network.endpoints) as t:
+    with open_node("recorder", cfg.network.endpoints, cfg.network.security) as t:
         key_expr = (f"rths/{run_id}/master/**" if cfg.recording.mode == "bundle" else None)
         rec = Recorder(t, run_id, out, meta, config_hash(cfg), key_expr=key_expr)
 
@@ -86,7 +105,7 @@ def run_master(cfg: Config, run_id: str, summary_path: Path | None, pace: str | 
     pace = pace or cfg.run.pace
     ag, zg = prepare_ground(cfg)
     model = MasterModel(cfg, ag, zg)
-    with open_node("master", cfg.network.endpoints) as t:
+    with open_node("master", cfg.network.endpoints, cfg.network.security) as t:
         loop = MasterLoop(cfg, model, t, run_id, config_hash(cfg), pace=pace,
                           progress=dump_progress_jsonl if progress == "jsonl" else None)
         try:
