@@ -70,8 +70,12 @@ def zenoh_config(listen: list[str], connect: list[str]) -> zenoh.Config:
     # absorbs such hiccups. Batches are allocated lazily.
     for prio in ("control", "real_time", "data"):
         conf.insert_json5(f"transport/link/tx/queue/size/{prio}", str(TX_QUEUE_BATCHES))
-    # bounded input: a larger message is dropped by Zenoh's defragmentation, never delivered
+    # Bounded input: a larger message is dropped by Zenoh's defragmentation, never delivered.
+    # Shared memory off: a same-host peer's large payload would come through SHM, past that
+    # limit (measured: a 10 MB put was delivered with SHM on); ours are far below SHM's
+    # 3 KiB threshold, so it never carried our traffic anyway.
     conf.insert_json5("transport/link/rx/max_message_size", str(MAX_MESSAGE_BYTES))
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     return conf
 
 

@@ -4,6 +4,10 @@ Wire bytes are logged verbatim (message encoding ``msgpack``, a ``jsonschema`` p
 type); log_time = receive time, publish_time = the sender's time stamp, sequence = step.
 It counts what it loses: per topic, a gap in the seq of Target / Feedback / State messages is
 counted as lost; undecodable messages are still logged (as type ``Invalid``) and counted.
+A seq outside the plausible window (negative, or more than ``SEQ_WINDOW`` steps beyond the
+highest seq seen on any topic, or that far behind its topic's highest) is not a step of this
+run: it is logged as ``Invalid``, counted in ``out_of_window`` and kept out of the loss count
+(one forged seq 2**63 - 1 would otherwise count 9.2e18 lost messages).
 With ``recording.mode = "bundle"`` (default) it subscribes to ``rths/<run>/master/**`` only:
 the master forwards each step's targets and feedbacks (their wire bytes, with its send and
 receive times) in one Bundle after the exchange, which the recorder unpacks onto the
@@ -54,7 +58,12 @@ _SEQ_T = {
     Targets.TYPE_ID: (2, 3),
 }
 _GAP_COUNTED = (Target.TYPE_ID, Feedback.TYPE_ID, State.TYPE_ID, Targets.TYPE_ID)
-INVALID_SCHEMA = {"type": "string", "description": "bytes that did not decode as a message"}
+INVALID_SCHEMA = {"type": "string", "description": "bytes that did not decode as a message, "
+                  "or a message whose seq lies outside the run's step window"}
+# Plausible distance [steps] of a seq from the highest seen: 200 s at 500 Hz. Legit messages
+# are within a few steps (late feedback a few behind); a recorder that missed this many steps
+# in a row has failed anyway.
+SEQ_WINDOW = 100_000
 
 
 @dataclass
@@ -63,6 +72,7 @@ class RecorderStats:
     messages: int = 0
     lost: int = 0
     invalid: int = 0
+    out_of_window: int = 0
     topics: int = 0
     end: str = ""
 
@@ -85,6 +95,7 @@ class Recorder:
         self.config_hash = config_hash
         self.idle_after_end_s = idle_after_end_s
         self._seqs: dict[str, list[int]] = {}  # topic -> [lowest seq, highest seq, count]
+        self._seq_hi = 0  # highest accepted seq over all topics (anchors the window)
         self._stop = threading.Event()
         self._closed = False
         # subscribe first, then announce: a hello answer means the subscriber is live
@@ -139,6 +150,14 @@ class Recorder:
             # per topic: lowest and highest seq and how many; the messages may arrive out of
             # order (a late feedback forwarded in a later bundle), so gaps are counted at the end
             span = self._seqs.get(topic)
+            if (seq < 0 or seq > self._seq_hi + SEQ_WINDOW
+                    or (span is not None and seq < span[1] - SEQ_WINDOW)):
+                self.stats.out_of_window += 1  # logged verbatim, but not a step of this run
+                self.writer.write(topic, "Invalid", payload, t_rx, t_rx, 0)
+                self.stats.messages += 1
+                return None
+            if seq > self._seq_hi:
+                self._seq_hi = seq
             if span is None:
                 self._seqs[topic] = [seq, seq, 1]
             else:

@@ -104,11 +104,11 @@ class Progress:
 
 def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = None,
                     summary: Path | None = None, ports: str = "auto", quiet: bool = False,
-                    node_timeout_s: float = 30.0) -> tuple[int, dict]:
+                    node_timeout_s: float = 30.0, run_id: str | None = None) -> tuple[int, dict]:
     """Run a test with four processes; returns (exit code, summary dict)."""
     if ports == "auto":
         cfg = with_loopback_ports(cfg)
-    run_id = new_run_id(cfg.run.name)
+    run_id = run_id or new_run_id(cfg.run.name)
     paths = plan_paths(cfg, run_id, out, summary)
     paths.logs.mkdir(parents=True, exist_ok=True)
     paths.mcap.parent.mkdir(parents=True, exist_ok=True)
@@ -176,7 +176,8 @@ def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str) -> 
     try:
         st = json.loads(paths.recorder_stats.read_text())
         summary["recording"] = {"path": str(paths.mcap), "messages": st["messages"],
-                                "lost": st["lost"], "invalid": st["invalid"]}
+                                "lost": st["lost"], "invalid": st["invalid"],
+                                "out_of_window": st.get("out_of_window", 0)}
     except (OSError, json.JSONDecodeError, KeyError):
         summary["recording"] = {"path": str(paths.mcap), "messages": 0, "lost": -1,
                                 "error": "recorder wrote no statistics: "

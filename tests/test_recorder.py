@@ -90,3 +90,36 @@ def test_bundle_mode_logs_the_forwarded_messages_on_their_own_topics(tmp_path):
     assert rec.stats.lost == 1
     assert rec.stats.invalid == 1  # the junk inside a bundle is kept verbatim too
     assert [m.payload for m in msgs if m.msg_type == "Invalid"] == [b"\x01junk"]
+
+
+def test_seq_far_outside_the_window_is_not_counted_as_loss(tmp_path):
+    """One forged feedback with seq 2**63 - 1 (issue 7) must not make 9.2e18 messages lost."""
+    from protocol.codec import encode_fields
+    from protocol.messages import Feedback
+    from recordings.recorder import SEQ_WINDOW
+
+    bus, rec, th, t = start(tmp_path, "window.mcap")
+    pub = t.publisher(f"rths/{RUN}/actuator/feedback", block=True)
+    state = t.publisher(f"rths/{RUN}/master/state", block=True)
+    n_fields = len(Feedback.model_fields)
+
+    def fb(seq):
+        return encode_fields(Feedback.TYPE_ID, [seq, 10, 20] + [0.0] * (n_fields - 3))
+
+    for seq in (1, 2, 3):
+        pub.put(fb(seq))
+    pub.put(fb(2**63 - 1))           # far ahead
+    pub.put(fb(3 + SEQ_WINDOW + 1))  # just beyond the window
+    pub.put(fb(-5))                  # negative: never a step
+    for seq in (4, 6):               # 5 lost
+        pub.put(fb(seq))
+    pub.put(fb(3 + SEQ_WINDOW))      # inside the window: a real (if odd) gap
+    state.put(encode_control(6, 2000, "end"))
+    th.join(10)
+    assert not th.is_alive()
+    assert rec.stats.out_of_window == 3
+    assert rec.stats.invalid == 0
+    assert rec.stats.lost == 1 + (SEQ_WINDOW + 3 - 6 - 1)
+    msgs = list(read_messages(tmp_path / "window.mcap"))
+    assert [m.msg_type for m in msgs].count("Invalid") == 3  # still logged, verbatim
+    assert rec.stats.messages == len(msgs)
