@@ -1,0 +1,293 @@
+"""Mutual TLS and access control by certificate name, on real Zenoh sessions over loopback
+(explicit endpoints, multicast scouting off), and secure four-process runs with rogue peers.
+
+Rogues are hostile: their configs carry no access control of ours, only what they hold
+(no certificate, plain TCP, or a CA-signed certificate of another name)."""
+
+import json
+import threading
+import time
+
+import pytest
+
+from protocol.access_control import tls_files
+from protocol.codec import decode, encode_control, encode_fields, encode_target, to_dict
+from protocol.messages import Feedback, Targets
+from protocol.zenoh_transport import ZenohTransport, open_node, secure_config, zenoh_config
+from recordings.mcap_io import read_messages
+from rths.certs import init_lab, make_node_cert
+from rths.config import load_config
+from rths.orchestrate import free_ports, run_distributed, with_loopback_ports
+
+RUN = "sec"
+SETTLE_S = 1.5  # TLS session set-up between two peers on this loaded VM
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory):
+    d = tmp_path_factory.mktemp("certs")
+    init_lab(d)
+    make_node_cert(d, "rogue")
+    return d
+
+
+def _eps():
+    ports = free_ports(4)
+    return {n: f"tcp/127.0.0.1:{p}" for n, p in zip(("master", "actuator", "table", "recorder"),
+                                                    ports, strict=True)}
+
+
+def rogue_transport(connect: list[str], lab, cn: str | None, tls: bool = True):
+    """A hostile peer: plain TCP, TLS without a certificate, or TLS with ``cn``'s certificate;
+    no access control of its own."""
+    tls_eps = [e.replace("tcp/", "tls/") for e in connect]
+    conf = zenoh_config([], tls_eps if tls else connect)
+    # retry every 0.1 s (Zenoh's default backs off to 4 s, longer than a short afap run)
+    conf.insert_json5("connect/retry", json.dumps(
+        {"period_init_ms": 50, "period_max_ms": 100, "period_increase_factor": 1}))
+    if tls:
+        conf.insert_json5("transport/link/tls/root_ca_certificate",
+                          json.dumps(str(lab / "ca.pem")))
+        if cn:
+            f = tls_files(lab, cn)
+            conf.insert_json5("transport/link/tls/connect_certificate",
+                              json.dumps(f["connect_certificate"]))
+            conf.insert_json5("transport/link/tls/connect_private_key",
+                              json.dumps(f["connect_private_key"]))
+            conf.insert_json5("transport/link/tls/enable_mtls", "true")  # present the cert
+    return ZenohTransport([], [], conf)
+
+
+def _n_fb():
+    return len(Feedback.model_fields)
+
+
+def forged_feedback(seq: int) -> bytes:
+    return encode_fields(Feedback.TYPE_ID, [seq, 1, 2] + [0.05] * (_n_fb() - 3))
+
+
+def forged_targets(seq: int) -> bytes:
+    n = len(Targets.model_fields)
+    return encode_fields(Targets.TYPE_ID, [seq, time.time_ns()] + [0.1] * (n - 2))
+
+
+def _drain(ch):
+    out = []
+    while (r := ch.try_recv()) is not None:
+        out.append(r.payload)
+    return out
+
+
+def test_only_master_moves_a_slave_and_a_slave_only_sends_its_own_feedback(lab):
+    eps = _eps()
+    sec = type("S", (), {"tls_dir": str(lab), "auth_file": ""})()
+    with open_node("actuator", eps, sec) as act, open_node("master", eps, sec) as master:
+        tch = act.subscribe(f"rths/{RUN}/*/target")
+        fch = master.subscribe(f"rths/{RUN}/*/feedback")
+        time.sleep(SETTLE_S)
+        master.publisher(f"rths/{RUN}/actuator/target").put(b"m1")
+        act.publisher(f"rths/{RUN}/actuator/feedback").put(b"a1")
+        time.sleep(0.3)
+        assert _drain(tch) == [b"m1"]
+        assert _drain(fch) == [b"a1"]
+        rogues = {
+            "plain tcp": rogue_transport([eps["actuator"], eps["master"]], lab, None, tls=False),
+            "tls, no certificate": rogue_transport([eps["actuator"], eps["master"]], lab, None),
+            "cn=rogue": rogue_transport([eps["actuator"], eps["master"]], lab, "rogue"),
+            "cn=table": rogue_transport([eps["actuator"], eps["master"]], lab, "table"),
+        }
+        try:
+            time.sleep(SETTLE_S)
+            peers = {k: len(r.session.info.peers_zid()) for k, r in rogues.items()}
+            # TLS keeps out the first two; the certificates of other names connect...
+            assert peers == {"plain tcp": 0, "tls, no certificate": 0, "cn=rogue": 2,
+                             "cn=table": 2}
+            for r in rogues.values():
+                r.session.put(f"rths/{RUN}/actuator/target", encode_target(5, 1, 0.1, 0, 0, 0))
+                r.session.put(f"rths/{RUN}/slaves/target", forged_targets(5))
+                r.session.put(f"rths/{RUN}/actuator/target", encode_control(5, 1, "abort"))
+                r.session.put(f"rths/{RUN}/actuator/feedback", forged_feedback(5))
+            rogues["cn=table"].session.put(f"rths/{RUN}/table/feedback", b"t-own")
+            time.sleep(0.5)
+            # ...but move nothing and forge nothing; the table's own feedback is accepted
+            assert _drain(tch) == []
+            assert _drain(fch) == [b"t-own"]
+            # the rogue with a certificate reads nothing either (egress only to known nodes)
+            spy = rogues["cn=rogue"].subscribe(f"rths/{RUN}/**")
+            time.sleep(0.5)
+            master.publisher(f"rths/{RUN}/actuator/target").put(b"m2")
+            time.sleep(0.3)
+            assert _drain(tch) == [b"m2"]
+            assert _drain(spy) == []
+        finally:
+            for r in rogues.values():
+                r.close()
+
+
+def test_a_10_mb_put_never_reaches_the_application():
+    port = free_ports(1)[0]
+    with ZenohTransport([f"tcp/127.0.0.1:{port}"], []) as node:
+        ch = node.subscribe(f"rths/{RUN}/actuator/target")
+        # the sender is any Zenoh peer (shared memory on, default 1 GiB message size)
+        with ZenohTransport([], [f"tcp/127.0.0.1:{port}"],
+                            zenoh_config([], [f"tcp/127.0.0.1:{port}"])) as flood:
+            time.sleep(SETTLE_S)
+            key = f"rths/{RUN}/actuator/target"
+            flood.session.put(key, b"\x00" * 10_000_000)
+            flood.session.put(key, b"\x01" * 70_000)
+            flood.session.put(key, b"small")
+            time.sleep(1.0)
+            assert _drain(ch) == [b"small"]
+
+
+def test_node_with_missing_certificate_says_which_file(lab):
+    with pytest.raises(ValueError, match="missing .*nobody.pem"):
+        secure_config("nobody", ["master", "nobody"], ["tcp/127.0.0.1:1"], [], str(lab))
+
+
+# --- four-process runs --------------------------------------------------------------------
+
+def _state_times(path):
+    return [to_dict(decode(m.payload))["t_ns"] for m in read_messages(path, topics=None)
+            if m.msg_type == "State"]
+
+
+def _during_run(rogues, name, s):
+    """The rogue was connected before the first step and still forging after the last."""
+    t = _state_times(s["recording"]["path"])
+    assert name in rogues.connected_ns, (name, rogues.max_peers, rogues.puts)
+    assert rogues.connected_ns[name] < t[0] and rogues.last_put_ns > t[-1], name
+
+
+def _states(path):
+    out = []
+    for m in read_messages(path, topics=None):
+        if m.msg_type == "State":
+            d = to_dict(decode(m.payload))  # all but wall-clock times and round trips
+            out.append(tuple(v for k, v in d.items() if not k.endswith("_ns")))
+    return out
+
+
+class Rogues(threading.Thread):
+    """Hostile peers during a run: they keep forging targets, controls, feedback and ends."""
+
+    def __init__(self, eps: dict, run_id: str, lab, kinds: list[tuple[str, str | None, bool]],
+                 big: bool = False) -> None:
+        super().__init__(daemon=True)
+        self.eps, self.run_id, self.lab, self.kinds, self.big = eps, run_id, lab, kinds, big
+        self.stop = threading.Event()
+        self.max_peers: dict[str, int] = {}
+        self.connected_ns: dict[str, int] = {}
+        self.ready = threading.Event()
+        self.last_put_ns = 0
+        self.puts = 0
+
+    def run(self) -> None:
+        r = f"rths/{self.run_id}"
+        eps = list(self.eps.values())
+        ts = {name: (rogue_transport(eps, self.lab, cn, tls), cn) for name, cn, tls in self.kinds}
+        self.ready.set()
+        try:
+            seq = 0
+            while not self.stop.is_set():
+                seq += 1
+                for name, (t, cn) in ts.items():
+                    s = t.session
+                    n_peers = len(s.info.peers_zid())
+                    self.max_peers[name] = max(self.max_peers.get(name, 0), n_peers)
+                    if n_peers and name not in self.connected_ns:
+                        self.connected_ns[name] = time.time_ns()
+                    if self.big:
+                        s.put(f"{r}/actuator/target", b"\x00" * 10_000_000)
+                        continue
+                    for slave in ("actuator", "table"):
+                        if slave == cn:
+                            continue  # a slave's own feedback is what its certificate allows
+                        for k in range(seq * 5, seq * 5 + 10):  # cover the steps in flight
+                            s.put(f"{r}/{slave}/feedback", forged_feedback(k))
+                    s.put(f"{r}/actuator/target", encode_target(seq, 1, 0.1, 0, 0, 0))
+                    s.put(f"{r}/slaves/target", forged_targets(seq))
+                    s.put(f"{r}/master/state", encode_control(seq, 1, "end"))
+                    if seq % 20 == 0:
+                        s.put(f"{r}/table/target", encode_control(seq, 1, "abort", "forged"))
+                    self.puts += 1
+                self.last_put_ns = time.time_ns()
+                self.stop.wait(0.2 if self.big else 0.02)
+        finally:
+            for t, _ in ts.values():
+                t.close()
+
+
+@pytest.fixture(scope="module")
+def runs(lab, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("secure_runs")
+    base = load_config(None, ["run.duration_s=2", f"run.out_dir='{tmp}'", "run.name='sec'",
+                              "recording.mode='all'"])  # the recorder subscribes to everything
+    secure = load_config(None, [f"network.security.tls_dir='{lab}'", "run.duration_s=2",
+                                f"run.out_dir='{tmp}'", "run.name='sec'",
+                                "recording.mode='all'"])
+    out = {}
+
+    def go(tag, cfg, rogues=None, **kw):
+        cfg = with_loopback_ports(cfg)
+        run_id = f"sec-{tag}"
+        th = None
+        if rogues is not None:
+            th = Rogues(cfg.network.endpoints, run_id, lab, rogues, **kw)
+            th.start()
+            th.ready.wait(60)  # sessions open; they connect within 0.1 s of a node listening
+        try:
+            code, s = run_distributed(cfg, pace="afap", out=tmp / f"{tag}.mcap",
+                                      summary=tmp / f"{tag}.json", quiet=True, ports="config",
+                                      run_id=run_id)
+        finally:
+            if th is not None:
+                th.stop.set()
+                th.join(30)
+        out[tag] = (code, s, _states(tmp / f"{tag}.mcap"), th)
+
+    go("secure", secure)
+    go("secure_rogues", secure, [("cn=rogue", "rogue", True), ("cn=table", "table", True),
+                                 ("cn=actuator", "actuator", True),
+                                 ("no certificate", None, True), ("plain tcp", None, False)])
+    go("tcp_10mb", base, [("plain tcp", None, False)], big=True)
+    return out
+
+
+def _completed(code, s):
+    assert code == 0, s
+    assert s["status"] == "completed" and s["steps"] == 1000
+    assert s["exit_codes"] == {"recorder": 0, "actuator": 0, "table": 0, "master": 0}
+    assert s["rejected_messages"] == 0
+    assert s["recording"]["lost"] == 0 and s["recording"]["invalid"] == 0
+    assert s["recording"]["out_of_window"] == 0
+
+
+def test_secure_run_completes(runs):
+    code, s, states, _ = runs["secure"]
+    _completed(code, s)
+    assert len(states) == 1000
+
+
+def test_rogues_change_nothing_states_bit_identical(runs):
+    code, s, states, rogues = runs["secure_rogues"]
+    _completed(code, s)
+    assert rogues.puts > 50, "the rogues were not active during the run"
+    # certificates of other names got through TLS; no certificate / plain TCP did not
+    for name in ("cn=rogue", "cn=table", "cn=actuator"):
+        _during_run(rogues, name, s)
+    assert rogues.max_peers["no certificate"] == 0
+    assert rogues.max_peers["plain tcp"] == 0
+    assert states == runs["secure"][2]
+    for slave in ("actuator", "table"):
+        log = open(f"{s['run_dir']}/logs/{slave}.log").read()
+        assert "end; 1000 steps, 0 rejected messages" in log, log
+
+
+def test_10_mb_puts_on_a_target_key_change_nothing(runs):
+    code, s, states, rogues = runs["tcp_10mb"]
+    _completed(code, s)
+    _during_run(rogues, "plain tcp", s)  # an open TCP run: the flooder is connected
+    assert states == runs["secure"][2]
+    log = open(f"{s['run_dir']}/logs/actuator.log").read()
+    assert "0 rejected messages" in log, log

@@ -1,0 +1,154 @@
+"""``rths certs``, the generated access control, the secure config and the daemons' refusal to
+listen in the open without TLS (no network: files, pure functions and the CLI)."""
+
+import shutil
+import stat
+import subprocess
+
+import pytest
+from cryptography import x509
+from cryptography.x509.oid import NameOID
+
+from protocol.access_control import (
+    SecurityError,
+    acl_config,
+    tls_endpoint,
+    tls_files,
+    usrpwd,
+)
+from rths.certs import CertError, common_name
+from rths.cli import main
+from rths.config import ConfigError, load_config
+from rths.nodes import insecure_listen
+
+NODES = ("master", "actuator", "table", "recorder")
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory):
+    d = tmp_path_factory.mktemp("lab") / "certs"
+    assert main(["certs", "init", str(d), "--host", "table=10.0.0.3",
+                 "--host", "table=lab-b.example"]) == 0
+    assert main(["certs", "add", str(d), "rogue"]) == 0
+    return d
+
+
+def _toml(d):
+    return "{" + ", ".join(f"{k} = '{v}'" for k, v in d.items()) + "}"
+
+
+def _load(p):
+    return x509.load_pem_x509_certificate(p.read_bytes())
+
+
+def test_init_makes_a_ca_and_one_cert_per_node_with_its_name(lab):
+    ca = _load(lab / "ca.pem")
+    assert ca.extensions.get_extension_for_class(x509.BasicConstraints).value.ca
+    for n in (*NODES, "rogue"):
+        cert = _load(lab / f"{n}.pem")
+        assert common_name(lab / f"{n}.pem") == n
+        assert cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value == n
+        assert cert.issuer == ca.subject
+        cert.verify_directly_issued_by(ca)  # signature, issuer, validity: raises if not
+        assert stat.S_IMODE((lab / f"{n}.key").stat().st_mode) == 0o600
+    assert stat.S_IMODE((lab / "ca.key").stat().st_mode) == 0o600
+    san = _load(lab / "table.pem").extensions.get_extension_for_class(
+        x509.SubjectAlternativeName).value
+    assert set(san.get_values_for_type(x509.DNSName)) == {"localhost", "lab-b.example"}
+    assert {str(a) for a in san.get_values_for_type(x509.IPAddress)} == {"127.0.0.1",
+                                                                          "10.0.0.3"}
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="no openssl binary")
+def test_openssl_verifies_every_node_cert_against_the_lab_ca(lab):
+    for n in (*NODES, "rogue"):
+        out = subprocess.run(["openssl", "verify", "-CAfile", str(lab / "ca.pem"),
+                              str(lab / f"{n}.pem")], capture_output=True, text=True)
+        assert out.returncode == 0 and out.stdout.strip().endswith("OK"), out.stderr
+    # and a certificate of another CA does not verify
+    other = lab.parent / "other"
+    assert main(["certs", "init", str(other)]) == 0
+    out = subprocess.run(["openssl", "verify", "-CAfile", str(lab / "ca.pem"),
+                          str(other / "master.pem")], capture_output=True, text=True)
+    assert out.returncode != 0
+
+
+def test_init_refuses_an_existing_ca_and_add_needs_one(lab, tmp_path, capsys):
+    assert main(["certs", "init", str(lab)]) == 1
+    assert "a CA exists already" in capsys.readouterr().err
+    assert main(["certs", "add", str(tmp_path / "nothing"), "table2"]) == 1
+    assert "run `rths certs init" in capsys.readouterr().err
+    assert main(["certs", "add", str(lab), "bad/name"]) == 1
+    with pytest.raises(CertError):
+        from rths.certs import parse_hosts
+        parse_hosts(["10.0.0.3"])
+
+
+def test_acl_is_generated_from_the_node_names():
+    acl = acl_config(["master", "actuator", "table", "table2", "recorder"])
+    assert acl["enabled"] and acl["default_permission"] == "deny"
+    cns = {s["id"]: s["cert_common_names"] for s in acl["subjects"]}
+    assert sorted(v[0] for v in cns.values()) == sorted(
+        ["master", "actuator", "table", "table2", "recorder"])
+    rules = {r["id"]: r for r in acl["rules"]}
+
+    def puts(node):
+        pol = next(p for p in acl["policies"] if p["subjects"] == [f"cn-{node}"])
+        return sorted(k for rid in pol["rules"] for k in rules[rid]["key_exprs"]
+                      if "put" in rules[rid]["messages"] and "ingress" in rules[rid]["flows"])
+
+    assert puts("master") == ["rths/*/*/target", "rths/*/master/**"]
+    assert puts("actuator") == ["rths/*/actuator/feedback", "rths/*/actuator/status"]
+    assert puts("table2") == ["rths/*/table2/feedback", "rths/*/table2/status"]
+    assert puts("recorder") == []
+    # egress only towards the known nodes
+    egress = [r for r in acl["rules"] if "egress" in r["flows"]]
+    assert len(egress) == 1
+    pol = next(p for p in acl["policies"] if p["rules"] == [egress[0]["id"]])
+    assert len(pol["subjects"]) == 5
+    with pytest.raises(SecurityError):
+        acl_config(["actuator", "table"])
+
+
+def test_tls_endpoints_files_and_auth(lab, tmp_path):
+    assert tls_endpoint("tcp/10.0.0.3:7449") == "tls/10.0.0.3:7449"
+    assert tls_endpoint("tls/[::1]:7449") == "tls/[::1]:7449"
+    with pytest.raises(SecurityError, match="tcp/ or tls/"):
+        tls_endpoint("udp/10.0.0.3:7449")
+    f = tls_files(lab, "table")
+    assert f["listen_certificate"].endswith("table.pem")
+    assert f["connect_private_key"].endswith("table.key")
+    with pytest.raises(SecurityError, match="rths certs add"):
+        tls_files(lab, "table3")
+    pw = tmp_path / "users.txt"
+    pw.write_text("master:m-secret\nactuator:a-secret\n")
+    assert usrpwd(pw, "actuator") == {"user": "actuator", "password": "a-secret",
+                                      "dictionary_file": str(pw.resolve())}
+    with pytest.raises(SecurityError, match="no 'user:password' line"):
+        usrpwd(pw, "table")
+    with pytest.raises(ConfigError, match="auth_file needs tls_dir"):
+        load_config(None, [f"network.security.auth_file='{pw}'"])
+
+
+def test_daemon_refuses_to_listen_in_the_open_without_tls(capsys, lab):
+    code = main(["node", "actuator", "--run-id", "x", "--endpoint",
+                 "actuator=tcp/0.0.0.0:17999"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "refusing to start" in err and "tcp/0.0.0.0:17999 without TLS" in err
+    assert "--insecure" in err and "tls_dir" in err
+    assert "Traceback" not in err
+
+    def with_ep(ep, *sets):
+        eps = {"master": "tcp/127.0.0.1:7447", "actuator": ep, "table": "tcp/127.0.0.1:7449",
+               "recorder": "tcp/127.0.0.1:7450"}
+        return load_config(None, [f"network.endpoints={_toml(eps)}", *sets])
+
+    assert insecure_listen(with_ep("tcp/10.0.0.2:7448"), "actuator")
+    assert insecure_listen(with_ep("tcp/0.0.0.0:7448", f"network.security.tls_dir='{lab}'"),
+                           "actuator") is None
+    for ep in ("tcp/127.0.0.1:7448", "tcp/localhost:7448", "tcp/[::1]:7448"):
+        assert insecure_listen(with_ep(ep), "actuator") is None, ep
+    with pytest.raises(CertError):
+        from rths.certs import make_node_cert
+        make_node_cert(lab, "")
