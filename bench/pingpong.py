@@ -1,14 +1,20 @@
 """Bare zenoh-python ping-pong between two processes: the floor the step loop is measured against.
 
 Run as ``python -m bench.pingpong --role pong|ping ...`` (``bench.run_bench`` starts both).
-The pinger sends a Target-sized payload (53 B) on ``bench/<id>/ping``, the ponger answers with
-a Feedback-sized payload (128 B) on ``bench/<id>/pong``; both publishers are declared once with
-``express=True``, ``Priority.REAL_TIME`` and ``CongestionControl.BLOCK`` (as the project's
-logged streams) and both sides receive from a ``FifoChannel`` with a blocking ``recv()``.
+The pinger sends a Target-sized payload (53 B) on ``rths/<id>/slaves/target``, the ponger answers
+with a Feedback-sized payload (128 B) on ``rths/<id>/actuator/feedback``; both publishers are
+declared once with ``express=True``, ``Priority.REAL_TIME`` and ``CongestionControl.BLOCK`` (as
+the project's logged streams) and both sides receive from a ``FifoChannel`` with a blocking
+``recv()``.
 
 Pacing (``--rate`` > 0): absolute ticks t0 + k / rate, sleep until ``--spin-us`` before the tick,
 then a short spin; after an overrun of more than a period the clock is re-anchored (as the
 master does). ``--rate 0``: back to back (round trips per second, the afap floor).
+
+``--tls-dir DIR`` (a folder made by ``rths certs init``) runs the same exchange over mutual
+TLS with the project's access control, as a secure run does: the pinger holds the ``master``
+certificate and pings on ``rths/<id>/slaves/target``, the ponger the ``actuator`` certificate
+and answers on its feedback key.
 
 The pinger prints one JSON line: RTT percentiles [ms], late fractions (RTT > period and
 RTT > ``--deadline-fraction`` * period), send-period jitter, round trips per second.
@@ -26,19 +32,36 @@ import time
 import numpy as np
 import zenoh
 
+from protocol.access_control import acl_config, tls_endpoint, tls_files
 from rths.process import apply_os_scheduling
 
 PING_SIZE = 53  # len(encode_target(...)) for a typical step
 PONG_SIZE = 128  # len(encode_fields(Feedback...))
 
 
-def _conf(listen: list[str], connect: list[str]) -> zenoh.Config:
+def _conf(listen: list[str], connect: list[str], tls_dir: str = "",
+          node: str = "") -> zenoh.Config:
     conf = zenoh.Config()
     conf.insert_json5("mode", '"peer"')
+    if tls_dir:
+        listen = [tls_endpoint(e) for e in listen]
+        connect = [tls_endpoint(e) for e in connect]
+        for k, v in tls_files(tls_dir, node).items():
+            conf.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
+        conf.insert_json5("transport/link/tls/enable_mtls", "true")
+        conf.insert_json5("access_control", json.dumps(acl_config(["master", "actuator"])))
     conf.insert_json5("listen/endpoints", json.dumps(listen))
     conf.insert_json5("connect/endpoints", json.dumps(connect))
     conf.insert_json5("scouting/multicast/enabled", "false")
     return conf
+
+
+def _ping_key(run: str) -> str:
+    return f"rths/{run}/slaves/target"
+
+
+def _pong_key(run: str) -> str:
+    return f"rths/{run}/actuator/feedback"
 
 
 def _pub(session: zenoh.Session, key: str) -> zenoh.Publisher:
@@ -48,9 +71,9 @@ def _pub(session: zenoh.Session, key: str) -> zenoh.Publisher:
 
 def pong(args: argparse.Namespace) -> None:
     """Echo every ping (its 8-byte seq first) in a PONG_SIZE payload until the ``-1`` seq."""
-    with zenoh.open(_conf([args.listen], [])) as s:
-        sub = s.declare_subscriber(f"bench/{args.id}/ping", zenoh.handlers.FifoChannel(1024))
-        pub = _pub(s, f"bench/{args.id}/pong")
+    with zenoh.open(_conf([args.listen], [], args.tls_dir, "actuator")) as s:
+        sub = s.declare_subscriber(_ping_key(args.id), zenoh.handlers.FifoChannel(1024))
+        pub = _pub(s, _pong_key(args.id))
         out = bytearray(PONG_SIZE)
         apply_os_scheduling()  # RTHS_NICE / RTHS_CPUS, as the nodes do
         print("ready", flush=True)
@@ -73,9 +96,9 @@ def ping(args: argparse.Namespace) -> dict:
     periods = np.zeros(n, dtype=np.int64)
     pack = struct.Struct("<q").pack
     pad = bytes(PING_SIZE - 8)
-    with zenoh.open(_conf([], [args.connect])) as s:
-        sub = s.declare_subscriber(f"bench/{args.id}/pong", zenoh.handlers.FifoChannel(1024))
-        pub = _pub(s, f"bench/{args.id}/ping")
+    with zenoh.open(_conf([], [args.connect], args.tls_dir, "master")) as s:
+        sub = s.declare_subscriber(_pong_key(args.id), zenoh.handlers.FifoChannel(1024))
+        pub = _pub(s, _ping_key(args.id))
         # warm up: ping every 10 ms until the ponger answers, then let the link settle
         t_end = time.monotonic() + 20
         while sub.try_recv() is None:
@@ -162,6 +185,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--duration", type=float, default=10.0, help="[s]")
     ap.add_argument("--spin-us", type=float, default=200.0)
     ap.add_argument("--deadline-fraction", type=float, default=0.85)
+    ap.add_argument("--tls-dir", default="", help="mutual TLS + access control with the "
+                    "certificates of `rths certs init DIR` (endpoints tcp/ become tls/)")
     args = ap.parse_args(argv)
     if args.role == "pong":
         pong(args)

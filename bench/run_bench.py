@@ -63,20 +63,23 @@ def free_port() -> int:
     return free_ports(1)[0]
 
 
-def bare(rate: float, duration: float, tag: str, prefix: list[str] | None = None) -> dict:
-    """One bare ping-pong run (two processes); returns the pinger's JSON."""
+def bare(rate: float, duration: float, tag: str, prefix: list[str] | None = None,
+         tls_dir: str = "") -> dict:
+    """One bare ping-pong run (two processes); returns the pinger's JSON. ``tls_dir``: over
+    mutual TLS with access control (certificates of ``rths certs init``)."""
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
     pre = prefix or []
+    tls = ["--tls-dir", tls_dir] if tls_dir else []
     pong = subprocess.Popen([*pre, PY, "-m", "bench.pingpong", "--role", "pong", "--id", tag,
-                             "--listen", ep], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+                             "--listen", ep, *tls], cwd=ROOT, stdout=subprocess.PIPE, text=True)
     try:
         assert pong.stdout is not None
         pong.stdout.readline()  # "ready"
         with CpuMeter() as cpu:
             out = subprocess.run([*pre, PY, "-m", "bench.pingpong", "--role", "ping", "--id", tag,
                                   "--connect", ep, "--rate", str(rate), "--duration",
-                                  str(duration)], cwd=ROOT, capture_output=True, text=True,
+                                  str(duration), *tls], cwd=ROOT, capture_output=True, text=True,
                                  timeout=duration * 3 + 60, check=True)
         res = json.loads(out.stdout.strip().splitlines()[-1])
         res["cpu_busy_frac"] = cpu.busy_frac
@@ -101,6 +104,25 @@ def pool_bare(a: dict, b: dict) -> dict:
         else:
             out[k] = v
     out["halves"] = [a, b]
+    return out
+
+
+def tls_vs_tcp(rate: float, duration: float) -> dict:
+    """The cost of security: the bare ping-pong at ``rate`` over plain TCP and over mutual TLS
+    with access control, alternating tcp, tls, tcp, tls (``duration`` / 2 each) in one run."""
+    import tempfile
+
+    from rths.certs import init_lab
+    with tempfile.TemporaryDirectory() as d:
+        init_lab(Path(d))
+        runs = {"tcp": [], "tls": []}
+        for i in range(2):
+            for kind in ("tcp", "tls"):
+                runs[kind].append(bare(rate, duration / 2, f"{kind}{i}",
+                                       tls_dir=d if kind == "tls" else ""))
+    out = {k: pool_bare(*v) for k, v in runs.items()}
+    out["p50_ratio"] = _ratio(out["tls"]["rtt_p50_ms"], out["tcp"]["rtt_p50_ms"])
+    out["p99_ratio"] = _ratio(out["tls"]["rtt_p99_ms"], out["tcp"]["rtt_p99_ms"])
     return out
 
 
@@ -339,6 +361,19 @@ def print_table(r: dict) -> None:
             f"{ba['round_trips_per_s']:.0f} round trips/s; codec target "
             f"{r['codec']['target_us']:.2f} us, feedback {r['codec']['feedback_us']:.2f} us; "
             f"numerics {r['numerics']['steps_per_s']:.0f} steps/s")
+    if "tls" in r:
+        tl = r["tls"]
+        t3 = Table(title="security cost: bare ping-pong 500 Hz, mutual TLS + access control vs "
+                         "plain TCP (alternating, same run)")
+        for col in ("link", "p50 ms", "p99 ms", "p99.9 ms", "max ms", "late > dt"):
+            t3.add_column(col, justify="right")
+        for k in ("tcp", "tls"):
+            b = tl[k]
+            t3.add_row(k, f"{b['rtt_p50_ms']:.3f}", f"{b['rtt_p99_ms']:.3f}",
+                       f"{b['rtt_p999_ms']:.3f}", f"{b['rtt_max_ms']:.1f}",
+                       f"{b['late_frac'] * 100:.2f}%")
+        t3.add_row("tls / tcp", f"{tl['p50_ratio']:.2f}x", f"{tl['p99_ratio']:.2f}x", "", "", "")
+        c.print(t3)
     t2 = Table(title="targets")
     for col in ("target", "value", "bare", "ratio", "limit", "result"):
         t2.add_column(col, justify="right")
@@ -389,6 +424,9 @@ def main(argv: list[str] | None = None) -> int:
           flush=True)
     r["bare"]["afap"] = bare(0, 2.0 if args.quick else 5.0, "bafap")
     r["afap"] = afap(out_dir, 4.0 if args.quick else None)
+    print("[bench] security: bare ping-pong over TLS + access control vs TCP", file=sys.stderr,
+          flush=True)
+    r["tls"] = tls_vs_tcp(500.0, 4.0 if args.quick else 16.0)
     r["codec"] = codec_bench(10_000 if args.quick else 50_000)
     r["numerics"] = numerics_bench()
     r["checks"] = evaluate(r)
