@@ -11,7 +11,9 @@
    max (the step's slower exchange), per-slave RTT / processing / one-way estimates, step-period
    jitter (from the recorded states), deadline misses, overruns, recorder losses;
 3. afap throughput: steps per second of the whole El Centro run vs. bare round trips per second;
-4. codec encode+decode time per message; pure numerical steps per second (``rths.simulate``).
+4. the cost of security: the bare ping-pong at 500 Hz over mutual TLS with the project's access
+   control against plain TCP, alternating (tcp, tls, tcp, tls; 4 s each);
+5. codec encode+decode time per message; pure numerical steps per second (``rths.simulate``).
 
 Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate (same
 criterion: RTT > deadline_fraction * dt, per exchange), p99 <= 1.5x, p50 <= 1.5x; afap >= 0.6x
