@@ -140,6 +140,41 @@ def test_a_10_mb_put_never_reaches_the_application():
             assert _drain(ch) == [b"small"]
 
 
+def test_user_password_on_top_of_tls(lab, tmp_path):
+    """With ``auth_file`` a peer holding the master's certificate but a wrong password cannot
+    connect (Zenoh usrpwd); the right password connects."""
+    users = tmp_path / "users.txt"
+    users.write_text("master:m-secret\nactuator:a-secret\n")
+    wrong = tmp_path / "wrong.txt"
+    wrong.write_text("master:guess\nactuator:a-secret\n")
+    eps = _eps()
+    # the impostor listens elsewhere, so only its own connection to the actuator is tried
+    eps_impostor = dict(eps, master=f"tcp/127.0.0.1:{free_ports(1)[0]}")
+    good = type("S", (), {"tls_dir": str(lab), "auth_file": str(users)})()
+    bad = type("S", (), {"tls_dir": str(lab), "auth_file": str(wrong)})()
+    peers = {}
+    for name, sec in (("right password", good), ("wrong password", bad)):
+        with open_node("actuator", eps, good) as act, open_node("master", eps_impostor, sec):
+            time.sleep(SETTLE_S)
+            peers[name] = len(act.session.info.peers_zid())
+    assert peers == {"right password": 1, "wrong password": 0}
+
+
+def test_zenoh_config_env_is_read_under_ours(tmp_path, monkeypatch):
+    f = tmp_path / "zenoh.json5"
+    f.write_text('{ id: "a1b2c3d4", mode: "client" }  // a user\'s Zenoh file')
+    monkeypatch.setenv("ZENOH_CONFIG", str(f))
+    port = free_ports(1)[0]
+    with ZenohTransport([f"tcp/127.0.0.1:{port}"], []) as t:
+        assert str(t.session.info.zid()) == "a1b2c3d4"  # theirs
+    conf = zenoh_config([f"tcp/127.0.0.1:{port}"], [])
+    assert json.loads(conf.get_json("id")) == "a1b2c3d4"
+    assert json.loads(conf.get_json("mode")) == "peer"  # ours over theirs
+    f.write_text("{ not json5")
+    with pytest.raises(ValueError, match="ZENOH_CONFIG=.*not a usable Zenoh config"):
+        ZenohTransport([f"tcp/127.0.0.1:{port}"], [])
+
+
 def test_node_with_missing_certificate_says_which_file(lab):
     with pytest.raises(ValueError, match="missing .*nobody.pem"):
         secure_config("nobody", ["master", "nobody"], ["tcp/127.0.0.1:1"], [], str(lab))
