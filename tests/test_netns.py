@@ -58,7 +58,8 @@ def test_run_across_two_namespaces(two_hosts, tmp_path):
     cfg_path = tmp_path / "config.json"
     cfg_path.write_text(cfg.model_dump_json())
     run_id = "netns"
-    base = [sys.executable, "-m", "rths.cli", "node"]
+    # an isolated veth pair between two namespaces: plain TCP is acceptable, say so
+    base = [sys.executable, "-m", "rths.cli", "node", "--insecure"]
     nodes = {
         "recorder": (ns_a, ["recorder", str(cfg_path), "--run-id", run_id, "--out",
                             str(tmp_path / "r.mcap"), "--stats", str(tmp_path / "st.json")]),
