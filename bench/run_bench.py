@@ -11,7 +11,9 @@
    max (the step's slower exchange), per-slave RTT / processing / one-way estimates, step-period
    jitter (from the recorded states), deadline misses, overruns, recorder losses;
 3. afap throughput: steps per second of the whole El Centro run vs. bare round trips per second;
-4. codec encode+decode time per message; pure numerical steps per second (``rths.simulate``).
+4. the cost of security: the bare ping-pong at 500 Hz over mutual TLS with the project's access
+   control against plain TCP, alternating (tcp, tls, tcp, tls; 4 s each);
+5. codec encode+decode time per message; pure numerical steps per second (``rths.simulate``).
 
 Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate (same
 criterion: RTT > deadline_fraction * dt, per exchange), p99 <= 1.5x, p50 <= 1.5x; afap >= 0.6x
@@ -64,14 +66,17 @@ def free_port() -> int:
 
 
 def bare(rate: float, duration: float, tag: str, prefix: list[str] | None = None,
-         responders: int = 1) -> dict:
+         responders: int = 1, tls_dir: str = "") -> dict:
     """One bare ping-pong run: one pinger and ``responders`` ponger processes (2: the fan-out
-    floor of the master + two slaves topology); returns the pinger's JSON."""
+    floor of the master + two slaves topology); returns the pinger's JSON. ``tls_dir``: over
+    mutual TLS with access control (certificates of ``rths certs init``)."""
     from rths.orchestrate import free_ports
     eps = [f"tcp/127.0.0.1:{p}" for p in free_ports(responders)]
     pre = prefix or []
+    tls = ["--tls-dir", tls_dir] if tls_dir else []
+    names = ("actuator", "table", "s3", "s4")
     pongs = [subprocess.Popen([*pre, PY, "-m", "bench.pingpong", "--role", "pong", "--id", tag,
-                               "--name", f"r{i}", "--listen", ep], cwd=ROOT,
+                               "--name", names[i], "--listen", ep, *tls], cwd=ROOT,
                               stdout=subprocess.PIPE, text=True) for i, ep in enumerate(eps)]
     try:
         for pong in pongs:
@@ -81,8 +86,9 @@ def bare(rate: float, duration: float, tag: str, prefix: list[str] | None = None
         with CpuMeter() as cpu:
             out = subprocess.run([*pre, PY, "-m", "bench.pingpong", "--role", "ping", "--id", tag,
                                   *connect, "--responders", str(responders), "--rate", str(rate),
-                                  "--duration", str(duration)], cwd=ROOT, capture_output=True,
-                                 text=True, timeout=duration * 3 + 60, check=True)
+                                  "--duration", str(duration), *tls], cwd=ROOT,
+                                 capture_output=True, text=True, timeout=duration * 3 + 60,
+                                 check=True)
         res = json.loads(out.stdout.strip().splitlines()[-1])
         res["cpu_busy_frac"] = cpu.busy_frac
         return res
@@ -107,6 +113,25 @@ def pool_bare(a: dict, b: dict) -> dict:
         else:
             out[k] = v
     out["halves"] = [a, b]
+    return out
+
+
+def tls_vs_tcp(rate: float, duration: float) -> dict:
+    """The cost of security: the bare ping-pong at ``rate`` over plain TCP and over mutual TLS
+    with access control, alternating tcp, tls, tcp, tls (``duration`` / 2 each) in one run."""
+    import tempfile
+
+    from rths.certs import init_lab
+    with tempfile.TemporaryDirectory() as d:
+        init_lab(Path(d))
+        runs = {"tcp": [], "tls": []}
+        for i in range(2):
+            for kind in ("tcp", "tls"):
+                runs[kind].append(bare(rate, duration / 2, f"{kind}{i}",
+                                       tls_dir=d if kind == "tls" else ""))
+    out = {k: pool_bare(*v) for k, v in runs.items()}
+    out["p50_ratio"] = _ratio(out["tls"]["rtt_p50_ms"], out["tcp"]["rtt_p50_ms"])
+    out["p99_ratio"] = _ratio(out["tls"]["rtt_p99_ms"], out["tcp"]["rtt_p99_ms"])
     return out
 
 
@@ -399,6 +424,19 @@ def print_table(r: dict) -> None:
         c.print("afap per site (N-story building, one actuator site per story): " + ", ".join(
             f"{n} site{'s' if n != '1' else ''} {v['steps_per_s']:.0f} steps/s ({v['status']})"
             for n, v in ps.items()))
+    if "tls" in r:
+        tl = r["tls"]
+        t3 = Table(title="security cost: bare ping-pong 500 Hz, mutual TLS + access control vs "
+                         "plain TCP (alternating, same run)")
+        for col in ("link", "p50 ms", "p99 ms", "p99.9 ms", "max ms", "late > dt"):
+            t3.add_column(col, justify="right")
+        for k in ("tcp", "tls"):
+            b = tl[k]
+            t3.add_row(k, f"{b['rtt_p50_ms']:.3f}", f"{b['rtt_p99_ms']:.3f}",
+                       f"{b['rtt_p999_ms']:.3f}", f"{b['rtt_max_ms']:.1f}",
+                       f"{b['late_frac'] * 100:.2f}%")
+        t3.add_row("tls / tcp", f"{tl['p50_ratio']:.2f}x", f"{tl['p99_ratio']:.2f}x", "", "", "")
+        c.print(t3)
     t2 = Table(title="targets")
     for col in ("target", "value", "bare", "ratio", "limit", "result"):
         t2.add_column(col, justify="right")
@@ -459,6 +497,9 @@ def main(argv: list[str] | None = None) -> int:
     r["afap"] = afap(out_dir, 4.0 if args.quick else None)
     print("[bench] afap per site: 1, 2, 4 actuator sites", file=sys.stderr, flush=True)
     r["per_site"] = per_site_cost(out_dir, 4.0 if args.quick else 10.0)
+    print("[bench] security: bare ping-pong over TLS + access control vs TCP", file=sys.stderr,
+          flush=True)
+    r["tls"] = tls_vs_tcp(500.0, 4.0 if args.quick else 16.0)
     r["codec"] = codec_bench(10_000 if args.quick else 50_000)
     r["numerics"] = numerics_bench()
     r["checks"] = evaluate(r)

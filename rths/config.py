@@ -393,6 +393,25 @@ def default_endpoints(nodes: list[str]) -> dict[str, str]:
     return {n: f"tcp/127.0.0.1:{7447 + i}" for i, n in enumerate(nodes)}
 
 
+class SecurityConfig(_Frozen):
+    """Zenoh's own mechanisms: mutual TLS and access control by certificate common name."""
+
+    tls_dir: str = Field(
+        "", description="folder made by `rths certs init` (ca.pem, <node>.pem, <node>.key); "
+        "set: every endpoint becomes tls/host:port, mutual TLS, only the master may move a "
+        "slave, each slave may only publish its own feedback and status. Relative to the "
+        "working directory")
+    auth_file: str = Field(
+        "", description="optional Zenoh user/password dictionary (lines user:password) on top "
+        "of TLS; each node authenticates as its node name")
+
+    @model_validator(mode="after")
+    def _auth_needs_tls(self) -> SecurityConfig:
+        if self.auth_file and not self.tls_dir:
+            raise ValueError("auth_file needs tls_dir: a password over plain TCP is readable")
+        return self
+
+
 class NetworkConfig(_Frozen):
     """Zenoh peer mode, explicit endpoints, multicast scouting off."""
 
@@ -401,6 +420,8 @@ class NetworkConfig(_Frozen):
         description="listen endpoint per node (master, every site, recorder); each node "
         "connects to all the others. Default: loopback ports from 7447 in the order master, "
         "sites, recorder")
+    )
+    security: SecurityConfig = SecurityConfig()
 
     @field_validator("endpoints")
     @classmethod

@@ -139,6 +139,7 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
                     summary: Path | None = None, ports: str = "auto", quiet: bool = False,
                     node_timeout_s: float = 30.0,
                     controller_emulators: dict[str, list[str]] | None = None,
+                    run_id: str | None = None,
                     ) -> tuple[int, dict]:
     """Run a test with one process per node; returns (exit code, summary dict).
 
@@ -152,7 +153,7 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
         cfg = with_loopback_ports(cfg)
         if emus:
             cfg = with_udp_loopback(cfg, list(emus))
-    run_id = new_run_id(cfg.run.name)
+    run_id = run_id or new_run_id(cfg.run.name)
     paths = plan_paths(cfg, run_id, out, summary)
     preflight(cfg, [paths.config, paths.mcap, paths.summary, paths.recorder_stats,
                     paths.logs / "master.log"])
@@ -244,7 +245,8 @@ def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str) -> 
     try:
         st = json.loads(paths.recorder_stats.read_text())
         summary["recording"] = {"path": str(paths.mcap), "messages": st["messages"],
-                                "lost": st["lost"], "invalid": st["invalid"]}
+                                "lost": st["lost"], "invalid": st["invalid"],
+                                "out_of_window": st.get("out_of_window", 0)}
     except (OSError, json.JSONDecodeError, KeyError):
         summary["recording"] = {"path": str(paths.mcap), "messages": 0, "lost": -1,
                                 "error": "recorder wrote no statistics: "
