@@ -79,7 +79,7 @@ def test_two_master_puts_per_step(sites):
     assert res.status == "completed" and res.steps == STEPS
     n_sites = len(cfg.sites)
     per_step = Counter()
-    for key, payload in mt.payloads:
+    for _key, payload in mt.payloads:
         tid = decode(payload)[0]
         if tid in (Targets.TYPE_ID, Bundle.TYPE_ID, State.TYPE_ID):
             per_step[tid] += 1
@@ -90,7 +90,7 @@ def test_two_master_puts_per_step(sites):
     controls = sum(mt.puts.values()) - 2 * STEPS
     assert controls <= 2 * (n_sites + 1)  # arm, start, end: not per step
     # each bundle carries every site's target and feedback and the state
-    for key, payload in mt.payloads:
+    for _key, payload in mt.payloads:
         d = decode(payload)
         if d[0] == Bundle.TYPE_ID:
             streams = [it[0] for it in d[4]]
