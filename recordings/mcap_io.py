@@ -29,6 +29,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
+from time import time_ns as _time_ns
 from types import TracebackType
 from typing import Any, BinaryIO
 
@@ -46,12 +47,14 @@ __all__ = [
     "MESSAGE_ENCODING",
     "SCHEMA_ENCODING",
     "LoggedMessage",
+    "Attachment",
     "McapLogWriter",
     "RecordingError",
     "RecordingInfo",
     "TopicInfo",
     "format_info",
     "info",
+    "read_attachments",
     "read_messages",
     "read_metadata",
     "read_schemas",
@@ -218,6 +221,13 @@ class McapLogWriter:
         if not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
             raise TypeError(f"metadata {name!r}: keys and values must all be str")
         self._writer.add_metadata(name, dict(data))
+
+    def add_attachment(self, name: str, media_type: str, data: bytes) -> None:
+        """Write a file into the recording now (e.g. the ground motion the model used), so the
+        recording needs nothing else to be replayed or reported."""
+        self._check_open()
+        now = _time_ns()
+        self._writer.add_attachment(now, now, name, media_type, bytes(data))
 
     # -- hot path
 
@@ -465,6 +475,27 @@ def read_metadata(path: Path | str) -> dict[str, dict[str, str]]:
         return out
 
 
+@dataclass(frozen=True, slots=True)
+class Attachment:
+    """A file stored in a recording (name, media type, bytes)."""
+
+    name: str
+    media_type: str
+    data: bytes
+
+
+def read_attachments(path: Path | str) -> dict[str, Attachment]:
+    """Attachments of a complete recording, by name (a repeated name: the last one wins)."""
+    path, f = _open(path)
+    with f:
+        reader, _ = _open_summary(path, f)
+        try:
+            return {a.name: Attachment(a.name, a.media_type, bytes(a.data))
+                    for a in reader.iter_attachments()}
+        except _READ_ERRORS as e:
+            raise RecordingError(path, f"corrupt attachment ({e}); " + _recover_hint(path)) from e
+
+
 def read_schemas(path: Path | str) -> dict[str, str]:
     """Schema text by message type (schema name) of a complete recording."""
     path, f = _open(path)
@@ -661,3 +692,33 @@ def format_info(recording: RecordingInfo) -> str:
         lines.append(" " * width + "-+-".join("-" * w for w in widths))
         lines.extend(row(r) for r in table)
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- native or export
+
+EXPORT_METADATA = "rths_export"  # metadata record every export carries (format, source)
+_TABLE_SUFFIXES = {".csv": "CSV", ".mat": "MATLAB", ".parquet": "Parquet"}
+
+
+def require_native(path: Path | str, needed_for: str) -> None:
+    """Raise a clear RecordingError unless ``path`` is a native rths recording (msgpack wire
+    bytes as recorded), e.g. when an export is given to ``replay``, ``report`` or ``export``."""
+    path = Path(path)
+    kind = _TABLE_SUFFIXES.get(path.suffix.lower())
+    if kind is not None:
+        raise RecordingError(path, f"a {kind} export, not a recording; {needed_for} needs the "
+                                   f"original .mcap")
+    meta = read_metadata(path)
+    exported = meta.get(EXPORT_METADATA)
+    if exported is not None:
+        raise RecordingError(path, f"an rths export ({exported.get('format', '?')} of "
+                                   f"{exported.get('source', '?')}), not a native recording; "
+                                   f"{needed_for} needs the original .mcap")
+    encodings = {t.message_encoding for t in info(path).topics.values()}
+    if encodings - {MESSAGE_ENCODING}:
+        raise RecordingError(path, f"messages encoded as {', '.join(sorted(encodings))}, not "
+                                   f"msgpack wire bytes: not a native rths recording; "
+                                   f"{needed_for} needs the original .mcap")
+    if "config" not in meta:
+        raise RecordingError(path, f"no config metadata: not an rths recording ({needed_for} "
+                                   f"needs one)")
