@@ -1,21 +1,45 @@
-"""Export a recording with ``json`` message encoding, for Foxglove (no msgpack decoder).
+"""Export a recording for other tools: ``rths export IN OUT [--format csv|mat|foxglove]``.
 
-The schemas (jsonschema) and metadata are copied unchanged; each message becomes the
-JSON text of ``decode(msg_type, payload)``; times, sequences and topics are kept.
+* ``csv``: one wide table on the step grid (:mod:`recordings.streams`): ``t_s [s]`` (simulated
+  time seq·Δt) and ``seq`` first, then one column per stream and field,
+  ``<stream>.<field> [unit]``; empty where a stream has no message at that step. Floats are
+  written with ``repr`` (they read back bit for bit).
+* ``mat``: MATLAB file (``scipy.io.savemat``): one struct per stream (``master_state``,
+  ``actuator_feedback``, ...; fields = message fields plus ``t_s``, list fields as n×k
+  matrices, ``units`` a struct of unit strings), ``config`` (struct) and ``config_json``, and
+  ``summary`` (what ``rths info --json`` reports).
+* ``foxglove``: MCAP with ``json`` message encoding (Foxglove has no msgpack decoder), one
+  channel per stream on its original key, schema = the message's JSON schema plus ``t_s``;
+  log time = simulated time (seq·Δt in ns) so plots run against the test's own time axis;
+  publish time = the original send time; metadata and attachments copied.
+
+Parquet is not offered: it would add pyarrow (tens of MB) for tables of a few 10,000 rows that
+pandas, MATLAB and numpy already read from the CSV or the ``.mat``.
+
+Every export carries an ``rths_export`` marker (metadata record in MCAP, ``summary.export`` in
+``.mat``); the output is written to a temporary file and renamed, so a failed export leaves
+nothing behind, and it never replaces its input or (without ``force``) an existing file.
+
+:func:`export_json` is the low-level re-encoding of every message as JSON, times kept.
 """
 
 from __future__ import annotations
 
 import base64
+import csv
 import json
 import math
+import os
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import msgpack
+import numpy as np
 
 from recordings.mcap_io import (
+    EXPORT_METADATA,
     McapLogWriter,
     RecordingError,
     read_messages,
@@ -23,7 +47,8 @@ from recordings.mcap_io import (
     read_schemas,
 )
 
-__all__ = ["JSON_ENCODING", "default_decode", "export_json"]
+__all__ = ["FORMATS", "JSON_ENCODING", "ExportError", "default_decode", "export",
+           "export_json", "format_for"]
 
 JSON_ENCODING = "json"
 
@@ -123,3 +148,197 @@ def export_json(src: Path | str, dst: Path | str, decode: Decoder | None = None)
             )
             n += 1
     return n
+
+
+# --------------------------------------------------------------------------- rths export
+
+FORMATS = ("csv", "mat", "foxglove")
+_BY_SUFFIX = {".csv": "csv", ".mat": "mat", ".mcap": "foxglove"}
+
+
+class ExportError(ValueError):
+    """An export that must not or cannot be written (the message says why and what to do)."""
+
+
+def format_for(dst: Path, fmt: str | None) -> str:
+    """The format asked for, else the one of ``dst``'s extension."""
+    if fmt is not None:
+        if fmt == "parquet":
+            raise ExportError("parquet is not supported (it would need pyarrow); use csv "
+                              "(pandas.read_csv) or mat")
+        if fmt not in FORMATS:
+            raise ExportError(f"unknown format {fmt!r}; use one of {', '.join(FORMATS)}")
+        return fmt
+    try:
+        return _BY_SUFFIX[dst.suffix.lower()]
+    except KeyError:
+        raise ExportError(f"{dst}: cannot tell the format from the extension "
+                          f"{dst.suffix or '(none)'!r}; name it .csv, .mat or .mcap, or give "
+                          f"--format") from None
+
+
+def _check_destination(src: Path, dst: Path, force: bool) -> None:
+    if dst.exists() and (dst.resolve() == src.resolve() or dst.samefile(src)):
+        raise ExportError(f"{dst}: is the input recording; refusing to write over it")
+    if dst.exists() and not force:
+        raise ExportError(f"{dst}: exists; refusing to overwrite it (use --force)")
+    if dst.exists() and dst.is_dir():
+        raise ExportError(f"{dst}: is a folder")
+
+
+def export(src: Path | str, dst: Path | str, fmt: str | None = None,
+           force: bool = False) -> tuple[str, int]:
+    """Export the native recording ``src`` to ``dst``; returns (format, rows or messages).
+
+    Raises ``ExportError`` (destination refused, unknown format) or ``RecordingError`` (``src``
+    is not a complete native recording, e.g. an export).
+    """
+    from recordings.streams import load_recording
+
+    src, dst = Path(src), Path(dst)
+    fmt = format_for(dst, fmt)
+    _check_destination(src, dst, force)
+    rec = load_recording(src, needed_for="export")
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(f".{dst.name}.part")
+    try:
+        if fmt == "csv":
+            n = _write_csv(rec, tmp)
+        elif fmt == "mat":
+            n = _write_mat(rec, tmp)
+        else:
+            n = _write_foxglove(rec, tmp)
+        os.replace(tmp, dst)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return fmt, n
+
+
+def _grid(rec) -> np.ndarray:
+    seqs = [s.seq for s in rec.streams.values() if s.seq.size]
+    if not seqs:
+        raise RecordingError(rec.path, "no step messages to export")
+    return np.arange(min(int(s[0]) for s in seqs), max(int(s[-1]) for s in seqs) + 1)
+
+
+def _write_csv(rec, path: Path) -> int:
+    grid = _grid(rec)
+    lo = int(grid[0])
+    header = ["t_s [s]", "seq"]
+    cols: list[list[Any]] = []
+    for sname, s in rec.streams.items():
+        idx = s.seq - lo
+        for c, v in s.columns.items():
+            if c == "seq":
+                continue
+            unit = s.units[c]
+            header.append(f"{sname}.{c}" + (f" [{unit}]" if unit else ""))
+            col: list[Any] = [""] * len(grid)
+            for i, x in zip(idx.tolist(), v.tolist(), strict=True):
+                col[i] = x
+            cols.append(col)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for r, seq in enumerate(grid.tolist()):
+            w.writerow([repr(seq * rec.dt_s), seq, *(c[r] for c in cols)])
+    return len(grid)
+
+
+def _mat_name(stream: str) -> str:
+    name = re.sub(r"[^0-9A-Za-z_]", "_", stream)
+    return (name if name[:1].isalpha() else "s_" + name)[:63]
+
+
+def _mat_value(v: Any) -> Any:
+    """JSON-like value -> something savemat stores (None -> empty, dict -> struct)."""
+    if v is None:
+        return np.zeros((0, 0))
+    if isinstance(v, dict):
+        return {_mat_name(str(k)): _mat_value(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        if all(isinstance(x, int | float) and not isinstance(x, bool) for x in v):
+            return np.asarray(v, dtype=float)
+        return np.array([_mat_value(x) for x in v], dtype=object)
+    return v
+
+
+def _write_mat(rec, path: Path) -> int:
+    import scipy.io
+
+    from recordings.info import run_info
+
+    out: dict[str, Any] = {}
+    for sname, s in rec.streams.items():
+        struct: dict[str, Any] = {"t_s": s.seq * rec.dt_s, "seq": s.seq.astype(np.float64)}
+        units: dict[str, str] = {"t_s": "s", "seq": ""}
+        lists: dict[str, list[str]] = {}
+        for c in s.columns:
+            if "[" in c:
+                lists.setdefault(c.split("[", 1)[0], []).append(c)
+        for c, v in s.columns.items():
+            base = c.split("[", 1)[0]
+            if c == "seq":
+                continue
+            if base in lists:
+                if c == lists[base][0]:
+                    struct[base] = np.column_stack([s.columns[k] for k in lists[base]])
+                    units[base] = s.units[c]
+                continue
+            struct[c] = v.astype(np.float64)
+            units[c] = s.units[c]
+        struct["units"] = units
+        out[_mat_name(sname)] = struct
+    summary = run_info(rec.path)
+    summary["export"] = {"format": "mat", "source": str(rec.path)}
+    out["config"] = _mat_value(rec.config)
+    out["config_json"] = json.dumps(rec.config)
+    out["summary"] = _mat_value(summary)
+    with open(path, "wb") as f:
+        scipy.io.savemat(f, out, long_field_names=True, do_compression=True, oned_as="column")
+    return len(_grid(rec))
+
+
+def _foxglove_schema(msg_type: str) -> dict[str, Any]:
+    from protocol.messages import BY_NAME, json_schema
+
+    schema = json_schema(BY_NAME[msg_type])
+    schema.setdefault("properties", {})
+    schema["properties"] = {"t_s": {"type": "number", "description": "simulated time seq*dt "
+                                    "[s]"}, **schema["properties"]}
+    return schema
+
+
+def _write_foxglove(rec, path: Path) -> int:
+    from protocol.codec import DecodeError, decode, to_dict
+    from protocol.messages import BY_NAME
+    from recordings.mcap_io import read_attachments
+
+    dt_ns = rec.dt_s * 1e9
+    encode = json.JSONEncoder(ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode
+    items = []
+    for i, m in enumerate(read_messages(rec.path)):
+        model = BY_NAME.get(m.msg_type)
+        if model is None or "seq" not in model.model_fields:
+            continue  # Invalid bytes, Hello: nothing to plot
+        try:
+            d = to_dict(decode(m.payload))
+        except DecodeError:
+            continue
+        t_ns = int(round(d["seq"] * dt_ns))
+        items.append((t_ns, i, m, {"t_s": d["seq"] * rec.dt_s, **_jsonable(d)}))
+    items.sort(key=lambda it: (it[0], it[1]))
+    with McapLogWriter(path, chunk_size=1024 * 1024, message_encoding=JSON_ENCODING,
+                       profile="") as w:
+        for t in sorted({it[2].msg_type for it in items}):
+            w.add_schema(t, _foxglove_schema(t))
+        for name, data in rec.metadata.items():
+            w.add_metadata(name, data)
+        w.add_metadata(EXPORT_METADATA, {"format": "foxglove", "source": str(rec.path),
+                                         "log_time": "simulated time seq*dt"})
+        for a in read_attachments(rec.path).values():
+            w.add_attachment(a.name, a.media_type, a.data)
+        for t_ns, _, m, obj in items:
+            w.write(m.topic, m.msg_type, encode(obj).encode(), t_ns, m.publish_time_ns,
+                    m.sequence)
+    return len(items)

@@ -70,7 +70,8 @@ class RecorderStats:
 class Recorder:
     def __init__(self, transport: Transport, run: str, path: Path, metadata: dict[str, dict],
                  config_hash: str, *, idle_after_end_s: float = 0.5,
-                 capacity: int = 200_000, key_expr: str | None = None) -> None:
+                 capacity: int = 200_000, key_expr: str | None = None,
+                 attachments: list[tuple[str, str, bytes]] = ()) -> None:
         self.t = transport
         self.run_id = run
         self.path = Path(path)
@@ -81,6 +82,8 @@ class Recorder:
         self.writer.add_schema("Invalid", INVALID_SCHEMA)
         for name, data in metadata.items():
             self.writer.add_metadata(name, {k: str(v) for k, v in data.items()})
+        for name, media_type, blob in attachments:  # recordings.meta.run_attachments
+            self.writer.add_attachment(name, media_type, blob)
         self.stats = RecorderStats(path=str(self.path))
         self.config_hash = config_hash
         self.idle_after_end_s = idle_after_end_s

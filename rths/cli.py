@@ -131,7 +131,8 @@ def cmd_node(args: argparse.Namespace) -> int:
         return nodes.run_slave(args.role, cfg, args.run_id)
     if args.role == "recorder":
         out = Path(args.out or Path(cfg.run.out_dir) / args.run_id / "recording.mcap")
-        return nodes.run_recorder(cfg, args.run_id, out, Path(args.stats) if args.stats else None)
+        return nodes.run_recorder(cfg, args.run_id, out, Path(args.stats) if args.stats else None,
+                                  pace=args.pace)
     need = tuple(n for n in ("actuator", "table", "recorder") if n not in args.without)
     return nodes.run_master(cfg, args.run_id, Path(args.summary) if args.summary else None,
                             pace=args.pace, progress=args.progress, need=need)

@@ -45,22 +45,25 @@ def run_slave(node: str, cfg: Config, run_id: str) -> int:
     return 0 if reason == "end" else 2
 
 
-def run_recorder(cfg: Config, run_id: str, out: Path, stats_path: Path | None) -> int:
+def run_recorder(cfg: Config, run_id: str, out: Path, stats_path: Path | None,
+                 pace: str | None = None) -> int:
     from protocol.zenoh_transport import open_node
+    from recordings.meta import run_attachments, run_metadata
     from recordings.recorder import Recorder, host_metadata, write_stats
 
     try:
         os.nice(10)  # the recorder must never take the CPU from the step loop (DESIGN.md 4)
     except OSError:
         pass
-    meta = {
-        "config": {"json": cfg.model_dump_json(), "hash": config_hash(cfg)},
-        "run": {"run_id": run_id, "name": cfg.run.name, "pace": cfg.run.pace},
-        "host": host_metadata(),
-    }
+    # config, run, versions, host; the ground input and the record file as attachments, so
+    # the recording needs nothing else (replay, report, info)
+    meta = run_metadata(cfg, run_id, pace or cfg.run.pace)
+    meta["host"] = {**host_metadata(), **meta["host"]}
+    attachments = run_attachments(cfg)
     with open_node("recorder", cfg.network.endpoints) as t:
         key_expr = (f"rths/{run_id}/master/**" if cfg.recording.mode == "bundle" else None)
-        rec = Recorder(t, run_id, out, meta, config_hash(cfg), key_expr=key_expr)
+        rec = Recorder(t, run_id, out, meta, config_hash(cfg), key_expr=key_expr,
+                       attachments=attachments)
 
         def stop(sig: str) -> None:
             rec.stats.end = f"signal {sig}"

@@ -124,7 +124,8 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
             _node_cmd(role, paths.config, run_id, *extra), env=env,
             stdout=stdout or logs[role], stderr=logs[role], text=True)
 
-    start("recorder", "--out", str(paths.mcap), "--stats", str(paths.recorder_stats))
+    start("recorder", "--out", str(paths.mcap), "--stats", str(paths.recorder_stats),
+          *(["--pace", pace] if pace else []))  # the recording's metadata names the pace
     start("actuator")
     start("table")
     start("master", "--summary", str(paths.summary), "--progress", "jsonl",

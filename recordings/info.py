@@ -1,0 +1,137 @@
+"""``rths info FILE [--json]``: what a recording holds, without anything but the file.
+
+Status comes from the master's last lifecycle message (``Control`` on ``master/state``:
+``end`` = completed, ``abort`` = aborted with its reason; neither = incomplete). Steps = the
+last step of the state stream; simulated duration = steps·Δt; wall duration = the span of
+the log (receive) times. Per channel: message count, rate over the wall duration, and the
+messages lost, counted from the gaps in the step sequence (MCAP ``sequence`` = seq).
+Works on exports too (it then says so); JSON-encoded messages are decoded as JSON.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import msgpack
+
+from recordings.mcap_io import (
+    EXPORT_METADATA,
+    info,
+    read_attachments,
+    read_messages,
+    read_metadata,
+)
+from recordings.streams import is_step_type, stream_of
+
+__all__ = ["format_run_info", "run_info"]
+
+
+def _control(payload: bytes, encoding: str) -> tuple[str, str] | None:
+    try:
+        if encoding == "json":
+            d = json.loads(payload)
+            return d.get("command", ""), d.get("reason", "")
+        obj = msgpack.unpackb(payload, raw=False)
+        return obj[4], obj[5]
+    except Exception:
+        return None
+
+
+def run_info(path: Path | str) -> dict[str, Any]:
+    """Everything ``rths info`` shows, as a JSON-ready dict (keys documented in the README)."""
+    path = Path(path)
+    rec = info(path)
+    meta = read_metadata(path)
+    cfg = json.loads(meta.get("config", {}).get("json", "{}"))
+    run = meta.get("run", {})
+    dt_s = float(run.get("dt_s") or cfg.get("run", {}).get("dt_s", 0.0) or 0.0)
+    encodings = {t.topic: t.message_encoding for t in rec.topics.values()}
+    per: dict[tuple[str, str], dict[str, Any]] = {}
+    status, reason, run_id = "incomplete", "", run.get("run_id", "")
+    for m in read_messages(path):
+        c = per.setdefault((m.topic, m.msg_type), {"count": 0, "first_log_ns": m.log_time_ns,
+                                                    "seqs": set()})
+        c["count"] += 1
+        c["last_log_ns"] = m.log_time_ns
+        if is_step_type(m.msg_type):
+            c["seqs"].add(m.sequence)
+        if m.msg_type == "Control" and m.topic.endswith("/master/state"):
+            ctl = _control(m.payload, encodings.get(m.topic, "msgpack"))
+            if ctl and ctl[0] == "end":
+                status, reason = "completed", ""
+            elif ctl and ctl[0] == "abort":
+                status, reason = "aborted", ctl[1]
+        run_id = run_id or stream_of(m.topic)[0]
+    wall_s = rec.duration_s
+    channels = []
+    for (topic, msg_type), c in sorted(per.items()):
+        seqs = c.pop("seqs")
+        row = {"topic": topic, "stream": stream_of(topic)[1], "type": msg_type,
+               "encoding": encodings.get(topic, ""), "count": c["count"],
+               "rate_hz": c["count"] / wall_s if wall_s > 0 else 0.0}
+        if seqs:
+            row.update(first_seq=min(seqs), last_seq=max(seqs),
+                       lost=max(seqs) - min(seqs) + 1 - len(seqs))
+        channels.append(row)
+    state = [ch for ch in channels if ch["stream"] == "master/state" and "last_seq" in ch]
+    steps = state[0]["last_seq"] if state else 0
+    sites = json.loads(run["sites"]) if "sites" in run else {
+        n: n for n in sorted({ch["stream"].split("/")[0] for ch in channels
+                              if ch["stream"].endswith("/feedback")})}
+    gm = cfg.get("ground_motion", {})
+    export = meta.get(EXPORT_METADATA)
+    return {
+        "file": str(path), "size_bytes": rec.size_bytes,
+        "native": export is None and set(encodings.values()) <= {"msgpack"},
+        "export": export, "run_id": run_id, "name": run.get("name", cfg.get("run", {}).get(
+            "name", "")), "pace": run.get("pace", ""),
+        "status": status, "abort_reason": reason, "steps": steps, "dt_s": dt_s,
+        "sim_duration_s": steps * dt_s, "wall_duration_s": wall_s,
+        "record": run.get("record", gm.get("record", "")),
+        "scale": float(run.get("scale") or gm.get("scale", 0.0) or 0.0),
+        "amd_control": cfg.get("amd_control", {}).get("enabled"),
+        "sites": sites, "messages": rec.message_count,
+        "lost": sum(ch.get("lost", 0) for ch in channels),
+        "channels": channels, "config_hash": meta.get("config", {}).get("hash", ""),
+        "versions": meta.get("versions", {}), "host": meta.get("host", {}),
+        "attachments": [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
+                        for a in read_attachments(path).values()],
+    }
+
+
+def format_run_info(d: dict[str, Any]) -> str:
+    """Human-readable text of :func:`run_info`."""
+    status = d["status"] + (f" ({d['abort_reason']})" if d["abort_reason"] else "")
+    v = d["versions"] or {k: d["host"][k] for k in ("python", "zenoh", "mcap") if k in
+                          d["host"]}
+    kind = "" if d["native"] else f"  [export: {(d['export'] or {}).get('format', 'json')}]"
+    rows = [
+        ("File", f"{d['file']} ({d['size_bytes'] / 1024:.1f} KiB){kind}"),
+        ("Run", f"{d['run_id']} ({d['name']}, pace {d['pace'] or '?'})"),
+        ("Status", status),
+        ("Steps", f"{d['steps']} x {d['dt_s'] * 1e3:g} ms"),
+        ("Duration", f"{d['sim_duration_s']:.3f} s simulated, {d['wall_duration_s']:.3f} s "
+                     f"wall"),
+        ("Record", f"{d['record']} x {d['scale']:g}"
+                   + ("" if d["amd_control"] is None else
+                      f", AMD control {'on' if d['amd_control'] else 'off'}")),
+        ("Sites", ", ".join(f"{n} ({k})" for n, k in d["sites"].items()) or "-"),
+        ("Messages", f"{d['messages']} ({d['lost']} lost)"),
+        ("Versions", ", ".join(f"{k} {x}" for k, x in v.items() if x) or "-"),
+        ("Attachments", ", ".join(f"{a['name']} ({a['bytes']} B)" for a in d["attachments"])
+         or "-"),
+    ]
+    width = max(len(k) for k, _ in rows) + 2
+    lines = [f"{k + ':':<{width}}{x}" for k, x in rows]
+    head = ("stream", "type", "count", "rate [Hz]", "seq", "lost")
+    table = [(c["stream"], c["type"], str(c["count"]), f"{c['rate_hz']:.1f}",
+              f"{c['first_seq']}..{c['last_seq']}" if "last_seq" in c else "-",
+              str(c.get("lost", "-"))) for c in d["channels"]]
+    widths = [max(len(r[i]) for r in (head, *table)) for i in range(len(head))]
+    lines.append("Channels:")
+    for r in (head, *table):
+        lines.append("  " + "  ".join(c.rjust(w) if i >= 2 else c.ljust(w)
+                                      for i, (c, w) in enumerate(zip(r, widths, strict=True))))
+    return "\n".join(lines)
