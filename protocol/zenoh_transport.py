@@ -117,6 +117,10 @@ class _ZPublisher:
         self.pub = pub
         self.put = pub.put
 
+    def matching(self) -> bool:
+        """True when at least one subscriber matches this publisher's key (``rths play``)."""
+        return bool(self.pub.matching_status.matching)
+
 
 class ZenohTransport:
     """One Zenoh session per node. Use as a context manager so the session is always closed."""

@@ -1,10 +1,14 @@
 """Replay a recording: re-run the numerical substructure against the recorded measurements.
 
-The config is read from the recording's metadata; for every step the measured specimen force
+The config is read from the recording's metadata and the ground input from its
+``ground_motion.npy`` attachment (older recordings: the record is loaded again, from
+``records_dir``); for every step the measured specimen force
 f_m and AMD reaction q_m the master used (``State.force_meas_n``, ``State.amd_force_n`` /
 s_amd) are fed to a fresh ``MasterModel``; the replayed states must equal the recorded ones
 bit for bit (same code, same inputs, IEEE arithmetic). A mismatch means the recording and
 this code disagree (another version, a different config, a corrupted file).
+A ``simulate`` recording has no measurements to re-run against: ``verified`` is False and
+``note`` says "nothing to verify".
 """
 
 from __future__ import annotations
@@ -14,7 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from protocol.codec import STATE_I, decode
-from recordings.mcap_io import RecordingError, read_messages, read_metadata
+from recordings.mcap_io import RecordingError, read_messages, read_metadata, require_native
+from recordings.meta import attached_ground
 from rths.config import validate_config
 
 
@@ -24,20 +29,26 @@ class ReplayReport:
     mismatches: int
     first_mismatch: int | None
     max_abs_diff_m: float
+    verified: bool = True
+    note: str = ""
 
 
 def replay(path: Path, records_dir: str | None = None) -> ReplayReport:
     from rths_master.ground import prepare_ground
     from rths_master.model import MasterModel
 
+    require_native(path, "replay")
     meta = read_metadata(path)
-    if "config" not in meta:
-        raise RecordingError(path, "no config metadata: not an rths recording")
+    if meta.get("run", {}).get("pace") == "simulate":
+        return ReplayReport(0, 0, None, 0.0, verified=False,
+                            note="a simulate recording (ideal actuators, no measurements): "
+                                 "nothing to verify")
     data = json.loads(meta["config"]["json"])
     if records_dir:
         data["ground_motion"]["records_dir"] = records_dir
     cfg = validate_config(data, f"{path} (metadata)")
-    ag, zg = prepare_ground(cfg)
+    ground = attached_ground(path)
+    ag, zg = ground if ground is not None else prepare_ground(cfg)
     model = MasterModel(cfg, ag, zg)
     i_seq, i_x, i_v, i_a = (STATE_I[k] for k in ("seq", "disp_m", "vel_mps", "accel_mps2"))
     i_f, i_amd = STATE_I["force_meas_n"], STATE_I["amd_force_n"]

@@ -1,163 +1,373 @@
-"""Report figures from a recording: what people would rather look at than read.
+"""``rths report FILE [--compare OTHER ...] [--format png|pdf|svg] [--out DIR]``.
 
-``rths report FILE.mcap [--out DIR]`` writes PNGs next to the recording (or into DIR):
+Figures (titles name the case, record, scale, control and pace), in DIR (default: next to
+the recording), plus ``index.html`` with the metrics table and the figures:
 
-* ``response.png``: drift x, absolute floor acceleration, ground acceleration, AMD force;
-* ``tracking.png``: desired vs measured specimen deformation and table displacement, with the
-  tracking error;
-* ``hysteresis.png``: the paper's three loops (Fig. 8 / 11): f_m vs x_m (true), f_m vs x_r
-  (what the model would see uncorrected) and f~_m vs x_r (corrected), with loop areas;
-* ``latency.png``: round-trip-time histogram against the 2 ms budget, per slave.
+* ``response``: drift x, absolute floor acceleration x''+z'' with z'', restoring force R, AMD
+  force on the model (desired u = -G x' and measured);
+* ``tracking``: per site desired vs measured displacement and the error D_m - D_d, with
+  J1/J2/J3 (Ou et al. 2015) — not for ``simulate`` recordings (ideal actuators);
+* ``hysteresis``: the paper's loops (Fig. 8 / 11): f_m vs x_m (true), f_m vs x_r
+  (uncorrected) and f~_m vs x_r (corrected), x_r = s_d·x, with loop areas; a ``simulate``
+  recording has the one true loop;
+* ``amd``: AMD stroke against the limit sensor and the stoppers, mass velocity and physical
+  force against their limits (Table 1);
+* ``latency``: per site round trip vs time with the deadline misses marked, and its histogram
+  up to the maximum (marked) — not for ``simulate`` recordings;
+* ``fig9_numerical``: drift and floor acceleration against the numerical simulation of the
+  same config (``rths simulate``, run on demand into ``numerical.mcap`` when no OTHER is
+  given, from the recording's own attachments), or against a simulate OTHER;
+* ``fig10_control``: with against without AMD control (an OTHER whose control differs);
+  ``compare`` for any other OTHER.
+
+All signals are read through :mod:`recordings.signals`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import html
+import json
+import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from protocol.codec import FEEDBACK_I, STATE_I, TARGET_I, decode
-from recordings.mcap_io import read_messages, read_metadata
-from rths.metrics import loop_area
+from recordings.signals import (
+    RunSignals,
+    amd_control_on,
+    amd_force_scale,
+    amd_limits,
+    deadline_s,
+    disp_scale,
+    load_signals,
+)
+from rths.metrics import delay_xcorr, loop_area, tracking_errors
+
+FORMATS = ("png", "pdf", "svg")
+DPI = 200
 
 
-@dataclass
-class RunSeries:
-    """Per-step series of a recording, indexed by step (seq)."""
-
-    state: dict[str, np.ndarray]
-    target: dict[str, dict[str, np.ndarray]]  # slave -> field -> series
-    feedback: dict[str, dict[str, np.ndarray]]
-
-
-def load_series(path: Path) -> RunSeries:
-    rows: dict[str, dict[int, list]] = {"State": {}, "actuator/target": {}, "table/target": {},
-                                        "actuator/feedback": {}, "table/feedback": {}}
-    for m in read_messages(path):
-        if m.msg_type not in ("State", "Target", "Feedback", "Targets"):
-            continue
-        d = decode(m.payload)
-        if m.msg_type == "State":
-            rows["State"][d[2]] = d
-        elif m.msg_type == "Targets":  # both slaves' targets in one message
-            rows["actuator/target"][d[2]] = d[:4] + d[4:8]
-            rows["table/target"][d[2]] = d[:4] + d[8:12]
-        else:
-            slave, stream = m.topic.split("/")[-2:]
-            rows[f"{slave}/{stream}"][d[2]] = d
-    seqs = sorted(rows["State"])
-    if not seqs:
-        raise ValueError(f"{path}: no State messages")
-    n = seqs[-1] + 1
-
-    def series(src: dict[int, list], index: dict[str, int]) -> dict[str, np.ndarray]:
-        out = {k: np.full(n, np.nan) for k in index}
-        for seq, d in src.items():
-            if 0 <= seq < n:
-                for k, i in index.items():
-                    out[k][seq] = d[i]
-        return out
-
-    return RunSeries(
-        state=series(rows["State"], STATE_I),
-        target={s: series(rows[f"{s}/target"], TARGET_I) for s in ("actuator", "table")},
-        feedback={s: series(rows[f"{s}/feedback"], FEEDBACK_I) for s in ("actuator", "table")},
-    )
+def case_title(sig: RunSignals) -> str:
+    """e.g. ``takatori10_amd — takatori × 0.1, AMD on, pace afap``."""
+    name = sig.cfg_value("run.name", "?")
+    rec = sig.cfg_value("ground_motion.record", "?")
+    scale = sig.cfg_value("ground_motion.scale", 0.0)
+    return (f"{name} — {rec} × {scale:g}, AMD {'on' if amd_control_on(sig) else 'off'}, "
+            f"pace {sig.pace}")
 
 
-def make_report(path: Path, out_dir: Path | None = None) -> list[Path]:
-    """Write the figures; dt and the specimen scale come from the recording's config."""
-    import json
+def label(sig: RunSignals) -> str:
+    kind = "numerical (simulate)" if sig.pace == "simulate" else f"RTHS ({sig.pace})"
+    return f"{kind}, AMD {'on' if amd_control_on(sig) else 'off'}"
 
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def _peak(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.max(np.abs(x))) if x.size else 0.0
 
-    s = load_series(Path(path))
-    out_dir = Path(out_dir) if out_dir else Path(path).parent
-    out_dir.mkdir(parents=True, exist_ok=True)
-    cfg = json.loads(read_metadata(path).get("config", {}).get("json", "{}"))
-    dt = cfg.get("run", {}).get("dt_s", 0.002)
-    disp_scale = cfg.get("coupling", {}).get("disp_scale", 0.5)
-    n = len(s.state["disp_m"])
-    t = np.arange(n) * dt
-    st, fa, ta = s.state, s.feedback["actuator"], s.target["actuator"]
-    fb_t, tt = s.feedback["table"], s.target["table"]
-    files = []
 
-    fig, ax = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
-    ax[0].plot(t, st["disp_m"] * 1e3, lw=0.8)
+def run_metrics(sig: RunSignals) -> dict[str, Any]:
+    """The metrics table row of one run (SI units in the names)."""
+    status, reason = sig.status
+    m: dict[str, Any] = {
+        "case": sig.cfg_value("run.name", "?"), "pace": sig.pace, "status": status,
+        "abort_reason": reason, "steps": sig.n - 1,
+        "record": f"{sig.cfg_value('ground_motion.record')} × "
+                  f"{sig.cfg_value('ground_motion.scale', 0):g}",
+        "amd_control": amd_control_on(sig),
+        "peak_drift_mm": _peak(sig.drift_m()) * 1e3,
+        "peak_abs_accel_mps2": _peak(sig.abs_accel_mps2()),
+        "peak_specimen_force_kn": _peak(sig.force_meas_n()) / 1e3,
+        "peak_amd_stroke_mm": _peak(sig.amd_stroke_m()) * 1e3,
+        "peak_amd_vel_mps": _peak(sig.amd_vel_mps()),
+        "peak_amd_force_n": _peak(sig.amd_reaction_n()),
+    }
+    if sig.pace == "simulate":
+        return m
+    for site in sig.sites:
+        d, mm = sig.desired_disp_m(site), sig.measured_disp_m(site)
+        ok = np.isfinite(d) & np.isfinite(mm)
+        if ok.sum() > 10 and np.any(d[ok]):
+            j = tracking_errors(d[ok], mm[ok])
+            m[f"{site}_J1_mm"] = float(j["J1"]) * 1e3
+            m[f"{site}_J2"] = float(j["J2"])
+            m[f"{site}_J3"] = float(j["J3"])
+            m[f"{site}_delay_ms"] = float(delay_xcorr(d[ok], mm[ok], sig.rec.dt_s)) * 1e3
+        r = sig.rtt_ns(site)
+        good = r[np.isfinite(r) & (r >= 0)] * 1e-6
+        if good.size:
+            m[f"{site}_rtt_p50_ms"] = float(np.median(good))
+            m[f"{site}_rtt_p99_ms"] = float(np.percentile(good, 99))
+            m[f"{site}_rtt_max_ms"] = float(good.max())
+        m[f"{site}_misses"] = int(np.sum(r == -1))
+    return m
+
+
+# --------------------------------------------------------------------------- figures
+
+
+class _Figures:
+    def __init__(self, out_dir: Path, fmt: str, header: str) -> None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        self.plt = plt
+        self.out_dir = out_dir
+        self.fmt = fmt
+        self.header = header
+        self.files: list[Path] = []
+
+    def save(self, fig: Any, name: str, what: str) -> None:
+        fig.suptitle(f"{what}\n{self.header}", fontsize=11)
+        fig.tight_layout()
+        path = self.out_dir / f"{name}.{self.fmt}"
+        fig.savefig(path, dpi=DPI)
+        self.plt.close(fig)
+        self.files.append(path)
+
+
+def _response(f: _Figures, s: RunSignals) -> None:
+    t = s.t_s
+    fig, ax = f.plt.subplots(4, 1, figsize=(10, 9), sharex=True)
+    ax[0].plot(t, s.drift_m() * 1e3, lw=0.8)
     ax[0].set_ylabel("drift x [mm]")
-    ax[1].plot(t, st["accel_mps2"] + st["ground_accel_mps2"], lw=0.8, label="floor (abs.)")
-    ax[1].plot(t, st["ground_accel_mps2"], lw=0.6, alpha=0.7, label="ground z''")
+    ax[1].plot(t, s.abs_accel_mps2(), lw=0.8, label="floor (abs.) x''+z''")
+    ax[1].plot(t, s.ground_accel_mps2(), lw=0.6, alpha=0.7, label="ground z''")
     ax[1].set_ylabel("accel. [m/s²]")
     ax[1].legend(loc="upper right", fontsize=8)
-    ax[2].plot(t, st["restoring_n"] / 1e3, lw=0.8)
-    ax[2].set_ylabel("R [kN]")
-    ax[3].plot(t, st["amd_cmd_n"] / 1e3, lw=0.8, label="desired u = -G x'")
-    ax[3].plot(t, st["amd_force_n"] / 1e3, lw=0.6, label="measured (scaled)")
+    ax[2].plot(t, s.restoring_n() / 1e3, lw=0.8)
+    ax[2].set_ylabel("restoring R [kN]")
+    ax[3].plot(t, s.amd_cmd_model_n() / 1e3, lw=0.8, label="desired u = -G x'")
+    ax[3].plot(t, s.amd_force_model_n() / 1e3, lw=0.6, label="measured (x s_amd)")
     ax[3].set_ylabel("AMD force on model [kN]")
-    ax[3].set_xlabel("t [s]")
+    ax[3].set_xlabel("simulated time t [s]")
     ax[3].legend(loc="upper right", fontsize=8)
-    fig.suptitle(f"{Path(path).name}: response")
-    fig.tight_layout()
-    files.append(out_dir / "response.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
-    ax[0].plot(t, ta["disp_m"] * 1e3, lw=0.8, label="desired δ_d")
-    ax[0].plot(t, fa["disp_m"] * 1e3, lw=0.8, label="measured δ_m")
-    ax[0].plot(t, (fa["disp_m"] - ta["disp_m"]) * 1e3, lw=0.6, label="error")
-    ax[0].set_ylabel("specimen [mm]")
-    ax[0].legend(loc="upper right", fontsize=8)
-    ax[1].plot(t, tt["disp_m"] * 1e3, lw=0.8, label="desired y = x + z")
-    ax[1].plot(t, fb_t["disp_m"] * 1e3, lw=0.8, label="measured")
-    ax[1].plot(t, (fb_t["disp_m"] - tt["disp_m"]) * 1e3, lw=0.6, label="error")
-    ax[1].set_ylabel("table [mm]")
-    ax[1].set_xlabel("t [s]")
-    ax[1].legend(loc="upper right", fontsize=8)
-    fig.suptitle("tracking")
-    fig.tight_layout()
-    files.append(out_dir / "tracking.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
-
-    ok = np.isfinite(fa["disp_m"]) & np.isfinite(st["force_meas_n"])
-    x_m = fa["disp_m"][ok] * 1e3
-    x_r = st["disp_m"][ok] * disp_scale * 1e3
-    f_m = st["force_meas_n"][ok] / 1e3
-    f_c = st["force_corr_n"][ok] / 1e3
-    fig, ax = plt.subplots(1, 3, figsize=(13, 4.2), sharey=True)
-    for a, (xx, ff, title) in zip(ax, ((x_m, f_m, "f_m vs x_m (true)"),
-                                       (x_r, f_m, "f_m vs x_r (uncorrected)"),
-                                       (x_r, f_c, "f~_m vs x_r (corrected)")), strict=True):
-        a.plot(xx, ff, lw=0.5)
-        area = loop_area(xx * 1e-3, ff * 1e3) if len(xx) > 3 else 0.0
-        a.set_title(f"{title}\nloop area {area:+.1f} J")
-        a.set_xlabel("deformation [mm]")
+    for a in ax:
         a.grid(alpha=0.3)
-    ax[0].set_ylabel("specimen force [kN]")
-    fig.tight_layout()
-    files.append(out_dir / "hysteresis.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
+    f.save(fig, "response", "Response of the numerical model")
 
-    fig, ax = plt.subplots(figsize=(8, 4))
-    for key, label in (("rtt_actuator_ns", "actuator"), ("rtt_table_ns", "table")):
-        r = st[key]
-        r = r[np.isfinite(r) & (r >= 0)] * 1e-6
-        if r.size:
-            ax.hist(r, bins=np.linspace(0, max(3.0, float(np.percentile(r, 99.9))), 120),
-                    histtype="step", label=f"{label} (p50 {np.median(r):.3f} ms)", log=True)
-    ax.axvline(2.0, color="r", ls="--", label="2 ms budget")
-    ax.set_xlabel("round-trip time [ms]")
-    ax.set_ylabel("steps")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    files.append(out_dir / "latency.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
-    return files
+
+def _tracking(f: _Figures, s: RunSignals, m: dict[str, Any]) -> None:
+    t = s.t_s
+    sites = s.sites
+    fig, ax = f.plt.subplots(2 * len(sites), 1, figsize=(10, 3.2 * len(sites) + 1.5),
+                             sharex=True, gridspec_kw={"height_ratios": [2, 1] * len(sites)})
+    for i, site in enumerate(sites):
+        d, mm = s.desired_disp_m(site) * 1e3, s.measured_disp_m(site) * 1e3
+        a, e = ax[2 * i], ax[2 * i + 1]
+        a.plot(t, d, lw=0.9, label="desired D_d")
+        a.plot(t, mm, lw=0.7, label="measured D_m")
+        a.set_ylabel(f"{site} [mm]")
+        a.legend(loc="upper right", fontsize=8)
+        js = (f"J1 {m[f'{site}_J1_mm']:.4f} mm, J2 {m[f'{site}_J2']:.4f}, "
+              f"J3 {m[f'{site}_J3']:.5f}, delay {m[f'{site}_delay_ms']:.1f} ms"
+              if f"{site}_J1_mm" in m else "no motion")
+        a.set_title(f"{site}: {js}", fontsize=9)
+        e.plot(t, mm - d, lw=0.6, color="C3")
+        e.set_ylabel("error D_m-D_d\n[mm]", fontsize=8)
+        for x in (a, e):
+            x.grid(alpha=0.3)
+    ax[-1].set_xlabel("simulated time t [s]")
+    f.save(fig, "tracking", "Tracking: desired vs measured, and the error")
+
+
+def _hysteresis(f: _Figures, s: RunSignals) -> None:
+    sd = disp_scale(s)
+    x_r = s.drift_m() * sd * 1e3
+    f_m = s.force_meas_n() / 1e3
+    if s.pace == "simulate":
+        loops = ((x_r, f_m, "f_m vs δ = s_d·x (ideal actuator)"),)
+    else:
+        x_m = s.measured_disp_m("actuator") * 1e3
+        loops = ((x_m, f_m, "f_m vs x_m (true)"), (x_r, f_m, "f_m vs x_r (uncorrected)"),
+                 (x_r, s.force_corr_n() / 1e3, "f~_m vs x_r (corrected)"))
+    fig, ax = f.plt.subplots(1, len(loops), figsize=(4.4 * len(loops) + 0.6, 4.6),
+                             sharey=True, squeeze=False)
+    for a, (xx, ff, title) in zip(ax[0], loops, strict=True):
+        ok = np.isfinite(xx) & np.isfinite(ff)
+        a.plot(xx[ok], ff[ok], lw=0.5)
+        area = loop_area(xx[ok] * 1e-3, ff[ok] * 1e3) if ok.sum() > 3 else 0.0
+        a.set_title(f"{title}\nloop area {area:+.1f} J", fontsize=9)
+        a.set_xlabel("specimen deformation [mm]")
+        a.grid(alpha=0.3)
+    ax[0][0].set_ylabel("specimen force [kN]")
+    f.save(fig, "hysteresis", "Specimen hysteresis loops (paper Fig. 8 / 11)")
+
+
+def _amd(f: _Figures, s: RunSignals) -> None:
+    t = s.t_s
+    lim = amd_limits(s)
+    fig, ax = f.plt.subplots(3, 1, figsize=(10, 7.5), sharex=True)
+    series = ((s.amd_stroke_m() * 1e3, "stroke [mm]",
+               ((lim["limit_sensor_m"] * 1e3, "limit sensor"), (lim["stopper_m"] * 1e3,
+                                                                 "stopper"))),
+              (s.amd_vel_mps(), "mass velocity [m/s]", ((lim["max_velocity_mps"], "max"),)),
+              (s.amd_reaction_n(), "force [N]", ((lim["max_force_n"], "max"),)))
+    for a, (y, ylabel, limits) in zip(ax, series, strict=True):
+        a.plot(t, y, lw=0.7)
+        peak = _peak(y)
+        for (v, name), style in zip(limits, ("--", ":"), strict=False):
+            a.axhline(v, color="r", ls=style, lw=0.9, label=f"± {name} {v:g}")
+            a.axhline(-v, color="r", ls=style, lw=0.9)
+        a.set_ylabel(ylabel)
+        a.set_title(f"peak {peak:.3g} = {peak / limits[0][0] * 100:.0f} % of the "
+                    f"{limits[0][1]}", fontsize=9)
+        a.legend(loc="upper right", fontsize=8)
+        a.grid(alpha=0.3)
+    ax[-1].set_xlabel("simulated time t [s]")
+    f.save(fig, "amd", f"AMD against its limits (physical device; s_amd = {amd_force_scale(s):g})")
+
+
+def _latency(f: _Figures, s: RunSignals, m: dict[str, Any]) -> None:
+    t = s.t_s
+    dl_ms = deadline_s(s) * 1e3
+    dt_ms = s.rec.dt_s * 1e3
+    fig, ax = f.plt.subplots(2, 1, figsize=(10, 7.5))
+    top = 0.0
+    for i, site in enumerate(s.sites):
+        r = s.rtt_ns(site)
+        ok = np.isfinite(r) & (r >= 0)
+        rm = r[ok] * 1e-6
+        if not rm.size:
+            continue
+        top = max(top, float(rm.max()))
+        c = f"C{i}"
+        ax[0].plot(t[ok], rm, ".", ms=1.5, color=c, label=site)
+        miss = np.isfinite(r) & (r == -1)
+        if miss.any():
+            ax[0].plot(t[miss], np.full(int(miss.sum()), dl_ms), "x", color="r", ms=5,
+                       label=f"{site} misses ({int(miss.sum())})")
+        bins = np.linspace(0, rm.max() * 1.02 + 1e-9, 150)
+        ax[1].hist(rm, bins=bins, histtype="step", color=c, log=True,
+                   label=f"{site}: p50 {m[f'{site}_rtt_p50_ms']:.3f}, p99 "
+                         f"{m[f'{site}_rtt_p99_ms']:.3f}, max {rm.max():.3f} ms, "
+                         f"{m[f'{site}_misses']} misses")
+        ax[1].axvline(rm.max(), color=c, ls=":", lw=1)
+        ax[1].annotate(f"max {rm.max():.2f} ms", (rm.max(), 1), xytext=(3, 10 + 14 * i),
+                       textcoords="offset points", color=c, fontsize=8)
+    for a in ax:
+        if s.pace == "realtime":
+            a.axhline(dl_ms, color="r", ls="--", lw=0.8) if a is ax[0] else a.axvline(
+                dl_ms, color="r", ls="--", lw=0.8, label=f"deadline {dl_ms:.2f} ms")
+        a.grid(alpha=0.3)
+        a.legend(loc="upper right", fontsize=8)
+    ax[0].set_ylabel("round trip [ms]")
+    ax[0].set_xlabel("simulated time t [s]")
+    ax[0].set_ylim(0, max(top, dl_ms) * 1.08)
+    ax[1].set_xlabel("round-trip time [ms]")
+    ax[1].set_ylabel("steps")
+    what = (f"Latency (step {dt_ms:g} ms; misses: no answer by the deadline)"
+            if s.pace == "realtime" else f"Latency (pace {s.pace}: lockstep, no deadline)")
+    f.save(fig, "latency", what)
+
+
+def _overlay(f: _Figures, runs: list[RunSignals], name: str, what: str) -> None:
+    fig, ax = f.plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
+    for i, s in enumerate(runs):
+        lw = 1.0 if i == 0 else 0.8
+        d, a = s.drift_m() * 1e3, s.abs_accel_mps2()
+        ax[0].plot(s.t_s, d, lw=lw, label=f"{label(s)}: peak {_peak(d):.2f} mm")
+        ax[1].plot(s.t_s, a, lw=lw, label=f"{label(s)}: peak {_peak(a):.3f} m/s²")
+    ax[0].set_ylabel("drift x [mm]")
+    ax[1].set_ylabel("abs. floor accel. [m/s²]")
+    ax[1].set_xlabel("simulated time t [s]")
+    for a in ax:
+        a.legend(loc="upper right", fontsize=8)
+        a.grid(alpha=0.3)
+    f.save(fig, name, what)
+
+
+def numerical_twin(path: Path, out: Path) -> Path:
+    """Run ``rths simulate`` of the recording's config into ``out`` (an MCAP), with the ground
+    motion attached to the recording (no records folder needed)."""
+    from recordings.meta import attached_record_file
+    from rths.config import validate_config
+    from rths.simulate import simulate
+
+    s_meta = load_signals(path).rec
+    data = json.loads(json.dumps(s_meta.config))
+    with tempfile.TemporaryDirectory() as tmp:
+        rec_file = attached_record_file(path, Path(tmp))
+        if rec_file is not None:
+            data["ground_motion"]["record"] = str(rec_file)
+            data["ground_motion"]["records_dir"] = ""
+        cfg = validate_config(data, f"{path} (metadata)")
+        simulate(cfg, out, f"{s_meta.run_id or 'run'}-numerical")
+    return out
+
+
+def make_report(path: Path | str, out_dir: Path | str | None = None, *,
+                compare: list[Path] | None = None, fmt: str = "png",
+                numerical: bool = True) -> list[Path]:
+    """Write the figures and ``index.html``; returns the files written (index last).
+
+    ``numerical``: with no ``compare``, run the numerical simulation for Fig. 9.
+    """
+    if fmt not in FORMATS:
+        raise ValueError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    path = Path(path)
+    out_dir = Path(out_dir) if out_dir else path.parent
+    out_dir.mkdir(parents=True, exist_ok=True)
+    s = load_signals(path)
+    others = [load_signals(p) for p in (compare or [])]
+    m = run_metrics(s)
+    f = _Figures(out_dir, fmt, case_title(s))
+    _response(f, s)
+    if s.pace != "simulate":
+        _tracking(f, s, m)
+    _hysteresis(f, s)
+    if "table" in s.sites and np.any(np.isfinite(s.amd_stroke_m())):
+        _amd(f, s)
+    if s.pace != "simulate":
+        _latency(f, s, m)
+    if not others and numerical and s.pace != "simulate":
+        others = [load_signals(numerical_twin(path, out_dir / "numerical.mcap"))]
+    sims = [o for o in others if o.pace == "simulate"]
+    ctrl = [o for o in others if o.pace != "simulate" and amd_control_on(o) != amd_control_on(s)]
+    rest = [o for o in others if o not in sims and o not in ctrl]
+    if sims and s.pace != "simulate":
+        _overlay(f, [s, *sims], "fig9_numerical", "RTHS against the numerical simulation "
+                                                  "(paper Fig. 9)")
+    if ctrl:
+        _overlay(f, [s, *ctrl], "fig10_control", "With against without AMD control "
+                                                 "(paper Fig. 10)")
+    if rest or (sims and s.pace == "simulate"):
+        _overlay(f, [s, *rest, *(sims if s.pace == "simulate" else [])], "compare",
+                 "Comparison of runs")
+    rows = [m, *(run_metrics(o) for o in others)]
+    f.files.append(_index(out_dir, case_title(s), rows, f.files, [s, *others]))
+    return f.files
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, bool):
+        return "on" if v else "off"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return html.escape(str(v))
+
+
+def _index(out_dir: Path, title: str, rows: list[dict[str, Any]], figs: list[Path],
+           runs: list[RunSignals]) -> Path:
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    head = "<th>metric</th>" + "".join(f"<th>{html.escape(run.rec.path.name)}</th>"
+                                       for run in runs)
+    body = "".join(f"<tr><td>{html.escape(k)}</td>"
+                   + "".join(f"<td>{_fmt(r.get(k, ''))}</td>" for r in rows) + "</tr>"
+                   for k in keys)
+    imgs = "".join(
+        (f'<h2>{html.escape(p.stem)}</h2><img src="{html.escape(p.name)}" width="900">'
+         if p.suffix != ".pdf" else
+         f'<h2>{html.escape(p.stem)}</h2><p><a href="{html.escape(p.name)}">{p.name}</a></p>')
+        for p in figs)
+    text = (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+            f"</title><style>body{{font-family:sans-serif}} table{{border-collapse:collapse}}"
+            f" td,th{{border:1px solid #ccc;padding:2px 6px;font-size:12px}}</style></head>"
+            f"<body><h1>{html.escape(title)}</h1><h2>metrics</h2><table><tr>{head}</tr>"
+            f"{body}</table>{imgs}</body></html>")
+    path = out_dir / "index.html"
+    path.write_text(text)
+    return path

@@ -1,0 +1,186 @@
+"""The physical signals the report draws, read from a recording by message field name.
+
+This is the one place that knows which message field carries which quantity; when the
+protocol changes (per-DOF / per-site lists in ``State``), only this module changes. Every
+signal is a float array on the step grid seq = 0..n (index = step, t = seq·Δt; NaN where a
+step has no message). Sites are the streams ``<site>/target`` + ``<site>/feedback``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from recordings.streams import NativeRecording, load_recording
+
+STATE = "master/state"
+
+
+@dataclass(frozen=True)
+class RunSignals:
+    rec: NativeRecording
+
+    # -- recording-wide
+
+    @property
+    def n(self) -> int:
+        return self.rec.last_seq + 1
+
+    @property
+    def t_s(self) -> np.ndarray:
+        return np.arange(self.n) * self.rec.dt_s
+
+    @property
+    def pace(self) -> str:
+        return self.rec.pace
+
+    @property
+    def cfg(self) -> dict[str, Any]:
+        return self.rec.config
+
+    def cfg_value(self, dotted: str, default: Any = None) -> Any:
+        node: Any = self.cfg
+        for part in dotted.split("."):
+            if not isinstance(node, dict) or part not in node:
+                return default
+            node = node[part]
+        return node
+
+    @property
+    def sites(self) -> list[str]:
+        return [s.split("/")[0] for s in self.rec.streams if s.endswith("/feedback")]
+
+    @property
+    def status(self) -> tuple[str, str]:
+        """("completed" | "aborted" | "incomplete", abort reason)."""
+        status, reason = "incomplete", ""
+        for e in self.rec.events:
+            if e.stream == STATE and e.fields.get("command") in ("end", "abort"):
+                status = "completed" if e.fields["command"] == "end" else "aborted"
+                reason = e.fields.get("reason", "")
+        return status, reason
+
+    def _col(self, stream: str, field: str) -> np.ndarray:
+        s = self.rec.streams.get(stream)
+        if s is None or field not in s.columns:
+            return np.full(self.n, np.nan)
+        return s.on_grid(field, self.n)
+
+    def _site_col(self, stream: str, base: str, unit: str, site: str) -> np.ndarray:
+        """Per-site field of the master's stream: ``<base>_<site>_<unit>`` / ``<base>_<site>``
+        today, ``<base>_<unit>[i]`` (i = the site's index) in the per-site protocol."""
+        s = self.rec.streams.get(stream)
+        cols = s.columns if s is not None else {}
+        named = f"{base}_{site}_{unit}" if unit else f"{base}_{site}"
+        if named in cols:
+            return self._col(stream, named)
+        i = self.sites.index(site) if site in self.sites else -1
+        listed = f"{base}_{unit}[{i}]" if unit else f"{base}[{i}]"
+        return self._col(stream, listed)
+
+    # -- the numerical model (state)
+
+    def drift_m(self) -> np.ndarray:
+        return self._col(STATE, "disp_m")
+
+    def vel_mps(self) -> np.ndarray:
+        return self._col(STATE, "vel_mps")
+
+    def ground_accel_mps2(self) -> np.ndarray:
+        return self._col(STATE, "ground_accel_mps2")
+
+    def abs_accel_mps2(self) -> np.ndarray:
+        """x'' + z'' (absolute floor acceleration)."""
+        return self._col(STATE, "accel_mps2") + self.ground_accel_mps2()
+
+    def restoring_n(self) -> np.ndarray:
+        return self._col(STATE, "restoring_n")
+
+    def force_meas_n(self) -> np.ndarray:
+        """Measured specimen force f_m the master received."""
+        return self._col(STATE, "force_meas_n")
+
+    def force_corr_n(self) -> np.ndarray:
+        """Corrected specimen force f~_m the model used."""
+        return self._col(STATE, "force_corr_n")
+
+    def amd_force_model_n(self) -> np.ndarray:
+        """AMD force on the model (measured reaction x s_amd)."""
+        return self._col(STATE, "amd_force_n")
+
+    def amd_cmd_model_n(self) -> np.ndarray:
+        """Desired control force u = -G x' on the model."""
+        return self._col(STATE, "amd_cmd_n")
+
+    def rtt_ns(self, site: str) -> np.ndarray:
+        """Round trip of the site's exchange [ns]; -1 = miss."""
+        return self._site_col(STATE, "rtt", "ns", site)
+
+    def misses(self, site: str) -> np.ndarray:
+        """Consecutive misses of the site (0 = answered in time)."""
+        return self._site_col(STATE, "misses", "", site)
+
+    # -- sites (targets and feedback)
+
+    def desired_disp_m(self, site: str) -> np.ndarray:
+        return self._col(f"{site}/target", "disp_m")
+
+    def measured_disp_m(self, site: str) -> np.ndarray:
+        return self._col(f"{site}/feedback", "disp_m")
+
+    def amd_stroke_m(self, site: str = "table") -> np.ndarray:
+        return self._col(f"{site}/feedback", "amd_stroke_m")
+
+    def amd_vel_mps(self, site: str = "table") -> np.ndarray:
+        return self._col(f"{site}/feedback", "amd_vel_mps")
+
+    def amd_reaction_n(self, site: str = "table") -> np.ndarray:
+        """Physical AMD reaction measured by the table site [N]."""
+        return self._col(f"{site}/feedback", "force_n")
+
+
+def load_signals(path: Path | str, needed_for: str = "report") -> RunSignals:
+    return RunSignals(load_recording(path, needed_for))
+
+
+# -- config values the figures need (section names change with the sites refactor)
+
+
+def _first(sig: RunSignals, *dotted: str, default: Any = None) -> Any:
+    for d in dotted:
+        v = sig.cfg_value(d)
+        if v is not None:
+            return v
+    return default
+
+
+def disp_scale(sig: RunSignals) -> float:
+    """Specimen deformation per story drift s_d [-]."""
+    return float(_first(sig, "sites.actuator.disp_scale", "coupling.disp_scale", default=0.5))
+
+
+def amd_force_scale(sig: RunSignals) -> float:
+    """Force on the model per newton of physical AMD reaction s_amd [-]."""
+    return float(_first(sig, "sites.table.amd_force_scale", "coupling.amd_force_scale",
+                        default=1.0))
+
+
+def amd_control_on(sig: RunSignals) -> bool:
+    return bool(_first(sig, "amd_control.enabled", default=False))
+
+
+def amd_limits(sig: RunSignals, site: str = "table") -> dict[str, float]:
+    """AMD limit sensor and stopper [m], max force [N] and velocity [m/s] (Table 1)."""
+    amd = _first(sig, f"sites.{site}.amd", f"{site}.amd", default={}) or {}
+    return {k: float(amd.get(k, d)) for k, d in (("limit_sensor_m", 0.395),
+                                                  ("stopper_m", 0.408),
+                                                  ("max_force_n", 1500.0),
+                                                  ("max_velocity_mps", 1.5))}
+
+
+def deadline_s(sig: RunSignals) -> float:
+    """Realtime feedback deadline after a target's send [s]."""
+    return float(_first(sig, "timing.deadline_fraction", default=0.85)) * sig.rec.dt_s
