@@ -137,14 +137,14 @@ def _response(f: _Figures, s: RunSignals) -> None:
     ax[1].plot(t, s.abs_accel_mps2(), lw=0.8, label="floor (abs.) x''+z''")
     ax[1].plot(t, s.ground_accel_mps2(), lw=0.6, alpha=0.7, label="ground z''")
     ax[1].set_ylabel("accel. [m/s²]")
-    ax[1].legend(loc="upper right", fontsize=8)
+    ax[1].legend(loc="upper left", fontsize=8)
     ax[2].plot(t, s.restoring_n() / 1e3, lw=0.8)
     ax[2].set_ylabel("restoring R [kN]")
     ax[3].plot(t, s.amd_cmd_model_n() / 1e3, lw=0.8, label="desired u = -G x'")
     ax[3].plot(t, s.amd_force_model_n() / 1e3, lw=0.6, label="measured (x s_amd)")
     ax[3].set_ylabel("AMD force on model [kN]")
     ax[3].set_xlabel("simulated time t [s]")
-    ax[3].legend(loc="upper right", fontsize=8)
+    ax[3].legend(loc="upper left", fontsize=8)
     for a in ax:
         a.grid(alpha=0.3)
     f.save(fig, "response", "Response of the numerical model")
@@ -161,7 +161,7 @@ def _tracking(f: _Figures, s: RunSignals, m: dict[str, Any]) -> None:
         a.plot(t, d, lw=0.9, label="desired D_d")
         a.plot(t, mm, lw=0.7, label="measured D_m")
         a.set_ylabel(f"{site} [mm]")
-        a.legend(loc="upper right", fontsize=8)
+        a.legend(loc="upper left", fontsize=8)
         js = (f"J1 {m[f'{site}_J1_mm']:.4f} mm, J2 {m[f'{site}_J2']:.4f}, "
               f"J3 {m[f'{site}_J3']:.5f}, delay {m[f'{site}_delay_ms']:.1f} ms"
               if f"{site}_J1_mm" in m else "no motion")
@@ -215,7 +215,7 @@ def _amd(f: _Figures, s: RunSignals) -> None:
         a.set_ylabel(ylabel)
         a.set_title(f"peak {peak:.3g} = {peak / limits[0][0] * 100:.0f} % of the "
                     f"{limits[0][1]}", fontsize=9)
-        a.legend(loc="upper right", fontsize=8)
+        a.legend(loc="upper left", fontsize=8)
         a.grid(alpha=0.3)
     ax[-1].set_xlabel("simulated time t [s]")
     f.save(fig, "amd", f"AMD against its limits (physical device; s_amd = {amd_force_scale(s):g})")
@@ -238,8 +238,8 @@ def _latency(f: _Figures, s: RunSignals, m: dict[str, Any]) -> None:
         ax[0].plot(t[ok], rm, ".", ms=1.5, color=c, label=site)
         miss = np.isfinite(r) & (r == -1)
         if miss.any():
-            ax[0].plot(t[miss], np.full(int(miss.sum()), dl_ms), "x", color="r", ms=5,
-                       label=f"{site} misses ({int(miss.sum())})")
+            ax[0].plot(t[miss], np.full(int(miss.sum()), dl_ms * (1.04 + 0.04 * i)), "x",
+                       color=c, ms=5, label=f"{site} misses ({int(miss.sum())}), at the deadline")
         bins = np.linspace(0, rm.max() * 1.02 + 1e-9, 150)
         ax[1].hist(rm, bins=bins, histtype="step", color=c, log=True,
                    label=f"{site}: p50 {m[f'{site}_rtt_p50_ms']:.3f}, p99 "
@@ -253,7 +253,7 @@ def _latency(f: _Figures, s: RunSignals, m: dict[str, Any]) -> None:
             a.axhline(dl_ms, color="r", ls="--", lw=0.8) if a is ax[0] else a.axvline(
                 dl_ms, color="r", ls="--", lw=0.8, label=f"deadline {dl_ms:.2f} ms")
         a.grid(alpha=0.3)
-        a.legend(loc="upper right", fontsize=8)
+        a.legend(loc="upper left", fontsize=8)
     ax[0].set_ylabel("round trip [ms]")
     ax[0].set_xlabel("simulated time t [s]")
     ax[0].set_ylim(0, max(top, dl_ms) * 1.08)
@@ -275,7 +275,7 @@ def _overlay(f: _Figures, runs: list[RunSignals], name: str, what: str) -> None:
     ax[1].set_ylabel("abs. floor accel. [m/s²]")
     ax[1].set_xlabel("simulated time t [s]")
     for a in ax:
-        a.legend(loc="upper right", fontsize=8)
+        a.legend(loc="upper left", fontsize=8)
         a.grid(alpha=0.3)
     f.save(fig, name, what)
 

@@ -6,9 +6,11 @@
     rths node master|actuator|table|recorder CONFIG --run-id ID ...   (one node, one machine)
     rths identify CONFIG [--slave actuator|table] [--json F] | rths delay CONFIG [--json F]
     rths latency --serve --listen EP --name NODE | rths latency --connect EP ... [--rate HZ]
-    rths info FILE.mcap | rths recover IN OUT | rths export IN OUT | rths replay FILE.mcap
+    rths info FILE [--json] | rths recover IN OUT | rths export IN OUT [--format csv|mat|foxglove]
+    rths report FILE [--compare OTHER ...] [--format png|pdf|svg] [--out DIR]
+    rths replay FILE (re-run the model, check bit for bit) | rths play FILE (republish on Zenoh)
 
-Exit codes: 0 completed, 2 aborted (the summary says why), 1 error (bad config, bad file).
+Exit codes: see EXIT_CODES (0 completed, 1 bad input, 2 aborted, 3 check failed, 64 usage).
 """
 
 from __future__ import annotations
@@ -19,6 +21,42 @@ import sys
 from pathlib import Path
 
 from rths.config import Config, ConfigError, config_hash, config_schema, load_config
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_ABORTED, EXIT_CHECK_FAILED, EXIT_USAGE = 0, 1, 2, 3, 64
+EXIT_CODES = """exit codes:
+  0   completed (a run, a check or a command)
+  1   bad input: config, --set value, record, or file (the message says which)
+  2   aborted: the test stopped early (the summary says why), or interrupted
+  3   check failed: replay differs from the recording, latency budget exceeded
+  64  usage: unknown command or option, missing argument"""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the usage exit code 64 (EX_USAGE), so 2 can mean "aborted"."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+class UsageError(Exception):
+    """Arguments argparse accepts but that make no sense together (exit 64)."""
+
+
+def _refuse_overwrite(path: Path | None, force: bool) -> None:
+    if path is not None and Path(path).exists() and not force:
+        raise FileExistsError(f"{path}: exists; refusing to overwrite it (use --force)")
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    from protocol import PROTOCOL_VERSION
+    try:
+        v = version("rths")
+    except PackageNotFoundError:
+        v = "?"
+    return f"rths {v} (protocol {PROTOCOL_VERSION})"
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -76,6 +114,7 @@ def _print_summary(s: dict) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from rths.orchestrate import run_distributed
 
+    _refuse_overwrite(args.out, args.force)
     cfg = _load(args)
     code, summary = run_distributed(cfg, pace=args.pace, out=args.out, summary=args.summary,
                                     ports=args.ports, quiet=args.quiet)
@@ -83,7 +122,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.no_report and summary.get("steps", 0) > 10:
         from recordings.report import make_report
         try:
-            figs = make_report(Path(summary["recording"]["path"]))
+            # Fig. 9 (numerical twin) only on `rths report`: it re-runs the whole simulation
+            figs = make_report(Path(summary["recording"]["path"]), numerical=False)
             print("figures: " + ", ".join(str(f) for f in figs), file=sys.stderr)
         except Exception as exc:  # a report must never hide the run's result
             print(f"rths: no figures: {exc}", file=sys.stderr)
@@ -96,6 +136,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from rths.orchestrate import new_run_id, plan_paths
     from rths.simulate import simulate
 
+    _refuse_overwrite(args.out, args.force)
     cfg = _load(args)
     run_id = new_run_id(cfg.run.name + "-sim")
     paths = plan_paths(cfg, run_id, args.out, args.summary)
@@ -139,9 +180,10 @@ def cmd_node(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from recordings.mcap_io import format_info, info
-    print(format_info(info(Path(args.file))))
-    return 0
+    from recordings.info import format_run_info, run_info
+    d = run_info(Path(args.file))
+    print(json.dumps(d, indent=2) if args.json else format_run_info(d))
+    return EXIT_OK
 
 
 def cmd_recover(args: argparse.Namespace) -> int:
@@ -153,33 +195,70 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from recordings.decode import decode_for_export
-    from recordings.export import export_json
-    n = export_json(Path(args.src), Path(args.dst), decode_for_export)
-    print(f"exported {n} messages as JSON -> {args.dst}")
-    return 0
+    from recordings.export import export
+    fmt, n = export(Path(args.src), Path(args.dst), args.format, force=args.force)
+    what = "messages" if fmt == "foxglove" else "steps"
+    print(f"exported {n} {what} as {fmt} -> {args.dst}")
+    return EXIT_OK
 
 
 def cmd_report(args: argparse.Namespace) -> int:
     from recordings.report import make_report
-    for f in make_report(Path(args.file), Path(args.out) if args.out else None):
+    for f in make_report(Path(args.file), Path(args.out) if args.out else None,
+                         compare=[Path(c) for c in args.compare], fmt=args.format,
+                         numerical=not args.no_numerical):
         print(f)
-    return 0
+    return EXIT_OK
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
     from recordings.replay import replay
     rep = replay(Path(args.file), args.records)
+    if not rep.verified:
+        print(f"{args.file}: {rep.note}")
+        return EXIT_OK
     ok = rep.mismatches == 0
     print(f"replayed {rep.steps} steps: "
           + ("states identical to the recording (bit for bit)" if ok else
              f"{rep.mismatches} steps differ, first at step {rep.first_mismatch}, max |dx| "
              f"{rep.max_abs_diff_m:.3e} m"))
-    return 0 if ok else 2
+    return EXIT_OK if ok else EXIT_CHECK_FAILED
+
+
+def cmd_play(args: argparse.Namespace) -> int:
+    from protocol.zenoh_transport import ZenohTransport
+    from recordings.play import Player, PlayOptions, schedule
+    from rths.process import run_with_signals
+
+    if not args.connect and not args.listen:
+        raise UsageError("give --connect EP (a router or peer to reach) and/or --listen EP")
+    try:
+        opts = PlayOptions(rate=args.rate, loop=args.loop, start_s=args.start,
+                           topics=tuple(args.topics), wait_s=args.wait_s, run_id=args.run_id)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    items = schedule(Path(args.file), opts)
+    if not items:
+        print(f"rths: {args.file}: no messages to play (check --topics / --start)",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    with ZenohTransport(list(args.listen), list(args.connect)) as t:
+        player = Player(t, items, opts)
+        print(f"playing {len(items)} messages on {len(player.pubs)} keys at rate {args.rate:g}"
+              + (" (looping; Ctrl-C stops)" if args.loop else ""), file=sys.stderr)
+        stats = run_with_signals(player.run, lambda sig: player.stop())
+    if not stats.subscriber_seen:
+        print(f"rths: no subscriber within --wait-s {args.wait_s:g} s; played anyway",
+              file=sys.stderr)
+    print(f"played {stats.messages} messages in {stats.wall_s:.3f} s ({stats.loops} pass"
+          f"{'es' if stats.loops != 1 else ''}, worst lateness {stats.max_late_s * 1e3:.1f} ms)")
+    return EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="rths", description="Real-time hybrid simulation runtime")
+    ap = _Parser(prog="rths", description="Real-time hybrid simulation runtime",
+                 epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--version", action="version", version=_version())
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     p = sub.add_parser("run", help="run a test: recorder, master and both slaves as processes")
@@ -191,12 +270,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="auto: free loopback ports; config: the endpoints in the config")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--no-report", action="store_true", help="skip the figures")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.set_defaults(fn=cmd_run)
 
     p = sub.add_parser("simulate", help="pure numerical simulation (ideal actuators)")
     _common(p)
     p.add_argument("--out", type=Path)
     p.add_argument("--summary", type=Path)
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.set_defaults(fn=cmd_simulate)
 
     p = sub.add_parser("config", help="show the resolved config or the JSON schema")
@@ -226,26 +307,55 @@ def build_parser() -> argparse.ArgumentParser:
     add_delay_parser(sub)
     add_latency_parser(sub)
 
-    p = sub.add_parser("info", help="describe an MCAP recording")
+    p = sub.add_parser("info", help="describe a recording: status, steps, durations, record, "
+                                    "sites, channels, versions")
     p.add_argument("file")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(fn=cmd_info)
     p = sub.add_parser("recover", help="salvage a truncated or damaged recording")
     p.add_argument("src")
     p.add_argument("dst")
     p.set_defaults(fn=cmd_recover)
-    p = sub.add_parser("report", help="figures of a recording (response, tracking, "
-                                      "hysteresis loops, latency)")
+    p = sub.add_parser("report", help="figures and index.html of a recording (response, "
+                                      "tracking, loops, AMD, latency, Fig. 9 / 10 overlays)")
     p.add_argument("file")
-    p.add_argument("--out", help="folder for the PNGs (default: next to the recording)")
+    p.add_argument("--compare", nargs="+", action="extend", default=[], metavar="OTHER",
+                   help="recordings to overlay (a simulate one: Fig. 9; the other control "
+                        "setting: Fig. 10)")
+    p.add_argument("--format", choices=("png", "pdf", "svg"), default="png")
+    p.add_argument("--out", help="folder for the figures (default: next to the recording)")
+    p.add_argument("--no-numerical", action="store_true",
+                   help="without --compare: do not run the numerical simulation for Fig. 9")
     p.set_defaults(fn=cmd_report)
-    p = sub.add_parser("replay", help="re-run the model on a recording's measurements and "
-                                      "check the states bit for bit")
+    p = sub.add_parser("replay", help="verify: re-run the model on the recorded measurements "
+                                      "and check the states bit for bit (no network)")
     p.add_argument("file")
-    p.add_argument("--records", metavar="DIR", help="records folder if not El Centro")
+    p.add_argument("--records", metavar="DIR",
+                   help="records folder, only for recordings without the ground attachment")
     p.set_defaults(fn=cmd_replay)
-    p = sub.add_parser("export", help="rewrite a recording with JSON encoding (Foxglove)")
+    p = sub.add_parser("play", help="republish a recording on Zenoh on its original keys and "
+                                    "timing (x --rate), for dashboards and tools")
+    p.add_argument("file")
+    p.add_argument("--rate", type=float, default=1.0, help="speed factor (2 = twice as fast)")
+    p.add_argument("--loop", action="store_true", help="start again at the end (Ctrl-C stops)")
+    p.add_argument("--start", type=float, default=0.0, metavar="S",
+                   help="skip to simulated time S [s]")
+    p.add_argument("--topics", nargs="+", action="extend", default=[], metavar="STREAM",
+                   help="only these streams (e.g. master/state, '*/feedback') or keys")
+    p.add_argument("--wait-s", type=float, default=0.0, metavar="S",
+                   help="wait up to S s for a subscriber before the first message")
+    p.add_argument("--connect", action="append", default=[], metavar="EP",
+                   help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    p.add_argument("--listen", action="append", default=[], metavar="EP",
+                   help="Zenoh endpoint to listen on (repeatable)")
+    p.add_argument("--run-id", default="", help="publish under rths/<RUN_ID>/... instead")
+    p.set_defaults(fn=cmd_play)
+    p = sub.add_parser("export", help="write a recording as CSV, MATLAB .mat or Foxglove MCAP")
     p.add_argument("src")
     p.add_argument("dst")
+    p.add_argument("--format", choices=("csv", "mat", "foxglove"),
+                   help="default: from the extension of DST (.csv, .mat, .mcap)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing DST")
     p.set_defaults(fn=cmd_export)
     return ap
 
@@ -256,16 +366,28 @@ def main(argv: list[str] | None = None) -> int:
         return args.fn(args)
     except ConfigError as exc:
         print(f"rths: {exc}", file=sys.stderr)
-        return 1
+        return EXIT_BAD_INPUT
+    except UsageError as exc:
+        print(f"rths {args.cmd}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except BrokenPipeError:
+        # the reader went away (`rths info f | head -1`): stop quietly, as other tools do
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
+    except KeyboardInterrupt:
+        print("rths: interrupted", file=sys.stderr)
+        return EXIT_ABORTED
     except Exception as exc:  # clear one-line error for users; traceback with RTHS_DEBUG=1
         import os
         if os.environ.get("RTHS_DEBUG"):
             raise
+        from recordings.export import ExportError
         from recordings.mcap_io import RecordingError
         from rths.ground_motion import RecordError
-        if isinstance(exc, RecordError | RecordingError | FileNotFoundError):
+        if isinstance(exc, RecordError | RecordingError | ExportError | OSError):
             print(f"rths: {exc}", file=sys.stderr)
-            return 1
+            return EXIT_BAD_INPUT
         raise
 
 

@@ -309,11 +309,17 @@ def apply_overrides(data: dict[str, Any], overrides: list[str], source: str) -> 
     return out
 
 
-def _format_errors(err: ValidationError, source: str) -> str:
+def _format_errors(err: ValidationError, source: str, overrides: list[str] = ()) -> str:
+    """One line per error; an error in a value an override set names that ``--set``."""
+    sets = {item.split("=", 1)[0].strip(): item for item in overrides}
     lines = [f"{source}: invalid configuration"]
     for e in err.errors():
         loc = ".".join(str(p) for p in e["loc"])
-        lines.append(f"  {loc}: {e['msg']}" + (f" (got {e['input']!r})" if "input" in e else ""))
+        culprit = next((item for key, item in sets.items()
+                        if loc == key or loc.startswith(key + ".") or key.startswith(loc + ".")),
+                       None)
+        lines.append(f"  {loc}: {e['msg']}" + (f" (got {e['input']!r})" if "input" in e else "")
+                     + (f" — from --set {culprit}" if culprit else ""))
     return "\n".join(lines)
 
 
@@ -331,11 +337,12 @@ def read_config_data(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not valid {path.suffix.lstrip('.') or 'TOML'}: {exc}") from exc
 
 
-def validate_config(data: dict[str, Any], source: str = "<config>") -> Config:
+def validate_config(data: dict[str, Any], source: str = "<config>",
+                    overrides: list[str] = ()) -> Config:
     try:
         return Config.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(_format_errors(exc, source)) from None
+        raise ConfigError(_format_errors(exc, source, overrides)) from None
 
 
 def load_config(path: str | Path | None, overrides: list[str] | None = None) -> Config:
@@ -347,7 +354,7 @@ def load_config(path: str | Path | None, overrides: list[str] | None = None) -> 
         data = read_config_data(p)
         source = str(p)
     data = apply_overrides(data, overrides or [], source)
-    return validate_config(data, source)
+    return validate_config(data, source, overrides or [])
 
 
 def config_hash(cfg: Config) -> str:
