@@ -1,0 +1,45 @@
+"""Helpers for the CLI tests: run ``rths`` as a real process and make short real recordings."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+RECORDS = os.environ.get("RTHS_RECORDS", "/work/shared/ground_motions")
+PAPER = ROOT / "examples" / "paper"
+# 5 s of lead-in at rest + 1 s of record: 3000 steps, short but with motion
+SHORT = ("run.duration_s=6",)
+
+
+def env(records: bool = True) -> dict[str, str]:
+    e = {k: v for k, v in os.environ.items() if k != "RTHS_RECORDS"}
+    e["PYTHONPATH"] = str(ROOT) + os.pathsep + e.get("PYTHONPATH", "")
+    if records:
+        e["RTHS_RECORDS"] = RECORDS
+    return e
+
+
+def rths(*args: str, cwd: Path | None = None, records: bool = True,
+         timeout: float = 300) -> subprocess.CompletedProcess:
+    """``python -m rths.cli ARGS`` in a fresh process; text output captured."""
+    return subprocess.run([sys.executable, "-m", "rths.cli", *map(str, args)], cwd=cwd,
+                          env=env(records), capture_output=True, text=True, timeout=timeout)
+
+
+def record(tmp: Path, name: str, case: str = "takatori10_amd", *sets: str,
+           simulate: bool = False) -> Path:
+    """A real recording of ``examples/paper/<case>.toml`` (``rths run`` afap, or simulate)."""
+    out = tmp / f"{name}.mcap"
+    over = [a for s in (*SHORT, f"run.out_dir='{tmp}'", *sets) for a in ("--set", s)]
+    cmd = (["simulate"] if simulate else ["run", "--no-report", "--quiet"])
+    p = rths(*cmd, PAPER / f"{case}.toml", *over, "--out", out, cwd=tmp)
+    assert p.returncode == 0, p.stderr
+    return out
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
