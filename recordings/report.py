@@ -253,7 +253,7 @@ def _latency(f: _Figures, s: RunSignals, m: dict[str, Any]) -> None:
             a.axhline(dl_ms, color="r", ls="--", lw=0.8) if a is ax[0] else a.axvline(
                 dl_ms, color="r", ls="--", lw=0.8, label=f"deadline {dl_ms:.2f} ms")
         a.grid(alpha=0.3)
-        a.legend(loc="upper left", fontsize=8)
+        a.legend(loc="upper left" if a is ax[0] else "upper right", fontsize=8)
     ax[0].set_ylabel("round trip [ms]")
     ax[0].set_xlabel("simulated time t [s]")
     ax[0].set_ylim(0, max(top, dl_ms) * 1.08)

@@ -179,8 +179,10 @@ def figure(rep: dict, hist: dict, path: str | Path) -> None:
     ax[2].set_ylabel("displacement [mm]")
     ax[2].legend()
     ax[2].grid(True)
+    fig.suptitle(f"rths delay — {rep['slave']}: delay and amplitude ratio, without and with "
+                 f"compensation", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=200)
     plt.close(fig)
 
 
