@@ -281,21 +281,30 @@ def _overlay(f: _Figures, runs: list[RunSignals], name: str, what: str) -> None:
 
 
 def numerical_twin(path: Path, out: Path) -> Path:
-    """Run ``rths simulate`` of the recording's config into ``out`` (an MCAP), with the ground
-    motion attached to the recording (no records folder needed)."""
-    from recordings.meta import attached_record_file
+    """Run ``rths simulate`` of the recording's config into ``out`` (an MCAP), from the record
+    file attached to the recording (no records folder needed); checks that the simulation's
+    ground input equals the recorded one."""
+    from recordings.mcap_io import RecordingError
+    from recordings.meta import attached_ground, attached_record_file
     from rths.config import validate_config
     from rths.simulate import simulate
 
-    s_meta = load_signals(path).rec
-    data = json.loads(json.dumps(s_meta.config))
+    rec = load_signals(path).rec
+    data = json.loads(json.dumps(rec.config))
     with tempfile.TemporaryDirectory() as tmp:
         rec_file = attached_record_file(path, Path(tmp))
-        if rec_file is not None:
-            data["ground_motion"]["record"] = str(rec_file)
+        if rec_file is not None and data["ground_motion"]["record"].lower() != "elcentro":
+            data["ground_motion"]["record"] = str(rec_file)  # built-in elcentro: by name
             data["ground_motion"]["records_dir"] = ""
         cfg = validate_config(data, f"{path} (metadata)")
-        simulate(cfg, out, f"{s_meta.run_id or 'run'}-numerical")
+        simulate(cfg, out, f"{rec.run_id or 'run'}-numerical")
+    ground = attached_ground(path)
+    if ground is not None:
+        twin = load_signals(out).ground_accel_mps2()
+        n = min(len(twin), len(ground[0]))
+        if not np.array_equal(twin[1:n], ground[0][1:n]):
+            raise RecordingError(out, "the numerical simulation's ground input differs from "
+                                      "the recording's; Fig. 9 would compare different inputs")
     return out
 
 
@@ -319,7 +328,7 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
     if s.pace != "simulate":
         _tracking(f, s, m)
     _hysteresis(f, s)
-    if "table" in s.sites and np.any(np.isfinite(s.amd_stroke_m())):
+    if "table" in s.sites and _peak(s.amd_stroke_m()) > 0:  # an AMD that moved
         _amd(f, s)
     if s.pace != "simulate":
         _latency(f, s, m)
