@@ -177,16 +177,17 @@ def test_replay_detects_a_different_model(two_afap_runs, tmp_path):
 
 
 def test_report_draws_the_figures(two_afap_runs, tmp_path):
-    from recordings.report import load_series, make_report
+    from recordings.report import make_report
+    from recordings.signals import load_signals
 
-    files = make_report(two_afap_runs[0][2], tmp_path)
+    files = make_report(two_afap_runs[0][2], tmp_path, numerical=False)
     assert [f.name for f in files] == ["response.png", "tracking.png", "hysteresis.png",
-                                       "latency.png"]
-    for f in files:
+                                       "amd.png", "latency.png", "index.html"]
+    for f in files[:-1]:
         assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    s = load_series(two_afap_runs[0][2])
-    assert np.isfinite(s.state["disp_m"][1:]).all()
-    assert np.isfinite(s.feedback["actuator"]["force_n"][1:]).all()
+    s = load_signals(two_afap_runs[0][2])
+    assert np.isfinite(s.drift_m()[1:]).all()
+    assert np.isfinite(s.measured_disp_m("actuator")[1:]).all()
 
 
 def _direct_states(cfg):
