@@ -246,8 +246,8 @@ def _latency(f: _Figures, s: RunSignals, m: dict[str, Any]) -> None:
                          f"{m[f'{site}_rtt_p99_ms']:.3f}, max {rm.max():.3f} ms, "
                          f"{m[f'{site}_misses']} misses")
         ax[1].axvline(rm.max(), color=c, ls=":", lw=1)
-        ax[1].annotate(f"max {rm.max():.2f} ms", (rm.max(), 1), xytext=(3, 10 + 14 * i),
-                       textcoords="offset points", color=c, fontsize=8)
+        ax[1].annotate(f"max {rm.max():.2f} ms", (rm.max(), 1), xytext=(-3, 10 + 14 * i),
+                       ha="right", textcoords="offset points", color=c, fontsize=8)
     for a in ax:
         if s.pace == "realtime":
             a.axhline(dl_ms, color="r", ls="--", lw=0.8) if a is ax[0] else a.axvline(
