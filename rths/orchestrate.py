@@ -183,8 +183,10 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
             spawn(role, [sys.executable, "-m", "rths.cli", "controller-emulator", site,
                          str(paths.config), "--stats", str(paths.run_dir / f"{role}.json"),
                          *extra])
-        start("recorder", "--out", str(paths.mcap), "--stats", str(paths.recorder_stats))
         slave_pace = ["--pace", pace] if pace else []
+        # the recording's metadata names the pace
+        start("recorder", "--out", str(paths.mcap), "--stats", str(paths.recorder_stats),
+              *slave_pace)
         for site in cfg.site_names():
             start(site, *slave_pace,
                   *(["--plant-stats", str(paths.run_dir / f"plant-{site}.json")]
