@@ -2,11 +2,11 @@
 
 The config is read from the recording's metadata and the ground input from its
 ``ground_motion.npy`` attachment (older recordings: the record is loaded again, from
-``records_dir``); for every step the measured force of every
-site the master used (``State.force_meas_n``: specimen forces f_m, AMD reactions q_m) is fed
-to a fresh step core (``rths_master.core.StepCore.correct_forces``); the replayed states must equal the recorded ones
-bit for bit (same code, same inputs, IEEE arithmetic). A mismatch means the recording and
-this code disagree (another version, a different config, a corrupted file).
+``records_dir``); for every step the measured force of every site the master used
+(``State.force_meas_n``: specimen forces f_m, AMD reactions q_m) is fed to a fresh step core
+(``rths_master.core.StepCore.correct_forces``); the replayed states must equal the recorded
+ones bit for bit (same code, same inputs, IEEE arithmetic). A mismatch means the recording
+and this code disagree (another version, a different config, a corrupted file).
 A ``simulate`` recording has no measurements to re-run against: ``verified`` is False and
 ``note`` says "nothing to verify".
 """

@@ -420,7 +420,6 @@ class NetworkConfig(_Frozen):
         description="listen endpoint per node (master, every site, recorder); each node "
         "connects to all the others. Default: loopback ports from 7447 in the order master, "
         "sites, recorder")
-    )
     security: SecurityConfig = SecurityConfig()
 
     @field_validator("endpoints")

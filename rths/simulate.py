@@ -13,10 +13,11 @@ import time
 from pathlib import Path
 
 from protocol import keys
-from protocol.codec import encode_fields
+from protocol.codec import encode_control, encode_fields
 from protocol.messages import MESSAGE_TYPES, Feedback, State, Target, json_schema
 from recordings.mcap_io import McapLogWriter
-from rths.config import Config, config_hash
+from recordings.meta import run_attachments, run_metadata
+from rths.config import Config
 from rths.ideal_sites import ideal_loop
 from rths.local import run_local
 from rths_master.core import StepCore, StepRecord
@@ -32,9 +33,12 @@ def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",
         writer = McapLogWriter(Path(out))
         for m in MESSAGE_TYPES:
             writer.add_schema(m.__name__, json_schema(m))
-        writer.add_metadata("config", {"json": cfg.model_dump_json(), "hash": config_hash(cfg)})
-        writer.add_metadata("run", {"run_id": run_id, "name": cfg.run.name, "pace": "simulate",
-                                    "sites": ",".join(names)})
+        # self-contained, like the recorder's: config, run, versions, host; ground input and
+        # record file attached
+        for name, rec in run_metadata(cfg, run_id, "simulate").items():
+            writer.add_metadata(name, rec)
+        for name, media_type, blob in run_attachments(cfg):
+            writer.add_attachment(name, media_type, blob)
         base = time.time_ns()
         dt_ns = int(round(cfg.run.dt_s * 1e9))
         fb = [0] * len(Feedback.model_fields)
@@ -61,6 +65,13 @@ def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",
     try:
         summary, core = run_local(cfg, loops, pace="simulate", force_correction=False,
                                   on_step=on_step, progress=progress)
+        if writer is not None:  # the run's end, as the master sends it: end or abort + reason
+            seq = summary["steps"]
+            t_end = base + seq * dt_ns
+            cmd = "end" if summary["status"] == "completed" else "abort"
+            writer.write(k_s, "Control", encode_control(seq, t_end, cmd,
+                                                        summary["abort_reason"] or ""),
+                         t_end, t_end, seq)
     finally:
         if writer is not None:
             writer.close()
