@@ -274,10 +274,20 @@ class HydraulicPlantConfig(_ServoPlantConfig):
 
 class RCColumnConfig(_Frozen):
     model: Literal["rc_column", "linear"] = Field(
-        "rc_column", description="emulated specimen: degrading RC hysteresis or linear spring"
+        "rc_column", description="emulated specimen: degrading RC hysteresis, or linear: "
+        "f = k delta + c delta' + m delta'' (stiffness, damping and mass)"
     )
     k0_n_per_m: Positive = Field(12.5e6, description="initial stiffness k [N/m]")
+    damping_n_s_per_m: NonNeg = Field(0.0, description="linear specimen: damping c [N s/m]")
+    mass_kg: NonNeg = Field(0.0, description="linear specimen: mass m [kg] (its inertia force)")
     force_noise_std_n: NonNeg = Field(0.0, description="load cell noise [N]")
+
+    @model_validator(mode="after")
+    def _linear_only(self) -> RCColumnConfig:
+        if self.model != "linear" and (self.damping_n_s_per_m or self.mass_kg):
+            raise ValueError("damping_n_s_per_m and mass_kg are for model = 'linear' (the RC "
+                             "column's damping and mass are in its hysteresis calibration)")
+        return self
 
 
 class ActuatorSite(_Frozen):

@@ -65,7 +65,7 @@ class ActuatorPlant:
 
         self.dt = dt_s
         self.act = make_actuator(cfg, dt_s, seed)
-        self.specimen = make_specimen(cfg)
+        self.specimen = make_specimen(cfg, dt_s)
         self.noise = cfg.specimen.force_noise_std_n
         self.rng = random.Random(seed + 1)  # the slave loop's load-cell noise stream
         self.stroke = cfg.plant.stroke_m

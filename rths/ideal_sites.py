@@ -13,7 +13,7 @@ from rths_slave_table.loop import AmdDrive, amd_flags
 
 class IdealActuator:
     def __init__(self, site: ActuatorSite, dt_s: float) -> None:
-        self.specimen = make_specimen(site)
+        self.specimen = make_specimen(site, dt_s)
         self.out: list = [0.0] * 11 + [0]
 
     def step(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> None:

@@ -36,24 +36,41 @@ from rths.udp_plant import open_udp_plant
 
 
 class LinearSpring:
-    """Linear specimen f = k delta (for closed-form checks)."""
+    """Linear specimen f = k delta + c delta' + m delta'' [N], called once per step of dt_s;
+    delta' and delta'' are backward differences of the deformations it is given
+    (delta'_k = (delta_k - delta_{k-1}) / dt, delta''_k likewise of delta'): with c = m = 0 it
+    is the pure spring of the closed-form checks."""
 
-    __slots__ = ("k",)
+    __slots__ = ("k", "c", "m", "inv_dt", "_d", "_v")
 
-    def __init__(self, k_n_per_m: float) -> None:
+    def __init__(self, k_n_per_m: float, c_n_s_per_m: float = 0.0, m_kg: float = 0.0,
+                 dt_s: float = 1.0) -> None:
         self.k = k_n_per_m
+        self.c = c_n_s_per_m
+        self.m = m_kg
+        self.inv_dt = 1.0 / dt_s
+        self._d = 0.0
+        self._v = 0.0
 
     def force(self, delta_m: float) -> float:
-        return self.k * delta_m
+        v = (delta_m - self._d) * self.inv_dt
+        a = (v - self._v) * self.inv_dt
+        self._d = delta_m
+        self._v = v
+        return self.k * delta_m + self.c * v + self.m * a
 
     def reset(self) -> None:
-        pass
+        self._d = 0.0
+        self._v = 0.0
 
 
-def make_specimen(cfg: ActuatorSlaveConfig) -> RCColumn | LinearSpring:
-    if cfg.specimen.model == "linear":
-        return LinearSpring(cfg.specimen.k0_n_per_m)
-    return RCColumn(RCColumnParams(k0_n_per_m=cfg.specimen.k0_n_per_m))
+def make_specimen(cfg: ActuatorSlaveConfig, dt_s: float = 1.0) -> RCColumn | LinearSpring:
+    """The emulated specimen; ``dt_s``: the interval between its force() calls (a linear
+    specimen with damping or mass differentiates its deformation)."""
+    sp = cfg.specimen
+    if sp.model == "linear":
+        return LinearSpring(sp.k0_n_per_m, sp.damping_n_s_per_m, sp.mass_kg, dt_s)
+    return RCColumn(RCColumnParams(k0_n_per_m=sp.k0_n_per_m))
 
 
 def make_actuator(cfg: ActuatorSlaveConfig, dt_s: float, seed: int) -> HydraulicActuator:
@@ -81,7 +98,7 @@ class ActuatorLoop:
         self.fault = ""  # set when the plant link fails; the runtime then goes safe
         self.plant = make_actuator(cfg, dti, seed) if self.io is None else None
         self._r_prev = 0.0
-        self.specimen = make_specimen(cfg) if self.io is None else None
+        self.specimen = make_specimen(cfg, dt_s) if self.io is None else None
         self.force_noise = cfg.specimen.force_noise_std_n
         self._rng = random.Random(seed + 1)
         self.y_m = 0.0
