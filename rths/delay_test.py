@@ -27,6 +27,9 @@ from rths.config import Config, load_config
 from rths.metrics import delay_frequency_domain, delay_xcorr
 
 SINE_FREQS_HZ = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0)
+CONVENTION = ("physical delay: the measurement at t_k (reported after the plant ran the step "
+              "that ends at t_k) against the reference for t_k (target k); 0 = perfect "
+              "tracking, positive = the measurement lags")
 AMP_M = 0.002
 RANDOM_BAND_HZ = (0.1, 5.0)
 
@@ -123,7 +126,7 @@ def delay_report(cfg: Config, slave: str = "actuator", freqs_hz=SINE_FREQS_HZ,
            "delay_fd_uncompensated_s": ru["delay_fd_s"], "delay_fd_compensated_s": rc["delay_fd_s"],
            "amp_ratio_uncompensated": ru["amp_ratio"], "amp_ratio_compensated": rc["amp_ratio"]}
     c = cfg.sites[slave].controller
-    report = {"slave": slave, "dt_s": cfg.run.dt_s, "amp_m": amp_m,
+    report = {"slave": slave, "convention": CONVENTION, "dt_s": cfg.run.dt_s, "amp_m": amp_m,
               "controller": c.model_dump(mode="json"), "sine": sine, "random": rnd}
     return report, {"r": r, "y_unc": yu, "y_comp": yc}
 
@@ -145,6 +148,7 @@ def _print(rep: dict) -> None:
                   f"{d['delay_compensated_s'] * 1e3:.1f} / "
                   f"{d['delay_fd_compensated_s'] * 1e3:.1f}",
                   f"{d['amp_ratio_uncompensated']:.3f}", f"{d['amp_ratio_compensated']:.3f}")
+    t.caption = CONVENTION
     Console().print(t)
 
 

@@ -130,7 +130,9 @@ def identify(cfg: Config, slave: str = "actuator", sample_hz: float = 10_000.0) 
     tau = max(pid_only, 0.0)
     with_tau = _with_controller(pid_cfg, slave, tsc_order=1, tsc_tau_s=tau)
     residual = sine_delay(with_tau, slave, 2.0)["delay_xcorr_s"]
-    return {"slave": slave, "method": "tangent at the inflection point", "sample_hz": sample_hz,
+    from rths.delay_test import CONVENTION
+    return {"slave": slave, "convention": CONVENTION,
+            "method": "tangent at the inflection point", "sample_hz": sample_hz,
             "L_s": tan["L_s"], "T_s": tan["T_s"], "gain": tan["gain"], **pid,
             "tsc_tau_s": tau, "pid_only_delay_2hz_s": pid_only,
             "residual_delay_2hz_s": residual,
@@ -142,7 +144,8 @@ def _print(res: dict) -> None:
     from rich.table import Table
 
     ls = res["least_squares"]
-    t = Table(title=f"rths identify — {res['slave']} (step test at {res['sample_hz']:g} Hz)")
+    t = Table(title=f"rths identify — {res['slave']} (step test at {res['sample_hz']:g} Hz)",
+              caption="delays: " + res.get("convention", ""))
     t.add_column("quantity")
     t.add_column("tangent", justify="right")
     t.add_column("least squares", justify="right")

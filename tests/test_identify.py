@@ -59,3 +59,4 @@ def test_cli_writes_json(tmp_path):
     d = json.loads(out.read_text())
     for k in ("L_s", "T_s", "gain", "P", "Ti_s", "Td_s", "tsc_tau_s", "least_squares"):
         assert k in d
+    assert d["convention"].startswith("physical delay: the measurement at t_k")
