@@ -217,8 +217,8 @@ class MasterLoop:
         self.stop_reason: str | None = None  # set from another thread to stop the run
         # the slaves' supervisors: a slave that goes safe on its own stops the run at once;
         # the abort's acknowledgements
-        self.status = StatusWatch(transport, run, on_status=self._on_status)
         self._running = False
+        self.status = StatusWatch(transport, run, on_status=self._on_status)
         self.abort_acks: dict[str, str] = {}
         self.dead: dict[str, int] = {}  # node -> time.time_ns() its liveliness token went
         self._alive: set[str] = set()

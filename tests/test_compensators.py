@@ -94,7 +94,7 @@ def test_ats_in_the_actuator_loop_removes_the_delay():
 
 
 def test_tracker_publishes_terms():
-    tr = Tracker(Config().actuator.controller, DT)
+    tr = Tracker(Config().sites["actuator"].controller, DT)
     u = tr.step(0.001, 0.0)
     assert u == pytest.approx(tr.p + tr.i + tr.d)
     assert tr.ff == 0.001  # first TSC sample has no slope yet

@@ -38,7 +38,8 @@ def test_csv_matches_the_recording(rec, tmp_path):
         rows = list(csv.reader(f))
     header, body = rows[0], rows[1:]
     assert header[:2] == ["t_s [s]", "seq"]
-    assert "master/state.disp_m [m]" in header and "actuator/feedback.force_n [N]" in header
+    # per-DOF / per-site list fields: one column per element, name[i]
+    assert "master/state.disp_m[0] [m]" in header and "actuator/feedback.force_n [N]" in header
     nat = native(rec)
     dt = 0.002
     col = {h: i for i, h in enumerate(header)}
@@ -46,8 +47,9 @@ def test_csv_matches_the_recording(rec, tmp_path):
         seq = int(r[1])
         assert float(r[0]) == seq * dt
         st = nat["master/state"][seq]
-        assert float(r[col["master/state.disp_m [m]"]]) == st["disp_m"]  # bit for bit
-        assert float(r[col["master/state.force_corr_n [N]"]]) == st["force_corr_n"]
+        assert float(r[col["master/state.disp_m[0] [m]"]]) == st["disp_m"][0]  # bit for bit
+        for i in range(2):  # per site: actuator, table
+            assert float(r[col[f"master/state.force_corr_n[{i}] [N]"]]) == st["force_corr_n"][i]
         fb = nat["table/feedback"][seq]
         assert float(r[col["table/feedback.amd_stroke_m [m]"]]) == fb["amd_stroke_m"]
         assert int(r[col["actuator/target.t_ns [ns]"]]) == nat["actuator/target"][seq]["t_ns"]
@@ -66,7 +68,10 @@ def test_mat_matches_the_recording(rec, tmp_path):
     seqs = sorted(nat["master/state"])
     assert np.array_equal(st.seq, seqs)
     assert np.array_equal(st.t_s, np.array(seqs) * 0.002)
-    assert np.array_equal(st.disp_m, [nat["master/state"][s]["disp_m"] for s in seqs])
+    assert np.array_equal(np.ravel(st.disp_m), [nat["master/state"][s]["disp_m"][0]
+                                                for s in seqs])
+    assert np.array_equal(np.asarray(st.rtt_ns).reshape(len(seqs), 2),
+                          [nat["master/state"][s]["rtt_ns"] for s in seqs])
     fb = m["actuator_feedback"]
     assert np.array_equal(fb.force_n, [nat["actuator/feedback"][s]["force_n"] for s in seqs])
     assert st.units.disp_m == "m" and st.units.accel_mps2 == "m/s^2"

@@ -72,14 +72,17 @@ def test_without_correction_the_nonlinear_loop_loses_energy(scale):
 
 def test_an_unstable_test_is_aborted_safely():
     # no compensation (delay 0.042 s: negative damping K tau ~ 1e6 N s/m >> C), no correction,
-    # a linear specimen (no hysteresis to dissipate): the drift grows until the stroke check
+    # a linear specimen (no hysteresis to dissipate): the drift grows until the actuator's
+    # first limit stops the test: its force capacity (500 kN = 40 mm on the specimen) or its
+    # stroke (50 mm)
     s, rec = _run("actuator.controller.enabled=false", "actuator.controller.tsc_order=0",
                   'force_correction.kind="none"', "amd_control.enabled=false",
                   'actuator.specimen.model="linear"')
     assert s["status"] == "aborted"
-    assert "stroke" in s["abort_reason"]
+    assert s["abort_reason"].startswith("actuator")
+    assert "stroke" in s["abort_reason"] or "force" in s["abort_reason"]
     assert s["steps"] < 19000
-    assert abs(rec.x[s["steps"], 0]) > 0.1
+    assert abs(rec.x[s["steps"], 0]) > 0.075  # 7x the drift of the stable test
 
 
 def test_the_amd_limit_sensor_stops_el_centro_80_percent_safely():

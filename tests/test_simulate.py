@@ -48,8 +48,9 @@ def test_simulate_writes_the_same_messages(tmp_path):
     types = {}
     for m in read_messages(tmp_path / "s.mcap"):
         types[m.msg_type] = types.get(m.msg_type, 0) + 1
-    assert types == {"Target": 2 * n, "Feedback": 2 * n, "State": n}
-    assert summary["recording"]["messages"] == 5 * n
+    # per step a Target and a Feedback per site and a State; the run's end as a Control
+    assert types == {"Target": 2 * n, "Feedback": 2 * n, "State": n, "Control": 1}
+    assert summary["recording"]["messages"] == 5 * n + 1
 
 
 def test_cli_simulate_and_unknown_record(tmp_path):
