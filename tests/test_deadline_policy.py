@@ -99,4 +99,8 @@ def test_late_slave_is_counted_then_aborts(pace):
     assert all(not t.is_alive() for t in threads)
     assert reasons["actuator"].startswith("abort") and reasons["table"].startswith("abort")
     assert all(sl.state == "safe" for sl in slaves)
-    assert held.steps_started == n_abort
+    # the held slave started its first step only: what queued behind it while it was held is
+    # a stale backlog its supervisor drops (counted), never executes
+    assert held.steps_started == 1
+    if pace == "realtime":
+        assert slaves[0].dropped >= n_abort - 1

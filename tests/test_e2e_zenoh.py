@@ -86,7 +86,7 @@ def test_afap_runs_are_deterministic(two_afap_runs):
     b = states(two_afap_runs[1][2])
     assert len(a) == len(b) == 3000
     assert a == b  # bit for bit
-    assert max(abs(r[1]) for r in a) > 1e-5  # the structure moved
+    assert max(abs(r[1][0]) for r in a) > 1e-5  # the structure moved
 
 
 def test_killed_slave_aborts_safely_and_leaves_a_readable_recording(tmp_path):
@@ -165,7 +165,7 @@ def test_replay_detects_a_different_model(two_afap_runs, tmp_path):
     src = two_afap_runs[0][2]
     meta = read_metadata(src)
     cfg = _json.loads(meta["config"]["json"])
-    cfg["structure"]["damping_n_s_per_m"] = 250_000.0
+    cfg["model"]["damping_n_s_per_m"] = 250_000.0
     meta["config"]["json"] = _json.dumps(cfg)
     dst = tmp_path / "tampered.mcap"
     with McapLogWriter(dst) as w:
