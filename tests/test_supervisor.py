@@ -89,7 +89,7 @@ def test_lifecycle_is_published(bench):
     assert bench.state() == "running" and bench.rt.steps == 5
     bench.pub.put(encode_control(5, time.time_ns(), "end"))
     bench.th.join(10)
-    assert bench.watch.wait_for(lambda s: s["actuator"].state == "safe", 5)
+    assert bench.watch.wait_for(lambda s: "actuator" in s and s["actuator"].state == "safe", 5)
     states = [s.state for _, s in bench.watch.history]
     order = [s for i, s in enumerate(states) if i == 0 or s != states[i - 1]]
     assert order == ["waiting", "armed", "running", "safing", "safe"]
@@ -116,7 +116,7 @@ def test_stale_target_is_dropped_and_the_slave_goes_safe(bench):
         bench.target()
     # a target sent 5 dt ago (a backlog after a stall): never executed
     bench.target(d=0.001, t_ns=time.time_ns() - 5 * 20_000_000, wait=False)
-    assert bench.watch.wait_for(lambda s: s["actuator"].state == "safe", 5)
+    assert bench.watch.wait_for(lambda s: "actuator" in s and s["actuator"].state == "safe", 5)
     st = bench.watch.latest["actuator"]
     assert st.executed == 3 and bench.rt.dropped_stale == 1
     assert "stale target seq 4" in st.reason
@@ -132,7 +132,7 @@ def test_out_of_order_target_is_dropped(bench):
     bench.arm()
     bench.target()
     bench.target(seq=3, wait=False)  # 2 is missing
-    assert bench.watch.wait_for(lambda s: s["actuator"].state == "safe", 5)
+    assert bench.watch.wait_for(lambda s: "actuator" in s and s["actuator"].state == "safe", 5)
     assert bench.rt.steps == 1 and bench.rt.dropped_order == 1
     assert "out of order" in bench.watch.latest["actuator"].reason
 
@@ -142,7 +142,7 @@ def test_watchdog_in_steps_of_dt(bench):
     for _ in range(3):
         bench.target()
     t_last = time.time_ns()
-    assert bench.watch.wait_for(lambda s: s["actuator"].state in ("safing", "safe"), 5)
+    assert bench.watch.wait_for(lambda s: "actuator" in s and s["actuator"].state in ("safing", "safe"), 5)
     ms = (bench.rt.t_safing_ns - t_last) * 1e-6
     wd = bench.cfg.safety.watchdog_steps * bench.cfg.run.dt_s * 1e3
     assert wd <= ms <= wd + bench.cfg.run.dt_s * 1e3 + 5, ms  # + one step (+ 5 ms scheduling)
@@ -156,7 +156,7 @@ def test_afap_watchdog_uses_afap_timeout():
         b.target()
         time.sleep(0.15)  # 75 dt: long past watchdog_steps, still inside afap_timeout_s
         assert b.state() == "running"
-        assert b.watch.wait_for(lambda s: s["actuator"].state == "safe", 5)
+        assert b.watch.wait_for(lambda s: "actuator" in s and s["actuator"].state == "safe", 5)
     finally:
         b.close()
 

@@ -109,11 +109,14 @@ def test_stopped_slave_executes_none_of_its_backlog(tmp_path):
     fb = n.z.subscribe(keys.feedback(n.run, "actuator"), capacity=100_000)
     try:
         n.wait_step(500)
+        # this test's own session sees both supervisors before the fault (the master stops the
+        # run as soon as the actuator goes safe, and the nodes then leave)
+        assert n.watch.wait_for(lambda s: all(x in s for x in SLAVES), 30), n.watch.latest
         act = n.p["actuator"]
         act.send_signal(signal.SIGSTOP)
         time.sleep(0.5)
         act.send_signal(signal.SIGCONT)
-        assert n.watch.wait_for(lambda s: s["actuator"].state == "safe", 30), n.watch.latest
+        assert n.watch.wait_for(lambda s: "actuator" in s and s["actuator"].state == "safe", 30), n.watch.latest
         time.sleep(0.3)
         while (rx := tgt.try_recv()) is not None:
             m = decode(rx.payload, expect=Targets.TYPE_ID)
@@ -133,7 +136,9 @@ def test_stopped_slave_executes_none_of_its_backlog(tmp_path):
               f"{st.reason!r}")
         assert late == []  # zero stale targets executed
         assert st.dropped >= 50  # the backlog (0.5 s at 500 Hz ~ 250 targets) was counted
-        assert st.executed == len(answered) and after < max(sent) - 50
+        # targets run in seq order from 1, so the last answered seq is the count executed (this
+        # test's session may join after the first feedbacks)
+        assert st.executed == after and after < max(sent) - 50
         # whichever the slave noticed first after SIGCONT: the stale backlog or its watchdog
         assert "stale" in st.reason or "watchdog" in st.reason
     finally:
