@@ -316,7 +316,8 @@ def test_rogues_change_nothing_states_bit_identical(runs):
     assert states == runs["secure"][2]
     for slave in ("actuator", "table"):
         log = open(f"{s['run_dir']}/logs/{slave}.log").read()
-        assert "end; 1000 steps, 0 rejected messages" in log, log
+        assert "end; 1000 steps, 0 refused, 0 dropped" in log, log
+        assert "0 rejected messages" in log, log
 
 
 def test_10_mb_puts_on_a_target_key_change_nothing(runs):

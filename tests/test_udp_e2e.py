@@ -88,10 +88,12 @@ def test_too_many_misses_abort_the_test_by_policy(tmp_path):
 
 def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path):
     # realtime, the lab's case: the UDP wait is the default half inner step (1 ms); the
-    # master tolerates 50 misses in a row as `make demo-realtime` does on this shared VM (in
-    # afap it would abort only after max_consecutive_misses x afap_timeout_s)
+    # master and the slaves' supervisors tolerate 50 steps of this shared VM's stalls, as
+    # `make demo-realtime` does
     c = with_udp_loopback(with_loopback_ports(cfg(tmp_path, "run.duration_s=60",
-                                                  "timing.max_consecutive_misses=50")),
+                                                  "timing.max_consecutive_misses=50",
+                                                  "safety.watchdog_steps=50",
+                                                  "safety.fresh_steps=50")),
                           ["actuator"])
     cfg_path = tmp_path / "config.json"
     cfg_path.write_text(c.model_dump_json())
@@ -142,9 +144,11 @@ def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path
     assert t_slave < 5.0, t_slave
     assert t_master < 10.0, (t_slave, t_master)
     # in steps (2 ms each on the realtime clock): 10 held inner steps, then the slave stops
-    # answering; 50 steps later the master aborts
+    # answering and reports safing; the master stops on that Status within a few steps (not
+    # after its 50 misses), and says why
     slave_steps = int(re.search(r"; (\d+) steps, ", alog).group(1))
-    assert s["steps"] == slave_steps + 50
+    assert slave_steps < s["steps"] <= slave_steps + 10
+    assert "actuator went safe: plant fault" in s["abort_reason"], s["abort_reason"]
     print(f"\nkilled controller: slave safe after {t_slave * 1e3:.0f} ms, master aborted after "
           f"{t_master * 1e3:.0f} ms (process exits included); last measurement at step "
           f"{slave_steps - 10}, slave safe at {slave_steps}, master abort at {s['steps']}")
