@@ -142,7 +142,8 @@ def test_watchdog_in_steps_of_dt(bench):
     for _ in range(3):
         bench.target()
     t_last = time.time_ns()
-    assert bench.watch.wait_for(lambda s: "actuator" in s and s["actuator"].state in ("safing", "safe"), 5)
+    assert bench.watch.wait_for(
+        lambda s: "actuator" in s and s["actuator"].state in ("safing", "safe"), 5)
     ms = (bench.rt.t_safing_ns - t_last) * 1e-6
     wd = bench.cfg.safety.watchdog_steps * bench.cfg.run.dt_s * 1e3
     assert wd <= ms <= wd + bench.cfg.run.dt_s * 1e3 + 5, ms  # + one step (+ 5 ms scheduling)

@@ -116,7 +116,8 @@ def test_stopped_slave_executes_none_of_its_backlog(tmp_path):
         act.send_signal(signal.SIGSTOP)
         time.sleep(0.5)
         act.send_signal(signal.SIGCONT)
-        assert n.watch.wait_for(lambda s: "actuator" in s and s["actuator"].state == "safe", 30), n.watch.latest
+        assert n.watch.wait_for(
+            lambda s: "actuator" in s and s["actuator"].state == "safe", 30), n.watch.latest
         time.sleep(0.3)
         while (rx := tgt.try_recv()) is not None:
             m = decode(rx.payload, expect=Targets.TYPE_ID)
