@@ -23,9 +23,11 @@ def zenoh_version() -> str:
         return "?"
 
 
-def zenoh_config(listen: list[str], connect: list[str]) -> zenoh.Config:
+def zenoh_config(listen: list[str], connect: list[str], mode: str = "peer") -> zenoh.Config:
+    """``mode``: "peer" (every node listens and connects to the others), "client" (connects to
+    a router only) or "router" (``open_router``)."""
     conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("listen/endpoints", json.dumps(listen))
     conf.insert_json5("connect/endpoints", json.dumps(connect))
     conf.insert_json5("scouting/multicast/enabled", "false")
@@ -121,8 +123,9 @@ class _ZPublisher:
 class ZenohTransport:
     """One Zenoh session per node. Use as a context manager so the session is always closed."""
 
-    def __init__(self, listen: list[str], connect: list[str]) -> None:
-        self.session = zenoh.open(zenoh_config(listen, connect))
+    def __init__(self, listen: list[str], connect: list[str], mode: str = "peer") -> None:
+        self.session = zenoh.open(zenoh_config(listen, connect, mode))
+        self._owns_session = True
         self._entities: list = []
         self._channels: list[_ZChannel] = []
 
@@ -150,6 +153,30 @@ class ZenohTransport:
         ch = _ZChannel(self.session, sub, key_expr)
         self._channels.append(ch)
         return ch
+
+    def scope(self) -> ZenohTransport:
+        """A transport on the same session whose ``close()`` undeclares only what was declared
+        through it (a daemon's per-run entities); the session stays open."""
+        sc = object.__new__(ZenohTransport)
+        sc.session = self.session
+        sc._owns_session = False
+        sc._entities = []
+        sc._channels = []
+        return sc
+
+    def serve_pattern(self, key_expr: str,
+                      reply: Callable[[str], tuple[str, bytes] | None]) -> None:
+        """A queryable on a key expression with wildcards: ``reply(query_key_expr)`` returns
+        the (concrete key, payload) to answer with, or None to stay silent."""
+        def on_query(query: zenoh.Query) -> None:
+            try:
+                r = reply(str(query.key_expr))
+                if r is not None:
+                    query.reply(r[0], r[1])
+            except Exception:
+                pass
+
+        self._entities.append(self.session.declare_queryable(key_expr, on_query))
 
     def serve(self, key: str, reply: Callable[[], bytes]) -> None:
         def on_query(query: zenoh.Query) -> None:
@@ -192,6 +219,8 @@ class ZenohTransport:
             except Exception:
                 pass
         self._entities.clear()
+        if not self._owns_session:
+            return
         try:
             self.session.close()
         except Exception:
@@ -204,3 +233,30 @@ def open_node(node: str, endpoints: dict[str, str]) -> ZenohTransport:
         raise ValueError(f"no endpoint configured for node {node!r}")
     others = [ep for n, ep in endpoints.items() if n != node]
     return ZenohTransport([endpoints[node]], others)
+
+
+def open_network(node: str, network) -> ZenohTransport:
+    """Open ``node``'s session as ``rths.config.NetworkConfig`` says: peer mode over the
+    endpoints (``open_node``), or client mode connected to the routers in ``network.connect``
+    (the node listens on nothing)."""
+    if network.mode == "client":
+        return ZenohTransport([], list(network.connect), mode="client")
+    return open_node(node, network.endpoints)
+
+
+class Router:
+    """A Zenoh router (``rths router``): forwards between client-mode nodes; holds no state of
+    a test. Multicast scouting off, gossip of its own links only."""
+
+    def __init__(self, listen: list[str], connect: list[str] | None = None) -> None:
+        conf = zenoh_config(listen, list(connect or []), mode="router")
+        self.session = zenoh.open(conf)
+
+    def zid(self) -> str:
+        return str(self.session.info.zid())
+
+    def close(self) -> None:
+        try:
+            self.session.close()
+        except Exception:
+            pass

@@ -70,7 +70,8 @@ class RecorderStats:
 class Recorder:
     def __init__(self, transport: Transport, run: str, path: Path, metadata: dict[str, dict],
                  config_hash: str, *, idle_after_end_s: float = 0.5,
-                 capacity: int = 200_000, key_expr: str | None = None) -> None:
+                 capacity: int = 200_000, key_expr: str | None = None,
+                 serve_hello: bool = True) -> None:
         self.t = transport
         self.run_id = run
         self.path = Path(path)
@@ -92,7 +93,8 @@ class Recorder:
         # everything of the run (recording.mode = "all"), or the master's streams only, where
         # the master forwards each step's exchange in a Bundle (recording.mode = "bundle")
         self.chan = transport.subscribe(key_expr or keys.all_of_run(run), capacity=capacity)
-        transport.serve(keys.hello(run, "recorder"), self._hello)
+        if serve_hello:  # a daemon's hello is served by its rths.daemon.RunLobby instead
+            transport.serve(keys.hello(run, "recorder"), self._hello)
         transport.liveliness(keys.alive(run, "recorder"))
 
     def _hello(self) -> bytes:

@@ -3,7 +3,10 @@
     rths run CONFIG [--pace afap|realtime] [--out FILE.mcap] [--summary FILE.json] [--set k=v]
     rths simulate CONFIG [--out FILE.mcap] [--summary FILE.json] [--set k=v]
     rths config show CONFIG [--set k=v] | rths config schema
-    rths node master|recorder|SITE CONFIG --run-id ID ...   (one node, one machine)
+    rths node master|recorder|SITE CONFIG [--run-id ID] [--once] ...   (a node daemon)
+    rths master CONFIG [--run-id ID] [--pace ...]   (a test against waiting node daemons)
+    rths router --listen tcp/0.0.0.0:7447 [--insecure]   (a Zenoh router between labs)
+    rths status NODE CONFIG [--connect EP]   (a node's state; exit 0 if it answers)
     rths identify CONFIG [--slave actuator|table] [--json F] | rths delay CONFIG [--json F]
     rths modal CONFIG [--json F]   (periods, mode shapes, damping ratios of the model)
     rths latency --serve --listen EP --name NODE | rths latency --connect EP ... [--rate HZ]
@@ -66,9 +69,11 @@ def _print_summary(s: dict) -> None:
                   f"{lat['rtt_p999_ms']:.3f} / {lat['rtt_max_ms']:.3f} ms")
         t.add_row("deadline misses", str(lat["deadline_misses"]))
     r = s.get("recording", {})
-    if r:
+    if r and "messages" in r:
         t.add_row("recording", f"{r.get('path')} ({r.get('messages')} msgs, "
                                f"{r.get('lost')} lost)")
+    elif r:
+        t.add_row("recording", f"{r.get('path')} (on {r.get('host')})")
     if "wall_s" in s:
         t.add_row("wall time", f"{s['wall_s']:.1f} s ({s.get('realtime_factor', 0):.2f}x "
                                f"real time)")
@@ -135,19 +140,102 @@ def cmd_node(args: argparse.Namespace) -> int:
         eps = dict(cfg.network.endpoints)
         eps[node] = ep
         cfg = cfg.model_copy(update={"network": cfg.network.model_copy(update={"endpoints": eps})})
+    from rths.events import EventLog
+    events = EventLog(args.role, args.log_format)
     if args.role not in ("master", "recorder"):
         if args.role not in cfg.sites:
             raise ConfigError(f"node {args.role!r}: not a site of this config (sites: "
                               f"{', '.join(cfg.site_names())}; or master, recorder)")
         return nodes.run_slave(args.role, cfg, args.run_id,
                                Path(args.plant_stats) if args.plant_stats else None,
-                               pace=args.pace)
+                               pace=args.pace, once=args.once, events=events)
     if args.role == "recorder":
-        out = Path(args.out or Path(cfg.run.out_dir) / args.run_id / "recording.mcap")
-        return nodes.run_recorder(cfg, args.run_id, out, Path(args.stats) if args.stats else None)
+        out = Path(args.out) if args.out else None
+        if out is None and args.once and args.run_id:  # today's one-shot layout
+            out = Path(cfg.run.out_dir) / args.run_id / "recording.mcap"
+        return nodes.run_recorder(cfg, args.run_id, out, Path(args.stats) if args.stats else None,
+                                  out_dir=Path(args.out_dir) if args.out_dir else None,
+                                  once=args.once, events=events)
+    if args.progress == "bar":
+        return _master_with_display(cfg, args, events)
     need = tuple(n for n in (*cfg.site_names(), "recorder") if n not in args.without)
-    return nodes.run_master(cfg, args.run_id, Path(args.summary) if args.summary else None,
-                            pace=args.pace, progress=args.progress, need=need)
+    return nodes.run_master(cfg, args.run_id or _new_run_id(cfg),
+                            Path(args.summary) if args.summary else None,
+                            pace=args.pace, progress=args.progress, need=need, events=events)
+
+
+def _new_run_id(cfg: Config) -> str:
+    from rths.orchestrate import new_run_id
+    return new_run_id(cfg.run.name)
+
+
+def _master_with_display(cfg: Config, args: argparse.Namespace, events) -> int:
+    """A master against waiting daemons, shown as ``rths run`` shows a test: progress bar,
+    summary table, figures (when the recording is on this machine)."""
+    from rths import nodes
+    from rths.orchestrate import Progress
+    from rths_master.ground import prepare_ground
+
+    run_id = args.run_id or _new_run_id(cfg)
+    summary_path = Path(args.summary) if args.summary else None
+    need = tuple(n for n in (*cfg.site_names(), "recorder") if n not in args.without)
+    prog = Progress(len(prepare_ground(cfg)[0]) - 1)
+    try:
+        code, summary = nodes.run_master_test(cfg, run_id, summary_path, pace=args.pace,
+                                              need=need, progress=prog.update, events=events)
+    finally:
+        prog.stop()
+    _print_summary(summary)
+    rec = summary.get("recording") or {}
+    if not args.no_report and summary.get("steps", 0) > 10 and rec.get("path"):
+        _report_when_closed(Path(rec["path"]), rec.get("host"))
+    if summary_path:
+        print(f"summary: {summary_path}", file=sys.stderr)
+    return code
+
+
+def _report_when_closed(mcap: Path, host: str | None, wait_s: float = 10.0) -> None:
+    """Figures of the recording once the recorder has closed it (its statistics file, or a
+    readable summary section, appears); skipped when the recorder is on another machine."""
+    import socket
+    import time
+
+    from recordings.report import make_report
+    if host and host != socket.gethostname() or not mcap.parent.exists():
+        print(f"figures: the recording is on {host}: rths report {mcap} there",
+              file=sys.stderr)
+        return
+    t_end = time.monotonic() + wait_s
+    while True:
+        try:
+            figs = make_report(mcap)
+            print("figures: " + ", ".join(str(f) for f in figs), file=sys.stderr)
+            return
+        except Exception as exc:  # still being closed, or unreadable: the run's result stands
+            if time.monotonic() > t_end:
+                print(f"rths: no figures: {exc}", file=sys.stderr)
+                return
+            time.sleep(0.3)
+
+
+def cmd_master(args: argparse.Namespace) -> int:
+    args.role = "master"
+    args.endpoint = getattr(args, "endpoint", [])
+    args.progress = "bar"
+    return cmd_node(args)
+
+
+def cmd_router(args: argparse.Namespace) -> int:
+    from rths.router import run_router
+    return run_router(args.listen, args.connect, insecure=args.insecure,
+                      log_format=args.log_format)
+
+
+def cmd_status(args: argparse.Namespace) -> int:
+    from rths.node_status import query_status
+    cfg = _load(args)
+    return query_status(cfg, args.node, run_id=args.run_id, connect=args.connect,
+                        timeout_s=args.timeout, as_json=args.json)
 
 
 def cmd_info(args: argparse.Namespace) -> int:
@@ -190,6 +278,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0 if ok else 2
 
 
+def _log_format(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--log-format", choices=("text", "json"), default="text",
+                   help="stderr: one line per event, text or JSON (ts, node, event, fields)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="rths", description="Real-time hybrid simulation runtime")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -223,18 +316,61 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("role", metavar="NODE",
                    help="master, recorder, or a site name of the config (actuator, table, ...)")
     _common(p)
-    p.add_argument("--run-id", required=True, help="same on every node of the test")
+    p.add_argument("--run-id", help="slaves, recorder: serve this run only (default: any "
+                   "master's run); master: the run's id (default: a new one)")
+    p.add_argument("--once", action="store_true",
+                   help="slaves, recorder: end after one test (default: stay up and serve the "
+                        "next master)")
     p.add_argument("--endpoint", action="append", default=[], metavar="NODE=ENDPOINT",
                    help="override one node's endpoint, e.g. actuator=tcp/10.0.0.2:7448")
     p.add_argument("--pace", choices=("afap", "realtime"))
     p.add_argument("--summary", help="master: summary JSON path")
-    p.add_argument("--progress", choices=("jsonl", "none"), default="none")
+    p.add_argument("--progress", choices=("jsonl", "none", "bar"), default="none",
+                   help="master: JSON lines on stdout, none, or the bar + table of rths run")
+    p.add_argument("--no-report", action="store_true", help="master with --progress bar: no "
+                   "figures")
     p.add_argument("--without", action="append", default=[], choices=("recorder",),
                    help="master: do not wait for this node")
-    p.add_argument("--out", help="recorder: MCAP path")
+    p.add_argument("--out", help="recorder: one test into this MCAP (implies --once)")
+    p.add_argument("--out-dir", help="recorder daemon: one <run id>.mcap per test here "
+                   "(default: run.out_dir)")
     p.add_argument("--stats", help="recorder: statistics JSON path")
     p.add_argument("--plant-stats", help="slave with plant.kind = udp: link statistics JSON path")
+    _log_format(p)
     p.set_defaults(fn=cmd_node)
+
+    p = sub.add_parser("master", help="run one test against waiting node daemons: progress, "
+                                      "summary table and figures as rths run")
+    _common(p)
+    p.add_argument("--run-id", help="the run's id (default: <run.name>-<time>-<pid>)")
+    p.add_argument("--pace", choices=("afap", "realtime"))
+    p.add_argument("--summary", help="summary JSON path")
+    p.add_argument("--without", action="append", default=[], choices=("recorder",),
+                   help="do not wait for this node")
+    p.add_argument("--no-report", action="store_true", help="skip the figures")
+    _log_format(p)
+    p.set_defaults(fn=cmd_master)
+
+    p = sub.add_parser("router", help="a Zenoh router between labs (nodes in client mode)")
+    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="e.g. tcp/0.0.0.0:7447 (repeatable)")
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="another router to link with (repeatable)")
+    p.add_argument("--insecure", action="store_true",
+                   help="accept listening on a non-loopback address without TLS")
+    _log_format(p)
+    p.set_defaults(fn=cmd_router)
+
+    p = sub.add_parser("status", help="a node's state (waiting, armed, running, safe, busy); "
+                                      "exit 0 if it answers (container healthchecks)")
+    p.add_argument("node", help="a site name, recorder or master")
+    _common(p)
+    p.add_argument("--run-id", help="ask within this run (default: any)")
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="where to ask (default: the config's routers, or the node's endpoint)")
+    p.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for the answer")
+    p.add_argument("--json", action="store_true", help="print the answer as JSON")
+    p.set_defaults(fn=cmd_status)
 
     from rths.delay_test import add_delay_parser
     from rths.identify import add_identify_parser

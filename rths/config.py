@@ -392,7 +392,15 @@ def default_endpoints(nodes: list[str]) -> dict[str, str]:
 
 
 class NetworkConfig(_Frozen):
-    """Zenoh peer mode, explicit endpoints, multicast scouting off."""
+    """Zenoh, multicast scouting off: peer mode over explicit endpoints (one LAN), or client
+    mode through routers (``rths router``; labs on different networks, NAT)."""
+
+    mode: Literal["peer", "client"] = Field(
+        "peer", description="peer: each node listens on its endpoint and connects to the others; "
+        "client: each node connects to the routers in `connect` and listens on nothing")
+    connect: list[str] = Field(
+        default_factory=list, description="client mode: router endpoints, e.g. "
+        "[\"tcp/router.lab:7447\"] (the first that answers is used)")
 
     endpoints: dict[str, str] = Field(
         default_factory=lambda: default_endpoints(["master", "actuator", "table", "recorder"]),
@@ -407,6 +415,15 @@ class NetworkConfig(_Frozen):
             if "/" not in ep:
                 raise ValueError(f"{node}: endpoint {ep!r} is not of the form proto/host:port")
         return v
+
+    @model_validator(mode="after")
+    def _client_needs_router(self) -> NetworkConfig:
+        if self.mode == "client" and not self.connect:
+            raise ValueError("mode = \"client\" needs the router endpoints in network.connect")
+        for ep in self.connect:
+            if "/" not in ep:
+                raise ValueError(f"connect: endpoint {ep!r} is not of the form proto/host:port")
+        return self
 
 
 class RecordingConfig(_Frozen):

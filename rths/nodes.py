@@ -10,9 +10,12 @@ from __future__ import annotations
 import json
 import os
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 from rths.config import Config, config_hash
+from rths.events import EventLog
 from rths.process import run_with_signals
 
 
@@ -20,68 +23,135 @@ def _log(node: str, msg: str) -> None:
     print(f"[{node}] {msg}", file=sys.stderr, flush=True)
 
 
-def run_slave(node: str, cfg: Config, run_id: str, plant_stats: Path | None = None,
-              pace: str | None = None) -> int:
-    from protocol.zenoh_transport import open_node
-    from rths.site_loops import make_loop
-    from rths.slave_runtime import SlaveRuntime
+class _SlaveSession:
+    """One test of a slave daemon: a fresh loop (emulator, or a probed UDP link) and its
+    supervisor on a scope of the daemon's session (``rths.daemon.RunSession``)."""
 
+    def __init__(self, node: str, cfg: Config, run_id: str, scope, pace: str | None,
+                 events: EventLog, plant_stats: Path | None) -> None:
+        from rths.site_loops import make_loop
+        from rths.slave_runtime import SlaveRuntime
+
+        self.scope = scope
+        self.events = events
+        self.plant_stats = plant_stats
+        self.loop = make_loop(cfg, node)
+        self.rt = SlaveRuntime(node, run_id, self.loop, scope, config_hash(cfg),
+                               site_index=cfg.site_names().index(node), safety=cfg.safety,
+                               pace=pace or cfg.run.pace,
+                               afap_timeout_s=cfg.timing.afap_timeout_s, log=events.log,
+                               nice=cfg.timing.nice, cpus=cfg.timing.cpus, serve_hello=False)
+
+    def hello(self) -> bytes:
+        return self.rt._hello()
+
+    def state(self) -> str:
+        return self.rt.state
+
+    def run(self) -> str:
+        return self.rt.serve_forever()
+
+    def stop(self, reason: str) -> None:
+        self.rt.stop(reason)
+
+    def close(self) -> None:
+        self.rt.publish_status()  # the final state once more before the keys go away
+        self.scope.close()
+        if self.loop.io is not None:
+            st = self.loop.io.stats()
+            self.events.event("udp_plant", **st)
+            self.loop.io.close()
+            if self.plant_stats:
+                _write(self.plant_stats, st)
+
+
+def _probe_plant(cfg: Config, node: str, events: EventLog) -> bool:
+    """A lab controller over UDP must answer before the daemon offers itself to a master."""
+    site = cfg.sites[node]
+    if site.plant.kind != "udp":
+        return True
+    from rths.site_loops import make_loop
+    from rths.udp_plant import PlantLinkError
+    loop = make_loop(cfg, node)
+    try:
+        loop.io.probe(cfg.timing.handshake_timeout_s)
+    except PlantLinkError as exc:
+        events.event("plant_error", str(exc))
+        return False
+    finally:
+        loop.io.close()
+    events.event("plant_ok", f"lab controller at {loop.io.address} answers")
+    return True
+
+
+def run_slave(node: str, cfg: Config, run_id: str | None, plant_stats: Path | None = None,
+              pace: str | None = None, once: bool = False,
+              events: EventLog | None = None) -> int:
+    """A slave daemon (``rths.daemon``): serves one test after another until SIGINT/SIGTERM
+    (exit 0), or one test with ``once`` (exit 0 on its end, 2 on an abort). ``run_id``: serve
+    that run only; None: any master's run."""
+    from protocol.zenoh_transport import open_network
+    from rths.daemon import Daemon, RunLobby
+
+    events = events or EventLog(node)
     if node not in cfg.sites:
         raise ValueError(f"unknown site {node!r}: the config's sites are "
                          f"{', '.join(cfg.site_names())}")
-    loop = make_loop(cfg, node)
-    if loop.io is not None:  # a lab controller over UDP: it must answer before the test
-        from rths.udp_plant import PlantLinkError
-        try:
-            loop.io.probe(cfg.timing.handshake_timeout_s)
-        except PlantLinkError as exc:
-            _log(node, str(exc))
-            return 1
-        _log(node, f"lab controller at {loop.io.address} answers")
-    with open_node(node, cfg.network.endpoints) as t:
-        rt = SlaveRuntime(node, run_id, loop, t, config_hash(cfg),
-                          site_index=cfg.site_names().index(node), safety=cfg.safety,
-                          pace=pace or cfg.run.pace, afap_timeout_s=cfg.timing.afap_timeout_s,
-                          nice=cfg.timing.nice, cpus=cfg.timing.cpus)
+    if not _probe_plant(cfg, node, events):
+        return 1
+    with open_network(node, cfg.network) as t:
+        lobby = RunLobby(t, node, config_hash(cfg), fixed_run=run_id)
+        daemon = Daemon(lobby, lambda run: _SlaveSession(node, cfg, run, t.scope(), pace,
+                                                         events, plant_stats),
+                        once=once, log=events.event)
 
         def stop(sig: str) -> None:
-            _log(node, f"{sig}: stopping")
-            rt.stop(f"stopped by {sig}")
+            events.event("signal", signal=sig)
+            daemon.stop(f"stopped by {sig}")
 
-        reason = run_with_signals(rt.serve_forever, stop)
-    if loop.io is not None:
-        st = loop.io.stats()
-        _log(node, f"udp plant {json.dumps(st)}")
-        loop.io.close()
-        if plant_stats:
-            _write(plant_stats, st)
-    return 0 if reason == "end" else 2
+        reason = run_with_signals(daemon.serve, stop)
+    if once:
+        return 0 if reason == "end" else 2
+    return 0
 
 
 MASTER_GONE_GRACE_S = 0.5  # recorder: drain this long after the master's liveliness is lost
 
 
-def run_recorder(cfg: Config, run_id: str, out: Path, stats_path: Path | None) -> int:
-    import threading
+def recording_path(out_dir: Path, run_id: str) -> Path:
+    """``<out_dir>/<run_id>.mcap``, or ``<run_id>.<n>.mcap`` for the n-th run of the same id."""
+    path = Path(out_dir) / f"{run_id}.mcap"
+    n = 1
+    while path.exists():
+        path = Path(out_dir) / f"{run_id}.{n}.mcap"
+        n += 1
+    return path
 
-    from protocol import keys
-    from protocol.zenoh_transport import open_node
-    from recordings.recorder import Recorder, host_metadata, write_stats
-    from rths.preflight import check_writable
 
-    check_writable(out, *([stats_path] if stats_path else []))  # before the handshake, not after
-    try:
-        os.nice(10)  # the recorder must never take the CPU from the step loop (DESIGN.md 4)
-    except OSError:
-        pass
-    meta = {
-        "config": {"json": cfg.model_dump_json(), "hash": config_hash(cfg)},
-        "run": {"run_id": run_id, "name": cfg.run.name, "pace": cfg.run.pace},
-        "host": host_metadata(),
-    }
-    with open_node("recorder", cfg.network.endpoints) as t:
+class _RecorderSession:
+    """One run of the recorder daemon: a Recorder on a scope of the daemon's session, closing
+    its file on the master's end/abort or 0.5 s after the master's liveliness is gone."""
+
+    def __init__(self, cfg: Config, run_id: str, scope, out: Path, stats_path: Path | None,
+                 events: EventLog) -> None:
+        import threading
+
+        from protocol import keys
+        from recordings.recorder import Recorder, host_metadata
+
+        self.scope = scope
+        self.out = out
+        self.stats_path = stats_path
+        self.events = events
+        meta = {
+            "config": {"json": cfg.model_dump_json(), "hash": config_hash(cfg)},
+            "run": {"run_id": run_id, "name": cfg.run.name, "pace": cfg.run.pace},
+            "host": host_metadata(),
+        }
         key_expr = (f"rths/{run_id}/master/**" if cfg.recording.mode == "bundle" else None)
-        rec = Recorder(t, run_id, out, meta, config_hash(cfg), key_expr=key_expr)
+        rec = Recorder(scope, run_id, out, meta, config_hash(cfg), key_expr=key_expr,
+                       serve_hello=False)
+        self.rec = rec
         seen = threading.Event()
 
         def master_alive(key: str, alive: bool) -> None:
@@ -92,52 +162,136 @@ def run_recorder(cfg: Config, run_id: str, out: Path, stats_path: Path | None) -
             elif seen.is_set() and not rec.stats.end:
                 def gone() -> None:
                     if not rec.stats.end:
-                        _log("recorder", "master gone (liveliness lost): closing the recording")
+                        events.event("master_gone", "master gone (liveliness lost): closing "
+                                     "the recording")
                         rec.stats.end = "master gone"
                         rec.stop()
                 threading.Timer(MASTER_GONE_GRACE_S, gone).start()
 
-        t.watch_liveliness(keys.alive(run_id, "master"), master_alive)
+        scope.watch_liveliness(keys.alive(run_id, "master"), master_alive)
+
+    def hello(self) -> bytes:
+        return self.rec._hello()
+
+    def state(self) -> str:
+        return "running" if self.rec.stats.messages else "waiting"
+
+    def run(self) -> str:
+        from recordings.recorder import write_stats
+        stats = self.rec.run()
+        if self.stats_path:
+            write_stats(stats, self.stats_path)
+        self.events.event("recording_closed", path=str(self.out), messages=stats.messages,
+                          lost=stats.lost, invalid=stats.invalid, end=stats.end)
+        return stats.end
+
+    def stop(self, reason: str) -> None:
+        self.rec.stats.end = self.rec.stats.end or reason
+        self.rec.stop()
+
+    def close(self) -> None:
+        self.scope.close()
+
+
+def run_recorder(cfg: Config, run_id: str | None, out: Path | None, stats_path: Path | None,
+                 out_dir: Path | None = None, once: bool = False,
+                 events: EventLog | None = None) -> int:
+    """The recorder: one MCAP per run. With ``out`` one run into that file (``once``); else a
+    daemon writing ``<out_dir>/<run id>.mcap`` (``recording_path``) for every run."""
+    from protocol.zenoh_transport import open_network
+    from rths.daemon import Daemon, RunLobby
+    from rths.preflight import check_writable
+
+    events = events or EventLog("recorder")
+    if out is not None:
+        once = True
+        check_writable(out, *([stats_path] if stats_path else []))  # before the handshake
+    else:
+        out_dir = Path(out_dir or cfg.run.out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        check_writable(out_dir / ".rths-write-test")
+    try:
+        os.nice(10)  # the recorder must never take the CPU from the step loop (DESIGN.md 4)
+    except OSError:
+        pass
+
+    def start(run: str) -> _RecorderSession:
+        path = out if out is not None else recording_path(out_dir, run)
+        stats = stats_path if out is not None else path.with_suffix(".stats.json")
+        return _RecorderSession(cfg, run, t.scope(), path, stats, events)
+
+    with open_network("recorder", cfg.network) as t:
+        lobby = RunLobby(t, "recorder", config_hash(cfg), fixed_run=run_id)
+        daemon = Daemon(lobby, start, once=once, log=events.event)
 
         def stop(sig: str) -> None:
-            rec.stats.end = f"signal {sig}"
-            rec.stop()
+            events.event("signal", signal=sig)
+            daemon.stop(f"signal {sig}")
 
-        stats = run_with_signals(rec.run, stop)
-    if stats_path:
-        write_stats(stats, stats_path)
-    _log("recorder", f"{stats.messages} messages, {stats.lost} lost, {stats.invalid} invalid "
-         f"-> {out} ({stats.end})")
+        run_with_signals(daemon.serve, stop)
     return 0
 
 
 def run_master(cfg: Config, run_id: str, summary_path: Path | None, pace: str | None = None,
-               progress: str = "jsonl", need: tuple[str, ...] | None = None) -> int:
-    from protocol.zenoh_transport import open_node
+               progress: str = "jsonl", need: tuple[str, ...] | None = None,
+               events: EventLog | None = None) -> int:
+    """``rths node master``: one test; progress as JSON lines on stdout (``rths run`` reads
+    them) or none."""
+    from rths_master.loop import dump_progress_jsonl
+    code, _ = run_master_test(cfg, run_id, summary_path, pace=pace, need=need,
+                              progress=dump_progress_jsonl if progress == "jsonl" else None,
+                              events=events)
+    return code
+
+
+def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
+                    pace: str | None = None, need: tuple[str, ...] | None = None,
+                    progress: Callable[[dict], None] | None = None,
+                    events: EventLog | None = None) -> tuple[int, dict]:
+    """A master against waiting nodes: says at once which nodes it waits for and when each
+    answers, runs the test, returns (exit code, summary). The recorder's hello names its file
+    (``summary["recording"]["path"]``, on ``["host"]``)."""
+    from protocol.zenoh_transport import open_network
     from rths.preflight import check_writable
     from rths_master.core import StepCore
     from rths_master.ground import prepare_ground
-    from rths_master.loop import HandshakeError, MasterLoop, dump_progress_jsonl
+    from rths_master.loop import HandshakeError, MasterLoop
     from rths_master.summary import build_summary
 
+    events = events or EventLog("master")
     if summary_path:
         check_writable(Path(summary_path))  # at once, not after the whole test
     pace = pace or cfg.run.pace
     ag, zg = prepare_ground(cfg)
     core = StepCore(cfg, ag, zg)
-    with open_node("master", cfg.network.endpoints) as t:
-        loop = MasterLoop(cfg, core, t, run_id, config_hash(cfg), pace=pace,
-                          progress=dump_progress_jsonl if progress == "jsonl" else None)
+    need = tuple(need) if need is not None else (*cfg.site_names(), "recorder")
+    with open_network("master", cfg.network) as t:
+        loop = MasterLoop(cfg, core, t, run_id, config_hash(cfg), pace=pace, progress=progress)
+        events.event("waiting_for", f"run {run_id}: waiting for {', '.join(need)}",
+                     run=run_id, nodes=list(need))
+        t0 = time.monotonic()
+
+        def on_hello(what: str, node: str, h: dict) -> None:
+            if what == "answered":
+                events.event("answered", f"{node} answered (pid {h['pid']} on {h['host']}) "
+                             f"after {time.monotonic() - t0:.2f} s", node=node, pid=h["pid"],
+                             host=h["host"])
+            else:
+                events.event("busy", f"{node} is busy with another test; waiting", node=node,
+                             info=h["info"])
+
         try:
-            hellos = loop.handshake(need)
+            hellos = loop.handshake(need, on_event=on_hello)
         except HandshakeError as exc:
-            _log("master", f"handshake failed: {exc}")
+            events.event("handshake_failed", f"handshake failed: {exc}")
             summary = build_summary(cfg, pace, "aborted", f"handshake failed: {exc}", 0,
                                     core.rec, loop.rtt, 0, 0.0, core.stories)
             _write(summary_path, summary)
-            return 2
-        _log("master", f"handshake ok with {', '.join(sorted(hellos))}; running {core.n_steps} "
-             f"steps at dt = {cfg.run.dt_s * 1e3:g} ms, pace {pace}")
+            loop.close()
+            return 2, summary
+        events.event("handshake_ok", f"handshake ok with {', '.join(sorted(hellos))}; running "
+                     f"{core.n_steps} steps at dt = {cfg.run.dt_s * 1e3:g} ms, pace {pace}",
+                     steps=core.n_steps, pace=pace)
 
         def stop(sig: str) -> None:
             loop.stop_reason = f"stopped by {sig}"
@@ -154,10 +308,16 @@ def run_master(cfg: Config, run_id: str, summary_path: Path | None, pace: str | 
     summary["rejected_messages"] = res.rejected
     summary["abort_acks"] = loop.abort_acks
     summary["dead_nodes"] = sorted(loop.dead)
+    summary["run_id"] = run_id
+    rec_hello = hellos.get("recorder")
+    if rec_hello:
+        from rths_master.loop import hello_info
+        summary["recording"] = {"path": hello_info(rec_hello["info"]).get("path"),
+                                "host": rec_hello["host"]}
     _write(summary_path, summary)
-    if res.abort_reason:
-        _log("master", f"ABORTED: {res.abort_reason}")
-    return 0 if res.status == "completed" else 2
+    events.event("test_end", f"{res.status}" + (f": {res.abort_reason}" if res.abort_reason
+                                                 else ""), status=res.status, steps=res.steps)
+    return (0 if res.status == "completed" else 2), summary
 
 
 def _write(path: Path | None, summary: dict) -> None:

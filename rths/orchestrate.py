@@ -99,8 +99,9 @@ def _read_json(path: Path) -> dict | None:
 
 
 def _node_cmd(role: str, cfg_path: Path, run_id: str, *extra: str) -> list[str]:
+    """One node of one test (``--once``: it ends with the test, as ``rths run`` expects)."""
     return [sys.executable, "-m", "rths.cli", "node", role, str(cfg_path), "--run-id", run_id,
-            *extra]
+            "--once", *extra]
 
 
 class Progress:

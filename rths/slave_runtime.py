@@ -115,7 +115,8 @@ class SlaveRuntime:
                  config_hash: str, *, site_index: int | None = None,
                  safety: SafetyConfig | None = None, pace: str = "afap",
                  afap_timeout_s: float = 5.0, log: Callable[[str], None] | None = None,
-                 nice: int | None = None, cpus: list[int] | None = None) -> None:
+                 nice: int | None = None, cpus: list[int] | None = None,
+                 serve_hello: bool = True) -> None:
         self.node = node
         self.run_id = run
         self.loop = loop
@@ -159,7 +160,8 @@ class SlaveRuntime:
         self.chan = transport.subscribe(f"{keys.ROOT}/{run}/*/target", capacity=4096)
         self.pub = transport.publisher(keys.feedback(run, node), block=True)
         self.pub_status = transport.publisher(keys.status(run, node), realtime=False)
-        transport.serve(keys.hello(run, node), self._hello)
+        if serve_hello:  # a daemon's hello is served by its rths.daemon.RunLobby instead
+            transport.serve(keys.hello(run, node), self._hello)
         transport.liveliness(keys.alive(run, node))
         self._fb = [0] * (len(Feedback.model_fields))
         self._sched = (nice, cpus)

@@ -253,12 +253,17 @@ class MasterLoop:
 
     # -- handshake ---------------------------------------------------------------------------
     def handshake(self, need: tuple[str, ...] | None = None,
-                  timeout_s: float | None = None) -> dict[str, dict]:
-        """Wait until every node in ``need`` answers its hello with our version and hash."""
+                  timeout_s: float | None = None,
+                  on_event: Callable[[str, str, dict], None] | None = None) -> dict[str, dict]:
+        """Wait until every node in ``need`` answers its hello with our version and hash.
+
+        ``on_event(event, node, hello)``: ``"answered"`` once per node when it first answers,
+        ``"busy"`` when a daemon is in another run's test (it is waited for)."""
         timeout_s = timeout_s or self.cfg.timing.handshake_timeout_s
         need = tuple(need) if need is not None else (*self.sites, "recorder")
         t_end = time.monotonic() + timeout_s
         seen: dict[str, dict] = {}
+        busy: dict[str, str] = {}
         while True:
             for _key, payload in self.t.query(keys.hello_all(self.run_id), timeout_s=1.0):
                 try:
@@ -276,15 +281,27 @@ class MasterLoop:
                         f"{h.node} (pid {h.pid} on {h.host}) runs config {h.config_hash}, the "
                         f"master {self.config_hash}: the nodes were given different configs; "
                         f"refusing to start")
+                info = hello_info(h.info)
+                if info.get("state") == "busy":  # a daemon in another run's test
+                    if busy.get(h.node) != info.get("run") and on_event is not None:
+                        on_event("busy", h.node, h.model_dump())
+                    busy[h.node] = str(info.get("run"))
+                    continue
+                if h.node not in seen and on_event is not None:
+                    on_event("answered", h.node, h.model_dump())
                 seen[h.node] = h.model_dump()
             missing = [n for n in need if n not in seen]
             if not missing:
                 return seen
             if time.monotonic() > t_end:
+                if busy and all(n in busy for n in missing):
+                    raise HandshakeError(
+                        f"{', '.join(f'{n} (in run {busy[n]!r})' for n in missing)} still busy "
+                        f"with another test after {timeout_s:.0f} s")
                 raise HandshakeError(
                     f"no answer from {', '.join(missing)} within {timeout_s:.0f} s "
                     f"(run {self.run_id!r}); check that they run with the same run id and that "
-                    f"the endpoints {self.cfg.network.endpoints} are reachable")
+                    f"{_reach(self.cfg)} are reachable")
             time.sleep(0.05)
 
     # -- run ---------------------------------------------------------------------------------
@@ -507,6 +524,21 @@ class MasterLoop:
     def close(self) -> None:
         self.fb_chan.close()
         self.status.close()
+
+
+def _reach(cfg: Config) -> str:
+    net = cfg.network
+    if net.mode == "client":
+        return f"the routers {net.connect}"
+    return f"the endpoints {net.endpoints}"
+
+
+def hello_info(text: str) -> dict:
+    try:
+        d = json.loads(text)
+    except (json.JSONDecodeError, TypeError):
+        return {}
+    return d if isinstance(d, dict) else {}
 
 
 def dump_progress_jsonl(d: dict) -> None:

@@ -62,8 +62,8 @@ def test_run_across_two_namespaces(two_hosts, tmp_path):
     nodes = {
         "recorder": (ns_a, ["recorder", str(cfg_path), "--run-id", run_id, "--out",
                             str(tmp_path / "r.mcap"), "--stats", str(tmp_path / "st.json")]),
-        "actuator": (ns_b, ["actuator", str(cfg_path), "--run-id", run_id]),
-        "table": (ns_b, ["table", str(cfg_path), "--run-id", run_id]),
+        "actuator": (ns_b, ["actuator", str(cfg_path), "--run-id", run_id, "--once"]),
+        "table": (ns_b, ["table", str(cfg_path), "--run-id", run_id, "--once"]),
         "master": (ns_a, ["master", str(cfg_path), "--run-id", run_id, "--summary",
                           str(tmp_path / "s.json"), "--pace", "afap"]),
     }

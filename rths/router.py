@@ -1,0 +1,69 @@
+"""``rths router``: a Zenoh router between labs.
+
+Nodes with ``[network] mode = "client"`` connect to it (``connect = ["tcp/router:7447"]``) and
+listen on nothing, so a lab behind NAT needs only an outgoing TCP connection; the router
+forwards every put, query and liveliness token and holds no state of a test. Peer mode (one
+LAN, every node reachable by every other) needs no router and saves its hop. A router that
+listens on a non-loopback address without TLS is refused unless ``--insecure`` (TLS: the
+security configuration of the nodes applies to the router's links the same way).
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import signal
+import threading
+
+from rths.config import ConfigError
+from rths.events import EventLog
+
+
+def is_loopback(endpoint: str) -> bool:
+    """True for ``proto/127.x.y.z:port``, ``proto/localhost:port``, ``proto/[::1]:port``."""
+    _, _, addr = endpoint.partition("/")
+    host = addr.rsplit(":", 1)[0].strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def run_router(listen: list[str], connect: list[str], *, insecure: bool = False,
+               log_format: str = "text") -> int:
+    """Run until SIGINT/SIGTERM (exit 0); 1 on a bad endpoint or a refused listen."""
+    from protocol.zenoh_transport import Router
+
+    events = EventLog("router", log_format)  # type: ignore[arg-type]
+    listen = listen or ["tcp/127.0.0.1:7447"]
+    for ep in (*listen, *connect):
+        if "/" not in ep or ":" not in ep.partition("/")[2]:
+            raise ConfigError(f"router: endpoint {ep!r} is not of the form proto/host:port")
+    exposed = [ep for ep in listen if not ep.startswith("tls/") and not is_loopback(ep)]
+    if exposed and not insecure:
+        raise ConfigError(f"router: listening on {', '.join(exposed)} without TLS would let "
+                          f"anyone on that network into the test; use tls/ endpoints, or "
+                          f"--insecure on a closed network")
+    try:
+        router = Router(listen, connect)
+    except Exception as exc:
+        raise ConfigError(f"router: cannot listen on {listen}: {exc}") from None
+    done = threading.Event()
+
+    def handler(signum: int, frame: object) -> None:
+        events.event("signal", signal=signal.Signals(signum).name)
+        done.set()
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        events.event("router_up", f"Zenoh router {router.zid()} listening on "
+                     f"{', '.join(listen)}", zid=router.zid(), listen=listen, connect=connect)
+        while not done.wait(0.5):
+            pass
+    finally:
+        router.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+    events.event("stopped")
+    return 0
