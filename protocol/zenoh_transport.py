@@ -235,13 +235,27 @@ def open_node(node: str, endpoints: dict[str, str]) -> ZenohTransport:
     return ZenohTransport([endpoints[node]], others)
 
 
-def open_network(node: str, network) -> ZenohTransport:
+class RouterUnreachable(ConnectionError):
+    """No router of ``network.connect`` answered in time."""
+
+
+def open_network(node: str, network, wait_s: float = 30.0) -> ZenohTransport:
     """Open ``node``'s session as ``rths.config.NetworkConfig`` says: peer mode over the
     endpoints (``open_node``), or client mode connected to the routers in ``network.connect``
-    (the node listens on nothing)."""
-    if network.mode == "client":
-        return ZenohTransport([], list(network.connect), mode="client")
-    return open_node(node, network.endpoints)
+    (the node listens on nothing), retried every 0.5 s for ``wait_s`` while no router answers
+    (nodes and router may start in any order)."""
+    if network.mode != "client":
+        return open_node(node, network.endpoints)
+    t_end = time.monotonic() + wait_s
+    while True:
+        try:
+            return ZenohTransport([], list(network.connect), mode="client")
+        except zenoh.ZError as exc:
+            if time.monotonic() > t_end:
+                raise RouterUnreachable(
+                    f"{node}: no router answers at {', '.join(network.connect)} after "
+                    f"{wait_s:.0f} s ({exc})") from None
+            time.sleep(0.5)
 
 
 class Router:

@@ -420,7 +420,7 @@ def main(argv: list[str] | None = None) -> int:
             raise
         from recordings.mcap_io import RecordingError
         from rths.ground_motion import RecordError
-        if isinstance(exc, RecordError | RecordingError | FileNotFoundError):
+        if isinstance(exc, RecordError | RecordingError | FileNotFoundError | ConnectionError):
             print(f"rths: {exc}", file=sys.stderr)
             return 1
         raise

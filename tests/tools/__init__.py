@@ -1,0 +1,1 @@
+"""Test tools: node processes, a delaying TCP proxy."""
