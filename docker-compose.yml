@@ -1,31 +1,83 @@
-# Local emulation with one container per node (the same processes `rths run` starts).
-#   docker compose up --build        (needs a Docker engine)
-# Each node listens on its own endpoint and connects to the others (Zenoh peer mode,
-# multicast scouting off); all use the same config and run id, so the handshake matches.
+# The paper's test (El Centro 1940 NS x 0.2 with AMD control) in containers: a Zenoh router,
+# the recorder, the actuator and table slaves (daemons that stay up between tests) and a
+# master that runs one test and exits.
+#   docker compose up --build                 # runs the test; the daemons stay up (Ctrl-C)
+#   docker compose run --rm master            # the next test against the same daemons
+#   docker compose down
+# Records other than El Centro: RTHS_RECORDS_DIR=/path/to/records (mounted read-only).
+# Shorter test: RTHS_DURATION_S=10 (every service: the value is part of the config hash).
+# Files: ./runs/compose/<run id>.mcap (+ .stats.json), ./runs/compose/summary.json, figures.
+# Every node is a Zenoh client of the router (examples/deploy/elcentro20_amd_router.toml:
+# the realtime tolerance the README recommends for shared machines). The router listens
+# without TLS on the compose network only (--insecure); between labs use TLS (README).
+# tests/test_compose.py runs every command below natively, so this file cannot rot.
 x-node: &node
   build: .
   image: rths:latest
   volumes:
     - ./runs:/app/runs
+    - ${RTHS_RECORDS_DIR:-./records}:/app/records:ro
   environment:
     RTHS_RECORDS: /app/records
+  init: true              # SIGTERM reaches rths: the slaves ramp to safe, the files close
+  stop_grace_period: 15s
+
 services:
+  router:
+    <<: *node
+    command: [router, --listen, tcp/0.0.0.0:7447, --insecure]
+    healthcheck:
+      test: [CMD, python, -c, "import socket; socket.create_connection(('127.0.0.1', 7447), 2)"]
+      interval: 2s
+      timeout: 3s
+      retries: 15
+
   recorder:
     <<: *node
-    command: [node, recorder, examples/paper/elcentro20_amd.toml, --run-id, compose,
-              --out, runs/compose/recording.mcap, --stats, runs/compose/recorder_stats.json,
-              --set, 'network.endpoints={master="tcp/master:7447", actuator="tcp/actuator:7448", table="tcp/table:7449", recorder="tcp/0.0.0.0:7450"}']
+    depends_on: {router: {condition: service_healthy}}
+    command: [node, recorder, examples/deploy/elcentro20_amd_router.toml,
+              --set, 'network.connect=["tcp/router:7447"]',
+              --set, "run.duration_s=${RTHS_DURATION_S:-0}",
+              --out-dir, runs/compose, --log-format, json]
+    healthcheck: &health
+      test: [CMD, rths, status, recorder, examples/deploy/elcentro20_amd_router.toml,
+             --set, 'network.connect=["tcp/router:7447"]']
+      interval: 2s
+      timeout: 5s
+      retries: 15
+
   actuator:
     <<: *node
-    command: [node, actuator, examples/paper/elcentro20_amd.toml, --run-id, compose,
-              --set, 'network.endpoints={master="tcp/master:7447", actuator="tcp/0.0.0.0:7448", table="tcp/table:7449", recorder="tcp/recorder:7450"}']
+    depends_on: {router: {condition: service_healthy}}
+    command: [node, actuator, examples/deploy/elcentro20_amd_router.toml,
+              --set, 'network.connect=["tcp/router:7447"]',
+              --set, "run.duration_s=${RTHS_DURATION_S:-0}",
+              --log-format, json]
+    healthcheck:
+      <<: *health
+      test: [CMD, rths, status, actuator, examples/deploy/elcentro20_amd_router.toml,
+             --set, 'network.connect=["tcp/router:7447"]']
+
   table:
     <<: *node
-    command: [node, table, examples/paper/elcentro20_amd.toml, --run-id, compose,
-              --set, 'network.endpoints={master="tcp/master:7447", actuator="tcp/actuator:7448", table="tcp/0.0.0.0:7449", recorder="tcp/recorder:7450"}']
+    depends_on: {router: {condition: service_healthy}}
+    command: [node, table, examples/deploy/elcentro20_amd_router.toml,
+              --set, 'network.connect=["tcp/router:7447"]',
+              --set, "run.duration_s=${RTHS_DURATION_S:-0}",
+              --log-format, json]
+    healthcheck:
+      <<: *health
+      test: [CMD, rths, status, table, examples/deploy/elcentro20_amd_router.toml,
+             --set, 'network.connect=["tcp/router:7447"]']
+
   master:
     <<: *node
-    depends_on: [recorder, actuator, table]
-    command: [node, master, examples/paper/elcentro20_amd.toml, --run-id, compose,
-              --pace, realtime, --summary, runs/compose/summary.json,
-              --set, 'network.endpoints={master="tcp/0.0.0.0:7447", actuator="tcp/actuator:7448", table="tcp/table:7449", recorder="tcp/recorder:7450"}']
+    depends_on:
+      recorder: {condition: service_healthy}
+      actuator: {condition: service_healthy}
+      table: {condition: service_healthy}
+    restart: "no"
+    command: [master, examples/deploy/elcentro20_amd_router.toml,
+              --set, 'network.connect=["tcp/router:7447"]',
+              --set, "run.duration_s=${RTHS_DURATION_S:-0}",
+              --pace, realtime, --summary, runs/compose/summary.json]

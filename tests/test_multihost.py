@@ -1,0 +1,130 @@
+"""Two labs and an office on separate "machines", joined by a Zenoh router.
+
+Four network namespaces on a bridge (in the router's namespace): the router, the office
+(master + recorder daemon), lab A (actuator daemon) and lab B (table daemon). Every node runs
+in client mode; each lab reaches the router through ``tests/tools/delay_proxy.py`` in its own
+namespace, which adds 0.25 ms +- 0.05 ms one way (this kernel has no netem). Two tests against
+the same daemons: an afap run whose states are bit-identical to a loopback ``rths run``, and
+a 10 s realtime run whose latency report shows the injected delay. Needs root and iproute2.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tools.node_procs import RTHS, Procs, states, wait_for_file
+
+pytestmark = pytest.mark.skipif(
+    os.geteuid() != 0 or shutil.which("ip") is None,
+    reason="network namespaces need root and iproute2 (ip)")
+
+PROXY = str(Path(__file__).parent / "tools" / "delay_proxy.py")
+# one way per lab link. Measured here at 0.5 +- 0.1 ms: the round trip through the router and
+# two proxy hops is ~2.0 ms, beyond the 1.7 ms deadline of the 2 ms step (the realtime run
+# aborts on consecutive misses): a campus link of ~0.25 ms fits, 0.5 ms needs a longer dt
+DELAY_MS, JITTER_MS = 0.25, 0.05
+# the realtime tolerance the README recommends for a shared 2-core machine
+BASE = ["--set", "run.duration_s=10", "--set", "timing.max_consecutive_misses=50",
+        "--set", "safety.watchdog_steps=50", "--set", "safety.fresh_steps=50"]
+
+
+def sh(*args: str) -> None:
+    subprocess.run(args, check=True, capture_output=True, text=True)
+
+
+@pytest.fixture
+def four_hosts():
+    n = os.getpid() % 200 + 20
+    ns = {r: f"rmh_{r}{n}" for r in ("router", "office", "laba", "labb")}
+    ip = {"router": f"10.202.{n}.1", "office": f"10.202.{n}.2", "laba": f"10.202.{n}.3",
+          "labb": f"10.202.{n}.4"}
+    br = f"brmh{n}"
+    try:
+        for name in ns.values():
+            sh("ip", "netns", "add", name)
+        r = ns["router"]
+        sh("ip", "-n", r, "link", "add", br, "type", "bridge")
+        sh("ip", "-n", r, "addr", "add", f"{ip['router']}/24", "dev", br)
+        sh("ip", "-n", r, "link", "set", br, "up")
+        for role in ("office", "laba", "labb"):
+            a, b = f"v{role[-1]}{n}", f"v{role[-1]}r{n}"
+            sh("ip", "link", "add", a, "type", "veth", "peer", "name", b)
+            sh("ip", "link", "set", a, "netns", ns[role])
+            sh("ip", "link", "set", b, "netns", r)
+            sh("ip", "-n", r, "link", "set", b, "master", br)
+            sh("ip", "-n", r, "link", "set", b, "up")
+            sh("ip", "-n", ns[role], "addr", "add", f"{ip[role]}/24", "dev", a)
+            sh("ip", "-n", ns[role], "link", "set", a, "up")
+        for name in ns.values():
+            sh("ip", "-n", name, "link", "set", "lo", "up")
+    except subprocess.CalledProcessError as exc:
+        for name in ns.values():
+            subprocess.run(["ip", "netns", "del", name], capture_output=True)
+        pytest.skip(f"cannot create network namespaces here: {exc.stderr.strip()}")
+    yield ns, ip
+    for name in ns.values():
+        subprocess.run(["ip", "netns", "del", name], capture_output=True)
+
+
+def client(connect: str) -> list[str]:
+    return ["--set", 'network.mode="client"', "--set", f'network.connect=["{connect}"]']
+
+
+def test_two_labs_through_a_router_with_delay(four_hosts, tmp_path):
+    ns, ip = four_hosts
+    # the reference: the same test on loopback, peer mode, one machine
+    ref = subprocess.run([*RTHS, "run", *BASE, "--pace", "afap", "--out",
+                          str(tmp_path / "ref.mcap"), "--summary", str(tmp_path / "ref.json"),
+                          "--set", f"run.out_dir='{tmp_path}'", "--quiet", "--no-report"],
+                         capture_output=True, text=True, timeout=120)
+    assert ref.returncode == 0, ref.stderr[-3000:]
+    router = f"tcp/{ip['router']}:7447"
+    p = Procs(tmp_path)
+    try:
+        p.start("router", [*RTHS, "router", "--listen", router, "--insecure"], ns["router"])
+        for lab, site in (("laba", "actuator"), ("labb", "table")):
+            p.start(f"proxy-{site}", [sys.executable, PROXY, "--listen", "127.0.0.1:7447",
+                                      "--to", f"{ip['router']}:7447", "--delay-ms",
+                                      str(DELAY_MS), "--jitter-ms", str(JITTER_MS)], ns[lab])
+            p.start(site, [*RTHS, "node", site, *BASE, *client("tcp/127.0.0.1:7447")], ns[lab])
+        p.start("recorder", [*RTHS, "node", "recorder", *BASE, *client(router), "--out-dir",
+                             str(tmp_path / "rec")], ns["office"])
+        summaries = {}
+        for run, pace in (("mh-afap", "afap"), ("mh-rt", "realtime")):
+            p.start(run, [*RTHS, "node", "master", *BASE, *client(router), "--run-id", run,
+                          "--pace", pace, "--summary", str(tmp_path / f"{run}.json")],
+                    ns["office"])
+            assert p.wait(run, 90) == 0, p.log(run)
+            summaries[run] = json.loads((tmp_path / f"{run}.json").read_text())
+            wait_for_file(tmp_path / "rec" / f"{run}.stats.json")
+        for name in ("actuator", "table", "recorder", "router", "proxy-actuator",
+                     "proxy-table"):
+            assert p.terminate(name, 15) == 0, p.log(name)
+    finally:
+        p.close()
+    # afap across the "labs": bit-identical to loopback
+    ref_states = states(tmp_path / "ref.mcap")
+    assert len(ref_states) == 5000
+    assert states(tmp_path / "rec" / "mh-afap.mcap") == ref_states
+    # realtime: completes, and the one-way estimates carry the proxies' delay
+    s = summaries["mh-rt"]
+    assert s["status"] == "completed" and s["steps"] == 5000, s.get("abort_reason")
+    direct = json.loads((tmp_path / "ref.json").read_text())["latency"]["per_slave"]
+    report = {"loopback_afap": {k: {m: round(direct[k][m], 3) for m in (
+        "rtt_p50_ms", "one_way_up_p50_ms")} for k in direct}}
+    for site in ("actuator", "table"):
+        per = s["latency"]["per_slave"][site]
+        report[site] = {k: round(per[k], 3) for k in ("rtt_p50_ms", "rtt_p99_ms",
+                                                      "one_way_up_p50_ms",
+                                                      "one_way_down_p50_ms")}
+        base = direct[site]
+        assert per["one_way_up_p50_ms"] > base["one_way_up_p50_ms"] + 0.8 * DELAY_MS, per
+        assert per["one_way_down_p50_ms"] > base["one_way_down_p50_ms"] + 0.8 * DELAY_MS, per
+        assert per["rtt_p50_ms"] > base["rtt_p50_ms"] + 2 * 0.8 * DELAY_MS, per
+    print("multihost latency", json.dumps(report))
+    print(p.log("proxy-actuator").strip().splitlines()[-1])
