@@ -5,12 +5,13 @@ run to run; health queries; JSON logs; SIGTERM ends every daemon with exit 0."""
 import json
 import socket
 
+from tools.node_procs import RTHS, Procs, states, wait_for_file
+
 from protocol import keys
 from protocol.codec import decode, to_model
 from protocol.messages import Hello
 from protocol.zenoh_transport import ZenohTransport
 from rths.daemon import RunLobby
-from tools.node_procs import RTHS, Procs, states, wait_for_file
 
 
 def free_port() -> int:

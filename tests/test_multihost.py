@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from tools.node_procs import RTHS, Procs, states, wait_for_file
 
 pytestmark = pytest.mark.skipif(
