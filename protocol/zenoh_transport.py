@@ -58,9 +58,11 @@ def _base_config() -> zenoh.Config:
         raise SecurityError(f"ZENOH_CONFIG={path}: not a usable Zenoh config: {exc}") from None
 
 
-def zenoh_config(listen: list[str], connect: list[str]) -> zenoh.Config:
+def zenoh_config(listen: list[str], connect: list[str], mode: str = "peer") -> zenoh.Config:
+    """``mode``: "peer" (every node listens and connects to the others), "client" (connects to
+    a router only) or "router" (``Router``)."""
     conf = _base_config()
-    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("listen/endpoints", json.dumps(listen))
     conf.insert_json5("connect/endpoints", json.dumps(connect))
     conf.insert_json5("scouting/multicast/enabled", "false")
@@ -80,15 +82,18 @@ def zenoh_config(listen: list[str], connect: list[str]) -> zenoh.Config:
 
 
 def secure_config(node: str, nodes: list[str], listen: list[str], connect: list[str],
-                  tls_dir: str, auth_file: str = "") -> zenoh.Config:
+                  tls_dir: str, auth_file: str = "", mode: str = "peer",
+                  acl: bool = True) -> zenoh.Config:
     """``zenoh_config`` with mutual TLS (``node``'s certificate in ``tls_dir``), TLS links
     only, access control by certificate common name for ``nodes``, optional user/password."""
-    conf = zenoh_config([tls_endpoint(e) for e in listen], [tls_endpoint(e) for e in connect])
+    conf = zenoh_config([tls_endpoint(e) for e in listen], [tls_endpoint(e) for e in connect],
+                        mode)
     for k, v in tls_files(tls_dir, node).items():
         conf.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
     conf.insert_json5("transport/link/tls/enable_mtls", "true")
     conf.insert_json5("transport/link/protocols", '["tls"]')
-    conf.insert_json5("access_control", json.dumps(acl_config(nodes)))
+    if acl:
+        conf.insert_json5("access_control", json.dumps(acl_config(nodes)))
     if auth_file:
         for k, v in usrpwd(auth_file, node).items():
             conf.insert_json5(f"transport/auth/usrpwd/{k}", json.dumps(v))
@@ -183,12 +188,13 @@ class ZenohTransport:
     """One Zenoh session per node. Use as a context manager so the session is always closed."""
 
     def __init__(self, listen: list[str], connect: list[str],
-                 conf: zenoh.Config | None = None) -> None:
-        conf = conf if conf is not None else zenoh_config(listen, connect)
+                 conf: zenoh.Config | None = None, mode: str = "peer") -> None:
+        conf = conf if conf is not None else zenoh_config(listen, connect, mode)
         try:
             self.session = zenoh.open(conf)
         except zenoh.ZError as exc:
             raise SecurityError(f"cannot open a Zenoh session (listen {listen}): {exc}") from None
+        self._owns_session = True
         self._entities: list = []
         self._channels: list[_ZChannel] = []
 
@@ -216,6 +222,30 @@ class ZenohTransport:
         ch = _ZChannel(self.session, sub, key_expr)
         self._channels.append(ch)
         return ch
+
+    def scope(self) -> ZenohTransport:
+        """A transport on the same session whose ``close()`` undeclares only what was declared
+        through it (a daemon's per-run entities); the session stays open."""
+        sc = object.__new__(ZenohTransport)
+        sc.session = self.session
+        sc._owns_session = False
+        sc._entities = []
+        sc._channels = []
+        return sc
+
+    def serve_pattern(self, key_expr: str,
+                      reply: Callable[[str], tuple[str, bytes] | None]) -> None:
+        """A queryable on a key expression with wildcards: ``reply(query_key_expr)`` returns
+        the (concrete key, payload) to answer with, or None to stay silent."""
+        def on_query(query: zenoh.Query) -> None:
+            try:
+                r = reply(str(query.key_expr))
+                if r is not None:
+                    query.reply(r[0], r[1])
+            except Exception:
+                pass
+
+        self._entities.append(self.session.declare_queryable(key_expr, on_query))
 
     def serve(self, key: str, reply: Callable[[], bytes]) -> None:
         def on_query(query: zenoh.Query) -> None:
@@ -258,6 +288,8 @@ class ZenohTransport:
             except Exception:
                 pass
         self._entities.clear()
+        if not self._owns_session:
+            return
         try:
             self.session.close()
         except Exception:
@@ -277,3 +309,58 @@ def open_node(node: str, endpoints: dict[str, str],
     conf = secure_config(node, list(endpoints), listen, others, security.tls_dir,
                          security.auth_file)
     return ZenohTransport(listen, others, conf)
+
+
+class RouterUnreachable(ConnectionError):
+    """No router of ``network.connect`` answered in time."""
+
+
+def open_network(node: str, network, wait_s: float = 30.0) -> ZenohTransport:
+    """Open ``node``'s session as ``rths.config.NetworkConfig`` says: peer mode over the
+    endpoints (``open_node``), or client mode connected to the routers in ``network.connect``
+    (the node listens on nothing), retried every 0.5 s for ``wait_s`` while no router answers
+    (nodes and router may start in any order). With ``network.security.tls_dir`` a client
+    connects by mutual TLS; the router then holds the access control (it is the one peer that
+    sees every client's certificate)."""
+    sec = getattr(network, "security", None)
+    if network.mode != "client":
+        return open_node(node, network.endpoints, sec)
+    t_end = time.monotonic() + wait_s
+    while True:
+        conf = None
+        if sec is not None and sec.tls_dir:
+            conf = secure_config(node, list(network.endpoints), [], list(network.connect),
+                                 sec.tls_dir, sec.auth_file, mode="client", acl=False)
+        try:
+            return ZenohTransport([], list(network.connect), conf, mode="client")
+        except (zenoh.ZError, SecurityError) as exc:
+            if time.monotonic() > t_end:
+                raise RouterUnreachable(
+                    f"{node}: no router answers at {', '.join(network.connect)} after "
+                    f"{wait_s:.0f} s ({exc})") from None
+            time.sleep(0.5)
+
+
+class Router:
+    """A Zenoh router (``rths router``): forwards between client-mode nodes; holds no state of
+    a test. Multicast scouting off, gossip of its own links only."""
+
+    def __init__(self, listen: list[str], connect: list[str] | None = None,
+                 tls_dir: str = "", nodes: list[str] | None = None) -> None:
+        """``tls_dir``: mutual TLS with the ``router`` certificate of that folder (``rths certs
+        add DIR router``) and the access control of ``nodes`` (master, sites, recorder)."""
+        if tls_dir:
+            conf = secure_config("router", list(nodes or []), listen, list(connect or []),
+                                 tls_dir, mode="router")
+        else:
+            conf = zenoh_config(listen, list(connect or []), mode="router")
+        self.session = zenoh.open(conf)
+
+    def zid(self) -> str:
+        return str(self.session.info.zid())
+
+    def close(self) -> None:
+        try:
+            self.session.close()
+        except Exception:
+            pass
