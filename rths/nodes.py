@@ -327,6 +327,7 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
     summary["rejected_messages"] = res.rejected
     summary["abort_acks"] = loop.abort_acks
     summary["dead_nodes"] = sorted(loop.dead)
+    summary["dead_nodes_t_ns"] = dict(loop.dead)  # when the master noticed (time.time_ns())
     summary["run_id"] = run_id
     rec_hello = hellos.get("recorder")
     if rec_hello:

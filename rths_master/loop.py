@@ -87,6 +87,7 @@ class FeedbackCollector:
         # feedback that came too late (or twice): still forwarded to the recorder
         self.late_items: list[list] = []
         self.rejects = RejectCounter()
+        self.stopping = False  # set (with a wake) when the run must stop: collect returns
         self.thread = threading.Thread(target=self._run, name="feedback-rx", daemon=True)
 
     def start(self) -> None:
@@ -152,7 +153,7 @@ class FeedbackCollector:
             except TransportClosed:
                 return False
             if rx is WAKE:
-                if mono() >= t_end:
+                if self.stopping or mono() >= t_end:
                     return False
                 continue
             self._take(rx, now())
@@ -222,6 +223,7 @@ class MasterLoop:
         self.abort_acks: dict[str, str] = {}
         self.dead: dict[str, int] = {}  # node -> time.time_ns() its liveliness token went
         self._alive: set[str] = set()
+        self._ending = False  # end/abort sent: slaves leaving now are not dead nodes
         self._watched = (*self.sites, "recorder")
         if hasattr(transport, "watch_liveliness"):
             transport.watch_liveliness(f"{keys.ROOT}/{run}/*/alive", self._liveliness)
@@ -233,6 +235,7 @@ class MasterLoop:
         if (self._running and st.node in self.sites and st.state in ("safing", "safe")
                 and not st.reason.startswith(("abort", "end")) and self.stop_reason is None):
             self.stop_reason = f"{st.node} went safe: {st.reason} (at step {self.core.k})"
+            self.collector.stopping = True
             self.fb_chan.wake()
 
     def _liveliness(self, key: str, alive: bool) -> None:
@@ -246,13 +249,14 @@ class MasterLoop:
             return
         if alive:
             self._alive.add(node)
-        elif node in self._alive and node not in self.dead:
+        elif node in self._alive and node not in self.dead and not self._ending:
             self.dead[node] = time.time_ns()
             if node == "recorder" and not self.cfg.recording.required:
                 return
             what = "the recording stopped" if node == "recorder" else "its session is gone"
             self.stop_reason = (f"{node} died (liveliness lost: {what}) at step "
                                 f"{self.core.k}")
+            self.collector.stopping = True
             self.fb_chan.wake()  # afap: do not wait for the silent node's answer
 
     def _hello(self) -> bytes:
@@ -476,6 +480,7 @@ class MasterLoop:
         finally:
             wd_stop.set()
             self._running = False
+            self._ending = True
             gc.enable()
             gc.unfreeze()
             res.wall_s = (mono() - t_start) * 1e-9

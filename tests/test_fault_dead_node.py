@@ -1,0 +1,59 @@
+"""A SIGKILLed slave is noticed by the master from Zenoh liveliness within 100 ms in both
+paces, the test stops with a true message ("table died (liveliness lost ...)"), and the abort
+reaches the surviving slave (afap: well within 1 s, not after ``afap_timeout_s``). Real
+processes, real Zenoh on loopback; the test watches the slaves' Status from its own session."""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import pytest
+from fault_nodes import REALTIME_SETS, Nodes
+
+from protocol.zenoh_transport import ZenohTransport
+from rths.config import load_config
+from rths.orchestrate import free_ports, with_loopback_ports
+from rths.slave_status import StatusWatch
+
+
+@pytest.mark.parametrize("pace", ["afap", "realtime"])
+def test_killed_slave_is_noticed_by_liveliness(tmp_path, pace):
+    sets = [f"run.out_dir='{tmp_path}'", "run.duration_s=30",
+            # only the liveliness may stop this run (not misses, not the afap timeout)
+            "timing.max_consecutive_misses=1000000", "timing.afap_timeout_s=20",
+            *(REALTIME_SETS if pace == "realtime" else ())]
+    cfg = with_loopback_ports(load_config(None, sets))
+    n = Nodes(tmp_path, cfg, f"dead-{pace}", pace=pace)
+    z = watch = None
+    try:
+        n.wait_step(1)  # the nodes listen: the observer connects at once
+        z = ZenohTransport([f"tcp/127.0.0.1:{free_ports(1)[0]}"],
+                           list(cfg.network.endpoints.values()))
+        watch = StatusWatch(z, n.run)
+        assert watch.wait_for(lambda st: "actuator" in st and "table" in st, 20)
+        n.wait_step(300)
+        t_kill = time.time_ns()
+        n.p["table"].send_signal(signal.SIGKILL)
+        assert n.wait_master() == 2, n.log("master")
+        s = n.summary()
+        assert s["status"] == "aborted"
+        assert s["abort_reason"].startswith("table died (liveliness lost"), s["abort_reason"]
+        assert s["dead_nodes"] == ["table"]
+        detect_ms = (s["dead_nodes_t_ns"]["table"] - t_kill) * 1e-6
+        assert watch.wait_for(lambda st: st.get("actuator") is not None
+                              and st["actuator"].state == "safe", 10), watch.latest
+        t_safing, st = watch.first("actuator", "safing")
+        assert st.reason.startswith("abort: table died"), st.reason
+        abort_ms = (st.t_ns - t_kill) * 1e-6
+        print(f"{pace}: table SIGKILLed at step >= 300: master noticed in {detect_ms:.1f} ms, "
+              f"actuator safing on the abort {abort_ms:.1f} ms after the kill, at step "
+              f"{s['steps']}; reason {s['abort_reason']!r}")
+        assert 0 < detect_ms < 100
+        assert abort_ms < 1000
+    finally:
+        if watch is not None:
+            watch.close()
+        if z is not None:
+            z.close()
+        n.close()
