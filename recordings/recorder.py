@@ -14,7 +14,10 @@ receive times) in one Bundle after the exchange, which the recorder unpacks onto
 messages' own topics; the hot streams then have a single subscriber each.
 The MCAP writer lives here, never in the master loop: its chunk flushes block for
 milliseconds. The file is closed on end/abort, on SIGTERM/SIGINT, and after a transport
-failure, so an aborted run always leaves a readable recording.
+failure, so an aborted run always leaves a readable recording. A write error (disk full, I/O
+error) stops the recorder at once with ``stats.error`` set (the node then exits 1, and the
+master, watching its liveliness, aborts the test): what was written before is salvaged by
+``rths recover``.
 """
 
 from __future__ import annotations
@@ -75,6 +78,7 @@ class RecorderStats:
     out_of_window: int = 0
     topics: int = 0
     end: str = ""
+    error: str = ""  # a write error that stopped the recording (empty: none)
 
 
 class Recorder:
@@ -148,6 +152,8 @@ class Recorder:
             t_pub = obj[i_t] if i_t is not None else t_rx
             if type(seq) is not int or type(t_pub) is not int:
                 raise TypeError("seq/time not int")
+        except OSError:
+            raise  # the disk, not the message: stops the recording (run)
         except Exception:
             self._invalid(topic, payload, t_rx)
             return None
@@ -201,6 +207,9 @@ class Recorder:
                     ended_at = time.monotonic()
         except TransportClosed:
             self.stats.end = self.stats.end or "transport closed"
+        except OSError as exc:
+            self.stats.error = f"cannot write {self.path}: {exc.strerror or exc}"
+            self.stats.end = "write error"
         finally:
             self.close()
         return self.stats
@@ -214,7 +223,11 @@ class Recorder:
             self._closed = True
             self.stats.topics = len(self._seqs)
             self.stats.lost = self._lost()
-            self.writer.close()
+            try:
+                self.writer.close()
+            except OSError as exc:  # the summary and footer did not fit: recover salvages
+                self.stats.error = self.stats.error or (
+                    f"cannot finish {self.path}: {exc.strerror or exc}")
 
 
 def host_metadata() -> dict[str, str]:

@@ -201,7 +201,11 @@ class _RecorderSession:
         if self.stats_path:
             write_stats(stats, self.stats_path)
         self.events.event("recording_closed", path=str(self.out), messages=stats.messages,
-                          lost=stats.lost, invalid=stats.invalid, end=stats.end)
+                          lost=stats.lost, invalid=stats.invalid, end=stats.end,
+                          error=stats.error)
+        if stats.error:  # the session (and its liveliness) ends: the master aborts the test
+            _log("recorder", f"ERROR: {stats.error}; the recording stops here (rths recover "
+                 f"{self.out} OUT salvages what was written)")
         return stats.end
 
     def stop(self, reason: str) -> None:
@@ -247,8 +251,8 @@ def run_recorder(cfg: Config, run_id: str | None, out: Path | None, stats_path: 
             events.event("signal", signal=sig)
             daemon.stop(f"signal {sig}")
 
-        run_with_signals(daemon.serve, stop)
-    return 0
+        reason = run_with_signals(daemon.serve, stop)
+    return 1 if once and reason == "write error" else 0
 
 
 def run_master(cfg: Config, run_id: str, summary_path: Path | None, pace: str | None = None,

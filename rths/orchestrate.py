@@ -199,7 +199,7 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
         stop_children(list(procs.values()))  # stops the controllers; no-op for the rest
         for f in logs.values():
             f.close()
-    result = _merge(paths, procs, run_id)
+    result = _merge(paths, procs, run_id, cfg.recording.required)
     if udp_sites(cfg):
         result["udp_plants"] = {site: {
             "slave": _read_json(paths.run_dir / f"plant-{site}.json"),
@@ -237,7 +237,10 @@ def _follow(procs: dict[str, subprocess.Popen], others: list[str], n_steps: int,
             pass  # stopped by the caller (stop_children)
 
 
-def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str) -> dict:
+def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str,
+           required: bool = True) -> dict:
+    """The master's summary with the recorder's statistics; with ``required`` (recording.
+    required) a recording that failed makes a completed test ``aborted``."""
     try:
         summary = json.loads(paths.summary.read_text())
     except (OSError, json.JSONDecodeError):
@@ -250,10 +253,20 @@ def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str) -> 
         summary["recording"] = {"path": str(paths.mcap), "messages": st["messages"],
                                 "lost": st["lost"], "invalid": st["invalid"],
                                 "out_of_window": st.get("out_of_window", 0)}
+        if st.get("error"):
+            summary["recording"]["error"] = st["error"]
     except (OSError, json.JSONDecodeError, KeyError):
         summary["recording"] = {"path": str(paths.mcap), "messages": 0, "lost": -1,
                                 "error": "recorder wrote no statistics: "
                                          + _tail(paths.logs / "recorder.log")}
+    err = summary["recording"].get("error")
+    reason = summary.get("abort_reason") or ""
+    if err and reason.startswith("recorder died"):
+        summary["abort_reason"] = f"{reason}: {err}"  # why it died, from its statistics
+    if required and summary.get("status") == "completed" and err:
+        # the master finished, the recording did not (e.g. its last chunk did not fit)
+        summary["status"] = "aborted"
+        summary["abort_reason"] = f"recording failed: {err}"
     summary["run_id"] = run_id
     summary["run_dir"] = str(paths.run_dir)
     summary["exit_codes"] = {r: p.returncode for r, p in procs.items()}
