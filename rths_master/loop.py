@@ -66,8 +66,13 @@ class HandshakeError(RuntimeError):
     pass
 
 
+SEQ_WINDOW = 10_000  # steps: a feedback older than this (or for a step not sent) is rejected
+
+
 class FeedbackCollector:
-    """Decodes feedback and keeps, per site, the one that answers the expected seq."""
+    """Decodes feedback and keeps, per site, the one that answers the expected seq. A feedback
+    whose seq is for a step not sent yet, or more than ``SEQ_WINDOW`` steps old, is no slave's
+    answer (forged or corrupt): rejected and counted, neither late nor recorded."""
 
     def __init__(self, channel, run: str, sites: list[str]) -> None:
         self.ch = channel
@@ -77,6 +82,7 @@ class FeedbackCollector:
         self.lock = threading.Lock()
         self.event = threading.Event()
         self.expected = -1
+        self.sent = 0  # the seq of the latest target (the window's upper end)
         self.got = [False] * n
         self.n_got = 0
         self.slot: list[list | None] = [None] * n
@@ -96,6 +102,7 @@ class FeedbackCollector:
     def arm(self, seq: int) -> None:
         with self.lock:
             self.expected = seq
+            self.sent = seq
             got = self.got
             for i in range(self.n):
                 got[i] = False
@@ -113,7 +120,12 @@ class FeedbackCollector:
         except DecodeError as exc:
             self.rejects.add(f"{rx.key}: {exc}")
             return
-        if m[_SEQ] != self.expected or self.got[i]:
+        seq = m[_SEQ]
+        if seq != self.expected or self.got[i]:
+            if type(seq) is not int or not self.sent - SEQ_WINDOW <= seq <= self.sent:
+                self.rejects.add(f"{rx.key}: seq {seq} outside the window "
+                                 f"[{self.sent - SEQ_WINDOW}, {self.sent}]")
+                return
             self.late[i] += 1
             self.late_items.append([self.streams[i], t, rx.payload])
             return

@@ -1,0 +1,64 @@
+"""Rogue payloads change nothing: during a real afap run (``run_distributed``, four OS
+processes over plain TCP on loopback, no TLS) a third session puts 10 MB of noise on a slave's
+target key and a well-formed feedback with seq 2**63 - 1. Zenoh's maximum message size keeps
+the 10 MB from reaching the slave (it rejects nothing: nothing arrived); the master rejects the
+feedback (outside its seq window: counted in ``rejected_messages``, neither late nor recorded,
+so ``recording.lost`` stays 0); the states are bit-identical to stepping the code directly."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+from protocol import keys
+from protocol.codec import encode_model
+from protocol.messages import Feedback
+from protocol.zenoh_transport import ZenohTransport
+from rths.config import load_config
+from rths.orchestrate import free_ports, run_distributed
+
+SEQ_MAX = 2**63 - 1
+
+
+def test_rogue_payloads_change_nothing(tmp_path):
+    from test_e2e_zenoh import _direct_states, states
+
+    cfg = load_config(None, ["run.duration_s=3", "ground_motion.pad_s=0.1",
+                             f"run.out_dir='{tmp_path}'", "run.name='rogue'"])
+    result: dict = {}
+    th = threading.Thread(target=lambda: result.update(out=run_distributed(
+        cfg, pace="afap", out=tmp_path / "r.mcap", quiet=True)))
+    th.start()
+    try:
+        t_end = time.monotonic() + 60
+        while time.monotonic() < t_end and th.is_alive():
+            logs = list(tmp_path.glob("*/logs/master.log"))
+            if logs and "handshake ok" in logs[0].read_text():
+                break
+            time.sleep(0.02)
+        run_dir = logs[0].parent.parent
+        run_id = run_dir.name
+        eps = list(load_config(run_dir / "config.json").network.endpoints.values())
+        with ZenohTransport([f"tcp/127.0.0.1:{free_ports(1)[0]}"], eps) as z:
+            time.sleep(0.3)  # connected to every node
+            z.publisher(keys.target(run_id, "actuator"), block=True).put(os.urandom(10 << 20))
+            z.publisher(keys.feedback(run_id, "actuator"), block=True).put(encode_model(
+                Feedback(seq=SEQ_MAX, t_rx_ns=1, t_tx_ns=1, disp_m=0.05, vel_mps=0.0,
+                         accel_mps2=0.0, force_n=1e9, cmd_m=0.0, ctrl_p=0.0, ctrl_i=0.0,
+                         ctrl_d=0.0, ctrl_ff=0.0, amd_stroke_m=0.0, amd_vel_mps=0.0, flags=0)))
+            time.sleep(0.5)
+    finally:
+        th.join(120)
+    code, s = result["out"]
+    act_log = (run_dir / "logs" / "actuator.log").read_text()
+    print(f"rogue: summary rejected {s['rejected_messages']}, late {s['latency']['late_feedback']}"
+          f", recording {s['recording']}; actuator: {act_log.strip().splitlines()[-1]}")
+    assert code == 0 and s["status"] == "completed", s["abort_reason"]
+    assert s["rejected_messages"] == 1  # the forged feedback: outside the seq window
+    assert s["latency"]["late_feedback"] == 0
+    assert "0 rejected messages" in act_log  # the 10 MB never reached the slave
+    assert s["recording"]["lost"] == 0 and s["recording"]["invalid"] == 0
+    assert s["recording"]["out_of_window"] == 0  # the master did not forward it
+    assert states(tmp_path / "r.mcap") == _direct_states(cfg)  # bit for bit
+
