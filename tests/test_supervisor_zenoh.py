@@ -16,7 +16,7 @@ from protocol import keys
 from protocol.codec import FEEDBACK_I, decode
 from protocol.messages import Feedback, Targets
 from protocol.zenoh_transport import ZenohTransport
-from rths.config import load_config
+from rths.config import load_config, validate_config
 from rths.orchestrate import _node_cmd, free_ports, new_run_id, with_loopback_ports
 from rths.slave_status import StatusWatch
 
@@ -31,6 +31,13 @@ class Nodes:
             # this shared 2-core VM deschedules processes for 10-100 ms: looser than the
             # defaults (10 steps, 1 step) so only the injected fault sends a slave safe
             "safety.watchdog_steps=25", "safety.fresh_steps=50", *sets]))
+        # the test's own session gets an endpoint in the config: every node connects to it at
+        # its start, so it sees every message from step 1 (connecting to them from here raced
+        # with their start: Zenoh retries a refused connect only after a back-off)
+        port = free_ports(1)[0]
+        data = self.cfg.model_dump(mode="json")
+        data["network"]["endpoints"]["observer"] = f"tcp/127.0.0.1:{port}"
+        self.cfg = validate_config(data, "<test>")
         self.tmp = tmp_path
         path = tmp_path / "config.json"
         path.write_text(self.cfg.model_dump_json())
@@ -39,15 +46,14 @@ class Nodes:
                      ("recorder", "actuator", "table", "master")}
         extra = {"recorder": ("--out", str(tmp_path / "r.mcap")),
                  "master": ("--summary", str(tmp_path / "s.json"), "--progress", "jsonl")}
+        eps = self.cfg.network.endpoints
+        self.z = ZenohTransport([eps["observer"]], [e for n, e in eps.items() if n != "observer"])
+        self.watch = StatusWatch(self.z, self.run)
         self.p = {}
         for r in ("recorder", "actuator", "table", "master"):
             self.p[r] = subprocess.Popen(
                 _node_cmd(r, path, self.run, *extra.get(r, ())), stderr=self.logs[r],
                 stdout=subprocess.PIPE if r == "master" else self.logs[r], text=True)
-        port = free_ports(1)[0]
-        self.z = ZenohTransport([f"tcp/127.0.0.1:{port}"],
-                                list(self.cfg.network.endpoints.values()))
-        self.watch = StatusWatch(self.z, self.run)
 
     def wait_step(self, step: int) -> None:
         for line in self.p["master"].stdout:
