@@ -38,8 +38,8 @@ class Nodes:
         self.p: dict[str, subprocess.Popen] = {}
         for r in ROLES:
             cmd = _node_cmd(r, self.cfg_path, self.run, *extra.get(r, ()))
-            if netns and r in netns:
-                cmd = ["ip", "netns", "exec", netns[r], *cmd]
+            if netns and r in netns:  # an isolated veth pair: plain TCP on purpose
+                cmd = ["ip", "netns", "exec", netns[r], *cmd, "--insecure"]
             self.p[r] = subprocess.Popen(
                 cmd, stderr=self.logs[r], text=True,
                 stdout=subprocess.PIPE if r == "master" else self.logs[r])

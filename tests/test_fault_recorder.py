@@ -1,8 +1,9 @@
 """Recording is part of the test (``recording.required = true``, the default): a recorder
-SIGKILLed mid-run, or a disk that fills up (a 200 KiB tmpfs), aborts the test (``aborted``,
-exit code 2, the reason names the recorder) and leaves an MCAP that ``rths recover`` turns into
-a readable file holding every state from step 1 up to the fault. Real ``run_distributed``
-runs (four OS processes over Zenoh on loopback, afap)."""
+SIGKILLed mid-run, or a disk that fills up mid-run (a 512 KiB tmpfs; 200 KiB no longer holds the
+start of a self-contained recording, its attachments), aborts the test (``aborted``, exit code
+2, the reason names the recorder) and leaves an MCAP that ``rths recover`` turns into a readable
+file holding every state from step 1 up to the fault. Real ``run_distributed`` runs (four OS
+processes over Zenoh on loopback, afap)."""
 
 from __future__ import annotations
 
@@ -81,12 +82,12 @@ def test_killed_recorder_aborts_the_test(tmp_path):
 
 @pytest.fixture
 def tiny_disk(tmp_path):
-    """A 200 KiB tmpfs (root only), unmounted afterwards."""
+    """A 512 KiB tmpfs (root only), unmounted afterwards."""
     d = tmp_path / "tiny"
     d.mkdir()
     if os.geteuid() != 0 or shutil.which("mount") is None:
         pytest.skip("mounting a tmpfs needs root")
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(d)],
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(d)],
                        capture_output=True, text=True)
     if r.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
