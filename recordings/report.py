@@ -39,7 +39,6 @@ from recordings.signals import (
     amd_force_scale,
     amd_limits,
     deadline_s,
-    disp_scale,
     load_signals,
 )
 from rths.metrics import delay_xcorr, loop_area, tracking_errors
@@ -76,8 +75,10 @@ def run_metrics(sig: RunSignals) -> dict[str, Any]:
         "record": f"{sig.cfg_value('ground_motion.record')} × "
                   f"{sig.cfg_value('ground_motion.scale', 0):g}",
         "amd_control": amd_control_on(sig),
-        "peak_drift_mm": _peak(sig.drift_m()) * 1e3,
-        "peak_abs_accel_mps2": _peak(sig.abs_accel_mps2()),
+        "peak_drift_mm": max(_peak(sig.drift_m(j)) for j in range(1, max(1, sig.n_dof) + 1))
+        * 1e3,
+        "peak_abs_accel_mps2": max(_peak(sig.abs_accel_mps2(j))
+                                   for j in range(max(1, sig.n_dof))),
         "peak_specimen_force_kn": _peak(sig.force_meas_n()) / 1e3,
         "peak_amd_stroke_mm": _peak(sig.amd_stroke_m()) * 1e3,
         "peak_amd_vel_mps": _peak(sig.amd_vel_mps()),
@@ -131,15 +132,22 @@ class _Figures:
 
 def _response(f: _Figures, s: RunSignals) -> None:
     t = s.t_s
+    n = max(1, s.n_dof)
     fig, ax = f.plt.subplots(4, 1, figsize=(10, 9), sharex=True)
-    ax[0].plot(t, s.drift_m() * 1e3, lw=0.8)
-    ax[0].set_ylabel("drift x [mm]")
-    ax[1].plot(t, s.abs_accel_mps2(), lw=0.8, label="floor (abs.) x''+z''")
+    for j in range(1, n + 1):  # story j between floors j-1 and j (shear building)
+        tag = f"story {j}" if n > 1 else None
+        ax[0].plot(t, s.drift_m(j) * 1e3, lw=0.8, label=tag)
+        ax[1].plot(t, s.abs_accel_mps2(j - 1), lw=0.8,
+                   label=f"floor {j} (abs.) x''+z''" if n > 1 else "floor (abs.) x''+z''")
+        ax[2].plot(t, s.restoring_n(j - 1) / 1e3, lw=0.8, label=f"DOF {j}" if n > 1 else None)
+    ax[0].set_ylabel("story drift [mm]" if n > 1 else "drift x [mm]")
     ax[1].plot(t, s.ground_accel_mps2(), lw=0.6, alpha=0.7, label="ground z''")
     ax[1].set_ylabel("accel. [m/s²]")
     ax[1].legend(loc="upper left", fontsize=8)
-    ax[2].plot(t, s.restoring_n() / 1e3, lw=0.8)
     ax[2].set_ylabel("restoring R [kN]")
+    if n > 1:
+        ax[0].legend(loc="upper left", fontsize=8)
+        ax[2].legend(loc="upper left", fontsize=8)
     ax[3].plot(t, s.amd_cmd_model_n() / 1e3, lw=0.8, label="desired u = -G x'")
     ax[3].plot(t, s.amd_force_model_n() / 1e3, lw=0.6, label="measured (x s_amd)")
     ax[3].set_ylabel("AMD force on model [kN]")
@@ -175,15 +183,21 @@ def _tracking(f: _Figures, s: RunSignals, m: dict[str, Any]) -> None:
 
 
 def _hysteresis(f: _Figures, s: RunSignals) -> None:
-    sd = disp_scale(s)
-    x_r = s.drift_m() * sd * 1e3
-    f_m = s.force_meas_n() / 1e3
+    acts = s.sites_of("actuator")
+    for site in acts:
+        _hysteresis_of(f, s, site, "hysteresis" if len(acts) == 1 else f"hysteresis_{site}")
+
+
+def _hysteresis_of(f: _Figures, s: RunSignals, site: str, name: str) -> None:
+    # x_r: the deformation the model asked for (the site's target, s_d times the story drift)
+    x_r = s.desired_disp_m(site) * 1e3
+    f_m = s.force_meas_n(site) / 1e3
     if s.pace == "simulate":
         loops = ((x_r, f_m, "f_m vs δ = s_d·x (ideal actuator)"),)
     else:
-        x_m = s.measured_disp_m("actuator") * 1e3
+        x_m = s.measured_disp_m(site) * 1e3
         loops = ((x_m, f_m, "f_m vs x_m (true)"), (x_r, f_m, "f_m vs x_r (uncorrected)"),
-                 (x_r, s.force_corr_n() / 1e3, "f~_m vs x_r (corrected)"))
+                 (x_r, s.force_corr_n(site) / 1e3, "f~_m vs x_r (corrected)"))
     fig, ax = f.plt.subplots(1, len(loops), figsize=(4.4 * len(loops) + 0.6, 4.6),
                              sharey=True, squeeze=False)
     for a, (xx, ff, title) in zip(ax[0], loops, strict=True):
@@ -193,19 +207,19 @@ def _hysteresis(f: _Figures, s: RunSignals) -> None:
         a.set_title(f"{title}\nloop area {area:+.1f} J", fontsize=9)
         a.set_xlabel("specimen deformation [mm]")
         a.grid(alpha=0.3)
-    ax[0][0].set_ylabel("specimen force [kN]")
-    f.save(fig, "hysteresis", "Specimen hysteresis loops (paper Fig. 8 / 11)")
+    ax[0][0].set_ylabel(f"{site}: specimen force [kN]")
+    f.save(fig, name, f"Specimen hysteresis loops of {site} (paper Fig. 8 / 11)")
 
 
-def _amd(f: _Figures, s: RunSignals) -> None:
+def _amd(f: _Figures, s: RunSignals, site: str = "table") -> None:
     t = s.t_s
-    lim = amd_limits(s)
+    lim = amd_limits(s, site)
     fig, ax = f.plt.subplots(3, 1, figsize=(10, 7.5), sharex=True)
-    series = ((s.amd_stroke_m() * 1e3, "stroke [mm]",
+    series = ((s.amd_stroke_m(site) * 1e3, "stroke [mm]",
                ((lim["limit_sensor_m"] * 1e3, "limit sensor"), (lim["stopper_m"] * 1e3,
                                                                  "stopper"))),
-              (s.amd_vel_mps(), "mass velocity [m/s]", ((lim["max_velocity_mps"], "max"),)),
-              (s.amd_reaction_n(), "force [N]", ((lim["max_force_n"], "max"),)))
+              (s.amd_vel_mps(site), "mass velocity [m/s]", ((lim["max_velocity_mps"], "max"),)),
+              (s.amd_reaction_n(site), "force [N]", ((lim["max_force_n"], "max"),)))
     for a, (y, ylabel, limits) in zip(ax, series, strict=True):
         a.plot(t, y, lw=0.7)
         peak = _peak(y)
@@ -328,8 +342,9 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
     if s.pace != "simulate":
         _tracking(f, s, m)
     _hysteresis(f, s)
-    if "table" in s.sites and _peak(s.amd_stroke_m()) > 0:  # an AMD that moved
-        _amd(f, s)
+    for site in s.sites_of("table"):
+        if _peak(s.amd_stroke_m(site)) > 0:  # an AMD that moved
+            _amd(f, s, site)
     if s.pace != "simulate":
         _latency(f, s, m)
     if not others and numerical and s.pace != "simulate":

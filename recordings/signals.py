@@ -167,15 +167,20 @@ class RunSignals:
     def measured_disp_m(self, site: str) -> np.ndarray:
         return self._col(f"{site}/feedback", "disp_m")
 
-    def amd_stroke_m(self, site: str = "table") -> np.ndarray:
-        return self._col(f"{site}/feedback", "amd_stroke_m")
+    def _table(self, site: str | None) -> str:
+        tabs = self.sites_of("table")
+        return site or (tabs[0] if tabs else "table")
 
-    def amd_vel_mps(self, site: str = "table") -> np.ndarray:
-        return self._col(f"{site}/feedback", "amd_vel_mps")
+    def amd_stroke_m(self, site: str | None = None) -> np.ndarray:
+        """AMD mass stroke of a table site (the first by default) [m]."""
+        return self._col(f"{self._table(site)}/feedback", "amd_stroke_m")
 
-    def amd_reaction_n(self, site: str = "table") -> np.ndarray:
+    def amd_vel_mps(self, site: str | None = None) -> np.ndarray:
+        return self._col(f"{self._table(site)}/feedback", "amd_vel_mps")
+
+    def amd_reaction_n(self, site: str | None = None) -> np.ndarray:
         """Physical AMD reaction measured by the table site [N]."""
-        return self._col(f"{site}/feedback", "force_n")
+        return self._col(f"{self._table(site)}/feedback", "force_n")
 
 
 def load_signals(path: Path | str, needed_for: str = "report") -> RunSignals:
