@@ -95,11 +95,14 @@ class RunLobby:
             sess.stop(f"a master of run {run!r} asked before run {bound!r} armed")
         return None
 
-    def next_run(self) -> str | None:
-        """Block until a master asks for a run (or ``wake()``: None)."""
+    def next_run(self, timeout_s: float | None = None) -> str | None:
+        """Block until a master asks for a run (or ``wake()``, or ``timeout_s``: None)."""
         if self.fixed_run is not None:
             return self.fixed_run
-        return self._asked.get()
+        try:
+            return self._asked.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
 
     def wake(self) -> None:
         self._asked.put(None)

@@ -88,9 +88,15 @@ def test_lobby_binds_on_request_and_answers_busy_for_another_run():
     ep = f"tcp/127.0.0.1:{free_port()}"
     with ZenohTransport([ep], []) as daemon_t, ZenohTransport([], [ep]) as master_t:
         lobby = RunLobby(daemon_t, "actuator", "hash0")
-        # an idle daemon stays silent and notes the run a master asked for
-        assert master_t.query(keys.hello_all("r1"), timeout_s=1.0) == []
-        assert lobby.next_run() == "r1"
+        # an idle daemon stays silent and notes the run a master asked for (the master's
+        # session may need a moment to learn the daemon's queryable: ask until it does)
+        asked = None
+        for _ in range(20):
+            assert master_t.query(keys.hello_all("r1"), timeout_s=0.5) == []
+            asked = lobby.next_run(timeout_s=0.1)
+            if asked is not None:
+                break
+        assert asked == "r1"
         lobby.bind("r1", _Busy())
         ans = master_t.query(keys.hello_all("r2"), timeout_s=1.0)
         assert len(ans) == 1 and ans[0][0] == keys.hello("r2", "actuator")
