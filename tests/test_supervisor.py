@@ -103,9 +103,16 @@ def test_status_at_about_10_hz(bench):
     assert 8 <= n <= 14
 
 
+def _until(cond, timeout_s: float = 5.0) -> None:
+    """Wait (polling) until ``cond()`` holds: the message has arrived, not a guess of when."""
+    t_end = time.monotonic() + timeout_s
+    while not cond() and time.monotonic() < t_end:
+        time.sleep(0.005)
+
+
 def test_not_armed_targets_are_dropped(bench):
     bench.target(d=0.001, wait=False)
-    time.sleep(0.1)
+    _until(lambda: bench.rt.dropped >= 1)
     assert bench.rt.steps == 0 and bench.rt.dropped == 1
     assert bench.fb.try_recv() is None
 
@@ -123,7 +130,7 @@ def test_stale_target_is_dropped_and_the_slave_goes_safe(bench):
     # what follows is counted, never executed
     for _ in range(5):
         bench.target(wait=False)
-    time.sleep(0.1)
+    _until(lambda: bench.rt.dropped >= 6)
     assert bench.rt.steps == 3 and bench.rt.dropped == 6
     assert bench.fb.try_recv() is None
 
