@@ -147,7 +147,7 @@ def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path
     # answering and reports safing; the master stops on that Status within a few steps (not
     # after its 50 misses), and says why
     slave_steps = int(re.search(r"; (\d+) steps, ", alog).group(1))
-    assert slave_steps < s["steps"] <= slave_steps + 10
+    assert slave_steps <= s["steps"] <= slave_steps + 10  # (it may stop in that very step)
     assert "actuator went safe: plant fault" in s["abort_reason"], s["abort_reason"]
     print(f"\nkilled controller: slave safe after {t_slave * 1e3:.0f} ms, master aborted after "
           f"{t_master * 1e3:.0f} ms (process exits included); last measurement at step "
