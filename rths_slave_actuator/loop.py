@@ -140,7 +140,6 @@ class ActuatorLoop:
             return
         ctrl = self.ctrl
         plant = self.plant
-        pid = self.pid
         n = self.substeps
         r0 = self._r_prev
         dr = (disp_m - r0) * self._inv_n
@@ -154,18 +153,25 @@ class ActuatorLoop:
         f = self.specimen.force(self.plant.true_disp_m)
         if self.force_noise > 0.0:
             f += self._rng.gauss(0.0, self.force_noise)
+        vel = (y - self._y_prev) / self.dt
+        self._y_prev = y
+        self._report(y, vel, f, u, 0)
+
+    def _report(self, y: float, vel: float, f: float, u: float, flags: int) -> None:
+        """``out`` after a step, whichever the plant: the measurements, the controller's terms
+        and the limits reached (saturated command, stroke, force beyond the capacity)."""
+        ctrl = self.ctrl
         out = self.out
         out[0] = y
-        out[1] = (y - self._y_prev) / self.dt
-        self._y_prev = y
+        out[1] = vel
         out[3] = f
         out[4] = u
         out[5] = ctrl.p
         out[6] = ctrl.i
         out[7] = ctrl.d
         out[8] = ctrl.ff
-        flags = 0
-        if u >= pid.limit or u <= -pid.limit:
+        lim = self.pid.limit
+        if u >= lim or u <= -lim:
             flags |= FLAG_SATURATED
         if y >= self._stroke or y <= -self._stroke:
             flags |= FLAG_STROKE
@@ -177,7 +183,6 @@ class ActuatorLoop:
         """The same inner loop with the lab controller as the plant: y_m, f_m from its frames."""
         ctrl = self.ctrl
         io = self.io
-        pid = self.pid
         n = self.substeps
         r0 = self._r_prev
         dr = (disp_m - r0) * self._inv_n
@@ -191,22 +196,8 @@ class ActuatorLoop:
             y = io.disp_m
         self._r_prev = disp_m
         self.y_m = y
-        out = self.out
-        out[0] = y
-        out[1] = io.vel_mps
-        out[3] = io.force_n
-        out[4] = u
-        out[5] = ctrl.p
-        out[6] = ctrl.i
-        out[7] = ctrl.d
-        out[8] = ctrl.ff
         st = io.status
-        flags |= st & ST_FEEDBACK_BITS
-        if u >= pid.limit or u <= -pid.limit:
-            flags |= FLAG_SATURATED
-        if y >= self._stroke or y <= -self._stroke:
-            flags |= FLAG_STROKE
-        out[11] = flags
+        self._report(y, io.vel_mps, io.force_n, u, flags | (st & ST_FEEDBACK_BITS))
         if io.failed or st & ST_GO_SAFE:
             self.fault = io.fault_text()
 

@@ -177,19 +177,26 @@ class TableLoop:
         self._r_prev = disp_m
         self.y_m = y
         amd = self.amd
+        self._report(y, table.vel_mps, table.measured_accel_mps2, q, u, amd.stroke_m,
+                     amd.vel_mps, amd_flags(amd.flags))
+
+    def _report(self, y: float, vel: float, accel: float, q: float, u: float,
+                stroke: float, amd_vel: float, flags: int) -> None:
+        """``out`` after a step, whichever the plant: the table's and the AMD's measurements,
+        the controller's terms, and the table's stroke limit on top of ``flags``."""
+        ctrl = self.ctrl
         out = self.out
         out[0] = y
-        out[1] = table.vel_mps
-        out[2] = table.measured_accel_mps2
+        out[1] = vel
+        out[2] = accel
         out[3] = q
         out[4] = u
         out[5] = ctrl.p
         out[6] = ctrl.i
         out[7] = ctrl.d
         out[8] = ctrl.ff
-        out[9] = amd.stroke_m
-        out[10] = amd.vel_mps
-        flags = amd_flags(amd.flags)
+        out[9] = stroke
+        out[10] = amd_vel
         if y >= self._stroke or y <= -self._stroke:
             flags |= FLAG_STROKE
         out[11] = flags
@@ -211,23 +218,9 @@ class TableLoop:
             y = io.disp_m
         self._r_prev = disp_m
         self.y_m = y
-        out = self.out
-        out[0] = y
-        out[1] = io.vel_mps
-        out[2] = io.accel_mps2
-        out[3] = io.force_n
-        out[4] = u
-        out[5] = ctrl.p
-        out[6] = ctrl.i
-        out[7] = ctrl.d
-        out[8] = ctrl.ff
-        out[9] = io.amd_stroke_m
-        out[10] = io.amd_vel_mps
         st = io.status
-        flags |= st & ST_FEEDBACK_BITS
-        if y >= self._stroke or y <= -self._stroke:
-            flags |= FLAG_STROKE
-        out[11] = flags
+        self._report(y, io.vel_mps, io.accel_mps2, io.force_n, u, io.amd_stroke_m,
+                     io.amd_vel_mps, flags | (st & ST_FEEDBACK_BITS))
         if io.failed or st & ST_GO_SAFE:
             self.fault = io.fault_text()
 

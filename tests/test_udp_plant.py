@@ -10,6 +10,7 @@ import time
 import pytest
 
 from protocol import udp_frame as uf
+from protocol.messages import FLAG_FORCE
 from rths.config import load_config
 from rths.orchestrate import free_udp_port
 from rths.udp_plant import PlantLinkError
@@ -44,6 +45,8 @@ def targets(n):
 @pytest.mark.parametrize("site, loop_cls, sets", [
     ("actuator", ActuatorLoop, []),
     ("actuator", ActuatorLoop, ["actuator.specimen.force_noise_std_n=50.0"]),
+    # a force capacity the 4 mm sine exceeds (50 kN): the limit flag comes through UDP too
+    ("actuator", ActuatorLoop, ["actuator.plant.max_force_n=20000"]),
     ("table", TableLoop, ["table.plant.noise_std_mps2=0.01", "table.plant.quantization_m=1e-5"]),
 ])
 def test_udp_loop_equals_the_direct_emulator(tmp_path, site, loop_cls, sets):
@@ -59,12 +62,16 @@ def test_udp_loop_equals_the_direct_emulator(tmp_path, site, loop_cls, sets):
         udp = loop_cls(udp_cfg.sites[site], DT, seed=seed)
         udp.io.probe(20.0)
         peak = 0.0
+        seen = 0
         for r, q in targets(1500):
             direct.step(r, 0.0, 0.0, q)
             udp.step(r, 0.0, 0.0, q)
             assert udp.out == direct.out
             peak = max(peak, abs(direct.out[0]))
+            seen |= direct.out[11]
         assert peak > 3e-3  # it really moved
+        if any("max_force_n" in x for x in sets):
+            assert seen & FLAG_FORCE
         s = udp.io.stats()
         assert s["exchanges"] == 1500 and s["misses"] == 0 and s["bad_frames"] == 0
         assert not udp.fault
