@@ -740,6 +740,18 @@ def _integrate(accel: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     return vel, disp
 
 
+def _return_to_rest(accel: np.ndarray, basis: np.ndarray, dt_s: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """z'' + c . basis with the two coefficients c solved so that the trapezoidal velocity and
+    displacement end at zero; returns (z'', z', z) of the result."""
+    vel, disp = _integrate(accel, dt_s)
+    ends = np.array([_integrate(b, dt_s) for b in basis])  # (2 shapes, vel/disp, n)
+    c = np.linalg.solve(ends[:, :, -1].T, -np.array([vel[-1], disp[-1]]))  # rows v, d
+    accel = accel + c @ basis
+    vel, disp = _integrate(accel, dt_s)
+    return accel, vel, disp
+
+
 def _check_length(value: float, what: str, positive: bool = False) -> float:
     value = float(value)
     if not math.isfinite(value) or value < 0.0 or (positive and value == 0.0):
@@ -833,15 +845,12 @@ def legacy_kinematics(
         # the signal is zero-padded and starts/ends at 0, so no extra padding is needed
         accel = signal.sosfiltfilt(sos, accel, padtype=None)
 
-    vel, disp = _integrate(accel, dt_s)
     n = accel.size
     if n >= 3:
         tau = np.arange(n) / (n - 1)
         basis = np.stack([np.sin(np.pi * tau), np.sin(2.0 * np.pi * tau)])
-        ends = np.array([_integrate(b, dt_s) for b in basis])  # (2 shapes, vel/disp, n)
-        lhs = ends[:, :, -1].T  # rows: v_end, d_end; columns: shapes
-        c = np.linalg.solve(lhs, -np.array([vel[-1], disp[-1]]))
-        accel = accel + c @ basis
+        accel, vel, disp = _return_to_rest(accel, basis, dt_s)
+    else:
         vel, disp = _integrate(accel, dt_s)
 
     return GroundKinematics(
@@ -943,11 +952,7 @@ def baseline_kinematics(
     basis = np.zeros((2, accel.size))
     basis[0, i_end + 1 :] = np.sin(np.pi * u)
     basis[1, i_end + 1 :] = np.sin(2.0 * np.pi * u)
-    ends = np.array([_integrate(b, dt_s) for b in basis])  # (2 shapes, vel/disp, n)
-    vel, disp = _integrate(accel, dt_s)
-    coef = np.linalg.solve(ends[:, :, -1].T, -np.array([vel[-1], disp[-1]]))
-    accel = accel + coef @ basis
-    vel, disp = _integrate(accel, dt_s)
+    accel, vel, disp = _return_to_rest(accel, basis, dt_s)
 
     return GroundKinematics(
         dt_s=dt_s,
