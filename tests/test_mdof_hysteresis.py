@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import math
-import tracemalloc
 
 import numpy as np
 import pytest
+from test_allocation import growth  # bytes kept over 10,000 calls after 500 of warm-up
 
 from rths.numerics.hysteresis import Bilinear, BoucWen, LinearSpring
 from rths.numerics.restoring import NumericalRestoring
@@ -18,18 +18,6 @@ from rths.numerics.structure import (
 )
 
 K0, FY, R = 10e6, 50e3, 0.1  # dy = 5 mm
-
-
-def growth(fn, n=10_000, warmup=500) -> int:
-    for i in range(warmup):
-        fn(i)
-    tracemalloc.start()
-    s0 = tracemalloc.take_snapshot()
-    for i in range(warmup, warmup + n):
-        fn(i)
-    s1 = tracemalloc.take_snapshot()
-    tracemalloc.stop()
-    return sum(s.size_diff for s in s1.compare_to(s0, "filename"))
 
 
 # ---------------------------------------------------------------------------- bilinear

@@ -7,10 +7,10 @@ T = 1.219, 0.473, 0.318 s. The restoring force is K x computed at every step's t
 from __future__ import annotations
 
 import math
-import tracemalloc
 
 import numpy as np
 import pytest
+from test_allocation import growth as memory_growth  # tests/ is on the path (rootdir)
 
 from rths.ground_motion import elcentro
 from rths.numerics.integrators import (
@@ -222,15 +222,7 @@ def test_predict_correct_do_not_allocate(building, kind):
         f[:] = 0.0
         integ.correct(f, r)
 
-    for i in range(500):
-        step(i)
-    tracemalloc.start()
-    snap0 = tracemalloc.take_snapshot()
-    for i in range(10_000):
-        step(i)
-    snap1 = tracemalloc.take_snapshot()
-    tracemalloc.stop()
-    assert sum(s.size_diff for s in snap1.compare_to(snap0, "filename")) < 1024
+    assert memory_growth(step) < 1024  # bytes kept over 10,000 steps after 500 of warm-up
     assert np.max(np.abs(integ.x)) > 1e-6  # it really ran
 
 
