@@ -1,10 +1,11 @@
 """Key expressions ``rths/<run>/<node>/<stream>``.
 
-A slave's input and output streams live under the slave's own node name:
-``rths/<run>/actuator/target`` (master -> actuator: targets and control),
-``rths/<run>/actuator/feedback`` (actuator -> master), likewise for ``table``;
-``rths/<run>/slaves/target`` (master -> both slaves: the step's targets in one message);
-``rths/<run>/master/state`` (master -> recorder: states, control), and per node
+A site's input and output streams live under the site's name (its node name):
+``rths/<run>/<site>/target`` (master -> site: targets and control),
+``rths/<run>/<site>/feedback`` (site -> master);
+``rths/<run>/slaves/target`` (master -> every site: the step's targets in one message);
+``rths/<run>/master/state`` (states, control) and ``rths/<run>/master/log`` (the recorder's
+bundle), and per node
 ``rths/<run>/<node>/hello`` (handshake queryable), ``rths/<run>/<node>/alive`` (liveliness) and,
 for slaves, ``rths/<run>/<node>/status`` (the supervisor's lifecycle state).
 """
@@ -12,7 +13,6 @@ for slaves, ``rths/<run>/<node>/status`` (the supervisor's lifecycle state).
 from __future__ import annotations
 
 ROOT = "rths"
-SLAVES = ("actuator", "table")  # the paper's two sites (defaults); any site name works
 NODES = ("master", "actuator", "table", "recorder")
 _BAD = set("/*$#?@ \t")
 

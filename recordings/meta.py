@@ -74,12 +74,8 @@ def versions() -> dict[str, str]:
 
 
 def sites_of(cfg: Any) -> dict[str, str]:
-    """Site name -> kind: the config's ``sites`` table when it has one, else its slave
-    sections (today ``actuator`` and ``table``)."""
-    sites = getattr(cfg, "sites", None)
-    if sites:
-        return {name: getattr(s, "kind", type(s).__name__) for name, s in sites.items()}
-    return {name: name for name in ("actuator", "table") if hasattr(cfg, name)}
+    """Site name -> kind, in the config's order (the order of the State's per-site lists)."""
+    return {name: cfg.sites[name].kind for name in cfg.site_names()}
 
 
 def run_metadata(cfg: Any, run_id: str, pace: str) -> dict[str, dict[str, str]]:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
-from rths.config import Config, load_config
+from rths.config import Config, ConfigError, load_config
 from rths.metrics import delay_frequency_domain, delay_xcorr
 
 SINE_FREQS_HZ = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0)
@@ -194,6 +194,9 @@ def figure(rep: dict, hist: dict, path: str | Path) -> None:
 
 def cmd_delay(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, args.sets)
+    if args.slave not in cfg.sites:
+        raise ConfigError(f"--slave {args.slave}: not a site of this config (sites: "
+                          f"{', '.join(cfg.site_names())})")
     rep, hist = delay_report(cfg, args.slave, amp_m=args.amp_mm * 1e-3)
     _print(rep)
     if args.json:
@@ -210,7 +213,8 @@ def add_delay_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("config", nargs="?", help="TOML/JSON config (default: built-in defaults)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value")
-    p.add_argument("--slave", choices=("actuator", "table"), default="actuator")
+    p.add_argument("--slave", default="actuator", metavar="SITE",
+                   help="a site of the config (default actuator)")
     p.add_argument("--amp-mm", type=float, default=AMP_M * 1e3,
                    help="sine amplitude (random: half of it as RMS) [mm]")
     p.add_argument("--json", metavar="FILE", help="write the report as JSON")

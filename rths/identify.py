@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from scipy import optimize
 
-from rths.config import Config, load_config
+from rths.config import Config, ConfigError, load_config
 
 STEP_M = 0.001  # step height A [m]
 
@@ -164,6 +164,9 @@ def _print(res: dict) -> None:
 
 def cmd_identify(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, args.sets)
+    if args.slave not in cfg.sites:
+        raise ConfigError(f"--slave {args.slave}: not a site of this config (sites: "
+                          f"{', '.join(cfg.site_names())})")
     res = identify(cfg, args.slave, args.sample_hz)
     _print(res)
     if args.json:
@@ -177,7 +180,8 @@ def add_identify_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("config", nargs="?", help="TOML/JSON config (default: built-in defaults)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value")
-    p.add_argument("--slave", choices=("actuator", "table"), default="actuator")
+    p.add_argument("--slave", default="actuator", metavar="SITE",
+                   help="a site of the config (default actuator)")
     p.add_argument("--json", metavar="FILE", help="write the result as JSON")
     p.add_argument("--sample-hz", type=float, default=10_000.0,
                    help="sample rate of the step test (DAQ rate) [Hz]")

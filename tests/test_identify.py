@@ -60,3 +60,20 @@ def test_cli_writes_json(tmp_path):
     for k in ("L_s", "T_s", "gain", "P", "Ti_s", "Td_s", "tsc_tau_s", "least_squares"):
         assert k in d
     assert d["convention"].startswith("physical delay: the measurement at t_k")
+
+
+def test_cli_takes_any_site_and_names_the_sites_of_a_wrong_one():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    two = root / "examples" / "mdof" / "two_story_two_actuators.toml"
+    for cmd in ("identify", "delay"):
+        bad = subprocess.run([sys.executable, "-m", "rths.cli", cmd, str(two), "--slave",
+                              "actuator"], capture_output=True, text=True, cwd=root)
+        assert bad.returncode == 1
+        assert "not a site of this config (sites: story1, story2)" in bad.stderr
+        assert "Traceback" not in bad.stderr
+    ok = identify(load_config(two), "story2")  # a site named other than actuator
+    assert ok["L_s"] == pytest.approx(0.014, rel=0.05)
