@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # ground-motion records for the tests (JMA Kobe, JR Takatori): the workplace's shared folder
 RECORDS ?= $(abspath $(firstword $(wildcard ../shared/ground_motions /work/shared/ground_motions)))
 
-.PHONY: venv sysdeps demo demo-realtime test bench lint clean
+.PHONY: venv sysdeps demo demo-realtime test bench faults lint clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -41,6 +41,11 @@ test: venv sysdeps
 
 bench: venv
 	$(BIN)/python -m bench.run_bench
+
+# the fault matrix (tests marked `fault`) 5 times at rest and 5 times beside a CPU hog: medians
+# and worst cases per row; FAULTS_ARGS=--update-docs rewrites the table in docs/faults.md
+faults: venv sysdeps
+	RTHS_RECORDS=$(RECORDS) $(BIN)/python -m bench.faults $(FAULTS_ARGS)
 
 lint: venv
 	$(BIN)/ruff check .

@@ -1,0 +1,33 @@
+"""Shared fixtures. ``figure``: a fault-matrix test reports what it measured (``make faults``)."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+
+FIGURES_ENV = "RTHS_FAULT_FIGURES"  # a JSON-lines file that `make faults` (bench.faults) reads
+
+
+@pytest.fixture
+def figure(request):
+    """``figure(row, name, value, unit="ms", worse="high")``: print a measured figure of a fault
+    row and, under ``make faults``, append it to ``$RTHS_FAULT_FIGURES`` as one JSON line.
+    ``worse``: which direction is the bad one ("high": the worst case is the maximum; "low":
+    the minimum), so the matrix can report medians and worst cases over runs."""
+    path = os.environ.get(FIGURES_ENV)
+
+    def report(row: str, name: str, value: float, unit: str = "ms",
+               worse: str = "high") -> float:
+        if worse not in ("high", "low"):
+            raise ValueError(f"worse must be 'high' or 'low', not {worse!r}")
+        value = float(value)
+        print(f"[figure] {row}: {name} = {value:g} {unit}".rstrip())
+        if path:
+            with open(path, "a", encoding="utf-8") as f:
+                f.write(json.dumps({"row": row, "name": name, "value": value, "unit": unit,
+                                    "worse": worse, "test": request.node.nodeid}) + "\n")
+        return value
+
+    return report
