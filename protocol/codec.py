@@ -24,6 +24,8 @@ class DecodeError(ValueError):
 
 
 def _kind(annotation: Any) -> str:
+    if annotation is bool:
+        return "?"
     if annotation in (int, float, str):
         return {int: "i", float: "f", str: "s"}[annotation]
     if annotation == list[float]:
@@ -85,8 +87,8 @@ _isfinite = math.isfinite
 
 
 def encode_target(seq: int, t_ns: int, disp_m: float, vel_mps: float, accel_mps2: float,
-                  force_n: float) -> bytes:
-    return _pack((1, _V, seq, t_ns, disp_m, vel_mps, accel_mps2, force_n))
+                  force_n: float, nonce: int = 0) -> bytes:
+    return _pack((1, _V, seq, t_ns, disp_m, vel_mps, accel_mps2, force_n, nonce))
 
 
 def encode_fields(type_id: int, fields: list[Any] | tuple[Any, ...]) -> bytes:
@@ -99,8 +101,8 @@ def encode_model(msg: Any) -> bytes:
     return _pack((msg.TYPE_ID, _V, *msg.model_dump().values()))
 
 
-def encode_control(seq: int, t_ns: int, command: str, reason: str = "") -> bytes:
-    return _pack((Control.TYPE_ID, _V, seq, t_ns, command, reason))
+def encode_control(seq: int, t_ns: int, command: str, reason: str = "", nonce: int = 0) -> bytes:
+    return _pack((Control.TYPE_ID, _V, seq, t_ns, command, reason, nonce))
 
 
 def decode(data: bytes | bytearray | memoryview, expect: int | None = None) -> list[Any]:
@@ -140,6 +142,9 @@ def decode(data: bytes | bytearray | memoryview, expect: int | None = None) -> l
             if not _check_floats(v):
                 raise DecodeError(f"type {tid}: field {_FIELDS[tid][i - 2]} is not a list of "
                                   f"finite numbers")
+        elif k == "?":
+            if tv is not bool:
+                raise DecodeError(f"type {tid}: field {_FIELDS[tid][i - 2]} is not a boolean")
         elif k == "I":
             if not _check_ints(v):
                 raise DecodeError(f"type {tid}: field {_FIELDS[tid][i - 2]} is not a list of "

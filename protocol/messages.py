@@ -31,6 +31,8 @@ class Target(_Msg):
     vel_mps: float = Field(description="desired velocity [m/s]")
     accel_mps2: float = Field(description="desired acceleration [m/s^2]")
     force_n: float = Field(description="desired AMD reaction on the floor [N] (table only)")
+    nonce: int = Field(0, description="the test's nonce (the arm Control's): a slave executes "
+                       "only targets of the test it is armed for")
 
 
 class Feedback(_Msg):
@@ -89,6 +91,8 @@ class Control(_Msg):
     t_ns: int
     command: str = Field(description="arm | start | end | abort")
     reason: str = Field("", description="why (abort)")
+    nonce: int = Field(0, description="the test's nonce, a random 63-bit int chosen by the "
+                       "master at arm; every Target/Targets of the test carries it")
 
 
 class Hello(_Msg):
@@ -101,6 +105,7 @@ class Hello(_Msg):
     pid: int
     host: str
     info: str = Field("{}", description="JSON: limits and versions")
+    insecure: bool = Field(False, description="the node's session runs without TLS")
 
 
 class Bundle(_Msg):
@@ -125,6 +130,7 @@ class Targets(_Msg):
     seq: int = Field(description="step index k")
     t_ns: int = Field(description="master send time [ns]")
     values: list[float] = Field(description="per site: disp_m, vel_mps, accel_mps2, force_n")
+    nonce: int = Field(0, description="the test's nonce (as in Target)")
 
 
 class Status(_Msg):
@@ -142,6 +148,8 @@ class Status(_Msg):
     dropped: int = Field(0, description="targets dropped (stale, out of order, not armed)")
     refused: int = Field(0, description="targets refused by a limit (held instead)")
     flags: int = Field(0, description="flags of the last feedback (FLAG_*)")
+    insecure: bool = Field(False, description="the slave's session runs without TLS")
+    dropped_nonce: int = Field(0, description="targets dropped for another test's nonce")
 
 
 SUPERVISOR_STATES = ("waiting", "armed", "running", "safing", "safe")
@@ -186,5 +194,5 @@ def json_schema_text(model: type[_Msg]) -> str:
 
 # the value fields of a site's target (after seq, t_ns) and of its feedback (after seq and the
 # two time stamps): the one place record columns, codecs and figures take their names from
-TARGET_VALUES: tuple[str, ...] = tuple(Target.model_fields)[2:]
+TARGET_VALUES: tuple[str, ...] = tuple(Target.model_fields)[2:6]
 FEEDBACK_VALUES: tuple[str, ...] = tuple(Feedback.model_fields)[3:]

@@ -188,8 +188,12 @@ class ZenohTransport:
     """One Zenoh session per node. Use as a context manager so the session is always closed."""
 
     def __init__(self, listen: list[str], connect: list[str],
-                 conf: zenoh.Config | None = None, mode: str = "peer") -> None:
+                 conf: zenoh.Config | None = None, mode: str = "peer",
+                 secure: bool = False) -> None:
+        """``secure``: ``conf`` is a ``secure_config`` (mutual TLS); nodes report it in their
+        Hello and Status (``insecure``)."""
         conf = conf if conf is not None else zenoh_config(listen, connect, mode)
+        self.secure = secure
         try:
             self.session = zenoh.open(conf)
         except zenoh.ZError as exc:
@@ -228,6 +232,7 @@ class ZenohTransport:
         through it (a daemon's per-run entities); the session stays open."""
         sc = object.__new__(ZenohTransport)
         sc.session = self.session
+        sc.secure = self.secure
         sc._owns_session = False
         sc._entities = []
         sc._channels = []
@@ -308,7 +313,7 @@ def open_node(node: str, endpoints: dict[str, str],
         return ZenohTransport(listen, others)
     conf = secure_config(node, list(endpoints), listen, others, security.tls_dir,
                          security.auth_file)
-    return ZenohTransport(listen, others, conf)
+    return ZenohTransport(listen, others, conf, secure=True)
 
 
 class RouterUnreachable(ConnectionError):
@@ -332,7 +337,8 @@ def open_network(node: str, network, wait_s: float = 30.0) -> ZenohTransport:
             conf = secure_config(node, list(network.endpoints), [], list(network.connect),
                                  sec.tls_dir, sec.auth_file, mode="client", acl=False)
         try:
-            return ZenohTransport([], list(network.connect), conf, mode="client")
+            return ZenohTransport([], list(network.connect), conf, mode="client",
+                                  secure=conf is not None)
         except (zenoh.ZError, SecurityError) as exc:
             if time.monotonic() > t_end:
                 raise RouterUnreachable(

@@ -86,7 +86,7 @@ def run_info(path: Path | str) -> dict[str, Any]:
         "file": str(path), "size_bytes": rec.size_bytes,
         "native": export is None and set(encodings.values()) <= {"msgpack"},
         "export": export, "run_id": run_id, "name": run.get("name", cfg.get("run", {}).get(
-            "name", "")), "pace": run.get("pace", ""),
+            "name", "")), "pace": run.get("pace", ""), "security": run.get("security", ""),
         "status": status, "abort_reason": reason, "steps": steps, "dt_s": dt_s,
         "sim_duration_s": steps * dt_s, "wall_duration_s": wall_s,
         "record": run.get("record", gm.get("record", "")),
@@ -109,7 +109,8 @@ def format_run_info(d: dict[str, Any]) -> str:
     kind = "" if d["native"] else f"  [export: {(d['export'] or {}).get('format', 'json')}]"
     rows = [
         ("File", f"{d['file']} ({d['size_bytes'] / 1024:.1f} KiB){kind}"),
-        ("Run", f"{d['run_id']} ({d['name']}, pace {d['pace'] or '?'})"),
+        ("Run", f"{d['run_id']} ({d['name']}, pace {d['pace'] or '?'}"
+                + (f", {d['security']}" if d.get("security") else "") + ")"),
         ("Status", status),
         ("Steps", f"{d['steps']} x {d['dt_s'] * 1e3:g} ms"),
         ("Duration", f"{d['sim_duration_s']:.3f} s simulated, {d['wall_duration_s']:.3f} s "

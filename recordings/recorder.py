@@ -118,7 +118,8 @@ class Recorder:
     def _hello(self) -> bytes:
         return encode_model(Hello(node="recorder", config_hash=self.config_hash,
                                   pid=os.getpid(), host=socket.gethostname(),
-                                  info=json.dumps({"path": str(self.path)})))
+                                  info=json.dumps({"path": str(self.path)}),
+                                  insecure=not getattr(self.t, "secure", False)))
 
     def _log_bundle(self, obj: list, t_rx: int, payload: bytes, topic: str) -> None:
         """Unpack a master's Bundle: log each message on its own topic, wire bytes as sent."""

@@ -127,7 +127,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     emus = {site: [] for site in (udp_sites(cfg) if args.controller_emulators else [])}
     code, summary = run_distributed(cfg, pace=args.pace, out=args.out, summary=args.summary,
                                     ports=args.ports, quiet=args.quiet,
-                                    controller_emulators=emus)
+                                    controller_emulators=emus, insecure=args.insecure)
     _print_summary(summary)
     if not args.no_report and summary.get("steps", 0) > 10:
         from recordings.report import make_report
@@ -384,6 +384,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start an `rths controller-emulator` for every site with plant.kind = "
                         "udp (a rehearsal of the lab link)")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+    p.add_argument("--insecure", action="store_true",
+                   help="no TLS between the nodes (default: mutual TLS with certificates made "
+                        "for this run and deleted after it)")
     p.set_defaults(fn=cmd_run)
 
     p = sub.add_parser("simulate", help="pure numerical simulation (ideal actuators)")
@@ -423,7 +426,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stats", help="recorder: statistics JSON path")
     p.add_argument("--plant-stats", help="slave with plant.kind = udp: link statistics JSON path")
     p.add_argument("--insecure", action="store_true",
-                   help="listen on a non-loopback address without TLS (isolated networks only)")
+                   help="run without TLS (isolated networks only; the node says so in its "
+                        "Hello and Status)")
     _log_format(p)
     p.set_defaults(fn=cmd_node)
 
@@ -436,6 +440,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--without", action="append", default=[], choices=("recorder",),
                    help="do not wait for this node")
     p.add_argument("--no-report", action="store_true", help="skip the figures")
+    p.add_argument("--insecure", action="store_true",
+                   help="run without TLS (isolated networks only)")
     _log_format(p)
     p.set_defaults(fn=cmd_master)
 
@@ -445,7 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="another router to link with (repeatable)")
     p.add_argument("--insecure", action="store_true",
-                   help="accept listening on a non-loopback address without TLS")
+                   help="run without TLS (isolated networks only; loopback too)")
     p.add_argument("--tls-dir", default="", help="mutual TLS with DIR/router.pem (rths certs "
                    "add DIR router) and the access control of --nodes on the router")
     p.add_argument("--nodes", default="", help="the nodes the router admits, comma-separated "

@@ -63,12 +63,14 @@ class RunLobby:
         self.bound: str | None = None
         self.session: RunSession | None = None
         self._asked: queue.Queue[str | None] = queue.Queue()
+        self.insecure = not getattr(transport, "secure", False)  # in every Hello
         transport.serve_pattern(f"{keys.ROOT}/*/{node}/hello", self._on_query)
 
     def _hello(self, info: dict) -> bytes:
         return encode_model(Hello(node=self.node, protocol_version=PROTOCOL_VERSION,
                                   config_hash=self.config_hash, pid=os.getpid(),
-                                  host=socket.gethostname(), info=json.dumps(info)))
+                                  host=socket.gethostname(), info=json.dumps(info),
+                                  insecure=self.insecure))
 
     def health(self) -> tuple[str, dict]:
         with self._lock:

@@ -23,22 +23,17 @@ def _log(node: str, msg: str) -> None:
     print(f"[{node}] {msg}", file=sys.stderr, flush=True)
 
 
-LOOPBACK_HOSTS = ("localhost", "::1", "[::1]")
-
-
 def insecure_listen(cfg: Config, node: str) -> str | None:
-    """Why ``node`` must not listen as configured (``None`` = fine): a non-loopback endpoint
-    without ``network.security.tls_dir`` lets anyone who reaches the port move the slaves."""
-    if cfg.network.security.tls_dir or cfg.network.mode == "client":
-        return None  # TLS; or a client of a router, which listens on nothing
-    ep = cfg.network.endpoints.get(node, "")
-    proto, _, rest = ep.partition("/")
-    host = rest.split("#")[0].rsplit(":", 1)[0]
-    if proto.startswith("unix") or host.startswith("127.") or host in LOOPBACK_HOSTS:
+    """Why ``node`` must not start as configured (``None`` = fine): without
+    ``network.security.tls_dir`` anyone who reaches its endpoint (or the router; on loopback:
+    any local user) can read the test and send targets or controls."""
+    if cfg.network.security.tls_dir:
         return None
-    return (f"{node} would listen on {ep} without TLS: anyone who can reach that port could "
-            "read the test and send targets or controls. Set [network.security] tls_dir "
-            "(see `rths certs init`), listen on 127.0.0.1, or pass --insecure on an isolated "
+    where = (f"connect to {', '.join(cfg.network.connect)}" if cfg.network.mode == "client"
+             else f"listen on {cfg.network.endpoints.get(node, '?')}")
+    return (f"{node} would {where} without TLS: anyone who can reach it could read the test "
+            "and send targets or controls. Set [network.security] tls_dir (see `rths certs "
+            "init`; `rths run` makes certificates per run), or pass --insecure on an isolated "
             "network")
 
 
@@ -167,6 +162,9 @@ class _RecorderSession:
         # the recording needs nothing else (replay, report, info)
         meta = run_metadata(cfg, run_id, pace or cfg.run.pace)
         meta["host"] = {**host_metadata(), **meta["host"]}
+        # `rths info` shows it; a TLS session cannot talk to a plain one, so the recorder's
+        # own session tells for the whole test
+        meta["run"]["security"] = ("tls" if getattr(scope, "secure", False) else "insecure")
         key_expr = (f"rths/{run_id}/master/**" if cfg.recording.mode == "bundle" else None)
         rec = Recorder(scope, run_id, out, meta, config_hash(cfg), key_expr=key_expr,
                        attachments=run_attachments(cfg), serve_hello=False)
@@ -330,6 +328,12 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
     summary["latency"]["overruns"] = res.overruns
     summary["rejected_messages"] = res.rejected
     summary["abort_acks"] = loop.abort_acks
+    # a Status or hello answer whose node is not the one of its key (forged): refused
+    summary["rejected_status"] = loop.status.rejects.count
+    summary["rejected_hellos"] = loop.hello_rejects.count
+    summary["insecure_nodes"] = sorted(set(loop.insecure_nodes)
+                                       | ({"master"} if not getattr(t, "secure", False)
+                                          else set()))
     summary["dead_nodes"] = sorted(loop.dead)
     summary["dead_nodes_t_ns"] = dict(loop.dead)  # when the master noticed (time.time_ns())
     summary["run_id"] = run_id

@@ -7,12 +7,19 @@ Checks everything first (output paths writable, record readable, arrays within m
 process group, each dying with this process by ``PR_SET_PDEATHSIG``), shows the master's
 progress, waits, and merges the recorder's statistics into the summary. Whatever fails, no
 child is left behind.
+
+Secure by default: unless the config names a ``network.security.tls_dir`` or ``insecure`` is
+given, the run gets its own lab (a fresh CA and one certificate per node, EC P-256, made with
+``rths.certs``) in a private temporary folder (mode 0700) that is deleted after the run, and
+every link is mutual TLS with the access control by certificate name. ``insecure`` starts
+every node with ``--insecure`` (plain TCP; the nodes and the summary say so).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import socket
 import subprocess
 import sys
@@ -98,6 +105,31 @@ def _read_json(path: Path) -> dict | None:
         return None
 
 
+def _endpoint_host(ep: str) -> str:
+    """``tcp/10.0.0.2:7448`` -> ``10.0.0.2`` (brackets of IPv6 dropped)."""
+    return ep.partition("/")[2].split("#")[0].rsplit(":", 1)[0].strip("[]")
+
+
+def with_run_certs(cfg: Config) -> tuple[Config, Path]:
+    """``cfg`` with ``network.security.tls_dir`` set to a new private folder (0700) holding a
+    fresh CA and a certificate per node of ``network.endpoints`` (each valid for its endpoint's
+    host); returns (config, folder). The caller deletes the folder after the run."""
+    import tempfile
+
+    from rths.certs import init_lab
+    d = Path(tempfile.mkdtemp(prefix="rths-certs-"))  # mkdtemp: mode 0700, owner only
+    try:
+        eps = cfg.network.endpoints
+        hosts = {n: [h] for n, ep in eps.items() if (h := _endpoint_host(ep))}
+        init_lab(d, hosts, nodes=tuple(eps))
+        data = cfg.model_dump(mode="json")
+        data["network"]["security"]["tls_dir"] = str(d)
+        return validate_config(data, "<resolved>"), d
+    except BaseException:
+        shutil.rmtree(d, ignore_errors=True)
+        raise
+
+
 def _node_cmd(role: str, cfg_path: Path, run_id: str, *extra: str) -> list[str]:
     """One node of one test (``--once``: it ends with the test, as ``rths run`` expects)."""
     return [sys.executable, "-m", "rths.cli", "node", role, str(cfg_path), "--run-id", run_id,
@@ -140,7 +172,7 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
                     summary: Path | None = None, ports: str = "auto", quiet: bool = False,
                     node_timeout_s: float = 30.0,
                     controller_emulators: dict[str, list[str]] | None = None,
-                    run_id: str | None = None,
+                    run_id: str | None = None, insecure: bool = False,
                     ) -> tuple[int, dict]:
     """Run a test with one process per node; returns (exit code, summary dict).
 
@@ -148,6 +180,10 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
     emulator`` process started for that site (its plant then goes over UDP; with ``ports =
     "auto"`` on a free loopback port). Their statistics and the slaves' link statistics are
     merged into the summary under ``udp_plants``.
+
+    ``insecure``: plain TCP (every node with ``--insecure``); default: mutual TLS with the
+    config's ``network.security.tls_dir``, or with certificates made for this run
+    (``with_run_certs``, deleted afterwards; ``summary["security"]`` says which).
     """
     emus = dict(controller_emulators or {})
     if ports == "auto":
@@ -155,13 +191,33 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
         if emus:
             cfg = with_udp_loopback(cfg, list(emus))
     run_id = run_id or new_run_id(cfg.run.name)
+    run_certs: Path | None = None
+    if insecure:
+        security = "insecure"
+    elif cfg.network.security.tls_dir:
+        security = "tls"
+    elif cfg.network.mode == "client":
+        from rths.config import ConfigError
+        raise ConfigError("rths run in client mode needs [network.security] tls_dir (the "
+                          "router's lab certificates) or --insecure")
+    else:
+        security = "tls (certificates of this run)"
     paths = plan_paths(cfg, run_id, out, summary)
     preflight(cfg, [paths.config, paths.mcap, paths.summary, paths.recorder_stats,
                     paths.logs / "master.log"])
     from rths_master.ground import prepare_ground
     n_steps = len(prepare_ground(cfg)[0]) - 1
-    paths.logs.mkdir(parents=True, exist_ok=True)
-    paths.config.write_text(cfg.model_dump_json(indent=2))
+    if security.startswith("tls ("):
+        t_certs = time.perf_counter()
+        cfg, run_certs = with_run_certs(cfg)
+        certs_s = time.perf_counter() - t_certs
+    try:
+        paths.logs.mkdir(parents=True, exist_ok=True)
+        paths.config.write_text(cfg.model_dump_json(indent=2))
+    except BaseException:
+        if run_certs is not None:
+            shutil.rmtree(run_certs, ignore_errors=True)
+        raise
     env = dict(os.environ)
     env["PYTHONUNBUFFERED"] = "1"
     env[PARENT_ENV] = str(os.getpid())
@@ -176,7 +232,8 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
                                        stderr=logs[role], text=True, process_group=group)
 
     def start(role: str, *extra: str, stdout=None) -> None:
-        spawn(role, _node_cmd(role, paths.config, run_id, *extra), stdout=stdout)
+        spawn(role, _node_cmd(role, paths.config, run_id, *extra,
+                              *(["--insecure"] if insecure else [])), stdout=stdout)
 
     try:
         for site, extra in emus.items():
@@ -199,7 +256,13 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
         stop_children(list(procs.values()))  # stops the controllers; no-op for the rest
         for f in logs.values():
             f.close()
+        if run_certs is not None:
+            shutil.rmtree(run_certs, ignore_errors=True)
     result = _merge(paths, procs, run_id, cfg.recording.required)
+    result["security"] = security
+    if run_certs is not None:
+        result["security_certs_s"] = certs_s  # time to make this run's CA and certificates
+    paths.summary.write_text(json.dumps(result, indent=2))
     if udp_sites(cfg):
         result["udp_plants"] = {site: {
             "slave": _read_json(paths.run_dir / f"plant-{site}.json"),

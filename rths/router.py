@@ -3,8 +3,8 @@
 Nodes with ``[network] mode = "client"`` connect to it (``connect = ["tcp/router:7447"]``) and
 listen on nothing, so a lab behind NAT needs only an outgoing TCP connection; the router
 forwards every put, query and liveliness token and holds no state of a test. Peer mode (one
-LAN, every node reachable by every other) needs no router and saves its hop. A router that
-listens on a non-loopback address without TLS is refused unless ``--insecure``.
+LAN, every node reachable by every other) needs no router and saves its hop. A router without
+TLS is refused unless ``--insecure`` (on loopback too).
 
 TLS through a router: ``--tls-dir DIR`` (the lab's ``rths certs`` folder, with a ``router``
 certificate: ``rths certs add DIR router``) makes every link mutual TLS and puts the access
@@ -47,12 +47,10 @@ def run_router(listen: list[str], connect: list[str], *, insecure: bool = False,
     for ep in (*listen, *connect):
         if "/" not in ep or ":" not in ep.partition("/")[2]:
             raise ConfigError(f"router: endpoint {ep!r} is not of the form proto/host:port")
-    exposed = [] if tls_dir else [ep for ep in listen
-                                  if not ep.startswith("tls/") and not is_loopback(ep)]
-    if exposed and not insecure:
-        raise ConfigError(f"router: listening on {', '.join(exposed)} without TLS would let "
-                          f"anyone on that network into the test; use tls/ endpoints, or "
-                          f"--insecure on a closed network")
+    if not tls_dir and not insecure:
+        raise ConfigError(f"router: listening on {', '.join(listen)} without TLS would let "
+                          f"anyone who reaches it (on loopback: any local user) into the test; "
+                          f"use --tls-dir DIR (rths certs), or --insecure on a closed network")
     try:
         router = Router(listen, connect, tls_dir=tls_dir,
                         nodes=nodes or ["master", "actuator", "table", "recorder"])

@@ -17,6 +17,10 @@ runtime connects it to a transport:
     machine the offset is ~0, across machines it absorbs any constant offset (a clock drifting
     by more than dt during a test would show up as lag; NTP keeps drift to microseconds/s).
 
+  - its nonce is the one of the arm the slave is armed for (``Control.nonce``, chosen by the
+    master at random per test): a target of another test under the same run id (a replay)
+    is dropped and counted (``dropped_nonce``), never executed.
+
   Anything else is dropped and counted, never executed; an out-of-order or stale target
   sends a running slave to safing (a backlog after a stall or a healed link is exactly that);
 * a target that breaks a limit of the slave (``SlaveLoop.refuse``) is not executed: the loop
@@ -103,6 +107,9 @@ _I_SEQ = TARGET_I["seq"]
 _I_TNS = TARGET_I["t_ns"]
 _I_D = TARGET_I["disp_m"]  # then vel_mps, accel_mps2, force_n, in that order
 _I_VALUES = TARGETS_I["values"]
+_I_NONCE = TARGET_I["nonce"]  # a Target's nonce
+_I_TS_NONCE = TARGETS_I["nonce"]  # a Targets' nonce
+_I_CNONCE = CONTROL_I["nonce"]
 _I_CMD = CONTROL_I["command"]
 _I_REASON = CONTROL_I["reason"]
 _I_CSEQ = CONTROL_I["seq"]
@@ -116,8 +123,11 @@ class SlaveRuntime:
                  safety: SafetyConfig | None = None, pace: str = "afap",
                  afap_timeout_s: float = 5.0, log: Callable[[str], None] | None = None,
                  nice: int | None = None, cpus: list[int] | None = None,
-                 serve_hello: bool = True) -> None:
+                 serve_hello: bool = True, insecure: bool | None = None) -> None:
         self.node = node
+        # reported in every Status and Hello; default: whether the transport runs without TLS
+        self.insecure = (not getattr(transport, "secure", False) if insecure is None
+                         else insecure)
         self.run_id = run
         self.loop = loop
         self.t = transport
@@ -136,6 +146,8 @@ class SlaveRuntime:
         self.dropped_stale = 0
         self.dropped_order = 0
         self.dropped_idle = 0  # targets while waiting / safing / safe
+        self.dropped_nonce = 0  # targets of another test (not the armed one's nonce)
+        self.nonce: int | None = None  # the nonce of the arm the slave is armed for
         self.max_lag_ns = 0  # largest lag of an executed target (realtime)
         self.last_seq = 0
         self.end_reason = ""
@@ -173,12 +185,14 @@ class SlaveRuntime:
             node=self.node, protocol_version=PROTOCOL_VERSION, config_hash=self.config_hash,
             pid=os.getpid(), host=socket.gethostname(),
             info=json.dumps({"state": self.state, "limits": self.loop.limits()}),
+            insecure=self.insecure,
         ))
 
     def status(self) -> Status:
         return Status(seq=self.last_seq, t_ns=time.time_ns(), node=self.node, state=self.state,
                       reason=self.reason, executed=self.steps, dropped=self.dropped,
-                      refused=self.refused, flags=int(self.loop.out[11]))
+                      refused=self.refused, flags=int(self.loop.out[11]),
+                      insecure=self.insecure, dropped_nonce=self.dropped_nonce)
 
     def publish_status(self) -> None:
         try:
@@ -247,7 +261,8 @@ class SlaveRuntime:
             self._stop.set()
         self.log(f"{self.end_reason}; {self.steps} steps, {self.refused} refused, "
                  f"{self.dropped} dropped ({self.dropped_stale} stale, {self.dropped_order} out "
-                 f"of order, {self.dropped_idle} while not running), max lag "
+                 f"of order, {self.dropped_idle} while not running, {self.dropped_nonce} of "
+                 f"another test), max lag "
                  f"{self.max_lag_ns * 1e-6:.3f} ms, {self.rejects.count} rejected messages"
                  + (f" (first: {self.rejects.first[0]})" if self.rejects.first else ""))
         return self.end_reason
@@ -295,6 +310,14 @@ class SlaveRuntime:
                 if st != "running" and st != "armed":
                     self.dropped += 1
                     self.dropped_idle += 1
+                    continue
+                if m[_I_NONCE if tid == _TID else _I_TS_NONCE] != self.nonce:
+                    # another test's target (a replay under the same run id): never executed,
+                    # and no reason to leave this test either
+                    self.dropped += 1
+                    self.dropped_nonce += 1
+                    if self.dropped_nonce == 1:
+                        self.publish_status()
                     continue
                 seq = m[_I_SEQ]
                 if seq != self._expected:
@@ -375,6 +398,7 @@ class SlaveRuntime:
                     reset()
                 self._set("waiting", "re-armed after the safe state")
             self._expected = m[_I_CSEQ] + 1
+            self.nonce = m[_I_CNONCE]
             self._floor_ns = 1 << 62
             self._last_valid = time.monotonic_ns()
             self._set("armed", f"armed by the master ({self.pace})")

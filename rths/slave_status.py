@@ -9,12 +9,13 @@ hears the abort goes safe by its own watchdog anyway (``safety.watchdog_steps``)
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections.abc import Callable
 
 from protocol import keys
-from protocol.codec import DecodeError, decode, to_model
+from protocol.codec import DecodeError, RejectCounter, decode, to_model
 from protocol.messages import Status
 from protocol.transport import WAKE, Transport, TransportClosed
 
@@ -23,11 +24,19 @@ SAFE_STATES = ("safing", "safe")
 
 class StatusWatch:
     """The latest Status of every slave of a run, and each one's receive time [ns], from a
-    background receiver thread; ``history`` keeps every (t_rx_ns, Status) in order."""
+    background receiver thread; ``history`` keeps every (t_rx_ns, Status) in order.
+
+    A Status belongs to the node of its key ``rths/<run>/<node>/status`` (the key its sender's
+    certificate may write), never to the payload's ``node``: one whose ``node`` differs from
+    its key is rejected, counted in ``rejects`` and logged once per key."""
 
     def __init__(self, transport: Transport, run: str,
-                 on_status: Callable[[Status], None] | None = None) -> None:
+                 on_status: Callable[[Status], None] | None = None,
+                 log: Callable[[str], None] | None = None) -> None:
         self.on_status = on_status  # called on the receiver thread with every Status
+        self.rejects = RejectCounter()
+        self._log = log or (lambda m: print(f"[master] {m}", file=sys.stderr, flush=True))
+        self._logged: set[str] = set()
         self.chan = transport.subscribe(keys.status_all(run), capacity=4096)
         self.latest: dict[str, Status] = {}
         self.history: list[tuple[int, Status]] = []
@@ -44,8 +53,17 @@ class StatusWatch:
             if rx is WAKE:
                 continue
             try:
+                key_node = keys.split(rx.key)[1]
                 st = to_model(decode(rx.payload, expect=Status.TYPE_ID))
-            except (DecodeError, ValueError):
+            except (DecodeError, ValueError) as exc:
+                self.rejects.add(f"{rx.key}: {exc}")
+                continue
+            if st.node != key_node:
+                self.rejects.add(f"{rx.key}: Status names node {st.node!r}")
+                if rx.key not in self._logged:
+                    self._logged.add(rx.key)
+                    self._log(f"rejected a Status on {rx.key} naming node {st.node!r} "
+                              "(a node is the key it may write)")
                 continue
             with self._cond:
                 self.latest[st.node] = st

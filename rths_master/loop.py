@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import gc
 import json
+import secrets
 import threading
 import time
 from collections.abc import Callable
@@ -240,6 +241,12 @@ class MasterLoop:
         if hasattr(transport, "watch_liveliness"):
             transport.watch_liveliness(f"{keys.ROOT}/{run}/*/alive", self._liveliness)
         self._progress_ns = 0  # afap: monotonic time of the last completed step (watchdog)
+        # this test's nonce, sent in the arm and carried by every target (random, never 0):
+        # a slave executes only targets of the arm it is armed for
+        self.nonce = secrets.randbelow((1 << 63) - 1) + 1
+        # hello answers refused because their node is not the one of their key (forged)
+        self.hello_rejects = RejectCounter()
+        self.insecure_nodes: list[str] = []  # nodes whose hello says they run without TLS
 
     def _on_status(self, st) -> None:
         """A site's supervisor reports safing/safe for a reason of its own (watchdog, stale
@@ -277,7 +284,8 @@ class MasterLoop:
 
         from protocol.codec import encode_model
         return encode_model(Hello(node="master", config_hash=self.config_hash, pid=os.getpid(),
-                                  host=socket.gethostname(), info="{}"))
+                                  host=socket.gethostname(), info="{}",
+                                  insecure=not getattr(self.t, "secure", False)))
 
     # -- handshake ---------------------------------------------------------------------------
     def handshake(self, need: tuple[str, ...] | None = None,
@@ -293,10 +301,15 @@ class MasterLoop:
         seen: dict[str, dict] = {}
         busy: dict[str, str] = {}
         while True:
-            for _key, payload in self.t.query(keys.hello_all(self.run_id), timeout_s=1.0):
+            for key, payload in self.t.query(keys.hello_all(self.run_id), timeout_s=1.0):
                 try:
                     h = to_model(decode(payload, expect=Hello.TYPE_ID))
-                except DecodeError:
+                    key_node = keys.split(key)[1]
+                except (DecodeError, ValueError):
+                    continue
+                if h.node != key_node:
+                    # a node is the key its certificate may write, never a payload's claim
+                    self.hello_rejects.add(f"{key}: hello names node {h.node!r}")
                     continue
                 if h.node == "master":
                     continue
@@ -318,6 +331,8 @@ class MasterLoop:
                 if h.node not in seen and on_event is not None:
                     on_event("answered", h.node, h.model_dump())
                 seen[h.node] = h.model_dump()
+                if h.insecure and h.node not in self.insecure_nodes:
+                    self.insecure_nodes.append(h.node)
             missing = [n for n in need if n not in seen]
             if not missing:
                 return seen
@@ -349,8 +364,8 @@ class MasterLoop:
             threading.Thread(target=self._afap_watchdog, args=(wd_stop,), daemon=True,
                              name="afap-watchdog").start()
         for p in self.pub_t:  # the arm tells the slaves' supervisors the pace
-            p.put(encode_control(0, time.time_ns(), "arm", arm_reason(self.pace)))
-        self.pub_state.put(encode_control(0, time.time_ns(), "start"))
+            p.put(encode_control(0, time.time_ns(), "arm", arm_reason(self.pace), self.nonce))
+        self.pub_state.put(encode_control(0, time.time_ns(), "start", "", self.nonce))
         rtt = [self.rtt[i] for i in range(ns)]
         srx = [self.t_slave_rx[i] for i in range(ns)]
         stx = [self.t_slave_tx[i] for i in range(ns)]
@@ -381,6 +396,7 @@ class MasterLoop:
         prog_every_ns = int(self.progress_every_s * 1e9)
         next_prog = mono() + prog_every_ns
         n = self.n
+        nonce = self.nonce
         abort = None
         res.os_scheduling = apply_os_scheduling(cfg.timing.nice, cfg.timing.cpus)
         self._running = True
@@ -397,11 +413,12 @@ class MasterLoop:
                 t_send = now()
                 t_sent_mono = mono()
                 if combined:
-                    put_all(encode_fields(_TARGETS, (seq, t_send, flat)))
+                    put_all(encode_fields(_TARGETS, (seq, t_send, flat, nonce)))
                 else:
                     for i in range(ns):
                         t = targets[i]
-                        puts[i](encode_fields(_TG, (seq, t_send, t[0], t[1], t[2], t[3])))
+                        puts[i](encode_fields(_TG, (seq, t_send, t[0], t[1], t[2], t[3],
+                                                    nonce)))
                 if realtime:
                     # the feedback window is measured from the send, so a step that starts
                     # late (the master was descheduled) still gives the slaves their window
@@ -429,7 +446,7 @@ class MasterLoop:
                             rtt_step[i] = -1
                     if bundle:
                         items = [[k_target[i], t_send,
-                                  encode_fields(_TG, (seq, t_send, *targets[i]))]
+                                  encode_fields(_TG, (seq, t_send, *targets[i], nonce))]
                                  for i in range(ns)]
                         for i in range(ns):
                             if got[i]:
@@ -501,14 +518,14 @@ class MasterLoop:
             def send() -> None:
                 t = now()
                 for p in self.pub_t:
-                    p.put(encode_control(res.steps, t, cmd, reason or ""))
+                    p.put(encode_control(res.steps, t, cmd, reason or "", nonce))
 
             if abort:  # repeated until every live slave's supervisor acknowledges it
                 live = [s for s in names if s not in self.dead]
                 self.abort_acks = abort_until_acked(self.status, live, send, timeout_s=1.0)
             else:
                 send()
-            self.pub_state.put(encode_control(res.steps, now(), cmd, reason or ""))
+            self.pub_state.put(encode_control(res.steps, now(), cmd, reason or "", nonce))
         if abort:
             res.status = "aborted"
             res.abort_reason = abort

@@ -34,7 +34,7 @@ items = st.lists(st.tuples(text, i64, st.binary(max_size=64)), max_size=6)
 
 
 def _strategy(model):
-    kinds = {int: i64, float: finite, str: text}
+    kinds = {int: i64, float: finite, str: text, bool: st.booleans()}
 
     def of(annotation):
         if annotation == list[float]:
@@ -83,7 +83,7 @@ def test_feedback_fast_path_and_control():
 
 
 def test_whole_floats_sent_as_ints_are_accepted_as_floats():
-    d = decode(msgpack.packb([1, PROTOCOL_VERSION, 1, 2, 3, 0.0, 0.0, 0.0]))
+    d = decode(msgpack.packb([1, PROTOCOL_VERSION, 1, 2, 3, 0.0, 0.0, 0.0, 0]))
     assert type(d[TARGET_I["disp_m"]]) is float
 
 
@@ -104,19 +104,21 @@ def _raw(*items):
         (msgpack.packb({"a": 1}), "not a message array"),
         (msgpack.packb([1]), "not a message array"),
         (_raw(99, PROTOCOL_VERSION, 1, 2), "unknown message type"),
-        (_raw("1", PROTOCOL_VERSION, 1, 2, 0.1, 0.2, 0.3, 0.4), "unknown message type"),
-        (_raw(1, PROTOCOL_VERSION + 1, 1, 2, 0.1, 0.2, 0.3, 0.4), "protocol version"),
+        (_raw("1", PROTOCOL_VERSION, 1, 2, 0.1, 0.2, 0.3, 0.4, 0), "unknown message type"),
+        (_raw(1, PROTOCOL_VERSION + 1, 1, 2, 0.1, 0.2, 0.3, 0.4, 0), "protocol version"),
         (_raw(1, PROTOCOL_VERSION, 1, 2, 0.1, 0.2, 0.3), "fields, expected"),  # arity
-        (_raw(1, PROTOCOL_VERSION, 1, 2, 0.1, 0.2, 0.3, 0.4, 0.5), "fields, expected"),
-        (_raw(1, PROTOCOL_VERSION, 1, 2, math.nan, 0.2, 0.3, 0.4), "not finite"),
-        (_raw(1, PROTOCOL_VERSION, 1, 2, 0.1, math.inf, 0.3, 0.4), "not finite"),
-        (_raw(1, PROTOCOL_VERSION, 1, 2, 0.1, 0.2, -math.inf, 0.4), "not finite"),
-        (_raw(1, PROTOCOL_VERSION, 1.0, 2, 0.1, 0.2, 0.3, 0.4), "not an integer"),
-        (_raw(1, PROTOCOL_VERSION, "1", 2, 0.1, 0.2, 0.3, 0.4), "not an integer"),
-        (_raw(1, PROTOCOL_VERSION, 1, 2, "x", 0.2, 0.3, 0.4), "not a number"),
-        (_raw(1, PROTOCOL_VERSION, 1, 2, None, 0.2, 0.3, 0.4), "not a number"),
-        (_raw(1, PROTOCOL_VERSION, 1, 2, b"\x00", 0.2, 0.3, 0.4), "not a number"),
-        (_raw(4, PROTOCOL_VERSION, 1, 2, 3, ""), "not a string"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, 0.1, 0.2, 0.3, 0.4, 0, 0.5), "fields, expected"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, math.nan, 0.2, 0.3, 0.4, 0), "not finite"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, 0.1, math.inf, 0.3, 0.4, 0), "not finite"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, 0.1, 0.2, -math.inf, 0.4, 0), "not finite"),
+        (_raw(1, PROTOCOL_VERSION, 1.0, 2, 0.1, 0.2, 0.3, 0.4, 0), "not an integer"),
+        (_raw(1, PROTOCOL_VERSION, "1", 2, 0.1, 0.2, 0.3, 0.4, 0), "not an integer"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, "x", 0.2, 0.3, 0.4, 0), "not a number"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, None, 0.2, 0.3, 0.4, 0), "not a number"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, b"\x00", 0.2, 0.3, 0.4, 0), "not a number"),
+        (_raw(4, PROTOCOL_VERSION, 1, 2, 3, "", 0), "not a string"),
+        (_raw(1, PROTOCOL_VERSION, 1, 2, 0.1, 0.2, 0.3, 0.4, 0.5), "nonce is not an integer"),
+        (_raw(5, PROTOCOL_VERSION, "n", 2, "h", 1, "x", "{}", 1), "insecure is not a boolean"),
     ],
 )
 def test_malformed_bytes_are_rejected(data, reason):
