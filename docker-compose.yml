@@ -8,8 +8,9 @@
 # Shorter test: RTHS_DURATION_S=10 (every service: the value is part of the config hash).
 # Files: ./runs/compose/<run id>.mcap (+ .stats.json), ./runs/compose/summary.json, figures.
 # Every node is a Zenoh client of the router (examples/deploy/elcentro20_amd_router.toml:
-# the realtime tolerance the README recommends for shared machines). The router listens
-# without TLS on the compose network only (--insecure); between labs use TLS (README).
+# the realtime tolerance the README recommends for shared machines). Router and nodes run
+# without TLS on the compose network only (--insecure: every node says so in its Hello and
+# Status, the recording's metadata says "insecure"); between labs use TLS (README).
 # tests/test_compose.py runs every command below natively, so this file cannot rot.
 x-node: &node
   build: .
@@ -38,7 +39,7 @@ services:
     command: [node, recorder, examples/deploy/elcentro20_amd_router.toml,
               --set, 'network.connect=["tcp/router:7447"]',
               --set, "run.duration_s=${RTHS_DURATION_S:-0}",
-              --out-dir, runs/compose, --log-format, json]
+              --out-dir, runs/compose, --log-format, json, --insecure]
     healthcheck: &health
       test: [CMD, rths, status, recorder, examples/deploy/elcentro20_amd_router.toml,
              --set, 'network.connect=["tcp/router:7447"]']
@@ -52,7 +53,7 @@ services:
     command: [node, actuator, examples/deploy/elcentro20_amd_router.toml,
               --set, 'network.connect=["tcp/router:7447"]',
               --set, "run.duration_s=${RTHS_DURATION_S:-0}",
-              --log-format, json]
+              --log-format, json, --insecure]
     healthcheck:
       <<: *health
       test: [CMD, rths, status, actuator, examples/deploy/elcentro20_amd_router.toml,
@@ -64,7 +65,7 @@ services:
     command: [node, table, examples/deploy/elcentro20_amd_router.toml,
               --set, 'network.connect=["tcp/router:7447"]',
               --set, "run.duration_s=${RTHS_DURATION_S:-0}",
-              --log-format, json]
+              --log-format, json, --insecure]
     healthcheck:
       <<: *health
       test: [CMD, rths, status, table, examples/deploy/elcentro20_amd_router.toml,
@@ -80,4 +81,4 @@ services:
     command: [master, examples/deploy/elcentro20_amd_router.toml,
               --set, 'network.connect=["tcp/router:7447"]',
               --set, "run.duration_s=${RTHS_DURATION_S:-0}",
-              --pace, realtime, --summary, runs/compose/summary.json]
+              --pace, realtime, --summary, runs/compose/summary.json, --insecure]

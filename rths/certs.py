@@ -5,7 +5,10 @@
 common name is the node name (Zenoh's access control matches subjects on it) and whose
 subject alternative names are ``localhost``, ``127.0.0.1`` and the node's ``--host`` entries
 (Zenoh checks the listener's name against the address it connects to). ``add DIR NAME`` signs
-one more node with the existing CA. Private keys are written with mode 0600.
+one more node with the existing CA. Private keys are written with mode 0600, a new folder
+with 0700. ``init`` without DIR writes to ``$XDG_CONFIG_HOME/rths/lab-certs`` (default
+``~/.config/rths/lab-certs``); a DIR inside a git work tree is refused unless ``--in-repo``
+(a ``ca.key`` must not end up in a repository).
 """
 
 from __future__ import annotations
@@ -28,6 +31,21 @@ _BAD_NAME = set("/\\*$#?@ \t.")
 
 class CertError(ValueError):
     """A certificate folder or name that cannot be used (the message says which and why)."""
+
+
+def default_dir() -> Path:
+    """Where ``rths certs init`` writes without DIR: ``$XDG_CONFIG_HOME/rths/lab-certs``."""
+    base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
+    return Path(base) / "rths" / "lab-certs"
+
+
+def git_work_tree(path: Path) -> Path | None:
+    """The root of the git work tree holding ``path`` (or what it would be), else None."""
+    p = Path(path).expanduser().resolve()
+    for d in (p, *p.parents):
+        if (d / ".git").exists():
+            return d
+    return None
 
 
 def _check_name(name: str) -> str:
@@ -146,7 +164,7 @@ def init_lab(directory: Path, hosts: dict[str, list[str]] | None = None,
     if unknown:
         raise CertError(f"--host for unknown node(s) {sorted(unknown)}; init makes "
                         f"{', '.join(nodes)} (use `rths certs add DIR NAME` for others)")
-    directory.mkdir(parents=True, exist_ok=True)
+    directory.mkdir(mode=0o700, parents=True, exist_ok=True)
     make_ca(directory)
     return [directory / "ca.pem"] + [make_node_cert(directory, n, hosts.get(n)) for n in nodes]
 
@@ -161,7 +179,11 @@ def add_certs_parser(sub) -> None:
     csub = p.add_subparsers(dest="what", required=True)
     q = csub.add_parser("init", help="new CA (ca.pem, ca.key) + master, actuator, table, "
                                      "recorder certificates")
-    q.add_argument("dir", type=Path)
+    q.add_argument("dir", type=Path, nargs="?", default=None,
+                   help="folder (default: $XDG_CONFIG_HOME/rths/lab-certs, i.e. "
+                        "~/.config/rths/lab-certs)")
+    q.add_argument("--in-repo", action="store_true",
+                   help="allow DIR inside a git work tree (the CA key would sit in it)")
     q.add_argument("--host", action="append", default=[], metavar="NODE=HOST",
                    help="extra address of a node's certificate, e.g. table=10.0.0.3")
     q.set_defaults(fn=_cmd_certs)
@@ -177,7 +199,13 @@ def _cmd_certs(args) -> int:
     import sys
     try:
         if args.what == "init":
-            files = init_lab(args.dir, parse_hosts(args.host))
+            d = args.dir if args.dir is not None else default_dir()
+            repo = git_work_tree(d)
+            if repo is not None and not args.in_repo:
+                raise CertError(f"{d} is inside the git work tree {repo}: the CA key must not "
+                                "end up in a repository. Choose a folder outside it (default "
+                                f"{default_dir()}), or pass --in-repo (and git-ignore it)")
+            files = init_lab(d, parse_hosts(args.host))
         else:
             files = [make_node_cert(args.dir, args.name, args.host)]
     except CertError as exc:

@@ -32,7 +32,13 @@ def query_status(cfg: Config, node: str, *, run_id: str | None = None,
     from rths_master.loop import hello_info
 
     eps = status_connect(cfg, node, list(connect or []))
-    with ZenohTransport([], eps, mode="client") as t:
+    sec = cfg.network.security
+    conf = None
+    if sec.tls_dir:  # TLS daemons: ask with the node's own certificate (on its machine)
+        from protocol.zenoh_transport import secure_config
+        conf = secure_config(node, list(cfg.network.endpoints), [], eps, sec.tls_dir,
+                             sec.auth_file, mode="client", acl=False)
+    with ZenohTransport([], eps, conf, mode="client", secure=conf is not None) as t:
         answers = t.query(f"{keys.ROOT}/{run_id or '*'}/{node}/hello", timeout_s=timeout_s)
     for key, payload in answers:
         try:
@@ -42,12 +48,13 @@ def query_status(cfg: Config, node: str, *, run_id: str | None = None,
         info = hello_info(h.info)
         run = keys.split(key)[0]
         out = {"node": h.node, "state": info.get("state", "?"), "run": info.get("run", run) or "-",
-               "pid": h.pid, "host": h.host, "config_hash": h.config_hash}
+               "pid": h.pid, "host": h.host, "config_hash": h.config_hash,
+               "insecure": h.insecure}
         if as_json:
             print(json.dumps(out))
         else:
             print(f"{h.node}: {out['state']} (run {out['run']}, pid {h.pid} on {h.host}, config "
-                  f"{h.config_hash})")
+                  f"{h.config_hash}{', INSECURE: no TLS' if h.insecure else ''})")
         return 0
     print(f"rths: {node}: no answer within {timeout_s:g} s via {', '.join(eps)}",
           file=sys.stderr)

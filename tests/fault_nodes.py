@@ -37,9 +37,11 @@ class Nodes:
         self.logs = {r: open(tmp / f"{r}.log", "w") for r in ROLES}  # noqa: SIM115
         self.p: dict[str, subprocess.Popen] = {}
         for r in ROLES:
-            cmd = _node_cmd(r, self.cfg_path, self.run, *extra.get(r, ()))
-            if netns and r in netns:  # an isolated veth pair: plain TCP on purpose
-                cmd = ["ip", "netns", "exec", netns[r], *cmd, "--insecure"]
+            # plain TCP on purpose (faults, not security: tests/test_security.py); in a
+            # namespace an isolated veth pair
+            cmd = _node_cmd(r, self.cfg_path, self.run, *extra.get(r, ()), "--insecure")
+            if netns and r in netns:
+                cmd = ["ip", "netns", "exec", netns[r], *cmd]
             self.p[r] = subprocess.Popen(
                 cmd, stderr=self.logs[r], text=True,
                 stdout=subprocess.PIPE if r == "master" else self.logs[r])

@@ -27,12 +27,15 @@ def test_daemons_serve_two_masters_through_a_router(tmp_path):
             "--set", f'network.connect=["{router}"]']
     p = Procs(tmp_path)
     try:
-        p.start("router", [*RTHS, "router", "--listen", router])
+        # plain TCP on loopback on purpose (daemons, not security: tests/test_security.py)
+        p.start("router", [*RTHS, "router", "--listen", router, "--insecure"])
         for site in ("actuator", "table"):
-            p.start(site, [*RTHS, "node", site, *sets, "--log-format", "json"])
-        p.start("recorder", [*RTHS, "node", "recorder", *sets, "--out-dir", str(tmp_path / "rec")])
+            p.start(site, [*RTHS, "node", site, *sets, "--log-format", "json", "--insecure"])
+        p.start("recorder", [*RTHS, "node", "recorder", *sets, "--out-dir", str(tmp_path / "rec"),
+                             "--insecure"])
         for run in ("first", "second"):
-            p.start(f"master-{run}", [*RTHS, "node", "master", *sets, "--run-id", run,
+            p.start(f"master-{run}", [*RTHS, "node", "master", *sets, "--insecure",
+                                      "--run-id", run,
                                       "--pace", "afap", "--summary", str(tmp_path / f"{run}.json")])
             assert p.wait(f"master-{run}", 90) == 0, p.log(f"master-{run}")
             s = json.loads((tmp_path / f"{run}.json").read_text())
@@ -53,6 +56,7 @@ def test_daemons_serve_two_masters_through_a_router(tmp_path):
             assert q.wait(30) == 0, p.log(f"status-{node}")
             ans = json.loads(p.log(f"status-{node}").strip().splitlines()[-1])
             assert ans["state"] in ("waiting", "safe") and ans["run"] == "-"
+            assert ans["insecure"] is True  # started with --insecure: it says so
         # JSON lines: one object per line with ts, node, event
         events = [json.loads(line) for line in p.log("actuator").splitlines()]
         assert all({"ts", "t_ns", "node", "event"} <= e.keys() for e in events)

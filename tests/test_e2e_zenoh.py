@@ -105,14 +105,15 @@ def test_killed_slave_aborts_safely_and_leaves_a_readable_recording(tmp_path):
                                                           "master")}
     procs = {
         "recorder": subprocess.Popen(_node_cmd("recorder", cfg_path, run_id, "--out", str(mcap),
-                                               "--stats", str(tmp_path / "st.json")),
+                                               "--stats", str(tmp_path / "st.json"), "--insecure"),
                                      stdout=logs["recorder"], stderr=logs["recorder"]),
-        "actuator": subprocess.Popen(_node_cmd("actuator", cfg_path, run_id),
+        "actuator": subprocess.Popen(_node_cmd("actuator", cfg_path, run_id, "--insecure"),
                                      stdout=logs["actuator"], stderr=logs["actuator"]),
-        "table": subprocess.Popen(_node_cmd("table", cfg_path, run_id),
+        "table": subprocess.Popen(_node_cmd("table", cfg_path, run_id, "--insecure"),
                                   stdout=logs["table"], stderr=logs["table"]),
         "master": subprocess.Popen(_node_cmd("master", cfg_path, run_id, "--summary", str(summ),
-                                             "--pace", "realtime", "--progress", "jsonl"),
+                                             "--pace", "realtime", "--progress", "jsonl",
+                                             "--insecure"),
                                    stdout=subprocess.PIPE, stderr=logs["master"], text=True),
     }
     try:

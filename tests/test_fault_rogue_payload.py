@@ -1,9 +1,10 @@
 """Rogue payloads change nothing: during a real afap run (``run_distributed``, four OS
-processes over plain TCP on loopback, no TLS) a third session puts 10 MB of noise on a slave's
-target key and a well-formed feedback with seq 2**63 - 1. Zenoh's maximum message size keeps
-the 10 MB from reaching the slave (it rejects nothing: nothing arrived); the master rejects the
-feedback (outside its seq window: counted in ``rejected_messages``, neither late nor recorded,
-so ``recording.lost`` stays 0); the states are bit-identical to stepping the code directly."""
+processes over plain TCP on loopback: ``insecure``, no TLS) a third session puts 10 MB of
+noise on a slave's target key and a well-formed feedback with seq 2**63 - 1. Zenoh's maximum
+message size keeps the 10 MB from reaching the slave (it rejects nothing: nothing arrived); the
+master rejects the feedback (outside its seq window: counted in ``rejected_messages``, neither
+late nor recorded, so ``recording.lost`` stays 0); the states are bit-identical to stepping the
+code directly."""
 
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ def test_rogue_payloads_change_nothing(tmp_path):
                              f"run.out_dir='{tmp_path}'", "run.name='rogue'"])
     result: dict = {}
     th = threading.Thread(target=lambda: result.update(out=run_distributed(
-        cfg, pace="afap", out=tmp_path / "r.mcap", quiet=True)))
+        cfg, pace="afap", out=tmp_path / "r.mcap", quiet=True, insecure=True)))
     th.start()
     try:
         t_end = time.monotonic() + 60

@@ -90,12 +90,15 @@ def test_two_labs_through_a_router_with_delay(four_hosts, tmp_path):
             p.start(f"proxy-{site}", [sys.executable, PROXY, "--listen", "127.0.0.1:7447",
                                       "--to", f"{ip['router']}:7447", "--delay-ms",
                                       str(DELAY_MS), "--jitter-ms", str(JITTER_MS)], ns[lab])
-            p.start(site, [*RTHS, "node", site, *BASE, *client("tcp/127.0.0.1:7447")], ns[lab])
-        p.start("recorder", [*RTHS, "node", "recorder", *BASE, *client(router), "--out-dir",
+            p.start(site, [*RTHS, "node", site, *BASE, *client("tcp/127.0.0.1:7447"),
+                           "--insecure"], ns[lab])
+        p.start("recorder", [*RTHS, "node", "recorder", *BASE, *client(router), "--insecure",
+                             "--out-dir",
                              str(tmp_path / "rec")], ns["office"])
         summaries = {}
         for run, pace in (("mh-afap", "afap"), ("mh-rt", "realtime")):
-            p.start(run, [*RTHS, "node", "master", *BASE, *client(router), "--run-id", run,
+            p.start(run, [*RTHS, "node", "master", *BASE, *client(router), "--insecure",
+                          "--run-id", run,
                           "--pace", pace, "--summary", str(tmp_path / f"{run}.json")],
                     ns["office"])
             assert p.wait(run, 90) == 0, p.log(run)

@@ -110,6 +110,78 @@ def test_acl_is_generated_from_the_node_names():
         acl_config(["actuator", "table"])
 
 
+def _matches(expr: str, key: str) -> bool:
+    """Zenoh key expression ``expr`` (``*`` one chunk, ``**`` any number) matches ``key``."""
+    e, k = expr.split("/"), key.split("/")
+    if not e:
+        return not k
+    if e[0] == "**":
+        return any(_matches("/".join(e[1:]), "/".join(k[i:])) for i in range(len(k) + 1)) \
+            if len(e) > 1 else True
+    if not k or k == [""]:
+        return False
+    return (e[0] == "*" or e[0] == k[0]) and (
+        _matches("/".join(e[1:]), "/".join(k[1:])) if len(e) > 1 else len(k) == 1)
+
+
+def _allowed(acl: dict, node: str, message: str, key: str) -> bool:
+    """Does the ACL let a peer whose certificate names ``node`` send ``message`` on ``key``
+    (ingress)?"""
+    rules = {r["id"]: r for r in acl["rules"]}
+    pols = [p for p in acl["policies"] if f"cn-{node}" in p["subjects"]]
+    return any(message in rules[rid]["messages"] and "ingress" in rules[rid]["flows"]
+               and any(_matches(x, key) for x in rules[rid]["key_exprs"])
+               for p in pols for rid in p["rules"])
+
+
+def test_acl_each_node_writes_only_its_own_keys_and_only_the_master_queries_the_receipt():
+    nodes = ["master", "actuator", "table", "recorder"]
+    acl = acl_config(nodes)
+    assert _matches("rths/*/table/**", "rths/r1/table/hello")
+    assert not _matches("rths/*/table/**", "rths/r1/actuator/hello")
+    for me in ("actuator", "table"):
+        for other in nodes:
+            mine = other == me
+            assert _allowed(acl, me, "put", f"rths/r1/{other}/status") is mine, (me, other)
+            assert _allowed(acl, me, "put", f"rths/r1/{other}/feedback") is mine, (me, other)
+            assert _allowed(acl, me, "reply", f"rths/r1/{other}/hello") is mine, (me, other)
+            assert _allowed(acl, me, "liveliness_token", f"rths/r1/{other}/alive") is mine
+        assert not _allowed(acl, me, "put", "rths/r1/actuator/target")
+        assert not _allowed(acl, me, "put", "rths/r1/slaves/target")
+    for me in nodes:  # every node holds its own liveliness token, nobody another's
+        for other in nodes:
+            assert _allowed(acl, me, "liveliness_token", f"rths/r1/{other}/alive") is (
+                me == other)
+    # rths/<run>/recorder/receipt: only the master may query it, only the recorder reply
+    receipt = "rths/r1/recorder/receipt"
+    assert [n for n in nodes if _allowed(acl, n, "query", receipt)] == ["master"]
+    assert [n for n in nodes if _allowed(acl, n, "reply", receipt)] == ["recorder"]
+    assert [n for n in nodes if _allowed(acl, n, "declare_queryable", receipt)] == ["recorder"]
+    assert not _allowed(acl, "rogue", "query", receipt)
+
+
+def test_certs_init_default_folder_and_refusal_inside_a_git_work_tree(tmp_path, monkeypatch,
+                                                                      capsys):
+    from rths.certs import default_dir
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "cfg"))
+    assert default_dir() == tmp_path / "cfg" / "rths" / "lab-certs"
+    assert main(["certs", "init"]) == 0
+    d = default_dir()
+    assert (d / "ca.key").is_file() and stat.S_IMODE(d.stat().st_mode) == 0o700
+    assert all(stat.S_IMODE(f.stat().st_mode) == 0o600 for f in d.glob("*.key"))
+    repo = tmp_path / "repo"
+    (repo / ".git").mkdir(parents=True)
+    assert main(["certs", "init", str(repo / "lab-certs")]) == 1
+    err = capsys.readouterr().err
+    assert "inside the git work tree" in err and "--in-repo" in err
+    assert not (repo / "lab-certs").exists()
+    assert main(["certs", "init", str(repo / "lab-certs"), "--in-repo"]) == 0
+    # and this repository ignores lab-certs/
+    from pathlib import Path
+    root = Path(__file__).resolve().parent.parent
+    assert "lab-certs/" in (root / ".gitignore").read_text().split()
+
+
 def test_tls_endpoints_files_and_auth(lab, tmp_path):
     assert tls_endpoint("tcp/10.0.0.3:7449") == "tls/10.0.0.3:7449"
     assert tls_endpoint("tls/[::1]:7449") == "tls/[::1]:7449"
@@ -130,7 +202,7 @@ def test_tls_endpoints_files_and_auth(lab, tmp_path):
         load_config(None, [f"network.security.auth_file='{pw}'"])
 
 
-def test_daemon_refuses_to_listen_in_the_open_without_tls(capsys, lab):
+def test_daemon_refuses_to_start_without_tls_even_on_loopback(capsys, lab):
     code = main(["node", "actuator", "--run-id", "x", "--endpoint",
                  "actuator=tcp/0.0.0.0:17999"])
     err = capsys.readouterr().err
@@ -145,10 +217,27 @@ def test_daemon_refuses_to_listen_in_the_open_without_tls(capsys, lab):
         return load_config(None, [f"network.endpoints={_toml(eps)}", *sets])
 
     assert insecure_listen(with_ep("tcp/10.0.0.2:7448"), "actuator")
-    assert insecure_listen(with_ep("tcp/0.0.0.0:7448", f"network.security.tls_dir='{lab}'"),
-                           "actuator") is None
+    for ep in ("tcp/0.0.0.0:7448", "tcp/127.0.0.1:7448"):
+        assert insecure_listen(with_ep(ep, f"network.security.tls_dir='{lab}'"),
+                               "actuator") is None, ep
+    # loopback is no exception: any local user (or a container sharing the host's network)
+    # reaches it
     for ep in ("tcp/127.0.0.1:7448", "tcp/localhost:7448", "tcp/[::1]:7448"):
-        assert insecure_listen(with_ep(ep), "actuator") is None, ep
+        assert "without TLS" in insecure_listen(with_ep(ep), "actuator"), ep
+    client = load_config(None, ['network.mode="client"',
+                                'network.connect=["tcp/127.0.0.1:7447"]'])
+    assert "connect to tcp/127.0.0.1:7447 without TLS" in insecure_listen(client, "table")
+    # on loopback too, through the CLI (every daemon: a site, the recorder, the master)
+    for role in ("table", "recorder", "master"):
+        code = main(["node", role, "--run-id", "x"])
+        err = capsys.readouterr().err
+        assert code == 1 and "refusing to start" in err and "--insecure" in err, (role, err)
+    code = main(["master", "--run-id", "x"])
+    assert code == 1 and "refusing to start" in capsys.readouterr().err
+    # the router: no TLS, no start, loopback included
+    with pytest.raises(ConfigError, match="without TLS"):
+        from rths.router import run_router
+        run_router(["tcp/127.0.0.1:17998"], [])
     with pytest.raises(CertError):
         from rths.certs import make_node_cert
         make_node_cert(lab, "")

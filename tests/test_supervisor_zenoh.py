@@ -52,7 +52,7 @@ class Nodes:
         self.p = {}
         for r in ("recorder", "actuator", "table", "master"):
             self.p[r] = subprocess.Popen(
-                _node_cmd(r, path, self.run, *extra.get(r, ())), stderr=self.logs[r],
+                _node_cmd(r, path, self.run, *extra.get(r, ()), "--insecure"), stderr=self.logs[r],
                 stdout=subprocess.PIPE if r == "master" else self.logs[r], text=True)
 
     def wait_step(self, step: int) -> None:

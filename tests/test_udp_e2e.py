@@ -104,11 +104,12 @@ def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path
     cmds = {
         "controller": [sys.executable, "-m", "rths.cli", "controller-emulator", "actuator",
                        str(cfg_path)],
-        "recorder": _node_cmd("recorder", cfg_path, run_id, "--out", str(tmp_path / "k.mcap")),
-        "actuator": _node_cmd("actuator", cfg_path, run_id),
-        "table": _node_cmd("table", cfg_path, run_id),
+        "recorder": _node_cmd("recorder", cfg_path, run_id, "--out", str(tmp_path / "k.mcap"),
+                              "--insecure"),
+        "actuator": _node_cmd("actuator", cfg_path, run_id, "--insecure"),
+        "table": _node_cmd("table", cfg_path, run_id, "--insecure"),
         "master": _node_cmd("master", cfg_path, run_id, "--summary", str(summ), "--pace",
-                            "realtime", "--progress", "jsonl"),
+                            "realtime", "--progress", "jsonl", "--insecure"),
     }
     procs = {r: subprocess.Popen(cmds[r], stdout=subprocess.PIPE if r == "master" else logs[r],
                                  stderr=logs[r], text=True) for r in roles}
