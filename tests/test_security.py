@@ -5,19 +5,38 @@ Rogues are hostile: their configs carry no access control of ours, only what the
 (no certificate, plain TCP, or a CA-signed certificate of another name)."""
 
 import json
+import os
+import socket
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
+from protocol import keys
 from protocol.access_control import tls_files
-from protocol.codec import decode, encode_control, encode_fields, encode_target, to_dict
-from protocol.messages import Feedback, Targets
+from protocol.codec import (
+    FEEDBACK_I,
+    decode,
+    encode_control,
+    encode_fields,
+    encode_model,
+    encode_target,
+    to_dict,
+)
+from protocol.messages import Feedback, Hello, Status, Targets
 from protocol.zenoh_transport import ZenohTransport, open_node, secure_config, zenoh_config
+from recordings.info import run_info
 from recordings.mcap_io import read_messages
 from rths.certs import init_lab, make_node_cert
-from rths.config import load_config
+from rths.config import config_hash, load_config
 from rths.orchestrate import free_ports, run_distributed, with_loopback_ports
+from rths.slave_runtime import SlaveRuntime, arm_reason
+from rths.slave_status import StatusWatch
+from rths_master.core import StepCore
+from rths_master.ground import prepare_ground
+from rths_master.loop import HandshakeError, MasterLoop
+from rths_slave_actuator.loop import ActuatorLoop
 
 RUN = "sec"
 SETTLE_S = 1.5  # TLS session set-up between two peers on this loaded VM
@@ -66,9 +85,14 @@ def forged_feedback(seq: int) -> bytes:
     return encode_fields(Feedback.TYPE_ID, [seq, 1, 2] + [0.05] * (_n_fb() - 3))
 
 
-def forged_targets(seq: int) -> bytes:
+def forged_targets(seq: int, nonce: int = 0) -> bytes:
     n = len(Targets.model_fields)
-    return encode_fields(Targets.TYPE_ID, [seq, time.time_ns()] + [0.1] * (n - 2))
+    return encode_fields(Targets.TYPE_ID, [seq, time.time_ns(), [0.1] * 8, nonce][:n])
+
+
+def forged_status(node: str, state: str = "safe") -> bytes:
+    return encode_model(Status(seq=1, t_ns=time.time_ns(), node=node, state=state,
+                               reason="watchdog: forged"))
 
 
 def _drain(ch):
@@ -78,18 +102,36 @@ def _drain(ch):
     return out
 
 
+def _until(pred, timeout_s: float = 20.0, period_s: float = 0.02) -> bool:
+    """Wait on a condition (True), or give up after ``timeout_s`` (False)."""
+    t_end = time.monotonic() + timeout_s
+    while not pred():
+        if time.monotonic() > t_end:
+            return False
+        time.sleep(period_s)
+    return True
+
+
+def _recv_until(ch, want: bytes, timeout_s: float = 20.0) -> list[bytes]:
+    """Everything ``ch`` receives up to and including the canary ``want``."""
+    got: list[bytes] = []
+    assert _until(lambda: (got.extend(_drain(ch)) or want in got), timeout_s), (want, got)
+    return got
+
+
 def test_only_master_moves_a_slave_and_a_slave_only_sends_its_own_feedback(lab):
     eps = _eps()
     sec = type("S", (), {"tls_dir": str(lab), "auth_file": ""})()
-    with open_node("actuator", eps, sec) as act, open_node("master", eps, sec) as master:
+    with open_node("actuator", eps, sec) as act, open_node("master", eps, sec) as master, \
+            open_node("recorder", eps, sec) as rec:
         tch = act.subscribe(f"rths/{RUN}/*/target")
+        sch = act.subscribe(f"rths/{RUN}/table/status")  # the canary of the table's puts
         fch = master.subscribe(f"rths/{RUN}/*/feedback")
         time.sleep(SETTLE_S)
         master.publisher(f"rths/{RUN}/actuator/target").put(b"m1")
         act.publisher(f"rths/{RUN}/actuator/feedback").put(b"a1")
-        time.sleep(0.3)
-        assert _drain(tch) == [b"m1"]
-        assert _drain(fch) == [b"a1"]
+        assert _recv_until(tch, b"m1") == [b"m1"]
+        assert _recv_until(fch, b"a1") == [b"a1"]
         rogues = {
             "plain tcp": rogue_transport([eps["actuator"], eps["master"]], lab, None, tls=False),
             "tls, no certificate": rogue_transport([eps["actuator"], eps["master"]], lab, None),
@@ -97,27 +139,35 @@ def test_only_master_moves_a_slave_and_a_slave_only_sends_its_own_feedback(lab):
             "cn=table": rogue_transport([eps["actuator"], eps["master"]], lab, "table"),
         }
         try:
-            time.sleep(SETTLE_S)
-            peers = {k: len(r.session.info.peers_zid()) for k, r in rogues.items()}
-            # TLS keeps out the first two; the certificates of other names connect...
-            assert peers == {"plain tcp": 0, "tls, no certificate": 0, "cn=rogue": 2,
-                             "cn=table": 2}
+            def peers() -> dict[str, int]:
+                return {k: len(r.session.info.peers_zid()) for k, r in rogues.items()}
+            _until(lambda: peers()["cn=rogue"] == peers()["cn=table"] == 3)
+            peers = peers()
+            # TLS keeps out the first two; the certificates of other names connect (to the
+            # actuator, the master and, learnt from them, the recorder)...
+            assert peers == {"plain tcp": 0, "tls, no certificate": 0, "cn=rogue": 3,
+                             "cn=table": 3}
             for r in rogues.values():
                 r.session.put(f"rths/{RUN}/actuator/target", encode_target(5, 1, 0.1, 0, 0, 0))
                 r.session.put(f"rths/{RUN}/slaves/target", forged_targets(5))
                 r.session.put(f"rths/{RUN}/actuator/target", encode_control(5, 1, "abort"))
                 r.session.put(f"rths/{RUN}/actuator/feedback", forged_feedback(5))
+            # canaries: the table's own feedback and status, put after its forged puts on the
+            # same links, do arrive; then the master's own target
             rogues["cn=table"].session.put(f"rths/{RUN}/table/feedback", b"t-own")
-            time.sleep(0.5)
-            # ...but move nothing and forge nothing; the table's own feedback is accepted
-            assert _drain(tch) == []
-            assert _drain(fch) == [b"t-own"]
-            # the rogue with a certificate reads nothing either (egress only to known nodes)
+            rogues["cn=table"].session.put(f"rths/{RUN}/table/status", b"t-status")
+            assert _recv_until(fch, b"t-own") == [b"t-own"]  # no forged actuator feedback
+            assert _recv_until(sch, b"t-status") == [b"t-status"]
+            master.publisher(f"rths/{RUN}/actuator/target").put(b"m-canary")
+            # ...but move nothing: the slave's target stream holds only the master's canary
+            assert _recv_until(tch, b"m-canary") == [b"m-canary"]
+            # the rogue with a certificate reads nothing either (egress only to known nodes):
+            # a recorder subscription declared at the same moment gets the master's put
             spy = rogues["cn=rogue"].subscribe(f"rths/{RUN}/**")
-            time.sleep(0.5)
-            master.publisher(f"rths/{RUN}/actuator/target").put(b"m2")
-            time.sleep(0.3)
-            assert _drain(tch) == [b"m2"]
+            legit = rec.subscribe(f"rths/{RUN}/actuator/target")
+            pub = master.publisher(f"rths/{RUN}/actuator/target")
+            assert _until(lambda: (pub.put(b"m2") or bool(_drain(legit))), 20, 0.1)
+            assert set(_drain(tch)) == {b"m2"}
             assert _drain(spy) == []
         finally:
             for r in rogues.values():
@@ -135,9 +185,8 @@ def test_a_10_mb_put_never_reaches_the_application():
             key = f"rths/{RUN}/actuator/target"
             flood.session.put(key, b"\x00" * 10_000_000)
             flood.session.put(key, b"\x01" * 70_000)
-            flood.session.put(key, b"small")
-            time.sleep(1.0)
-            assert _drain(ch) == [b"small"]
+            flood.session.put(key, b"small")  # the canary, after the big ones on one link
+            assert _recv_until(ch, b"small") == [b"small"]
 
 
 def test_user_password_on_top_of_tls(lab, tmp_path):
@@ -180,6 +229,120 @@ def test_node_with_missing_certificate_says_which_file(lab):
         secure_config("nobody", ["master", "nobody"], ["tcp/127.0.0.1:1"], [], str(lab))
 
 
+# --- identity from the key, a nonce per test -----------------------------------------------
+
+def _sec(lab):
+    return type("S", (), {"tls_dir": str(lab), "auth_file": ""})()
+
+
+def test_a_status_naming_another_node_is_rejected_by_its_key(lab):
+    """A peer holding the lab's ``table`` certificate may write the table's status key only;
+    a Status there naming "actuator" is the table's, not the actuator's: rejected, counted,
+    logged; the actuator's key it cannot write at all (access control)."""
+    eps = _eps()
+    logged: list[str] = []
+    with open_node("master", eps, _sec(lab)) as master, \
+            open_node("table", eps, _sec(lab)) as table:
+        watch = StatusWatch(master, RUN, log=logged.append)
+        own = table.publisher(keys.status(RUN, "table"), realtime=False)
+        other = table.publisher(keys.status(RUN, "actuator"), realtime=False)
+        try:
+            def round_() -> bool:
+                own.put(forged_status("actuator"))  # on its own key, naming the actuator
+                other.put(forged_status("actuator"))  # on the actuator's key: denied
+                own.put(forged_status("table", "waiting"))  # the canary: its own, truly
+                return watch.wait_for(lambda latest: "table" in latest, 0.2)
+            assert _until(round_, 20, 0)
+            assert "actuator" not in watch.latest  # nobody blames the actuator
+            assert watch.latest["table"].state == "waiting"
+            assert watch.rejects.count >= 1
+            assert all("names node 'actuator'" in r for r in watch.rejects.first)
+            assert len(logged) == 1 and keys.status(RUN, "table") in logged[0]
+        finally:
+            watch.close()
+
+
+def _master_loop(cfg, t):
+    ag, zg = prepare_ground(cfg)
+    return MasterLoop(cfg, StepCore(cfg, ag, zg), t, RUN, config_hash(cfg))
+
+
+def _hello(node: str, cfg) -> bytes:
+    return encode_model(Hello(node=node, config_hash=config_hash(cfg), pid=os.getpid(),
+                              host=socket.gethostname()))
+
+
+def test_a_handshake_answer_naming_another_node_is_rejected(lab):
+    """The table's certificate answers the master's handshake as the actuator: on its own
+    hello key (allowed, but the payload names another node: rejected, counted) and on the
+    actuator's (denied by the access control). The master waits for the real actuator, whose
+    answer (the canary) it accepts."""
+    cfg = load_config(None, ["run.duration_s=0.5"])
+    eps = _eps()
+    with open_node("master", eps, _sec(lab)) as master, \
+            open_node("table", eps, _sec(lab)) as table:
+        table.serve(keys.hello(RUN, "table"), lambda: _hello("actuator", cfg))
+        table.serve(keys.hello(RUN, "actuator"), lambda: _hello("actuator", cfg))
+        loop = _master_loop(cfg, master)
+        try:
+            assert _until(lambda: len(master.session.info.peers_zid()) == 1)
+            with pytest.raises(HandshakeError, match="no answer from actuator"):
+                loop.handshake(("actuator",), timeout_s=3)
+            assert loop.hello_rejects.count >= 1
+            assert all(r.startswith(keys.hello(RUN, "table")) and "names node 'actuator'" in r
+                       for r in loop.hello_rejects.first)
+            with open_node("actuator", eps, _sec(lab)) as act:
+                act.serve(keys.hello(RUN, "actuator"), lambda: _hello("actuator", cfg))
+                seen = loop.handshake(("actuator",), timeout_s=20)
+                assert seen["actuator"]["node"] == "actuator"
+                assert seen["actuator"]["insecure"] is False
+        finally:
+            loop.close()
+
+
+def test_a_target_of_another_test_is_never_executed():
+    """Over plain TCP (no access control to help): the slave is armed for test B; targets of
+    test A (same run id, A's nonce: a replay) are dropped and counted, never executed; B's
+    target of the same seq (the canary) is executed and answered."""
+    cfg = load_config(None, ["run.duration_s=1"])
+    pm, ps = free_ports(2)
+    nonce_a, nonce_b = 0x1234_5678_9ABC_DEF0, 0x0FED_CBA9_8765_4321
+    with ZenohTransport([f"tcp/127.0.0.1:{pm}"], []) as master_t, \
+            ZenohTransport([f"tcp/127.0.0.1:{ps}"], [f"tcp/127.0.0.1:{pm}"]) as slave_t:
+        rt = SlaveRuntime("actuator", RUN, ActuatorLoop(cfg.sites["actuator"], cfg.run.dt_s),
+                          slave_t, config_hash(cfg), site_index=0, log=lambda m: None)
+        assert rt.insecure is True  # plain TCP: it says so
+        th = threading.Thread(target=rt.serve_forever, daemon=True)
+        th.start()
+        fch = master_t.subscribe(keys.feedback(RUN, "actuator"))
+        # a hello answer means the slave's subscriptions are declared (as in the handshake)
+        assert _until(lambda: master_t.query(keys.hello(RUN, "actuator"), 0.5) != [])
+        h = to_dict(decode(master_t.query(keys.hello(RUN, "actuator"), 0.5)[0][1]))
+        assert h["insecure"] is True
+        own = master_t.publisher(keys.target(RUN, "actuator"), block=True)
+        shared = master_t.publisher(keys.targets(RUN), block=True)
+        own.put(encode_control(0, time.time_ns(), "arm", arm_reason("afap"), nonce_b))
+        assert _until(lambda: rt.state == "armed")
+        for seq in (1, 2, 3):  # test A's targets, as its master sent them (both forms)
+            own.put(encode_target(seq, time.time_ns(), 0.001, 0.0, 0.0, 0.0, nonce_a))
+            shared.put(forged_targets(seq, nonce_a))
+        own.put(encode_target(1, time.time_ns(), 0.001, 0.0, 0.0, 0.0, nonce_b))  # the canary
+        got = []
+
+        def fb() -> bool:
+            while (r := fch.try_recv()) is not None:
+                got.append(decode(r.payload)[FEEDBACK_I["seq"]])
+            return bool(got)
+        assert _until(fb)
+        assert got == [1] and rt.steps == 1  # the canary, once; none of test A's
+        assert _until(lambda: rt.dropped_nonce == 6)  # shared and own stream: 3 + 3
+        assert rt.dropped_order == 0 and rt.state == "running"  # not a reason to stop
+        assert rt.status().dropped_nonce == 6
+        own.put(encode_control(1, time.time_ns(), "end", "", nonce_b))
+        th.join(20)
+        assert not th.is_alive() and rt.steps == 1
+
+
 # --- four-process runs --------------------------------------------------------------------
 
 def _state_times(path):
@@ -214,6 +377,7 @@ class Rogues(threading.Thread):
         self.max_peers: dict[str, int] = {}
         self.connected_ns: dict[str, int] = {}
         self.ready = threading.Event()
+        self.started_ns = 0
         self.last_put_ns = 0
         self.puts = 0
 
@@ -221,6 +385,7 @@ class Rogues(threading.Thread):
         r = f"rths/{self.run_id}"
         eps = list(self.eps.values())
         ts = {name: (rogue_transport(eps, self.lab, cn, tls), cn) for name, cn, tls in self.kinds}
+        self.started_ns = time.time_ns()
         self.ready.set()
         try:
             seq = 0
@@ -240,6 +405,11 @@ class Rogues(threading.Thread):
                             continue  # a slave's own feedback is what its certificate allows
                         for k in range(seq * 5, seq * 5 + 10):  # cover the steps in flight
                             s.put(f"{r}/{slave}/feedback", forged_feedback(k))
+                    # a Status on its own key naming the other slave, "safe" on its own:
+                    # accepted, it would stop the run blaming that slave
+                    own = cn if cn in ("actuator", "table") else "actuator"
+                    s.put(f"{r}/{own}/status",
+                          forged_status("table" if own == "actuator" else "actuator"))
                     s.put(f"{r}/actuator/target", encode_target(seq, 1, 0.1, 0, 0, 0))
                     s.put(f"{r}/slaves/target", forged_targets(seq))
                     s.put(f"{r}/master/state", encode_control(seq, 1, "end"))
@@ -263,7 +433,7 @@ def runs(lab, tmp_path_factory):
                                 "recording.mode='all'"])
     out = {}
 
-    def go(tag, cfg, rogues=None, **kw):
+    def go(tag, cfg, rogues=None, insecure=False, **kw):
         cfg = with_loopback_ports(cfg)
         run_id = f"sec-{tag}"
         th = None
@@ -274,7 +444,7 @@ def runs(lab, tmp_path_factory):
         try:
             code, s = run_distributed(cfg, pace="afap", out=tmp / f"{tag}.mcap",
                                       summary=tmp / f"{tag}.json", quiet=True, ports="config",
-                                      run_id=run_id)
+                                      run_id=run_id, insecure=insecure)
         finally:
             if th is not None:
                 th.stop.set()
@@ -285,7 +455,10 @@ def runs(lab, tmp_path_factory):
     go("secure_rogues", secure, [("cn=rogue", "rogue", True), ("cn=table", "table", True),
                                  ("cn=actuator", "actuator", True),
                                  ("no certificate", None, True), ("plain tcp", None, False)])
-    go("tcp_10mb", base, [("plain tcp", None, False)], big=True)
+    # the default `rths run` (no tls_dir in the config): certificates of its own, so a peer
+    # without one of them gets nowhere
+    go("default", base, [("no certificate", None, True), ("plain tcp", None, False)])
+    go("tcp_10mb", base, [("plain tcp", None, False)], insecure=True, big=True)
     return out
 
 
@@ -320,9 +493,43 @@ def test_rogues_change_nothing_states_bit_identical(runs):
         assert "0 rejected messages" in log, log
 
 
+def test_rogues_do_not_make_the_master_blame_a_slave(runs):
+    code, s, states, rogues = runs["secure_rogues"]
+    assert code == 0 and s["status"] == "completed", s.get("abort_reason")
+    # the certificates of table and actuator published Status naming the other slave "safe"
+    # on their own keys throughout the run: rejected by key, counted, no one blamed
+    assert s["rejected_status"] > 0 and s["rejected_hellos"] == 0
+    assert s["insecure_nodes"] == [] and s["security"] == "tls"
+    assert "rejected a Status on rths/sec-secure_rogues/" in open(
+        f"{s['run_dir']}/logs/master.log").read()
+
+
+def test_default_run_is_tls_with_its_own_certificates(runs):
+    code, s, states, rogues = runs["default"]
+    _completed(code, s)
+    assert s["security"] == "tls (certificates of this run)"
+    assert 0 < s["security_certs_s"] < 5
+    assert s["insecure_nodes"] == [] and s["rejected_status"] == 0
+    # a peer without a certificate of this run, or over plain TCP, never connected...
+    assert rogues.puts > 50 and rogues.max_peers == {"no certificate": 0, "plain tcp": 0}
+    t = _state_times(s["recording"]["path"])
+    assert rogues.started_ns < t[0] and rogues.last_put_ns > t[-1]
+    # ...and the states are those of a run without rogues (the canary: the run completed)
+    assert states == runs["secure"][2]
+    # the run's certificates lived in a private folder, gone after the run
+    tls_dir = Path(json.loads(Path(s["run_dir"], "config.json").read_text())
+                   ["network"]["security"]["tls_dir"])
+    assert tls_dir.name.startswith("rths-certs-") and not tls_dir.exists()
+    assert run_info(s["recording"]["path"])["security"] == "tls"
+
+
 def test_10_mb_puts_on_a_target_key_change_nothing(runs):
     code, s, states, rogues = runs["tcp_10mb"]
     _completed(code, s)
+    # --insecure: plain TCP, and every node and the recording say so
+    assert s["security"] == "insecure"
+    assert s["insecure_nodes"] == ["actuator", "master", "recorder", "table"]
+    assert run_info(s["recording"]["path"])["security"] == "insecure"
     _during_run(rogues, "plain tcp", s)  # an open TCP run: the flooder is connected
     assert states == runs["secure"][2]
     log = open(f"{s['run_dir']}/logs/actuator.log").read()
