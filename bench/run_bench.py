@@ -13,7 +13,8 @@
 3. afap throughput: steps per second of the whole El Centro run vs. bare round trips per second;
 4. the cost of security: the bare ping-pong at 500 Hz over mutual TLS with the project's access
    control against plain TCP, alternating (tcp, tls, tcp, tls; 4 s each);
-5. codec encode+decode time per message; pure numerical steps per second (``rths.simulate``).
+5. codec encode+decode time per message; pure numerical steps per second (``rths.simulate``);
+6. the start-up cost of ``rths run``'s per-run certificates (``--startup-only`` runs just it).
 
 Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate (same
 criterion: RTT > deadline_fraction * dt, per exchange), p99 <= 1.5x, p50 <= 1.5x; afap >= 0.6x
@@ -133,6 +134,38 @@ def tls_vs_tcp(rate: float, duration: float) -> dict:
     out["p50_ratio"] = _ratio(out["tls"]["rtt_p50_ms"], out["tcp"]["rtt_p50_ms"])
     out["p99_ratio"] = _ratio(out["tls"]["rtt_p99_ms"], out["tcp"]["rtt_p99_ms"])
     return out
+
+
+def startup_cost(out_dir: Path, reps: int = 3) -> dict:
+    """The start-up cost of ``rths run``'s default security: the time to make a run's CA and
+    certificates (``with_run_certs``: 1 CA + 4 nodes, EC P-256), and the wall time of a whole
+    short afap run (0.2 s of record: process start, sessions, handshake, 100 steps, close) with
+    certificates of the run (TLS) against ``--insecure``, alternating."""
+    import shutil
+
+    from rths.orchestrate import run_distributed, with_loopback_ports, with_run_certs
+    cfg = with_loopback_ports(_cfg(["run.duration_s=0.2", "ground_motion.pad_s=0.1",
+                                    f"run.out_dir='{out_dir}'", "run.name='startup'"]))
+    certs = []
+    for _ in range(10):
+        t0 = time.perf_counter()
+        _, d = with_run_certs(cfg)
+        certs.append(time.perf_counter() - t0)
+        shutil.rmtree(d)
+    walls: dict[str, list[float]] = {"insecure": [], "tls": []}
+    for i in range(reps):
+        for kind in ("insecure", "tls"):
+            t0 = time.perf_counter()
+            code, s = run_distributed(cfg, pace="afap", quiet=True, insecure=kind == "insecure",
+                                      run_id=f"startup-{kind}-{i}")
+            walls[kind].append(time.perf_counter() - t0)
+            if code != 0:
+                raise RuntimeError(f"startup run {kind} {i}: {s.get('abort_reason')}")
+    med = {k: float(np.median(v)) for k, v in walls.items()}
+    return {"certs_ms_median": float(np.median(certs)) * 1e3,
+            "certs_ms_max": float(np.max(certs)) * 1e3,
+            "run_wall_s": walls, "run_wall_s_median": med,
+            "tls_minus_insecure_s": med["tls"] - med["insecure"]}
 
 
 def _cfg(sets: list[str]):
@@ -437,6 +470,12 @@ def print_table(r: dict) -> None:
                        f"{b['late_frac'] * 100:.2f}%")
         t3.add_row("tls / tcp", f"{tl['p50_ratio']:.2f}x", f"{tl['p99_ratio']:.2f}x", "", "", "")
         c.print(t3)
+    if "startup" in r:
+        su = r["startup"]
+        c.print(f"start-up: a run's CA + certificates {su['certs_ms_median']:.1f} ms (median, max "
+                f"{su['certs_ms_max']:.1f} ms); a 100-step afap rths run "
+                f"{su['run_wall_s_median']['tls']:.2f} s with them vs "
+                f"{su['run_wall_s_median']['insecure']:.2f} s --insecure")
     t2 = Table(title="targets")
     for col in ("target", "value", "bare", "ratio", "limit", "result"):
         t2.add_column(col, justify="right")
@@ -452,6 +491,8 @@ def print_table(r: dict) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench.run_bench", description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="one-minute smoke version")
+    ap.add_argument("--startup-only", action="store_true",
+                    help="only the start-up cost of rths run's certificates (TLS vs --insecure)")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results.json")
     ap.add_argument("--rates", default="500,1000", help="comma-separated step rates [Hz]")
     ap.add_argument("--loop-s", type=float, help="realtime loop run per rate [s] (default 30)")
@@ -466,6 +507,10 @@ def main(argv: list[str] | None = None) -> int:
     rates = [float(x) for x in args.rates.split(",") if x]
     out_dir = Path("/tmp") / f"rths-bench-{os.getpid()}"
     t_start = time.monotonic()
+    if args.startup_only:
+        su = startup_cost(out_dir, 2 if args.quick else 3)
+        print(json.dumps(su, indent=2))
+        return 0
     r: dict = {"started": time.strftime("%Y-%m-%dT%H:%M:%S"), "quick": args.quick,
                "host": {"platform": platform.platform(), "cpus": os.cpu_count(),
                         "python": sys.version.split()[0]},
@@ -500,6 +545,7 @@ def main(argv: list[str] | None = None) -> int:
     print("[bench] security: bare ping-pong over TLS + access control vs TCP", file=sys.stderr,
           flush=True)
     r["tls"] = tls_vs_tcp(500.0, 4.0 if args.quick else 16.0)
+    r["startup"] = startup_cost(out_dir, 2 if args.quick else 3)
     r["codec"] = codec_bench(10_000 if args.quick else 50_000)
     r["numerics"] = numerics_bench()
     r["checks"] = evaluate(r)
