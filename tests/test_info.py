@@ -7,7 +7,7 @@ import sys
 import pytest
 from rths_cli_helpers import env, record, rths
 
-KEYS = {"file", "size_bytes", "native", "export", "run_id", "name", "pace", "status",
+KEYS = {"file", "size_bytes", "native", "export", "run_id", "name", "pace", "security", "status",
         "abort_reason", "steps", "dt_s", "sim_duration_s", "wall_duration_s", "record", "scale",
         "amd_control", "sites", "messages", "lost", "channels", "config_hash", "versions",
         "host", "attachments"}
@@ -28,6 +28,7 @@ def test_info_json(rec):
     assert d["sim_duration_s"] == pytest.approx(6.0)
     assert 0 < d["wall_duration_s"] < 60
     assert (d["record"], d["scale"], d["pace"]) == ("takatori", 0.1, "afap")
+    assert d["security"] == "tls"  # rths run: mutual TLS by default
     assert d["sites"] == {"actuator": "actuator", "table": "table"}
     assert d["lost"] == 0 and d["messages"] == 5 * 3000 + 2
     state = [c for c in d["channels"] if c["stream"] == "master/state" and c["type"] == "State"]
