@@ -11,8 +11,13 @@ certificate (Zenoh's ``access_control.subjects[].cert_common_names``; TLS proves
                ``rths/<run>/slaves/target``) and ``rths/*/master/**`` (state, log, status);
                query anything of a run (handshake ``*/hello``)
 site ``S``     put ``rths/*/S/feedback`` and ``rths/*/S/status`` only; answer on its own keys
-``recorder``   no put at all; answer its own ``hello``, hold its liveliness token
+``recorder``   no put at all; answer its own ``hello`` and ``rths/*/recorder/receipt``
+               (only the master may query it), hold its liveliness token
 =============  ====================================================================
+
+Every node may write only keys under its own name (feedback, status, liveliness token, hello
+and other replies under ``rths/*/<node>/``): the receiving code then takes a message's node
+from its key (``rths.slave_status.StatusWatch``, the master's handshake), never from a field.
 
 Every known node may subscribe to a run's keys (reading is not moving), declare its own
 queryable and liveliness token, and query hellos and liveliness. Anything else, and anything

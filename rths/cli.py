@@ -1,11 +1,13 @@
 """The ``rths`` command line.
 
     rths run CONFIG [--pace afap|realtime] [--out FILE.mcap] [--summary FILE.json] [--set k=v]
+        [--insecure]   (default: mutual TLS with certificates made for the run)
     rths simulate CONFIG [--out FILE.mcap] [--summary FILE.json] [--set k=v]
     rths config show CONFIG [--set k=v] | rths config schema
     rths node master|recorder|SITE CONFIG [--run-id ID] [--once] ...   (a node daemon)
     rths master CONFIG [--run-id ID] [--pace ...]   (a test against waiting node daemons)
-    rths router --listen tcp/0.0.0.0:7447 [--insecure]   (a Zenoh router between labs)
+    rths router --listen tcp/0.0.0.0:7447 --tls-dir DIR | --insecure   (a router between labs)
+    (daemons refuse to start without TLS unless --insecure, on loopback too)
     rths status NODE CONFIG [--connect EP]   (a node's state; exit 0 if it answers)
     rths identify CONFIG [--slave actuator|table] [--json F] | rths delay CONFIG [--json F]
     rths modal CONFIG [--json F]   (periods, mode shapes, damping ratios of the model)
