@@ -8,9 +8,10 @@
 # Shorter test: RTHS_DURATION_S=10 (every service: the value is part of the config hash).
 # Files: ./runs/compose/<run id>.mcap (+ .stats.json), ./runs/compose/summary.json, figures.
 # Every node is a Zenoh client of the router (examples/deploy/elcentro20_amd_router.toml:
-# the realtime tolerance the README recommends for shared machines). Router and nodes run
-# without TLS on the compose network only (--insecure: every node says so in its Hello and
-# Status, the recording's metadata says "insecure"); between labs use TLS (README).
+# the realtime tolerance the README recommends for shared machines). Every link is mutual TLS
+# with the access control on the router: the one-shot `certs` service makes a lab CA and the
+# certificates of master, actuator, table, recorder and router in the named volume `certs`
+# (kept between runs; `docker compose down -v` drops it), mounted read-only everywhere else.
 # tests/test_compose.py runs every command below natively, so this file cannot rot.
 x-node: &node
   build: .
@@ -18,15 +19,26 @@ x-node: &node
   volumes:
     - ./runs:/app/runs
     - ${RTHS_RECORDS_DIR:-./records}:/app/records:ro
+    - certs:/app/certs:ro
   environment:
     RTHS_RECORDS: /app/records
   init: true              # SIGTERM reaches rths: the slaves ramp to safe, the files close
   stop_grace_period: 15s
 
 services:
+  certs:
+    build: .
+    image: rths:latest
+    volumes:
+      - certs:/app/certs
+    restart: "no"
+    command: [certs, init, certs, --nodes, "master,actuator,table,recorder,router",
+              --host, router=router, --exist-ok]
+
   router:
     <<: *node
-    command: [router, --listen, tcp/0.0.0.0:7447, --insecure]
+    depends_on: {certs: {condition: service_completed_successfully}}
+    command: [router, --listen, tcp/0.0.0.0:7447, --tls-dir, certs]
     healthcheck:
       test: [CMD, python, -c, "import socket; socket.create_connection(('127.0.0.1', 7447), 2)"]
       interval: 2s
@@ -37,12 +49,12 @@ services:
     <<: *node
     depends_on: {router: {condition: service_healthy}}
     command: [node, recorder, examples/deploy/elcentro20_amd_router.toml,
-              --set, 'network.connect=["tcp/router:7447"]',
+              --set, 'network.connect=["tcp/router:7447"]', --set, 'network.security.tls_dir="certs"',
               --set, "run.duration_s=${RTHS_DURATION_S:-0}",
-              --out-dir, runs/compose, --log-format, json, --insecure]
+              --out-dir, runs/compose, --log-format, json]
     healthcheck: &health
       test: [CMD, rths, status, recorder, examples/deploy/elcentro20_amd_router.toml,
-             --set, 'network.connect=["tcp/router:7447"]']
+             --set, 'network.connect=["tcp/router:7447"]', --set, 'network.security.tls_dir="certs"']
       interval: 2s
       timeout: 5s
       retries: 15
@@ -51,25 +63,25 @@ services:
     <<: *node
     depends_on: {router: {condition: service_healthy}}
     command: [node, actuator, examples/deploy/elcentro20_amd_router.toml,
-              --set, 'network.connect=["tcp/router:7447"]',
+              --set, 'network.connect=["tcp/router:7447"]', --set, 'network.security.tls_dir="certs"',
               --set, "run.duration_s=${RTHS_DURATION_S:-0}",
-              --log-format, json, --insecure]
+              --log-format, json]
     healthcheck:
       <<: *health
       test: [CMD, rths, status, actuator, examples/deploy/elcentro20_amd_router.toml,
-             --set, 'network.connect=["tcp/router:7447"]']
+             --set, 'network.connect=["tcp/router:7447"]', --set, 'network.security.tls_dir="certs"']
 
   table:
     <<: *node
     depends_on: {router: {condition: service_healthy}}
     command: [node, table, examples/deploy/elcentro20_amd_router.toml,
-              --set, 'network.connect=["tcp/router:7447"]',
+              --set, 'network.connect=["tcp/router:7447"]', --set, 'network.security.tls_dir="certs"',
               --set, "run.duration_s=${RTHS_DURATION_S:-0}",
-              --log-format, json, --insecure]
+              --log-format, json]
     healthcheck:
       <<: *health
       test: [CMD, rths, status, table, examples/deploy/elcentro20_amd_router.toml,
-             --set, 'network.connect=["tcp/router:7447"]']
+             --set, 'network.connect=["tcp/router:7447"]', --set, 'network.security.tls_dir="certs"']
 
   master:
     <<: *node
@@ -79,6 +91,9 @@ services:
       table: {condition: service_healthy}
     restart: "no"
     command: [master, examples/deploy/elcentro20_amd_router.toml,
-              --set, 'network.connect=["tcp/router:7447"]',
+              --set, 'network.connect=["tcp/router:7447"]', --set, 'network.security.tls_dir="certs"',
               --set, "run.duration_s=${RTHS_DURATION_S:-0}",
-              --pace, realtime, --summary, runs/compose/summary.json, --insecure]
+              --pace, realtime, --summary, runs/compose/summary.json]
+
+volumes:
+  certs:

@@ -184,6 +184,11 @@ def add_certs_parser(sub) -> None:
                         "~/.config/rths/lab-certs)")
     q.add_argument("--in-repo", action="store_true",
                    help="allow DIR inside a git work tree (the CA key would sit in it)")
+    q.add_argument("--nodes", default=",".join(DEFAULT_NODES),
+                   help="comma-separated node names to certify (default "
+                        f"{','.join(DEFAULT_NODES)}; add router for `rths router --tls-dir`)")
+    q.add_argument("--exist-ok", action="store_true",
+                   help="a CA in DIR already: keep it and its certificates, exit 0")
     q.add_argument("--host", action="append", default=[], metavar="NODE=HOST",
                    help="extra address of a node's certificate, e.g. table=10.0.0.3")
     q.set_defaults(fn=_cmd_certs)
@@ -205,7 +210,11 @@ def _cmd_certs(args) -> int:
                 raise CertError(f"{d} is inside the git work tree {repo}: the CA key must not "
                                 "end up in a repository. Choose a folder outside it (default "
                                 f"{default_dir()}), or pass --in-repo (and git-ignore it)")
-            files = init_lab(d, parse_hosts(args.host))
+            if args.exist_ok and (Path(d) / "ca.key").exists():
+                print(f"{d}: a lab CA exists already; kept", file=sys.stderr)
+                return 0
+            nodes = tuple(n.strip() for n in args.nodes.split(",") if n.strip())
+            files = init_lab(d, parse_hosts(args.host), nodes=tuple(map(_check_name, nodes)))
         else:
             files = [make_node_cert(args.dir, args.name, args.host)]
     except CertError as exc:

@@ -56,7 +56,7 @@ def test_compose_file_runs_natively(tmp_path):
     spec = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
     svcs = spec["services"]
     names = list(svcs)
-    assert set(names) == {"router", "recorder", "actuator", "table", "master"}
+    assert set(names) == {"certs", "router", "recorder", "actuator", "table", "master"}
     # what the compose file promises besides the commands
     ignored = (ROOT / ".dockerignore").read_text().split()
     assert ".venv" in ignored and "runs" in ignored
@@ -65,6 +65,9 @@ def test_compose_file_runs_natively(tmp_path):
         assert any(v.endswith(":/app/records:ro") for v in svcs[name]["volumes"])
     for name in ("router", "recorder", "actuator", "table"):
         assert "healthcheck" in svcs[name], name
+        assert "certs:/app/certs:ro" in svcs[name]["volumes"], name  # secure by default
+    assert svcs["router"]["depends_on"] == {
+        "certs": {"condition": "service_completed_successfully"}}
     assert all(c == {"condition": "service_healthy"}
                for c in svcs["master"]["depends_on"].values())
     # the container's /app is the repository; the runs folder is this test's
@@ -80,6 +83,10 @@ def test_compose_file_runs_natively(tmp_path):
             p.procs[name] = subprocess.Popen(cmd, cwd=tmp_path, stdout=f,
                                              stderr=subprocess.STDOUT)
 
+        for _ in range(2):  # the lab's certificates; a second `up` keeps them (--exist-ok)
+            start("certs")
+            assert p.wait("certs", 60) == 0, p.log("certs")
+        assert (tmp_path / "certs" / "router.key").is_file()
         start("router")
         healthy(svcs["router"], names, tmp_path)
         for name in ("recorder", "actuator", "table"):
@@ -102,3 +109,4 @@ def test_compose_file_runs_natively(tmp_path):
     assert st["lost"] == 0 and st["end"] == "end"
     log = p.log("master")
     assert "waiting for actuator, table, recorder" in log and "completed" in log
+    assert s["insecure_nodes"] == [] and s["rejected_status"] == 0  # mutual TLS throughout
