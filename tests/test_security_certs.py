@@ -176,6 +176,17 @@ def test_certs_init_default_folder_and_refusal_inside_a_git_work_tree(tmp_path, 
     assert "inside the git work tree" in err and "--in-repo" in err
     assert not (repo / "lab-certs").exists()
     assert main(["certs", "init", str(repo / "lab-certs"), "--in-repo"]) == 0
+    # --nodes names what to certify (a router for `rths router --tls-dir`); --exist-ok keeps
+    # an existing CA (a second `docker compose up`) instead of failing
+    lab2 = tmp_path / "lab2"
+    assert main(["certs", "init", str(lab2), "--nodes", "master,table,router",
+                 "--host", "router=router"]) == 0
+    assert sorted(p.stem for p in lab2.glob("*.pem")) == ["ca", "master", "router", "table"]
+    ca = (lab2 / "ca.key").read_bytes()
+    assert main(["certs", "init", str(lab2)]) == 1
+    assert main(["certs", "init", str(lab2), "--exist-ok"]) == 0
+    assert (lab2 / "ca.key").read_bytes() == ca
+    assert main(["certs", "init", str(tmp_path / "lab3"), "--nodes", "master,bad/name"]) == 1
     # and this repository ignores lab-certs/
     from pathlib import Path
     root = Path(__file__).resolve().parent.parent
