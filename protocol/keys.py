@@ -6,8 +6,10 @@ A site's input and output streams live under the site's name (its node name):
 ``rths/<run>/slaves/target`` (master -> every site: the step's targets in one message);
 ``rths/<run>/master/state`` (states, control) and ``rths/<run>/master/log`` (the recorder's
 bundle), and per node
-``rths/<run>/<node>/hello`` (handshake queryable), ``rths/<run>/<node>/alive`` (liveliness) and,
-for slaves, ``rths/<run>/<node>/status`` (the supervisor's lifecycle state).
+``rths/<run>/<node>/hello`` (handshake queryable), ``rths/<run>/<node>/alive`` (liveliness),
+``rths/<run>/recorder/receipt`` (the master's query after its end/abort: the recorder drains,
+closes and fsyncs its file, then answers with what it wrote) and, for slaves,
+``rths/<run>/<node>/status`` (the supervisor's lifecycle state).
 """
 
 from __future__ import annotations
@@ -46,6 +48,12 @@ def state(run: str) -> str:
 
 def hello(run: str, node: str) -> str:
     return key(run, node, "hello")
+
+
+def receipt(run: str) -> str:
+    """The recorder's queryable: the master asks with its sent counts and the test's summary,
+    the recorder answers, after closing and fsyncing the file, with its written counts."""
+    return key(run, "recorder", "receipt")
 
 
 def alive(run: str, node: str) -> str:

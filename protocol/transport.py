@@ -47,7 +47,10 @@ class Transport(Protocol):
     def publisher(self, key: str, *, realtime: bool = True, block: bool = False) -> Publisher: ...
     def subscribe(self, key_expr: str, capacity: int = 1024) -> Channel: ...
     def serve(self, key: str, reply: Callable[[], bytes]) -> None: ...
-    def query(self, selector: str, timeout_s: float) -> list[tuple[str, bytes]]: ...
+    def query(self, selector: str, timeout_s: float,
+              payload: bytes | None = None) -> list[tuple[str, bytes]]: ...
+    def serve_request(self, key: str, reply: Callable[[bytes], bytes],
+                      on_replied: Callable[[], None] | None = None) -> None: ...
     def liveliness(self, key: str) -> None: ...
     def watch_liveliness(self, key_expr: str,
                          on_change: Callable[[str, bool], None]) -> None: ...
@@ -119,6 +122,7 @@ class MemoryBus:
         self.lock = threading.Lock()
         self.subs: list[tuple[str, _MemChannel]] = []
         self.servers: dict[str, Callable[[], bytes]] = {}
+        self.requests: set[str] = set()  # keys served by serve_request (payload in)
         self.tokens: set[str] = set()
         self.watchers: list[tuple[str, Callable[[str, bool], None]]] = []
 
@@ -176,10 +180,27 @@ class MemoryTransport:
             self.bus.servers[key] = reply
         self._served.append(key)
 
-    def query(self, selector: str, timeout_s: float) -> list[tuple[str, bytes]]:
+    def serve_request(self, key: str, reply: Callable[[bytes], bytes],
+                      on_replied: Callable[[], None] | None = None) -> None:
+        """A queryable whose answer depends on the query's payload (may block)."""
+        def answer(payload: bytes) -> bytes:
+            try:
+                return reply(payload)
+            finally:
+                if on_replied is not None:
+                    on_replied()
+
         with self.bus.lock:
-            servers = [(k, f) for k, f in self.bus.servers.items() if key_matches(selector, k)]
-        return [(k, f()) for k, f in servers]
+            self.bus.servers[key] = answer
+            self.bus.requests.add(key)
+        self._served.append(key)
+
+    def query(self, selector: str, timeout_s: float,
+              payload: bytes | None = None) -> list[tuple[str, bytes]]:
+        with self.bus.lock:
+            servers = [(k, f, k in self.bus.requests) for k, f in self.bus.servers.items()
+                       if key_matches(selector, k)]
+        return [(k, f(payload or b"") if req else f()) for k, f, req in servers]
 
     def liveliness(self, key: str) -> None:
         self._tokens.append(key)

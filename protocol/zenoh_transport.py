@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from collections.abc import Callable
 from typing import Protocol
@@ -256,9 +257,37 @@ class ZenohTransport:
 
         self._entities.append(self.session.declare_queryable(key, on_query))
 
-    def query(self, selector: str, timeout_s: float) -> list[tuple[str, bytes]]:
+    def serve_request(self, key: str, reply: Callable[[bytes], bytes],
+                      on_replied: Callable[[], None] | None = None) -> None:
+        """A queryable answering ``reply(query payload)``; it runs in a thread of its own, so
+        it may block (e.g. until a file is closed) without stalling the session's callbacks
+        (the samples it waits for arrive through them). ``on_replied()`` after the answer
+        went out."""
+        def answer(query: zenoh.Query) -> None:
+            try:
+                p = query.payload
+                query.reply(key, reply(p.to_bytes() if p is not None else b""))
+            except Exception:
+                pass
+            finally:
+                try:
+                    query.drop()
+                except Exception:
+                    pass
+                if on_replied is not None:
+                    on_replied()
+
+        def on_query(query: zenoh.Query) -> None:
+            threading.Thread(target=answer, args=(query,), daemon=True,
+                             name="rths-request").start()
+
+        self._entities.append(self.session.declare_queryable(key, on_query))
+
+    def query(self, selector: str, timeout_s: float,
+              payload: bytes | None = None) -> list[tuple[str, bytes]]:
         out = []
-        for r in self.session.get(selector, timeout=timeout_s):
+        kw = {} if payload is None else {"payload": payload}
+        for r in self.session.get(selector, timeout=timeout_s, **kw):
             if r.ok is not None:
                 out.append((str(r.ok.key_expr), r.ok.payload.to_bytes()))
         return out

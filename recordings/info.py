@@ -1,7 +1,13 @@
 """``rths info FILE [--json]``: what a recording holds, without anything but the file.
 
-Status comes from the master's last lifecycle message (``Control`` on ``master/state``:
-``end`` = completed, ``abort`` = aborted with its reason; neither = incomplete). Steps = the
+Status: ``completed`` only when the file holds the recorder's ``receipt`` (written at the
+master's receipt query: the master's sent counts and the recorder's written counts per topic)
+with nothing missing and the test's ``summary`` (also stored then) says completed; a receipt
+with messages missing is ``incomplete`` (the reason names them); an aborted test is
+``aborted`` with its reason; no receipt (the recorder never confirmed: master or recorder
+killed, file truncated) is ``incomplete``. An ``end`` Control in the stream is not enough
+(anyone can publish one). The pace is the master's (``run`` metadata, rewritten at the
+receipt). Steps = the
 last step of the state stream; simulated duration = steps·Δt; wall duration = the span of
 the log (receive) times. Per channel: message count, rate over the wall duration, and the
 messages lost, counted from the gaps in the step sequence (MCAP ``sequence`` = seq).
@@ -50,6 +56,7 @@ def run_info(path: Path | str) -> dict[str, Any]:
     encodings = {t.topic: t.message_encoding for t in rec.topics.values()}
     per: dict[tuple[str, str], dict[str, Any]] = {}
     status, reason, run_id = "incomplete", "", run.get("run_id", "")
+    last_control = ""
     for m in read_messages(path):
         c = per.setdefault((m.topic, m.msg_type), {"count": 0, "first_log_ns": m.log_time_ns,
                                                     "seqs": set()})
@@ -60,9 +67,9 @@ def run_info(path: Path | str) -> dict[str, Any]:
         if m.msg_type == "Control" and m.topic.endswith("/master/state"):
             ctl = _control(m.payload, encodings.get(m.topic, "msgpack"))
             if ctl and ctl[0] == "end":
-                status, reason = "completed", ""
+                last_control, reason = "end", ""
             elif ctl and ctl[0] == "abort":
-                status, reason = "aborted", ctl[1]
+                last_control, reason = "abort", ctl[1]
         run_id = run_id or stream_of(m.topic)[0]
     wall_s = rec.duration_s
     channels = []
@@ -82,6 +89,9 @@ def run_info(path: Path | str) -> dict[str, Any]:
                               if ch["stream"].endswith("/feedback")})}
     gm = cfg.get("ground_motion", {})
     export = meta.get(EXPORT_METADATA)
+    receipt = _receipt(meta)
+    summary = _json(meta.get("summary", {}).get("json"))
+    status, reason = _status(receipt, summary, last_control, reason)
     return {
         "file": str(path), "size_bytes": rec.size_bytes,
         "native": export is None and set(encodings.values()) <= {"msgpack"},
@@ -98,12 +108,52 @@ def run_info(path: Path | str) -> dict[str, Any]:
         "versions": meta.get("versions", {}), "host": meta.get("host", {}),
         "attachments": [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
                         for a in read_attachments(path).values()],
+        "receipt": receipt, "limit_trips": (summary or {}).get("limit_trips", []),
     }
+
+
+def _json(text: str | None) -> Any:
+    try:
+        return json.loads(text) if text else None
+    except ValueError:
+        return None
+
+
+def _receipt(meta: dict[str, dict[str, str]]) -> dict[str, Any] | None:
+    """The recorder's receipt (sent, written, missing per topic), or None."""
+    r = meta.get("receipt")
+    if not r:
+        return None
+    sent = _json(r.get("sent")) or {}
+    written = _json(r.get("written")) or {}
+    missing = {t: n - written.get(t, 0) for t, n in sent.items() if n > written.get(t, 0)}
+    return {"sent": sent, "written": written, "missing": missing}
+
+
+def _status(receipt: dict | None, summary: dict | None, last_control: str,
+            reason: str) -> tuple[str, str]:
+    """(status, reason) of a recording; see the module docstring."""
+    test = (summary or {}).get("status") or {"end": "completed", "abort": "aborted"}.get(
+        last_control, "")
+    why = (summary or {}).get("abort_reason") or reason or ""
+    if receipt is None:
+        if test == "aborted":
+            return "aborted", why
+        return "incomplete", ("no receipt of the recorder: the recording was never confirmed "
+                              "complete (master or recorder stopped before the end?)")
+    if receipt["missing"]:
+        text = ", ".join(f"{n:,} {t}" for t, n in sorted(receipt["missing"].items()))
+        return "incomplete", f"recording incomplete: {text} missing"
+    if test == "completed":
+        return "completed", ""
+    return (test or "incomplete"), why
 
 
 def format_run_info(d: dict[str, Any]) -> str:
     """Human-readable text of :func:`run_info`."""
     status = d["status"] + (f" ({d['abort_reason']})" if d["abort_reason"] else "")
+    if d.get("limit_trips"):
+        status += " — " + "; ".join(t["text"] for t in d["limit_trips"])
     v = d["versions"] or {k: d["host"][k] for k in ("python", "zenoh", "mcap") if k in
                           d["host"]}
     kind = "" if d["native"] else f"  [export: {(d['export'] or {}).get('format', 'json')}]"

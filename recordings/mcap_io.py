@@ -131,7 +131,8 @@ class McapLogWriter:
     Parameters
     ----------
     path : Path
-        Output file; created or truncated.
+        Output file; created or truncated (``exclusive=True``: created, or
+        ``FileExistsError`` if it exists).
     chunk_size : int, optional
         Uncompressed bytes after which a chunk is closed, compressed and written
         (default 64 KiB). A crash loses at most the chunk in progress, i.e. about
@@ -163,6 +164,7 @@ class McapLogWriter:
         compression: str = "zstd",
         profile: str = DEFAULT_PROFILE,
         message_encoding: str = MESSAGE_ENCODING,
+        exclusive: bool = False,
     ) -> None:
         try:
             compression_type = _COMPRESSIONS[compression]
@@ -183,7 +185,8 @@ class McapLogWriter:
         # msg type -> (schema id, schema text)
         self._schemas: dict[str, tuple[int, str]] = {}
         self._closed = False
-        self._file = _ChunkFlushingFile(io.FileIO(self.path, "wb"))
+        # exclusive: created here or FileExistsError (no check-then-write race)
+        self._file = _ChunkFlushingFile(io.FileIO(self.path, "xb" if exclusive else "wb"))
         try:
             self._writer = Writer(self._file, chunk_size=chunk_size, compression=compression_type)
             self._writer.start(profile=profile, library=LIBRARY)
@@ -307,8 +310,9 @@ class McapLogWriter:
         if fsync:
             os.fsync(self._file.fileno())
 
-    def close(self) -> None:
-        """Finish the file (last chunk, summary, footer) and close it. Idempotent."""
+    def close(self, *, fsync: bool = False) -> None:
+        """Finish the file (last chunk, summary, footer) and close it (``fsync``: after an
+        fsync). Idempotent."""
         if self._closed:
             return
         self._closed = True
@@ -316,6 +320,9 @@ class McapLogWriter:
         self._channels = {}
         try:
             self._writer.finish()
+            if fsync:
+                self._file.flush()
+                os.fsync(self._file.fileno())
         finally:
             self._file.close()
 

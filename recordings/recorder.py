@@ -13,10 +13,17 @@ the master forwards each step's targets and feedbacks (their wire bytes, with it
 receive times) in one Bundle after the exchange, which the recorder unpacks onto the
 messages' own topics; the hot streams then have a single subscriber each.
 The MCAP writer lives here, never in the master loop: its chunk flushes block for
-milliseconds. The file is closed on end/abort, on SIGTERM/SIGINT, and after a transport
-failure, so an aborted run always leaves a readable recording. A write error (disk full, I/O
-error) stops the recorder at once with ``stats.error`` set (the node then exits 1, and the
-master, watching its liveliness, aborts the test): what was written before is salvaged by
+milliseconds. An ``end``/``abort`` Control does not close the file (a forged one would truncate
+the recording): the recorder closes on the master's receipt query (``keys.receipt``, after its
+end/abort; ``serve_receipt``), after the master is gone once its queue has been empty for
+``idle_after_end_s``, on SIGTERM/SIGINT, or after a transport failure, so an aborted run always
+leaves a readable recording. On the receipt query it drains its FIFO until it has written every
+message the master says it sent (per topic) or the queue stayed empty for ``idle_after_end_s``,
+writes ``receipt`` (sent, written, missing per topic) and ``summary`` (the test's summary)
+metadata and the master's pace into ``run``, closes, fsyncs file and folder, and only then
+answers with its written counts (and any write error). A write error (disk full, I/O error)
+stops the recorder at once with ``stats.error`` set (the node then exits 1, and the master,
+watching its liveliness, aborts the test): what was written before is salvaged by
 ``rths recover``.
 """
 
@@ -30,7 +37,7 @@ import socket
 import sys
 import threading
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import msgpack
@@ -48,7 +55,7 @@ from protocol.messages import (
     Targets,
     json_schema,
 )
-from protocol.transport import Transport, TransportClosed
+from protocol.transport import WAKE, Transport, TransportClosed
 from recordings.mcap_io import McapLogWriter
 
 _NAMES = {m.TYPE_ID: m.__name__ for m in MESSAGE_TYPES}
@@ -79,6 +86,9 @@ class RecorderStats:
     topics: int = 0
     end: str = ""
     error: str = ""  # a write error that stopped the recording (empty: none)
+    written: dict = field(default_factory=dict)  # topic (under rths/<run>/) -> messages
+    sent: dict | None = None  # the master's sent counts from its receipt query (None: none)
+    missing: dict = field(default_factory=dict)  # topic -> sent - written (> 0 only)
 
 
 class Recorder:
@@ -86,12 +96,19 @@ class Recorder:
                  config_hash: str, *, idle_after_end_s: float = 0.5,
                  capacity: int = 200_000, key_expr: str | None = None,
                  attachments: list[tuple[str, str, bytes]] = (),
-                 serve_hello: bool = True) -> None:
+                 serve_hello: bool = True, claimed: bool = False,
+                 receipt_idle_s: float = 2.0) -> None:
         self.t = transport
         self.run_id = run
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.writer = McapLogWriter(self.path)
+        # the file is created exclusively (an existing one is never overwritten); ``claimed``:
+        # an empty file the caller created exclusively for this recording (claim_path)
+        if claimed and self.path.stat().st_size:
+            raise FileExistsError(f"{self.path}: exists and is not empty; refusing to "
+                                  "overwrite it")
+        self.writer = McapLogWriter(self.path, exclusive=not claimed)
+        self.receipt_idle_s = receipt_idle_s
         for m in MESSAGE_TYPES:
             self.writer.add_schema(m.__name__, json_schema(m))
         self.writer.add_schema("Invalid", INVALID_SCHEMA)
@@ -106,6 +123,13 @@ class Recorder:
         self._seq_hi = 0  # highest accepted seq over all topics (anchors the window)
         self._stop = threading.Event()
         self._closed = False
+        self._closed_evt = threading.Event()
+        self._receipt: dict | None = None  # the master's receipt query (sent, summary, pace)
+        self._receipt_evt = threading.Event()
+        self.replied = threading.Event()  # the receipt's answer went out
+        self._master_gone = False
+        self._run_meta = dict(metadata.get("run", {}))
+        self.written: dict[str, int] = {}  # topic under the run's prefix -> messages written
         # subscribe first, then announce: a hello answer means the subscriber is live
         self._prefix = f"{keys.ROOT}/{run}/"
         # everything of the run (recording.mode = "all"), or the master's streams only, where
@@ -179,6 +203,8 @@ class Recorder:
                 span[2] += 1
         self.writer.write(topic, name, payload, t_rx, max(t_pub, 0), max(seq, 0))
         self.stats.messages += 1
+        rel = topic[len(self._prefix):] if topic.startswith(self._prefix) else topic
+        self.written[rel] = self.written.get(rel, 0) + 1
         if tid == Control.TYPE_ID and topic.endswith("/master/state"):
             return obj[4]
         return None
@@ -187,24 +213,38 @@ class Recorder:
         """Messages missing from the seq ranges seen (duplicates count as received once)."""
         return sum(max(0, hi - lo + 1 - n) for lo, hi, n in self._seqs.values())
 
+    def _missing(self) -> dict[str, int]:
+        sent = (self._receipt or {}).get("sent") or {}
+        return {t: n - self.written.get(t, 0) for t, n in sent.items()
+                if n > self.written.get(t, 0)}
+
     def run(self) -> RecorderStats:
-        """Record until the master's end/abort (then drain for a moment) or until stopped."""
-        ended_at = None
+        """Record until the master's receipt query (then drain what it sent), until the master
+        is gone and the queue has been empty for ``idle_after_end_s``, or until stopped."""
+        idle_since = None
         try:
             while not self._stop.is_set():
-                if ended_at is not None:
+                draining = self._receipt is not None or self._master_gone
+                if draining:
+                    if self._receipt is not None and not self._missing():
+                        break  # everything the master sent is written, the end/abort included
                     rx = self.chan.try_recv()
                     if rx is None:
-                        if time.monotonic() - ended_at > self.idle_after_end_s:
+                        idle_since = idle_since or time.monotonic()
+                        idle_s = (self.receipt_idle_s if self._receipt is not None
+                                  else self.idle_after_end_s)
+                        if time.monotonic() - idle_since > idle_s:
                             break
-                        time.sleep(0.01)
+                        time.sleep(0.005)
                         continue
+                    idle_since = None
                 else:
                     rx = self.chan.recv()
+                if rx is WAKE:
+                    continue
                 cmd = self._log(rx.key, rx.payload, rx.t_rx_ns)
                 if cmd in ("end", "abort"):
-                    self.stats.end = cmd
-                    ended_at = time.monotonic()
+                    self.stats.end = cmd  # noted; the file closes on the receipt, not here
         except TransportClosed:
             self.stats.end = self.stats.end or "transport closed"
         except OSError as exc:
@@ -214,20 +254,108 @@ class Recorder:
             self.close()
         return self.stats
 
+    def serve_receipt(self, transport: Transport | None = None) -> None:
+        """Serve ``keys.receipt(run)`` (the master's query after its end/abort)."""
+        (transport or self.t).serve_request(keys.receipt(self.run_id), self.on_receipt,
+                                            on_replied=self.replied.set)
+
+    def wait_replied(self, timeout_s: float = 5.0) -> bool:
+        """After ``run``: wait until the receipt's answer went out (if one was asked for), so
+        the session is not closed under it."""
+        return self._receipt is None or self.replied.wait(timeout_s)
+
+    def on_receipt(self, payload: bytes, timeout_s: float = 60.0) -> bytes:
+        """The master's receipt query (JSON ``{"sent": {topic: n}, "summary": {...}, "pace":
+        str}``): drain, close, fsync, then answer JSON ``{"written", "missing", "lost",
+        "messages", "error"}``."""
+        try:
+            req = json.loads(payload or b"{}")
+            if not isinstance(req, dict) or not isinstance(req.get("sent", {}), dict):
+                raise ValueError("not a receipt request")
+        except ValueError as exc:
+            return json.dumps({"error": f"bad receipt request: {exc}"}).encode()
+        if self._receipt is None and not self._closed:
+            self._receipt = req
+            self._receipt_evt.set()
+            self.chan.wake()
+        if not self._closed_evt.wait(timeout_s):
+            return json.dumps({"error": "recorder did not close its file in time"}).encode()
+        st = self.stats
+        return json.dumps({"written": st.written, "missing": st.missing, "lost": st.lost,
+                           "messages": st.messages, "invalid": st.invalid,
+                           "out_of_window": st.out_of_window, "error": st.error,
+                           "path": st.path, "receipt": self._receipt is req}).encode()
+
+    def master_gone(self) -> None:
+        """The master's liveliness is gone: drain what is queued, close once it is empty."""
+        self._master_gone = True
+        self.chan.wake()
+
     def stop(self) -> None:
         self._stop.set()
         self.chan.close()
 
+    def _write_receipt(self) -> None:
+        req = self._receipt
+        if req is None:
+            return
+        self.stats.sent = {t: int(n) for t, n in (req.get("sent") or {}).items()}
+        self.writer.add_metadata("receipt", {
+            "sent": json.dumps(self.stats.sent, sort_keys=True),
+            "written": json.dumps(self.written, sort_keys=True),
+            "missing": json.dumps(self.stats.missing, sort_keys=True),
+            "lost": str(self.stats.lost)})
+        if isinstance(req.get("summary"), dict):
+            self.writer.add_metadata("summary", {"json": json.dumps(req["summary"])})
+        if req.get("pace"):  # the pace the master ran (a daemon recorder cannot know it)
+            self.writer.add_metadata("run", {**{k: str(v) for k, v in self._run_meta.items()},
+                                             "pace": str(req["pace"])})
+
     def close(self) -> None:
-        if not self._closed:
-            self._closed = True
+        if self._closed:
+            return
+        self._closed = True
+        try:
             self.stats.topics = len(self._seqs)
-            self.stats.lost = self._lost()
+            self.stats.written = dict(self.written)
+            self.stats.missing = self._missing()
+            self.stats.lost = self._lost() + sum(self.stats.missing.values())
             try:
-                self.writer.close()
+                if not self.stats.error:
+                    self._write_receipt()
+                self.writer.close(fsync=True)
+                _fsync_dir(self.path.parent)
             except OSError as exc:  # the summary and footer did not fit: recover salvages
                 self.stats.error = self.stats.error or (
                     f"cannot finish {self.path}: {exc.strerror or exc}")
+                try:
+                    self.writer.close()
+                except OSError:
+                    pass
+        finally:
+            self._closed_evt.set()
+
+
+def claim_path(path: Path) -> Path:
+    """Create ``path`` empty and exclusively (``FileExistsError`` with a clear message if it
+    exists): the recording's file is then this run's, whoever else starts with the same
+    name. Its folder is created if needed."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+    except FileExistsError:
+        raise FileExistsError(f"{path}: exists; refusing to overwrite it (another run's "
+                              "recording? use --force or another --out)") from None
+    return path
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def host_metadata() -> dict[str, str]:

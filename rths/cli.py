@@ -84,13 +84,20 @@ def _print_summary(s: dict) -> None:
     from rich.table import Table
 
     c = Console(stderr=True)
-    t = Table(title=f"rths {s.get('pace', '')} — {s.get('case', '')}: {s.get('status')}",
+    trips = s.get("limit_trips") or []
+    status = str(s.get("status"))
+    if trips:
+        status += " — " + "; ".join(tr["text"] for tr in trips)
+    t = Table(title=f"rths {s.get('pace', '')} — {s.get('case', '')}: {status}",
               show_header=True)
     t.add_column("quantity")
     t.add_column("value", justify="right")
     t.add_row("steps", f"{s.get('steps', 0)} x {s.get('dt_s', 0) * 1e3:g} ms")
     if s.get("abort_reason"):
-        t.add_row("abort reason", str(s["abort_reason"]))
+        t.add_row("abort reason" if s.get("status") == "aborted" else "reason",
+                  str(s["abort_reason"]))
+    for tr in trips:
+        t.add_row("limit tripped", tr["text"])
     if "peak_drift_m" in s:
         t.add_row("peak drift", f"{s['peak_drift_m'] * 1e3:.2f} mm")
         t.add_row("peak abs. floor accel.", f"{s['peak_abs_floor_accel_mps2']:.3f} m/s²")
@@ -110,6 +117,11 @@ def _print_summary(s: dict) -> None:
     if r and "messages" in r:
         t.add_row("recording", f"{r.get('path')} ({r.get('messages')} msgs, "
                                f"{r.get('lost')} lost)")
+        if r.get("missing"):
+            from rths_master.summary import missing_text
+            t.add_row("recording incomplete", missing_text(r["missing"]))
+        if r.get("error"):
+            t.add_row("recording error", str(r["error"]))
     elif r:
         t.add_row("recording", f"{r.get('path')} (on {r.get('host')})")
     if "wall_s" in s:
@@ -123,6 +135,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     _refuse_overwrite(args.out, args.force)
     cfg = _load(args)
+    if args.out and args.force:
+        Path(args.out).unlink(missing_ok=True)  # then claimed exclusively by run_distributed
     from rths.orchestrate import udp_sites
     emus = {site: [] for site in (udp_sites(cfg) if args.controller_emulators else [])}
     code, summary = run_distributed(cfg, pace=args.pace, out=args.out, summary=args.summary,
@@ -200,7 +214,8 @@ def cmd_node(args: argparse.Namespace) -> int:
             out = Path(cfg.run.out_dir) / args.run_id / "recording.mcap"
         return nodes.run_recorder(cfg, args.run_id, out, Path(args.stats) if args.stats else None,
                                   out_dir=Path(args.out_dir) if args.out_dir else None,
-                                  once=args.once, events=events, pace=args.pace)
+                                  once=args.once, events=events, pace=args.pace,
+                                  claimed=args.claimed)
     if args.progress == "bar":
         return _master_with_display(cfg, args, events)
     need = tuple(n for n in (*cfg.site_names(), "recorder") if n not in args.without)
@@ -421,6 +436,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out-dir", help="recorder daemon: one <run id>.mcap per test here "
                    "(default: run.out_dir)")
     p.add_argument("--stats", help="recorder: statistics JSON path")
+    p.add_argument("--claimed", action="store_true", help=argparse.SUPPRESS)  # rths run's
     p.add_argument("--plant-stats", help="slave with plant.kind = udp: link statistics JSON path")
     p.add_argument("--insecure", action="store_true",
                    help="listen on a non-loopback address without TLS (isolated networks only)")

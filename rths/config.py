@@ -467,6 +467,10 @@ class RecordingConfig(_Frozen):
     required: bool = Field(
         True, description="the recording is part of the test: the recorder's death (or a write "
         "error that ends it) aborts the test safely; false: the test goes on unrecorded")
+    confirm_timeout_s: float = Field(
+        30.0, gt=0, le=3600, description="after its end/abort the master waits up to this long "
+        "for the recorder's receipt (file drained, closed and fsynced, written counts); a test "
+        "without it is not completed [s]")
 
 
 class SafetyConfig(_Frozen):

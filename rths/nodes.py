@@ -134,25 +134,28 @@ def run_slave(node: str, cfg: Config, run_id: str | None, plant_stats: Path | No
     return 0
 
 
-MASTER_GONE_GRACE_S = 0.5  # recorder: drain this long after the master's liveliness is lost
-
-
 def recording_path(out_dir: Path, run_id: str) -> Path:
-    """``<out_dir>/<run_id>.mcap``, or ``<run_id>.<n>.mcap`` for the n-th run of the same id."""
+    """``<out_dir>/<run_id>.mcap``, or ``<run_id>.<n>.mcap`` for the n-th run of the same id;
+    the file is claimed (created empty, exclusively) here, so two recorders never share it."""
+    from recordings.recorder import claim_path
     path = Path(out_dir) / f"{run_id}.mcap"
     n = 1
-    while path.exists():
-        path = Path(out_dir) / f"{run_id}.{n}.mcap"
-        n += 1
-    return path
+    while True:
+        try:
+            return claim_path(path)
+        except FileExistsError:
+            path = Path(out_dir) / f"{run_id}.{n}.mcap"
+            n += 1
 
 
 class _RecorderSession:
     """One run of the recorder daemon: a Recorder on a scope of the daemon's session, closing
-    its file on the master's end/abort or 0.5 s after the master's liveliness is gone."""
+    its file on the master's receipt query (``keys.receipt``: drained, closed, fsynced, then
+    answered), or once the master's liveliness is gone and its queue has been empty for a
+    moment. An ``end`` Control alone closes nothing."""
 
     def __init__(self, cfg: Config, run_id: str, scope, out: Path, stats_path: Path | None,
-                 events: EventLog, pace: str | None = None) -> None:
+                 events: EventLog, pace: str | None = None, claimed: bool = False) -> None:
         import threading
 
         from protocol import keys
@@ -164,28 +167,27 @@ class _RecorderSession:
         self.stats_path = stats_path
         self.events = events
         # config, run, versions, host; the ground input and the record file as attachments, so
-        # the recording needs nothing else (replay, report, info)
+        # the recording needs nothing else (replay, report, info). The pace is the master's:
+        # it sends it with its receipt query (``run`` metadata rewritten at the close)
         meta = run_metadata(cfg, run_id, pace or cfg.run.pace)
         meta["host"] = {**host_metadata(), **meta["host"]}
         key_expr = (f"rths/{run_id}/master/**" if cfg.recording.mode == "bundle" else None)
         rec = Recorder(scope, run_id, out, meta, config_hash(cfg), key_expr=key_expr,
-                       attachments=run_attachments(cfg), serve_hello=False)
+                       attachments=run_attachments(cfg), serve_hello=False, claimed=claimed)
+        rec.serve_receipt(scope)
         self.rec = rec
         seen = threading.Event()
 
         def master_alive(key: str, alive: bool) -> None:
-            """A master that is gone without its end/abort (killed, lost): close the file after
-            a moment for what is still in flight."""
+            """A master that is gone without its receipt query (killed, lost): drain what is
+            queued, close once the queue has been empty for a moment."""
             if alive:
                 seen.set()
-            elif seen.is_set() and not rec.stats.end:
-                def gone() -> None:
-                    if not rec.stats.end:
-                        events.event("master_gone", "master gone (liveliness lost): closing "
-                                     "the recording")
-                        rec.stats.end = "master gone"
-                        rec.stop()
-                threading.Timer(MASTER_GONE_GRACE_S, gone).start()
+            elif seen.is_set():
+                events.event("master_gone", "master gone (liveliness lost): draining and "
+                             "closing the recording")
+                rec.stats.end = rec.stats.end or "master gone"
+                rec.master_gone()
 
         scope.watch_liveliness(keys.alive(run_id, "master"), master_alive)
 
@@ -198,6 +200,7 @@ class _RecorderSession:
     def run(self) -> str:
         from recordings.recorder import write_stats
         stats = self.rec.run()
+        self.rec.wait_replied()
         if self.stats_path:
             write_stats(stats, self.stats_path)
         self.events.event("recording_closed", path=str(self.out), messages=stats.messages,
@@ -206,6 +209,7 @@ class _RecorderSession:
         if stats.error:  # the session (and its liveliness) ends: the master aborts the test
             _log("recorder", f"ERROR: {stats.error}; the recording stops here (rths recover "
                  f"{self.out} OUT salvages what was written)")
+            return "write error"
         return stats.end
 
     def stop(self, reason: str) -> None:
@@ -218,9 +222,11 @@ class _RecorderSession:
 
 def run_recorder(cfg: Config, run_id: str | None, out: Path | None, stats_path: Path | None,
                  out_dir: Path | None = None, once: bool = False,
-                 events: EventLog | None = None, pace: str | None = None) -> int:
-    """The recorder: one MCAP per run. With ``out`` one run into that file (``once``); else a
-    daemon writing ``<out_dir>/<run id>.mcap`` (``recording_path``) for every run."""
+                 events: EventLog | None = None, pace: str | None = None,
+                 claimed: bool = False) -> int:
+    """The recorder: one MCAP per run. With ``out`` one run into that file (``once``; it must
+    not exist, or be the empty file ``rths run`` claimed for it: ``claimed``); else a daemon
+    writing ``<out_dir>/<run id>.mcap`` (``recording_path``) for every run."""
     from protocol.zenoh_transport import open_network
     from rths.daemon import Daemon, RunLobby
     from rths.preflight import check_writable
@@ -229,6 +235,10 @@ def run_recorder(cfg: Config, run_id: str | None, out: Path | None, stats_path: 
     if out is not None:
         once = True
         check_writable(out, *([stats_path] if stats_path else []))  # before the handshake
+        if not claimed and out.exists():
+            from rths.preflight import PreflightError
+            raise PreflightError(f"{out}: exists; refusing to overwrite it (choose another "
+                                 "--out or remove it)")
     else:
         out_dir = Path(out_dir or cfg.run.out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -241,7 +251,8 @@ def run_recorder(cfg: Config, run_id: str | None, out: Path | None, stats_path: 
     def start(run: str) -> _RecorderSession:
         path = out if out is not None else recording_path(out_dir, run)
         stats = stats_path if out is not None else path.with_suffix(".stats.json")
-        return _RecorderSession(cfg, run, t.scope(), path, stats, events, pace)
+        return _RecorderSession(cfg, run, t.scope(), path, stats, events, pace,
+                                claimed=claimed or out is None)
 
     with open_network("recorder", cfg.network) as t:
         lobby = RunLobby(t, "recorder", config_hash(cfg), fixed_run=run_id)
@@ -320,7 +331,38 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
             loop.stop_reason = f"stopped by {sig}"
 
         res = run_with_signals(loop.run, stop)
+        summary = _master_summary(cfg, pace, core, loop, res, run_id)
+        rec_hello = hellos.get("recorder")
+        if rec_hello:  # within the session: the receipt query needs it
+            from rths_master.loop import hello_info
+            from rths_master.summary import apply_recording, missing_text
+            summary["recording"] = {"path": hello_info(rec_hello["info"]).get("path"),
+                                    "host": rec_hello["host"]}
+            timeout_s = cfg.recording.confirm_timeout_s
+            events.event("waiting_for_recorder", f"waiting for the recorder to confirm the "
+                         f"recording (up to {timeout_s:g} s)", timeout_s=timeout_s)
+            rec = loop.confirm_recording(res.sent, summary, timeout_s)
+            apply_recording(summary, rec, cfg.recording.required)
+            if rec["confirmed"]:
+                events.event("recording_confirmed", f"recording confirmed after "
+                             f"{rec['confirm_wait_s']:.2f} s: {rec['messages']} messages, "
+                             "none missing", messages=rec["messages"])
+            else:
+                events.event("recording_incomplete", "recording not confirmed: " + "; ".join(
+                    x for x in (rec.get("error"),
+                                rec["missing"] and missing_text(rec["missing"])) if x),
+                             missing=rec["missing"], error=rec.get("error", ""))
         loop.close()
+    _write(summary_path, summary)
+    events.event("test_end", f"{summary['status']}" + (
+        f": {summary['abort_reason']}" if summary.get("abort_reason") else ""),
+                 status=summary["status"], steps=res.steps)
+    return (0 if summary["status"] == "completed" else 2), summary
+
+
+def _master_summary(cfg: Config, pace: str, core, loop, res, run_id: str) -> dict:
+    """The master's summary of a finished loop (before the recorder's receipt)."""
+    from rths_master.summary import build_summary
     summary = build_summary(cfg, pace, res.status, res.abort_reason, res.steps, core.rec,
                             loop.rtt, sum(res.misses), res.wall_s, core.stories)
     summary["latency"].update(loop.latency_section(res.steps))
@@ -333,15 +375,7 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
     summary["dead_nodes"] = sorted(loop.dead)
     summary["dead_nodes_t_ns"] = dict(loop.dead)  # when the master noticed (time.time_ns())
     summary["run_id"] = run_id
-    rec_hello = hellos.get("recorder")
-    if rec_hello:
-        from rths_master.loop import hello_info
-        summary["recording"] = {"path": hello_info(rec_hello["info"]).get("path"),
-                                "host": rec_hello["host"]}
-    _write(summary_path, summary)
-    events.event("test_end", f"{res.status}" + (f": {res.abort_reason}" if res.abort_reason
-                                                 else ""), status=res.status, steps=res.steps)
-    return (0 if res.status == "completed" else 2), summary
+    return summary
 
 
 def _write(path: Path | None, summary: dict) -> None:

@@ -160,6 +160,8 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
                     paths.logs / "master.log"])
     from rths_master.ground import prepare_ground
     n_steps = len(prepare_ground(cfg)[0]) - 1
+    from recordings.recorder import claim_path
+    claim_path(paths.mcap)  # exclusively: a second run with the same --out fails here, at once
     paths.logs.mkdir(parents=True, exist_ok=True)
     paths.config.write_text(cfg.model_dump_json(indent=2))
     env = dict(os.environ)
@@ -187,7 +189,7 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
         slave_pace = ["--pace", pace] if pace else []
         # the recording's metadata names the pace
         start("recorder", "--out", str(paths.mcap), "--stats", str(paths.recorder_stats),
-              *slave_pace)
+              "--claimed", *slave_pace)
         for site in cfg.site_names():
             start(site, *slave_pace,
                   *(["--plant-stats", str(paths.run_dir / f"plant-{site}.json")]
@@ -195,11 +197,21 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
         start("master", "--summary", str(paths.summary), "--progress", "jsonl",
               *slave_pace, stdout=subprocess.PIPE)
         _follow(procs, ["recorder", *cfg.site_names()], n_steps, quiet, node_timeout_s)
+    except BaseException:
+        _drop_unstarted(paths.mcap)
+        raise
     finally:
         stop_children(list(procs.values()))  # stops the controllers; no-op for the rest
         for f in logs.values():
             f.close()
     result = _merge(paths, procs, run_id, cfg.recording.required)
+    if result.get("steps", 0) == 0 and result.get("status") != "completed":
+        # the test never started (handshake failed, a node did not come up): no recording
+        # of it stays to block a retry with the same --out
+        if _drop_unstarted(paths.mcap):
+            result["recording"]["path"] = None
+            result["recording"]["removed"] = "the test never started"
+            paths.summary.write_text(json.dumps(result, indent=2))
     if udp_sites(cfg):
         result["udp_plants"] = {site: {
             "slave": _read_json(paths.run_dir / f"plant-{site}.json"),
@@ -208,6 +220,22 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
         paths.summary.write_text(json.dumps(result, indent=2))
     code = 0 if result.get("status") == "completed" else 2
     return code, result
+
+
+def _drop_unstarted(mcap: Path) -> bool:
+    """Remove a recording of a test that never started (empty, or no step in it)."""
+    try:
+        if mcap.stat().st_size:
+            from recordings.mcap_io import RecordingError, read_messages
+            try:
+                if any(m.msg_type == "State" for m in read_messages(mcap)):
+                    return False
+            except RecordingError:
+                return False  # unreadable: kept for rths recover
+        mcap.unlink()
+        return True
+    except OSError:
+        return False
 
 
 def _follow(procs: dict[str, subprocess.Popen], others: list[str], n_steps: int, quiet: bool,
@@ -248,17 +276,23 @@ def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str,
         summary = {"status": "aborted",
                    "abort_reason": f"master exited with code {procs['master'].returncode} "
                                    f"without a summary: {tail}", "steps": 0}
+    confirmed = summary.get("recording", {})  # the master's, from the recorder's receipt
     try:
         st = json.loads(paths.recorder_stats.read_text())
-        summary["recording"] = {"path": str(paths.mcap), "messages": st["messages"],
-                                "lost": st["lost"], "invalid": st["invalid"],
-                                "out_of_window": st.get("out_of_window", 0)}
+        rec = {"path": str(paths.mcap), "messages": st["messages"],
+               "lost": st["lost"], "invalid": st["invalid"],
+               "out_of_window": st.get("out_of_window", 0)}
         if st.get("error"):
-            summary["recording"]["error"] = st["error"]
+            rec["error"] = st["error"]
     except (OSError, json.JSONDecodeError, KeyError):
-        summary["recording"] = {"path": str(paths.mcap), "messages": 0, "lost": -1,
-                                "error": "recorder wrote no statistics: "
-                                         + _tail(paths.logs / "recorder.log")}
+        rec = {"path": str(paths.mcap), "messages": 0, "lost": -1,
+               "error": "recorder wrote no statistics: " + _tail(paths.logs / "recorder.log")}
+    if "confirmed" in confirmed:  # sent vs written per topic: the receipt's lost wins
+        rec = {**rec, **{k: v for k, v in confirmed.items() if k != "path"},
+               "lost": max(confirmed.get("lost", 0), rec["lost"])}
+        if not confirmed.get("error") and rec.get("error") and confirmed.get("confirmed"):
+            rec["confirmed"] = False
+    summary["recording"] = rec
     err = summary["recording"].get("error")
     reason = summary.get("abort_reason") or ""
     if err and reason.startswith("recorder died"):

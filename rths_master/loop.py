@@ -185,6 +185,8 @@ class RunResult:
     hellos: dict = field(default_factory=dict)
     amd_limit_tripped_step: int | None = None  # first step the AMD limit sensor cut the motor
     os_scheduling: dict = field(default_factory=dict)  # what apply_os_scheduling set
+    # what the recorder should have logged, per topic under rths/<run>/ (through the end/abort)
+    sent: dict = field(default_factory=dict)
 
 
 class MasterLoop:
@@ -351,6 +353,12 @@ class MasterLoop:
         for p in self.pub_t:  # the arm tells the slaves' supervisors the pace
             p.put(encode_control(0, time.time_ns(), "arm", arm_reason(self.pace)))
         self.pub_state.put(encode_control(0, time.time_ns(), "start"))
+        # what the recorder should log (bundle mode: the bundles' items and master/state's
+        # controls; "all": every put of the master); counted here, compared on the receipt
+        n_steps_sent = 0
+        fb_sent = [0] * ns
+        late_sent: dict[str, int] = {}
+        ctl_sends = [1]  # the arm on each site's target key
         rtt = [self.rtt[i] for i in range(ns)]
         srx = [self.t_slave_rx[i] for i in range(ns)]
         stx = [self.t_slave_tx[i] for i in range(ns)]
@@ -434,7 +442,10 @@ class MasterLoop:
                         for i in range(ns):
                             if got[i]:
                                 items.append([k_feedback[i], t_rx[i], raws[i]])
+                                fb_sent[i] += 1
                         if col.late_items:
+                            for it in col.late_items:
+                                late_sent[it[0]] = late_sent.get(it[0], 0) + 1
                             items.extend(col.late_items)
                             col.late_items = []
                 t_sends[seq] = t_send
@@ -450,6 +461,7 @@ class MasterLoop:
                     put_log(encode_fields(_BUNDLE, (seq, now(), items)))
                 else:
                     put_s(b_state)
+                n_steps_sent += 1
                 res.steps = seq
                 if self.stop_reason is not None:  # a dead node: the truest reason first
                     abort = self.stop_reason
@@ -500,6 +512,7 @@ class MasterLoop:
 
             def send() -> None:
                 t = now()
+                ctl_sends[0] += 1
                 for p in self.pub_t:
                     p.put(encode_control(res.steps, t, cmd, reason or ""))
 
@@ -509,6 +522,7 @@ class MasterLoop:
             else:
                 send()
             self.pub_state.put(encode_control(res.steps, now(), cmd, reason or ""))
+            res.sent = self._sent_counts(n_steps_sent, fb_sent, late_sent, ctl_sends[0])
         if abort:
             res.status = "aborted"
             res.abort_reason = abort
@@ -518,6 +532,46 @@ class MasterLoop:
         if progress is not None:
             progress(self._progress_dict(res.steps) | {"done": True})
         return res
+
+    def _sent_counts(self, steps: int, fb_sent: list[int], late_sent: dict[str, int],
+                     ctl_sends: int) -> dict[str, int]:
+        """Messages the recorder should have logged per topic (under ``rths/<run>/``): in
+        bundle mode each step's targets, feedbacks (late ones included) and state, plus the
+        start and the end/abort on ``master/state``; with ``recording.mode = "all"`` what the
+        master put (targets, controls, states; the slaves' own messages are theirs)."""
+        sent: dict[str, int] = {"master/state": steps + 2}
+        if self.bundle:
+            for i, s in enumerate(self.sites):
+                sent[f"{s}/target"] = steps
+                n_fb = fb_sent[i] + late_sent.get(f"{s}/feedback", 0)
+                if n_fb:
+                    sent[f"{s}/feedback"] = n_fb
+            return sent
+        for s in self.sites:
+            sent[f"{s}/target"] = ctl_sends + (0 if self.combined else steps)
+        if self.combined:
+            sent["slaves/target"] = steps
+        return sent
+
+    def confirm_recording(self, sent: dict[str, int], summary: dict, timeout_s: float) -> dict:
+        """Ask the recorder (``keys.receipt``) to drain, close and fsync its file and say what
+        it wrote; returns the ``summary["recording"]`` section: sent, written, missing per
+        topic, lost, error. No answer within ``timeout_s``: ``error`` says so."""
+        from rths_master.summary import recording_receipt
+        req = json.dumps({"sent": sent, "pace": self.pace, "summary": summary},
+                         default=str).encode()
+        t0 = time.monotonic()
+        replies = self.t.query(keys.receipt(self.run_id), timeout_s=timeout_s, payload=req)
+        reply = None
+        for _key, payload in replies:
+            try:
+                reply = json.loads(payload)
+            except (ValueError, TypeError):
+                continue
+            if isinstance(reply, dict):
+                break
+            reply = None
+        return recording_receipt(sent, reply, time.monotonic() - t0, timeout_s)
 
     def latency_section(self, steps: int) -> dict:
         """Per-slave RTT, processing time, one-way estimates and clock offset (protocol.clock)

@@ -84,6 +84,93 @@ def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None,
         "wall_s": wall_s,
         "realtime_factor": (steps * dt / wall_s) if wall_s > 0 else 0.0,
     }
+    s["limit_trips"] = limit_trips(cfg, rec, steps)
     if rtt_ns is not None:
         s["latency"] = latency(rtt_ns[:, 1:n], misses)
     return s
+
+
+def limit_trips(cfg: Config, rec: StepRecord, steps: int) -> list[dict]:
+    """Every limit a site reported in steps 1..``steps`` (first step, what, text): the AMD
+    limit sensor / stopper of a table (with the peak stroke [m]) and any site's limit flags
+    (``protocol.messages.FLAGS_LIMIT``)."""
+    from protocol.messages import FLAG_LIMIT_SWITCH, FLAG_STOPPER, FLAGS_LIMIT
+    from rths_master.core import limit_names
+    out: list[dict] = []
+    n = steps + 1
+    dt = cfg.run.dt_s
+    for name in rec.sites:
+        fl = rec.fb(name, "flags")[1:n].astype(np.int64)
+        site = cfg.sites[name]
+        if site.kind == "table":
+            amd = site.amd
+            hit = np.flatnonzero(fl & (FLAG_LIMIT_SWITCH | FLAG_STOPPER))
+            if hit.size:
+                k = int(hit[0]) + 1
+                peak = _peak(rec.fb(name, "amd_stroke_m")[1:n])
+                what = ("stopper" if (fl & FLAG_STOPPER).any() else "limit sensor")
+                out.append({"site": name, "what": f"AMD {what}", "step": k, "t_s": k * dt,
+                            "peak_stroke_m": peak, "text": (
+                                f"AMD limit sensor of {name} tripped at step {k} (t = "
+                                f"{k * dt:.3f} s, stroke {peak * 1e3:.1f} mm > "
+                                f"{amd.limit_sensor_m * 1e3:.0f} mm"
+                                + (f", on the {amd.stopper_m * 1e3:.0f} mm stoppers"
+                                   if what == "stopper" else "") + ")")})
+        other = FLAGS_LIMIT & ~(FLAG_LIMIT_SWITCH | FLAG_STOPPER)
+        hit = np.flatnonzero(fl & other)
+        if hit.size:
+            k = int(hit[0]) + 1
+            names = limit_names(int(np.bitwise_or.reduce(fl[hit])))
+            out.append({"site": name, "what": names, "step": k, "t_s": k * dt,
+                        "text": f"{name} at its limits ({names}) from step {k} (t = "
+                                f"{k * dt:.3f} s)"})
+    return out
+
+
+def recording_receipt(sent: dict[str, int], reply: dict | None, waited_s: float,
+                      timeout_s: float) -> dict:
+    """The summary's ``recording`` section from the recorder's receipt ``reply`` (None: no
+    answer): ``sent``/``written``/``missing`` per topic, ``lost`` = messages sent but not
+    written (plus gaps inside the file), ``confirmed`` (written == sent, file closed and
+    fsynced, no error) and ``error``."""
+    if reply is None:
+        return {"confirmed": False, "sent": sent, "written": {}, "missing": dict(sent),
+                "lost": sum(sent.values()), "messages": 0,
+                "error": f"the recorder did not confirm the recording within {timeout_s:g} s",
+                "confirm_wait_s": waited_s}
+    written = {str(k): int(v) for k, v in (reply.get("written") or {}).items()}
+    missing = {t: n - written.get(t, 0) for t, n in sent.items() if n > written.get(t, 0)}
+    err = str(reply.get("error") or "")
+    sec = {"confirmed": not missing and not err, "sent": sent, "written": written,
+           "missing": missing, "lost": max(int(reply.get("lost") or 0), sum(missing.values())),
+           "messages": int(reply.get("messages") or 0),
+           "invalid": int(reply.get("invalid") or 0),
+           "out_of_window": int(reply.get("out_of_window") or 0), "confirm_wait_s": waited_s}
+    if reply.get("path"):
+        sec["path"] = reply["path"]
+    if err:
+        sec["error"] = err
+    return sec
+
+
+def missing_text(missing: dict[str, int]) -> str:
+    """e.g. ``1,731 master/state, 1,731 table/target missing``."""
+    return ", ".join(f"{n:,} {t}" for t, n in sorted(missing.items())) + " missing"
+
+
+def apply_recording(summary: dict, rec: dict, required: bool = True) -> None:
+    """A completed test whose recording is not confirmed (messages missing, a write error, no
+    answer) becomes ``incomplete`` with the reason (``required``: recording.required)."""
+    summary.setdefault("recording", {}).update(rec)
+    if rec.get("confirmed") or not required or summary.get("status") != "completed":
+        if not rec.get("confirmed") and summary.get("status") == "aborted":
+            why = rec.get("error") or missing_text(rec.get("missing") or {})
+            summary["recording"]["incomplete"] = why
+        return
+    parts = []
+    if rec.get("missing"):
+        parts.append(missing_text(rec["missing"]))
+    if rec.get("error"):
+        parts.append(rec["error"])
+    summary["status"] = "incomplete"
+    summary["abort_reason"] = "recording incomplete: " + "; ".join(parts)
