@@ -137,6 +137,7 @@ class Recorder:
         self.chan = transport.subscribe(key_expr or keys.all_of_run(run), capacity=capacity)
         if serve_hello:  # a daemon's hello is served by its rths.daemon.RunLobby instead
             transport.serve(keys.hello(run, "recorder"), self._hello)
+        self.serve_receipt()
         transport.liveliness(keys.alive(run, "recorder"))
 
     def _hello(self) -> bytes:
@@ -226,10 +227,11 @@ class Recorder:
             while not self._stop.is_set():
                 draining = self._receipt is not None or self._master_gone
                 if draining:
-                    if self._receipt is not None and not self._missing():
-                        break  # everything the master sent is written, the end/abort included
                     rx = self.chan.try_recv()
                     if rx is None:
+                        if self._receipt is not None and not self._missing():
+                            break  # the queue is drained and everything the master sent is
+                            # written, the end/abort included
                         idle_since = idle_since or time.monotonic()
                         idle_s = (self.receipt_idle_s if self._receipt is not None
                                   else self.idle_after_end_s)
@@ -254,10 +256,10 @@ class Recorder:
             self.close()
         return self.stats
 
-    def serve_receipt(self, transport: Transport | None = None) -> None:
+    def serve_receipt(self) -> None:
         """Serve ``keys.receipt(run)`` (the master's query after its end/abort)."""
-        (transport or self.t).serve_request(keys.receipt(self.run_id), self.on_receipt,
-                                            on_replied=self.replied.set)
+        self.t.serve_request(keys.receipt(self.run_id), self.on_receipt,
+                             on_replied=self.replied.set)
 
     def wait_replied(self, timeout_s: float = 5.0) -> bool:
         """After ``run``: wait until the receipt's answer went out (if one was asked for), so

@@ -174,7 +174,6 @@ class _RecorderSession:
         key_expr = (f"rths/{run_id}/master/**" if cfg.recording.mode == "bundle" else None)
         rec = Recorder(scope, run_id, out, meta, config_hash(cfg), key_expr=key_expr,
                        attachments=run_attachments(cfg), serve_hello=False, claimed=claimed)
-        rec.serve_receipt(scope)
         self.rec = rec
         seen = threading.Event()
 

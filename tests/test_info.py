@@ -10,7 +10,7 @@ from rths_cli_helpers import env, record, rths
 KEYS = {"file", "size_bytes", "native", "export", "run_id", "name", "pace", "status",
         "abort_reason", "steps", "dt_s", "sim_duration_s", "wall_duration_s", "record", "scale",
         "amd_control", "sites", "messages", "lost", "channels", "config_hash", "versions",
-        "host", "attachments"}
+        "host", "attachments", "receipt", "limit_trips"}
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,11 @@
 """The recorder node on the in-memory transport: every message logged, gaps and invalid
-messages counted, the file readable after an end, an abort or a stop."""
+messages counted, the file readable after the master's receipt query, an abort or a stop; an
+``end`` Control alone closes nothing."""
 
+import json
 import threading
+
+from protocol import keys
 
 from protocol.codec import encode_control, encode_target
 from protocol.transport import MemoryBus, MemoryTransport
@@ -20,6 +24,15 @@ def start(tmp_path, name="rec.mcap"):
     return bus, rec, th, MemoryTransport(bus)
 
 
+def confirm(t, sent=None, summary=None, pace=None):
+    """The master's receipt query; returns the recorder's answer (after its close)."""
+    req = {"sent": sent or {}, "summary": summary or {"status": "completed"}}
+    if pace:
+        req["pace"] = pace
+    (_, payload), = t.query(keys.receipt(RUN), 30.0, payload=json.dumps(req).encode())
+    return json.loads(payload)
+
+
 def test_logs_everything_counts_gaps_and_invalid(tmp_path):
     bus, rec, th, t = start(tmp_path)
     pub = t.publisher(f"rths/{RUN}/actuator/target", block=True)
@@ -28,6 +41,7 @@ def test_logs_everything_counts_gaps_and_invalid(tmp_path):
         pub.put(encode_target(seq, 1000 + seq, 0.001 * seq, 0.0, 0.0, 0.0))
     pub.put(b"\x93garbage")
     state.put(encode_control(8, 2000, "end"))
+    confirm(t)
     th.join(10)
     assert not th.is_alive()
     assert rec.stats.lost == 3
@@ -81,6 +95,7 @@ def test_bundle_mode_logs_the_forwarded_messages_on_their_own_topics(tmp_path):
                                                                  tgt]])))
     log.put(encode_fields(Bundle.TYPE_ID, (5, 205, [["actuator/target", 1, b"\x01junk"]])))
     t.publisher(f"rths/{RUN}/master/state", block=True).put(encode_control(5, 9, "end"))
+    confirm(t)
     th.join(10)
     msgs = list(read_messages(tmp_path / "b.mcap"))
     tg = [m for m in msgs if m.msg_type == "Target"]
@@ -115,6 +130,7 @@ def test_seq_far_outside_the_window_is_not_counted_as_loss(tmp_path):
         pub.put(fb(seq))
     pub.put(fb(3 + SEQ_WINDOW))      # inside the window: a real (if odd) gap
     state.put(encode_control(6, 2000, "end"))
+    confirm(t)
     th.join(10)
     assert not th.is_alive()
     assert rec.stats.out_of_window == 3
@@ -123,3 +139,81 @@ def test_seq_far_outside_the_window_is_not_counted_as_loss(tmp_path):
     msgs = list(read_messages(tmp_path / "window.mcap"))
     assert [m.msg_type for m in msgs].count("Invalid") == 3  # still logged, verbatim
     assert rec.stats.messages == len(msgs)
+
+
+def test_end_alone_closes_nothing_the_receipt_drains_then_answers(tmp_path):
+    """A forged ``end`` on the state key does not close the file; the master's receipt query
+    makes the recorder write everything the master sent (the end included), store the receipt,
+    the summary and the master's pace, close, and only then answer with its written counts."""
+    bus, rec, th, t = start(tmp_path, "receipt.mcap")
+    pub = t.publisher(f"rths/{RUN}/actuator/target", block=True)
+    state = t.publisher(f"rths/{RUN}/master/state", block=True)
+    for seq in range(1, 51):
+        pub.put(encode_target(seq, seq, 0.0, 0.0, 0.0, 0.0))
+    state.put(encode_control(50, 1, "end", "forged"))  # anyone's end: nothing closes
+    for seq in range(51, 101):
+        pub.put(encode_target(seq, seq, 0.0, 0.0, 0.0, 0.0))
+    for _ in range(2000):  # the canary: the forged end was taken and logged, the file is open
+        if rec.stats.messages == 101:
+            break
+        threading.Event().wait(0.005)
+    assert rec.stats.messages == 101 and th.is_alive() and not rec._closed
+    state.put(encode_control(100, 2, "end"))
+    ans = confirm(t, sent={"actuator/target": 100, "master/state": 2},
+                  summary={"status": "completed", "steps": 100}, pace="realtime")
+    th.join(10)
+    assert not th.is_alive()
+    assert ans["written"] == {"actuator/target": 100, "master/state": 2}
+    assert ans["missing"] == {} and ans["error"] == "" and ans["lost"] == 0
+    meta = read_metadata(tmp_path / "receipt.mcap")
+    assert json.loads(meta["receipt"]["sent"]) == {"actuator/target": 100, "master/state": 2}
+    assert json.loads(meta["summary"]["json"])["steps"] == 100
+    assert meta["run"]["pace"] == "realtime"
+    from recordings.info import run_info
+    d = run_info(tmp_path / "receipt.mcap")
+    assert d["status"] == "completed" and d["pace"] == "realtime"
+
+
+def test_receipt_with_messages_missing_is_incomplete(tmp_path):
+    """The master sent more than arrived: the recorder waits for them a moment, then closes and
+    says what is missing; info says incomplete and names them."""
+    bus, rec, th, t = start(tmp_path, "short.mcap")
+    rec.receipt_idle_s = 0.2
+    pub = t.publisher(f"rths/{RUN}/actuator/target", block=True)
+    for seq in range(1, 11):
+        pub.put(encode_target(seq, seq, 0.0, 0.0, 0.0, 0.0))
+    ans = confirm(t, sent={"actuator/target": 12, "master/state": 1})
+    th.join(10)
+    assert ans["missing"] == {"actuator/target": 2, "master/state": 1}
+    assert ans["lost"] == 3
+    from recordings.info import run_info
+    d = run_info(tmp_path / "short.mcap")
+    assert d["status"] == "incomplete"
+    assert "2 actuator/target, 1 master/state missing" in d["abort_reason"]
+
+
+def test_master_gone_drains_the_queue_before_closing(tmp_path):
+    """No timer closes the file with messages queued: after the master is gone the recorder
+    writes what is queued and closes once the queue has been empty for a moment."""
+    bus, rec, th, t = start(tmp_path, "gone.mcap")
+    pub = t.publisher(f"rths/{RUN}/actuator/target", block=True)
+    for seq in range(1, 2001):
+        pub.put(encode_target(seq, seq, 0.0, 0.0, 0.0, 0.0))
+    rec.master_gone()
+    th.join(10)
+    assert not th.is_alive()
+    assert len(list(read_messages(tmp_path / "gone.mcap"))) == 2000
+    from recordings.info import run_info
+    assert run_info(tmp_path / "gone.mcap")["status"] == "incomplete"  # never confirmed
+
+
+def test_the_recording_file_is_created_exclusively(tmp_path):
+    import pytest
+
+    from recordings.recorder import claim_path
+    (tmp_path / "taken.mcap").write_bytes(b"someone else's")
+    with pytest.raises(FileExistsError):
+        Recorder(MemoryTransport(MemoryBus()), RUN, tmp_path / "taken.mcap", {}, "h")
+    with pytest.raises(FileExistsError, match="refusing to overwrite"):
+        claim_path(tmp_path / "taken.mcap")
+    assert (tmp_path / "taken.mcap").read_bytes() == b"someone else's"
