@@ -162,6 +162,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     _refuse_overwrite(args.out, args.force)
     cfg = _load(args)
+    if args.out and args.force:
+        Path(args.out).unlink(missing_ok=True)  # then created exclusively by simulate
     run_id = new_run_id(cfg.run.name + "-sim")
     paths = plan_paths(cfg, run_id, args.out, args.summary)
     paths.mcap.parent.mkdir(parents=True, exist_ok=True)

@@ -9,6 +9,7 @@ MCAP with the same messages (a Target and a Feedback per site, a State per step)
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -30,7 +31,7 @@ def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",
     writer = None
     on_step = None
     if out is not None:
-        writer = McapLogWriter(Path(out))
+        writer = McapLogWriter(Path(out), exclusive=True)  # never over another run's file
         for m in MESSAGE_TYPES:
             writer.add_schema(m.__name__, json_schema(m))
         # self-contained, like the recorder's: config, run, versions, host; ground input and
@@ -72,6 +73,23 @@ def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",
             writer.write(k_s, "Control", encode_control(seq, t_end, cmd,
                                                         summary["abort_reason"] or ""),
                          t_end, t_end, seq)
+            # written in-process: what was "sent" is what was written; the receipt and the
+            # summary make the file say completed (recordings.info)
+            sent = {"master/state": seq + 1,
+                    **{f"{x}/target": seq for x in names}, **{f"{x}/feedback": seq
+                                                               for x in names}}
+            writer.add_metadata("receipt", {"sent": json.dumps(sent, sort_keys=True),
+                                            "written": json.dumps(sent, sort_keys=True),
+                                            "missing": "{}", "lost": "0"})
+            writer.add_metadata("summary", {"json": json.dumps(summary, default=str)})
+    except BaseException:
+        if writer is not None:  # a failed simulation leaves nothing to block a retry
+            try:
+                writer.close()
+            finally:
+                Path(out).unlink(missing_ok=True)
+            writer = None
+        raise
     finally:
         if writer is not None:
             writer.close()
