@@ -6,8 +6,10 @@
   written with ``repr`` (they read back bit for bit).
 * ``mat``: MATLAB file (``scipy.io.savemat``): one struct per stream (``master_state``,
   ``actuator_feedback``, ...; fields = message fields plus ``t_s``, list fields as n×k
-  matrices, ``units`` a struct of unit strings), ``config`` (struct) and ``config_json``, and
-  ``summary`` (what ``rths info --json`` reports).
+  matrices, ``units`` a struct of unit strings), ``config`` (struct) and ``config_json``,
+  ``summary`` (the test's results: the summary the master stored in the recording, peaks,
+  tracking, latency, limit trips, with the file's status) and ``summary_json``, and ``info``
+  (what ``rths info --json`` reports).
 * ``foxglove``: MCAP with ``json`` message encoding (Foxglove has no msgpack decoder), one
   channel per stream on its original key, schema = the message's JSON schema plus ``t_s``;
   log time = simulated time (seq·Δt in ns) so plots run against the test's own time axis;
@@ -263,6 +265,16 @@ def _mat_value(v: Any) -> Any:
     return v
 
 
+def _stored_summary(path: Path) -> dict | None:
+    """The test's summary stored in the recording (``summary`` metadata), or None."""
+    text = read_metadata(path).get("summary", {}).get("json")
+    try:
+        d = json.loads(text) if text else None
+    except ValueError:
+        return None
+    return d if isinstance(d, dict) else None
+
+
 def _write_mat(rec, path: Path) -> int:
     import scipy.io
 
@@ -289,11 +301,19 @@ def _write_mat(rec, path: Path) -> int:
             units[c] = s.units[c]
         struct["units"] = units
         out[_mat_name(sname)] = struct
-    summary = run_info(rec.path)
-    summary["export"] = {"format": "mat", "source": str(rec.path)}
+    info = run_info(rec.path)
+    info["export"] = {"format": "mat", "source": str(rec.path)}
+    # the test's results as the master summarized them (stored in the recording at its
+    # receipt); a recording without one: what the file itself says (status, steps)
+    summary = _stored_summary(rec.path) or {k: info[k] for k in (
+        "status", "abort_reason", "steps", "dt_s", "pace", "record", "scale")}
+    summary["status"], summary["abort_reason"] = info["status"], info["abort_reason"]
+    summary["export"] = info["export"]
     out["config"] = _mat_value(rec.config)
     out["config_json"] = json.dumps(rec.config)
     out["summary"] = _mat_value(summary)
+    out["summary_json"] = json.dumps(summary, default=str)
+    out["info"] = _mat_value(info)
     with open(path, "wb") as f:
         scipy.io.savemat(f, out, long_field_names=True, do_compression=True, oned_as="column")
     return len(_grid(rec))

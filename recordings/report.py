@@ -1,7 +1,10 @@
 """``rths report FILE [--compare OTHER ...] [--format png|pdf|svg] [--out DIR]``.
 
-Figures (titles name the case, record, scale, control and pace), in DIR (default: next to
-the recording), plus ``index.html`` with the metrics table and the figures:
+Figures (titles name the case, record, scale, control and pace), in DIR (default: the
+recording's own folder ``<stem>.figures/`` beside it, so runs in one folder never overwrite
+each other's figures), plus ``index.html`` with the metrics table and the figures; a figure of
+an earlier report in DIR that this one does not draw (e.g. ``amd`` of another model) is
+removed:
 
 * ``response``: drift x, absolute floor acceleration x''+z'' with z'', restoring force R, AMD
   force on the model (desired u = -G x' and measured);
@@ -332,7 +335,7 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
     if fmt not in FORMATS:
         raise ValueError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     path = Path(path)
-    out_dir = Path(out_dir) if out_dir else path.parent
+    out_dir = Path(out_dir) if out_dir else figures_dir(path)
     out_dir.mkdir(parents=True, exist_ok=True)
     s = load_signals(path)
     others = [load_signals(p) for p in (compare or [])]
@@ -348,7 +351,9 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
     if s.pace != "simulate":
         _latency(f, s, m)
     if not others and numerical and s.pace != "simulate":
-        others = [load_signals(numerical_twin(path, out_dir / "numerical.mcap"))]
+        twin = out_dir / "numerical.mcap"
+        twin.unlink(missing_ok=True)  # derived from this recording: made again
+        others = [load_signals(numerical_twin(path, twin))]
     sims = [o for o in others if o.pace == "simulate"]
     ctrl = [o for o in others if o.pace != "simulate" and amd_control_on(o) != amd_control_on(s)]
     rest = [o for o in others if o not in sims and o not in ctrl]
@@ -363,7 +368,20 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
                  "Comparison of runs")
     rows = [m, *(run_metrics(o) for o in others)]
     f.files.append(_index(out_dir, case_title(s), rows, f.files, [s, *others]))
+    for stale in out_dir.glob(f"*.{fmt}"):  # an earlier report's figure this one did not draw
+        if stale not in f.files and (stale.stem in FIGURES or stale.stem.startswith("amd_")):
+            stale.unlink()
     return f.files
+
+
+FIGURES = ("response", "tracking", "hysteresis", "amd", "latency", "fig9_numerical",
+           "fig10_control", "compare")
+
+
+def figures_dir(path: Path | str) -> Path:
+    """The default folder of a recording's figures: ``<stem>.figures/`` beside it."""
+    path = Path(path)
+    return path.parent / f"{path.stem}.figures"
 
 
 def _fmt(v: Any) -> str:

@@ -78,6 +78,13 @@ def test_mat_matches_the_recording(rec, tmp_path):
     assert m["config"].ground_motion.record == "takatori"
     assert json.loads(m["config_json"])["ground_motion"]["scale"] == 0.1
     assert m["summary"].status == "completed" and m["summary"].steps == seqs[-1]
+    # the summary is the test's results as stored in the recording, not the info metadata
+    from recordings.mcap_io import read_metadata
+    stored = json.loads(read_metadata(rec)["summary"]["json"])
+    assert m["summary"].peak_drift_m == stored["peak_drift_m"] > 0
+    assert m["summary"].tracking.actuator.J1_mm == stored["tracking"]["actuator"]["J1_mm"]
+    assert json.loads(m["summary_json"])["peak_drift_m"] == stored["peak_drift_m"]
+    assert m["info"].status == "completed" and m["info"].messages > 0
 
 
 def test_foxglove_mcap_is_json_on_simulated_time(rec, tmp_path):

@@ -37,9 +37,31 @@ def test_fig9_from_a_moved_recording_alone(runs, tmp_path):
     shutil.copy(runs["amd"], moved)
     p = rths("report", moved, "--format", "svg", cwd=tmp_path, records=False)
     assert p.returncode == 0, p.stderr
-    assert (moved.parent / "fig9_numerical.svg").exists()
-    twin = run_info(moved.parent / "numerical.mcap")
+    figs = moved.parent / "amd.figures"  # the recording's own folder of figures
+    assert (figs / "fig9_numerical.svg").exists()
+    twin = run_info(figs / "numerical.mcap")
     assert twin["pace"] == "simulate" and twin["steps"] == 3000
+    # again (the twin is made anew), and a run of another model in the same folder: its
+    # figures go to its own folder, nothing of the first is overwritten or picked up
+    p = rths("report", moved, "--format", "svg", cwd=tmp_path, records=False)
+    assert p.returncode == 0, p.stderr
+    other = moved.parent / "sim.mcap"
+    shutil.copy(runs["sim"], other)
+    before = {f.name: f.stat().st_mtime_ns for f in figs.iterdir()}
+    p = rths("report", other, "--format", "svg", cwd=tmp_path, records=False)
+    assert p.returncode == 0, p.stderr
+    assert {f.name: f.stat().st_mtime_ns for f in figs.iterdir()} == before
+    assert {f.stem for f in (moved.parent / "sim.figures").glob("*.svg")} == {
+        "response", "hysteresis", "amd"}
+
+
+def test_a_stale_figure_of_an_earlier_report_is_removed(runs, tmp_path):
+    out = tmp_path / "shared"
+    out.mkdir()
+    (out / "tracking.png").write_bytes(b"stale")  # e.g. of an RTHS run reported here before
+    p = rths("report", runs["sim"], "--out", out)
+    assert p.returncode == 0, p.stderr
+    assert {f.stem for f in out.glob("*.png")} == {"response", "hysteresis", "amd"}
 
 
 def test_simulate_recording_gets_the_figures_that_make_sense(runs, tmp_path):
