@@ -18,18 +18,25 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 # The paper's case, four OS processes over Zenoh on loopback, lockstep (deterministic).
+# Each run gets a fresh folder runs/demo/<UTC time>/ (recordings are never overwritten), the
+# newest linked as runs/demo/latest.
 demo: venv
+	@d=runs/demo/$$(date -u +%Y%m%dT%H%M%S)-$$$$; mkdir -p $$d && \
 	$(BIN)/rths run examples/paper/elcentro20_amd.toml --pace afap \
-		--out runs/demo/recording.mcap --summary runs/demo/summary.json
-	$(BIN)/rths info runs/demo/recording.mcap
+		--out $$d/recording.mcap --summary $$d/summary.json; rc=$$?; \
+	ln -sfn $$(basename $$d) runs/demo/latest && \
+	$(BIN)/rths info $$d/recording.mcap && exit $$rc
 
 # The same on the absolute 2 ms clock. A shared VM stalls processes for 20-100 ms a few times
 # a minute, so the demo tolerates 50 consecutive misses (100 ms held) instead of the default 10.
 demo-realtime: venv
+	@d=runs/demo-realtime/$$(date -u +%Y%m%dT%H%M%S)-$$$$; mkdir -p $$d && \
 	$(BIN)/rths run examples/paper/elcentro20_amd.toml --pace realtime \
 		--set timing.max_consecutive_misses=50 \
 		--set safety.watchdog_steps=50 --set safety.fresh_steps=50 \
-		--out runs/demo-realtime/recording.mcap --summary runs/demo-realtime/summary.json
+		--out $$d/recording.mcap --summary $$d/summary.json; rc=$$?; \
+	ln -sfn $$(basename $$d) runs/demo-realtime/latest && \
+	$(BIN)/rths info $$d/recording.mcap && exit $$rc
 
 # system packages the tests need: iproute2 for the network-namespace tests
 sysdeps:
