@@ -11,6 +11,7 @@ import os
 import shutil
 import signal
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -109,3 +110,148 @@ def test_full_disk_aborts_the_test(tmp_path, tiny_disk):
     print(f"disk full after {mcap.stat().st_size} B: test aborted at step {s['steps']} of "
           f"10000; recovered {len(seqs)} states (1..{max(seqs)}); {s['recording']}")
     assert seqs == list(range(1, len(seqs) + 1)) and 0 < len(seqs) <= s["steps"] < 10000
+
+
+# -- the recorder's receipt: a completed test is a complete, true record ---------------------
+
+def _start_run(tmp: Path, name: str, *sets: str, run_id: str | None = None):
+    """run_distributed (afap, 1000 steps) in a thread; returns (thread, result dict)."""
+    cfg = load_config(None, ["run.duration_s=2", f"run.out_dir='{tmp}'", f"run.name='{name}'",
+                             *sets])
+    result: dict = {}
+    th = threading.Thread(target=lambda: result.update(out=run_distributed(
+        cfg, pace="afap", quiet=True, run_id=run_id)))
+    th.start()
+    return th, result
+
+
+def _wait_log(tmp: Path, text: str, timeout_s: float = 60.0, role: str = "master") -> bool:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        logs = list(tmp.glob(f"*/logs/{role}.log"))
+        if logs and text in logs[0].read_text():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def _state_seqs(mcap: Path) -> list[int]:
+    return sorted(m.sequence for m in read_messages(mcap) if m.msg_type == "State")
+
+
+def test_recorder_held_near_the_end_loses_nothing(tmp_path):
+    """The recorder stopped (SIGSTOP) for 1 s from just after the start of a 2 s afap run: the
+    master finishes meanwhile (or is held by the back-pressure), waits for the receipt, and the
+    test completes with every step in the file and nothing lost (sent == written)."""
+    th, result = _start_run(tmp_path, "hold")
+    pid = None
+    try:
+        assert _wait_log(tmp_path, "handshake ok"), "the run did not start"
+        pid = node_pid("recorder", str(tmp_path))
+        assert pid is not None
+        time.sleep(0.2)
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(1.0)
+        os.kill(pid, signal.SIGCONT)
+        pid = None
+    finally:
+        if pid is not None:
+            os.kill(pid, signal.SIGCONT)
+        th.join(120)
+    code, s = result["out"]
+    r = s["recording"]
+    print(f"recorder held 1 s: master waited {r['confirm_wait_s']:.2f} s for the receipt; "
+          f"{r['messages']} messages written, lost {r['lost']}")
+    assert code == 0 and s["status"] == "completed", s["abort_reason"]
+    assert r["confirmed"] and r["lost"] == 0 and r["missing"] == {}
+    assert r["sent"] == r["written"] and r["sent"]["master/state"] == s["steps"] + 2
+    assert _state_seqs(Path(r["path"])) == list(range(1, s["steps"] + 1))
+    from recordings.info import run_info
+    d = run_info(r["path"])
+    assert d["status"] == "completed" and d["receipt"]["missing"] == {}
+
+
+def test_recorder_that_cannot_confirm_makes_the_test_incomplete(tmp_path):
+    """The recorder held from the start and SIGKILLed while the master waits for its receipt
+    (after the end: not a dead node of the test): no confirmation, so the status is
+    ``incomplete``, the exit code 2 and the summary says what is missing."""
+    th, result = _start_run(tmp_path, "noconfirm", "recording.confirm_timeout_s=5")
+    pid = None
+    try:
+        assert _wait_log(tmp_path, "handshake ok"), "the run did not start"
+        pid = node_pid("recorder", str(tmp_path))
+        assert pid is not None
+        time.sleep(0.1)
+        os.kill(pid, signal.SIGSTOP)
+        assert _wait_log(tmp_path, "waiting for the recorder"), "the master did not end"
+        os.kill(pid, signal.SIGKILL)
+        pid = None
+    finally:
+        if pid is not None:
+            os.kill(pid, signal.SIGKILL)
+        th.join(120)
+    code, s = result["out"]
+    r = s["recording"]
+    print(f"recorder killed before its receipt: {s['status']}: {s['abort_reason']}")
+    assert code == 2 and s["status"] == "incomplete", s
+    assert s["abort_reason"].startswith("recording incomplete: ")
+    assert not r["confirmed"] and r["missing"] and r["lost"] > 0
+    assert r["missing"]["master/state"] >= 1  # at least the end itself
+
+
+def test_forged_end_on_the_state_key_closes_nothing(tmp_path):
+    """A foreign session publishes ``end`` on rths/<run>/master/state mid-run: the recording
+    goes on and ends completed with every step; the canary: the forged end is in the file."""
+    import json
+
+    from protocol import keys
+    from protocol.codec import encode_control
+    from protocol.zenoh_transport import ZenohTransport
+
+    run_id = "forge-1"
+    th, result = _start_run(tmp_path, "forge", "run.duration_s=4", run_id=run_id)
+    try:
+        assert _wait_log(tmp_path, "handshake ok"), "the run did not start"
+        cfg = json.loads(next(tmp_path.glob("*/config.json")).read_text())
+        eps = cfg["network"]["endpoints"]
+        with ZenohTransport([], [eps["recorder"], eps["master"]]) as z:
+            pub = z.publisher(keys.state(run_id), block=True)
+            time.sleep(0.3)  # the peers' routes are in place
+            pub.put(encode_control(1, time.time_ns(), "end", "forged"))
+            time.sleep(0.2)
+    finally:
+        th.join(120)
+    code, s = result["out"]
+    r = s["recording"]
+    assert code == 0 and s["status"] == "completed", s["abort_reason"]
+    mcap = Path(r["path"])
+    forged = [m for m in read_messages(mcap) if m.msg_type == "Control"
+              and decode(m.payload)[5] == "forged"]
+    assert len(forged) == 1  # the canary: it got through, and closed nothing
+    assert _state_seqs(mcap) == list(range(1, s["steps"] + 1)) and s["steps"] == 2000
+    from recordings.info import run_info
+    assert run_info(mcap)["status"] == "completed"
+
+
+def test_two_runs_with_the_same_out_exactly_one_records(tmp_path):
+    """Two ``rths run --out same.mcap`` 0.5 s apart: one succeeds with a complete file, the
+    other fails at once with a clear error; the first's recording is intact."""
+    from rths_cli_helpers import env
+
+    out = tmp_path / "same.mcap"
+    cmd = [sys.executable, "-m", "rths.cli", "run", "--no-report", "--quiet",
+           "--set", "run.duration_s=4", "--set", f"run.out_dir='{tmp_path}'", "--out", str(out)]
+    a = subprocess.Popen(cmd, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    time.sleep(0.5)
+    t0 = time.monotonic()
+    b = subprocess.run(cmd, env=env(), capture_output=True, text=True, timeout=120)
+    b_s = time.monotonic() - t0
+    a_out, a_err = a.communicate(timeout=120)
+    assert a.returncode == 0, a_err
+    assert b.returncode != 0 and "same.mcap: exists; refusing to overwrite" in b.stderr
+    print(f"second run refused after {b_s:.2f} s: {b.stderr.strip().splitlines()[-1]}")
+    from recordings.info import run_info
+    d = run_info(out)
+    assert d["status"] == "completed" and d["steps"] == 2000
+    assert _state_seqs(out) == list(range(1, 2001))

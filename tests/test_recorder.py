@@ -6,7 +6,6 @@ import json
 import threading
 
 from protocol import keys
-
 from protocol.codec import encode_control, encode_target
 from protocol.transport import MemoryBus, MemoryTransport
 from recordings.mcap_io import read_messages, read_metadata
