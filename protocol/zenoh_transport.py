@@ -292,8 +292,11 @@ class ZenohTransport:
                 out.append((str(r.ok.key_expr), r.ok.payload.to_bytes()))
         return out
 
-    def liveliness(self, key: str) -> None:
-        self._entities.append(self.session.liveliness().declare_token(key))
+    def liveliness(self, key: str):
+        """Declare a liveliness token; returns it (``undeclare()`` withdraws it early)."""
+        tok = self.session.liveliness().declare_token(key)
+        self._entities.append(tok)
+        return tok
 
     def watch_liveliness(self, key_expr: str, on_change: Callable[[str, bool], None]) -> None:
         """Call ``on_change(key, alive)`` when a liveliness token matching ``key_expr`` appears

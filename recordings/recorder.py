@@ -138,7 +138,7 @@ class Recorder:
         if serve_hello:  # a daemon's hello is served by its rths.daemon.RunLobby instead
             transport.serve(keys.hello(run, "recorder"), self._hello)
         self.serve_receipt()
-        transport.liveliness(keys.alive(run, "recorder"))
+        self._token = transport.liveliness(keys.alive(run, "recorder"))
 
     def _hello(self) -> bytes:
         return encode_model(Hello(node="recorder", config_hash=self.config_hash,
@@ -252,6 +252,7 @@ class Recorder:
         except OSError as exc:
             self.stats.error = f"cannot write {self.path}: {exc.strerror or exc}"
             self.stats.end = "write error"
+            self.withdraw_liveliness()
         finally:
             self.close()
         return self.stats
@@ -296,6 +297,16 @@ class Recorder:
     def stop(self) -> None:
         self._stop.set()
         self.chan.close()
+
+    def withdraw_liveliness(self) -> None:
+        """A recording that failed: the master notices at once (its liveliness watch) while the
+        receipt queryable stays to tell it why."""
+        tok, self._token = self._token, None
+        if tok is not None and hasattr(tok, "undeclare"):
+            try:
+                tok.undeclare()
+            except Exception:
+                pass
 
     def _write_receipt(self) -> None:
         req = self._receipt

@@ -148,6 +148,9 @@ def recording_path(out_dir: Path, run_id: str) -> Path:
             n += 1
 
 
+RECEIPT_AFTER_ERROR_S = 10.0  # a recorder whose file failed waits this long for the receipt
+
+
 class _RecorderSession:
     """One run of the recorder daemon: a Recorder on a scope of the daemon's session, closing
     its file on the master's receipt query (``keys.receipt``: drained, closed, fsynced, then
@@ -199,6 +202,11 @@ class _RecorderSession:
     def run(self) -> str:
         from recordings.recorder import write_stats
         stats = self.rec.run()
+        if stats.error and not self.rec._receipt:
+            # the master noticed the recorder go (its liveliness is withdrawn) and aborts the
+            # test; its receipt query then learns why (bounded: a master that never asks)
+            self.rec.withdraw_liveliness()
+            self.rec.replied.wait(RECEIPT_AFTER_ERROR_S)
         self.rec.wait_replied()
         if self.stats_path:
             write_stats(stats, self.stats_path)
@@ -338,6 +346,8 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
             summary["recording"] = {"path": hello_info(rec_hello["info"]).get("path"),
                                     "host": rec_hello["host"]}
             timeout_s = cfg.recording.confirm_timeout_s
+            if "recorder" in loop.dead:  # it failed mid-test: it can only say why
+                timeout_s = min(timeout_s, DEAD_RECORDER_RECEIPT_S)
             events.event("waiting_for_recorder", f"waiting for the recorder to confirm the "
                          f"recording (up to {timeout_s:g} s)", timeout_s=timeout_s)
             rec = loop.confirm_recording(res.sent, summary, timeout_s)
@@ -357,6 +367,9 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
         f": {summary['abort_reason']}" if summary.get("abort_reason") else ""),
                  status=summary["status"], steps=res.steps)
     return (0 if summary["status"] == "completed" else 2), summary
+
+
+DEAD_RECORDER_RECEIPT_S = 3.0  # master: how long to ask a recorder that went for its reason
 
 
 def _master_summary(cfg: Config, pace: str, core, loop, res, run_id: str) -> dict:

@@ -288,19 +288,21 @@ def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str,
         rec = {"path": str(paths.mcap), "messages": 0, "lost": -1,
                "error": "recorder wrote no statistics: " + _tail(paths.logs / "recorder.log")}
     if "confirmed" in confirmed:  # sent vs written per topic: the receipt's lost wins
+        err = rec.get("error")  # the recorder's own statistics say best why it failed
         rec = {**rec, **{k: v for k, v in confirmed.items() if k != "path"},
                "lost": max(confirmed.get("lost", 0), rec["lost"])}
-        if not confirmed.get("error") and rec.get("error") and confirmed.get("confirmed"):
+        if err:
+            rec["error"] = err
             rec["confirmed"] = False
     summary["recording"] = rec
     err = summary["recording"].get("error")
     reason = summary.get("abort_reason") or ""
-    if err and reason.startswith("recorder died"):
+    if err and reason.startswith("recorder died") and err not in reason:
         summary["abort_reason"] = f"{reason}: {err}"  # why it died, from its statistics
     if required and summary.get("status") == "completed" and err:
         # the master finished, the recording did not (e.g. its last chunk did not fit)
-        summary["status"] = "aborted"
-        summary["abort_reason"] = f"recording failed: {err}"
+        summary["status"] = "incomplete"
+        summary["abort_reason"] = f"recording incomplete: {err}"
     summary["run_id"] = run_id
     summary["run_dir"] = str(paths.run_dir)
     summary["exit_codes"] = {r: p.returncode for r, p in procs.items()}

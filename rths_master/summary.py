@@ -162,6 +162,11 @@ def apply_recording(summary: dict, rec: dict, required: bool = True) -> None:
     """A completed test whose recording is not confirmed (messages missing, a write error, no
     answer) becomes ``incomplete`` with the reason (``required``: recording.required)."""
     summary.setdefault("recording", {}).update(rec)
+    reason = summary.get("abort_reason") or ""
+    err = rec.get("error") or ""
+    if (reason.startswith("recorder died") and err
+            and not err.startswith("the recorder did not confirm")):
+        summary["abort_reason"] = f"{reason}: {err}"  # why it died, from its receipt
     if rec.get("confirmed") or not required or summary.get("status") != "completed":
         if not rec.get("confirmed") and summary.get("status") == "aborted":
             why = rec.get("error") or missing_text(rec.get("missing") or {})
