@@ -65,6 +65,41 @@ def test_daemons_serve_two_masters_through_a_router(tmp_path):
         p.close()
 
 
+def test_daemon_recording_names_the_pace_the_master_ran(tmp_path):
+    """Recorder and slave daemons started without a pace (config: afap), a master with
+    ``--pace realtime``: the recording (info, report titles) says realtime, and it is
+    confirmed complete (the master's receipt)."""
+    from recordings.info import run_info
+    from recordings.report import case_title
+    from recordings.signals import load_signals
+
+    port = free_port()
+    router = f"tcp/127.0.0.1:{port}"
+    sets = ["--set", "run.duration_s=2", "--set", 'network.mode="client"',
+            "--set", f'network.connect=["{router}"]',
+            "--set", "timing.max_consecutive_misses=50", "--set", "safety.watchdog_steps=50",
+            "--set", "safety.fresh_steps=50"]
+    p = Procs(tmp_path)
+    try:
+        p.start("router", [*RTHS, "router", "--listen", router])
+        for site in ("actuator", "table"):
+            p.start(site, [*RTHS, "node", site, *sets])
+        p.start("recorder", [*RTHS, "node", "recorder", *sets, "--out-dir", str(tmp_path / "rec")])
+        p.start("master", [*RTHS, "node", "master", *sets, "--run-id", "rt", "--pace", "realtime",
+                           "--summary", str(tmp_path / "rt.json")])
+        code = p.wait("master", 90)
+        s = json.loads((tmp_path / "rt.json").read_text())
+        assert code == 0 and s["status"] == "completed", p.log("master")
+        assert s["recording"]["confirmed"] and s["recording"]["lost"] == 0
+        d = run_info(tmp_path / "rec" / "rt.mcap")
+        assert d["pace"] == "realtime" and d["status"] == "completed"
+        assert case_title(load_signals(tmp_path / "rec" / "rt.mcap")).endswith("pace realtime")
+        for node in ("actuator", "table", "recorder", "router"):
+            assert p.terminate(node, 15) == 0, p.log(node)
+    finally:
+        p.close()
+
+
 class _Busy:
     """A RunSession in the middle of a test (what a running slave reports)."""
 

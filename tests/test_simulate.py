@@ -66,3 +66,44 @@ def test_cli_simulate_and_unknown_record(tmp_path):
                          text=True, cwd=ROOT, env={**os.environ, "RTHS_RECORDS": str(tmp_path)})
     assert bad.returncode == 1
     assert "no_such_quake" in bad.stderr
+
+
+def test_a_failed_simulation_leaves_nothing_that_blocks_a_retry(tmp_path):
+    """A simulation that fails half-way (here: its progress callback raises at step 500)
+    removes its partial recording; the retry into the same file works."""
+    out = tmp_path / "retry.mcap"
+    cfg = load_config(PAPER / "elcentro20_amd.toml",
+                      [f"ground_motion.records_dir='{RECORDS}'", "run.duration_s=4"])
+
+    def fail(seq, n):
+        if seq >= 500:
+            raise RuntimeError("disk pulled")
+
+    with pytest.raises(RuntimeError, match="disk pulled"):
+        simulate(cfg, out, progress=fail)
+    assert not out.exists()
+    summary, _ = simulate(cfg, out)
+    assert summary["status"] == "completed"
+    from recordings.info import run_info
+    d = run_info(out)
+    assert d["status"] == "completed" and d["steps"] == summary["steps"] == 2000
+    with pytest.raises(FileExistsError):  # created exclusively: never over another's file
+        simulate(cfg, out)
+    assert run_info(out)["steps"] == 2000
+
+
+def test_amd_limit_trip_is_in_the_printed_summary(tmp_path):
+    """El Centro x 0.8 with the AMD: the AMD goes past its limit sensor and onto the stoppers;
+    the run completes, and the printed summary's status line and a row say so."""
+    out = subprocess.run([sys.executable, "-m", "rths.cli", "simulate",
+                          str(PAPER / "elcentro80_amd.toml"), "--out", str(tmp_path / "a.mcap"),
+                          "--summary", str(tmp_path / "a.json")], capture_output=True,
+                         text=True, cwd=ROOT, env={**os.environ, "COLUMNS": "200"})
+    assert out.returncode == 0, out.stderr
+    s = json.loads((tmp_path / "a.json").read_text())
+    trip = s["limit_trips"][0]
+    assert trip["site"] == "table" and trip["step"] == s["amd_limit_tripped_step"]
+    assert trip["peak_stroke_m"] > 0.395
+    text = " ".join(out.stderr.split())
+    assert f"completed — AMD limit sensor of table tripped at step {trip['step']}" in text
+    assert "limit tripped" in text and "> 395 mm" in text
