@@ -255,3 +255,58 @@ def test_two_runs_with_the_same_out_exactly_one_records(tmp_path):
     d = run_info(out)
     assert d["status"] == "completed" and d["steps"] == 2000
     assert _state_seqs(out) == list(range(1, 2001))
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 2 MiB tmpfs (root only), unmounted afterwards."""
+    d = tmp_path / "small"
+    d.mkdir()
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a tmpfs needs root")
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(d)],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
+    try:
+        yield d
+    finally:
+        subprocess.run(["umount", "-l", str(d)], capture_output=True)
+
+
+def test_disk_full_at_the_end_is_not_completed(tmp_path, small_disk):
+    """The recorder held while the master ends; the disk fills up meanwhile: the recorder
+    cannot write the rest and the footer, says so in its receipt, and the test that the master
+    finished is ``incomplete`` (exit 2) with the disk's error and what is missing."""
+    mcap = small_disk / "r.mcap"
+    cfg = load_config(None, ["run.duration_s=2", f"run.out_dir='{tmp_path}'",
+                             "run.name='fullend'"])
+    result: dict = {}
+    th = threading.Thread(target=lambda: result.update(out=run_distributed(
+        cfg, pace="afap", out=mcap, quiet=True)))
+    th.start()
+    pid = None
+    try:
+        assert _wait_log(tmp_path, "handshake ok"), "the run did not start"
+        pid = node_pid("recorder", str(tmp_path))
+        assert pid is not None
+        os.kill(pid, signal.SIGSTOP)
+        assert _wait_log(tmp_path, "waiting for the recorder"), "the master did not end"
+        with open(small_disk / "filler", "wb") as f:  # fill the disk up
+            try:
+                while True:
+                    f.write(b"\0" * 65536)
+                    f.flush()
+            except OSError:
+                pass
+        os.kill(pid, signal.SIGCONT)
+        pid = None
+    finally:
+        if pid is not None:
+            os.kill(pid, signal.SIGCONT)
+        th.join(120)
+    code, s = result["out"]
+    print(f"disk full at the end: {s['status']}: {s['abort_reason']}")
+    assert code == 2 and s["status"] == "incomplete", s
+    assert "No space left on device" in s["abort_reason"]
+    assert not s["recording"]["confirmed"] and s["recording"]["lost"] > 0
