@@ -363,9 +363,10 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                              missing=rec["missing"], error=rec.get("error", ""))
         loop.close()
     _write(summary_path, summary)
+    trips = "; ".join(t["text"] for t in summary.get("limit_trips") or [])
     events.event("test_end", f"{summary['status']}" + (
-        f": {summary['abort_reason']}" if summary.get("abort_reason") else ""),
-                 status=summary["status"], steps=res.steps)
+        f": {summary['abort_reason']}" if summary.get("abort_reason") else "")
+                 + (f" — {trips}" if trips else ""), status=summary["status"], steps=res.steps)
     return (0 if summary["status"] == "completed" else 2), summary
 
 
