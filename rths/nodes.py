@@ -350,6 +350,9 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                 timeout_s = min(timeout_s, DEAD_RECORDER_RECEIPT_S)
             events.event("waiting_for_recorder", f"waiting for the recorder to confirm the "
                          f"recording (up to {timeout_s:g} s)", timeout_s=timeout_s)
+            if progress is not None:
+                progress({"waiting": "recorder", "timeout_s": timeout_s, "step": res.steps,
+                          "steps": core.n_steps})
             rec = loop.confirm_recording(res.sent, summary, timeout_s)
             apply_recording(summary, rec, cfg.recording.required)
             if rec["confirmed"]:

@@ -123,6 +123,13 @@ class Progress:
             self.p.start()
 
     def update(self, d: dict) -> None:
+        if d.get("waiting"):  # the master's end: waiting for the recorder's receipt
+            info = f"waiting for the {d['waiting']} to confirm the recording"
+            if self.live:
+                self.p.update(self.task, info=info)
+            elif not self.quiet:
+                print(info, file=sys.stderr, flush=True)
+            return
         info = (f"step {d['step']}/{d['steps']}  t {d['t_s']:6.2f} s  drift "
                 f"{d['drift_mm']:+7.2f} mm  rtt {d['rtt_ms']:.3f} ms  misses {d['misses']}")
         if self.live:
