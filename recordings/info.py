@@ -103,7 +103,9 @@ def run_info(path: Path | str) -> dict[str, Any]:
         "scale": float(run.get("scale") or gm.get("scale", 0.0) or 0.0),
         "amd_control": cfg.get("amd_control", {}).get("enabled"),
         "sites": sites, "messages": rec.message_count,
-        "lost": sum(ch.get("lost", 0) for ch in channels),
+        # gaps inside the file, plus what the master sent that never reached it (the tail)
+        "lost": sum(ch.get("lost", 0) for ch in channels) + (
+            sum(receipt["missing"].values()) if receipt else 0),
         "channels": channels, "config_hash": meta.get("config", {}).get("hash", ""),
         "versions": meta.get("versions", {}), "host": meta.get("host", {}),
         "attachments": [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
@@ -169,6 +171,7 @@ def format_run_info(d: dict[str, Any]) -> str:
                       f", AMD control {'on' if d['amd_control'] else 'off'}")),
         ("Sites", ", ".join(f"{n} ({k})" for n, k in d["sites"].items()) or "-"),
         ("Messages", f"{d['messages']} ({d['lost']} lost)"),
+        ("Receipt", _receipt_text(d.get("receipt"))),
         ("Versions", ", ".join(f"{k} {x}" for k, x in v.items() if x) or "-"),
         ("Attachments", ", ".join(f"{a['name']} ({a['bytes']} B)" for a in d["attachments"])
          or "-"),
@@ -185,3 +188,12 @@ def format_run_info(d: dict[str, Any]) -> str:
         lines.append("  " + "  ".join(c.rjust(w) if i >= 2 else c.ljust(w)
                                       for i, (c, w) in enumerate(zip(r, widths, strict=True))))
     return "\n".join(lines)
+
+
+def _receipt_text(r: dict[str, Any] | None) -> str:
+    if r is None:
+        return "none (the recording was never confirmed complete)"
+    if r["missing"]:
+        return ("incomplete: " + ", ".join(f"{n:,} {t}" for t, n in sorted(r["missing"].items()))
+                + " missing")
+    return f"every message the master sent is here ({sum(r['sent'].values()):,})"
