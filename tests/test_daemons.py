@@ -82,10 +82,10 @@ def test_daemon_recording_names_the_pace_the_master_ran(tmp_path):
     sets = ["--set", "run.duration_s=2", "--set", 'network.mode="client"',
             "--set", f'network.connect=["{router}"]',
             "--set", "timing.max_consecutive_misses=50", "--set", "safety.watchdog_steps=50",
-            "--set", "safety.fresh_steps=50"]
+            "--set", "safety.fresh_steps=50", "--insecure"]
     p = Procs(tmp_path)
     try:
-        p.start("router", [*RTHS, "router", "--listen", router])
+        p.start("router", [*RTHS, "router", "--listen", router, "--insecure"])
         for site in ("actuator", "table"):
             p.start(site, [*RTHS, "node", site, *sets])
         p.start("recorder", [*RTHS, "node", "recorder", *sets, "--out-dir", str(tmp_path / "rec")])

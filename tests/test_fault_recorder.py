@@ -114,13 +114,14 @@ def test_full_disk_aborts_the_test(tmp_path, tiny_disk):
 
 # -- the recorder's receipt: a completed test is a complete, true record ---------------------
 
-def _start_run(tmp: Path, name: str, *sets: str, run_id: str | None = None):
+def _start_run(tmp: Path, name: str, *sets: str, run_id: str | None = None,
+               insecure: bool = False):
     """run_distributed (afap, 1000 steps) in a thread; returns (thread, result dict)."""
     cfg = load_config(None, ["run.duration_s=2", f"run.out_dir='{tmp}'", f"run.name='{name}'",
                              *sets])
     result: dict = {}
     th = threading.Thread(target=lambda: result.update(out=run_distributed(
-        cfg, pace="afap", quiet=True, run_id=run_id)))
+        cfg, pace="afap", quiet=True, run_id=run_id, insecure=insecure)))
     th.start()
     return th, result
 
@@ -201,7 +202,9 @@ def test_recorder_that_cannot_confirm_makes_the_test_incomplete(tmp_path):
 
 def test_forged_end_on_the_state_key_closes_nothing(tmp_path):
     """A foreign session publishes ``end`` on rths/<run>/master/state mid-run: the recording
-    goes on and ends completed with every step; the canary: the forged end is in the file."""
+    goes on and ends completed with every step; the canary: the forged end is in the file.
+    The run is ``--insecure`` so that a foreign session can get in at all (by default the run's
+    mutual TLS and access control keep it out): the recorder itself must not trust an end."""
     import json
 
     from protocol import keys
@@ -209,7 +212,8 @@ def test_forged_end_on_the_state_key_closes_nothing(tmp_path):
     from protocol.zenoh_transport import ZenohTransport
 
     run_id = "forge-1"
-    th, result = _start_run(tmp_path, "forge", "run.duration_s=4", run_id=run_id)
+    th, result = _start_run(tmp_path, "forge", "run.duration_s=4", run_id=run_id,
+                            insecure=True)
     try:
         assert _wait_log(tmp_path, "handshake ok"), "the run did not start"
         cfg = json.loads(next(tmp_path.glob("*/config.json")).read_text())
