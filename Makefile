@@ -23,12 +23,10 @@ demo: venv
 		--out runs/demo/recording.mcap --summary runs/demo/summary.json
 	$(BIN)/rths info runs/demo/recording.mcap
 
-# The same on the absolute 2 ms clock. A shared VM stalls processes for 20-100 ms a few times
-# a minute, so the demo tolerates 50 consecutive misses (100 ms held) instead of the default 10.
+# The same on the absolute 2 ms clock (the defaults ride out a shared VM's 20-100 ms stalls:
+# late targets are dropped and held, counted in the summary).
 demo-realtime: venv
 	$(BIN)/rths run examples/paper/elcentro20_amd.toml --pace realtime \
-		--set timing.max_consecutive_misses=50 \
-		--set safety.watchdog_steps=50 --set safety.fresh_steps=50 \
 		--out runs/demo-realtime/recording.mcap --summary runs/demo-realtime/summary.json
 
 # system packages the tests need: iproute2 for the network-namespace tests

@@ -142,6 +142,8 @@ class Status(_Msg):
     dropped: int = Field(0, description="targets dropped (stale, out of order, not armed)")
     refused: int = Field(0, description="targets refused by a limit (held instead)")
     flags: int = Field(0, description="flags of the last feedback (FLAG_*)")
+    late: int = Field(0, description="late targets (older than safety.fresh_steps dt): "
+                      "dropped, never executed, the previous command held for that dt")
 
 
 SUPERVISOR_STATES = ("waiting", "armed", "running", "safing", "safe")

@@ -106,6 +106,9 @@ def _print_summary(s: dict) -> None:
                   f"{lat['rtt_p50_ms']:.3f} / {lat['rtt_p99_ms']:.3f} / "
                   f"{lat['rtt_p999_ms']:.3f} / {lat['rtt_max_ms']:.3f} ms")
         t.add_row("deadline misses", str(lat["deadline_misses"]))
+    late = s.get("late_targets") or {}
+    if late:
+        t.add_row("late targets held", " / ".join(f"{k} {v}" for k, v in late.items()))
     r = s.get("recording", {})
     if r and "messages" in r:
         t.add_row("recording", f"{r.get('path')} ({r.get('messages')} msgs, "

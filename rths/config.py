@@ -380,7 +380,9 @@ class TimingConfig(_Frozen):
     deadline_fraction: float = Field(
         0.85, gt=0, lt=1, description="realtime: feedback deadline as a fraction of dt after send"
     )
-    max_consecutive_misses: int = Field(10, ge=1, description="abort after N misses in a row")
+    max_consecutive_misses: int = Field(
+        50, ge=1, description="abort after N deadline misses of a site in a row (50: a 100 ms "
+        "stall at 2 ms, measured to ride out a shared 2-core machine's stalls)")
     miss_policy: Literal["hold"] = "hold"
     afap_timeout_s: float = Field(5.0, gt=0, le=3600,
                                   description="afap: a slave silent this long aborts [s]")
@@ -473,12 +475,13 @@ class SafetyConfig(_Frozen):
     """The slaves' supervisor (rths.slave_runtime), always on and independent of the master."""
 
     watchdog_steps: int = Field(
-        10, ge=1, le=100_000, description="realtime: a running slave with no valid target for "
-        "this many dt goes safe at once (afap: after timing.afap_timeout_s)")
+        50, ge=1, le=100_000, description="realtime: a running slave with no valid target for "
+        "this many dt goes safe at once (late targets are not valid; afap: after "
+        "timing.afap_timeout_s; both paces: at once when the master's liveliness is lost)")
     fresh_steps: float = Field(
         1.0, gt=0, le=1000, description="realtime: a target older than this many dt on arrival "
-        "(its send time, through the estimated clock offset) is stale: dropped, never executed, "
-        "and the slave goes safe")
+        "(its send time, through the estimated clock offset) is late: dropped, never executed, "
+        "the previous command held for that dt and counted; the run goes on")
     status_rate_hz: float = Field(
         10.0, gt=0, le=1000, description="rate of the slaves' Status messages (plus one on "
         "every state change) [Hz]")

@@ -328,6 +328,7 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
     summary["amd_limit_tripped_step"] = res.amd_limit_tripped_step
     summary["latency"]["late_feedback"] = int(sum(res.late))
     summary["latency"]["overruns"] = res.overruns
+    summary["late_targets"] = loop.late_targets()  # per site: dropped by its slave and held
     summary["rejected_messages"] = res.rejected
     summary["abort_acks"] = loop.abort_acks
     summary["dead_nodes"] = sorted(loop.dead)

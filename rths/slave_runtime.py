@@ -17,13 +17,23 @@ runtime connects it to a transport:
     machine the offset is ~0, across machines it absorbs any constant offset (a clock drifting
     by more than dt during a test would show up as lag; NTP keeps drift to microseconds/s).
 
-  Anything else is dropped and counted, never executed; an out-of-order or stale target
-  sends a running slave to safing (a backlog after a stall or a healed link is exactly that);
+  Anything else is dropped and counted, never executed. An out-of-order target sends a
+  running slave to safing. A *late* target (fresh by seq, older than ``fresh_steps`` dt) is
+  dropped and *held*: the loop holds its previous command for that dt (``SlaveLoop.hold``, no
+  feedback: the master counts a miss), counted in ``late`` (Status ``late``); the run goes on.
+  A running slave goes safing only when no valid target came for the watchdog's bound (late
+  ones do not count: a backlog after a long stall or a healed link is exactly that), or when
+  the first fresh target after late ones is beyond the per-step jump limit from the held
+  command;
+* the master's liveliness token (``rths/<run>/master/alive``) is watched: once seen, its loss
+  (a killed master, noticed by Zenoh within milliseconds) sends an armed or running slave
+  safing at once, in both paces;
 * a target that breaks a limit of the slave (``SlaveLoop.refuse``) is not executed: the loop
   holds its previous target for that dt and the feedback carries ``FLAG_REFUSED`` and the
   limit's flag; the master aborts on it (``protocol.messages.FLAGS_LIMIT``);
 * watchdog in steps of dt: running with no valid target for ``watchdog_steps`` dt
-  (realtime) or ``afap_timeout_s`` (afap) -> safing at once;
+  (realtime) or ``afap_timeout_s`` (afap) -> safing at once (the master's liveliness is the
+  fast path, the watchdog the bound when liveliness cannot tell, e.g. a hung master);
 * safing runs ``SlaveLoop.safe_step`` once per dt, in wall time in realtime (absolute ticks,
   re-anchored after a stall rather than catching up: a ramp, never a jump), while draining and
   counting whatever still arrives; then ``safe``.
@@ -61,7 +71,16 @@ from protocol.codec import (
     encode_fields,
     encode_model,
 )
-from protocol.messages import Control, Feedback, Hello, Status, Target, Targets
+from protocol.messages import (
+    FLAG_HELD,
+    FLAG_JUMP,
+    Control,
+    Feedback,
+    Hello,
+    Status,
+    Target,
+    Targets,
+)
 from protocol.transport import WAKE, Transport, TransportClosed
 from rths.config import SafetyConfig
 from rths.process import apply_os_scheduling
@@ -136,6 +155,10 @@ class SlaveRuntime:
         self.dropped_stale = 0
         self.dropped_order = 0
         self.dropped_idle = 0  # targets while waiting / safing / safe
+        self.late = 0  # late targets dropped and held (part of dropped_stale / dropped)
+        self._late_run = 0  # late targets since the last executed one
+        self.master_lost_ns = 0  # time.time_ns() the master's liveliness went (0: present)
+        self._master_seen = False
         self.max_lag_ns = 0  # largest lag of an executed target (realtime)
         self.last_seq = 0
         self.end_reason = ""
@@ -163,9 +186,21 @@ class SlaveRuntime:
         if serve_hello:  # a daemon's hello is served by its rths.daemon.RunLobby instead
             transport.serve(keys.hello(run, node), self._hello)
         transport.liveliness(keys.alive(run, node))
+        if hasattr(transport, "watch_liveliness"):
+            transport.watch_liveliness(keys.alive(run, "master"), self._master_liveliness)
         self._fb = [0] * (len(Feedback.model_fields))
         self._sched = (nice, cpus)
         self.os_scheduling: dict = {}
+
+    def _master_liveliness(self, key: str, alive: bool) -> None:
+        """The master's token came (a new master of this run clears a loss) or went: wake the
+        loop, which goes safing if armed or running."""
+        if alive:
+            self._master_seen = True
+            self.master_lost_ns = 0
+        elif self._master_seen and not self.master_lost_ns:
+            self.master_lost_ns = time.time_ns()
+            self.chan.wake()
 
     # -- status ------------------------------------------------------------------------------
     def _hello(self) -> bytes:
@@ -178,7 +213,7 @@ class SlaveRuntime:
     def status(self) -> Status:
         return Status(seq=self.last_seq, t_ns=time.time_ns(), node=self.node, state=self.state,
                       reason=self.reason, executed=self.steps, dropped=self.dropped,
-                      refused=self.refused, flags=int(self.loop.out[11]))
+                      refused=self.refused, flags=int(self.loop.out[11]), late=self.late)
 
     def publish_status(self) -> None:
         try:
@@ -247,7 +282,8 @@ class SlaveRuntime:
             self._stop.set()
         self.log(f"{self.end_reason}; {self.steps} steps, {self.refused} refused, "
                  f"{self.dropped} dropped ({self.dropped_stale} stale, {self.dropped_order} out "
-                 f"of order, {self.dropped_idle} while not running), max lag "
+                 f"of order, {self.dropped_idle} while not running; {self.late} late held), "
+                 f"max lag "
                  f"{self.max_lag_ns * 1e-6:.3f} ms, {self.rejects.count} rejected messages"
                  + (f" (first: {self.rejects.first[0]})" if self.rejects.first else ""))
         return self.end_reason
@@ -276,6 +312,10 @@ class SlaveRuntime:
                 return
             t_rx = now()
             if rx is WAKE:
+                if self.master_lost_ns and self.state in _LIVE:
+                    self._safing("master lost: its liveliness token is gone (killed, or "
+                                 "its link down beyond Zenoh's lease)")
+                    return
                 if self.state == "running" and mono() - self._last_valid >= wd_ns:
                     self._safing(f"watchdog: no valid target for {wd_ns * 1e-6:.0f} ms "
                                  f"(master lost or link down)")
@@ -303,16 +343,31 @@ class SlaveRuntime:
                     self._safing(f"target seq {seq} out of order (expected {self._expected})")
                     return
                 if realtime:
+                    if st == "running" and mono() - self._last_valid > wd_ns:
+                        # late ones since do not count: valid targets stopped for the bound
+                        self.dropped += 1
+                        self.dropped_stale += 1
+                        self._safing(f"watchdog: no valid target for {wd_ns * 1e-6:.0f} ms "
+                                     f"(target seq {seq} arrived after it)")
+                        return
                     lag = t_rx - m[_I_TNS]
                     if lag < self._floor_ns:
                         self._floor_ns = lag
                     lag -= self._floor_ns
-                    if lag > fresh_ns:
+                    if lag > fresh_ns:  # late: dropped, never executed; the command is held
                         self.dropped += 1
                         self.dropped_stale += 1
-                        self._safing(f"stale target seq {seq}: {lag * 1e-6:.1f} ms late "
-                                     f"(> {fresh_ns * 1e-6:.1f} ms)")
-                        return
+                        self.late += 1
+                        self._late_run += 1
+                        self._expected = seq + 1
+                        loop.hold(FLAG_HELD)
+                        if st != "running":
+                            self._set("running", "first target (late, held)")
+                        if self.late == 1:
+                            self.log(f"late target seq {seq}: {lag * 1e-6:.1f} ms late "
+                                     f"(> {fresh_ns * 1e-6:.1f} ms): dropped, command held")
+                            self.publish_status()  # the first one is news; the rest at 10 Hz
+                        continue
                     if lag > self.max_lag_ns:
                         self.max_lag_ns = lag
                 if st != "running":
@@ -325,6 +380,12 @@ class SlaveRuntime:
                         self.rejects.add(f"Targets with {len(v)} values: no site {slot // 4}")
                         continue
                 flags = loop.refuse(v[o], v[o + 1], v[o + 2], v[o + 3])
+                if flags & FLAG_JUMP and self._late_run:
+                    self.refused += 1
+                    self._safing(f"target seq {seq} is beyond the per-step jump limit from the "
+                                 f"command held over {self._late_run} late target(s)")
+                    return
+                self._late_run = 0
                 if flags:
                     loop.hold(flags)
                     self.refused += 1

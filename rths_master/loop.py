@@ -508,6 +508,11 @@ class MasterLoop:
                 self.abort_acks = abort_until_acked(self.status, live, send, timeout_s=1.0)
             else:
                 send()
+                # each slave's Status after the end carries its final counts (late_targets)
+                live = [s for s in names if s not in self.dead]
+                self.status.wait_for(lambda st: all(
+                    n in st and st[n].state in ("safing", "safe")
+                    and st[n].reason.startswith("end") for n in live), 1.0)
             self.pub_state.put(encode_control(res.steps, now(), cmd, reason or ""))
         if abort:
             res.status = "aborted"
@@ -556,6 +561,12 @@ class MasterLoop:
             "rtt_ms": float(r.max() * 1e-6),
             "misses": int(sum(self.core.misses)),
         }
+
+    def late_targets(self) -> dict[str, int]:
+        """Per site: late targets its supervisor dropped and held (Status ``late``, the latest
+        seen; the run goes on, the master counts each as a miss)."""
+        return {n: int(self.status.latest[n].late) for n in self.sites
+                if n in self.status.latest}
 
     def close(self) -> None:
         self.fb_chan.close()

@@ -13,6 +13,7 @@ from protocol import keys
 from protocol.codec import FEEDBACK_I, decode, encode_control, encode_target
 from protocol.messages import (
     FLAG_ACCEL,
+    FLAG_HELD,
     FLAG_JUMP,
     FLAG_LIMIT_SWITCH,
     FLAG_REFUSED,
@@ -117,22 +118,84 @@ def test_not_armed_targets_are_dropped(bench):
     assert bench.fb.try_recv() is None
 
 
-def test_stale_target_is_dropped_and_the_slave_goes_safe(bench):
+def test_late_target_is_dropped_held_counted_and_the_run_goes_on(bench):
+    bench.arm()
+    for k in range(1, 4):
+        bench.target(d=1e-4 * k)
+    # seq 4 was sent 5 dt ago (late: its send time is the controllable delay): never executed
+    bench.target(d=0.003, t_ns=time.time_ns() - 5 * 20_000_000, wait=False)
+    _until(lambda: bench.rt.late >= 1)
+    assert bench.rt.late == 1 and bench.rt.dropped_stale == 1 and bench.rt.steps == 3
+    assert bench.fb.try_recv() is None  # no feedback for it: the master counts a miss
+    # held: the loop kept its previous target (0.3 mm) for that dt, not moving towards 3 mm
+    assert bench.rt.loop._r_prev == pytest.approx(3e-4)
+    assert abs(bench.rt.loop.out[4]) < 1.5e-3
+    assert bench.rt.loop.out[11] & FLAG_HELD
+    assert bench.watch.wait_for(lambda s: s["actuator"].late == 1, 5)  # shown in the Status
+    # the next fresh target (seq 5, within the jump limit of the held command) runs: the run
+    # goes on, no safing
+    fb = bench.target(d=4e-4)
+    assert fb[FEEDBACK_I["seq"]] == 5 and not fb[FEEDBACK_I["flags"]] & FLAG_REFUSED
+    for k in range(6, 10):
+        assert bench.target(d=1e-4 * (k - 1))[FEEDBACK_I["seq"]] == k
+    assert bench.rt.steps == 8 and bench.state() == "running"
+    assert not any(s.state in ("safing", "safe") for _, s in bench.watch.history)
+
+
+def test_late_target_then_a_jump_from_the_held_command_goes_safe(bench):
     bench.arm()
     for _ in range(3):
         bench.target()
-    # a target sent 5 dt ago (a backlog after a stall): never executed
-    bench.target(d=0.001, t_ns=time.time_ns() - 5 * 20_000_000, wait=False)
-    assert bench.watch.wait_for(lambda s: "actuator" in s and s["actuator"].state == "safe", 5)
+    bench.target(d=0.004, t_ns=time.time_ns() - 5 * 20_000_000, wait=False)  # late: held at 0
+    _until(lambda: bench.rt.late >= 1)
+    # 20 mm from the held command: beyond the 10 mm per-step jump limit -> safing, not held
+    jump = bench.cfg.sites["actuator"].plant.max_step_m
+    bench.target(d=2 * jump, wait=False)
+    assert bench.watch.wait_for(lambda s: s["actuator"].state == "safe", 5)
     st = bench.watch.latest["actuator"]
-    assert st.executed == 3 and bench.rt.dropped_stale == 1
-    assert "stale target seq 4" in st.reason
-    # what follows is counted, never executed
-    for _ in range(5):
-        bench.target(wait=False)
-    _until(lambda: bench.rt.dropped >= 6)
-    assert bench.rt.steps == 3 and bench.rt.dropped == 6
-    assert bench.fb.try_recv() is None
+    assert "jump limit from the command held over 1 late target" in st.reason, st.reason
+    assert st.executed == 3 and st.late == 1
+    assert bench.fb.try_recv() is None  # neither the late nor the jumping target ran
+    assert abs(bench.rt.loop.out[4]) < 1e-3
+
+
+def test_late_targets_without_a_valid_one_for_the_watchdog_go_safe(bench):
+    bench.arm()
+    bench.target()
+    t_last = time.monotonic()
+    wd_s = bench.cfg.safety.watchdog_steps * bench.cfg.run.dt_s
+    # only late targets (each 5 dt old) keep coming: none is valid, the watchdog runs on
+    while time.monotonic() - t_last < wd_s + 0.2 and bench.state() == "running":
+        bench.target(t_ns=time.time_ns() - 5 * 20_000_000, wait=False)
+        time.sleep(0.02)
+    assert bench.watch.wait_for(lambda s: s["actuator"].state == "safe", 5)
+    st = bench.watch.latest["actuator"]
+    assert "watchdog" in st.reason and st.executed == 1 and st.late >= 5
+
+
+def test_lost_master_liveliness_sends_the_slave_safe(bench):
+    master = MemoryTransport(bench.bus)
+    master.liveliness(keys.alive(RUN, "master"))
+    bench.arm()
+    bench.target(d=1e-4)
+    t0 = time.time_ns()
+    master.close()  # the master's token is gone (as when its process is killed)
+    assert bench.watch.wait_for(lambda s: s["actuator"].state == "safe", 5)
+    st = bench.watch.latest["actuator"]
+    assert "master lost" in st.reason
+    ms = (bench.rt.t_safing_ns - t0) * 1e-6
+    wd_ms = bench.cfg.safety.watchdog_steps * bench.cfg.run.dt_s * 1e3
+    assert ms < wd_ms / 4, ms  # liveliness, not the watchdog
+
+
+def test_master_liveliness_is_ignored_while_waiting(bench):
+    master = MemoryTransport(bench.bus)
+    master.liveliness(keys.alive(RUN, "master"))
+    master.close()
+    time.sleep(0.1)
+    assert bench.state() == "waiting"  # nothing armed, nothing to make safe
+    bench.arm()
+    assert bench.target(d=1e-4)[FEEDBACK_I["seq"]] == 1  # canary: the slave serves
 
 
 def test_out_of_order_target_is_dropped(bench):
