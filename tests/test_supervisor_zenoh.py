@@ -1,6 +1,6 @@
 """The supervisor with real processes over real Zenoh on loopback (explicit endpoints, multicast
-scouting off): a SIGKILLed master sends the slaves safe by their watchdog; a slave stopped
-(SIGSTOP) and continued executes none of its backlog. The test watches the slaves' Status and
+scouting off): a SIGKILLed master sends the slaves safe by its lost liveliness (afap and
+realtime); a slave stopped (SIGSTOP) and continued executes none of its backlog. The test watches the slaves' Status and
 the hot streams from its own Zenoh session."""
 
 from __future__ import annotations
@@ -24,13 +24,10 @@ SLAVES = ("actuator", "table")
 
 
 class Nodes:
-    def __init__(self, tmp_path, name: str, *sets: str) -> None:
+    def __init__(self, tmp_path, name: str, *sets: str, pace: str = "realtime") -> None:
         self.cfg = with_loopback_ports(load_config(None, [
             "run.duration_s=60", f"run.out_dir='{tmp_path}'", f"run.name='{name}'",
-            "run.pace='realtime'", "timing.max_consecutive_misses=1000000",
-            # this shared 2-core VM deschedules processes for 10-100 ms: looser than the
-            # defaults (10 steps, 1 step) so only the injected fault sends a slave safe
-            "safety.watchdog_steps=25", "safety.fresh_steps=50", *sets]))
+            f"run.pace='{pace}'", "timing.max_consecutive_misses=1000000", *sets]))
         # the test's own session gets an endpoint in the config: every node connects to it at
         # its start, so it sees every message from step 1 (connecting to them from here raced
         # with their start: Zenoh retries a refused connect only after a back-off)
@@ -79,11 +76,18 @@ class Nodes:
             f.close()
 
 
-def test_killed_master_sends_the_slaves_safe_within_the_watchdog(tmp_path):
-    n = Nodes(tmp_path, "mkill")
+LIVELINESS_BOUND_MS = 500  # Zenoh notices a killed peer's closed TCP link at once (measured ms)
+
+
+@pytest.mark.parametrize("pace", ["afap", "realtime"])
+def test_killed_master_sends_the_slaves_safe_within_the_liveliness_bound(tmp_path, pace):
+    # afap's own bound is timing.afap_timeout_s (5 s by default, up to 3,600 s): the
+    # master's liveliness must be what sends the slaves safe, in both paces
+    n = Nodes(tmp_path, "mkill" + pace[0], pace=pace)
     try:
         assert n.watch.wait_for(lambda s: all(x in s for x in SLAVES), 30)
         n.wait_step(500)
+        assert all(n.watch.latest[x].state == "running" for x in SLAVES)  # canary
         t_kill = time.time_ns()
         n.p["master"].send_signal(signal.SIGKILL)
         assert n.watch.wait_for(
@@ -94,10 +98,15 @@ def test_killed_master_sends_the_slaves_safe_within_the_watchdog(tmp_path):
             t, st = n.watch.first(x, "safing")
             assert st.t_ns > t_kill  # running until the kill
             ms = (st.t_ns - t_kill) * 1e-6  # the slave's own time of going safing
-            print(f"{x}: safing {ms:.1f} ms after the master's SIGKILL "
-                  f"(watchdog {wd_ms:.0f} ms + one step {dt_ms:.0f} ms)")
-            assert ms <= wd_ms + dt_ms, (x, ms)
-            assert "watchdog" in st.reason
+            print(f"{pace} {x}: safing {ms:.1f} ms after the master's SIGKILL ({st.reason!r}; "
+                  f"bound {LIVELINESS_BOUND_MS} ms; afap_timeout_s was "
+                  f"{n.cfg.timing.afap_timeout_s * 1e3:.0f} ms, watchdog {wd_ms:.0f} ms)")
+            assert ms <= LIVELINESS_BOUND_MS, (x, ms)
+            if pace == "afap":
+                assert "master lost" in st.reason, st.reason
+            else:  # whichever is first: the lost liveliness or the watchdog (100 ms)
+                assert "master lost" in st.reason or "watchdog" in st.reason, st.reason
+                assert ms <= wd_ms + dt_ms, (x, ms)
         # the recorder closes a readable file once the master is gone
         assert n.p["recorder"].wait(30) == 0
         assert "master gone" in n.log("recorder")
@@ -108,7 +117,8 @@ def test_killed_master_sends_the_slaves_safe_within_the_watchdog(tmp_path):
 
 
 def test_stopped_slave_executes_none_of_its_backlog(tmp_path):
-    n = Nodes(tmp_path, "sstop")
+    # the watchdog bound is what this test is about: explicit, half the default
+    n = Nodes(tmp_path, "sstop", "safety.watchdog_steps=25")
     sent: dict[int, int] = {}
     answered: dict[int, int] = {}
     tgt = n.z.subscribe(keys.targets(n.run), capacity=100_000)
@@ -134,20 +144,27 @@ def test_stopped_slave_executes_none_of_its_backlog(tmp_path):
         st = n.watch.latest["actuator"]
         lags = [answered[k] - sent[k] for k in answered if k in sent]
         floor = min(lags)
-        late = [k for k in answered if k in sent and answered[k] - sent[k] - floor
-                > n.cfg.safety.fresh_steps * n.cfg.run.dt_s * 1e9]
+        # the supervisor's rule: lag over the running minimum since the arm (targets in seq
+        # order; the late ones it dropped are never the minimum)
+        late, run_min = [], 1 << 62
+        for k in sorted(k for k in answered if k in sent):
+            run_min = min(run_min, answered[k] - sent[k])
+            if answered[k] - sent[k] - run_min > n.cfg.safety.fresh_steps * n.cfg.run.dt_s * 1e9:
+                late.append(k)
         after = max(answered)
         print(f"actuator: {st.executed} executed, {st.dropped} dropped after a 0.5 s SIGSTOP "
               f"({len(sent)} targets sent, {len(answered)} answered); max lag "
               f"{(max(lags) - floor) * 1e-6:.2f} ms; stale executed: {len(late)}; reason "
-              f"{st.reason!r}")
+              f"{st.reason!r}; late held {st.late}")
         assert late == []  # zero stale targets executed
         assert st.dropped >= 50  # the backlog (0.5 s at 500 Hz ~ 250 targets) was counted
-        # targets run in seq order from 1, so the last answered seq is the count executed (this
-        # test's session may join after the first feedbacks)
-        assert st.executed == after and after < max(sent) - 50
-        # whichever the slave noticed first after SIGCONT: the stale backlog or its watchdog
-        assert "stale" in st.reason or "watchdog" in st.reason
+        # targets run in seq order from 1, so the last answered seq is the count executed plus
+        # the late ones held before it (this test's session may join after the first feedbacks)
+        assert st.executed + st.late == after and after < max(sent) - 50
+        assert len(answered) <= st.executed
+        # late targets are held, not a reason to stop: what sends it safe is its watchdog
+        # (no valid target for 25 dt while stopped); the backlog is counted as late
+        assert "watchdog" in st.reason, st.reason
     finally:
         tgt.close()
         fb.close()
