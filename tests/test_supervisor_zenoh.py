@@ -1,7 +1,7 @@
 """The supervisor with real processes over real Zenoh on loopback (explicit endpoints, multicast
 scouting off): a SIGKILLed master sends the slaves safe by its lost liveliness (afap and
-realtime); a slave stopped (SIGSTOP) and continued executes none of its backlog. The test watches the slaves' Status and
-the hot streams from its own Zenoh session."""
+realtime); a slave stopped (SIGSTOP) and continued executes none of its backlog. The test
+watches the slaves' Status and the hot streams from its own Zenoh session."""
 
 from __future__ import annotations
 
