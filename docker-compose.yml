@@ -7,8 +7,8 @@
 # Records other than El Centro: RTHS_RECORDS_DIR=/path/to/records (mounted read-only).
 # Shorter test: RTHS_DURATION_S=10 (every service: the value is part of the config hash).
 # Files: ./runs/compose/<run id>.mcap (+ .stats.json), ./runs/compose/summary.json, figures.
-# Every node is a Zenoh client of the router (examples/deploy/elcentro20_amd_router.toml:
-# the realtime tolerance the README recommends for shared machines). The router listens
+# Every node is a Zenoh client of the router (examples/deploy/elcentro20_amd_router.toml;
+# the default realtime safety settings). The router listens
 # without TLS on the compose network only (--insecure); between labs use TLS (README).
 # tests/test_compose.py runs every command below natively, so this file cannot rot.
 x-node: &node

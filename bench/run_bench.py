@@ -147,8 +147,7 @@ def step_loop(rate: float, duration: float, out_dir: Path, max_miss: int) -> dic
     cfg = _cfg([f"run.dt_s={dt}", f"run.duration_s={duration}", "run.tail_s=0",
                 "ground_motion.scale=0.2", f"run.out_dir={json.dumps(str(out_dir))}",
                 f"run.name=bench{int(rate)}", f"timing.max_consecutive_misses={max_miss}",
-                # the slaves' supervisors get the same tolerance for this VM's stalls (README)
-                f"safety.watchdog_steps={max_miss}", f"safety.fresh_steps={max_miss}"])
+                f"safety.watchdog_steps={max_miss}"])
     with CpuMeter() as cpu:
         code, s = run_distributed(cfg, pace="realtime", quiet=True)
     lat = s.get("latency", {})
@@ -457,8 +456,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--loop-s", type=float, help="realtime loop run per rate [s] (default 30)")
     ap.add_argument("--bare-s", type=float, help="bare ping-pong per rate [s] (default 20)")
     ap.add_argument("--max-miss", type=int, default=50,
-                    help="timing.max_consecutive_misses for the loop runs (the default 10 aborts "
-                         "on this VM's 20 ms stalls; bursts of 10 are counted from the recording)")
+                    help="timing.max_consecutive_misses and safety.watchdog_steps of the loop "
+                         "runs (the defaults: 50; bursts of 10 are counted from the recording)")
     args = ap.parse_args(argv)
     os.chdir(ROOT)
     loop_s = args.loop_s or (6.0 if args.quick else 30.0)

@@ -14,9 +14,8 @@ from rths.config import Config
 from rths.orchestrate import _node_cmd, new_run_id
 
 ROLES = ("recorder", "actuator", "table", "master")
-# this shared 2-core VM deschedules processes for 10-100 ms: realtime runs use looser safety
-# steps than the defaults (10, 1) so only the injected fault sends a slave safe
-REALTIME_SETS = ("run.pace='realtime'", "safety.watchdog_steps=25", "safety.fresh_steps=50")
+# realtime runs: the watchdog's bound is what the fault tests measure, explicit at 25 steps
+REALTIME_SETS = ("run.pace='realtime'", "safety.watchdog_steps=25")
 
 
 class Nodes:

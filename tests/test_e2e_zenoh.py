@@ -92,10 +92,7 @@ def test_afap_runs_are_deterministic(two_afap_runs):
 def test_killed_slave_aborts_safely_and_leaves_a_readable_recording(tmp_path):
     """A node that dies mid-test: the master notices, aborts, the recording stays readable."""
     cfg = with_loopback_ports(load_config(None, ["run.duration_s=30", f"run.out_dir='{tmp_path}'",
-                                                 "run.name='kill'", "timing.afap_timeout_s=1.0",
-                                                 # shared VM stalls: see test_supervisor_zenoh
-                                                 "safety.watchdog_steps=50",
-                                                 "safety.fresh_steps=50"]))
+                                                 "run.name='kill'", "timing.afap_timeout_s=1.0"]))
     cfg_path = tmp_path / "config.json"
     cfg_path.write_text(cfg.model_dump_json())
     run_id = new_run_id("kill")

@@ -27,9 +27,7 @@ PROXY = str(Path(__file__).parent / "tools" / "delay_proxy.py")
 # two proxy hops is ~2.0 ms, beyond the 1.7 ms deadline of the 2 ms step (the realtime run
 # aborts on consecutive misses): a campus link of ~0.25 ms fits, 0.5 ms needs a longer dt
 DELAY_MS, JITTER_MS = 0.25, 0.05
-# the realtime tolerance the README recommends for a shared 2-core machine
-BASE = ["--set", "run.duration_s=10", "--set", "timing.max_consecutive_misses=50",
-        "--set", "safety.watchdog_steps=50", "--set", "safety.fresh_steps=50"]
+BASE = ["--set", "run.duration_s=10"]  # the default safety settings
 
 
 def sh(*args: str) -> None:

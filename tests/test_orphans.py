@@ -57,8 +57,7 @@ def test_failed_start_is_reported_at_once_and_leaves_no_child(tmp_path, args, me
 def test_killed_rths_run_takes_its_nodes_with_it(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "rths.cli", "run", "--quiet", "--no-report",
                           "--set", f"run.out_dir='{tmp_path}'", "--set", "run.duration_s=60",
-                          "--pace", "realtime", "--set", "safety.watchdog_steps=50",
-                          "--set", "safety.fresh_steps=50"],
+                          "--pace", "realtime"],
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         t_end = time.monotonic() + 60

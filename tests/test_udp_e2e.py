@@ -88,12 +88,8 @@ def test_too_many_misses_abort_the_test_by_policy(tmp_path):
 
 def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path):
     # realtime, the lab's case: the UDP wait is the default half inner step (1 ms); the
-    # master and the slaves' supervisors tolerate 50 steps of this shared VM's stalls, as
-    # `make demo-realtime` does
-    c = with_udp_loopback(with_loopback_ports(cfg(tmp_path, "run.duration_s=60",
-                                                  "timing.max_consecutive_misses=50",
-                                                  "safety.watchdog_steps=50",
-                                                  "safety.fresh_steps=50")),
+    # default safety settings (as `make demo-realtime`)
+    c = with_udp_loopback(with_loopback_ports(cfg(tmp_path, "run.duration_s=60")),
                           ["actuator"])
     cfg_path = tmp_path / "config.json"
     cfg_path.write_text(c.model_dump_json())
