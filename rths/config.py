@@ -245,6 +245,12 @@ class _ServoPlantConfig(_Frozen):
     max_consecutive_misses: int = Field(
         10, ge=1, description="udp: this many inner steps in a row without a valid measurement "
         "(held values) make the slave go safe")
+    safe_tolerance_m: Positive = Field(
+        5e-5, description="udp: the safe ramp ends once its command is 0 and the measured "
+        "displacement is within this of 0 [m] (a few sensor-noise sigma: 10 x 5 um)")
+    safe_settle_s: Positive = Field(
+        1.0, description="udp: ... or at the latest this long after the command reached 0, the "
+        "reading then named in the log (an offset or a broken sensor) [s]")
 
     @model_validator(mode="after")
     def _tf(self):
@@ -381,8 +387,8 @@ class TimingConfig(_Frozen):
         0.85, gt=0, lt=1, description="realtime: feedback deadline as a fraction of dt after send"
     )
     max_consecutive_misses: int = Field(
-        50, ge=1, description="abort after N deadline misses of a site in a row (50: a 100 ms "
-        "stall at 2 ms, measured to ride out a shared 2-core machine's stalls)")
+        100, ge=1, description="abort after N deadline misses of a site in a row (100: 200 ms "
+        "at 2 ms, measured to ride out a shared 2-core machine's stalls)")
     miss_policy: Literal["hold"] = "hold"
     afap_timeout_s: float = Field(5.0, gt=0, le=3600,
                                   description="afap: a slave silent this long aborts [s]")
@@ -475,7 +481,7 @@ class SafetyConfig(_Frozen):
     """The slaves' supervisor (rths.slave_runtime), always on and independent of the master."""
 
     watchdog_steps: int = Field(
-        50, ge=1, le=100_000, description="realtime: a running slave with no valid target for "
+        100, ge=1, le=100_000, description="realtime: a running slave with no valid target for "
         "this many dt goes safe at once (late targets are not valid; afap: after "
         "timing.afap_timeout_s; both paces: at once when the master's liveliness is lost)")
     fresh_steps: float = Field(

@@ -9,8 +9,9 @@ AMD force and is answered by one measurement frame. What a lab tests its setup a
 what the tests use.
 
 Faults to inject (``FaultConfig``): a delay and a jitter before each answer, answers dropped or
-corrupted (one random bit flipped after the CRC is computed) with a probability, and a dead
-controller (the process exits abruptly ``die_after_s`` after the first command of a test).
+corrupted (one random bit flipped after the CRC is computed) with a probability, sensor noise
+and offset on the measured displacement, and a dead controller (the process exits abruptly
+``die_after_s`` after the first command of a test).
 A probe (``CMD_PROBE``) is answered with the current measurement, without stepping; a command
 with seq 1 after others starts a new test (the plant is rebuilt).
 """
@@ -41,6 +42,8 @@ class FaultConfig:
     drop: float = 0.0  # probability that an answer is not sent [-]
     corrupt: float = 0.0  # probability that one bit of an answer is flipped [-]
     die_after_s: float = 0.0  # exit abruptly this long after a test's first command; 0 = never
+    disp_noise_m: float = 0.0  # uniform +- noise on every measured displacement sent [m]
+    disp_offset_m: float = 0.0  # constant offset of the displacement sensor (mis-zeroed) [m]
     seed: int = 0  # seed of the fault draws
 
 
@@ -197,7 +200,10 @@ class ControllerEmulator:
             m = self.plant.step(v[i_u], v[i_q])
             st.commands += 1
             status = m[6] | (uf.ST_SAFE if flags & uf.CMD_SAFE else 0)
-            buf = meas.pack(seq, time.time_ns(), m[0], m[1], m[2], m[3], m[4], m[5], status)
+            y = m[0] + f.disp_offset_m
+            if f.disp_noise_m:
+                y += rng.uniform(-f.disp_noise_m, f.disp_noise_m)
+            buf = meas.pack(seq, time.time_ns(), y, m[1], m[2], m[3], m[4], m[5], status)
             if f.drop and rng.random() < f.drop:
                 st.dropped += 1
                 continue
@@ -253,6 +259,10 @@ def add_controller_emulator_parser(sub) -> None:
                    help="probability of a corrupted answer (one bit flipped)")
     p.add_argument("--die-after-s", type=float, default=0.0,
                    help="exit abruptly this long after a test's first command (dead controller)")
+    p.add_argument("--disp-noise-m", type=float, default=0.0,
+                   help="uniform +- noise on the measured displacement [m] (sensor noise)")
+    p.add_argument("--disp-offset-m", type=float, default=0.0,
+                   help="constant offset of the measured displacement [m] (a mis-zeroed sensor)")
     p.add_argument("--seed", type=int, default=0, help="seed of the fault draws")
     p.add_argument("--stats", help="write the statistics (JSON) here at exit")
 
@@ -271,8 +281,9 @@ def add_controller_emulator_parser(sub) -> None:
             if not 0.0 <= getattr(args, name) <= 1.0:
                 print(f"rths: --{name} must be a probability in [0, 1]", file=sys.stderr)
                 return 1
-        if min(args.delay_ms, args.jitter_ms, args.die_after_s) < 0:
-            print("rths: --delay-ms, --jitter-ms and --die-after-s must be >= 0", file=sys.stderr)
+        if min(args.delay_ms, args.jitter_ms, args.die_after_s, args.disp_noise_m) < 0:
+            print("rths: --delay-ms, --jitter-ms, --die-after-s and --disp-noise-m must be >= 0",
+                  file=sys.stderr)
             return 1
         try:
             uf.parse_udp_address(listen)
@@ -281,7 +292,8 @@ def add_controller_emulator_parser(sub) -> None:
             return 1
         faults = FaultConfig(delay_s=args.delay_ms * 1e-3, jitter_s=args.jitter_ms * 1e-3,
                              drop=args.drop, corrupt=args.corrupt,
-                             die_after_s=args.die_after_s, seed=args.seed)
+                             die_after_s=args.die_after_s, disp_noise_m=args.disp_noise_m,
+                             disp_offset_m=args.disp_offset_m, seed=args.seed)
         try:
             return run_controller_emulator(args.site, cfg, listen, faults, args.stats)
         except OSError as exc:

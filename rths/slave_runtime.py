@@ -465,6 +465,9 @@ class SlaveRuntime:
                 elif rem < -dt_ns:
                     t_next = mono()  # re-anchor after a stall: never catch up in a burst
         final |= self._drain()
+        note = getattr(loop, "safe_note", "")
+        if note:
+            self.log(note)
         self._set("safe", self.reason)
         if final:
             self.end_reason = self.reason

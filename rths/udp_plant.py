@@ -182,6 +182,37 @@ class UdpPlant:
         self.sock.close()
 
 
+class RampEnd:
+    """When a safe ramp through a lab controller ends: once its command is 0, as soon as the
+    measured displacement is within ``tolerance_m`` of 0 (sized to the sensor noise), at the
+    latest ``settle_s`` later (a reading that never gets there). ``note`` says which, with the
+    measured value. Called once per master step ``dt_s``."""
+
+    def __init__(self, tolerance_m: float, settle_s: float, dt_s: float) -> None:
+        self.tol = tolerance_m
+        self.settle_s = settle_s
+        self.max_n = max(1, int(np.ceil(settle_s / dt_s - 1e-9)))
+        self.n = 0
+        self.note = ""
+
+    def done(self, u: float, y_m: float) -> bool:
+        if u != 0.0:
+            self.n = 0
+            return False
+        self.n += 1
+        if abs(y_m) <= self.tol:
+            self.note = (f"safe ramp ended: command 0, measured {y_m * 1e3:+.3f} mm (within "
+                         f"{self.tol * 1e3:g} mm)")
+        elif self.n >= self.max_n:
+            self.note = (f"safe ramp ended: command 0 for {self.settle_s:g} s, measured "
+                         f"{y_m * 1e3:+.3f} mm still beyond {self.tol * 1e3:g} mm (sensor "
+                         f"offset or fault?)")
+        else:
+            return False
+        self.n = 0
+        return True
+
+
 def open_udp_plant(plant_cfg, kind: str, dt_s: float) -> UdpPlant | None:
     """The factory the slave loops call: a ``UdpPlant`` for ``plant.kind = "udp"``, None for
     the emulator (the loop then steps its own plant_emulators objects)."""

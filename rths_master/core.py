@@ -43,6 +43,7 @@ N_FB = len(FEEDBACK_VALUES)
 FB_I = {name: i for i, name in enumerate(FEEDBACK_VALUES)}
 TV_I = {name: i for i, name in enumerate(TARGET_VALUES)}
 _F = FB_I["force_n"]
+_DISP = FB_I["disp_m"]
 _FLAGS = FB_I["flags"]
 _STROKE = FB_I["amd_stroke_m"]
 # limit flags that always stop the test (the AMD limit sensor / stopper: per config)
@@ -246,6 +247,11 @@ class StepCore:
             if fl & _ABORT_FLAGS:
                 if setup.kind == "actuator" and fl & FLAG_STROKE and not fl & FLAG_REFUSED:
                     d = self.targets[i][0]
+                    y = float(fb[_DISP])
+                    if abs(y) >= setup.stroke_m and abs(y) > abs(d):  # the reading, not the target
+                        return (f"{name}: measured deformation {y * 1e3:+.1f} mm at the actuator "
+                                f"stroke ({setup.stroke_m * 1e3:.0f} mm; target "
+                                f"{d * 1e3:+.1f} mm) at step {seq}")
                     return (f"{name}: specimen deformation {d * 1e3:+.1f} mm (story drift "
                             f"{d / setup.s_d * 1e3:+.1f} mm) at what the actuator stroke allows "
                             f"({setup.stroke_m * 1e3:.0f} mm) at step {seq}: unstable test "

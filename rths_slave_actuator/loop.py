@@ -32,7 +32,7 @@ from protocol.messages import (
 from protocol.udp_frame import CMD_SAFE, ST_FEEDBACK_BITS, ST_GO_SAFE
 from rths.config import ActuatorSlaveConfig
 from rths.numerics.control import Tracker, ramp_to_zero
-from rths.udp_plant import open_udp_plant
+from rths.udp_plant import RampEnd, open_udp_plant
 
 
 class LinearSpring:
@@ -95,6 +95,8 @@ class ActuatorLoop:
         self.ctrl = Tracker(cfg.controller, dti)
         self.pid = self.ctrl.pid
         self.io = open_udp_plant(cfg.plant, "actuator", dt_s)  # None: the emulator, here
+        self._ramp_end = RampEnd(cfg.plant.safe_tolerance_m, cfg.plant.safe_settle_s, dt_s)
+        self.safe_note = ""  # how the last safe ramp ended (logged by the runtime)
         self.fault = ""  # set when the plant link fails; the runtime then goes safe
         self.plant = make_actuator(cfg, dti, seed) if self.io is None else None
         self._r_prev = 0.0
@@ -236,5 +238,10 @@ class ActuatorLoop:
         self.out[0] = io.disp_m
         self.out[3] = io.force_n
         self.out[11] = FLAG_SAFE
-        return io.failed or (u == 0.0 and abs(io.disp_m) < 1e-6)
+        if io.failed:
+            return True
+        if self._ramp_end.done(u, io.disp_m):  # on the command, not on |noisy reading| < 1 um
+            self.safe_note = self._ramp_end.note
+            return True
+        return False
 

@@ -43,7 +43,7 @@ from protocol.messages import (
 from protocol.udp_frame import CMD_SAFE, ST_FEEDBACK_BITS, ST_GO_SAFE
 from rths.config import TableSlaveConfig
 from rths.numerics.control import Tracker, ramp_to_zero
-from rths.udp_plant import open_udp_plant
+from rths.udp_plant import RampEnd, open_udp_plant
 
 
 def make_table(cfg: TableSlaveConfig, dt_s: float, seed: int) -> ShakingTable:
@@ -111,6 +111,8 @@ class TableLoop:
         self.ctrl = Tracker(cfg.controller, dti)
         self.pid = self.ctrl.pid
         self.io = open_udp_plant(cfg.plant, "table", dt_s)  # None: the emulators, here
+        self._ramp_end = RampEnd(cfg.plant.safe_tolerance_m, cfg.plant.safe_settle_s, dt_s)
+        self.safe_note = ""  # how the last safe ramp ended (logged by the runtime)
         self.fault = ""  # set when the plant link fails; the runtime then goes safe
         if self.io is None:
             self.table = make_table(cfg, dti, seed)
@@ -257,4 +259,9 @@ class TableLoop:
         self.out[0] = io.disp_m
         self.out[3] = io.force_n
         self.out[11] = FLAG_SAFE
-        return io.failed or (u == 0.0 and abs(io.vel_mps) < 1e-4)
+        if io.failed:
+            return True
+        if self._ramp_end.done(u, io.disp_m):  # on the command, not on a noisy velocity
+            self.safe_note = self._ramp_end.note
+            return True
+        return False

@@ -202,3 +202,57 @@ def test_udp_step_keeps_no_memory(tmp_path):
         loop.io.close()
     finally:
         stop_controller(proc, stats)
+
+
+@pytest.mark.parametrize("site, loop_cls", [("actuator", ActuatorLoop), ("table", TableLoop)])
+def test_safe_ramp_with_sensor_noise_ends_within_its_bound(tmp_path, site, loop_cls):
+    """+-5 um of sensor noise on every reading (it used to keep a slave "safing" for minutes:
+    the ramp waited for |reading| < 1 um): the ramp ends once its command is 0 and the reading
+    is within plant.safe_tolerance_m, well inside the ramp's time + plant.safe_settle_s."""
+    proc, addr, stats = start_controller(site, [], tmp_path, "--disp-noise-m", "5e-6",
+                                         "--seed", "2")
+    try:
+        cfg = load_config(None, [f'{site}.plant.kind="udp"', f'{site}.plant.address="{addr}"',
+                                 f"{site}.plant.timeout_s=0.5"])
+        pc = cfg.sites[site].plant
+        loop = loop_cls(cfg.sites[site], DT)
+        loop.io.probe(20.0)
+        for r, _ in targets(300):  # to a few mm, then ramp from there
+            loop.step(r, 0.0, 0.0, 0.0)
+        u0 = abs(loop.out[4])
+        rate = 0.01 if site == "actuator" else 0.02  # the ramps' speeds [m/s]
+        bound = int((u0 / rate + pc.safe_settle_s) / DT) + 1
+        n = 0
+        while not loop.safe_step():
+            n += 1
+            assert n <= bound, (n, bound, loop.io.disp_m)
+        print(f"{site}: ramp from {u0 * 1e3:.2f} mm ended after {n} steps ({n * DT:.3f} s; "
+              f"bound {bound} steps): {loop.safe_note}")
+        assert loop.out[4] == 0.0
+        assert "within" in loop.safe_note and "measured" in loop.safe_note
+        assert n * DT < u0 / rate + pc.safe_settle_s / 2  # on the command + tolerance, not luck
+        loop.io.close()
+    finally:
+        st = stop_controller(proc, stats)
+    assert st["commands"] > 300
+
+
+def test_safe_ramp_names_a_reading_that_never_settles(tmp_path):
+    """A mis-zeroed sensor (1 mm offset): the ramp still ends, safe_settle_s after its command
+    reached 0, and says what the reading was."""
+    proc, addr, stats = start_controller("actuator", [], tmp_path, "--disp-offset-m", "1e-3")
+    try:
+        cfg = load_config(None, ['actuator.plant.kind="udp"', f'actuator.plant.address="{addr}"',
+                                 "actuator.plant.timeout_s=0.5",
+                                 "actuator.plant.safe_settle_s=0.2"])
+        loop = ActuatorLoop(cfg.sites["actuator"], DT)
+        loop.io.probe(20.0)
+        loop.step(0.0, 0.0, 0.0, 0.0)
+        n = 0
+        while not loop.safe_step():
+            n += 1
+            assert n < 10_000
+        assert "still beyond" in loop.safe_note and "+1.0" in loop.safe_note, loop.safe_note
+        loop.io.close()
+    finally:
+        stop_controller(proc, stats)
