@@ -284,7 +284,7 @@ def cmd_status(args: argparse.Namespace) -> int:
     from rths.node_status import query_status
     cfg = _load(args)
     return query_status(cfg, args.node, run_id=args.run_id, connect=args.connect,
-                        timeout_s=args.timeout, as_json=args.json)
+                        timeout_s=args.timeout, as_json=args.json, identity=args.identity)
 
 
 def cmd_info(args: argparse.Namespace) -> int:
@@ -465,6 +465,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where to ask (default: the config's routers, or the node's endpoint)")
     p.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for the answer")
     p.add_argument("--json", action="store_true", help="print the answer as JSON")
+    p.add_argument("--as", dest="identity", metavar="NODE",
+                   help="with network.security.tls_dir: whose certificate to connect with "
+                        "(default: the node asked about)")
     p.set_defaults(fn=cmd_status)
 
     from rths.certs import add_certs_parser

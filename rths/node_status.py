@@ -1,5 +1,7 @@
 """``rths status NODE CONFIG``: ask a node for its hello (state, run, pid, host) — a health
-check for containers and scripts. Exit 0 when it answers, 1 when it does not."""
+check for containers and scripts. Exit 0 when it answers, 1 when it does not. With
+``network.security.tls_dir`` it connects by mutual TLS like every node, with the certificate of
+``--as`` (default: the node asked about; any node of the config may query hellos)."""
 
 from __future__ import annotations
 
@@ -24,15 +26,28 @@ def status_connect(cfg: Config, node: str, connect: list[str]) -> list[str]:
 
 def query_status(cfg: Config, node: str, *, run_id: str | None = None,
                  connect: list[str] | None = None, timeout_s: float = 2.0,
-                 as_json: bool = False) -> int:
+                 as_json: bool = False, identity: str | None = None) -> int:
     from protocol import keys
+    from protocol.access_control import SecurityError, tls_endpoint
     from protocol.codec import DecodeError, decode, to_model
     from protocol.messages import Hello
-    from protocol.zenoh_transport import ZenohTransport
+    from protocol.zenoh_transport import ZenohTransport, secure_config
     from rths_master.loop import hello_info
 
     eps = status_connect(cfg, node, list(connect or []))
-    with ZenohTransport([], eps, mode="client") as t:
+    sec = cfg.network.security
+    conf = None
+    if sec.tls_dir:  # as every node: mutual TLS (a missing certificate is a clear error)
+        eps = [tls_endpoint(e) for e in eps]
+        conf = secure_config(identity or node, list(cfg.network.endpoints), [], eps,
+                             sec.tls_dir, sec.auth_file, mode="client", acl=False)
+    try:
+        t = ZenohTransport([], eps, conf, mode="client")
+    except SecurityError:  # no session: nothing listens there (or TLS refused us)
+        print(f"rths: {node}: no answer (down or unreachable at {', '.join(eps)})",
+              file=sys.stderr)
+        return 1
+    with t:
         answers = t.query(f"{keys.ROOT}/{run_id or '*'}/{node}/hello", timeout_s=timeout_s)
     for key, payload in answers:
         try:
@@ -49,6 +64,6 @@ def query_status(cfg: Config, node: str, *, run_id: str | None = None,
             print(f"{h.node}: {out['state']} (run {out['run']}, pid {h.pid} on {h.host}, config "
                   f"{h.config_hash})")
         return 0
-    print(f"rths: {node}: no answer within {timeout_s:g} s via {', '.join(eps)}",
-          file=sys.stderr)
+    print(f"rths: {node}: no answer within {timeout_s:g} s (down or unreachable at "
+          f"{', '.join(eps)})", file=sys.stderr)
     return 1
