@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -541,6 +542,27 @@ def upgrade_legacy(data: dict[str, Any], *, endpoints: bool = True) -> dict[str,
     return out
 
 
+def _check_amd_substep(name: str, site: TableSite, dt_s: float) -> None:
+    """The emulated AMD integrates its stopper contact at dt_s / (plant.substeps * n_sub): a
+    step too long for it is a config error that says what to change (not a traceback in the
+    table slave)."""
+    from plant_emulators.amd import _MAX_DAMP_H, _MAX_OMEGA_H, ActiveMassDamperParams
+
+    p = ActiveMassDamperParams()
+    m = site.amd.moving_mass_kg
+    h_max = min(_MAX_OMEGA_H / math.sqrt(p.stopper_stiffness_n_per_m / m),
+                _MAX_DAMP_H * m / p.stopper_damping_n_s_per_m)  # [s]
+    n = site.plant.substeps * p.n_sub
+    if dt_s / n <= h_max:
+        return
+    need = math.ceil(dt_s / (h_max * p.n_sub))
+    fix = (f"set sites.{name}.plant.substeps >= {need}" if need <= 64 else
+           f"run.dt_s <= {64 * p.n_sub * h_max:.3g} s with sites.{name}.plant.substeps = 64")
+    raise ValueError(f"run.dt_s = {dt_s:g} s is too long for the emulated AMD of site {name!r}: "
+                     f"its stopper contact needs a sub-step dt_s / (plant.substeps x {p.n_sub}) "
+                     f"<= {h_max * 1e3:.3g} ms, got {dt_s / n * 1e3:.3g} ms; {fix}")
+
+
 class Config(_Frozen):
     run: RunConfig = RunConfig()
     ground_motion: GroundMotionConfig = GroundMotionConfig()
@@ -578,6 +600,8 @@ class Config(_Frozen):
             if site.kind == "table" and site.floor > self.n_dof:
                 raise ValueError(f"sites.{name}.floor = {site.floor}: the model has "
                                  f"{self.n_dof} floor(s)")
+            if site.kind == "table":
+                _check_amd_substep(name, site, self.run.dt_s)
         stories = [s.story for s in self.sites.values() if s.kind == "actuator"]
         dup = {s for s in stories if stories.count(s) > 1}
         if dup:
@@ -651,6 +675,11 @@ def _format_errors(err: ValidationError, source: str, overrides: list[str] = ())
     lines = [f"{source}: invalid configuration"]
     for e in err.errors():
         loc = ".".join(str(p) for p in e["loc"])
+        if not loc:  # a check across sections: its message names the keys, not the whole input
+            msg = e["msg"].removeprefix("Value error, ")
+            culprit = next((item for key, item in sets.items() if key in msg), None)
+            lines.append(f"  {msg}" + (f" — from --set {culprit}" if culprit else ""))
+            continue
         culprit = next((item for key, item in sets.items()
                         if loc == key or loc.startswith(key + ".") or key.startswith(loc + ".")),
                        None)

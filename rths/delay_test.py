@@ -194,6 +194,8 @@ def figure(rep: dict, hist: dict, path: str | Path) -> None:
 
 def cmd_delay(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, args.sets)
+    if args.slave is None:  # the config's first actuator site, else its first site
+        args.slave = (cfg.site_names("actuator") or cfg.site_names())[0]
     if args.slave not in cfg.sites:
         raise ConfigError(f"--slave {args.slave}: not a site of this config (sites: "
                           f"{', '.join(cfg.site_names())})")
@@ -213,8 +215,9 @@ def add_delay_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("config", nargs="?", help="TOML/JSON config (default: built-in defaults)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value")
-    p.add_argument("--slave", default="actuator", metavar="SITE",
-                   help="a site of the config (default actuator)")
+    p.add_argument("--slave", default=None, metavar="SITE",
+                   help="a site of the config (default: its first actuator site, else its "
+                        "first site)")
     p.add_argument("--amp-mm", type=float, default=AMP_M * 1e3,
                    help="sine amplitude (random: half of it as RMS) [mm]")
     p.add_argument("--json", metavar="FILE", help="write the report as JSON")

@@ -164,6 +164,8 @@ def _print(res: dict) -> None:
 
 def cmd_identify(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, args.sets)
+    if args.slave is None:  # the config's first actuator site, else its first site
+        args.slave = (cfg.site_names("actuator") or cfg.site_names())[0]
     if args.slave not in cfg.sites:
         raise ConfigError(f"--slave {args.slave}: not a site of this config (sites: "
                           f"{', '.join(cfg.site_names())})")
@@ -175,13 +177,14 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def add_identify_parser(subparsers) -> argparse.ArgumentParser:
-    """``rths identify CONFIG [--slave actuator|table] [--json FILE] [--sample-hz F]``."""
+    """``rths identify CONFIG [--slave SITE] [--json FILE] [--sample-hz F]``."""
     p = subparsers.add_parser("identify", help="step test: FOPDT fit, PID gains, TSC lead")
     p.add_argument("config", nargs="?", help="TOML/JSON config (default: built-in defaults)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value")
-    p.add_argument("--slave", default="actuator", metavar="SITE",
-                   help="a site of the config (default actuator)")
+    p.add_argument("--slave", default=None, metavar="SITE",
+                   help="a site of the config (default: its first actuator site, else its "
+                        "first site)")
     p.add_argument("--json", metavar="FILE", help="write the result as JSON")
     p.add_argument("--sample-hz", type=float, default=10_000.0,
                    help="sample rate of the step test (DAQ rate) [Hz]")

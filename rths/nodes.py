@@ -317,7 +317,8 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                      steps=core.n_steps, pace=pace)
 
         def stop(sig: str) -> None:
-            loop.stop_reason = f"stopped by {sig}"
+            loop.stop_reason = ("interrupted by the user (Ctrl-C, SIGINT)" if sig == "SIGINT"
+                                else f"stopped by {sig}")
 
         res = run_with_signals(loop.run, stop)
         loop.close()

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -223,8 +224,8 @@ def _follow(procs: dict[str, subprocess.Popen], others: list[str], n_steps: int,
             except (json.JSONDecodeError, KeyError):
                 pass
         master.wait()
-    except KeyboardInterrupt:
-        master.terminate()
+    except KeyboardInterrupt:  # Ctrl-C (the nodes are in their own process group): say so
+        master.send_signal(signal.SIGINT)
         master.wait(10)
     finally:
         prog.stop()

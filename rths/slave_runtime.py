@@ -160,6 +160,7 @@ class SlaveRuntime:
         self.master_lost_ns = 0  # time.time_ns() the master's liveliness went (0: present)
         self._master_seen = False
         self.max_lag_ns = 0  # largest lag of an executed target (realtime)
+        self.max_gap_ns = 0  # longest time between two valid targets while running
         self.last_seq = 0
         self.end_reason = ""
         self.t_safing_ns = 0  # time.time_ns() when safing began (measurements, tests)
@@ -284,7 +285,8 @@ class SlaveRuntime:
                  f"{self.dropped} dropped ({self.dropped_stale} stale, {self.dropped_order} out "
                  f"of order, {self.dropped_idle} while not running; {self.late} late held), "
                  f"max lag "
-                 f"{self.max_lag_ns * 1e-6:.3f} ms, {self.rejects.count} rejected messages"
+                 f"{self.max_lag_ns * 1e-6:.3f} ms, longest gap between valid targets "
+                 f"{self.max_gap_ns * 1e-6:.1f} ms, {self.rejects.count} rejected messages"
                  + (f" (first: {self.rejects.first[0]})" if self.rejects.first else ""))
         return self.end_reason
 
@@ -393,7 +395,10 @@ class SlaveRuntime:
                     loop.step(v[o], v[o + 1], v[o + 2], v[o + 3])
                 self._expected = seq + 1
                 self.last_seq = seq
-                self._last_valid = mono()
+                t_m = mono()
+                if st == "running" and t_m - self._last_valid > self.max_gap_ns:
+                    self.max_gap_ns = t_m - self._last_valid
+                self._last_valid = t_m
                 fb[0] = seq
                 fb[1] = t_rx
                 fb[3:] = out

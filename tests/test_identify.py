@@ -62,7 +62,7 @@ def test_cli_writes_json(tmp_path):
     assert d["convention"].startswith("physical delay: the measurement at t_k")
 
 
-def test_cli_takes_any_site_and_names_the_sites_of_a_wrong_one():
+def test_cli_takes_any_site_and_names_the_sites_of_a_wrong_one(tmp_path):
     import subprocess
     import sys
     from pathlib import Path
@@ -77,3 +77,10 @@ def test_cli_takes_any_site_and_names_the_sites_of_a_wrong_one():
         assert "Traceback" not in bad.stderr
     ok = identify(load_config(two), "story2")  # a site named other than actuator
     assert ok["L_s"] == pytest.approx(0.014, rel=0.05)
+    # no --slave: the config's first actuator site (it used to default to "actuator")
+    for cmd in ("identify", "delay"):
+        r = subprocess.run([sys.executable, "-m", "rths.cli", cmd, str(two), "--json",
+                            str(tmp_path / f"{cmd}.json")],
+                           capture_output=True, text=True, cwd=root)
+        assert r.returncode == 0, r.stderr
+        assert "story1" in r.stdout and "not a site" not in r.stderr

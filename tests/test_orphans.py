@@ -39,6 +39,8 @@ def rths_run(tmp_path, *args: str, timeout=120) -> subprocess.CompletedProcess:
 @pytest.mark.parametrize(("args", "message"), [
     (["--set", "ground_motion.record='no_such_record'"], "no_such_record"),
     (["--set", "run.dt_s=1e-6"], "run.dt_s too small"),
+    # too long a step for the emulated AMD's stopper contact: what to change, no traceback
+    (["--set", "run.dt_s=0.2"], "set sites.table.plant.substeps >= 31 — from --set run.dt_s=0.2"),
     (["--set", "structure.mass_kg=inf"], "finite number"),
     (["--out", "/proc/rths.mcap"], "/proc/rths.mcap"),
     (["--summary", "/proc/summary.json"], "/proc/summary.json"),
@@ -75,3 +77,31 @@ def test_killed_rths_run_takes_its_nodes_with_it(tmp_path):
     finally:
         for pid in nodes_of(str(tmp_path)):
             os.kill(pid, signal.SIGKILL)
+
+
+def test_ctrl_c_is_recorded_as_ctrl_c(tmp_path):
+    """Ctrl-C reaches ``rths run`` only (its nodes are in their own process group): the master
+    is told SIGINT, and the summary says the user interrupted the test (not SIGTERM)."""
+    summary = tmp_path / "s.json"
+    p = subprocess.Popen([sys.executable, "-m", "rths.cli", "run", "--quiet", "--no-report",
+                          "--set", f"run.out_dir='{tmp_path}'", "--set", "run.duration_s=60",
+                          "--pace", "realtime", "--summary", str(summary)],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        t_end = time.monotonic() + 60
+        while len(nodes_of(str(tmp_path))) < 4 and time.monotonic() < t_end:
+            time.sleep(0.2)
+        log = next(tmp_path.glob("*/logs/master.log"))
+        while "handshake ok" not in log.read_text() and time.monotonic() < t_end:
+            time.sleep(0.2)  # the test is under way (canary: the master's own log)
+        assert "handshake ok" in log.read_text()
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 2, err
+    import json
+    s = json.loads(summary.read_text())
+    assert s["status"] == "aborted"
+    assert s["abort_reason"] == "interrupted by the user (Ctrl-C, SIGINT)", s["abort_reason"]
