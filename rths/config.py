@@ -388,8 +388,8 @@ class TimingConfig(_Frozen):
         0.85, gt=0, lt=1, description="realtime: feedback deadline as a fraction of dt after send"
     )
     max_consecutive_misses: int = Field(
-        100, ge=1, description="abort after N deadline misses of a site in a row (100: 200 ms "
-        "at 2 ms, measured to ride out a shared 2-core machine's stalls)")
+        250, ge=1, description="abort after N deadline misses of a site in a row (250: 0.5 s "
+        "at 2 ms, measured to ride out a shared 2-core VM's stalls; docs/faults.md)")
     miss_policy: Literal["hold"] = "hold"
     afap_timeout_s: float = Field(5.0, gt=0, le=3600,
                                   description="afap: a slave silent this long aborts [s]")
@@ -482,7 +482,7 @@ class SafetyConfig(_Frozen):
     """The slaves' supervisor (rths.slave_runtime), always on and independent of the master."""
 
     watchdog_steps: int = Field(
-        100, ge=1, le=100_000, description="realtime: a running slave with no valid target for "
+        250, ge=1, le=100_000, description="realtime: a running slave with no valid target for "
         "this many dt goes safe at once (late targets are not valid; afap: after "
         "timing.afap_timeout_s; both paces: at once when the master's liveliness is lost)")
     fresh_steps: float = Field(
@@ -542,10 +542,11 @@ def upgrade_legacy(data: dict[str, Any], *, endpoints: bool = True) -> dict[str,
     return out
 
 
-def _check_amd_substep(name: str, site: TableSite, dt_s: float) -> None:
+def check_amd_substep(name: str, site: TableSite, dt_s: float) -> None:
     """The emulated AMD integrates its stopper contact at dt_s / (plant.substeps * n_sub): a
-    step too long for it is a config error that says what to change (not a traceback in the
-    table slave)."""
+    step too long for it is a ``ConfigError`` that says what to change (it was a traceback in
+    the table slave). Checked where the emulator is built (``rths run``'s preflight, the table
+    loop), not in every config: an actuator-only use of a long dt stays valid."""
     from plant_emulators.amd import _MAX_DAMP_H, _MAX_OMEGA_H, ActiveMassDamperParams
 
     p = ActiveMassDamperParams()
@@ -558,9 +559,9 @@ def _check_amd_substep(name: str, site: TableSite, dt_s: float) -> None:
     need = math.ceil(dt_s / (h_max * p.n_sub))
     fix = (f"set sites.{name}.plant.substeps >= {need}" if need <= 64 else
            f"run.dt_s <= {64 * p.n_sub * h_max:.3g} s with sites.{name}.plant.substeps = 64")
-    raise ValueError(f"run.dt_s = {dt_s:g} s is too long for the emulated AMD of site {name!r}: "
-                     f"its stopper contact needs a sub-step dt_s / (plant.substeps x {p.n_sub}) "
-                     f"<= {h_max * 1e3:.3g} ms, got {dt_s / n * 1e3:.3g} ms; {fix}")
+    raise ConfigError(f"run.dt_s = {dt_s:g} s is too long for the emulated AMD of site "
+                      f"{name!r}: its stopper contact needs a sub-step dt_s / (plant.substeps x "
+                      f"{p.n_sub}) <= {h_max * 1e3:.3g} ms, got {dt_s / n * 1e3:.3g} ms; {fix}")
 
 
 class Config(_Frozen):
@@ -600,8 +601,6 @@ class Config(_Frozen):
             if site.kind == "table" and site.floor > self.n_dof:
                 raise ValueError(f"sites.{name}.floor = {site.floor}: the model has "
                                  f"{self.n_dof} floor(s)")
-            if site.kind == "table":
-                _check_amd_substep(name, site, self.run.dt_s)
         stories = [s.story for s in self.sites.values() if s.kind == "actuator"]
         dup = {s for s in stories if stories.count(s) > 1}
         if dup:

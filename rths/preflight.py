@@ -11,7 +11,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from rths.config import Config, ConfigError
+from rths.config import Config, ConfigError, check_amd_substep
 
 # float64 arrays per step held by the master (records, time stamps) and by the ground-motion
 # preparation (padded record, filter passes, integrals), with headroom: an upper estimate
@@ -78,6 +78,8 @@ def preflight(cfg: Config, outputs: list[Path]) -> int:
     from rths_master.ground import records_dir
 
     check_writable(*outputs)
+    for name in cfg.site_names("table"):  # the table slaves' AMD emulator, before any start
+        check_amd_substep(name, cfg.sites[name], cfg.run.dt_s)
     gm = load_record(cfg.ground_motion.record, records_dir(cfg))
     n = planned_steps(cfg, gm.duration_s)
     check_memory(n)

@@ -442,6 +442,7 @@ class SlaveRuntime:
                 self._set("waiting", "re-armed after the safe state")
             self._expected = m[_I_CSEQ] + 1
             self._floor_ns = 1 << 62
+            self._late_run = 0
             self._last_valid = time.monotonic_ns()
             self._set("armed", f"armed by the master ({self.pace})")
             return True  # re-read pace and watchdog in a fresh _serve

@@ -40,7 +40,8 @@ def rths_run(tmp_path, *args: str, timeout=120) -> subprocess.CompletedProcess:
     (["--set", "ground_motion.record='no_such_record'"], "no_such_record"),
     (["--set", "run.dt_s=1e-6"], "run.dt_s too small"),
     # too long a step for the emulated AMD's stopper contact: what to change, no traceback
-    (["--set", "run.dt_s=0.2"], "set sites.table.plant.substeps >= 31 — from --set run.dt_s=0.2"),
+    (["--set", "run.dt_s=0.2"], "run.dt_s = 0.2 s is too long for the emulated AMD of site "
+                                "'table'"),
     (["--set", "structure.mass_kg=inf"], "finite number"),
     (["--out", "/proc/rths.mcap"], "/proc/rths.mcap"),
     (["--summary", "/proc/summary.json"], "/proc/summary.json"),

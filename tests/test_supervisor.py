@@ -159,10 +159,13 @@ def test_late_target_then_a_jump_from_the_held_command_goes_safe(bench):
     assert abs(bench.rt.loop.out[4]) < 1e-3
 
 
+@pytest.mark.parametrize("bench", [("actuator", "realtime", "0.02", "safety.watchdog_steps=10")],
+                         indirect=True)  # the bound under test: explicit (0.2 s)
 def test_late_targets_without_a_valid_one_for_the_watchdog_go_safe(bench):
     bench.arm()
     bench.target()
     t_last = time.monotonic()
+    assert bench.watch.wait_for(lambda s: s["actuator"].state == "running", 5)
     wd_s = bench.cfg.safety.watchdog_steps * bench.cfg.run.dt_s
     # only late targets (each 5 dt old) keep coming: none is valid, the watchdog runs on
     while time.monotonic() - t_last < wd_s + 0.2 and bench.state() == "running":
@@ -207,6 +210,8 @@ def test_out_of_order_target_is_dropped(bench):
     assert "out of order" in bench.watch.latest["actuator"].reason
 
 
+@pytest.mark.parametrize("bench", [("actuator", "realtime", "0.02", "safety.watchdog_steps=10")],
+                         indirect=True)  # the bound under test: explicit (0.2 s)
 def test_watchdog_in_steps_of_dt(bench):
     bench.arm()
     for _ in range(3):

@@ -148,3 +148,21 @@ def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path
     print(f"\nkilled controller: slave safe after {t_slave * 1e3:.0f} ms, master aborted after "
           f"{t_master * 1e3:.0f} ms (process exits included); last measurement at step "
           f"{slave_steps - 10}, slave safe at {slave_steps}, master abort at {s['steps']}")
+
+
+def test_a_reading_beyond_the_stroke_aborts_with_the_measured_value(tmp_path):
+    """A displacement sensor reading 0.2 m (mis-zeroed): the controller reports its stroke,
+    the master aborts, and the reason names what was measured (it named the target, +0.7 mm);
+    the slave's safe ramp then ends although the reading never comes near 0."""
+    code, s = run_distributed(
+        cfg(tmp_path, *AFAP_UDP, "actuator.plant.safe_settle_s=0.2"), pace="afap", quiet=True,
+        summary=tmp_path / "offset.json",
+        controller_emulators={"actuator": ["--disp-offset-m", "0.2"]})
+    assert code == 2 and s["status"] == "aborted", s
+    assert re.search(r"actuator: measured deformation \+20\d\.\d mm at the actuator stroke "
+                     r"\(50 mm; target [+-]\d+\.\d mm\) at step \d+", s["abort_reason"]), \
+        s["abort_reason"]
+    log = (tmp_path / s["run_id"] / "logs" / "actuator.log")
+    text = log.read_text() if log.exists() else ""
+    assert s["exit_codes"]["actuator"] == 0, text
+    assert "safe ramp ended: command 0 for 0.2 s, measured +20" in text, text
