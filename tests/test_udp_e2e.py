@@ -142,7 +142,9 @@ def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path
     # in steps (2 ms each on the realtime clock): 10 held inner steps, then the slave stops
     # answering and reports safing; the master stops on that Status within a few steps (not
     # after its 50 misses), and says why
-    slave_steps = int(re.search(r"; (\d+) steps, ", alog).group(1))
+    # the steps the slave passed: executed, plus late targets it dropped and held
+    slave_steps = (int(re.search(r"; (\d+) steps, ", alog).group(1))
+                   + int(re.search(r"; (\d+) late held\)", alog).group(1)))
     assert slave_steps <= s["steps"] <= slave_steps + 10  # (it may stop in that very step)
     assert "actuator went safe: plant fault" in s["abort_reason"], s["abort_reason"]
     print(f"\nkilled controller: slave safe after {t_slave * 1e3:.0f} ms, master aborted after "
@@ -164,5 +166,5 @@ def test_a_reading_beyond_the_stroke_aborts_with_the_measured_value(tmp_path):
         s["abort_reason"]
     log = (tmp_path / s["run_id"] / "logs" / "actuator.log")
     text = log.read_text() if log.exists() else ""
-    assert s["exit_codes"]["actuator"] == 0, text
+    assert s["exit_codes"]["actuator"] == 2, text  # a one-test node that was aborted
     assert "safe ramp ended: command 0 for 0.2 s, measured +20" in text, text
