@@ -127,7 +127,10 @@ def test_cut_link_sends_the_slaves_safe_and_nothing_stale_runs(two_hosts, tmp_pa
         assert "watchdog" in safing["reason"]
         assert stale_run == []  # zero stale targets executed
         assert last["state"] == "safe"
-        assert last["executed"] == max(fb)  # nothing executed that the probe did not see
+        # nothing executed that the probe did not see (seqs before the last one answered are
+        # executed or late: dropped and held)
+        assert last["executed"] + last["late"] == max(fb)
+        assert len(fb) <= last["executed"]
     assert code == 2 and s["status"] == "aborted"
     assert "consecutive deadline misses" in s["abort_reason"], s["abort_reason"]
     assert t_heal > t_cut
