@@ -19,8 +19,9 @@ runtime connects it to a transport:
 
   Anything else is dropped and counted, never executed. An out-of-order target sends a
   running slave to safing. A *late* target (fresh by seq, older than ``fresh_steps`` dt) is
-  dropped and *held*: the loop holds its previous command for that dt (``SlaveLoop.hold``, no
-  feedback: the master counts a miss), counted in ``late`` (Status ``late``); the run goes on.
+  dropped and *held*: the loop holds its previous command for that dt (``SlaveLoop.hold``; its
+  feedback, late at the master, carries ``FLAG_HELD``), counted in ``late`` (Status ``late``);
+  the run goes on.
   A running slave goes safing only when no valid target came for the watchdog's bound (late
   ones do not count: a backlog after a long stall or a healed link is exactly that), or when
   the first fresh target after late ones is beyond the per-step jump limit from the held
@@ -363,6 +364,13 @@ class SlaveRuntime:
                         self._late_run += 1
                         self._expected = seq + 1
                         loop.hold(FLAG_HELD)
+                        # answered (late at the master anyway): what that dt measured, flagged
+                        # FLAG_HELD, so the step grid and the recording stay complete
+                        fb[0] = seq
+                        fb[1] = t_rx
+                        fb[3:] = out
+                        fb[2] = now()
+                        put(encode_fields(_FB, fb))
                         if st != "running":
                             self._set("running", "first target (late, held)")
                         if self.late == 1:

@@ -130,7 +130,7 @@ def test_cut_link_sends_the_slaves_safe_and_nothing_stale_runs(two_hosts, tmp_pa
         # nothing executed that the probe did not see (seqs before the last one answered are
         # executed or late: dropped and held)
         assert last["executed"] + last["late"] == max(fb)
-        assert len(fb) <= last["executed"]
+        assert len(fb) <= last["executed"] + last["late"]
     assert code == 2 and s["status"] == "aborted"
     assert "consecutive deadline misses" in s["abort_reason"], s["abort_reason"]
     assert t_heal > t_cut

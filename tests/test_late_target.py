@@ -11,7 +11,7 @@ import time
 
 from protocol import keys
 from protocol.codec import FEEDBACK_I, decode
-from protocol.messages import Feedback, Targets
+from protocol.messages import FLAG_HELD, Feedback, Targets
 from protocol.transport import WAKE
 from protocol.zenoh_transport import open_node
 from rths.config import config_hash, load_config
@@ -52,7 +52,8 @@ class _Spy:
     def __init__(self, inner, run: str) -> None:
         self.inner = inner
         self.fb_key = keys.feedback(run, "actuator")
-        self.fb_seqs: list[int] = []
+        self.fb_seqs: list[int] = []  # every feedback's seq, and those flagged FLAG_HELD
+        self.held_seqs: list[int] = []
         self.chan: _LateChannel | None = None
 
     def subscribe(self, key_expr: str, capacity: int = 1024):
@@ -67,7 +68,10 @@ class _Spy:
 
         class _P:
             def put(self, payload: bytes) -> None:
-                spy.fb_seqs.append(decode(payload, expect=Feedback.TYPE_ID)[FEEDBACK_I["seq"]])
+                m = decode(payload, expect=Feedback.TYPE_ID)
+                spy.fb_seqs.append(m[FEEDBACK_I["seq"]])
+                if m[FEEDBACK_I["flags"]] & FLAG_HELD:
+                    spy.held_seqs.append(m[FEEDBACK_I["seq"]])
                 pub.put(payload)
         return _P()
 
@@ -116,11 +120,11 @@ def test_one_late_target_is_dropped_held_counted_and_the_run_completes():
     assert res.status == "completed", res.abort_reason  # no safing: the run went on
     assert res.steps == loop.core.n_steps == 300
     assert reasons["actuator"] == "end" and reasons["table"] == "end"
-    # the late target: dropped, never executed (no feedback for it), counted and shown
-    assert LATE_SEQ not in spy.fb_seqs
-    assert LATE_SEQ - 1 in spy.fb_seqs and LATE_SEQ + 1 in spy.fb_seqs  # canaries around it
-    assert act.late >= 1 and late["actuator"] == act.late
+    # the late target: dropped, never executed (its answer says held), counted and shown
+    assert LATE_SEQ in spy.held_seqs
+    assert LATE_SEQ - 1 not in spy.held_seqs and LATE_SEQ + 1 not in spy.held_seqs  # canaries
+    assert act.late == len(spy.held_seqs) >= 1 and late["actuator"] == act.late
     assert act.steps + act.late == res.steps  # every other target executed, in order
-    assert sorted(spy.fb_seqs) == spy.fb_seqs and len(spy.fb_seqs) == act.steps
+    assert spy.fb_seqs == list(range(1, res.steps + 1))  # one answer per target, in order
     assert res.misses[0] >= 1  # the master held that step's feedback (a counted miss)
-    assert (loop.rtt[0, LATE_SEQ] == -1)
+    assert loop.rtt[0, LATE_SEQ] == -1  # its answer came after the deadline

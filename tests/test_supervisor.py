@@ -126,11 +126,12 @@ def test_late_target_is_dropped_held_counted_and_the_run_goes_on(bench):
     bench.target(d=0.003, t_ns=time.time_ns() - 5 * 20_000_000, wait=False)
     _until(lambda: bench.rt.late >= 1)
     assert bench.rt.late == 1 and bench.rt.dropped_stale == 1 and bench.rt.steps == 3
-    assert bench.fb.try_recv() is None  # no feedback for it: the master counts a miss
-    # held: the loop kept its previous target (0.3 mm) for that dt, not moving towards 3 mm
+    # its answer says it was held: the loop kept its previous target (0.3 mm) for that dt,
+    # not moving towards 3 mm
+    fb = decode(bench.fb.recv().payload)
+    assert fb[FEEDBACK_I["seq"]] == 4 and fb[FEEDBACK_I["flags"]] & FLAG_HELD
+    assert abs(fb[FEEDBACK_I["cmd_m"]]) < 1.5e-3
     assert bench.rt.loop._r_prev == pytest.approx(3e-4)
-    assert abs(bench.rt.loop.out[4]) < 1.5e-3
-    assert bench.rt.loop.out[11] & FLAG_HELD
     assert bench.watch.wait_for(lambda s: s["actuator"].late == 1, 5)  # shown in the Status
     # the next fresh target (seq 5, within the jump limit of the held command) runs: the run
     # goes on, no safing
@@ -155,7 +156,9 @@ def test_late_target_then_a_jump_from_the_held_command_goes_safe(bench):
     st = bench.watch.latest["actuator"]
     assert "jump limit from the command held over 1 late target" in st.reason, st.reason
     assert st.executed == 3 and st.late == 1
-    assert bench.fb.try_recv() is None  # neither the late nor the jumping target ran
+    fb = decode(bench.fb.recv().payload)  # the late one: answered as held
+    assert fb[FEEDBACK_I["seq"]] == 4 and fb[FEEDBACK_I["flags"]] & FLAG_HELD
+    assert bench.fb.try_recv() is None  # the jumping target did not run
     assert abs(bench.rt.loop.out[4]) < 1e-3
 
 

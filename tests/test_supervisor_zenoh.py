@@ -14,7 +14,7 @@ import pytest
 
 from protocol import keys
 from protocol.codec import FEEDBACK_I, decode
-from protocol.messages import Feedback, Targets
+from protocol.messages import FLAG_HELD, Feedback, Targets
 from protocol.zenoh_transport import ZenohTransport
 from rths.config import load_config, validate_config
 from rths.orchestrate import _node_cmd, free_ports, new_run_id, with_loopback_ports
@@ -121,6 +121,7 @@ def test_stopped_slave_executes_none_of_its_backlog(tmp_path):
     n = Nodes(tmp_path, "sstop", "safety.watchdog_steps=25")
     sent: dict[int, int] = {}
     answered: dict[int, int] = {}
+    held: set[int] = set()
     tgt = n.z.subscribe(keys.targets(n.run), capacity=100_000)
     fb = n.z.subscribe(keys.feedback(n.run, "actuator"), capacity=100_000)
     try:
@@ -140,7 +141,10 @@ def test_stopped_slave_executes_none_of_its_backlog(tmp_path):
             sent[m[2]] = m[3]
         while (rx := fb.try_recv()) is not None:
             m = decode(rx.payload, expect=Feedback.TYPE_ID)
-            answered[m[FEEDBACK_I["seq"]]] = m[FEEDBACK_I["t_rx_ns"]]
+            if m[FEEDBACK_I["flags"]] & FLAG_HELD:  # a late target: answered as held
+                held.add(m[FEEDBACK_I["seq"]])
+            else:
+                answered[m[FEEDBACK_I["seq"]]] = m[FEEDBACK_I["t_rx_ns"]]
         st = n.watch.latest["actuator"]
         lags = [answered[k] - sent[k] for k in answered if k in sent]
         floor = min(lags)
@@ -160,8 +164,10 @@ def test_stopped_slave_executes_none_of_its_backlog(tmp_path):
         assert st.dropped >= 50  # the backlog (0.5 s at 500 Hz ~ 250 targets) was counted
         # targets run in seq order from 1, so the last answered seq is the count executed plus
         # the late ones held before it (this test's session may join after the first feedbacks)
-        assert st.executed + st.late == after and after < max(sent) - 50
-        assert len(answered) <= st.executed
+        assert st.executed + len([k for k in held if k < after]) == after
+        assert after < max(sent) - 50
+        assert len(answered) <= st.executed and len(held) <= st.late
+        assert not held & set(answered)
         # late targets are held, not a reason to stop: what sends it safe is its watchdog
         # (no valid target for 25 dt while stopped); the backlog is counted as late
         assert "watchdog" in st.reason, st.reason
