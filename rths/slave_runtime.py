@@ -40,9 +40,9 @@ runtime connects it to a transport:
   counting whatever still arrives; then ``safe``.
 * the master's ``end`` / ``abort`` (or a signal, or a closed transport) ends the node after the
   ramp; its Status with state ``safing``/``safe`` and the reason is the acknowledgement
-  (``rths.slave_status.abort_until_acked``). After a safing of its own (watchdog, stale) the
-  slave stays ``safe``, acknowledging aborts, until the master ends it or re-arms it
-  (``safe -> waiting -> armed``, the loop's controller reset).
+  (``rths.slave_status.abort_until_acked``). After a safing of its own (watchdog, lost master,
+  a jump after late targets) the slave stays ``safe``, acknowledging aborts, until the master
+  ends it or re-arms it (``safe -> waiting -> armed``, the loop's controller reset).
 * the pace comes from the arm's reason ``pace=afap|realtime`` when given, else from the
   constructor (``rths node --pace`` / ``run.pace``).
 * optional OS scheduling (``nice``, ``cpus``; env ``RTHS_NICE`` / ``RTHS_CPUS``) is applied to

@@ -242,8 +242,9 @@ class MasterLoop:
         self._progress_ns = 0  # afap: monotonic time of the last completed step (watchdog)
 
     def _on_status(self, st) -> None:
-        """A site's supervisor reports safing/safe for a reason of its own (watchdog, stale
-        target, plant fault, ...): the test cannot go on; stop with that reason."""
+        """A site's supervisor reports safing/safe for a reason of its own (watchdog, lost
+        master, a jump after late targets, plant fault, ...): the test cannot go on; stop with
+        that reason."""
         if (self._running and st.node in self.sites and st.state in ("safing", "safe")
                 and not st.reason.startswith(("abort", "end")) and self.stop_reason is None):
             self.stop_reason = f"{st.node} went safe: {st.reason} (at step {self.core.k})"
