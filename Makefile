@@ -27,13 +27,11 @@ demo: venv
 	ln -sfn $$(basename $$d) runs/demo/latest && \
 	$(BIN)/rths info $$d/recording.mcap && exit $$rc
 
-# The same on the absolute 2 ms clock. A shared VM stalls processes for 20-100 ms a few times
-# a minute, so the demo tolerates 50 consecutive misses (100 ms held) instead of the default 10.
+# The same on the absolute 2 ms clock (the defaults ride out a shared VM's 20-100 ms stalls:
+# late targets are dropped and held, counted in the summary).
 demo-realtime: venv
 	@d=runs/demo-realtime/$$(date -u +%Y%m%dT%H%M%S)-$$$$; mkdir -p $$d && \
 	$(BIN)/rths run examples/paper/elcentro20_amd.toml --pace realtime \
-		--set timing.max_consecutive_misses=50 \
-		--set safety.watchdog_steps=50 --set safety.fresh_steps=50 \
 		--out $$d/recording.mcap --summary $$d/summary.json; rc=$$?; \
 	ln -sfn $$(basename $$d) runs/demo-realtime/latest && \
 	$(BIN)/rths info $$d/recording.mcap && exit $$rc

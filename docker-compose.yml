@@ -8,7 +8,7 @@
 # Shorter test: RTHS_DURATION_S=10 (every service: the value is part of the config hash).
 # Files: ./runs/compose/<run id>.mcap (+ .stats.json), ./runs/compose/summary.json, figures.
 # Every node is a Zenoh client of the router (examples/deploy/elcentro20_amd_router.toml:
-# the realtime tolerance the README recommends for shared machines). Every link is mutual TLS
+# the default realtime safety settings). Every link is mutual TLS
 # with the access control on the router: the one-shot `certs` service makes a lab CA and the
 # certificates of master, actuator, table, recorder and router in the named volume `certs`
 # (kept between runs; `docker compose down -v` drops it), mounted read-only everywhere else.

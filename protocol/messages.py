@@ -150,6 +150,8 @@ class Status(_Msg):
     flags: int = Field(0, description="flags of the last feedback (FLAG_*)")
     insecure: bool = Field(False, description="the slave's session runs without TLS")
     dropped_nonce: int = Field(0, description="targets dropped for another test's nonce")
+    late: int = Field(0, description="late targets (older than safety.fresh_steps dt): "
+                      "dropped, never executed, the previous command held for that dt")
 
 
 SUPERVISOR_STATES = ("waiting", "armed", "running", "safing", "safe")

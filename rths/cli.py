@@ -115,6 +115,9 @@ def _print_summary(s: dict) -> None:
                   f"{lat['rtt_p50_ms']:.3f} / {lat['rtt_p99_ms']:.3f} / "
                   f"{lat['rtt_p999_ms']:.3f} / {lat['rtt_max_ms']:.3f} ms")
         t.add_row("deadline misses", str(lat["deadline_misses"]))
+    late = s.get("late_targets") or {}
+    if late:
+        t.add_row("late targets held", " / ".join(f"{k} {v}" for k, v in late.items()))
     r = s.get("recording", {})
     if r and "messages" in r:
         t.add_row("recording", f"{r.get('path')} ({r.get('messages')} msgs, "
@@ -300,7 +303,7 @@ def cmd_status(args: argparse.Namespace) -> int:
     from rths.node_status import query_status
     cfg = _load(args)
     return query_status(cfg, args.node, run_id=args.run_id, connect=args.connect,
-                        timeout_s=args.timeout, as_json=args.json)
+                        timeout_s=args.timeout, as_json=args.json, identity=args.identity)
 
 
 def cmd_info(args: argparse.Namespace) -> int:
@@ -488,6 +491,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where to ask (default: the config's routers, or the node's endpoint)")
     p.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for the answer")
     p.add_argument("--json", action="store_true", help="print the answer as JSON")
+    p.add_argument("--as", dest="identity", metavar="NODE",
+                   help="with network.security.tls_dir: whose certificate to connect with "
+                        "(default: the node asked about)")
     p.set_defaults(fn=cmd_status)
 
     from rths.certs import add_certs_parser

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -245,6 +246,12 @@ class _ServoPlantConfig(_Frozen):
     max_consecutive_misses: int = Field(
         10, ge=1, description="udp: this many inner steps in a row without a valid measurement "
         "(held values) make the slave go safe")
+    safe_tolerance_m: Positive = Field(
+        5e-5, description="udp: the safe ramp ends once its command is 0 and the measured "
+        "displacement is within this of 0 [m] (a few sensor-noise sigma: 10 x 5 um)")
+    safe_settle_s: Positive = Field(
+        1.0, description="udp: ... or at the latest this long after the command reached 0, the "
+        "reading then named in the log (an offset or a broken sensor) [s]")
 
     @model_validator(mode="after")
     def _tf(self):
@@ -380,7 +387,9 @@ class TimingConfig(_Frozen):
     deadline_fraction: float = Field(
         0.85, gt=0, lt=1, description="realtime: feedback deadline as a fraction of dt after send"
     )
-    max_consecutive_misses: int = Field(10, ge=1, description="abort after N misses in a row")
+    max_consecutive_misses: int = Field(
+        250, ge=1, description="abort after N deadline misses of a site in a row (250: 0.5 s "
+        "at 2 ms, measured to ride out a shared 2-core VM's stalls; docs/faults.md)")
     miss_policy: Literal["hold"] = "hold"
     afap_timeout_s: float = Field(5.0, gt=0, le=3600,
                                   description="afap: a slave silent this long aborts [s]")
@@ -477,12 +486,13 @@ class SafetyConfig(_Frozen):
     """The slaves' supervisor (rths.slave_runtime), always on and independent of the master."""
 
     watchdog_steps: int = Field(
-        10, ge=1, le=100_000, description="realtime: a running slave with no valid target for "
-        "this many dt goes safe at once (afap: after timing.afap_timeout_s)")
+        250, ge=1, le=100_000, description="realtime: a running slave with no valid target for "
+        "this many dt goes safe at once (late targets are not valid; afap: after "
+        "timing.afap_timeout_s; both paces: at once when the master's liveliness is lost)")
     fresh_steps: float = Field(
         1.0, gt=0, le=1000, description="realtime: a target older than this many dt on arrival "
-        "(its send time, through the estimated clock offset) is stale: dropped, never executed, "
-        "and the slave goes safe")
+        "(its send time, through the estimated clock offset) is late: dropped, never executed, "
+        "the previous command held for that dt and counted; the run goes on")
     status_rate_hz: float = Field(
         10.0, gt=0, le=1000, description="rate of the slaves' Status messages (plus one on "
         "every state change) [Hz]")
@@ -534,6 +544,28 @@ def upgrade_legacy(data: dict[str, Any], *, endpoints: bool = True) -> dict[str,
         net["endpoints"] = default_endpoints(["master", *sites, "recorder"])
         out["network"] = net
     return out
+
+
+def check_amd_substep(name: str, site: TableSite, dt_s: float) -> None:
+    """The emulated AMD integrates its stopper contact at dt_s / (plant.substeps * n_sub): a
+    step too long for it is a ``ConfigError`` that says what to change (it was a traceback in
+    the table slave). Checked where the emulator is built (``rths run``'s preflight, the table
+    loop), not in every config: an actuator-only use of a long dt stays valid."""
+    from plant_emulators.amd import _MAX_DAMP_H, _MAX_OMEGA_H, ActiveMassDamperParams
+
+    p = ActiveMassDamperParams()
+    m = site.amd.moving_mass_kg
+    h_max = min(_MAX_OMEGA_H / math.sqrt(p.stopper_stiffness_n_per_m / m),
+                _MAX_DAMP_H * m / p.stopper_damping_n_s_per_m)  # [s]
+    n = site.plant.substeps * p.n_sub
+    if dt_s / n <= h_max:
+        return
+    need = math.ceil(dt_s / (h_max * p.n_sub))
+    fix = (f"set sites.{name}.plant.substeps >= {need}" if need <= 64 else
+           f"run.dt_s <= {64 * p.n_sub * h_max:.3g} s with sites.{name}.plant.substeps = 64")
+    raise ConfigError(f"run.dt_s = {dt_s:g} s is too long for the emulated AMD of site "
+                      f"{name!r}: its stopper contact needs a sub-step dt_s / (plant.substeps x "
+                      f"{p.n_sub}) <= {h_max * 1e3:.3g} ms, got {dt_s / n * 1e3:.3g} ms; {fix}")
 
 
 class Config(_Frozen):
@@ -646,6 +678,11 @@ def _format_errors(err: ValidationError, source: str, overrides: list[str] = ())
     lines = [f"{source}: invalid configuration"]
     for e in err.errors():
         loc = ".".join(str(p) for p in e["loc"])
+        if not loc:  # a check across sections: its message names the keys, not the whole input
+            msg = e["msg"].removeprefix("Value error, ")
+            culprit = next((item for key, item in sets.items() if key in msg), None)
+            lines.append(f"  {msg}" + (f" — from --set {culprit}" if culprit else ""))
+            continue
         culprit = next((item for key, item in sets.items()
                         if loc == key or loc.startswith(key + ".") or key.startswith(loc + ".")),
                        None)

@@ -111,6 +111,9 @@ def run_slave(node: str, cfg: Config, run_id: str | None, plant_stats: Path | No
     if node not in cfg.sites:
         raise ValueError(f"unknown site {node!r}: the config's sites are "
                          f"{', '.join(cfg.site_names())}")
+    if cfg.sites[node].kind == "table" and cfg.sites[node].plant.kind == "emulator":
+        from rths.config import check_amd_substep
+        check_amd_substep(node, cfg.sites[node], cfg.run.dt_s)  # a clear error, not later
     if not _probe_plant(cfg, node, events):
         return 1
     with open_network(node, cfg.network) as t:
@@ -333,7 +336,8 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                      steps=core.n_steps, pace=pace)
 
         def stop(sig: str) -> None:
-            loop.stop_reason = f"stopped by {sig}"
+            loop.stop_reason = ("interrupted by the user (Ctrl-C, SIGINT)" if sig == "SIGINT"
+                                else f"stopped by {sig}")
 
         res = run_with_signals(loop.run, stop)
         summary = _master_summary(cfg, pace, core, loop, res, run_id)
@@ -384,6 +388,7 @@ def _master_summary(cfg: Config, pace: str, core, loop, res, run_id: str) -> dic
     summary["amd_limit_tripped_step"] = res.amd_limit_tripped_step
     summary["latency"]["late_feedback"] = int(sum(res.late))
     summary["latency"]["overruns"] = res.overruns
+    summary["late_targets"] = loop.late_targets()  # per site: dropped by its slave and held
     summary["rejected_messages"] = res.rejected
     summary["abort_acks"] = loop.abort_acks
     # a Status or hello answer whose node is not the one of its key (forged): refused

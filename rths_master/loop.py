@@ -251,8 +251,9 @@ class MasterLoop:
         self.insecure_nodes: list[str] = []  # nodes whose hello says they run without TLS
 
     def _on_status(self, st) -> None:
-        """A site's supervisor reports safing/safe for a reason of its own (watchdog, stale
-        target, plant fault, ...): the test cannot go on; stop with that reason."""
+        """A site's supervisor reports safing/safe for a reason of its own (watchdog, lost
+        master, a jump after late targets, plant fault, ...): the test cannot go on; stop with
+        that reason."""
         if (self._running and st.node in self.sites and st.state in ("safing", "safe")
                 and not st.reason.startswith(("abort", "end")) and self.stop_reason is None):
             self.stop_reason = f"{st.node} went safe: {st.reason} (at step {self.core.k})"
@@ -538,6 +539,11 @@ class MasterLoop:
                 self.abort_acks = abort_until_acked(self.status, live, send, timeout_s=1.0)
             else:
                 send()
+                # each slave's Status after the end carries its final counts (late_targets)
+                live = [s for s in names if s not in self.dead]
+                self.status.wait_for(lambda st: all(
+                    n in st and st[n].state in ("safing", "safe")
+                    and st[n].reason.startswith("end") for n in live), 1.0)
             self.pub_state.put(encode_control(res.steps, now(), cmd, reason or "", nonce))
             res.sent = self._sent_counts(n_steps_sent, fb_sent, late_sent, ctl_sends[0])
         if abort:
@@ -627,6 +633,12 @@ class MasterLoop:
             "rtt_ms": float(r.max() * 1e-6),
             "misses": int(sum(self.core.misses)),
         }
+
+    def late_targets(self) -> dict[str, int]:
+        """Per site: late targets its supervisor dropped and held (Status ``late``, the latest
+        seen; the run goes on, the master counts each as a miss)."""
+        return {n: int(self.status.latest[n].late) for n in self.sites
+                if n in self.status.latest}
 
     def close(self) -> None:
         self.fb_chan.close()

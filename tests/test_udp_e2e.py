@@ -88,12 +88,8 @@ def test_too_many_misses_abort_the_test_by_policy(tmp_path):
 
 def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path):
     # realtime, the lab's case: the UDP wait is the default half inner step (1 ms); the
-    # master and the slaves' supervisors tolerate 50 steps of this shared VM's stalls, as
-    # `make demo-realtime` does
-    c = with_udp_loopback(with_loopback_ports(cfg(tmp_path, "run.duration_s=60",
-                                                  "timing.max_consecutive_misses=50",
-                                                  "safety.watchdog_steps=50",
-                                                  "safety.fresh_steps=50")),
+    # default safety settings (as `make demo-realtime`)
+    c = with_udp_loopback(with_loopback_ports(cfg(tmp_path, "run.duration_s=60")),
                           ["actuator"])
     cfg_path = tmp_path / "config.json"
     cfg_path.write_text(c.model_dump_json())
@@ -147,9 +143,29 @@ def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path
     # in steps (2 ms each on the realtime clock): 10 held inner steps, then the slave stops
     # answering and reports safing; the master stops on that Status within a few steps (not
     # after its 50 misses), and says why
-    slave_steps = int(re.search(r"; (\d+) steps, ", alog).group(1))
+    # the steps the slave passed: executed, plus late targets it dropped and held
+    slave_steps = (int(re.search(r"; (\d+) steps, ", alog).group(1))
+                   + int(re.search(r"; (\d+) late held\)", alog).group(1)))
     assert slave_steps <= s["steps"] <= slave_steps + 10  # (it may stop in that very step)
     assert "actuator went safe: plant fault" in s["abort_reason"], s["abort_reason"]
     print(f"\nkilled controller: slave safe after {t_slave * 1e3:.0f} ms, master aborted after "
           f"{t_master * 1e3:.0f} ms (process exits included); last measurement at step "
           f"{slave_steps - 10}, slave safe at {slave_steps}, master abort at {s['steps']}")
+
+
+def test_a_reading_beyond_the_stroke_aborts_with_the_measured_value(tmp_path):
+    """A displacement sensor reading 0.2 m (mis-zeroed): the controller reports its stroke,
+    the master aborts, and the reason names what was measured (it named the target, +0.7 mm);
+    the slave's safe ramp then ends although the reading never comes near 0."""
+    code, s = run_distributed(
+        cfg(tmp_path, *AFAP_UDP, "actuator.plant.safe_settle_s=0.2"), pace="afap", quiet=True,
+        summary=tmp_path / "offset.json",
+        controller_emulators={"actuator": ["--disp-offset-m", "0.2"]})
+    assert code == 2 and s["status"] == "aborted", s
+    assert re.search(r"actuator: measured deformation \+20\d\.\d mm at the actuator stroke "
+                     r"\(50 mm; target [+-]\d+\.\d mm\) at step \d+", s["abort_reason"]), \
+        s["abort_reason"]
+    log = (tmp_path / s["run_id"] / "logs" / "actuator.log")
+    text = log.read_text() if log.exists() else ""
+    assert s["exit_codes"]["actuator"] == 2, text  # a one-test node that was aborted
+    assert "safe ramp ended: command 0 for 0.2 s, measured +20" in text, text
