@@ -5,6 +5,7 @@ run to run; health queries; JSON logs; SIGTERM ends every daemon with exit 0."""
 import json
 import socket
 
+import pytest
 from tools.node_procs import RTHS, Procs, states, wait_for_file
 
 from protocol import keys
@@ -69,6 +70,7 @@ def test_daemons_serve_two_masters_through_a_router(tmp_path):
         p.close()
 
 
+@pytest.mark.fault
 def test_daemon_recording_names_the_pace_the_master_ran(tmp_path):
     """Recorder and slave daemons started without a pace (config: afap), a master with
     ``--pace realtime``: the recording (info, report titles) says realtime, and it is

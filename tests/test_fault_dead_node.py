@@ -16,9 +16,11 @@ from rths.config import load_config
 from rths.orchestrate import free_ports, with_loopback_ports
 from rths.slave_status import StatusWatch
 
+pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
+
 
 @pytest.mark.parametrize("pace", ["afap", "realtime"])
-def test_killed_slave_is_noticed_by_liveliness(tmp_path, pace):
+def test_killed_slave_is_noticed_by_liveliness(tmp_path, pace, figure):
     sets = [f"run.out_dir='{tmp_path}'", "run.duration_s=30",
             # only the liveliness may stop this run (not misses, not the afap timeout)
             "timing.max_consecutive_misses=1000000", "timing.afap_timeout_s=20",
@@ -49,6 +51,8 @@ def test_killed_slave_is_noticed_by_liveliness(tmp_path, pace):
         print(f"{pace}: table SIGKILLed at step >= 300: master noticed in {detect_ms:.1f} ms, "
               f"actuator safing on the abort {abort_ms:.1f} ms after the kill, at step "
               f"{s['steps']}; reason {s['abort_reason']!r}")
+        figure(f"slave SIGKILLed ({pace})", "master noticed after", detect_ms)
+        figure(f"slave SIGKILLed ({pace})", "other slave safing after", abort_ms)
         assert 0 < detect_ms < 100
         assert abort_ms < 1000
     finally:

@@ -29,9 +29,11 @@ CASES = {  # name: (--set overrides, the words the abort reason must hold)
                          "AMD limit sensor of table tripped"),
 }
 
+pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
+
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_limit_aborts_the_test(tmp_path, case):
+def test_limit_aborts_the_test(tmp_path, case, figure):
     sets, words = CASES[case]
     cfg = load_config(None, ["run.duration_s=2", "ground_motion.pad_s=0.1",
                              f"run.out_dir='{tmp_path}'", f"run.name='{case}'", *sets])
@@ -40,6 +42,9 @@ def test_limit_aborts_the_test(tmp_path, case):
     assert code == 2 and s["status"] == "aborted", s["abort_reason"]
     assert words in s["abort_reason"], s["abort_reason"]
     assert 0 < s["steps"] < 1000
+    figure(f"slave limit: {case}", "aborted at step", s["steps"], "steps", worse="low")
+    # every slave acknowledged (an empty dict would pass a subset test: check the names too)
+    assert sorted(s["abort_acks"]) == ["actuator", "table"], s["abort_acks"]
     assert set(s["abort_acks"].values()) <= {"safing", "safe"}, s["abort_acks"]
     assert s["exit_codes"] == {"recorder": 0, "actuator": 2, "table": 2, "master": 2}
     assert s["recording"]["lost"] == 0

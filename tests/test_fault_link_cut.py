@@ -27,9 +27,9 @@ from fault_nodes import REALTIME_SETS, Nodes
 
 from rths.config import load_config
 
-pytestmark = pytest.mark.skipif(
+pytestmark = [pytest.mark.fault, pytest.mark.skipif(
     os.geteuid() != 0 or shutil.which("ip") is None,
-    reason="network namespaces need root and iproute2 (ip)")
+    reason="network namespaces need root and iproute2 (ip)")]
 
 SLAVES = ("actuator", "table")
 CUT_S = 1.0
@@ -63,7 +63,7 @@ def two_hosts():
         subprocess.run(["ip", "netns", "del", ns], capture_output=True)
 
 
-def test_cut_link_sends_the_slaves_safe_and_nothing_stale_runs(two_hosts, tmp_path):
+def test_cut_link_sends_the_slaves_safe_and_nothing_stale_runs(two_hosts, tmp_path, figure):
     (ns_a, ip_a), (ns_b, ip_b, dev_b) = two_hosts
     eps = {"master": f"tcp/{ip_a}:7447", "recorder": f"tcp/{ip_a}:7450",
            "actuator": f"tcp/{ip_b}:7448", "table": f"tcp/{ip_b}:7449"}
@@ -123,6 +123,10 @@ def test_cut_link_sends_the_slaves_safe_and_nothing_stale_runs(two_hosts, tmp_pa
               f"after the heal: {last['state']} {last['reason']!r}, executed "
               f"{last['executed']}, dropped {last['dropped']}; targets sent in the cut "
               f"{len(sent_in_cut)}, of them executed {len(stale_run)}")
+        figure("link master-slaves cut 1 s (realtime)", f"{x} safing after its last target",
+               ms_last)
+        figure("link master-slaves cut 1 s (realtime)", f"{x} stale targets executed",
+               len(stale_run), "targets")
         assert 0 < ms_last <= wd_ms + dt_ms, (x, ms_last)
         assert "watchdog" in safing["reason"]
         assert stale_run == []  # zero stale targets executed

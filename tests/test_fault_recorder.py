@@ -24,6 +24,8 @@ from recordings.recover import recover
 from rths.config import load_config
 from rths.orchestrate import run_distributed
 
+pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
+
 
 def state_seqs(mcap: Path, tmp: Path) -> list[int]:
     """The State seqs of a recording whose writer did not finish it, via ``recover``."""
@@ -49,7 +51,7 @@ def cfg_for(tmp: Path, name: str):
     return load_config(None, ["run.duration_s=20", f"run.out_dir='{tmp}'", f"run.name='{name}'"])
 
 
-def test_killed_recorder_aborts_the_test(tmp_path):
+def test_killed_recorder_aborts_the_test(tmp_path, figure):
     result: dict = {}
     th = threading.Thread(target=lambda: result.update(out=run_distributed(
         cfg_for(tmp_path, "reckill"), pace="afap", quiet=True)))
@@ -77,6 +79,8 @@ def test_killed_recorder_aborts_the_test(tmp_path):
     seqs = state_seqs(Path(s["recording"]["path"]), tmp_path)
     print(f"recorder SIGKILLed: noticed in {detect_ms:.1f} ms, test aborted at step "
           f"{s['steps']}; recovered {len(seqs)} states (1..{max(seqs)})")
+    figure("recorder SIGKILLed (afap)", "master noticed after", detect_ms)
+    figure("recorder SIGKILLed (afap)", "states recovered", len(seqs), "states", worse="low")
     assert 0 < detect_ms < 100
     assert seqs == list(range(1, len(seqs) + 1)) and 0 < len(seqs) <= s["steps"]
 
@@ -98,7 +102,7 @@ def tiny_disk(tmp_path):
         subprocess.run(["umount", "-l", str(d)], capture_output=True)
 
 
-def test_full_disk_aborts_the_test(tmp_path, tiny_disk):
+def test_full_disk_aborts_the_test(tmp_path, tiny_disk, figure):
     mcap = tiny_disk / "r.mcap"
     code, s = run_distributed(cfg_for(tmp_path, "full"), pace="afap", out=mcap, quiet=True)
     assert code == 2 and s["status"] == "aborted", s["abort_reason"]
@@ -109,6 +113,8 @@ def test_full_disk_aborts_the_test(tmp_path, tiny_disk):
     seqs = state_seqs(mcap, tmp_path)
     print(f"disk full after {mcap.stat().st_size} B: test aborted at step {s['steps']} of "
           f"10000; recovered {len(seqs)} states (1..{max(seqs)}); {s['recording']}")
+    figure("disk full mid-test (512 KiB)", "states recovered", len(seqs), "states",
+           worse="low")
     assert seqs == list(range(1, len(seqs) + 1)) and 0 < len(seqs) <= s["steps"] < 10000
 
 
@@ -140,7 +146,7 @@ def _state_seqs(mcap: Path) -> list[int]:
     return sorted(m.sequence for m in read_messages(mcap) if m.msg_type == "State")
 
 
-def test_recorder_held_near_the_end_loses_nothing(tmp_path):
+def test_recorder_held_near_the_end_loses_nothing(tmp_path, figure):
     """The recorder stopped (SIGSTOP) for 1 s from just after the start of a 2 s afap run: the
     master finishes meanwhile (or is held by the back-pressure), waits for the receipt, and the
     test completes with every step in the file and nothing lost (sent == written)."""
@@ -164,6 +170,9 @@ def test_recorder_held_near_the_end_loses_nothing(tmp_path):
     print(f"recorder held 1 s: master waited {r['confirm_wait_s']:.2f} s for the receipt; "
           f"{r['messages']} messages written, lost {r['lost']}")
     assert code == 0 and s["status"] == "completed", s["abort_reason"]
+    figure("recorder held 1 s near the end", "master waited for the receipt",
+           r["confirm_wait_s"] * 1e3)
+    figure("recorder held 1 s near the end", "messages lost", r["lost"], "messages")
     assert r["confirmed"] and r["lost"] == 0 and r["missing"] == {}
     assert r["sent"] == r["written"] and r["sent"]["master/state"] == s["steps"] + 2
     assert _state_seqs(Path(r["path"])) == list(range(1, s["steps"] + 1))
@@ -172,7 +181,7 @@ def test_recorder_held_near_the_end_loses_nothing(tmp_path):
     assert d["status"] == "completed" and d["receipt"]["missing"] == {}
 
 
-def test_recorder_that_cannot_confirm_makes_the_test_incomplete(tmp_path):
+def test_recorder_that_cannot_confirm_makes_the_test_incomplete(tmp_path, figure):
     """The recorder held from the start and SIGKILLed while the master waits for its receipt
     (after the end: not a dead node of the test): no confirmation, so the status is
     ``incomplete``, the exit code 2 and the summary says what is missing."""
@@ -198,9 +207,11 @@ def test_recorder_that_cannot_confirm_makes_the_test_incomplete(tmp_path):
     assert s["abort_reason"].startswith("recording incomplete: ")
     assert not r["confirmed"] and r["missing"] and r["lost"] > 0
     assert r["missing"]["master/state"] >= 1  # at least the end itself
+    figure("recorder SIGKILLed before its receipt", "messages reported missing", r["lost"],
+           "messages", worse="low")
 
 
-def test_forged_end_on_the_state_key_closes_nothing(tmp_path):
+def test_forged_end_on_the_state_key_closes_nothing(tmp_path, figure):
     """A foreign session publishes ``end`` on rths/<run>/master/state mid-run: the recording
     goes on and ends completed with every step; the canary: the forged end is in the file.
     The run is ``--insecure`` so that a foreign session can get in at all (by default the run's
@@ -232,12 +243,14 @@ def test_forged_end_on_the_state_key_closes_nothing(tmp_path):
     forged = [m for m in read_messages(mcap) if m.msg_type == "Control"
               and decode(m.payload)[5] == "forged"]
     assert len(forged) == 1  # the canary: it got through, and closed nothing
+    figure("forged end on the state key", "states missing from the file",
+           s["steps"] - len(_state_seqs(mcap)), "states")
     assert _state_seqs(mcap) == list(range(1, s["steps"] + 1)) and s["steps"] == 2000
     from recordings.info import run_info
     assert run_info(mcap)["status"] == "completed"
 
 
-def test_two_runs_with_the_same_out_exactly_one_records(tmp_path):
+def test_two_runs_with_the_same_out_exactly_one_records(tmp_path, figure):
     """Two ``rths run --out same.mcap`` 0.5 s apart: one succeeds with a complete file, the
     other fails at once with a clear error; the first's recording is intact."""
     from rths_cli_helpers import env
@@ -255,6 +268,7 @@ def test_two_runs_with_the_same_out_exactly_one_records(tmp_path):
     assert a.returncode == 0, a_err
     assert b.returncode != 0 and "same.mcap: exists; refusing to overwrite" in b.stderr
     print(f"second run refused after {b_s:.2f} s: {b.stderr.strip().splitlines()[-1]}")
+    figure("two rths run --out same.mcap", "second refused after", b_s * 1e3)
     from recordings.info import run_info
     d = run_info(out)
     assert d["status"] == "completed" and d["steps"] == 2000
@@ -278,7 +292,7 @@ def small_disk(tmp_path):
         subprocess.run(["umount", "-l", str(d)], capture_output=True)
 
 
-def test_disk_full_at_the_end_is_not_completed(tmp_path, small_disk):
+def test_disk_full_at_the_end_is_not_completed(tmp_path, small_disk, figure):
     """The recorder held while the master ends; the disk fills up meanwhile: the recorder
     cannot write the rest and the footer, says so in its receipt, and the test that the master
     finished is ``incomplete`` (exit 2) with the disk's error and what is missing."""
@@ -314,3 +328,5 @@ def test_disk_full_at_the_end_is_not_completed(tmp_path, small_disk):
     assert code == 2 and s["status"] == "incomplete", s
     assert "No space left on device" in s["abort_reason"]
     assert not s["recording"]["confirmed"] and s["recording"]["lost"] > 0
+    figure("disk full at the end (receipt)", "messages reported missing",
+           s["recording"]["lost"], "messages", worse="low")

@@ -12,6 +12,8 @@ import os
 import threading
 import time
 
+import pytest
+
 from protocol import keys
 from protocol.codec import encode_model
 from protocol.messages import Feedback
@@ -21,8 +23,10 @@ from rths.orchestrate import free_ports, run_distributed
 
 SEQ_MAX = 2**63 - 1
 
+pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
 
-def test_rogue_payloads_change_nothing(tmp_path):
+
+def test_rogue_payloads_change_nothing(tmp_path, figure):
     from test_e2e_zenoh import _direct_states, states
 
     cfg = load_config(None, ["run.duration_s=3", "ground_motion.pad_s=0.1",
@@ -56,6 +60,8 @@ def test_rogue_payloads_change_nothing(tmp_path):
     print(f"rogue: summary rejected {s['rejected_messages']}, late {s['latency']['late_feedback']}"
           f", recording {s['recording']}; actuator: {act_log.strip().splitlines()[-1]}")
     assert code == 0 and s["status"] == "completed", s["abort_reason"]
+    figure("10 MB noise on a target key + feedback seq 2**63-1", "rejected messages",
+           s["rejected_messages"], "messages", worse="low")
     assert s["rejected_messages"] == 1  # the forged feedback: outside the seq window
     assert s["latency"]["late_feedback"] == 0
     assert "0 rejected messages" in act_log  # the 10 MB never reached the slave

@@ -9,6 +9,8 @@ from __future__ import annotations
 import threading
 import time
 
+import pytest
+
 from protocol import keys
 from protocol.codec import FEEDBACK_I, decode
 from protocol.messages import FLAG_HELD, Feedback, Targets
@@ -26,6 +28,8 @@ from rths_slave_table.loop import TableLoop
 DT_S = 0.01
 LATE_SEQ = 100
 DELAY_S = 1.5 * DT_S  # > fresh_steps (1) dt late; the next target (sent dt later) is fresh
+
+pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
 
 
 class _LateChannel:
@@ -79,7 +83,7 @@ class _Spy:
         return getattr(self.inner, name)
 
 
-def test_one_late_target_is_dropped_held_counted_and_the_run_completes():
+def test_one_late_target_is_dropped_held_counted_and_the_run_completes(figure):
     cfg = with_loopback_ports(load_config(None, [
         f"run.dt_s={DT_S}", "sites.table.plant.substeps=10", "run.duration_s=3",
         "run.tail_s=0", "run.pace='realtime'"]))
@@ -117,6 +121,8 @@ def test_one_late_target_is_dropped_held_counted_and_the_run_completes():
     print(f"status {res.status}, {res.steps} steps, misses {res.misses}, late targets {late}, "
           f"actuator executed {act.steps}, dropped {act.dropped}, reason {reasons}")
     assert spy.chan.delayed == 1
+    figure("one late target (realtime)", "run completed", res.status == "completed", "",
+           worse="low")
     assert res.status == "completed", res.abort_reason  # no safing: the run went on
     assert res.steps == loop.core.n_steps == 300
     assert reasons["actuator"] == "end" and reasons["table"] == "end"

@@ -7,10 +7,13 @@ import json
 import subprocess
 import time
 
+import pytest
 from tools.node_procs import RTHS, Procs
 
 from rths.certs import init_lab
 from rths.orchestrate import free_ports
+
+pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
 
 
 def status(cfg_path, node: str, *extra: str) -> subprocess.CompletedProcess:

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
+
 
 def nodes_of(tag: str) -> list[int]:
     """pids of live processes whose command line mentions ``tag`` (our run's config path)."""

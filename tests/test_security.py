@@ -41,6 +41,8 @@ from rths_slave_actuator.loop import ActuatorLoop
 RUN = "sec"
 SETTLE_S = 1.5  # TLS session set-up between two peers on this loaded VM
 
+pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
+
 
 @pytest.fixture(scope="module")
 def lab(tmp_path_factory):

@@ -68,6 +68,7 @@ def test_cli_simulate_and_unknown_record(tmp_path):
     assert "no_such_quake" in bad.stderr
 
 
+@pytest.mark.fault
 def test_a_failed_simulation_leaves_nothing_that_blocks_a_retry(tmp_path):
     """A simulation that fails half-way (here: its progress callback raises at step 500)
     removes its partial recording; the retry into the same file works."""
@@ -92,6 +93,7 @@ def test_a_failed_simulation_leaves_nothing_that_blocks_a_retry(tmp_path):
     assert run_info(out)["steps"] == 2000
 
 
+@pytest.mark.fault
 def test_amd_limit_trip_is_in_the_printed_summary(tmp_path):
     """El Centro x 0.8 with the AMD: the AMD goes past its limit sensor and onto the stoppers;
     the run completes, and the printed summary's status line and a row say so."""

@@ -22,6 +22,8 @@ from rths.slave_status import StatusWatch
 
 SLAVES = ("actuator", "table")
 
+pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
+
 
 class Nodes:
     def __init__(self, tmp_path, name: str, *sets: str, pace: str = "realtime") -> None:
@@ -80,7 +82,8 @@ LIVELINESS_BOUND_MS = 500  # Zenoh notices a killed peer's closed TCP link at on
 
 
 @pytest.mark.parametrize("pace", ["afap", "realtime"])
-def test_killed_master_sends_the_slaves_safe_within_the_liveliness_bound(tmp_path, pace):
+def test_killed_master_sends_the_slaves_safe_within_the_liveliness_bound(tmp_path, pace,
+                                                                       figure):
     # afap's own bound is timing.afap_timeout_s (5 s by default, up to 3,600 s): the
     # master's liveliness must be what sends the slaves safe, in both paces
     n = Nodes(tmp_path, "mkill" + pace[0], pace=pace)
@@ -101,6 +104,7 @@ def test_killed_master_sends_the_slaves_safe_within_the_liveliness_bound(tmp_pat
             print(f"{pace} {x}: safing {ms:.1f} ms after the master's SIGKILL ({st.reason!r}; "
                   f"bound {LIVELINESS_BOUND_MS} ms; afap_timeout_s was "
                   f"{n.cfg.timing.afap_timeout_s * 1e3:.0f} ms, watchdog {wd_ms:.0f} ms)")
+            figure(f"master SIGKILLed ({pace})", f"{x} safing after", ms)
             assert ms <= LIVELINESS_BOUND_MS, (x, ms)
             if pace == "afap":
                 assert "master lost" in st.reason, st.reason
@@ -116,7 +120,7 @@ def test_killed_master_sends_the_slaves_safe_within_the_liveliness_bound(tmp_pat
         n.close()
 
 
-def test_stopped_slave_executes_none_of_its_backlog(tmp_path):
+def test_stopped_slave_executes_none_of_its_backlog(tmp_path, figure):
     # the watchdog bound is what this test is about: explicit, half the default
     n = Nodes(tmp_path, "sstop", "safety.watchdog_steps=25")
     sent: dict[int, int] = {}
@@ -160,6 +164,10 @@ def test_stopped_slave_executes_none_of_its_backlog(tmp_path):
               f"({len(sent)} targets sent, {len(answered)} answered); max lag "
               f"{(max(lags) - floor) * 1e-6:.2f} ms; stale executed: {len(late)}; reason "
               f"{st.reason!r}; late held {st.late}")
+        figure("slave SIGSTOPped 0.5 s (realtime)", "stale targets executed", len(late),
+               "targets")
+        figure("slave SIGSTOPped 0.5 s (realtime)", "backlog dropped", st.dropped, "targets",
+               worse="low")
         assert late == []  # zero stale targets executed
         assert st.dropped >= 50  # the backlog (0.5 s at 500 Hz ~ 250 targets) was counted
         # targets run in seq order from 1, so the last answered seq is the count executed plus

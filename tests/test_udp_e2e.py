@@ -59,6 +59,7 @@ def test_run_through_udp_matches_the_direct_emulator(direct_and_udp):
                                  "recorder": 0, "actuator": 0, "table": 0, "master": 0}
 
 
+@pytest.mark.fault
 def test_dropped_and_corrupted_frames_are_counted_and_the_test_goes_on(tmp_path):
     code, s = run_distributed(
         cfg(tmp_path, "actuator.plant.timeout_s=0.05"), pace="afap", quiet=True,
@@ -72,6 +73,7 @@ def test_dropped_and_corrupted_frames_are_counted_and_the_test_goes_on(tmp_path)
     assert sl["max_consecutive_misses"] < 10
 
 
+@pytest.mark.fault
 def test_too_many_misses_abort_the_test_by_policy(tmp_path):
     code, s = run_distributed(
         cfg(tmp_path, "actuator.plant.timeout_s=0.02", "actuator.plant.max_consecutive_misses=3",
@@ -86,7 +88,8 @@ def test_too_many_misses_abort_the_test_by_policy(tmp_path):
     assert "plant fault: lab controller at udp/127.0.0.1" in log
 
 
-def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path):
+@pytest.mark.fault
+def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path, figure):
     # realtime, the lab's case: the UDP wait is the default half inner step (1 ms); the
     # default safety settings (as `make demo-realtime`)
     c = with_udp_loopback(with_loopback_ports(cfg(tmp_path, "run.duration_s=60")),
@@ -138,6 +141,7 @@ def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path
     assert "plant fault: lab controller at" in alog and "10 inner steps in a row" in alog
     # wall times include the processes' exits (Zenoh session close, summary) on a loaded
     # machine; the exact bound is checked in steps below
+    figure("lab controller (UDP) killed", "slave safe after", t_slave * 1e3)
     assert t_slave < 5.0, t_slave
     assert t_master < 10.0, (t_slave, t_master)
     # in steps (2 ms each on the realtime clock): 10 held inner steps, then the slave stops
@@ -153,6 +157,7 @@ def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path
           f"{slave_steps - 10}, slave safe at {slave_steps}, master abort at {s['steps']}")
 
 
+@pytest.mark.fault
 def test_a_reading_beyond_the_stroke_aborts_with_the_measured_value(tmp_path):
     """A displacement sensor reading 0.2 m (mis-zeroed): the controller reports its stroke,
     the master aborts, and the reason names what was measured (it named the target, +0.7 mm);

@@ -149,6 +149,7 @@ def test_no_controller_is_a_clear_error():
     loop.io.close()
 
 
+@pytest.mark.fault
 def test_interlock_status_makes_the_loop_go_safe():
     """A controller (here a bare socket speaking the frame) that reports INTERLOCK."""
     import socket
@@ -204,8 +205,9 @@ def test_udp_step_keeps_no_memory(tmp_path):
         stop_controller(proc, stats)
 
 
+@pytest.mark.fault
 @pytest.mark.parametrize("site, loop_cls", [("actuator", ActuatorLoop), ("table", TableLoop)])
-def test_safe_ramp_with_sensor_noise_ends_within_its_bound(tmp_path, site, loop_cls):
+def test_safe_ramp_with_sensor_noise_ends_within_its_bound(tmp_path, site, loop_cls, figure):
     """+-5 um of sensor noise on every reading (it used to keep a slave "safing" for minutes:
     the ramp waited for |reading| < 1 um): the ramp ends once its command is 0 and the reading
     is within plant.safe_tolerance_m, well inside the ramp's time + plant.safe_settle_s."""
@@ -228,6 +230,7 @@ def test_safe_ramp_with_sensor_noise_ends_within_its_bound(tmp_path, site, loop_
             assert n <= bound, (n, bound, loop.io.disp_m)
         print(f"{site}: ramp from {u0 * 1e3:.2f} mm ended after {n} steps ({n * DT:.3f} s; "
               f"bound {bound} steps): {loop.safe_note}")
+        figure("UDP safe ramp with 5 um sensor noise", f"{site} ramp", n * DT * 1e3)
         assert loop.out[4] == 0.0
         assert "within" in loop.safe_note and "measured" in loop.safe_note
         assert n * DT < u0 / rate + pc.safe_settle_s / 2  # on the command + tolerance, not luck
@@ -237,6 +240,7 @@ def test_safe_ramp_with_sensor_noise_ends_within_its_bound(tmp_path, site, loop_
     assert st["commands"] > 300
 
 
+@pytest.mark.fault
 def test_safe_ramp_names_a_reading_that_never_settles(tmp_path):
     """A mis-zeroed sensor (1 mm offset): the ramp still ends, safe_settle_s after its command
     reached 0, and says what the reading was."""
