@@ -302,7 +302,7 @@ def test_a_handshake_answer_naming_another_node_is_rejected(lab):
             loop.close()
 
 
-def test_a_target_of_another_test_is_never_executed():
+def test_a_target_of_another_test_is_never_executed(figure):
     """Over plain TCP (no access control to help): the slave is armed for test B; targets of
     test A (same run id, A's nonce: a replay) are dropped and counted, never executed; B's
     target of the same seq (the canary) is executed and answered."""
@@ -336,6 +336,8 @@ def test_a_target_of_another_test_is_never_executed():
                 got.append(decode(r.payload)[FEEDBACK_I["seq"]])
             return bool(got)
         assert _until(fb)
+        figure("replayed target of another test (same run id)", "executed",
+               rt.steps - got.count(1), "targets")
         assert got == [1] and rt.steps == 1  # the canary, once; none of test A's
         assert _until(lambda: rt.dropped_nonce == 6)  # shared and own stream: 3 + 3
         assert rt.dropped_order == 0 and rt.state == "running"  # not a reason to stop
@@ -479,7 +481,7 @@ def test_secure_run_completes(runs):
     assert len(states) == 1000
 
 
-def test_rogues_change_nothing_states_bit_identical(runs):
+def test_rogues_change_nothing_states_bit_identical(runs, figure):
     code, s, states, rogues = runs["secure_rogues"]
     _completed(code, s)
     assert rogues.puts > 50, "the rogues were not active during the run"
@@ -488,6 +490,9 @@ def test_rogues_change_nothing_states_bit_identical(runs):
         _during_run(rogues, name, s)
     assert rogues.max_peers["no certificate"] == 0
     assert rogues.max_peers["plain tcp"] == 0
+    figure("rogues with the lab's table/actuator/rogue certificates", "states changed",
+           sum(a != b for a, b in zip(states, runs["secure"][2], strict=False))
+           + abs(len(states) - len(runs["secure"][2])), "states")
     assert states == runs["secure"][2]
     for slave in ("actuator", "table"):
         log = open(f"{s['run_dir']}/logs/{slave}.log").read()
@@ -495,24 +500,28 @@ def test_rogues_change_nothing_states_bit_identical(runs):
         assert "0 rejected messages" in log, log
 
 
-def test_rogues_do_not_make_the_master_blame_a_slave(runs):
+def test_rogues_do_not_make_the_master_blame_a_slave(runs, figure):
     code, s, states, rogues = runs["secure_rogues"]
     assert code == 0 and s["status"] == "completed", s.get("abort_reason")
     # the certificates of table and actuator published Status naming the other slave "safe"
     # on their own keys throughout the run: rejected by key, counted, no one blamed
+    figure("forged Status naming the other slave (TLS, CN=table/actuator)",
+           "forged Status rejected by key", s["rejected_status"], "messages", worse="low")
     assert s["rejected_status"] > 0 and s["rejected_hellos"] == 0
     assert s["insecure_nodes"] == [] and s["security"] == "tls"
     assert "rejected a Status on rths/sec-secure_rogues/" in open(
         f"{s['run_dir']}/logs/master.log").read()
 
 
-def test_default_run_is_tls_with_its_own_certificates(runs):
+def test_default_run_is_tls_with_its_own_certificates(runs, figure):
     code, s, states, rogues = runs["default"]
     _completed(code, s)
     assert s["security"] == "tls (certificates of this run)"
     assert 0 < s["security_certs_s"] < 5
     assert s["insecure_nodes"] == [] and s["rejected_status"] == 0
     # a peer without a certificate of this run, or over plain TCP, never connected...
+    figure("rogue peers without a certificate of the run (default rths run)",
+           "rogue peers connected", max(rogues.max_peers.values()), "peers")
     assert rogues.puts > 50 and rogues.max_peers == {"no certificate": 0, "plain tcp": 0}
     t = _state_times(s["recording"]["path"])
     assert rogues.started_ns < t[0] and rogues.last_put_ns > t[-1]
