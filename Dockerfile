@@ -3,6 +3,8 @@ FROM python:3.11-slim
 WORKDIR /app
 COPY pyproject.toml README.md ./
 COPY rths rths
+COPY rths_core rths_core
+COPY rths_slave rths_slave
 COPY protocol protocol
 COPY rths_master rths_master
 COPY rths_slave_actuator rths_slave_actuator

@@ -54,6 +54,7 @@ faults: venv sysdeps
 
 lint: venv
 	$(BIN)/ruff check .
+	$(BIN)/pytest -q tests/test_layers.py
 
 clean:
 	rm -rf runs .pytest_cache

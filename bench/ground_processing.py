@@ -17,10 +17,10 @@ import os
 
 import numpy as np
 
-from rths.config import load_config
-from rths.ground_motion import load_record
 from rths.inprocess import run_inprocess
 from rths.simulate import simulate
+from rths_core.config import load_config
+from rths_core.ground_motion import load_record
 from rths_master.ground import prepare_ground_motion
 
 CASES = [("elcentro", 0.2), ("kobe", 0.07), ("takatori", 0.1)]

@@ -14,9 +14,9 @@ import math
 
 import numpy as np
 
-from rths.ground_motion import elcentro
-from rths.numerics.linear_response import exact_response, integrate_response
-from rths.numerics.structure import RayleighDamping, shear_building
+from rths_core.ground_motion import elcentro
+from rths_core.numerics.linear_response import exact_response, integrate_response
+from rths_core.numerics.structure import RayleighDamping, shear_building
 
 KINDS = ("chen-ricles", "newmark-explicit", "newmark-implicit")
 DTS = (0.004, 0.002, 0.001, 0.0005)

@@ -23,8 +23,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print JSON instead of a table")
     args = ap.parse_args(argv)
     os.environ.setdefault("RTHS_RECORDS", str(ROOT.parent / "shared" / "ground_motions"))
-    from rths.config import load_config
     from rths.inprocess import run_inprocess
+    from rths_core.config import load_config
 
     out = {}
     for f in sorted((ROOT / "examples" / "paper").glob("*.toml")):

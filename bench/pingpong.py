@@ -35,7 +35,7 @@ import numpy as np
 import zenoh
 
 from protocol.access_control import acl_config, tls_endpoint, tls_files
-from rths.process import apply_os_scheduling
+from rths_core.process import apply_os_scheduling
 
 PING_SIZE = 53  # len(encode_target(...)) for a typical step
 PONG_SIZE = 128  # len(encode_fields(Feedback...))

@@ -169,7 +169,7 @@ def startup_cost(out_dir: Path, reps: int = 3) -> dict:
 
 
 def _cfg(sets: list[str]):
-    from rths.config import load_config
+    from rths_core.config import load_config
     return load_config(None, sets)
 
 
@@ -287,7 +287,7 @@ def per_site_cost(out_dir: Path, duration: float) -> dict:
         if n == 1:
             sets[-4:-1] = ['model.damping.kind="modal"', "model.damping.ratios=[0.05]"]
         data = {"sites": {f"s{i + 1}": {"kind": "actuator", "story": i + 1} for i in range(n)}}
-        from rths.config import apply_overrides, validate_config
+        from rths_core.config import apply_overrides, validate_config
         cfg = validate_config(apply_overrides(data, sets, "<bench>"), "<bench>")
         _, s = run_distributed(cfg, pace="afap", quiet=True)
         wall = s.get("wall_s", 0.0)

@@ -17,7 +17,7 @@ site ``S``     put ``rths/*/S/feedback`` and ``rths/*/S/status`` only; answer on
 
 Every node may write only keys under its own name (feedback, status, liveliness token, hello
 and other replies under ``rths/*/<node>/``): the receiving code then takes a message's node
-from its key (``rths.slave_status.StatusWatch``, the master's handshake), never from a field.
+from its key (``rths_master.status_watch.StatusWatch``, the master's handshake), never from a field.
 
 Every known node may subscribe to a run's keys (reading is not moving), declare its own
 queryable and liveliness token, and query hellos and liveliness. Anything else, and anything

@@ -34,7 +34,7 @@ from protocol.transport import WAKE, Received, TransportClosed
 
 
 class SecuritySettings(Protocol):
-    """What ``open_node`` reads of ``rths.config.SecurityConfig`` ("" = off)."""
+    """What ``open_node`` reads of ``rths_core.config.SecurityConfig`` ("" = off)."""
 
     tls_dir: str
     auth_file: str
@@ -353,7 +353,7 @@ class RouterUnreachable(ConnectionError):
 
 
 def open_network(node: str, network, wait_s: float = 30.0) -> ZenohTransport:
-    """Open ``node``'s session as ``rths.config.NetworkConfig`` says: peer mode over the
+    """Open ``node``'s session as ``rths_core.config.NetworkConfig`` says: peer mode over the
     endpoints (``open_node``), or client mode connected to the routers in ``network.connect``
     (the node listens on nothing), retried every 0.5 s for ``wait_s`` while no router answers
     (nodes and router may start in any order). With ``network.security.tls_dir`` a client

@@ -20,7 +20,7 @@ from pathlib import Path
 from protocol.codec import STATE_I, decode
 from recordings.mcap_io import RecordingError, read_messages, read_metadata, require_native
 from recordings.meta import attached_ground
-from rths.config import validate_config
+from rths_core.config import validate_config
 
 
 @dataclass

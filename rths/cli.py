@@ -27,7 +27,8 @@ import json
 import sys
 from pathlib import Path
 
-from rths.config import Config, ConfigError, config_hash, config_schema, load_config
+from rths.cli_common import _common, _load
+from rths_core.config import Config, ConfigError, config_hash, config_schema
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_ABORTED, EXIT_CHECK_FAILED, EXIT_USAGE = 0, 1, 2, 3, 64
 EXIT_CODES = """exit codes:
@@ -64,21 +65,6 @@ def _version() -> str:
     except PackageNotFoundError:
         v = "?"
     return f"rths {v} (protocol {PROTOCOL_VERSION})"
-
-
-def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("config", nargs="?", help="TOML/JSON config (default: built-in defaults)")
-    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config value, e.g. --set ground_motion.scale=0.5")
-    p.add_argument("--records", metavar="DIR",
-                   help="folder of ground-motion records (or env RTHS_RECORDS)")
-
-
-def _load(args: argparse.Namespace) -> Config:
-    sets = list(args.sets)
-    if getattr(args, "records", None):
-        sets.append(f"ground_motion.records_dir={json.dumps(args.records)}")
-    return load_config(args.config, sets)
 
 
 def _print_summary(s: dict) -> None:
@@ -149,7 +135,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                                     controller_emulators=emus, insecure=args.insecure)
     _print_summary(summary)
     if not args.no_report and summary.get("steps", 0) > 10:
-        from recordings.report import make_report
+        from rths.report import make_report
         try:
             # Fig. 9 (numerical twin) only on `rths report`: it re-runs the whole simulation
             figs = make_report(Path(summary["recording"]["path"]), numerical=False)
@@ -192,7 +178,7 @@ def cmd_config(args: argparse.Namespace) -> int:
 
 def cmd_node(args: argparse.Namespace) -> int:
     from rths import nodes
-    from rths.process import die_with_parent
+    from rths_core.process import die_with_parent
 
     die_with_parent()  # a child of `rths run` never outlives it
 
@@ -206,7 +192,7 @@ def cmd_node(args: argparse.Namespace) -> int:
     if refusal and not args.insecure:
         print(f"rths: refusing to start: {refusal}", file=sys.stderr)
         return 1
-    from rths.events import EventLog
+    from rths_core.events import EventLog
     events = EventLog(args.role, args.log_format)
     if args.role not in ("master", "recorder"):
         if args.role not in cfg.sites:
@@ -267,7 +253,7 @@ def _report_when_closed(mcap: Path, host: str | None, wait_s: float = 10.0) -> N
     import socket
     import time
 
-    from recordings.report import make_report
+    from rths.report import make_report
     if host and host != socket.gethostname() or not mcap.parent.exists():
         print(f"figures: the recording is on {host}: rths report {mcap} there",
               file=sys.stderr)
@@ -330,7 +316,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from recordings.report import make_report
+    from rths.report import make_report
     for f in make_report(Path(args.file), Path(args.out) if args.out else None,
                          compare=[Path(c) for c in args.compare], fmt=args.format,
                          numerical=not args.no_numerical):
@@ -355,7 +341,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 def cmd_play(args: argparse.Namespace) -> int:
     from protocol.zenoh_transport import ZenohTransport
     from recordings.play import Player, PlayOptions, schedule
-    from rths.process import run_with_signals
+    from rths_core.process import run_with_signals
 
     if not args.connect and not args.listen:
         raise UsageError("give --connect EP (a router or peer to reach) and/or --listen EP")
@@ -587,7 +573,7 @@ def main(argv: list[str] | None = None) -> int:
         from protocol.access_control import SecurityError
         from recordings.export import ExportError
         from recordings.mcap_io import RecordingError
-        from rths.ground_motion import RecordError
+        from rths_core.ground_motion import RecordError
         if isinstance(exc, RecordError | RecordingError | ExportError | OSError | SecurityError
                       | ConnectionError):
             print(f"rths: {exc}", file=sys.stderr)

@@ -28,7 +28,7 @@ import time
 from dataclasses import asdict, dataclass, field
 
 from protocol import udp_frame as uf
-from rths.config import ActuatorSlaveConfig, Config, TableSlaveConfig
+from rths_core.config import ActuatorSlaveConfig, Config, TableSlaveConfig
 
 # seed offsets of the slaves' emulators, as rths.nodes.run_slave builds them
 
@@ -120,8 +120,8 @@ class TablePlant:
 
 def make_plant(site: str, cfg: Config) -> ActuatorPlant | TablePlant:
     """Site ``site``'s emulated plant at the inner step, seeded like the slave's own
-    emulator (``rths.site_loops.site_seed``)."""
-    from rths.site_loops import site_seed
+    emulator (``rths_slave.site_loops.site_seed``)."""
+    from rths_slave.site_loops import site_seed
 
     if site not in cfg.sites:
         raise ValueError(f"unknown site {site!r}: the config's sites are "
@@ -225,7 +225,7 @@ class ControllerEmulator:
 def run_controller_emulator(site: str, cfg: Config, listen: str, faults: FaultConfig,
                             stats_path: str | None = None) -> int:
     """The process: serve until SIGINT/SIGTERM; log (and optionally write) the statistics."""
-    from rths.process import run_with_signals
+    from rths_core.process import run_with_signals
 
     emu = ControllerEmulator(site, cfg, listen, faults)
 
@@ -244,7 +244,7 @@ def run_controller_emulator(site: str, cfg: Config, listen: str, faults: FaultCo
 
 def add_controller_emulator_parser(sub) -> None:
     """``rths controller-emulator`` (called from rths.cli.build_parser)."""
-    from rths.cli import _common, _load
+    from rths.cli_common import _common, _load
 
     p = sub.add_parser("controller-emulator",
                        help="a reference lab controller: the site's emulated plant behind the "

@@ -10,7 +10,7 @@ runs; ``TableLoop`` for the table) target by target at the master step dt, with
 "Uncompensated" is the command straight to the plant (PID off, no TSC/ATS: u = r);
 "compensated" is the config's controller. Delay of the measurement behind the target by the
 cross-correlation peak and by the frequency-domain index I = sum(X_m X_d*) / sum |X_d|^2
-(``rths.metrics``): amplitude ratio |I|, delay -arg(I) / (2 pi f_c).
+(``rths_core.metrics``): amplitude ratio |I|, delay -arg(I) / (2 pi f_c).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
-from rths.config import Config, ConfigError, load_config
-from rths.metrics import delay_frequency_domain, delay_xcorr
+from rths_core.config import Config, ConfigError, load_config
+from rths_core.metrics import delay_frequency_domain, delay_xcorr
 
 SINE_FREQS_HZ = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0)
 CONVENTION = ("physical delay: the measurement at t_k (reported after the plant ran the step "
@@ -42,7 +42,7 @@ def uncompensated(cfg: Config, slave: str = "actuator") -> Config:
 
 
 def make_loop(cfg: Config, slave: str):
-    """The site's own slave loop (``rths.site_loops``), seeded with ``run.seed``."""
+    """The site's own slave loop (``rths_slave.site_loops``), seeded with ``run.seed``."""
     if slave not in cfg.sites:
         raise ValueError(f"unknown site {slave!r} (sites: {', '.join(cfg.site_names())})")
     site = cfg.sites[slave]

@@ -6,7 +6,7 @@ table reproduces it exactly; the emulated specimen (RC column or linear) and the
 
 from __future__ import annotations
 
-from rths.config import ActuatorSite, TableSite
+from rths_core.config import ActuatorSite, TableSite
 from rths_slave_actuator.loop import make_specimen
 from rths_slave_table.loop import AmdDrive, amd_flags
 

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from scipy import optimize
 
-from rths.config import Config, ConfigError, load_config
+from rths_core.config import Config, ConfigError, load_config
 
 STEP_M = 0.001  # step height A [m]
 

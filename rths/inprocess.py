@@ -1,5 +1,5 @@
 """A whole RTHS test in one process: the step core and every site's own slave loop (PID + TSC
-against the emulated plant), step by step, without a network (``rths.local.run_local``).
+against the emulated plant), step by step, without a network (``rths_master.local.run_local``).
 
 The same core, safety policy and record as the distributed run (``rths_master.loop``);
 deterministic for a given config and seed. Useful for tests, parameter studies and CI.
@@ -7,10 +7,10 @@ deterministic for a given config and seed. Useful for tests, parameter studies a
 
 from __future__ import annotations
 
-from rths.config import Config
-from rths.local import run_local
-from rths.site_loops import make_loop
+from rths_core.config import Config
 from rths_master.core import StepRecord
+from rths_master.local import run_local
+from rths_slave.site_loops import make_loop
 
 
 def run_inprocess(cfg: Config) -> tuple[dict, StepRecord]:

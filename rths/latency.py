@@ -226,7 +226,7 @@ def format_result(r: PingResult) -> str:
 
 def cmd_latency(args: argparse.Namespace) -> int:
     if args.serve:
-        from rths.process import run_with_signals
+        from rths_core.process import run_with_signals
         stop = threading.Event()
         name = args.name or socket.gethostname().split(".")[0]
         listen = args.listen or ["tcp/0.0.0.0:7460"]

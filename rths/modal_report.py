@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:  # the parser is built on every `rths` call: heavy imports stay lazy
     from rich.table import Table
 
-    from rths.config import ModelConfig
+    from rths_core.config import ModelConfig
 
 
 def modal_table(model: ModelConfig, base_dir: str | None = None) -> tuple[Table, dict[str, Any]]:
@@ -19,9 +19,9 @@ def modal_table(model: ModelConfig, base_dir: str | None = None) -> tuple[Table,
     from rich.markup import escape
     from rich.table import Table
 
-    from rths.config import ConfigError
-    from rths.numerics.structure import StructureError, modal
-    from rths.structure_model import build_structure
+    from rths_core.config import ConfigError
+    from rths_core.numerics.structure import StructureError, modal
+    from rths_core.structure_model import build_structure
 
     try:
         md = modal(build_structure(model, base_dir))
@@ -57,7 +57,7 @@ def cmd_modal(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
-    from rths.config import load_config
+    from rths_core.config import load_config
 
     model = load_config(args.config, list(args.sets)).model
     table, data = modal_table(model)

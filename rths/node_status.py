@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import sys
 
-from rths.config import Config
+from rths_core.config import Config
 
 
 def status_connect(cfg: Config, node: str, connect: list[str]) -> list[str]:

@@ -14,9 +14,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from rths.config import Config, config_hash
-from rths.events import EventLog
-from rths.process import run_with_signals
+from rths_core.config import Config, config_hash
+from rths_core.events import EventLog
+from rths_core.process import run_with_signals
 
 
 def _log(node: str, msg: str) -> None:
@@ -43,8 +43,8 @@ class _SlaveSession:
 
     def __init__(self, node: str, cfg: Config, run_id: str, scope, pace: str | None,
                  events: EventLog, plant_stats: Path | None) -> None:
-        from rths.site_loops import make_loop
-        from rths.slave_runtime import SlaveRuntime
+        from rths_slave.runtime import SlaveRuntime
+        from rths_slave.site_loops import make_loop
 
         self.scope = scope
         self.events = events
@@ -84,8 +84,8 @@ def _probe_plant(cfg: Config, node: str, events: EventLog) -> bool:
     site = cfg.sites[node]
     if site.plant.kind != "udp":
         return True
-    from rths.site_loops import make_loop
-    from rths.udp_plant import PlantLinkError
+    from protocol.udp_plant import PlantLinkError
+    from rths_slave.site_loops import make_loop
     loop = make_loop(cfg, node)
     try:
         loop.io.probe(cfg.timing.handshake_timeout_s)
@@ -112,7 +112,7 @@ def run_slave(node: str, cfg: Config, run_id: str | None, plant_stats: Path | No
         raise ValueError(f"unknown site {node!r}: the config's sites are "
                          f"{', '.join(cfg.site_names())}")
     if cfg.sites[node].kind == "table" and cfg.sites[node].plant.kind == "emulator":
-        from rths.config import check_amd_substep
+        from rths_core.config import check_amd_substep
         check_amd_substep(node, cfg.sites[node], cfg.run.dt_s)  # a clear error, not later
     if not _probe_plant(cfg, node, events):
         return 1

@@ -28,9 +28,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from rths.config import Config, validate_config
 from rths.preflight import preflight
-from rths.process import PARENT_ENV, stop_children
+from rths_core.config import Config, validate_config
+from rths_core.process import PARENT_ENV, stop_children
 
 
 def free_ports(n: int) -> list[int]:
@@ -205,7 +205,7 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
     elif cfg.network.security.tls_dir:
         security = "tls"
     elif cfg.network.mode == "client":
-        from rths.config import ConfigError
+        from rths_core.config import ConfigError
         raise ConfigError("rths run in client mode needs [network.security] tls_dir (the "
                           "router's lab certificates) or --insecure")
     else:

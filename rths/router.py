@@ -20,8 +20,8 @@ import ipaddress
 import signal
 import threading
 
-from rths.config import ConfigError
-from rths.events import EventLog
+from rths_core.config import ConfigError
+from rths_core.events import EventLog
 
 
 def is_loopback(endpoint: str) -> bool:

@@ -18,10 +18,10 @@ from protocol.codec import encode_control, encode_fields
 from protocol.messages import MESSAGE_TYPES, Feedback, State, Target, json_schema
 from recordings.mcap_io import McapLogWriter
 from recordings.meta import run_attachments, run_metadata
-from rths.config import Config
 from rths.ideal_sites import ideal_loop
-from rths.local import run_local
+from rths_core.config import Config
 from rths_master.core import StepCore, StepRecord
+from rths_master.local import run_local
 
 
 def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",

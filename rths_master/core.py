@@ -34,7 +34,7 @@ from protocol.messages import (
     FLAGS_LIMIT,
     TARGET_VALUES,
 )
-from rths.config import Config
+from rths_core.config import Config
 from rths_master.model_build import build_model
 from rths_master.setup import make_setup
 

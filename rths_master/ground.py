@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rths.config import Config
-from rths.ground_motion import ground_kinematics, load_record
+from rths_core.config import Config
+from rths_core.ground_motion import ground_kinematics, load_record
 
 
 def records_dir(cfg: Config) -> Path | None:

@@ -45,12 +45,12 @@ from protocol.codec import (
     to_model,
 )
 from protocol.messages import Bundle, Feedback, Hello, State, Target, Targets
+from protocol.pace import arm_reason
 from protocol.transport import WAKE, Transport, TransportClosed
-from rths.config import Config
-from rths.process import apply_os_scheduling
-from rths.slave_runtime import arm_reason
-from rths.slave_status import StatusWatch, abort_until_acked
+from rths_core.config import Config
+from rths_core.process import apply_os_scheduling
 from rths_master.core import StepCore
+from rths_master.status_watch import StatusWatch, abort_until_acked
 
 _FB = Feedback.TYPE_ID
 _ST = State.TYPE_ID

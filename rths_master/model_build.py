@@ -1,7 +1,7 @@
 """Config -> the numerical substructure the step core integrates: mass matrix, ground
 influence, stories, integrator and the numerical part of the restoring force (the stories no
 site tests: linear, or nonlinear story springs). Design-time code: everything here is built
-once, before the first step (``rths.structure_model`` bridges config and numerics)."""
+once, before the first step (``rths_core.structure_model`` bridges config and numerics)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rths.config import Config
-from rths.numerics.integrators import MdofIntegrator, make_integrator
-from rths.numerics.restoring import NumericalRestoring
-from rths.numerics.structure import Structure
-from rths.structure_model import build_springs, build_structure
+from rths_core.config import Config
+from rths_core.numerics.integrators import MdofIntegrator, make_integrator
+from rths_core.numerics.restoring import NumericalRestoring
+from rths_core.numerics.structure import Structure
+from rths_core.structure_model import build_springs, build_structure
 
 
 @dataclass

@@ -15,8 +15,8 @@ Table site on floor f (carrying the AMD):
 
 from __future__ import annotations
 
-from rths.config import ActuatorSite, AmdControlConfig, ForceCorrectionConfig, TableSite
-from rths.numerics.filters import Passthrough, make_force_correction
+from rths_core.config import ActuatorSite, AmdControlConfig, ForceCorrectionConfig, TableSite
+from rths_core.numerics.filters import Passthrough, make_force_correction
 
 
 class ActuatorSetup:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rths.config import Config
-from rths.metrics import delay_xcorr, tracking_errors
+from rths_core.config import Config
+from rths_core.metrics import delay_xcorr, tracking_errors
 from rths_master.core import StepRecord
 
 BUDGET_MS = 2.0

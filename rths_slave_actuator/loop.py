@@ -3,11 +3,11 @@ RC column specimen; measures specimen deformation and force (load cell).
 
 Per target (one dt), in N = plant.substeps inner steps of dt/N (N = 1: one step per target):
     r_j = r_prev + (r - r_prev) j / N      (linear interpolation between targets)
-    u_j = Tracker(r_j, y_m)                (PID + TSC, or ATS [+ PID]; rths.numerics.control)
+    u_j = Tracker(r_j, y_m)                (PID + TSC, or ATS [+ PID]; rths_core.numerics.control)
     y_m = plant(u_j)                       (any TF + dead time at dt/N, noise, ADC)
 then f_m = column(y). The plant is chosen by ``plant.kind``: ``emulator`` steps the
 ``plant_emulators`` actuator and column here; ``udp`` sends u_j to the lab controller and reads
-back y_m and f_m every inner step (``rths.udp_plant``, docs/udp_frame.md); a missing answer
+back y_m and f_m every inner step (``protocol.udp_plant``, docs/udp_frame.md); a missing answer
 holds the last measurement (FLAG_HELD) and ``plant.max_consecutive_misses`` in a row set
 ``fault`` (the slave runtime then goes safe).
 """
@@ -30,9 +30,9 @@ from protocol.messages import (
     FLAG_VELOCITY,
 )
 from protocol.udp_frame import CMD_SAFE, ST_FEEDBACK_BITS, ST_GO_SAFE
-from rths.config import ActuatorSlaveConfig
-from rths.numerics.control import Tracker, ramp_to_zero
-from rths.udp_plant import RampEnd, open_udp_plant
+from protocol.udp_plant import RampEnd, open_udp_plant
+from rths_core.config import ActuatorSlaveConfig
+from rths_core.numerics.control import Tracker, ramp_to_zero
 
 
 class LinearSpring:
@@ -84,7 +84,7 @@ def make_actuator(cfg: ActuatorSlaveConfig, dt_s: float, seed: int) -> Hydraulic
 
 
 class ActuatorLoop:
-    """Implements ``rths.slave_runtime.SlaveLoop``."""
+    """Implements ``rths_slave.runtime.SlaveLoop``."""
 
     def __init__(self, cfg: ActuatorSlaveConfig, dt_s: float, seed: int = 0) -> None:
         self.cfg = cfg

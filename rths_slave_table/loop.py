@@ -10,11 +10,11 @@ device (1.5 kN, 1.5 m/s, limit sensor at +-395 mm, stoppers at +-408 mm).
 
 Inner loop: N = plant.substeps steps of dt/N per target (reference interpolated linearly
 between targets; table, displacement sensor and AMD all advance at dt/N); the controller is a
-``rths.numerics.control.Tracker`` (PID + TSC, or ATS [+ PID]).
+``rths_core.numerics.control.Tracker`` (PID + TSC, or ATS [+ PID]).
 
 ``plant.kind = "udp"``: the table, its sensors and the AMD with its drive are the lab
 controller's; each inner step sends (u_j, q_d) and reads back y_m, the table velocity and
-acceleration, the AMD reaction, stroke and velocity and the status bits (``rths.udp_plant``,
+acceleration, the AMD reaction, stroke and velocity and the status bits (``protocol.udp_plant``,
 docs/udp_frame.md); a miss holds the last measurement (FLAG_HELD), and
 ``plant.max_consecutive_misses`` in a row set ``fault`` (the slave runtime then goes safe).
 """
@@ -41,9 +41,9 @@ from protocol.messages import (
     FLAG_VELOCITY,
 )
 from protocol.udp_frame import CMD_SAFE, ST_FEEDBACK_BITS, ST_GO_SAFE
-from rths.config import TableSlaveConfig
-from rths.numerics.control import Tracker, ramp_to_zero
-from rths.udp_plant import RampEnd, open_udp_plant
+from protocol.udp_plant import RampEnd, open_udp_plant
+from rths_core.config import TableSlaveConfig
+from rths_core.numerics.control import Tracker, ramp_to_zero
 
 
 def make_table(cfg: TableSlaveConfig, dt_s: float, seed: int) -> ShakingTable:
@@ -100,7 +100,7 @@ class AmdDrive:
 
 
 class TableLoop:
-    """Implements ``rths.slave_runtime.SlaveLoop``."""
+    """Implements ``rths_slave.runtime.SlaveLoop``."""
 
     def __init__(self, cfg: TableSlaveConfig, dt_s: float, seed: int = 0) -> None:
         self.cfg = cfg

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from rths.config import Config
 from rths.orchestrate import _node_cmd, new_run_id
+from rths_core.config import Config
 
 ROLES = ("recorder", "actuator", "table", "master")
 # realtime runs: the watchdog's bound is what the fault tests measure, explicit at 25 steps

@@ -21,7 +21,7 @@ from protocol.codec import FEEDBACK_I, TARGETS_I, DecodeError, decode
 from protocol.messages import Feedback, Targets
 from protocol.transport import WAKE, TransportClosed
 from protocol.zenoh_transport import ZenohTransport
-from rths.slave_status import StatusWatch
+from rths_master.status_watch import StatusWatch
 
 
 def main(listen: str, run: str, out: str, connect: list[str]) -> None:

@@ -5,7 +5,7 @@ import tracemalloc
 
 import numpy as np
 
-from rths.config import Config
+from rths_core.config import Config
 from rths_master.core import StepCore
 from rths_slave_actuator.loop import ActuatorLoop
 from rths_slave_table.loop import TableLoop

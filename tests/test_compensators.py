@@ -6,9 +6,9 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from rths.config import Config, load_config
 from rths.delay_test import drive, sine_delay
-from rths.numerics.control import Ats, Pid, Tracker, Tsc
+from rths_core.config import Config, load_config
+from rths_core.numerics.control import Ats, Pid, Tracker, Tsc
 from rths_slave_actuator.loop import ActuatorLoop
 from rths_slave_table.loop import TableLoop
 
@@ -144,7 +144,7 @@ def test_loops_do_not_grow_memory(sets):
 
 
 def test_plant_tf_config_is_validated():
-    from rths.config import ConfigError
+    from rths_core.config import ConfigError
     with pytest.raises(ConfigError, match="both tf_num and tf_den"):
         load_config(None, ["actuator.plant.tf_num=[1.0]"])
     with pytest.raises(ConfigError, match="deg tf_num"):

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from pydantic import ValidationError
 
-from rths.config import Config, ConfigError, config_hash, load_config
+from rths_core.config import Config, ConfigError, config_hash, load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples" / "paper").glob("*.toml"))

@@ -76,8 +76,8 @@ def test_daemon_recording_names_the_pace_the_master_ran(tmp_path):
     ``--pace realtime``: the recording (info, report titles) says realtime, and it is
     confirmed complete (the master's receipt)."""
     from recordings.info import run_info
-    from recordings.report import case_title
     from recordings.signals import load_signals
+    from rths.report import case_title
 
     port = free_port()
     router = f"tcp/127.0.0.1:{port}"

@@ -10,12 +10,12 @@ import threading
 import pytest
 
 from protocol.transport import MemoryBus, MemoryTransport
-from rths.config import config_hash, load_config
-from rths.slave_runtime import SlaveRuntime
+from rths_core.config import config_hash, load_config
 from rths_master.core import StepCore
 from rths_master.ground import prepare_ground
 from rths_master.loop import MasterLoop
 from rths_master.summary import build_summary
+from rths_slave.runtime import SlaveRuntime
 from rths_slave_actuator.loop import ActuatorLoop
 from rths_slave_table.loop import TableLoop
 

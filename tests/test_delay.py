@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from rths.config import Config
 from rths.delay_test import add_delay_parser, delay_report, sine_delay, uncompensated
+from rths_core.config import Config
 
 
 @pytest.mark.parametrize("freq_hz", [1.0, 1.5, 2.0])

@@ -11,8 +11,8 @@ from mcap.reader import make_reader
 
 from protocol.codec import decode, to_dict
 from recordings.mcap_io import read_messages, read_metadata
-from rths.config import load_config
 from rths.orchestrate import _node_cmd, new_run_id, run_distributed, with_loopback_ports
+from rths_core.config import load_config
 
 DURATION = "6.0"  # s of simulated time (5 s of lead-in + 1 s of record) -> 3000 steps
 
@@ -178,8 +178,8 @@ def test_replay_detects_a_different_model(two_afap_runs, tmp_path):
 
 
 def test_report_draws_the_figures(two_afap_runs, tmp_path):
-    from recordings.report import make_report
     from recordings.signals import load_signals
+    from rths.report import make_report
 
     files = make_report(two_afap_runs[0][2], tmp_path, numerical=False)
     assert [f.name for f in files] == ["response.png", "tracking.png", "hysteresis.png",
@@ -193,7 +193,7 @@ def test_report_draws_the_figures(two_afap_runs, tmp_path):
 
 def _direct_states(cfg):
     """Step the same code directly, no transport: the step core + both slave loops, by hand
-    (not through rths.local, so the driver itself is under test too)."""
+    (not through rths_master.local, so the driver itself is under test too)."""
     from rths_master.core import StepCore
     from rths_master.ground import prepare_ground
     from rths_slave_actuator.loop import ActuatorLoop

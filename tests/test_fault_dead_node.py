@@ -12,9 +12,9 @@ import pytest
 from fault_nodes import REALTIME_SETS, Nodes
 
 from protocol.zenoh_transport import ZenohTransport
-from rths.config import load_config
 from rths.orchestrate import free_ports, with_loopback_ports
-from rths.slave_status import StatusWatch
+from rths_core.config import load_config
+from rths_master.status_watch import StatusWatch
 
 pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import pytest
 
-from rths.config import load_config
 from rths.orchestrate import run_distributed
+from rths_core.config import load_config
 
 CASES = {  # name: (--set overrides, the words the abort reason must hold)
     "actuator-stroke": (["sites.actuator.plant.stroke_m=0.0002"],

@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 from fault_nodes import REALTIME_SETS, Nodes
 
-from rths.config import load_config
+from rths_core.config import load_config
 
 pytestmark = [pytest.mark.fault, pytest.mark.skipif(
     os.geteuid() != 0 or shutil.which("ip") is None,

@@ -21,8 +21,8 @@ import pytest
 from protocol.codec import decode
 from recordings.mcap_io import read_messages
 from recordings.recover import recover
-from rths.config import load_config
 from rths.orchestrate import run_distributed
+from rths_core.config import load_config
 
 pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
 

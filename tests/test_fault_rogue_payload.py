@@ -18,8 +18,8 @@ from protocol import keys
 from protocol.codec import encode_model
 from protocol.messages import Feedback
 from protocol.zenoh_transport import ZenohTransport
-from rths.config import load_config
 from rths.orchestrate import free_ports, run_distributed
+from rths_core.config import load_config
 
 SEQ_MAX = 2**63 - 1
 

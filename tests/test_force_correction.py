@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from rths.config import load_config
-from rths.metrics import delay_xcorr
-from rths.numerics.filters import (
+from rths_core.config import load_config
+from rths_core.metrics import delay_xcorr
+from rths_core.numerics.filters import (
     HighPass1,
     LeadLag1,
     Passthrough,

@@ -1,4 +1,4 @@
-"""Tests for rths.ground_motion: readers on the shared records, errors, kinematics."""
+"""Tests for rths_core.ground_motion: readers on the shared records, errors, kinematics."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rths.ground_motion import (
+from rths_core.ground_motion import (
     G_MPS2,
     GAL_MPS2,
     PROCESSINGS,

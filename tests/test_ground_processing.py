@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rths.config import ConfigError, load_config
-from rths.ground_motion import (
+from rths_core.config import ConfigError, load_config
+from rths_core.ground_motion import (
     GroundMotion,
     baseline_kinematics,
     ground_kinematics,

@@ -13,12 +13,12 @@ from protocol import PROTOCOL_VERSION, keys
 from protocol.codec import encode_model
 from protocol.messages import Hello
 from protocol.zenoh_transport import ZenohTransport
-from rths.config import config_hash, load_config
 from rths.orchestrate import free_ports
-from rths.slave_runtime import SlaveRuntime
+from rths_core.config import config_hash, load_config
 from rths_master.core import StepCore
 from rths_master.ground import prepare_ground
 from rths_master.loop import HandshakeError, MasterLoop
+from rths_slave.runtime import SlaveRuntime
 from rths_slave_actuator.loop import ActuatorLoop
 
 RUN = "hs"

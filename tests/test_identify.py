@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from rths.config import Config, load_config
 from rths.identify import add_identify_parser, fit_least_squares, fit_tangent, fopdt_step, identify
+from rths_core.config import Config, load_config
 
 
 def test_default_emulator_gives_the_papers_l_and_t():

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from rths.numerics.integrators import ChenRicles, SdofParams
+from rths_core.numerics.integrators import ChenRicles, SdofParams
 
 M, C, K = 160_000.0, 200_000.0, 25_000_000.0
 

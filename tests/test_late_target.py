@@ -16,12 +16,12 @@ from protocol.codec import FEEDBACK_I, decode
 from protocol.messages import FLAG_HELD, Feedback, Targets
 from protocol.transport import WAKE
 from protocol.zenoh_transport import open_node
-from rths.config import config_hash, load_config
 from rths.orchestrate import with_loopback_ports
-from rths.slave_runtime import SlaveRuntime
+from rths_core.config import config_hash, load_config
 from rths_master.core import StepCore
 from rths_master.ground import prepare_ground
 from rths_master.loop import MasterLoop
+from rths_slave.runtime import SlaveRuntime
 from rths_slave_actuator.loop import ActuatorLoop
 from rths_slave_table.loop import TableLoop
 

@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from rths.config import ConfigError, load_config
 from rths.ideal_sites import ideal_loop
+from rths_core.config import ConfigError, load_config
 from rths_master.core import StepCore
 
 DT = 0.002

@@ -12,12 +12,12 @@ import pytest
 from protocol.codec import decode
 from protocol.messages import Bundle, State, Targets
 from protocol.transport import MemoryBus, MemoryTransport
-from rths.config import config_hash, load_config
-from rths.site_loops import make_loop
-from rths.slave_runtime import SlaveRuntime
+from rths_core.config import config_hash, load_config
 from rths_master.core import StepCore
 from rths_master.ground import prepare_ground
 from rths_master.loop import MasterLoop
+from rths_slave.runtime import SlaveRuntime
+from rths_slave.site_loops import make_loop
 
 STEPS = 300
 

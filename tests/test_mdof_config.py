@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from rths.config import ModelConfig, load_config
 from rths.modal_report import modal_table
-from rths.numerics.hysteresis import Bilinear, BoucWen, LinearSpring
-from rths.numerics.structure import modal
-from rths.structure_model import build_springs, build_structure
+from rths_core.config import ModelConfig, load_config
+from rths_core.numerics.hysteresis import Bilinear, BoucWen, LinearSpring
+from rths_core.numerics.structure import modal
+from rths_core.structure_model import build_springs, build_structure
 
 ROOT = Path(__file__).resolve().parents[1]
 

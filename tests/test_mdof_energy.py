@@ -9,11 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rths.ground_motion import elcentro
-from rths.numerics.hysteresis import Bilinear, BoucWen
-from rths.numerics.linear_response import integrate_response
-from rths.numerics.restoring import NumericalRestoring, energy_balance
-from rths.numerics.structure import RayleighDamping, shear_building
+from rths_core.ground_motion import elcentro
+from rths_core.numerics.hysteresis import Bilinear, BoucWen
+from rths_core.numerics.linear_response import integrate_response
+from rths_core.numerics.restoring import NumericalRestoring, energy_balance
+from rths_core.numerics.structure import RayleighDamping, shear_building
 
 DT = 0.002
 FY = 150e3  # first story: k0 = 25 MN/m, dy = 6 mm

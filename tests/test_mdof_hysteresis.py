@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from test_allocation import growth  # bytes kept over 10,000 calls after 500 of warm-up
 
-from rths.numerics.hysteresis import Bilinear, BoucWen, LinearSpring
-from rths.numerics.restoring import NumericalRestoring
-from rths.numerics.structure import (
+from rths_core.numerics.hysteresis import Bilinear, BoucWen, LinearSpring
+from rths_core.numerics.restoring import NumericalRestoring
+from rths_core.numerics.structure import (
     RayleighDamping,
     Structure,
     StructureError,

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from test_allocation import growth as memory_growth  # tests/ is on the path (rootdir)
 
-from rths.ground_motion import elcentro
-from rths.numerics.integrators import (
+from rths_core.ground_motion import elcentro
+from rths_core.numerics.integrators import (
     ChenRicles,
     ChenRiclesMdof,
     NewmarkExplicit,
@@ -21,8 +21,8 @@ from rths.numerics.integrators import (
     SdofParams,
     make_integrator,
 )
-from rths.numerics.linear_response import exact_response, integrate_response
-from rths.numerics.structure import RayleighDamping, sdof, shear_building
+from rths_core.numerics.linear_response import exact_response, integrate_response
+from rths_core.numerics.structure import RayleighDamping, sdof, shear_building
 
 KINDS = ("chen-ricles", "newmark-explicit", "newmark-implicit")
 DT = 0.002

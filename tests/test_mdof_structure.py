@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from rths.numerics.structure import (
+from rths_core.numerics.structure import (
     ModalDamping,
     RayleighDamping,
     StoryDamping,

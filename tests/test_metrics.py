@@ -1,4 +1,4 @@
-"""Tests for rths.metrics against closed-form answers."""
+"""Tests for rths_core.metrics against closed-form answers."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy import signal
 
-from rths.metrics import (
+from rths_core.metrics import (
     delay_frequency_domain,
     delay_xcorr,
     equivalent_damping_ratio,

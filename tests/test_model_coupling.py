@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from rths.config import Config, load_config
+from rths_core.config import Config, load_config
 from rths_master.core import StepCore
 
 K_SPEC = 12.5e6  # specimen stiffness [N/m]

@@ -14,7 +14,7 @@ import sys
 import pytest
 
 from recordings.mcap_io import read_messages
-from rths.config import load_config
+from rths_core.config import load_config
 
 pytestmark = pytest.mark.skipif(
     os.geteuid() != 0 or shutil.which("ip") is None,

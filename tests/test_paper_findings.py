@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from rths.config import load_config
 from rths.inprocess import run_inprocess
-from rths.metrics import loop_area
+from rths_core.config import load_config
+from rths_core.metrics import loop_area
 
 GM = 'ground_motion.records_dir="/work/shared/ground_motions"'
 pytestmark = pytest.mark.skipif(not Path("/work/shared/ground_motions").is_dir(),

@@ -7,8 +7,8 @@ import pytest
 from rths_cli_helpers import record, rths
 
 from recordings.info import run_info
-from recordings.report import case_title
 from recordings.signals import load_signals
+from rths.report import case_title
 
 
 @pytest.fixture(scope="module")

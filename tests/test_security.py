@@ -25,17 +25,18 @@ from protocol.codec import (
     to_dict,
 )
 from protocol.messages import Feedback, Hello, Status, Targets
+from protocol.pace import arm_reason
 from protocol.zenoh_transport import ZenohTransport, open_node, secure_config, zenoh_config
 from recordings.info import run_info
 from recordings.mcap_io import read_messages
 from rths.certs import init_lab, make_node_cert
-from rths.config import config_hash, load_config
 from rths.orchestrate import free_ports, run_distributed, with_loopback_ports
-from rths.slave_runtime import SlaveRuntime, arm_reason
-from rths.slave_status import StatusWatch
+from rths_core.config import config_hash, load_config
 from rths_master.core import StepCore
 from rths_master.ground import prepare_ground
 from rths_master.loop import HandshakeError, MasterLoop
+from rths_master.status_watch import StatusWatch
+from rths_slave.runtime import SlaveRuntime
 from rths_slave_actuator.loop import ActuatorLoop
 
 RUN = "sec"

@@ -18,8 +18,8 @@ from protocol.access_control import (
 )
 from rths.certs import CertError, common_name
 from rths.cli import main
-from rths.config import ConfigError, load_config
 from rths.nodes import insecure_listen
+from rths_core.config import ConfigError, load_config
 
 NODES = ("master", "actuator", "table", "recorder")
 

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from recordings.mcap_io import read_messages
-from rths.config import load_config
 from rths.simulate import simulate
+from rths_core.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "examples" / "paper"

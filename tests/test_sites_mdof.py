@@ -12,10 +12,10 @@ import pytest
 from protocol.codec import decode, to_dict
 from recordings.mcap_io import read_messages
 from recordings.replay import replay
-from rths.config import ConfigError, load_config
 from rths.inprocess import run_inprocess
 from rths.orchestrate import run_distributed
 from rths.simulate import simulate
+from rths_core.config import ConfigError, load_config
 from rths_master.ground import prepare_ground
 
 ROOT = Path(__file__).resolve().parent.parent

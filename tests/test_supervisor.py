@@ -1,4 +1,4 @@
-"""The slave supervisor (rths.slave_runtime) driven by hand on the in-memory bus: lifecycle and
+"""The slave supervisor (rths_slave.runtime) driven by hand on the in-memory bus: lifecycle and
 Status, next-seq and freshness checks, watchdog, limits that refuse, abort acknowledgement, a
 safe ramp paced in wall time. Real slave loops and runtimes; only the master is the test."""
 
@@ -21,10 +21,11 @@ from protocol.messages import (
     FLAG_VELOCITY,
     FLAGS_LIMIT,
 )
+from protocol.pace import arm_reason
 from protocol.transport import MemoryBus, MemoryTransport
-from rths.config import ConfigError, load_config
-from rths.slave_runtime import SlaveRuntime, arm_reason
-from rths.slave_status import StatusWatch, abort_until_acked
+from rths_core.config import ConfigError, load_config
+from rths_master.status_watch import StatusWatch, abort_until_acked
+from rths_slave.runtime import SlaveRuntime
 from rths_slave_actuator.loop import ActuatorLoop
 from rths_slave_table.loop import TableLoop
 

@@ -16,9 +16,9 @@ from protocol import keys
 from protocol.codec import FEEDBACK_I, decode
 from protocol.messages import FLAG_HELD, Feedback, Targets
 from protocol.zenoh_transport import ZenohTransport
-from rths.config import load_config, validate_config
 from rths.orchestrate import _node_cmd, free_ports, new_run_id, with_loopback_ports
-from rths.slave_status import StatusWatch
+from rths_core.config import load_config, validate_config
+from rths_master.status_watch import StatusWatch
 
 SLAVES = ("actuator", "table")
 

@@ -11,7 +11,6 @@ import time
 
 import pytest
 
-from rths.config import load_config
 from rths.orchestrate import (
     _node_cmd,
     new_run_id,
@@ -19,6 +18,7 @@ from rths.orchestrate import (
     with_loopback_ports,
     with_udp_loopback,
 )
+from rths_core.config import load_config
 
 # 1 s lead-in at rest + 3 s of El Centro x 0.2: the structure moves (drift of a few mm)
 SHORT = ["run.duration_s=4", "ground_motion.pad_s=1.0"]

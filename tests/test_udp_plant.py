@@ -11,9 +11,9 @@ import pytest
 
 from protocol import udp_frame as uf
 from protocol.messages import FLAG_FORCE
-from rths.config import load_config
+from protocol.udp_plant import PlantLinkError
 from rths.orchestrate import free_udp_port
-from rths.udp_plant import PlantLinkError
+from rths_core.config import load_config
 from rths_slave_actuator.loop import ActuatorLoop
 from rths_slave_table.loop import TableLoop
 

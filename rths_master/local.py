@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from rths.config import Config
+from rths_core.config import Config
 from rths_master.core import StepCore
 from rths_master.ground import prepare_ground
 from rths_master.summary import build_summary

@@ -1,7 +1,7 @@
 """Config -> numerics: the Structure and the story springs a ModelConfig describes.
 
-The numerics (:mod:`rths.numerics.structure`, :mod:`rths.numerics.hysteresis`) never import
-the config; this module is the one bridge. Story numbers are 1-based in the config ("2" =
+The numerics (:mod:`rths_core.numerics.structure`, :mod:`rths_core.numerics.hysteresis`) never
+import the config; this module is the one bridge. Story numbers are 1-based in the config ("2" =
 second story) and 0-based in the numerics.
 """
 
@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rths.config import DampingConfig, ModelConfig, SpringConfig
-from rths.numerics.hysteresis import Bilinear, BoucWen, LinearSpring, Spring
-from rths.numerics.structure import (
+from rths_core.config import DampingConfig, ModelConfig, SpringConfig
+from rths_core.numerics.hysteresis import Bilinear, BoucWen, LinearSpring, Spring
+from rths_core.numerics.structure import (
     Damping,
     ModalDamping,
     RayleighDamping,

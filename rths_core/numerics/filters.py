@@ -94,7 +94,7 @@ def lead_lag_time_lead_s(lead_s: float, ratio: float, freq_hz: float) -> float:
 
 
 def make_force_correction(fc, dt_s: float) -> HighPass1 | LeadLag1 | Passthrough:
-    """The force-correction filter for ``fc`` (a ``rths.config.ForceCorrectionConfig``)."""
+    """The force-correction filter for ``fc`` (a ``rths_core.config.ForceCorrectionConfig``)."""
     if fc.kind == "hpf":
         return HighPass1(fc.cutoff_hz, dt_s)
     if fc.kind == "phase_lead":

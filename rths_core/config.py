@@ -268,7 +268,7 @@ class HydraulicPlantConfig(_ServoPlantConfig):
     gain: Positive = Field(1.0, description="steady gain alpha [-]")
     stroke_m: Positive = Field(0.05, description="actuator stroke limit [m]")
     # target limits checked by the slave before each step: a target beyond one is refused and
-    # held (FLAG_REFUSED + the limit's flag in the feedback); see rths.slave_runtime
+    # held (FLAG_REFUSED + the limit's flag in the feedback); see rths_slave.runtime
     max_velocity_mps: Positive = Field(0.5, description="refuse targets faster than this [m/s]")
     max_step_m: Positive = Field(
         0.005, description="refuse a target this far from the previous one (per-step jump) [m]")
@@ -483,7 +483,7 @@ class RecordingConfig(_Frozen):
 
 
 class SafetyConfig(_Frozen):
-    """The slaves' supervisor (rths.slave_runtime), always on and independent of the master."""
+    """The slaves' supervisor (rths_slave.runtime), always on and independent of the master."""
 
     watchdog_steps: int = Field(
         250, ge=1, le=100_000, description="realtime: a running slave with no valid target for "
@@ -624,8 +624,8 @@ class Config(_Frozen):
             return 1
         if m.kind == "shear_building":
             return len(m.masses_kg)
-        from rths.structure_model import build_structure
-        return build_structure(m).n_dof
+        from rths_core.numerics.structure import from_matrices
+        return from_matrices(m.matrices_file).n_dof
 
     @property
     def n_stories(self) -> int:

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rths.numerics.hysteresis import Spring
-from rths.numerics.structure import Structure, StructureError
+from rths_core.numerics.hysteresis import Spring
+from rths_core.numerics.structure import Structure, StructureError
 
 
 class NumericalRestoring:

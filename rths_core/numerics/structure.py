@@ -4,7 +4,7 @@ A :class:`Structure` holds the matrices of the numerical model (SI units: kg, N 
 relative coordinates x (displacements of the DOFs relative to the ground, [m]) under the ground
 acceleration z'' [m/s^2]. ``K`` is the *initial* stiffness of every story, tested stories
 included: the integrators use it to build their operators, the restoring force R(x) comes from
-the springs and the specimens (see :mod:`rths.numerics.restoring`).
+the springs and the specimens (see :mod:`rths_core.numerics.restoring`).
 
 Shear buildings number stories from the ground: story s (0-based) joins DOF ``below``
 (-1 = ground) and DOF ``above``; its drift is d_s = x_above - x_below = b_s . x.

@@ -20,8 +20,8 @@ from collections.abc import Callable
 import numpy as np
 import scipy.linalg
 
-from rths.numerics.integrators import IntegratorKind, make_integrator
-from rths.numerics.structure import Structure
+from rths_core.numerics.integrators import IntegratorKind, make_integrator
+from rths_core.numerics.structure import Structure
 
 
 def foh_matrices(structure: Structure, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rths.config import Config
+from rths_core.config import Config
 
 
 def site_seed(cfg: Config, name: str) -> int:

@@ -44,7 +44,7 @@ from recordings.signals import (
     deadline_s,
     load_signals,
 )
-from rths.metrics import delay_xcorr, loop_area, tracking_errors
+from rths_core.metrics import delay_xcorr, loop_area, tracking_errors
 
 FORMATS = ("png", "pdf", "svg")
 DPI = 200
@@ -303,8 +303,8 @@ def numerical_twin(path: Path, out: Path) -> Path:
     ground input equals the recorded one."""
     from recordings.mcap_io import RecordingError
     from recordings.meta import attached_ground, attached_record_file
-    from rths.config import validate_config
     from rths.simulate import simulate
+    from rths_core.config import validate_config
 
     rec = load_signals(path).rec
     data = json.loads(json.dumps(rec.config))

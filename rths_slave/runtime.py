@@ -43,13 +43,13 @@ runtime connects it to a transport:
   counting whatever still arrives; then ``safe``.
 * the master's ``end`` / ``abort`` (or a signal, or a closed transport) ends the node after the
   ramp; its Status with state ``safing``/``safe`` and the reason is the acknowledgement
-  (``rths.slave_status.abort_until_acked``). After a safing of its own (watchdog, lost master,
-  a jump after late targets) the slave stays ``safe``, acknowledging aborts, until the master
-  ends it or re-arms it (``safe -> waiting -> armed``, the loop's controller reset).
+  (``rths_master.status_watch.abort_until_acked``). After a safing of its own (watchdog, lost
+  master, a jump after late targets) the slave stays ``safe``, acknowledging aborts, until the
+  master ends it or re-arms it (``safe -> waiting -> armed``, the loop's controller reset).
 * the pace comes from the arm's reason ``pace=afap|realtime`` when given, else from the
   constructor (``rths node --pace`` / ``run.pace``).
 * optional OS scheduling (``nice``, ``cpus``; env ``RTHS_NICE`` / ``RTHS_CPUS``) is applied to
-  every thread when the loop starts (``rths.process.apply_os_scheduling``).
+  every thread when the loop starts (``rths_core.process.apply_os_scheduling``).
 """
 
 from __future__ import annotations
@@ -85,16 +85,10 @@ from protocol.messages import (
     Target,
     Targets,
 )
+from protocol.pace import ARM_PACE_PREFIX
 from protocol.transport import WAKE, Transport, TransportClosed
-from rths.config import SafetyConfig
-from rths.process import apply_os_scheduling
-
-ARM_PACE_PREFIX = "pace="  # Control(command="arm", reason="pace=realtime")
-
-
-def arm_reason(pace: str) -> str:
-    """The reason of the master's ``arm`` that tells the slaves the pace of the test."""
-    return f"{ARM_PACE_PREFIX}{pace}"
+from rths_core.config import SafetyConfig
+from rths_core.process import apply_os_scheduling
 
 
 class SlaveLoop(Protocol):

@@ -257,7 +257,7 @@ class Tracker:
     compensator "tsc":  u = PID(TSC(r) - y_m)          (PID off: u = TSC(r))
     compensator "ats":  u = ATS(r) + PID(r - y_m)      (PID off: u = ATS(r))
 
-    ``c`` is a ``rths.config.PidConfig``. After ``step`` the terms p, i, d (PID, already times
+    ``c`` is a ``rths_core.config.PidConfig``. After ``step`` the terms p, i, d (PID, already times
     P) and ff (the TSC reference or the ATS command) [m] are available for recording.
     """
 
