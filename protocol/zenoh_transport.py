@@ -1,5 +1,5 @@
 """Zenoh implementation of ``protocol.transport.Transport``: peer mode, explicit endpoints,
-multicast scouting off. Hot-path rules (DESIGN.md section 4): publishers declared once with
+multicast scouting off. Hot-path rules: publishers declared once with
 ``express=True`` and ``Priority.REAL_TIME``; receiving through a FIFO handler channel with a
 blocking ``recv()`` (releases the GIL; never spin).
 

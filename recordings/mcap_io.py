@@ -1,7 +1,7 @@
 """MCAP file layer of the recorder: write wire bytes verbatim, read them back, summarise.
 
 Every message of a test run is msgpack bytes on the wire. The recorder logs those
-bytes unchanged (DESIGN.md §5):
+bytes unchanged:
 
 * message encoding ``msgpack``, one schema per message type, schema encoding
   ``jsonschema`` (the JSON schema text comes from the caller);
@@ -16,7 +16,7 @@ file whose completed chunks are all on disk but which has no summary or footer;
 :func:`recordings.recover.recover` (``rths recover``) salvages it into a valid file.
 
 The writer blocks for milliseconds when it closes a chunk (compression): it belongs in
-the recorder process, never in the master loop (DESIGN.md §4).
+the recorder process, never in the master loop.
 """
 
 from __future__ import annotations

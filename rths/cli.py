@@ -9,7 +9,7 @@
     rths router --listen tcp/0.0.0.0:7447 --tls-dir DIR | --insecure   (a router between labs)
     (daemons refuse to start without TLS unless --insecure, on loopback too)
     rths status NODE CONFIG [--connect EP]   (a node's state; exit 0 if it answers)
-    rths identify CONFIG [--slave actuator|table] [--json F] | rths delay CONFIG [--json F]
+    rths identify CONFIG [--slave SITE] [--json F] | rths delay CONFIG [--json F]
     rths modal CONFIG [--json F]   (periods, mode shapes, damping ratios of the model)
     rths latency --serve --listen EP --name NODE | rths latency --connect EP ... [--rate HZ]
     rths controller-emulator SITE CONFIG --listen udp/HOST:PORT [--drop P ...]   (a lab)
@@ -379,7 +379,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=_version())
     sub = ap.add_subparsers(dest="cmd", required=True)
 
-    p = sub.add_parser("run", help="run a test: recorder, master and both slaves as processes")
+    p = sub.add_parser("run", help="run a test: recorder, master and each site's slave as "
+                                   "processes")
     _common(p)
     p.add_argument("--pace", choices=("afap", "realtime"))
     p.add_argument("--out", type=Path, help="MCAP recording path")

@@ -249,7 +249,7 @@ def add_controller_emulator_parser(sub) -> None:
     p = sub.add_parser("controller-emulator",
                        help="a reference lab controller: the site's emulated plant behind the "
                             "UDP frame (docs/udp_frame.md)")
-    p.add_argument("site", help="site name: actuator or table (its kind is its name for now)")
+    p.add_argument("site", help="a site of the config (its kind, actuator or table, is the site's)")
     _common(p)
     p.add_argument("--listen", help="udp/HOST:PORT (default: the site's plant.address)")
     p.add_argument("--delay-ms", type=float, default=0.0, help="delay before each answer [ms]")

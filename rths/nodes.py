@@ -1,4 +1,4 @@
-"""Entry points of the four node processes (master, actuator, table, recorder).
+"""Entry points of the node processes (the master, one slave per site, the recorder).
 
 Each opens its own Zenoh session (peer mode, listens on its endpoint, connects to the
 others, multicast scouting off), runs, closes the session, and exits with 0 on a completed
@@ -252,7 +252,7 @@ def run_recorder(cfg: Config, run_id: str | None, out: Path | None, stats_path: 
         out_dir.mkdir(parents=True, exist_ok=True)
         check_writable(out_dir / ".rths-write-test")
     try:
-        os.nice(10)  # the recorder must never take the CPU from the step loop (DESIGN.md 4)
+        os.nice(10)  # the recorder must never take the CPU from the step loop
     except OSError:
         pass
 

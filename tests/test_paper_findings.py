@@ -17,7 +17,7 @@ GM = 'ground_motion.records_dir="/work/shared/ground_motions"'
 pytestmark = pytest.mark.skipif(not Path("/work/shared/ground_motions").is_dir(),
                                 reason="ground motions not available")
 
-# (record, scale, AMD on): DESIGN.md's six cases and the paper's Table 4
+# (record, scale, AMD on): the design's six cases and the paper's Table 4
 PAPER_J = {
     ("elcentro", 0.2, False): (0.5656, 0.1845, 0.04360),
     ("elcentro", 0.2, True): (0.3359, 0.1877, 0.03379),

@@ -28,7 +28,7 @@ def test_amd_lowers_drift_and_floor_acceleration_el_centro_20():
     assert with_amd["status"] == without["status"] == "completed"
     assert with_amd["peak_drift_m"] < 0.95 * without["peak_drift_m"]
     assert with_amd["peak_abs_floor_accel_mps2"] < 0.95 * without["peak_abs_floor_accel_mps2"]
-    # the DESIGN.md estimate for El Centro 20 %: drift ~ 12 mm, AMD stroke ~ 0.1 m
+    # the design estimate for El Centro 20 %: drift ~ 12 mm, AMD stroke ~ 0.1 m
     assert 0.006 < without["peak_drift_m"] < 0.018
     assert 0.05 < with_amd["peak_amd_stroke_m"] < 0.2
 
