@@ -230,7 +230,8 @@ class TableLoop:
         """Ready for a new test after the safe state (re-armed): controller cleared, the next
         target's jump measured from where the plant is (the plant itself is never reset)."""
         self.ctrl.reset()
-        self._r_prev = self.y_m = self.table.disp_m
+        # where the table is: the emulator's, or the lab controller's last measurement
+        self._r_prev = self.y_m = self.table.disp_m if self.io is None else self.io.disp_m
 
     def safe_step(self) -> bool:
         """Ramp the table command to zero at <= 20 mm/s; the AMD only centres itself."""

@@ -260,3 +260,36 @@ def test_safe_ramp_names_a_reading_that_never_settles(tmp_path):
         loop.io.close()
     finally:
         stop_controller(proc, stats)
+
+
+@pytest.mark.parametrize("site, loop_cls", [("actuator", ActuatorLoop), ("table", TableLoop)])
+def test_a_udp_loop_re_armed_after_safe_runs_again(tmp_path, site, loop_cls):
+    """A slave over UDP that went safe is re-armed (``reset``, as the supervisor does on a new
+    arm after ``safe``) and runs a second test against the same lab controller: the jump check
+    starts from where the plant is and the loop tracks again (``TableLoop.reset`` read the
+    emulator's table, which a UDP loop does not have: AttributeError)."""
+    proc, addr, stats = start_controller(site, [], tmp_path)
+    try:
+        cfg = load_config(None, [f'{site}.plant.kind="udp"', f'{site}.plant.address="{addr}"',
+                                 f"{site}.plant.timeout_s=0.5"])
+        loop = loop_cls(cfg.sites[site], DT)
+        loop.io.probe(20.0)
+        for r, _ in targets(300):
+            loop.step(r, 0.0, 0.0, 0.0)
+        n = 0
+        while not loop.safe_step():
+            n += 1
+            assert n < 5000
+        loop.reset()  # re-armed after the safe state
+        assert loop.y_m == loop.io.disp_m  # the jump reference is the measured position
+        peak = 0.0
+        for r, _ in targets(300):  # the second test: the same sine again
+            assert loop.refuse(r, 0.0, 0.0, 0.0) == 0  # no jump from a stale reference
+            loop.step(r, 0.0, 0.0, 0.0)
+            peak = max(peak, abs(loop.out[0]))
+        assert 0.002 < peak < 0.006  # it tracks the 4 mm sine again (measured displacement)
+        assert loop.io.stats()["misses"] == 0
+        loop.io.close()
+    finally:
+        st = stop_controller(proc, stats)
+    assert st["commands"] > 600  # both tests' commands reached the controller
