@@ -15,7 +15,6 @@ closes and fsyncs its file, then answers with what it wrote) and, for slaves,
 from __future__ import annotations
 
 ROOT = "rths"
-NODES = ("master", "actuator", "table", "recorder")
 _BAD = set("/*$#?@ \t")
 
 

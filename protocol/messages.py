@@ -8,7 +8,6 @@ in the models' field order. Times are int nanoseconds; everything else is SI.
 
 from __future__ import annotations
 
-import json
 from typing import Any, ClassVar
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -154,8 +153,6 @@ class Status(_Msg):
                       "dropped, never executed, the previous command held for that dt")
 
 
-SUPERVISOR_STATES = ("waiting", "armed", "running", "safing", "safe")
-
 MESSAGE_TYPES: tuple[type[_Msg], ...] = (Target, Feedback, State, Control, Hello, Bundle,
                                          Targets, Status)
 BY_ID: dict[int, type[_Msg]] = {m.TYPE_ID: m for m in MESSAGE_TYPES}
@@ -190,9 +187,6 @@ def json_schema(model: type[_Msg]) -> dict[str, Any]:
     }
     return schema
 
-
-def json_schema_text(model: type[_Msg]) -> str:
-    return json.dumps(json_schema(model), separators=(",", ":"))
 
 # the value fields of a site's target (after seq, t_ns) and of its feedback (after seq and the
 # two time stamps): the one place record columns, codecs and figures take their names from

@@ -16,7 +16,7 @@ from __future__ import annotations
 import fnmatch
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -159,6 +159,3 @@ class Player:
             self.pubs[s.key].put(s.payload)
             stats.messages += 1
 
-
-def topics_of(items: Iterable[Scheduled]) -> list[str]:
-    return list(dict.fromkeys(s.key for s in items))

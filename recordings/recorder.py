@@ -32,7 +32,6 @@ from __future__ import annotations
 import json
 import os
 import platform
-import signal
 import socket
 import sys
 import threading
@@ -382,15 +381,6 @@ def host_metadata() -> dict[str, str]:
         "zenoh": zenoh_version(), "mcap": getattr(mcap, "__version__", "?"),
         "started_ns": str(time.time_ns()),
     }
-
-
-def install_signal_handlers(rec: Recorder) -> None:
-    def handler(signum: int, frame: object) -> None:
-        rec.stats.end = f"signal {signal.Signals(signum).name}"
-        rec.stop()
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
 
 
 def write_stats(stats: RecorderStats, path: Path) -> None:
