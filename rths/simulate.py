@@ -22,6 +22,7 @@ from rths.ideal_sites import ideal_loop
 from rths_core.config import Config
 from rths_master.core import StepCore, StepRecord
 from rths_master.local import run_local
+from rths_master.summary import budget_ms
 
 
 def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",
@@ -93,7 +94,7 @@ def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",
     finally:
         if writer is not None:
             writer.close()
-    summary["latency"] = {"budget_ms": 2.0, "rtt_p50_ms": 0.0, "rtt_p99_ms": 0.0,
+    summary["latency"] = {"budget_ms": budget_ms(cfg), "rtt_p50_ms": 0.0, "rtt_p99_ms": 0.0,
                           "rtt_p999_ms": 0.0, "rtt_max_ms": 0.0, "deadline_misses": 0}
     summary["recording"] = {"path": str(out) if out else None,
                             "messages": writer.messages_written if writer else 0, "lost": 0}

@@ -8,7 +8,10 @@ from rths_core.config import Config
 from rths_core.metrics import delay_xcorr, tracking_errors
 from rths_master.core import StepRecord
 
-BUDGET_MS = 2.0
+
+def budget_ms(cfg: Config) -> float:
+    """A step's latency budget [ms]: its feedback deadline, ``deadline_fraction`` * dt."""
+    return cfg.timing.deadline_fraction * cfg.run.dt_s * 1e3
 
 
 def tracking(desired_m: np.ndarray, measured_m: np.ndarray, dt_s: float) -> dict:
@@ -20,8 +23,9 @@ def tracking(desired_m: np.ndarray, measured_m: np.ndarray, dt_s: float) -> dict
             "delay_s": float(delay_xcorr(desired_m, measured_m, dt_s))}
 
 
-def latency(rtt_ns: np.ndarray, misses: int, budget_ms: float = BUDGET_MS) -> dict:
-    """RTT percentiles over steps where every site answered (the step's slowest exchange)."""
+def latency(rtt_ns: np.ndarray, misses: int, budget_ms: float) -> dict:
+    """RTT percentiles over steps where every site answered (the step's slowest exchange);
+    ``over_budget``: steps whose round trip exceeded ``budget_ms`` (the step's deadline)."""
     ok = (rtt_ns >= 0).all(axis=0)
     r = rtt_ns.max(axis=0)[ok] * 1e-6 if rtt_ns.size else np.zeros(0)
     if r.size == 0:
@@ -86,7 +90,7 @@ def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None,
     }
     s["limit_trips"] = limit_trips(cfg, rec, steps)
     if rtt_ns is not None:
-        s["latency"] = latency(rtt_ns[:, 1:n], misses)
+        s["latency"] = latency(rtt_ns[:, 1:n], misses, budget_ms(cfg))
     return s
 
 
