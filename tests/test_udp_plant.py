@@ -160,14 +160,20 @@ def test_interlock_status_makes_the_loop_go_safe():
     srv.settimeout(5)
     port = srv.getsockname()[1]
 
+    decoded: list[int] = []  # what the server thread saw: asserted here, not in the thread
+    errors: list[BaseException] = []
+
     def serve():
-        cmd, meas = uf.CommandFrame(uf.KIND_TABLE), uf.MeasurementFrame(uf.KIND_TABLE)
-        for k in range(3):
-            data, peer = srv.recvfrom(128)
-            assert cmd.decode(data) == uf.OK
-            status = uf.ST_INTERLOCK if k == 2 else 0
-            srv.sendto(meas.pack(cmd.values[uf.C["seq"]], 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                                 status), peer)
+        try:
+            cmd, meas = uf.CommandFrame(uf.KIND_TABLE), uf.MeasurementFrame(uf.KIND_TABLE)
+            for k in range(3):
+                data, peer = srv.recvfrom(128)
+                decoded.append(cmd.decode(data))
+                status = uf.ST_INTERLOCK if k == 2 else 0
+                srv.sendto(meas.pack(cmd.values[uf.C["seq"]], 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                     status), peer)
+        except BaseException as exc:  # a failure in the thread fails the test below
+            errors.append(exc)
 
     th = threading.Thread(target=serve)
     th.start()
@@ -180,6 +186,8 @@ def test_interlock_status_makes_the_loop_go_safe():
     loop.step(0.0, 0.0, 0.0, 0.0)
     assert "interlock" in loop.fault
     th.join(5)
+    assert not th.is_alive() and errors == []
+    assert decoded == [uf.OK] * 3  # every command frame the loop sent decoded cleanly
     srv.close()
     loop.io.close()
 
