@@ -1,7 +1,8 @@
 """Rogue payloads change nothing: during a real afap run (``run_distributed``, four OS
 processes over plain TCP on loopback: ``insecure``, no TLS) a third session puts 10 MB of
-noise on a slave's target key and a well-formed feedback with seq 2**63 - 1. Zenoh's maximum
-message size keeps the 10 MB from reaching the slave (it rejects nothing: nothing arrived); the
+noise on a slave's target key, then a few undecodable bytes (the canary), and a well-formed
+feedback with seq 2**63 - 1. Zenoh's maximum message size keeps the 10 MB from reaching the
+slave (it rejects exactly one message, the canary: the rogue did reach it); the
 master rejects the feedback (outside its seq window: counted in ``rejected_messages``, neither
 late nor recorded, so ``recording.lost`` stays 0); the states are bit-identical to stepping the
 code directly."""
@@ -46,8 +47,13 @@ def test_rogue_payloads_change_nothing(tmp_path, figure):
         run_id = run_dir.name
         eps = list(load_config(run_dir / "config.json").network.endpoints.values())
         with ZenohTransport([f"tcp/127.0.0.1:{free_ports(1)[0]}"], eps) as z:
-            time.sleep(0.3)  # connected to every node
-            z.publisher(keys.target(run_id, "actuator"), block=True).put(os.urandom(10 << 20))
+            t_conn = time.monotonic() + 10  # connected to every node (not assumed: awaited)
+            while len(z.session.info.peers_zid()) < len(eps) and time.monotonic() < t_conn:
+                time.sleep(0.01)
+            peers = len(z.session.info.peers_zid())
+            tgt = z.publisher(keys.target(run_id, "actuator"), block=True)
+            tgt.put(os.urandom(10 << 20))
+            tgt.put(b"\x93junk")  # the canary: a small undecodable put does reach the slave
             z.publisher(keys.feedback(run_id, "actuator"), block=True).put(encode_model(
                 Feedback(seq=SEQ_MAX, t_rx_ns=1, t_tx_ns=1, disp_m=0.05, vel_mps=0.0,
                          accel_mps2=0.0, force_n=1e9, cmd_m=0.0, ctrl_p=0.0, ctrl_i=0.0,
@@ -64,7 +70,9 @@ def test_rogue_payloads_change_nothing(tmp_path, figure):
            s["rejected_messages"], "messages", worse="low")
     assert s["rejected_messages"] == 1  # the forged feedback: outside the seq window
     assert s["latency"]["late_feedback"] == 0
-    assert "0 rejected messages" in act_log  # the 10 MB never reached the slave
+    assert peers == len(eps)  # the rogue was connected to every node, the actuator included
+    # the slave rejected exactly one message: the small canary; the 10 MB never reached it
+    assert "1 rejected messages (first:" in act_log, act_log
     assert s["recording"]["lost"] == 0 and s["recording"]["invalid"] == 0
     assert s["recording"]["out_of_window"] == 0  # the master did not forward it
     assert states(tmp_path / "r.mcap") == _direct_states(cfg)  # bit for bit
