@@ -1,9 +1,12 @@
 """``make faults``: the fault matrix, every row measured over several runs, at rest and under load.
 
-    .venv/bin/python -m bench.faults [--runs 5] [--conditions load1,hog] [--update-docs]
+    .venv/bin/python -m bench.faults [--runs 5] [--conditions load1,hog] [--all] [--update-docs]
 
-Runs the tests marked ``fault`` (``pytest -m fault``: real processes, real Zenoh, network
-namespaces where a link is cut) ``--runs`` times in each condition:
+Every row of the fault matrix is a test marked ``fault`` (real processes, real Zenoh, network
+namespaces where a link is cut); ``make test`` runs them all on every change. The rows whose
+figures depend on the load (detection and safing times, waits, what a backlog leaves) are also
+marked ``timing``: this runs those (``pytest -m "fault and timing"``; ``--all``: every fault
+row) ``--runs`` times in each condition:
 
 * ``load1``: nothing else on the machine but the test (load average about 1);
 * ``hog``: the same with a parallel CPU hog (one process spinning on a core for the whole run).
@@ -39,12 +42,12 @@ def _hog() -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-c", "while True: pass"])
 
 
-def run_once(figures: Path, extra: list[str]) -> tuple[dict[str, str], float]:
-    """One pass of ``pytest -m fault``: outcome per test id, wall time [s]."""
+def run_once(figures: Path, marks: str, extra: list[str]) -> tuple[dict[str, str], float]:
+    """One pass of ``pytest -m MARKS``: outcome per test id, wall time [s]."""
     junit = figures.with_suffix(".xml")
     env = dict(os.environ, RTHS_FAULT_FIGURES=str(figures))
     t0 = time.monotonic()
-    subprocess.run([sys.executable, "-m", "pytest", "-q", "-m", "fault", "-p", "no:cacheprovider",
+    subprocess.run([sys.executable, "-m", "pytest", "-q", "-m", marks, "-p", "no:cacheprovider",
                     f"--junitxml={junit}", *extra], cwd=ROOT, env=env,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wall = time.monotonic() - t0
@@ -119,6 +122,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--conditions", default="load1,hog",
                     help=f"comma-separated, of {', '.join(CONDITIONS)}")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "faults.json")
+    ap.add_argument("--all", action="store_true",
+                    help="every fault row, not only those marked timing")
     ap.add_argument("--update-docs", action="store_true",
                     help=f"rewrite the table between the markers in {DOC.relative_to(ROOT)}")
     ap.add_argument("pytest_args", nargs="*", help="extra pytest arguments (e.g. -k dead_node)")
@@ -128,7 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     if bad or a.runs < 1:
         ap.error(f"unknown condition {bad} (known: {', '.join(CONDITIONS)})" if bad
                  else "--runs must be >= 1")
-    results: dict = {"runs": a.runs, "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+    marks = "fault" if a.all else "fault and timing"
+    results: dict = {"runs": a.runs, "marks": marks, "started": time.strftime("%Y-%m-%d %H:%M:%S"),
                      "host_cpus": os.cpu_count(), "conditions": {}}
     with tempfile.TemporaryDirectory(prefix="rths-faults-") as tmp:
         for c in conds:
@@ -138,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 for i in range(a.runs):
                     figs = Path(tmp) / f"{c}-{i}.jsonl"
-                    outcomes, wall = run_once(figs, a.pytest_args)
+                    outcomes, wall = run_once(figs, marks, a.pytest_args)
                     for t, o in outcomes.items():
                         if o == "skipped":
                             continue
@@ -158,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
             results["conditions"][c] = {
                 "figures": [{"row": r, "name": n, **v} for (r, n), v in agg.items()],
                 "tests": dict(tests)}
-    text = table(results)
+    text = (f"`pytest -m \"{marks}\"`, {a.runs} runs per condition, "
+            f"{results['started']}, {results['host_cpus']} CPUs.\n\n" + table(results))
     print(text)
     a.out.write_text(json.dumps(results, indent=2))
     print(f"[faults] wrote {a.out}")

@@ -16,7 +16,8 @@ from rths.orchestrate import free_ports, with_loopback_ports
 from rths_core.config import load_config
 from rths_master.status_watch import StatusWatch
 
-pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
+# a row of the fault matrix (make faults); timing: its figures repeated at rest and under load
+pytestmark = [pytest.mark.fault, pytest.mark.timing]
 
 
 @pytest.mark.parametrize("pace", ["afap", "realtime"])

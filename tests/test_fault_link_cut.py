@@ -27,7 +27,7 @@ from fault_nodes import REALTIME_SETS, Nodes
 
 from rths_core.config import load_config
 
-pytestmark = [pytest.mark.fault, pytest.mark.skipif(
+pytestmark = [pytest.mark.fault, pytest.mark.timing, pytest.mark.skipif(
     os.geteuid() != 0 or shutil.which("ip") is None,
     reason="network namespaces need root and iproute2 (ip)")]
 

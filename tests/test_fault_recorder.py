@@ -51,6 +51,7 @@ def cfg_for(tmp: Path, name: str):
     return load_config(None, ["run.duration_s=20", f"run.out_dir='{tmp}'", f"run.name='{name}'"])
 
 
+@pytest.mark.timing
 def test_killed_recorder_aborts_the_test(tmp_path, figure):
     result: dict = {}
     th = threading.Thread(target=lambda: result.update(out=run_distributed(
@@ -146,6 +147,7 @@ def _state_seqs(mcap: Path) -> list[int]:
     return sorted(m.sequence for m in read_messages(mcap) if m.msg_type == "State")
 
 
+@pytest.mark.timing
 def test_recorder_held_near_the_end_loses_nothing(tmp_path, figure):
     """The recorder stopped (SIGSTOP) for 1 s from just after the start of a 2 s afap run: the
     master finishes meanwhile (or is held by the back-pressure), waits for the receipt, and the
@@ -251,8 +253,9 @@ def test_forged_end_on_the_state_key_closes_nothing(tmp_path, figure):
 
 
 def test_two_runs_with_the_same_out_exactly_one_records(tmp_path, figure):
-    """Two ``rths run --out same.mcap`` 0.5 s apart: one succeeds with a complete file, the
-    other fails at once with a clear error; the first's recording is intact."""
+    """Two ``rths run --out same.mcap`` 0.5 s apart: exactly one records (whichever claims
+    the file first: each spends seconds importing before it gets there), its file complete;
+    the other fails with a clear error and starts no node."""
     from rths_cli_helpers import env
 
     out = tmp_path / "same.mcap"
@@ -265,10 +268,14 @@ def test_two_runs_with_the_same_out_exactly_one_records(tmp_path, figure):
     b = subprocess.run(cmd, env=env(), capture_output=True, text=True, timeout=120)
     b_s = time.monotonic() - t0
     a_out, a_err = a.communicate(timeout=120)
-    assert a.returncode == 0, a_err
-    assert b.returncode != 0 and "same.mcap: exists; refusing to overwrite" in b.stderr
-    print(f"second run refused after {b_s:.2f} s: {b.stderr.strip().splitlines()[-1]}")
-    figure("two rths run --out same.mcap", "second refused after", b_s * 1e3)
+    codes = sorted([a.returncode, b.returncode])
+    assert codes[0] == 0 and codes[1] != 0, (a_err, b.stderr)  # exactly one succeeded
+    refused = b.stderr if b.returncode else a_err
+    assert "same.mcap: exists; refusing to overwrite" in refused, refused
+    print(f"{'second' if b.returncode else 'first'} run refused: "
+          f"{refused.strip().splitlines()[-1]} (the second took {b_s:.2f} s)")
+    if b.returncode:
+        figure("two rths run --out same.mcap", "second refused after", b_s * 1e3)
     from recordings.info import run_info
     d = run_info(out)
     assert d["status"] == "completed" and d["steps"] == 2000

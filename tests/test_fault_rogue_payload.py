@@ -24,7 +24,8 @@ from rths_core.config import load_config
 
 SEQ_MAX = 2**63 - 1
 
-pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
+# a row of the fault matrix (make faults); timing: its figures repeated at rest and under load
+pytestmark = [pytest.mark.fault, pytest.mark.timing]
 
 
 def test_rogue_payloads_change_nothing(tmp_path, figure):

@@ -29,7 +29,8 @@ DT_S = 0.01
 LATE_SEQ = 100
 DELAY_S = 1.5 * DT_S  # > fresh_steps (1) dt late; the next target (sent dt later) is fresh
 
-pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
+# a row of the fault matrix (make faults); timing: its figures repeated at rest and under load
+pytestmark = [pytest.mark.fault, pytest.mark.timing]
 
 
 class _LateChannel:

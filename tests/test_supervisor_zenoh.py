@@ -22,7 +22,8 @@ from rths_master.status_watch import StatusWatch
 
 SLAVES = ("actuator", "table")
 
-pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
+# a row of the fault matrix (make faults); timing: its figures repeated at rest and under load
+pytestmark = [pytest.mark.fault, pytest.mark.timing]
 
 
 class Nodes:

@@ -88,6 +88,7 @@ def test_too_many_misses_abort_the_test_by_policy(tmp_path):
     assert "plant fault: lab controller at udp/127.0.0.1" in log
 
 
+@pytest.mark.timing
 @pytest.mark.fault
 def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path, figure):
     # realtime, the lab's case: the UDP wait is the default half inner step (1 ms); the

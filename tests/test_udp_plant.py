@@ -213,6 +213,7 @@ def test_udp_step_keeps_no_memory(tmp_path):
         stop_controller(proc, stats)
 
 
+@pytest.mark.timing
 @pytest.mark.fault
 @pytest.mark.parametrize("site, loop_cls", [("actuator", ActuatorLoop), ("table", TableLoop)])
 def test_safe_ramp_with_sensor_noise_ends_within_its_bound(tmp_path, site, loop_cls, figure):
