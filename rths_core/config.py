@@ -390,6 +390,9 @@ class TimingConfig(_Frozen):
     max_consecutive_misses: int = Field(
         250, ge=1, description="abort after N deadline misses of a site in a row (250: 0.5 s "
         "at 2 ms, measured to ride out a shared 2-core VM's stalls; docs/faults.md)")
+    # always "hold" (a missed step holds the last feedback); kept so that the configs stored in
+    # older recordings still load (replay, report)
+    miss_policy: Literal["hold"] = "hold"
     afap_timeout_s: float = Field(5.0, gt=0, le=3600,
                                   description="afap: a slave silent this long aborts [s]")
     handshake_timeout_s: float = Field(30.0, gt=0, le=3600,
