@@ -549,8 +549,13 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+_HARD_EXIT = False  # set for `rths node`: see the end of this module
+
+
 def main(argv: list[str] | None = None) -> int:
+    global _HARD_EXIT
     args = build_parser().parse_args(argv)
+    _HARD_EXIT = args.cmd == "node"
     try:
         return args.fn(args)
     except ConfigError as exc:
@@ -583,4 +588,13 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    rc = main()
+    if _HARD_EXIT:
+        # a node process: its Zenoh session is closed and its files are written and synced by
+        # now; skip the interpreter's finalization, where a node was seen (rarely) to die of
+        # SIGABRT from the transport's threads after a clean end (exit -6 instead of its code)
+        import os
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)
+    sys.exit(rc)
