@@ -86,14 +86,13 @@ def test_killed_recorder_aborts_the_test(tmp_path, figure):
     assert seqs == list(range(1, len(seqs) + 1)) and 0 < len(seqs) <= s["steps"]
 
 
-@pytest.fixture
-def tiny_disk(tmp_path):
-    """A 512 KiB tmpfs (root only), unmounted afterwards."""
-    d = tmp_path / "tiny"
+def _tmpfs(d: Path, size: str):
+    """A tmpfs of ``size`` (mount's syntax) mounted on the new folder ``d`` (root only),
+    unmounted afterwards; skips where it cannot be mounted."""
     d.mkdir()
     if os.geteuid() != 0 or shutil.which("mount") is None:
         pytest.skip("mounting a tmpfs needs root")
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(d)],
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(d)],
                        capture_output=True, text=True)
     if r.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
@@ -101,6 +100,12 @@ def tiny_disk(tmp_path):
         yield d
     finally:
         subprocess.run(["umount", "-l", str(d)], capture_output=True)
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 512 KiB tmpfs."""
+    yield from _tmpfs(tmp_path / "tiny", "512k")
 
 
 def test_full_disk_aborts_the_test(tmp_path, tiny_disk, figure):
@@ -284,19 +289,8 @@ def test_two_runs_with_the_same_out_exactly_one_records(tmp_path, figure):
 
 @pytest.fixture
 def small_disk(tmp_path):
-    """A 2 MiB tmpfs (root only), unmounted afterwards."""
-    d = tmp_path / "small"
-    d.mkdir()
-    if os.geteuid() != 0 or shutil.which("mount") is None:
-        pytest.skip("mounting a tmpfs needs root")
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(d)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    try:
-        yield d
-    finally:
-        subprocess.run(["umount", "-l", str(d)], capture_output=True)
+    """A 2 MiB tmpfs."""
+    yield from _tmpfs(tmp_path / "small", "2m")
 
 
 def test_disk_full_at_the_end_is_not_completed(tmp_path, small_disk, figure):
