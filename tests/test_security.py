@@ -356,10 +356,18 @@ def _state_times(path):
 
 
 def _during_run(rogues, name, s):
-    """The rogue was connected before the first step and still forging after the last."""
+    """The rogue was connected before the first step and kept forging until the last.
+
+    Its rounds of forgeries cover the run: no gap between the first step, the rounds and the
+    last step longer than the rogue's pause plus 0.5 s (one 10 MB put may take that long)."""
     t = _state_times(s["recording"]["path"])
     assert name in rogues.connected_ns, (name, rogues.max_peers, rogues.puts)
-    assert rogues.connected_ns[name] < t[0] and rogues.last_put_ns > t[-1], name
+    assert rogues.connected_ns[name] < t[0], name
+    during = [p for p in rogues.put_ns if t[0] < p < t[-1]]
+    assert during, (name, len(rogues.put_ns))  # forging while the steps ran
+    marks = [t[0], *during, t[-1]]
+    gap_s = max(b - a for a, b in zip(marks, marks[1:])) / 1e9
+    assert gap_s <= rogues.interval_s + 0.5, (name, gap_s, len(rogues.put_ns))
 
 
 def _states(path):
@@ -384,7 +392,9 @@ class Rogues(threading.Thread):
         self.ready = threading.Event()
         self.started_ns = 0
         self.last_put_ns = 0
+        self.put_ns: list[int] = []  # when each round of forgeries was out
         self.puts = 0
+        self.interval_s = 0.2 if big else 0.02
 
     def run(self) -> None:
         r = f"rths/{self.run_id}"
@@ -422,7 +432,8 @@ class Rogues(threading.Thread):
                         s.put(f"{r}/table/target", encode_control(seq, 1, "abort", "forged"))
                     self.puts += 1
                 self.last_put_ns = time.time_ns()
-                self.stop.wait(0.2 if self.big else 0.02)
+                self.put_ns.append(self.last_put_ns)
+                self.stop.wait(self.interval_s)
         finally:
             for t, _ in ts.values():
                 t.close()
