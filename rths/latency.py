@@ -94,6 +94,110 @@ class PingResult:
     reason: str
 
 
+class _Pongs:
+    """Arrival and slave times of every pong, per responder (index = seq), preallocated."""
+
+    def __init__(self, expect: int, n: int) -> None:
+        self.expect, self.n = expect, n
+        self.names: dict[str, int] = {}
+        self.extra: list[str] = []
+        self.t_rx = np.full((expect, n), -1, dtype=np.int64)  # master receive time t4
+        self.t_sl = np.zeros((2, expect, n), dtype=np.int64)  # responder's t2, t3
+
+    def receive(self, chan) -> None:
+        """Stamp pongs until the channel closes (runs in its own thread)."""
+        from protocol.transport import TransportClosed
+
+        now = time.time_ns
+        while True:
+            try:
+                rx = chan.recv()
+            except TransportClosed:
+                return
+            t4 = now()
+            if len(rx.payload) >= _PONG.size:
+                self._stamp(rx.key.split("/")[2], rx.payload, t4)
+
+    def _stamp(self, name: str, payload: bytes, t4: int) -> None:
+        i = self.names.get(name)
+        if i is None:
+            if len(self.names) >= self.expect:
+                if name not in self.extra:
+                    self.extra.append(name)
+                return
+            i = self.names[name] = len(self.names)
+        seq, _t1, t2, t3 = _PONG.unpack_from(payload)
+        if 0 <= seq < self.n:
+            self.t_rx[i, seq] = t4
+            self.t_sl[0, i, seq] = t2
+            self.t_sl[1, i, seq] = t3
+
+
+def _discover(pub, pongs: _Pongs, pad: bytes, wait_s: float) -> bool:
+    """Warm-up pings until ``pongs.expect`` responders answered (False after ``wait_s``)."""
+    t_end = time.monotonic() + wait_s
+    while len(pongs.names) < pongs.expect:
+        if time.monotonic() > t_end:
+            return False
+        pub.put(_PING.pack(_WARMUP, time.time_ns()) + pad)
+        time.sleep(0.02)
+    return True
+
+
+def _paced_pings(put, t_tx: np.ndarray, dt_ns: int, pad: bytes, spin_s: float) -> None:
+    """One ping per absolute tick (sleep, then spin the last ``spin_s``), GC off meanwhile."""
+    now, mono, sleep = time.time_ns, time.monotonic_ns, time.sleep
+    spin_ns = int(spin_s * 1e9)
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        t_tick = mono()
+        for seq in range(t_tx.size):
+            t1 = now()
+            t_tx[seq] = t1
+            put(_PING.pack(seq, t1) + pad)
+            t_tick += dt_ns
+            t_m = mono()
+            if t_m - t_tick > dt_ns:
+                t_tick = t_m  # re-anchor after an overrun, as the master does
+            rem = t_tick - mono()
+            if rem > spin_ns:
+                sleep((rem - spin_ns) * 1e-9)
+            while mono() < t_tick:
+                pass
+    finally:
+        gc.enable()
+        gc.unfreeze()
+
+
+def _result(pongs: _Pongs, t_tx: np.ndarray, rate_hz: float, dt_ns: int, budget_ms: float,
+            max_miss_rate: float) -> PingResult:
+    """Per responder: RTT, one-way estimates, clock offset, losses and misses; the verdict."""
+    from protocol.clock import exchange_stats
+
+    n = t_tx.size
+    per: dict[str, dict] = {}
+    worst = 0.0
+    for name, i in sorted(pongs.names.items(), key=lambda kv: kv[1]):
+        t_rx = pongs.t_rx[i]
+        got = t_rx >= 0
+        rtt = (t_rx - t_tx) * 1e-6
+        miss = int((~got).sum() + (rtt[got] > budget_ms).sum())
+        s = exchange_stats(t_tx[got], pongs.t_sl[0, i][got], pongs.t_sl[1, i][got], t_rx[got])
+        s |= {"lost": int((~got).sum()), "misses": miss, "miss_rate": miss / n,
+              "rtt_jitter_ms": float(np.std(rtt[got])) if got.any() else 0.0}
+        per[name] = s
+        worst = max(worst, miss / n)
+    send_jitter = float(np.std(np.diff(t_tx) * 1e-6 - dt_ns * 1e-6)) if n > 2 else 0.0
+    ok = worst <= max_miss_rate
+    reason = (f"worst miss rate {worst * 100:.3f} % {'<=' if ok else '>'} "
+              f"{max_miss_rate * 100:.3f} % allowed (budget {budget_ms:.3f} ms)")
+    if pongs.extra:
+        reason += f"; ignored unexpected responders {', '.join(pongs.extra)}"
+    return PingResult(rate_hz, n, budget_ms, per, send_jitter, ok, reason)
+
+
 def ping(connect: list[str], listen: list[str], *, rate_hz: float = 500.0,
          duration_s: float = 10.0, budget_ms: float | None = None, expect: int = 1,
          max_miss_rate: float = 0.005, spin_s: float = 0.0002,
@@ -104,108 +208,32 @@ def ping(connect: list[str], listen: list[str], *, rate_hz: float = 500.0,
     the pacing thread only sends, so a lost or late pong never stalls the schedule. A ping
     counts as a miss for a responder when its pong is missing or its RTT exceeds the budget.
     """
-    from protocol.clock import exchange_stats
-    from protocol.transport import TransportClosed
     from protocol.zenoh_transport import ZenohTransport
 
     dt_ns = int(round(1e9 / rate_hz))
     budget_ms = budget_ms if budget_ms is not None else 0.85 * dt_ns * 1e-6
-    n = max(1, int(duration_s * rate_hz))
-    names: dict[str, int] = {}
-    t_rx = np.full((expect, n), -1, dtype=np.int64)
-    t_sl = np.zeros((2, expect, n), dtype=np.int64)
-    t_tx = np.zeros(n, dtype=np.int64)
-    extra: list[str] = []
+    pongs = _Pongs(expect, max(1, int(duration_s * rate_hz)))
+    t_tx = np.zeros(pongs.n, dtype=np.int64)
+    pad = bytes(PING_SIZE - _PING.size)
     with ZenohTransport(listen, connect) as t:
         chan = t.subscribe(PONG_EXPR, capacity=4096)
         pub = t.publisher(PING_KEY, block=True)
-
-        def receive() -> None:
-            now = time.time_ns
-            while True:
-                try:
-                    rx = chan.recv()
-                except TransportClosed:
-                    return
-                t4 = now()
-                if len(rx.payload) < _PONG.size:
-                    continue
-                name = rx.key.split("/")[2]
-                i = names.get(name)
-                if i is None:
-                    if len(names) >= expect:
-                        if name not in extra:
-                            extra.append(name)
-                        continue
-                    i = names[name] = len(names)
-                seq, _t1, t2, t3 = _PONG.unpack_from(rx.payload)
-                if 0 <= seq < n:
-                    t_rx[i, seq] = t4
-                    t_sl[0, i, seq] = t2
-                    t_sl[1, i, seq] = t3
-
-        rx_thread = threading.Thread(target=receive, name="latency-rx", daemon=True)
+        rx_thread = threading.Thread(target=pongs.receive, args=(chan,), name="latency-rx",
+                                     daemon=True)
         rx_thread.start()
-        pad = bytes(PING_SIZE - _PING.size)
-        t_end = time.monotonic() + wait_s
-        while len(names) < expect:  # discover the responders
-            if time.monotonic() > t_end:
-                chan.close()
-                found = ", ".join(sorted(names)) or "none"
-                return PingResult(rate_hz, 0, budget_ms, {}, 0.0, False,
-                                  f"{len(names)} of {expect} responders answered within "
-                                  f"{wait_s:.0f} s ({found}); is `rths latency --serve` running "
-                                  f"there and are the endpoints {connect} reachable?")
-            pub.put(_PING.pack(_WARMUP, time.time_ns()) + pad)
-            time.sleep(0.02)
+        if not _discover(pub, pongs, pad, wait_s):
+            chan.close()
+            found = ", ".join(sorted(pongs.names)) or "none"
+            return PingResult(rate_hz, 0, budget_ms, {}, 0.0, False,
+                              f"{len(pongs.names)} of {expect} responders answered within "
+                              f"{wait_s:.0f} s ({found}); is `rths latency --serve` running "
+                              f"there and are the endpoints {connect} reachable?")
         time.sleep(0.2)
-        put = pub.put
-        now = time.time_ns
-        mono = time.monotonic_ns
-        sleep = time.sleep
-        spin_ns = int(spin_s * 1e9)
-        gc.collect()
-        gc.freeze()
-        gc.disable()
-        try:
-            t_tick = mono()
-            for seq in range(n):
-                t1 = now()
-                t_tx[seq] = t1
-                put(_PING.pack(seq, t1) + pad)
-                t_tick += dt_ns
-                t_m = mono()
-                if t_m - t_tick > dt_ns:
-                    t_tick = t_m  # re-anchor after an overrun, as the master does
-                rem = t_tick - mono()
-                if rem > spin_ns:
-                    sleep((rem - spin_ns) * 1e-9)
-                while mono() < t_tick:
-                    pass
-        finally:
-            gc.enable()
-            gc.unfreeze()
+        _paced_pings(pub.put, t_tx, dt_ns, pad, spin_s)
         time.sleep(max(0.2, 3 * budget_ms * 1e-3))  # let the last pongs arrive
         chan.close()
         rx_thread.join(2)
-    per: dict[str, dict] = {}
-    worst = 0.0
-    for name, i in sorted(names.items(), key=lambda kv: kv[1]):
-        got = t_rx[i] >= 0
-        rtt = (t_rx[i] - t_tx) * 1e-6
-        miss = int((~got).sum() + (rtt[got] > budget_ms).sum())
-        s = exchange_stats(t_tx[got], t_sl[0, i][got], t_sl[1, i][got], t_rx[i][got])
-        s |= {"lost": int((~got).sum()), "misses": miss, "miss_rate": miss / n,
-              "rtt_jitter_ms": float(np.std(rtt[got])) if got.any() else 0.0}
-        per[name] = s
-        worst = max(worst, miss / n)
-    send_jitter = float(np.std(np.diff(t_tx) * 1e-6 - dt_ns * 1e-6)) if n > 2 else 0.0
-    ok = worst <= max_miss_rate
-    reason = (f"worst miss rate {worst * 100:.3f} % {'<=' if ok else '>'} "
-              f"{max_miss_rate * 100:.3f} % allowed (budget {budget_ms:.3f} ms)")
-    if extra:
-        reason += f"; ignored unexpected responders {', '.join(extra)}"
-    return PingResult(rate_hz, n, budget_ms, per, send_jitter, ok, reason)
+    return _result(pongs, t_tx, rate_hz, dt_ns, budget_ms, max_miss_rate)
 
 
 def format_result(r: PingResult) -> str:
