@@ -300,7 +300,44 @@ def recover(src: Path | str, dst: Path | str) -> RecoverReport:
             return _recover(buf, size, src, dst)
 
 
+_PARSED_ALONE = (Opcode.METADATA, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.HEADER,
+                 Opcode.ATTACHMENT, Opcode.MESSAGE)
+
+
+def _records_at(buf: mmap.mmap, pos: int, end: int, size: int) -> list:
+    """The records of the top-level record at ``pos`` (``_Damage`` if it cannot be read).
+
+    Indexes, statistics, data end and user records give none: the writer rebuilds them."""
+    opcode = buf[pos]
+    if opcode not in _KNOWN_OPCODES and opcode < 0x80:
+        raise _Damage(f"invalid opcode {opcode:#04x} at offset {pos}")
+    if end > size:
+        raise _Damage("record runs past the end of the file")
+    body = buf[pos + 9 : end]
+    if opcode == Opcode.CHUNK:
+        return _decode_chunk(body)
+    return [_parse_exact(opcode, body)] if opcode in _PARSED_ALONE else []
+
+
+def _copy(salvage: _Salvage, records: list, chunk: bool) -> None:
+    """Into the output: a chunk's records, or one top-level record (metadata, attachment...)."""
+    if chunk:
+        salvage.records(records)
+        return
+    for r in records:
+        if isinstance(r, Metadata):
+            salvage.writer.add_metadata(r.name, r.metadata)
+            salvage.metadata += 1
+        elif isinstance(r, Attachment):
+            salvage.writer.add_attachment(r.create_time, r.log_time, r.name, r.media_type,
+                                          r.data)
+            salvage.attachments += 1
+        else:
+            salvage.records([r])
+
+
 def _recover(buf: mmap.mmap, size: int, src: Path, dst: Path) -> RecoverReport:
+    """Scan the records from the magic on: copy every readable one, resync after damage."""
     chunks_ok = chunks_bad = skipped = 0
     footer_seen = False
     profile = ""
@@ -309,39 +346,18 @@ def _recover(buf: mmap.mmap, size: int, src: Path, dst: Path) -> RecoverReport:
         writer = Writer(out, chunk_size=_OUT_CHUNK_SIZE, compression=CompressionType.ZSTD)
         salvage = _Salvage(writer)
         started = False
-        while pos < size:
-            if pos + 9 > size:
-                break  # cut inside a record header
+        while pos + 9 <= size:  # else: cut inside a record header
             opcode = buf[pos]
-            length = int.from_bytes(buf[pos + 1 : pos + 9], "little")
-            end = pos + 9 + length
+            end = pos + 9 + int.from_bytes(buf[pos + 1 : pos + 9], "little")
             if opcode == Opcode.FOOTER and end <= size:
                 # Complete only with the closing magic after the footer.
                 footer_seen = bytes(buf[end : end + len(MCAP_MAGIC)]) == MCAP_MAGIC
                 bytes_read = end
                 break
             try:
-                if opcode not in _KNOWN_OPCODES and opcode < 0x80:
-                    raise _Damage(f"invalid opcode {opcode:#04x} at offset {pos}")
-                if end > size:
-                    raise _Damage("record runs past the end of the file")
-                body = buf[pos + 9 : end]
-                if opcode == Opcode.CHUNK:
-                    records = _decode_chunk(body)
-                elif opcode in (
-                    Opcode.METADATA,
-                    Opcode.SCHEMA,
-                    Opcode.CHANNEL,
-                    Opcode.HEADER,
-                    Opcode.ATTACHMENT,
-                    Opcode.MESSAGE,
-                ):
-                    records = [_parse_exact(opcode, body)]
-                else:
-                    records = []  # indexes, statistics, data end, user records: rebuilt
+                records = _records_at(buf, pos, end, size)
             except _Damage:
-                if opcode == Opcode.CHUNK:
-                    chunks_bad += 1
+                chunks_bad += opcode == Opcode.CHUNK
                 nxt = _resync(buf, pos + 1, size)
                 if nxt is None:
                     break  # nothing decodable after the damage: treat as the end
@@ -354,21 +370,8 @@ def _recover(buf: mmap.mmap, size: int, src: Path, dst: Path) -> RecoverReport:
                     profile = records[0].profile
                 writer.start(profile=profile, library=LIBRARY)
                 started = True
-            if opcode == Opcode.CHUNK:
-                chunks_ok += 1
-                salvage.records(records)
-            else:
-                for r in records:
-                    if isinstance(r, Metadata):
-                        writer.add_metadata(r.name, r.metadata)
-                        salvage.metadata += 1
-                    elif isinstance(r, Attachment):
-                        writer.add_attachment(
-                            r.create_time, r.log_time, r.name, r.media_type, r.data
-                        )
-                        salvage.attachments += 1
-                    else:
-                        salvage.records([r])
+            chunks_ok += opcode == Opcode.CHUNK
+            _copy(salvage, records, opcode == Opcode.CHUNK)
             pos = bytes_read = end
         if not started:
             writer.start(profile=profile, library=LIBRARY)
