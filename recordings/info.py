@@ -45,18 +45,11 @@ def _control(payload: bytes, encoding: str) -> tuple[str, str] | None:
         return None
 
 
-def run_info(path: Path | str) -> dict[str, Any]:
-    """Everything ``rths info`` shows, as a JSON-ready dict (keys documented in the README)."""
-    path = Path(path)
-    rec = info(path)
-    meta = read_metadata(path)
-    cfg = json.loads(meta.get("config", {}).get("json", "{}"))
-    run = meta.get("run", {})
-    dt_s = float(run.get("dt_s") or cfg.get("run", {}).get("dt_s", 0.0) or 0.0)
-    encodings = {t.topic: t.message_encoding for t in rec.topics.values()}
+def _scan(path: Path, encodings: dict[str, str]) -> tuple[dict, str, str, str]:
+    """Per (topic, type): count, first/last log time, step seqs; the master's last control
+    (``end`` or ``abort`` with its reason); the run id of the first topic."""
     per: dict[tuple[str, str], dict[str, Any]] = {}
-    status, reason, run_id = "incomplete", "", run.get("run_id", "")
-    last_control = ""
+    last_control = reason = run_id = ""
     for m in read_messages(path):
         c = per.setdefault((m.topic, m.msg_type), {"count": 0, "first_log_ns": m.log_time_ns,
                                                     "seqs": set()})
@@ -71,7 +64,12 @@ def run_info(path: Path | str) -> dict[str, Any]:
             elif ctl and ctl[0] == "abort":
                 last_control, reason = "abort", ctl[1]
         run_id = run_id or stream_of(m.topic)[0]
-    wall_s = rec.duration_s
+    return per, last_control, reason, run_id
+
+
+def _channels(per: dict[tuple[str, str], dict[str, Any]], encodings: dict[str, str],
+              wall_s: float) -> list[dict]:
+    """One row per (topic, type), with first/last seq and the gaps (``lost``) of step types."""
     channels = []
     for (topic, msg_type), c in sorted(per.items()):
         seqs = c.pop("seqs")
@@ -82,6 +80,22 @@ def run_info(path: Path | str) -> dict[str, Any]:
             row.update(first_seq=min(seqs), last_seq=max(seqs),
                        lost=max(seqs) - min(seqs) + 1 - len(seqs))
         channels.append(row)
+    return channels
+
+
+def run_info(path: Path | str) -> dict[str, Any]:
+    """Everything ``rths info`` shows, as a JSON-ready dict (keys documented in the README)."""
+    path = Path(path)
+    rec = info(path)
+    meta = read_metadata(path)
+    cfg = json.loads(meta.get("config", {}).get("json", "{}"))
+    run = meta.get("run", {})
+    dt_s = float(run.get("dt_s") or cfg.get("run", {}).get("dt_s", 0.0) or 0.0)
+    encodings = {t.topic: t.message_encoding for t in rec.topics.values()}
+    per, last_control, reason, first_run = _scan(path, encodings)
+    run_id = run.get("run_id", "") or first_run
+    wall_s = rec.duration_s
+    channels = _channels(per, encodings, wall_s)
     state = [ch for ch in channels if ch["stream"] == "master/state" and "last_seq" in ch]
     steps = state[0]["last_seq"] if state else 0
     sites = json.loads(run["sites"]) if "sites" in run else {
