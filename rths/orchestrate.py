@@ -131,10 +131,171 @@ def with_run_certs(cfg: Config) -> tuple[Config, Path]:
         raise
 
 
-def _node_cmd(role: str, cfg_path: Path, run_id: str, *extra: str) -> list[str]:
-    """One node of one test (``--once``: it ends with the test, as ``rths run`` expects)."""
-    return [sys.executable, "-m", "rths.cli", "node", role, str(cfg_path), "--run-id", run_id,
-            "--once", *extra]
+RTHS_CLI = [sys.executable, "-m", "rths.cli"]  # the ``rths`` command of this interpreter
+
+
+def node_command(role: str, cfg_path: Path, run_id: str, *extra: str) -> list[str]:
+    """The command line of one node (``role``: master, recorder or a site) of one test
+    ``run_id`` with the config file ``cfg_path``; ``--once``: it ends with the test, as
+    ``rths run`` expects. ``extra``: more ``rths node`` options."""
+    return [*RTHS_CLI, "node", role, str(cfg_path), "--run-id", run_id, "--once", *extra]
+
+
+class NodeProcs:
+    """Named child processes of one test (nodes, controller emulators, a router, ...), each
+    writing its stdout and stderr to ``<log_dir>/<name>.log``, except the stdout of one started
+    with ``progress=True``: a pipe of the master's ``--progress jsonl`` lines, read by
+    ``progress``/``wait_step``/``wait_end``. ``group``: all in one process group (led by the
+    first), signalled together, as ``rths run`` does. ``env``: their environment (default this
+    process's, unbuffered). ``close()`` (or leaving a ``with``) stops whatever is left: SIGTERM,
+    SIGKILL after ``grace_s``, and closes the logs: a test that failed half-way leaves no
+    process behind."""
+
+    def __init__(self, log_dir: Path, *, env: dict[str, str] | None = None,
+                 group: bool = False, grace_s: float = 10.0) -> None:
+        self.log_dir = Path(log_dir)
+        self.env = dict(os.environ if env is None else env, PYTHONUNBUFFERED="1")
+        self.group = group
+        self.grace_s = grace_s
+        self.procs: dict[str, subprocess.Popen] = {}
+        self._files: list = []
+
+    def start(self, name: str, cmd: list[str], *, netns: str | None = None,
+              progress: bool = False, cwd: Path | None = None) -> subprocess.Popen:
+        """Start ``cmd`` as ``name`` (``netns``: inside that network namespace, ``ip netns
+        exec``; ``cwd``: its working folder). A name may be used again once its process
+        has ended (its log starts anew)."""
+        if name in self.procs and self.procs[name].poll() is None:
+            raise ValueError(f"a process named {name!r} is still running")
+        log = open(self.log_dir / f"{name}.log", "w")  # noqa: SIM115
+        self._files.append(log)
+        if netns:
+            cmd = ["ip", "netns", "exec", netns, *cmd]
+        # one process group for the test's processes (led by the first): signalled together
+        group = (next(iter(self.procs.values())).pid if self.procs else 0) if self.group \
+            else None
+        p = subprocess.Popen(cmd, env=self.env, cwd=cwd, text=True,
+                             stdout=subprocess.PIPE if progress else log, stderr=log,
+                             process_group=group)
+        self.procs[name] = p
+        return p
+
+    def start_node(self, role: str, cfg_path: Path, run_id: str, *extra: str,
+                   netns: str | None = None, progress: bool = False) -> subprocess.Popen:
+        """Start the node ``role`` of the test ``run_id`` (``node_command``)."""
+        return self.start(role, node_command(role, cfg_path, run_id, *extra), netns=netns,
+                          progress=progress)
+
+    def __getitem__(self, name: str) -> subprocess.Popen:
+        return self.procs[name]
+
+    def log(self, name: str) -> str:
+        """What ``name`` wrote so far (its log file)."""
+        try:
+            return (self.log_dir / f"{name}.log").read_text()
+        except OSError:
+            return "(no log)"
+
+    def progress(self, name: str = "master"):
+        """The progress lines (dicts) of ``name`` as they come, until it closes its stdout."""
+        out = self.procs[name].stdout
+        if out is None:
+            raise ValueError(f"{name} was not started with progress=True")
+        for line in out:
+            try:
+                yield json.loads(line)
+            except json.JSONDecodeError:
+                continue
+
+    def wait_step(self, step: int, name: str = "master") -> dict:
+        """Block until the progress of ``name`` reaches ``step``; returns that line. Raises
+        ``RuntimeError`` (with the end of its log) if it ends before."""
+        for d in self.progress(name):
+            if d.get("step", 0) >= step:
+                return d
+        raise RuntimeError(f"{name} ended before step {step}: {self.log(name)[-3000:]}")
+
+    def wait_end(self, name: str = "master", timeout_s: float = 60.0) -> int:
+        """Its exit code, reading (and dropping) its progress lines until it exits."""
+        if self.procs[name].stdout is not None:
+            for _ in self.procs[name].stdout:  # keep the pipe drained until it exits
+                pass
+        return self.wait(name, timeout_s)
+
+    def wait(self, name: str, timeout_s: float) -> int:
+        """The exit code of ``name``; ``TimeoutError`` (with its log) if it runs longer."""
+        try:
+            return self.procs[name].wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            raise TimeoutError(f"{name} still running after {timeout_s} s: "
+                               f"{self.log(name)[-3000:]}") from None
+
+    def terminate(self, name: str, timeout_s: float = 10.0, sig: int = signal.SIGTERM) -> int:
+        """Send ``sig`` to ``name``; its exit code."""
+        self.procs[name].send_signal(sig)
+        return self.wait(name, timeout_s)
+
+    def exit_codes(self) -> dict[str, int | None]:
+        """name -> exit code (None: still running)."""
+        return {n: p.poll() for n, p in self.procs.items()}
+
+    def stop(self) -> None:
+        """SIGTERM what still runs, SIGKILL what is left after ``grace_s``; reaps them all."""
+        stop_children(list(self.procs.values()), self.grace_s)
+
+    def close(self) -> None:
+        """``stop``, then close the log files and pipes."""
+        try:
+            self.stop()
+        finally:
+            for p in self.procs.values():
+                if p.stdout is not None:
+                    p.stdout.close()
+            for f in self._files:
+                f.close()
+
+    def __enter__(self) -> NodeProcs:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class Observer:
+    """This process's own Zenoh session in a test: it listens on ``listen`` (default a free
+    loopback port), connects to every endpoint of ``connect`` (multicast scouting off) and
+    watches the nodes' Status of ``run_id`` (``watch``: a ``StatusWatch``). To see every
+    message from a node's start, name ``listen`` in the config's endpoints (every node then
+    connects to it)."""
+
+    def __init__(self, connect: list[str], run_id: str, listen: str | None = None) -> None:
+        from protocol.zenoh_transport import ZenohTransport
+        from rths_master.status_watch import StatusWatch
+        self.z = ZenohTransport([listen or f"tcp/127.0.0.1:{free_ports(1)[0]}"], list(connect))
+        try:
+            self.watch = StatusWatch(self.z, run_id)
+        except BaseException:
+            self.z.close()
+            raise
+
+    def wait_peers(self, n: int, timeout_s: float = 10.0) -> int:
+        """Wait until connected to ``n`` peers (or ``timeout_s``); how many it is."""
+        t_end = time.monotonic() + timeout_s
+        while (k := len(self.z.session.info.peers_zid())) < n and time.monotonic() < t_end:
+            time.sleep(0.01)
+        return k
+
+    def close(self) -> None:
+        try:
+            self.watch.close()
+        finally:
+            self.z.close()
+
+    def __enter__(self) -> Observer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 class Progress:
@@ -231,26 +392,17 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
     env = dict(os.environ)
     env["PYTHONUNBUFFERED"] = "1"
     env[PARENT_ENV] = str(os.getpid())
-    procs: dict[str, subprocess.Popen] = {}
-    logs = {}
+    nodes = NodeProcs(paths.logs, env=env, group=True)
 
-    def spawn(role: str, cmd: list[str], stdout=None) -> None:
-        logs[role] = open(paths.logs / f"{role}.log", "w")  # noqa: SIM115
-        # one process group for the test's processes (led by the first): signalled together
-        group = next(iter(procs.values())).pid if procs else 0
-        procs[role] = subprocess.Popen(cmd, env=env, stdout=stdout or logs[role],
-                                       stderr=logs[role], text=True, process_group=group)
-
-    def start(role: str, *extra: str, stdout=None) -> None:
-        spawn(role, _node_cmd(role, paths.config, run_id, *extra,
-                              *(["--insecure"] if insecure else [])), stdout=stdout)
+    def start(role: str, *extra: str, progress: bool = False) -> None:
+        nodes.start_node(role, paths.config, run_id, *extra,
+                         *(["--insecure"] if insecure else []), progress=progress)
 
     try:
         for site, extra in emus.items():
             role = f"controller-{site}"
-            spawn(role, [sys.executable, "-m", "rths.cli", "controller-emulator", site,
-                         str(paths.config), "--stats", str(paths.run_dir / f"{role}.json"),
-                         *extra])
+            nodes.start(role, [*RTHS_CLI, "controller-emulator", site, str(paths.config),
+                               "--stats", str(paths.run_dir / f"{role}.json"), *extra])
         slave_pace = ["--pace", pace] if pace else []
         # the recording's metadata names the pace
         start("recorder", "--out", str(paths.mcap), "--stats", str(paths.recorder_stats),
@@ -260,18 +412,16 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
                   *(["--plant-stats", str(paths.run_dir / f"plant-{site}.json")]
                     if site in udp_sites(cfg) else []))
         start("master", "--summary", str(paths.summary), "--progress", "jsonl",
-              *slave_pace, stdout=subprocess.PIPE)
-        _follow(procs, ["recorder", *cfg.site_names()], n_steps, quiet, node_timeout_s)
+              *slave_pace, progress=True)
+        _follow(nodes.procs, ["recorder", *cfg.site_names()], n_steps, quiet, node_timeout_s)
     except BaseException:
         _drop_unstarted(paths.mcap)
         raise
     finally:
-        stop_children(list(procs.values()))  # stops the controllers; no-op for the rest
-        for f in logs.values():
-            f.close()
+        nodes.close()  # stops the controllers; no-op for the rest
         if run_certs is not None:
             shutil.rmtree(run_certs, ignore_errors=True)
-    result = _merge(paths, procs, run_id, cfg.recording.required)
+    result = _merge(paths, nodes.procs, run_id, cfg.recording.required)
     result["security"] = security
     if run_certs is not None:
         result["security_certs_s"] = certs_s  # time to make this run's CA and certificates

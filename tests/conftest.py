@@ -1,4 +1,5 @@
-"""Shared fixtures. ``figure``: a fault-matrix test reports what it measured (``make faults``)."""
+"""Shared fixtures. ``figure``: a fault-matrix test reports what it measured (``make faults``);
+``netns_hosts``: hosts as network namespaces (``harness.NetnsHosts``), deleted after the test."""
 
 from __future__ import annotations
 
@@ -31,3 +32,22 @@ def figure(request):
         return value
 
     return report
+
+
+@pytest.fixture
+def netns_hosts():
+    """``netns_hosts(tag, hub, *hosts, net=N)``: a ``harness.NetnsHosts`` (namespaces on a
+    bridge in the hub's, addresses ``10.N.<n>.i``); every one made is deleted after the test.
+    Skips where namespaces cannot be made (mark the test ``harness.needs_netns`` too)."""
+    from harness import NetnsHosts
+
+    made: list = []
+
+    def make(tag: str, *hosts: str, net: int):
+        h = NetnsHosts(tag, hosts, net)
+        made.append(h)
+        return h
+
+    yield make
+    for h in made:
+        h.close()

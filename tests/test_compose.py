@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from tools.node_procs import Procs, wait_for_file
+from harness import NodeProcs, wait_for_file
 
 yaml = pytest.importorskip("yaml")
 ROOT = Path(__file__).resolve().parent.parent
@@ -74,14 +74,10 @@ def test_compose_file_runs_natively(tmp_path):
     (tmp_path / "examples").symlink_to(ROOT / "examples")
     env_extra = {"PYTHONPATH": str(ROOT), **ENV}
     os.environ.update(env_extra)
-    p = Procs(tmp_path)
+    p = NodeProcs(tmp_path)
     try:
         def start(name: str) -> None:
-            cmd = native(svcs[name]["command"], names)
-            f = open(tmp_path / f"{name}.log", "w")  # noqa: SIM115
-            p._files.append(f)
-            p.procs[name] = subprocess.Popen(cmd, cwd=tmp_path, stdout=f,
-                                             stderr=subprocess.STDOUT)
+            p.start(name, native(svcs[name]["command"], names), cwd=tmp_path)
 
         for _ in range(2):  # the lab's certificates; a second `up` keeps them (--exist-ok)
             start("certs")

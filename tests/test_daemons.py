@@ -6,7 +6,7 @@ import json
 import socket
 
 import pytest
-from tools.node_procs import RTHS, Procs, states, wait_for_file
+from harness import RTHS, NodeProcs, states, wait_for_file
 
 from protocol import keys
 from protocol.codec import decode, to_model
@@ -26,7 +26,7 @@ def test_daemons_serve_two_masters_through_a_router(tmp_path):
     router = f"tcp/127.0.0.1:{port}"
     sets = ["--set", "run.duration_s=6", "--set", 'network.mode="client"',
             "--set", f'network.connect=["{router}"]']
-    p = Procs(tmp_path)
+    p = NodeProcs(tmp_path)
     try:
         # plain TCP on loopback on purpose (daemons, not security: tests/test_security.py)
         p.start("router", [*RTHS, "router", "--listen", router, "--insecure"])
@@ -85,7 +85,7 @@ def test_daemon_recording_names_the_pace_the_master_ran(tmp_path):
             "--set", f'network.connect=["{router}"]',
             "--set", "timing.max_consecutive_misses=50", "--set", "safety.watchdog_steps=50",
             "--set", "safety.fresh_steps=50", "--insecure"]
-    p = Procs(tmp_path)
+    p = NodeProcs(tmp_path)
     try:
         p.start("router", [*RTHS, "router", "--listen", router, "--insecure"])
         for site in ("actuator", "table"):

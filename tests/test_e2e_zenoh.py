@@ -3,15 +3,14 @@ actuator, table), peer mode, explicit endpoints, multicast scouting off."""
 
 import json
 import signal
-import subprocess
 
 import numpy as np
 import pytest
+from harness import Nodes, direct_states, states
 from mcap.reader import make_reader
 
-from protocol.codec import decode, to_dict
 from recordings.mcap_io import read_messages, read_metadata
-from rths.orchestrate import _node_cmd, new_run_id, run_distributed, with_loopback_ports
+from rths.orchestrate import run_distributed, with_loopback_ports
 from rths_core.config import load_config
 
 DURATION = "6.0"  # s of simulated time (5 s of lead-in + 1 s of record) -> 3000 steps
@@ -20,16 +19,6 @@ DURATION = "6.0"  # s of simulated time (5 s of lead-in + 1 s of record) -> 3000
 def short_cfg(tmp_path, *extra):
     return load_config(None, [f"run.duration_s={DURATION}", f"run.out_dir='{tmp_path}'",
                               "run.name='e2e'", *extra])
-
-
-def states(path):
-    out = []
-    for m in read_messages(path, topics=None):
-        if m.msg_type == "State":
-            d = to_dict(decode(m.payload))
-            out.append((d["seq"], d["disp_m"], d["vel_mps"], d["accel_mps2"], d["force_meas_n"],
-                        d["force_corr_n"], d["control_n"]))
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -93,54 +82,24 @@ def test_killed_slave_aborts_safely_and_leaves_a_readable_recording(tmp_path):
     """A node that dies mid-test: the master notices, aborts, the recording stays readable."""
     cfg = with_loopback_ports(load_config(None, ["run.duration_s=30", f"run.out_dir='{tmp_path}'",
                                                  "run.name='kill'", "timing.afap_timeout_s=1.0"]))
-    cfg_path = tmp_path / "config.json"
-    cfg_path.write_text(cfg.model_dump_json())
-    run_id = new_run_id("kill")
-    mcap = tmp_path / "kill.mcap"
-    summ = tmp_path / "kill.json"
-    logs = {r: open(tmp_path / f"{r}.log", "w") for r in ("recorder", "actuator", "table",
-                                                          "master")}
-    procs = {
-        "recorder": subprocess.Popen(_node_cmd("recorder", cfg_path, run_id, "--out", str(mcap),
-                                               "--stats", str(tmp_path / "st.json"), "--insecure"),
-                                     stdout=logs["recorder"], stderr=logs["recorder"]),
-        "actuator": subprocess.Popen(_node_cmd("actuator", cfg_path, run_id, "--insecure"),
-                                     stdout=logs["actuator"], stderr=logs["actuator"]),
-        "table": subprocess.Popen(_node_cmd("table", cfg_path, run_id, "--insecure"),
-                                  stdout=logs["table"], stderr=logs["table"]),
-        "master": subprocess.Popen(_node_cmd("master", cfg_path, run_id, "--summary", str(summ),
-                                             "--pace", "realtime", "--progress", "jsonl",
-                                             "--insecure"),
-                                   stdout=subprocess.PIPE, stderr=logs["master"], text=True),
-    }
+    n = Nodes(tmp_path, cfg, "kill", pace="realtime")
     try:
-        # wait until the run is under way (the master's progress lines), then kill the table
-        for line in procs["master"].stdout:
-            if json.loads(line)["step"] >= 300:
-                break
-        else:
-            pytest.fail("the run did not start: " + (tmp_path / "master.log").read_text())
-        procs["table"].send_signal(signal.SIGKILL)
-        for _ in procs["master"].stdout:  # keep the pipe drained until the master exits
-            pass
-        assert procs["master"].wait(60) == 2
-        procs["recorder"].wait(30)
-        procs["actuator"].wait(30)
+        n.wait_step(300)  # the run is under way (the master's progress lines): kill the table
+        n.p["table"].send_signal(signal.SIGKILL)
+        assert n.wait_master(60) == 2
+        n.p.wait("recorder", 30)
+        n.p.wait("actuator", 30)
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.kill()
-        for f in logs.values():
-            f.close()
-    s = json.loads(summ.read_text())
+        n.close()
+    s = n.summary()
     assert s["status"] == "aborted"
     assert "table" in s["abort_reason"]
     assert 300 <= s["steps"] < 15000
-    st = states(mcap)
+    st = states(n.mcap)
     assert len(st) == s["steps"]  # every state up to the abort is in the recording
     assert [r[0] for r in st] == list(range(1, s["steps"] + 1))
-    assert procs["actuator"].returncode == 2  # it was told to abort and went safe
-    assert "abort" in (tmp_path / "actuator.log").read_text()
+    assert n.p["actuator"].returncode == 2  # it was told to abort and went safe
+    assert "abort" in n.log("actuator")
     arr = np.array([r[1] for r in st])
     assert np.all(np.isfinite(arr))
 
@@ -191,35 +150,10 @@ def test_report_draws_the_figures(two_afap_runs, tmp_path):
     assert np.isfinite(s.measured_disp_m("actuator")[1:]).all()
 
 
-def _direct_states(cfg):
-    """Step the same code directly, no transport: the step core + both slave loops, by hand
-    (not through rths_master.local, so the driver itself is under test too)."""
-    from rths_master.core import StepCore
-    from rths_master.ground import prepare_ground
-    from rths_slave_actuator.loop import ActuatorLoop
-    from rths_slave_table.loop import TableLoop
-
-    ag, zg = prepare_ground(cfg)
-    core = StepCore(cfg, ag, zg)
-    act = ActuatorLoop(cfg.sites["actuator"], cfg.run.dt_s, seed=cfg.run.seed)
-    tab = TableLoop(cfg.sites["table"], cfg.run.dt_s, seed=cfg.run.seed + 100)
-    out = []
-    for _ in range(core.n_steps):
-        seq = core.predict()
-        a, t = core.targets
-        act.step(a[0], a[1], a[2], a[3])
-        tab.step(t[0], t[1], t[2], t[3])
-        core.correct([act.out, tab.out])
-        i = core.integ
-        out.append((seq, i.x.tolist(), i.v.tolist(), i.a.tolist(), list(core.force_meas),
-                    list(core.force_corr), core.control.tolist()))
-    return out
-
-
 def test_network_run_equals_direct_stepping(two_afap_runs, tmp_path):
     """Zenoh between the nodes changes nothing: the states equal stepping the code directly."""
     cfg = short_cfg(tmp_path)
-    assert states(two_afap_runs[0][2]) == _direct_states(cfg)
+    assert states(two_afap_runs[0][2]) == direct_states(cfg)
 
 
 def test_recording_mode_all_also_records_everything(tmp_path):

@@ -9,12 +9,10 @@ import signal
 import time
 
 import pytest
-from fault_nodes import REALTIME_SETS, Nodes
+from harness import REALTIME_SETS, Nodes
 
-from protocol.zenoh_transport import ZenohTransport
-from rths.orchestrate import free_ports, with_loopback_ports
+from rths.orchestrate import Observer, with_loopback_ports
 from rths_core.config import load_config
-from rths_master.status_watch import StatusWatch
 
 # a row of the fault matrix (make faults); timing: its figures repeated at rest and under load
 pytestmark = [pytest.mark.fault, pytest.mark.timing]
@@ -28,12 +26,11 @@ def test_killed_slave_is_noticed_by_liveliness(tmp_path, pace, figure):
             *(REALTIME_SETS if pace == "realtime" else ())]
     cfg = with_loopback_ports(load_config(None, sets))
     n = Nodes(tmp_path, cfg, f"dead-{pace}", pace=pace)
-    z = watch = None
+    obs = None
     try:
         n.wait_step(1)  # the nodes listen: the observer connects at once
-        z = ZenohTransport([f"tcp/127.0.0.1:{free_ports(1)[0]}"],
-                           list(cfg.network.endpoints.values()))
-        watch = StatusWatch(z, n.run)
+        obs = Observer(list(cfg.network.endpoints.values()), n.run)
+        watch = obs.watch
         assert watch.wait_for(lambda st: "actuator" in st and "table" in st, 20)
         n.wait_step(300)
         t_kill = time.time_ns()
@@ -57,8 +54,6 @@ def test_killed_slave_is_noticed_by_liveliness(tmp_path, pace, figure):
         assert 0 < detect_ms < 100
         assert abort_ms < 1000
     finally:
-        if watch is not None:
-            watch.close()
-        if z is not None:
-            z.close()
+        if obs is not None:
+            obs.close()
         n.close()

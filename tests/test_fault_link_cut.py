@@ -14,8 +14,6 @@ and the feedback as the slaves see them. Needs root and iproute2.
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -23,13 +21,11 @@ import time
 from pathlib import Path
 
 import pytest
-from fault_nodes import REALTIME_SETS, Nodes
+from harness import REALTIME_SETS, Nodes, needs_netns
 
 from rths_core.config import load_config
 
-pytestmark = [pytest.mark.fault, pytest.mark.timing, pytest.mark.skipif(
-    os.geteuid() != 0 or shutil.which("ip") is None,
-    reason="network namespaces need root and iproute2 (ip)")]
+pytestmark = [pytest.mark.fault, pytest.mark.timing, needs_netns]
 
 SLAVES = ("actuator", "table")
 CUT_S = 1.0
@@ -39,32 +35,10 @@ def sh(*args: str) -> None:
     subprocess.run(args, check=True, capture_output=True, text=True)
 
 
-@pytest.fixture
-def two_hosts():
-    n = os.getpid() % 200 + 20
-    a, b, dev_a, dev_b = f"rths_la{n}", f"rths_lb{n}", f"la{n}", f"lb{n}"
-    ip_a, ip_b = f"10.202.{n}.1", f"10.202.{n}.2"
-    try:
-        sh("ip", "netns", "add", a)
-        sh("ip", "netns", "add", b)
-        sh("ip", "link", "add", dev_a, "type", "veth", "peer", "name", dev_b)
-        sh("ip", "link", "set", dev_a, "netns", a)
-        sh("ip", "link", "set", dev_b, "netns", b)
-        for ns, dev, ip in ((a, dev_a, ip_a), (b, dev_b, ip_b)):
-            sh("ip", "-n", ns, "addr", "add", f"{ip}/24", "dev", dev)
-            sh("ip", "-n", ns, "link", "set", dev, "up")
-            sh("ip", "-n", ns, "link", "set", "lo", "up")
-    except subprocess.CalledProcessError as exc:
-        for ns in (a, b):
-            subprocess.run(["ip", "netns", "del", ns], capture_output=True)
-        pytest.skip(f"cannot create network namespaces here: {exc.stderr.strip()}")
-    yield (a, ip_a), (b, ip_b, dev_b)
-    for ns in (a, b):
-        subprocess.run(["ip", "netns", "del", ns], capture_output=True)
-
-
-def test_cut_link_sends_the_slaves_safe_and_nothing_stale_runs(two_hosts, tmp_path, figure):
-    (ns_a, ip_a), (ns_b, ip_b, dev_b) = two_hosts
+def test_cut_link_sends_the_slaves_safe_and_nothing_stale_runs(netns_hosts, tmp_path, figure):
+    hosts = netns_hosts("lc", "a", "b", net=202)
+    (ns_a, ip_a), (ns_b, ip_b, dev_b) = ((hosts.ns["a"], hosts.ip["a"]),
+                                         (hosts.ns["b"], hosts.ip["b"], hosts.dev["b"]))
     eps = {"master": f"tcp/{ip_a}:7447", "recorder": f"tcp/{ip_a}:7450",
            "actuator": f"tcp/{ip_b}:7448", "table": f"tcp/{ip_b}:7449"}
     ep_set = "{" + ", ".join(f'{k}="{v}"' for k, v in eps.items()) + "}"
@@ -74,14 +48,13 @@ def test_cut_link_sends_the_slaves_safe_and_nothing_stale_runs(two_hosts, tmp_pa
     probe_out = tmp_path / "probe.json"
     n = Nodes(tmp_path, cfg, "linkcut", pace="realtime",
               netns={"recorder": ns_a, "master": ns_a, "actuator": ns_b, "table": ns_b})
-    n.wait_step(1)  # the nodes listen: the probe connects at once
-    probe = subprocess.Popen(
-        ["ip", "netns", "exec", ns_b, sys.executable,
-         str(Path(__file__).with_name("netns_probe.py")), f"tcp/{ip_b}:7451", n.run,
-         str(probe_out), *eps.values()], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-        text=True)
     try:
-        assert probe.stdout.readline().strip() == "probe ready"
+        n.wait_step(1)  # the nodes listen: the probe connects at once
+        probe = n.p.start("probe", [sys.executable,
+                                    str(Path(__file__).with_name("netns_probe.py")),
+                                    f"tcp/{ip_b}:7451", n.run, str(probe_out), *eps.values()],
+                          netns=ns_b, progress=True)
+        assert probe.stdout.readline().strip() == "probe ready", n.log("probe")
         n.wait_step(500)
         t_cut = time.time_ns()  # the link goes down between t_cut and t_cut_done
         sh("ip", "-n", ns_b, "link", "set", dev_b, "down")
@@ -92,10 +65,8 @@ def test_cut_link_sends_the_slaves_safe_and_nothing_stale_runs(two_hosts, tmp_pa
         code = n.wait_master(60)
         time.sleep(2.0)  # whatever was queued in the link arrives at the slaves now
         s = n.summary()
+        n.p.terminate("probe", 30, signal.SIGTERM)  # it writes what it saw, then exits
     finally:
-        if probe.poll() is None:
-            probe.send_signal(signal.SIGTERM)
-        probe.wait(30)
         n.close()
     d = json.loads(probe_out.read_text())
     targets = {int(k): v for k, v in d["targets"].items()}

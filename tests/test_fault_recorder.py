@@ -12,11 +12,11 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import pytest
+from harness import BackgroundRun
 
 from protocol.codec import decode
 from recordings.mcap_io import read_messages
@@ -53,26 +53,17 @@ def cfg_for(tmp: Path, name: str):
 
 @pytest.mark.timing
 def test_killed_recorder_aborts_the_test(tmp_path, figure):
-    result: dict = {}
-    th = threading.Thread(target=lambda: result.update(out=run_distributed(
-        cfg_for(tmp_path, "reckill"), pace="afap", quiet=True)))
-    th.start()
+    run = BackgroundRun(cfg_for(tmp_path, "reckill"), pace="afap", quiet=True)
     try:
-        t_end = time.monotonic() + 60
-        pid = None
-        while time.monotonic() < t_end and th.is_alive():
-            logs = list(tmp_path.glob("*/logs/master.log"))
-            if logs and "handshake ok" in logs[0].read_text():
-                pid = node_pid("recorder", str(tmp_path))
-                break
-            time.sleep(0.05)
-        assert pid is not None, "the run did not start"
+        run.wait_log("handshake ok")
+        pid = node_pid("recorder", str(tmp_path))
+        assert pid is not None, "no recorder process"
         time.sleep(1.0)  # under way
         t_kill = time.time_ns()
         os.kill(pid, signal.SIGKILL)
     finally:
-        th.join(120)
-    code, s = result["out"]
+        run.join(120)
+    code, s = run.result()
     assert code == 2 and s["status"] == "aborted", s["abort_reason"]
     assert s["abort_reason"].startswith("recorder died (liveliness lost"), s["abort_reason"]
     assert s["exit_codes"]["recorder"] == -signal.SIGKILL
@@ -127,25 +118,11 @@ def test_full_disk_aborts_the_test(tmp_path, tiny_disk, figure):
 # -- the recorder's receipt: a completed test is a complete, true record ---------------------
 
 def _start_run(tmp: Path, name: str, *sets: str, run_id: str | None = None,
-               insecure: bool = False):
-    """run_distributed (afap, 1000 steps) in a thread; returns (thread, result dict)."""
+               insecure: bool = False) -> BackgroundRun:
+    """run_distributed (afap, 1000 steps) in a thread."""
     cfg = load_config(None, ["run.duration_s=2", f"run.out_dir='{tmp}'", f"run.name='{name}'",
                              *sets])
-    result: dict = {}
-    th = threading.Thread(target=lambda: result.update(out=run_distributed(
-        cfg, pace="afap", quiet=True, run_id=run_id, insecure=insecure)))
-    th.start()
-    return th, result
-
-
-def _wait_log(tmp: Path, text: str, timeout_s: float = 60.0, role: str = "master") -> bool:
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        logs = list(tmp.glob(f"*/logs/{role}.log"))
-        if logs and text in logs[0].read_text():
-            return True
-        time.sleep(0.01)
-    return False
+    return BackgroundRun(cfg, pace="afap", quiet=True, run_id=run_id, insecure=insecure)
 
 
 def _state_seqs(mcap: Path) -> list[int]:
@@ -157,10 +134,10 @@ def test_recorder_held_near_the_end_loses_nothing(tmp_path, figure):
     """The recorder stopped (SIGSTOP) for 1 s from just after the start of a 2 s afap run: the
     master finishes meanwhile (or is held by the back-pressure), waits for the receipt, and the
     test completes with every step in the file and nothing lost (sent == written)."""
-    th, result = _start_run(tmp_path, "hold")
+    run = _start_run(tmp_path, "hold")
     pid = None
     try:
-        assert _wait_log(tmp_path, "handshake ok"), "the run did not start"
+        run.wait_log("handshake ok")
         pid = node_pid("recorder", str(tmp_path))
         assert pid is not None
         time.sleep(0.2)
@@ -171,8 +148,8 @@ def test_recorder_held_near_the_end_loses_nothing(tmp_path, figure):
     finally:
         if pid is not None:
             os.kill(pid, signal.SIGCONT)
-        th.join(120)
-    code, s = result["out"]
+        run.join(120)
+    code, s = run.result()
     r = s["recording"]
     print(f"recorder held 1 s: master waited {r['confirm_wait_s']:.2f} s for the receipt; "
           f"{r['messages']} messages written, lost {r['lost']}")
@@ -192,22 +169,22 @@ def test_recorder_that_cannot_confirm_makes_the_test_incomplete(tmp_path, figure
     """The recorder held from the start and SIGKILLed while the master waits for its receipt
     (after the end: not a dead node of the test): no confirmation, so the status is
     ``incomplete``, the exit code 2 and the summary says what is missing."""
-    th, result = _start_run(tmp_path, "noconfirm", "recording.confirm_timeout_s=5")
+    run = _start_run(tmp_path, "noconfirm", "recording.confirm_timeout_s=5")
     pid = None
     try:
-        assert _wait_log(tmp_path, "handshake ok"), "the run did not start"
+        run.wait_log("handshake ok")
         pid = node_pid("recorder", str(tmp_path))
         assert pid is not None
         time.sleep(0.1)
         os.kill(pid, signal.SIGSTOP)
-        assert _wait_log(tmp_path, "waiting for the recorder"), "the master did not end"
+        run.wait_log("waiting for the recorder")
         os.kill(pid, signal.SIGKILL)
         pid = None
     finally:
         if pid is not None:
             os.kill(pid, signal.SIGKILL)
-        th.join(120)
-    code, s = result["out"]
+        run.join(120)
+    code, s = run.result()
     r = s["recording"]
     print(f"recorder killed before its receipt: {s['status']}: {s['abort_reason']}")
     assert code == 2 and s["status"] == "incomplete", s
@@ -230,10 +207,10 @@ def test_forged_end_on_the_state_key_closes_nothing(tmp_path, figure):
     from protocol.zenoh_transport import ZenohTransport
 
     run_id = "forge-1"
-    th, result = _start_run(tmp_path, "forge", "run.duration_s=4", run_id=run_id,
+    run = _start_run(tmp_path, "forge", "run.duration_s=4", run_id=run_id,
                             insecure=True)
     try:
-        assert _wait_log(tmp_path, "handshake ok"), "the run did not start"
+        run.wait_log("handshake ok")
         cfg = json.loads(next(tmp_path.glob("*/config.json")).read_text())
         eps = cfg["network"]["endpoints"]
         with ZenohTransport([], [eps["recorder"], eps["master"]]) as z:
@@ -242,8 +219,8 @@ def test_forged_end_on_the_state_key_closes_nothing(tmp_path, figure):
             pub.put(encode_control(1, time.time_ns(), "end", "forged"))
             time.sleep(0.2)
     finally:
-        th.join(120)
-    code, s = result["out"]
+        run.join(120)
+    code, s = run.result()
     r = s["recording"]
     assert code == 0 and s["status"] == "completed", s["abort_reason"]
     mcap = Path(r["path"])
@@ -300,17 +277,14 @@ def test_disk_full_at_the_end_is_not_completed(tmp_path, small_disk, figure):
     mcap = small_disk / "r.mcap"
     cfg = load_config(None, ["run.duration_s=2", f"run.out_dir='{tmp_path}'",
                              "run.name='fullend'"])
-    result: dict = {}
-    th = threading.Thread(target=lambda: result.update(out=run_distributed(
-        cfg, pace="afap", out=mcap, quiet=True)))
-    th.start()
+    run = BackgroundRun(cfg, pace="afap", out=mcap, quiet=True)
     pid = None
     try:
-        assert _wait_log(tmp_path, "handshake ok"), "the run did not start"
+        run.wait_log("handshake ok")
         pid = node_pid("recorder", str(tmp_path))
         assert pid is not None
         os.kill(pid, signal.SIGSTOP)
-        assert _wait_log(tmp_path, "waiting for the recorder"), "the master did not end"
+        run.wait_log("waiting for the recorder")
         with open(small_disk / "filler", "wb") as f:  # fill the disk up
             try:
                 while True:
@@ -323,8 +297,8 @@ def test_disk_full_at_the_end_is_not_completed(tmp_path, small_disk, figure):
     finally:
         if pid is not None:
             os.kill(pid, signal.SIGCONT)
-        th.join(120)
-    code, s = result["out"]
+        run.join(120)
+    code, s = run.result()
     print(f"disk full at the end: {s['status']}: {s['abort_reason']}")
     assert code == 2 and s["status"] == "incomplete", s
     assert "No space left on device" in s["abort_reason"]

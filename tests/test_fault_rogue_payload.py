@@ -10,16 +10,15 @@ code directly."""
 from __future__ import annotations
 
 import os
-import threading
 import time
 
 import pytest
+from harness import BackgroundRun, direct_states, states
 
 from protocol import keys
 from protocol.codec import encode_model
 from protocol.messages import Feedback
-from protocol.zenoh_transport import ZenohTransport
-from rths.orchestrate import free_ports, run_distributed
+from rths.orchestrate import Observer
 from rths_core.config import load_config
 
 SEQ_MAX = 2**63 - 1
@@ -29,40 +28,25 @@ pytestmark = [pytest.mark.fault, pytest.mark.timing]
 
 
 def test_rogue_payloads_change_nothing(tmp_path, figure):
-    from test_e2e_zenoh import _direct_states, states
-
     cfg = load_config(None, ["run.duration_s=3", "ground_motion.pad_s=0.1",
                              f"run.out_dir='{tmp_path}'", "run.name='rogue'"])
-    result: dict = {}
-    th = threading.Thread(target=lambda: result.update(out=run_distributed(
-        cfg, pace="afap", out=tmp_path / "r.mcap", quiet=True, insecure=True)))
-    th.start()
+    run = BackgroundRun(cfg, pace="afap", out=tmp_path / "r.mcap", quiet=True, insecure=True)
     try:
-        t_end = time.monotonic() + 60
-        while time.monotonic() < t_end and th.is_alive():
-            logs = list(tmp_path.glob("*/logs/master.log"))
-            if logs and "handshake ok" in logs[0].read_text():
-                break
-            time.sleep(0.02)
-        run_dir = logs[0].parent.parent
+        run_dir = run.wait_log("handshake ok")
         run_id = run_dir.name
         eps = list(load_config(run_dir / "config.json").network.endpoints.values())
-        with ZenohTransport([f"tcp/127.0.0.1:{free_ports(1)[0]}"], eps) as z:
-            t_conn = time.monotonic() + 10  # connected to every node (not assumed: awaited)
-            while len(z.session.info.peers_zid()) < len(eps) and time.monotonic() < t_conn:
-                time.sleep(0.01)
-            peers = len(z.session.info.peers_zid())
-            tgt = z.publisher(keys.target(run_id, "actuator"), block=True)
+        with Observer(eps, run_id) as obs:
+            peers = obs.wait_peers(len(eps))  # connected to every node (not assumed: awaited)
+            tgt = obs.z.publisher(keys.target(run_id, "actuator"), block=True)
             tgt.put(os.urandom(10 << 20))
             tgt.put(b"\x93junk")  # the canary: a small undecodable put does reach the slave
-            z.publisher(keys.feedback(run_id, "actuator"), block=True).put(encode_model(
+            obs.z.publisher(keys.feedback(run_id, "actuator"), block=True).put(encode_model(
                 Feedback(seq=SEQ_MAX, t_rx_ns=1, t_tx_ns=1, disp_m=0.05, vel_mps=0.0,
                          accel_mps2=0.0, force_n=1e9, cmd_m=0.0, ctrl_p=0.0, ctrl_i=0.0,
                          ctrl_d=0.0, ctrl_ff=0.0, amd_stroke_m=0.0, amd_vel_mps=0.0, flags=0)))
             time.sleep(0.5)
     finally:
-        th.join(120)
-    code, s = result["out"]
+        code, s = run.result(120)
     act_log = (run_dir / "logs" / "actuator.log").read_text()
     print(f"rogue: summary rejected {s['rejected_messages']}, late {s['latency']['late_feedback']}"
           f", recording {s['recording']}; actuator: {act_log.strip().splitlines()[-1]}")
@@ -76,5 +60,5 @@ def test_rogue_payloads_change_nothing(tmp_path, figure):
     assert "1 rejected messages (first:" in act_log, act_log
     assert s["recording"]["lost"] == 0 and s["recording"]["invalid"] == 0
     assert s["recording"]["out_of_window"] == 0  # the master did not forward it
-    assert states(tmp_path / "r.mcap") == _direct_states(cfg)  # bit for bit
+    assert states(tmp_path / "r.mcap") == direct_states(cfg)  # bit for bit
 

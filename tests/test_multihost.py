@@ -9,18 +9,14 @@ a 10 s realtime run whose latency report shows the injected delay. Needs root an
 """
 
 import json
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from tools.node_procs import RTHS, Procs, states, wait_for_file
+from harness import RTHS, NodeProcs, needs_netns, states, wait_for_file
 
-pytestmark = pytest.mark.skipif(
-    os.geteuid() != 0 or shutil.which("ip") is None,
-    reason="network namespaces need root and iproute2 (ip)")
+pytestmark = needs_netns
 
 PROXY = str(Path(__file__).parent / "tools" / "delay_proxy.py")
 # one way per lab link. Measured here at 0.5 +- 0.1 ms: the round trip through the router and
@@ -30,42 +26,11 @@ DELAY_MS, JITTER_MS = 0.25, 0.05
 BASE = ["--set", "run.duration_s=10"]  # the default safety settings
 
 
-def sh(*args: str) -> None:
-    subprocess.run(args, check=True, capture_output=True, text=True)
-
-
 @pytest.fixture
-def four_hosts():
-    n = os.getpid() % 200 + 20
-    ns = {r: f"rmh_{r}{n}" for r in ("router", "office", "laba", "labb")}
-    ip = {"router": f"10.202.{n}.1", "office": f"10.202.{n}.2", "laba": f"10.202.{n}.3",
-          "labb": f"10.202.{n}.4"}
-    br = f"brmh{n}"
-    try:
-        for name in ns.values():
-            sh("ip", "netns", "add", name)
-        r = ns["router"]
-        sh("ip", "-n", r, "link", "add", br, "type", "bridge")
-        sh("ip", "-n", r, "addr", "add", f"{ip['router']}/24", "dev", br)
-        sh("ip", "-n", r, "link", "set", br, "up")
-        for role in ("office", "laba", "labb"):
-            a, b = f"v{role[-1]}{n}", f"v{role[-1]}r{n}"
-            sh("ip", "link", "add", a, "type", "veth", "peer", "name", b)
-            sh("ip", "link", "set", a, "netns", ns[role])
-            sh("ip", "link", "set", b, "netns", r)
-            sh("ip", "-n", r, "link", "set", b, "master", br)
-            sh("ip", "-n", r, "link", "set", b, "up")
-            sh("ip", "-n", ns[role], "addr", "add", f"{ip[role]}/24", "dev", a)
-            sh("ip", "-n", ns[role], "link", "set", a, "up")
-        for name in ns.values():
-            sh("ip", "-n", name, "link", "set", "lo", "up")
-    except subprocess.CalledProcessError as exc:
-        for name in ns.values():
-            subprocess.run(["ip", "netns", "del", name], capture_output=True)
-        pytest.skip(f"cannot create network namespaces here: {exc.stderr.strip()}")
-    yield ns, ip
-    for name in ns.values():
-        subprocess.run(["ip", "netns", "del", name], capture_output=True)
+def four_hosts(netns_hosts):
+    """The router's namespace holds the bridge; the office and both labs hang on it."""
+    hosts = netns_hosts("mh", "router", "office", "laba", "labb", net=203)
+    return hosts.ns, hosts.ip
 
 
 def client(connect: str) -> list[str]:
@@ -81,24 +46,25 @@ def test_two_labs_through_a_router_with_delay(four_hosts, tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert ref.returncode == 0, ref.stderr[-3000:]
     router = f"tcp/{ip['router']}:7447"
-    p = Procs(tmp_path)
+    p = NodeProcs(tmp_path)
     try:
-        p.start("router", [*RTHS, "router", "--listen", router, "--insecure"], ns["router"])
+        p.start("router", [*RTHS, "router", "--listen", router, "--insecure"],
+                netns=ns["router"])
         for lab, site in (("laba", "actuator"), ("labb", "table")):
             p.start(f"proxy-{site}", [sys.executable, PROXY, "--listen", "127.0.0.1:7447",
                                       "--to", f"{ip['router']}:7447", "--delay-ms",
-                                      str(DELAY_MS), "--jitter-ms", str(JITTER_MS)], ns[lab])
+                                      str(DELAY_MS), "--jitter-ms", str(JITTER_MS)], netns=ns[lab])
             p.start(site, [*RTHS, "node", site, *BASE, *client("tcp/127.0.0.1:7447"),
-                           "--insecure"], ns[lab])
+                           "--insecure"], netns=ns[lab])
         p.start("recorder", [*RTHS, "node", "recorder", *BASE, *client(router), "--insecure",
                              "--out-dir",
-                             str(tmp_path / "rec")], ns["office"])
+                             str(tmp_path / "rec")], netns=ns["office"])
         summaries = {}
         for run, pace in (("mh-afap", "afap"), ("mh-rt", "realtime")):
             p.start(run, [*RTHS, "node", "master", *BASE, *client(router), "--insecure",
                           "--run-id", run,
                           "--pace", pace, "--summary", str(tmp_path / f"{run}.json")],
-                    ns["office"])
+                    netns=ns["office"])
             assert p.wait(run, 90) == 0, p.log(run)
             summaries[run] = json.loads((tmp_path / f"{run}.json").read_text())
             wait_for_file(tmp_path / "rec" / f"{run}.stats.json")

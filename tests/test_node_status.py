@@ -8,7 +8,7 @@ import subprocess
 import time
 
 import pytest
-from tools.node_procs import RTHS, Procs
+from harness import RTHS, NodeProcs
 
 from rths.certs import init_lab
 from rths.orchestrate import free_ports
@@ -49,7 +49,7 @@ def test_status_uses_the_config_security(tmp_path):
     data = json.loads(cfg.read_text())
     data["network"]["security"]["tls_dir"] = ""
     (plain / "cfg.json").write_text(json.dumps(data))
-    p = Procs(tmp_path)
+    p = NodeProcs(tmp_path)
     try:
         p.start("actuator", [*RTHS, "node", "actuator", str(cfg)])
         t_end = time.monotonic() + 60

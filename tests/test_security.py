@@ -366,7 +366,7 @@ def _during_run(rogues, name, s):
     during = [p for p in rogues.put_ns if t[0] < p < t[-1]]
     assert during, (name, len(rogues.put_ns))  # forging while the steps ran
     marks = [t[0], *during, t[-1]]
-    gap_s = max(b - a for a, b in zip(marks, marks[1:])) / 1e9
+    gap_s = max(b - a for a, b in zip(marks, marks[1:], strict=False)) / 1e9
     assert gap_s <= rogues.interval_s + 0.5, (name, gap_s, len(rogues.put_ns))
 
 

@@ -5,20 +5,17 @@ watches the slaves' Status and the hot streams from its own Zenoh session."""
 
 from __future__ import annotations
 
-import json
 import signal
-import subprocess
 import time
 
 import pytest
+from harness import Nodes
 
 from protocol import keys
 from protocol.codec import FEEDBACK_I, decode
 from protocol.messages import FLAG_HELD, Feedback, Targets
-from protocol.zenoh_transport import ZenohTransport
-from rths.orchestrate import _node_cmd, free_ports, new_run_id, with_loopback_ports
-from rths_core.config import load_config, validate_config
-from rths_master.status_watch import StatusWatch
+from rths.orchestrate import with_loopback_ports
+from rths_core.config import load_config
 
 SLAVES = ("actuator", "table")
 
@@ -26,57 +23,13 @@ SLAVES = ("actuator", "table")
 pytestmark = [pytest.mark.fault, pytest.mark.timing]
 
 
-class Nodes:
-    def __init__(self, tmp_path, name: str, *sets: str, pace: str = "realtime") -> None:
-        self.cfg = with_loopback_ports(load_config(None, [
-            "run.duration_s=60", f"run.out_dir='{tmp_path}'", f"run.name='{name}'",
-            f"run.pace='{pace}'", "timing.max_consecutive_misses=1000000", *sets]))
-        # the test's own session gets an endpoint in the config: every node connects to it at
-        # its start, so it sees every message from step 1 (connecting to them from here raced
-        # with their start: Zenoh retries a refused connect only after a back-off)
-        port = free_ports(1)[0]
-        data = self.cfg.model_dump(mode="json")
-        data["network"]["endpoints"]["observer"] = f"tcp/127.0.0.1:{port}"
-        self.cfg = validate_config(data, "<test>")
-        self.tmp = tmp_path
-        path = tmp_path / "config.json"
-        path.write_text(self.cfg.model_dump_json())
-        self.run = new_run_id(name)
-        self.logs = {r: open(tmp_path / f"{r}.log", "w") for r in  # noqa: SIM115
-                     ("recorder", "actuator", "table", "master")}
-        extra = {"recorder": ("--out", str(tmp_path / "r.mcap")),
-                 "master": ("--summary", str(tmp_path / "s.json"), "--progress", "jsonl")}
-        eps = self.cfg.network.endpoints
-        self.z = ZenohTransport([eps["observer"]], [e for n, e in eps.items() if n != "observer"])
-        self.watch = StatusWatch(self.z, self.run)
-        self.p = {}
-        for r in ("recorder", "actuator", "table", "master"):
-            self.p[r] = subprocess.Popen(
-                _node_cmd(r, path, self.run, *extra.get(r, ()), "--insecure"), stderr=self.logs[r],
-                stdout=subprocess.PIPE if r == "master" else self.logs[r], text=True)
-
-    def wait_step(self, step: int) -> None:
-        for line in self.p["master"].stdout:
-            if json.loads(line)["step"] >= step:
-                return
-        pytest.fail("run did not start: " + (self.tmp / "master.log").read_text())
-
-    def log(self, role: str) -> str:
-        return (self.tmp / f"{role}.log").read_text()
-
-    def close(self) -> None:
-        self.watch.close()
-        self.z.close()
-        for p in self.p.values():
-            if p.poll() is None:
-                p.terminate()
-        for p in self.p.values():
-            try:
-                p.wait(30)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        for f in self.logs.values():
-            f.close()
+def start(tmp_path, name: str, *sets: str, pace: str = "realtime") -> Nodes:
+    """The four nodes, with the test's own session (every node connects to it at its start,
+    so it sees every message from step 1)."""
+    cfg = with_loopback_ports(load_config(None, [
+        "run.duration_s=60", f"run.out_dir='{tmp_path}'", f"run.name='{name}'",
+        f"run.pace='{pace}'", "timing.max_consecutive_misses=1000000", *sets]))
+    return Nodes(tmp_path, cfg, name, pace=pace, observer=True)
 
 
 LIVELINESS_BOUND_MS = 500  # Zenoh notices a killed peer's closed TCP link at once (measured ms)
@@ -87,7 +40,7 @@ def test_killed_master_sends_the_slaves_safe_within_the_liveliness_bound(tmp_pat
                                                                        figure):
     # afap's own bound is timing.afap_timeout_s (5 s by default, up to 3,600 s): the
     # master's liveliness must be what sends the slaves safe, in both paces
-    n = Nodes(tmp_path, "mkill" + pace[0], pace=pace)
+    n = start(tmp_path, "mkill" + pace[0], pace=pace)
     try:
         assert n.watch.wait_for(lambda s: all(x in s for x in SLAVES), 30)
         n.wait_step(500)
@@ -123,12 +76,12 @@ def test_killed_master_sends_the_slaves_safe_within_the_liveliness_bound(tmp_pat
 
 def test_stopped_slave_executes_none_of_its_backlog(tmp_path, figure):
     # the watchdog bound is what this test is about: explicit, half the default
-    n = Nodes(tmp_path, "sstop", "safety.watchdog_steps=25")
+    n = start(tmp_path, "sstop", "safety.watchdog_steps=25")
     sent: dict[int, int] = {}
     answered: dict[int, int] = {}
     held: set[int] = set()
-    tgt = n.z.subscribe(keys.targets(n.run), capacity=100_000)
-    fb = n.z.subscribe(keys.feedback(n.run, "actuator"), capacity=100_000)
+    tgt = n.obs.z.subscribe(keys.targets(n.run), capacity=100_000)
+    fb = n.obs.z.subscribe(keys.feedback(n.run, "actuator"), capacity=100_000)
     try:
         n.wait_step(500)
         # this test's own session sees both supervisors before the fault (the master stops the

@@ -2,22 +2,14 @@
 processes, the four nodes, real Zenoh sessions on loopback (peer mode, explicit endpoints,
 multicast scouting off)."""
 
-import json
 import re
 import signal
-import subprocess
-import sys
 import time
 
 import pytest
+from harness import Nodes
 
-from rths.orchestrate import (
-    _node_cmd,
-    new_run_id,
-    run_distributed,
-    with_loopback_ports,
-    with_udp_loopback,
-)
+from rths.orchestrate import run_distributed, with_loopback_ports, with_udp_loopback
 from rths_core.config import load_config
 
 # 1 s lead-in at rest + 3 s of El Centro x 0.2: the structure moves (drift of a few mm)
@@ -95,50 +87,23 @@ def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path
     # default safety settings (as `make demo-realtime`)
     c = with_udp_loopback(with_loopback_ports(cfg(tmp_path, "run.duration_s=60")),
                           ["actuator"])
-    cfg_path = tmp_path / "config.json"
-    cfg_path.write_text(c.model_dump_json())
-    run_id = new_run_id("udpkill")
-    summ = tmp_path / "kill.json"
-    roles = ("controller", "recorder", "actuator", "table", "master")
-    logs = {r: open(tmp_path / f"{r}.log", "w") for r in roles}  # noqa: SIM115
-    cmds = {
-        "controller": [sys.executable, "-m", "rths.cli", "controller-emulator", "actuator",
-                       str(cfg_path)],
-        "recorder": _node_cmd("recorder", cfg_path, run_id, "--out", str(tmp_path / "k.mcap"),
-                              "--insecure"),
-        "actuator": _node_cmd("actuator", cfg_path, run_id, "--insecure"),
-        "table": _node_cmd("table", cfg_path, run_id, "--insecure"),
-        "master": _node_cmd("master", cfg_path, run_id, "--summary", str(summ), "--pace",
-                            "realtime", "--progress", "jsonl", "--insecure"),
-    }
-    procs = {r: subprocess.Popen(cmds[r], stdout=subprocess.PIPE if r == "master" else logs[r],
-                                 stderr=logs[r], text=True) for r in roles}
+    n = Nodes(tmp_path, c, "udpkill", pace="realtime", controllers=("actuator",))
     try:
-        for line in procs["master"].stdout:
-            if json.loads(line)["step"] >= 500:
-                break
-        else:
-            pytest.fail("the run did not start: " + (tmp_path / "master.log").read_text())
+        n.wait_step(500)
         t_kill = time.monotonic()
-        procs["controller"].send_signal(signal.SIGKILL)
-        assert procs["actuator"].wait(30) == 2  # it went safe and left
+        n.p["controller-actuator"].send_signal(signal.SIGKILL)
+        assert n.p.wait("actuator", 30) == 2  # it went safe and left
         t_slave = time.monotonic() - t_kill
-        for _ in procs["master"].stdout:
-            pass
-        assert procs["master"].wait(30) == 2
+        assert n.wait_master(30) == 2
         t_master = time.monotonic() - t_kill
-        procs["recorder"].wait(30)
-        procs["table"].wait(30)
+        n.p.wait("recorder", 30)
+        n.p.wait("table", 30)
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.kill()
-        for f in logs.values():
-            f.close()
-    s = json.loads(summ.read_text())
+        n.close()
+    s = n.summary()
     assert s["status"] == "aborted" and "actuator" in s["abort_reason"], s["abort_reason"]
     assert s["steps"] < 15000
-    alog = (tmp_path / "actuator.log").read_text()
+    alog = n.log("actuator")
     assert "plant fault: lab controller at" in alog and "10 inner steps in a row" in alog
     # wall times include the processes' exits (Zenoh session close, summary) on a loaded
     # machine; the exact bound is checked in steps below
