@@ -13,6 +13,11 @@ given, the run gets its own lab (a fresh CA and one certificate per node, EC P-2
 ``rths.certs``) in a private temporary folder (mode 0700) that is deleted after the run, and
 every link is mutual TLS with the access control by certificate name. ``insecure`` starts
 every node with ``--insecure`` (plain TCP; the nodes and the summary say so).
+
+The pieces are public for scripts and tests that drive the nodes themselves: ``node_command``
+(one node's command line), ``NodeProcs`` (named child processes: logs, the master's progress,
+signals, exit codes, stopped on close) and ``Observer`` (an own Zenoh session watching the
+nodes' Status).
 """
 
 from __future__ import annotations

@@ -125,6 +125,36 @@ def _start_run(tmp: Path, name: str, *sets: str, run_id: str | None = None,
     return BackgroundRun(cfg, pace="afap", quiet=True, run_id=run_id, insecure=insecure)
 
 
+class _HeldRecorder:
+    """The recorder of ``run`` SIGSTOPped ``after_s`` after the handshake (``with``: yields
+    this; ``kill(sig)`` sends it a signal instead of the SIGCONT it gets on leaving); leaving
+    also waits for the run to end."""
+
+    def __init__(self, run: BackgroundRun, tmp: Path, after_s: float = 0.0) -> None:
+        self.run, self.tmp, self.after_s = run, tmp, after_s
+        self.pid: int | None = None
+
+    def __enter__(self) -> _HeldRecorder:
+        self.run.wait_log("handshake ok")
+        self.pid = node_pid("recorder", str(self.tmp))
+        assert self.pid is not None, "no recorder process"
+        time.sleep(self.after_s)
+        os.kill(self.pid, signal.SIGSTOP)
+        return self
+
+    def kill(self, sig: int) -> None:
+        assert self.pid is not None
+        os.kill(self.pid, sig)
+        self.pid = None
+
+    def __exit__(self, *exc) -> None:
+        try:
+            if self.pid is not None:
+                self.kill(signal.SIGCONT)
+        finally:
+            self.run.join(120)
+
+
 def _state_seqs(mcap: Path) -> list[int]:
     return sorted(m.sequence for m in read_messages(mcap) if m.msg_type == "State")
 
@@ -135,20 +165,8 @@ def test_recorder_held_near_the_end_loses_nothing(tmp_path, figure):
     master finishes meanwhile (or is held by the back-pressure), waits for the receipt, and the
     test completes with every step in the file and nothing lost (sent == written)."""
     run = _start_run(tmp_path, "hold")
-    pid = None
-    try:
-        run.wait_log("handshake ok")
-        pid = node_pid("recorder", str(tmp_path))
-        assert pid is not None
-        time.sleep(0.2)
-        os.kill(pid, signal.SIGSTOP)
+    with _HeldRecorder(run, tmp_path, after_s=0.2):
         time.sleep(1.0)
-        os.kill(pid, signal.SIGCONT)
-        pid = None
-    finally:
-        if pid is not None:
-            os.kill(pid, signal.SIGCONT)
-        run.join(120)
     code, s = run.result()
     r = s["recording"]
     print(f"recorder held 1 s: master waited {r['confirm_wait_s']:.2f} s for the receipt; "
@@ -170,20 +188,9 @@ def test_recorder_that_cannot_confirm_makes_the_test_incomplete(tmp_path, figure
     (after the end: not a dead node of the test): no confirmation, so the status is
     ``incomplete``, the exit code 2 and the summary says what is missing."""
     run = _start_run(tmp_path, "noconfirm", "recording.confirm_timeout_s=5")
-    pid = None
-    try:
-        run.wait_log("handshake ok")
-        pid = node_pid("recorder", str(tmp_path))
-        assert pid is not None
-        time.sleep(0.1)
-        os.kill(pid, signal.SIGSTOP)
+    with _HeldRecorder(run, tmp_path, after_s=0.1) as rec:
         run.wait_log("waiting for the recorder")
-        os.kill(pid, signal.SIGKILL)
-        pid = None
-    finally:
-        if pid is not None:
-            os.kill(pid, signal.SIGKILL)
-        run.join(120)
+        rec.kill(signal.SIGKILL)
     code, s = run.result()
     r = s["recording"]
     print(f"recorder killed before its receipt: {s['status']}: {s['abort_reason']}")
@@ -207,8 +214,7 @@ def test_forged_end_on_the_state_key_closes_nothing(tmp_path, figure):
     from protocol.zenoh_transport import ZenohTransport
 
     run_id = "forge-1"
-    run = _start_run(tmp_path, "forge", "run.duration_s=4", run_id=run_id,
-                            insecure=True)
+    run = _start_run(tmp_path, "forge", "run.duration_s=4", run_id=run_id, insecure=True)
     try:
         run.wait_log("handshake ok")
         cfg = json.loads(next(tmp_path.glob("*/config.json")).read_text())
@@ -278,12 +284,7 @@ def test_disk_full_at_the_end_is_not_completed(tmp_path, small_disk, figure):
     cfg = load_config(None, ["run.duration_s=2", f"run.out_dir='{tmp_path}'",
                              "run.name='fullend'"])
     run = BackgroundRun(cfg, pace="afap", out=mcap, quiet=True)
-    pid = None
-    try:
-        run.wait_log("handshake ok")
-        pid = node_pid("recorder", str(tmp_path))
-        assert pid is not None
-        os.kill(pid, signal.SIGSTOP)
+    with _HeldRecorder(run, tmp_path):
         run.wait_log("waiting for the recorder")
         with open(small_disk / "filler", "wb") as f:  # fill the disk up
             try:
@@ -292,12 +293,6 @@ def test_disk_full_at_the_end_is_not_completed(tmp_path, small_disk, figure):
                     f.flush()
             except OSError:
                 pass
-        os.kill(pid, signal.SIGCONT)
-        pid = None
-    finally:
-        if pid is not None:
-            os.kill(pid, signal.SIGCONT)
-        run.join(120)
     code, s = run.result()
     print(f"disk full at the end: {s['status']}: {s['abort_reason']}")
     assert code == 2 and s["status"] == "incomplete", s
