@@ -3,10 +3,10 @@ slaves' network namespace so it sees what they see while their link to the maste
 
     python tests/netns_probe.py LISTEN RUN OUT.json CONNECT...
 
-Its own Zenoh session (listens on LISTEN, connects to every node, multicast scouting off)
-records until SIGTERM, then writes OUT.json: every slave Status with its receive time, the
-combined targets' (seq, master send time) and each slave's feedback (seq, slave receive
-time)."""
+Its own Zenoh session (``rths.orchestrate.Observer``: listens on LISTEN, connects to every
+node, multicast scouting off) records until SIGTERM, then writes OUT.json: every slave Status
+with its receive time, the combined targets' (seq, master send time) and each slave's
+feedback (seq, slave receive time)."""
 
 from __future__ import annotations
 
@@ -20,8 +20,7 @@ from protocol import keys
 from protocol.codec import FEEDBACK_I, TARGETS_I, DecodeError, decode
 from protocol.messages import Feedback, Targets
 from protocol.transport import WAKE, TransportClosed
-from protocol.zenoh_transport import ZenohTransport
-from rths_master.status_watch import StatusWatch
+from rths.orchestrate import Observer
 
 
 def main(listen: str, run: str, out: str, connect: list[str]) -> None:
@@ -29,8 +28,9 @@ def main(listen: str, run: str, out: str, connect: list[str]) -> None:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     targets: dict[int, int] = {}
     feedback: dict[str, dict[int, int]] = {"actuator": {}, "table": {}}
-    with ZenohTransport([listen], connect) as z:
-        watch = StatusWatch(z, run)
+    obs = Observer(connect, run, listen=listen)
+    z, watch = obs.z, obs.watch
+    try:
         tgt = z.subscribe(keys.targets(run), capacity=100_000)
         fb = z.subscribe(f"rths/{run}/*/feedback", capacity=100_000)
 
@@ -66,9 +66,10 @@ def main(listen: str, run: str, out: str, connect: list[str]) -> None:
         time.sleep(0.1)
         tgt.close()
         fb.close()
-        watch.close()
-        with watch._cond:
-            status = [{"t_rx_ns": t, **s.model_dump()} for t, s in watch.history]
+    finally:
+        obs.close()
+    # closed: no Status comes in any more (a copy of the list, as the receiver may append last)
+    status = [{"t_rx_ns": t, **s.model_dump()} for t, s in list(watch.history)]
     with open(out, "w") as f:
         json.dump({"status": status, "targets": targets, "feedback": feedback}, f)
 
