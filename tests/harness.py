@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -114,7 +115,6 @@ class Nodes:
         return self.p.wait_end("master", timeout_s)
 
     def summary(self) -> dict:
-        import json
         return json.loads(self.summary_path.read_text())
 
     def log(self, role: str) -> str:
