@@ -63,6 +63,9 @@ def test_only_the_master_moves_a_slave_through_a_secure_router(router):
             time.sleep(0.05)
             while (rx := ch.try_recv()) is not None:
                 got.append(rx.payload)
+        # the canary of the rogue's own link: its session is up to the router, so the puts
+        # below go out over it (the router's access control is what drops them)
+        assert list(rogue.session.info.routers_zid()), "the rogue never reached the router"
         for _ in range(20):  # the rogue keeps trying after the master got through
             pr.put(b"r")
             time.sleep(0.01)
