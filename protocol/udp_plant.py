@@ -37,13 +37,17 @@ def plant_timeout_s(plant_cfg, dt_s: float) -> float:
 
 
 class UdpPlant:
-    """Measured values after the last valid measurement: ``disp_m``, ``vel_mps``,
-    ``accel_mps2``, ``force_n``, ``amd_stroke_m``, ``amd_vel_mps``, ``status``,
-    ``ctrl_t_ns`` (controller time [ns])."""
+    """The lab controller as a ``rths_slave.plant.Plant``. Measured values after the last
+    valid measurement: ``disp_m``, ``vel_mps``, ``accel_mps2``, ``force_n``, ``amd_stroke_m``,
+    ``amd_vel_mps``, ``status``, ``ctrl_t_ns`` (controller time [ns]). ``ramp_end`` decides
+    when a safe ramp ends (default: at once when the command is 0)."""
 
     def __init__(self, address: str, kind: str, timeout_s: float,
-                 max_consecutive_misses: int, rtt_capacity: int = 1 << 20) -> None:
+                 max_consecutive_misses: int, rtt_capacity: int = 1 << 20,
+                 ramp_end: RampEnd | None = None) -> None:
         self.address = address
+        self.ramp_end = ramp_end or RampEnd(float("inf"), 0.0, 1.0)
+        self.safe_note = ""  # how the last safe ramp ended
         self.host, self.port = uf.parse_udp_address(address)
         self.timeout_ns = int(timeout_s * 1e9)
         self.max_misses = max_consecutive_misses
@@ -148,6 +152,22 @@ class UdpPlant:
             self.failed = True
         return False
 
+    def end_step(self) -> None:
+        """Nothing per master step: every measurement came with its frame."""
+
+    def safe_step(self, u_m: float, substeps: int) -> bool:
+        """``substeps`` exchanges of the command ``u_m`` flagged SAFE (no force asked); True
+        when the link failed or ``ramp_end`` says the ramp ended (on the command, not on a
+        noisy reading; ``safe_note`` says how)."""
+        for _ in range(substeps):
+            self.exchange(u_m, 0.0, uf.CMD_SAFE)
+        if self.failed:
+            return True
+        if self.ramp_end.done(u_m, self.disp_m):
+            self.safe_note = self.ramp_end.note
+            return True
+        return False
+
     def send_abort(self) -> None:
         """Tell the controller to go to the lab's safe state; no answer awaited."""
         self.seq += 1
@@ -214,9 +234,11 @@ class RampEnd:
 
 
 def open_udp_plant(plant_cfg, kind: str, dt_s: float) -> UdpPlant | None:
-    """The factory the slave loops call: a ``UdpPlant`` for ``plant.kind = "udp"``, None for
-    the emulator (the loop then steps its own plant_emulators objects)."""
+    """The factory the servo loop calls: a ``UdpPlant`` for ``plant.kind = "udp"`` (its safe
+    ramp ends per ``plant.safe_tolerance_m`` / ``safe_settle_s``), None for the emulator (the
+    loop then builds the kind's emulated plant)."""
     if plant_cfg.kind != "udp":
         return None
     return UdpPlant(plant_cfg.address, kind, plant_timeout_s(plant_cfg, dt_s),
-                    plant_cfg.max_consecutive_misses)
+                    plant_cfg.max_consecutive_misses,
+                    ramp_end=RampEnd(plant_cfg.safe_tolerance_m, plant_cfg.safe_settle_s, dt_s))

@@ -1,12 +1,12 @@
 """``rths controller-emulator SITE CONFIG --listen udp/HOST:PORT``: a reference lab controller.
 
-It runs the project's emulated plant of the site (actuator: the hydraulic actuator and the RC
-column; table: the shaking table, its displacement sensor and the AMD with its drive — the
-same ``plant_emulators`` objects, parameters and seeds a slave with ``plant.kind =
-"emulator"`` builds) behind the UDP frame of docs/udp_frame.md: every valid command frame
-advances the plant exactly one inner step (dt / substeps) with its displacement command and
-AMD force and is answered by one measurement frame. What a lab tests its setup against, and
-what the tests use.
+It runs the site's emulated plant (its kind's, from ``rths_slave.kinds``: actuator, the
+hydraulic actuator and the RC column; table, the shaking table, its displacement sensor and
+the AMD with its drive — the very ``Plant`` class, parameters and seeds a slave with
+``plant.kind = "emulator"`` steps) behind the UDP frame of docs/udp_frame.md: every valid
+command frame advances the plant exactly one inner step (dt / substeps) with its displacement
+command and AMD force and is answered by one measurement frame. What a lab tests its setup
+against, and what the tests use.
 
 Faults to inject (``FaultConfig``): a delay and a jitter before each answer, answers dropped or
 corrupted (one random bit flipped after the CRC is computed) with a probability, sensor noise
@@ -28,9 +28,9 @@ import time
 from dataclasses import asdict, dataclass, field
 
 from protocol import udp_frame as uf
-from rths_core.config import ActuatorSlaveConfig, Config, TableSlaveConfig
-
-# seed offsets of the slaves' emulators, as rths.nodes.run_slave builds them
+from rths_core.config import Config
+from rths_slave.kinds import emulated_plant
+from rths_slave.plant import Plant
 
 
 @dataclass(frozen=True)
@@ -60,77 +60,20 @@ class ControllerStats:
     end: str = ""
 
 
-class ActuatorPlant:
-    """Hydraulic actuator deforming the RC column: command u [m] -> y_m [m], f_m [N]."""
-
-    def __init__(self, cfg: ActuatorSlaveConfig, dt_s: float, seed: int) -> None:
-        from rths_slave_actuator.loop import make_actuator, make_specimen
-
-        self.dt = dt_s
-        self.act = make_actuator(cfg, dt_s, seed)
-        self.specimen = make_specimen(cfg, dt_s)
-        self.noise = cfg.specimen.force_noise_std_n
-        self.rng = random.Random(seed + 1)  # the slave loop's load-cell noise stream
-        self.stroke = cfg.plant.stroke_m
-        self.y = 0.0
-        self.meas = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)
-
-    def step(self, u_m: float, q_d_n: float) -> tuple:
-        """One inner step; returns disp, vel, accel, force, amd stroke, amd vel, status."""
-        y = self.act.step(u_m)
-        f = self.specimen.force(self.act.true_disp_m)
-        if self.noise > 0.0:
-            f += self.rng.gauss(0.0, self.noise)
-        v = (y - self.y) / self.dt
-        self.y = y
-        st = uf.ST_STROKE if (y >= self.stroke or y <= -self.stroke) else 0
-        self.meas = (y, v, 0.0, f, 0.0, 0.0, st)
-        return self.meas
-
-
-class TablePlant:
-    """Shaking table + displacement sensor + AMD with its drive: (u [m], q_d [N]) -> y_m,
-    table velocity and acceleration, AMD reaction, stroke, velocity."""
-
-    def __init__(self, cfg: TableSlaveConfig, dt_s: float, seed: int) -> None:
-        from plant_emulators.sensor import Sensor
-        from rths_slave_table.loop import AmdDrive, make_table
-
-        self.table = make_table(cfg, dt_s, seed)
-        self.sensor = Sensor(cfg.plant.disp_noise_std_m, cfg.plant.quantization_m, seed + 2)
-        self.drive = AmdDrive(cfg, dt_s)
-        self.stroke = cfg.plant.stroke_m
-        self.meas = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)
-
-    def step(self, u_m: float, q_d_n: float) -> tuple:
-        """One inner step; returns disp, vel, accel, force, amd stroke, amd vel, status."""
-        table = self.table
-        table.step(u_m)
-        y = self.sensor.read(table.disp_m)
-        q = self.drive.step(q_d_n, table.accel_mps2)
-        amd = self.drive.amd
-        af = amd.flags
-        st = ((uf.ST_SATURATED if af & 1 else 0) | (uf.ST_VEL_LIMIT if af & 2 else 0)
-              | (uf.ST_LIMIT_SWITCH if af & 4 else 0) | (uf.ST_STOPPER if af & 8 else 0)
-              | (uf.ST_STROKE if (y >= self.stroke or y <= -self.stroke) else 0))
-        self.meas = (y, table.vel_mps, table.measured_accel_mps2, q, amd.stroke_m, amd.vel_mps,
-                     st)
-        return self.meas
-
-
-def make_plant(site: str, cfg: Config) -> ActuatorPlant | TablePlant:
-    """Site ``site``'s emulated plant at the inner step, seeded like the slave's own
-    emulator (``rths_slave.site_loops.site_seed``)."""
-    from rths_slave.site_loops import site_seed
-
+def make_plant(site: str, cfg: Config) -> Plant:
+    """Site ``site``'s emulated plant (its kind's, ``rths_slave.kinds``) stepped once per
+    command frame, at the inner step dt / substeps, seeded like the slave's own emulator
+    (``rths_slave.kinds.site_seed``); an unknown site is a ValueError."""
     if site not in cfg.sites:
         raise ValueError(f"unknown site {site!r}: the config's sites are "
                          f"{', '.join(cfg.site_names())}")
-    sc = cfg.sites[site]
-    seed = site_seed(cfg, site)
-    if sc.kind == "actuator":
-        return ActuatorPlant(sc, cfg.run.dt_s / sc.plant.substeps, seed)
-    return TablePlant(sc, cfg.run.dt_s / sc.plant.substeps, seed)
+    dt_s = cfg.run.dt_s / cfg.sites[site].plant.substeps
+    return emulated_plant(cfg, site, dt_s, dt_s)
+
+
+def _measurement(p: Plant) -> tuple:
+    """The plant's measurement in frame order: disp, vel, accel, force, amd stroke, amd vel."""
+    return p.disp_m, p.vel_mps, p.accel_mps2, p.force_n, p.amd_stroke_m, p.amd_vel_mps
 
 
 class ControllerEmulator:
@@ -182,7 +125,8 @@ class ControllerEmulator:
             seq, flags = v[i_seq], v[i_fl]
             if flags & uf.CMD_PROBE:
                 st.probes += 1
-                sock.sendto(meas.pack(seq, time.time_ns(), *self.plant.meas), peer)
+                p = self.plant
+                sock.sendto(meas.pack(seq, time.time_ns(), *_measurement(p), p.status), peer)
                 continue
             if flags & uf.CMD_ABORT:
                 st.aborts += 1
@@ -197,13 +141,16 @@ class ControllerEmulator:
             if f.die_after_s and t_first and time.monotonic() - t_first > f.die_after_s:
                 self.log(f"dying as asked (--die-after-s {f.die_after_s:g}) at seq {seq}")
                 os._exit(3)
-            m = self.plant.step(v[i_u], v[i_q])
+            p = self.plant
+            p.exchange(v[i_u], v[i_q], 0)
+            p.end_step()
             st.commands += 1
-            status = m[6] | (uf.ST_SAFE if flags & uf.CMD_SAFE else 0)
-            y = m[0] + f.disp_offset_m
+            status = p.status | (uf.ST_SAFE if flags & uf.CMD_SAFE else 0)
+            y = p.disp_m + f.disp_offset_m
             if f.disp_noise_m:
                 y += rng.uniform(-f.disp_noise_m, f.disp_noise_m)
-            buf = meas.pack(seq, time.time_ns(), y, m[1], m[2], m[3], m[4], m[5], status)
+            buf = meas.pack(seq, time.time_ns(), y, p.vel_mps, p.accel_mps2, p.force_n,
+                            p.amd_stroke_m, p.amd_vel_mps, status)
             if f.drop and rng.random() < f.drop:
                 st.dropped += 1
                 continue
@@ -249,7 +196,7 @@ def add_controller_emulator_parser(sub) -> None:
     p = sub.add_parser("controller-emulator",
                        help="a reference lab controller: the site's emulated plant behind the "
                             "UDP frame (docs/udp_frame.md)")
-    p.add_argument("site", help="a site of the config (its kind, actuator or table, is the site's)")
+    p.add_argument("site", help="a site of the config (the plant emulated is its kind's)")
     _common(p)
     p.add_argument("--listen", help="udp/HOST:PORT (default: the site's plant.address)")
     p.add_argument("--delay-ms", type=float, default=0.0, help="delay before each answer [ms]")

@@ -1,7 +1,7 @@
 """``rths delay``: the actuator slave's tracking delay, with and without compensation.
 
-Drives the slave's own loop (``rths_slave_actuator.loop.ActuatorLoop``, the code the daemon
-runs; ``TableLoop`` for the table) target by target at the master step dt, with
+Drives the site's own servo loop (``rths_slave.servo.ServoLoop``, the code the daemon runs,
+seeded with the site's seed) target by target at the master step dt, with
 
 * sines of 0.5-5 Hz (amplitude ``amp_m``; 2 s settling, then whole periods, >= 4 s);
 * band-limited random motion: Gaussian white noise through a 4th-order Butterworth band-pass
@@ -23,8 +23,10 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
+from protocol.slave_out import DISP
 from rths_core.config import Config, ConfigError, load_config
 from rths_core.metrics import delay_frequency_domain, delay_xcorr
+from rths_slave.site_loops import make_loop as site_loop
 
 SINE_FREQS_HZ = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0)
 CONVENTION = ("physical delay: the measurement at t_k (reported after the plant ran the step "
@@ -42,15 +44,9 @@ def uncompensated(cfg: Config, slave: str = "actuator") -> Config:
 
 
 def make_loop(cfg: Config, slave: str):
-    """The site's own slave loop (``rths_slave.site_loops``), seeded with ``run.seed``."""
-    if slave not in cfg.sites:
-        raise ValueError(f"unknown site {slave!r} (sites: {', '.join(cfg.site_names())})")
-    site = cfg.sites[slave]
-    if site.kind == "actuator":
-        from rths_slave_actuator.loop import ActuatorLoop
-        return ActuatorLoop(site, cfg.run.dt_s, cfg.run.seed)
-    from rths_slave_table.loop import TableLoop
-    return TableLoop(site, cfg.run.dt_s, cfg.run.seed)
+    """The site's own servo loop, as its daemon builds it (``rths_slave.site_loops``: seeded
+    with the site's seed); an unknown site is a ValueError."""
+    return site_loop(cfg, slave)
 
 
 def drive(cfg: Config, slave: str, r: np.ndarray) -> np.ndarray:
@@ -65,7 +61,7 @@ def drive(cfg: Config, slave: str, r: np.ndarray) -> np.ndarray:
         rk = float(r[k])
         loop.step(rk, (rk - r1) / dt, (rk - 2.0 * r1 + r2) / (dt * dt), 0.0)
         r2, r1 = r1, rk
-        y[k] = out[0]
+        y[k] = out[DISP]
     return y
 
 

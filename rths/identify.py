@@ -34,6 +34,7 @@ import numpy as np
 from scipy import optimize
 
 from rths_core.config import Config, ConfigError, load_config
+from rths_slave.kinds import emulated_plant
 
 STEP_M = 0.001  # step height A [m]
 
@@ -48,24 +49,10 @@ def step_test(cfg: Config, slave: str, sample_hz: float, duration_s: float = 0.5
     dt = 1.0 / sample_hz
     n = int(round(duration_s / dt))
     y = np.zeros(n + 1)
-    site = cfg.sites.get(slave)
-    kind = site.kind if site is not None else None
-    if kind == "actuator":
-        from rths_slave_actuator.loop import make_actuator
-        act = make_actuator(site, dt, cfg.run.seed)
-        for k in range(n):
-            y[k + 1] = act.step(step_m)
-    elif kind == "table":
-        from plant_emulators.sensor import Sensor
-        from rths_slave_table.loop import make_table
-        p = site.plant
-        tab = make_table(site, dt, cfg.run.seed)
-        sensor = Sensor(p.disp_noise_std_m, p.quantization_m, cfg.run.seed + 2)
-        for k in range(n):
-            tab.step(step_m)
-            y[k + 1] = sensor.read(tab.disp_m)
-    else:
-        raise ValueError(f"unknown site {slave!r} (sites: {', '.join(cfg.site_names())})")
+    plant = emulated_plant(cfg, slave, dt, dt)  # the site's seed
+    for k in range(n):
+        plant.exchange(step_m, 0.0, 0)
+        y[k + 1] = plant.disp_m
     return np.arange(n + 1) * dt, y
 
 

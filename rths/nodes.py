@@ -111,9 +111,8 @@ def run_slave(node: str, cfg: Config, run_id: str | None, plant_stats: Path | No
     if node not in cfg.sites:
         raise ValueError(f"unknown site {node!r}: the config's sites are "
                          f"{', '.join(cfg.site_names())}")
-    if cfg.sites[node].kind == "table" and cfg.sites[node].plant.kind == "emulator":
-        from rths_core.config import check_amd_substep
-        check_amd_substep(node, cfg.sites[node], cfg.run.dt_s)  # a clear error, not later
+    from rths_slave.kinds import check_emulated_site
+    check_emulated_site(cfg, node)  # a clear error, not later
     if not _probe_plant(cfg, node, events):
         return 1
     with open_network(node, cfg.network) as t:

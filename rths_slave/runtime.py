@@ -86,6 +86,7 @@ from protocol.messages import (
     Targets,
 )
 from protocol.pace import ARM_PACE_PREFIX
+from protocol.slave_out import FLAGS, TARGET_VALUES_PER_SITE
 from protocol.transport import WAKE, Transport, TransportClosed
 from rths_core.config import SafetyConfig
 from rths_core.process import apply_os_scheduling
@@ -126,7 +127,15 @@ _I_CNONCE = CONTROL_I["nonce"]
 _I_CMD = CONTROL_I["command"]
 _I_REASON = CONTROL_I["reason"]
 _I_CSEQ = CONTROL_I["seq"]
+_FB_FIELD = {name: i for i, name in enumerate(Feedback.model_fields)}  # in an encoded list
+_FB_SEQ = _FB_FIELD["seq"]
+_FB_RX = _FB_FIELD["t_rx_ns"]
+_FB_TX = _FB_FIELD["t_tx_ns"]
+_FB_VALUES = _FB_FIELD["disp_m"]  # then the loop's out, in order
+_PER_SITE = TARGET_VALUES_PER_SITE
 _MAX_SAFE_STEPS = 100_000
+# what a step of target handling says: go on with the target, skip it, the serve loop ends
+_GO, _SKIP, _END = 0, 1, 2
 _LIVE = ("armed", "running")
 
 
@@ -179,10 +188,16 @@ class SlaveRuntime:
         dt_ns = int(round(loop.dt * 1e9))
         self.dt_ns = dt_ns
         self.fresh_ns = int(self.safety.fresh_steps * dt_ns)
-        # the Targets list holds 4 values per site in the sites' order
-        if site_index is None:
-            site_index = ("actuator", "table").index(node) if node in ("actuator", "table") else 0
+        # a Targets message holds _PER_SITE values per site in the config's site order; the
+        # slave's position there comes from the config (rths_slave.kinds.site_index), never
+        # from its name. None: no position, the slave takes its own target stream only
+        if site_index is not None and site_index < 0:
+            raise ValueError(f"site_index {site_index} of {node!r}: must be >= 0")
         self.site_index = site_index
+        self._slot = -1 if site_index is None else _PER_SITE * site_index
+        self._has_fault = hasattr(loop, "fault")
+        self._wd_ns = self.watchdog_ns()
+        self._realtime = self.pace == "realtime"
         # declared once (configure)
         # its own target stream (targets, controls) and the combined targets of all slaves
         self.own_key = keys.target(run, node)
@@ -221,7 +236,7 @@ class SlaveRuntime:
     def status(self) -> Status:
         return Status(seq=self.last_seq, t_ns=time.time_ns(), node=self.node, state=self.state,
                       reason=self.reason, executed=self.steps, dropped=self.dropped,
-                      refused=self.refused, flags=int(self.loop.out[11]),
+                      refused=self.refused, flags=int(self.loop.out[FLAGS]),
                       insecure=self.insecure, dropped_nonce=self.dropped_nonce, late=self.late)
 
     def publish_status(self) -> None:
@@ -299,21 +314,13 @@ class SlaveRuntime:
         return self.end_reason
 
     def _serve(self) -> None:
-        """Receive and execute targets until something sends the slave safing (then ramp)."""
-        loop = self.loop
-        out = loop.out
-        fb = self._fb
-        put = self.pub.put
-        now = time.time_ns
-        mono = time.monotonic_ns
+        """Receive and handle messages until one sends the slave safing (then ramp) or re-arms
+        it (pace and watchdog are re-read by the next call)."""
         recv = self.chan.recv
+        now = time.time_ns
         own_key, shared_key = self.own_key, self.shared_key
-        # this site's four values in a Targets message (the config's site order)
-        slot = 4 * self.site_index
-        has_fault = hasattr(loop, "fault")
-        realtime = self.pace == "realtime"
-        fresh_ns = self.fresh_ns
-        wd_ns = self.watchdog_ns()
+        self._wd_ns = self.watchdog_ns()
+        self._realtime = self.pace == "realtime"
         while True:
             try:
                 rx = recv()
@@ -322,13 +329,7 @@ class SlaveRuntime:
                 return
             t_rx = now()
             if rx is WAKE:
-                if self.master_lost_ns and self.state in _LIVE:
-                    self._safing("master lost: its liveliness token is gone (killed, or "
-                                 "its link down beyond Zenoh's lease)")
-                    return
-                if self.state == "running" and mono() - self._last_valid >= wd_ns:
-                    self._safing(f"watchdog: no valid target for {wd_ns * 1e-6:.0f} ms "
-                                 f"(master lost or link down)")
+                if self._on_wake():
                     return
                 continue
             k = rx.key
@@ -341,103 +342,156 @@ class SlaveRuntime:
                 continue
             tid = m[0]
             if tid == _TID or tid == _TSID:
-                st = self.state
-                if st != "running" and st != "armed":
-                    self.dropped += 1
-                    self.dropped_idle += 1
-                    continue
-                if m[_I_NONCE if tid == _TID else _I_TS_NONCE] != self.nonce:
-                    # another test's target (a replay under the same run id): never executed,
-                    # and no reason to leave this test either
-                    self.dropped += 1
-                    self.dropped_nonce += 1
-                    if self.dropped_nonce == 1:
-                        self.publish_status()
-                    continue
-                seq = m[_I_SEQ]
-                if seq != self._expected:
-                    self.dropped += 1
-                    self.dropped_order += 1
-                    self._safing(f"target seq {seq} out of order (expected {self._expected})")
-                    return
-                if realtime:
-                    if st == "running" and mono() - self._last_valid > wd_ns:
-                        # late ones since do not count: valid targets stopped for the bound
-                        self.dropped += 1
-                        self.dropped_stale += 1
-                        self._safing(f"watchdog: no valid target for {wd_ns * 1e-6:.0f} ms "
-                                     f"(target seq {seq} arrived after it)")
-                        return
-                    lag = t_rx - m[_I_TNS]
-                    if lag < self._floor_ns:
-                        self._floor_ns = lag
-                    lag -= self._floor_ns
-                    if lag > fresh_ns:  # late: dropped, never executed; the command is held
-                        self.dropped += 1
-                        self.dropped_stale += 1
-                        self.late += 1
-                        self._late_run += 1
-                        self._expected = seq + 1
-                        loop.hold(FLAG_HELD)
-                        # answered (late at the master anyway): what that dt measured, flagged
-                        # FLAG_HELD, so the step grid and the recording stay complete
-                        fb[0] = seq
-                        fb[1] = t_rx
-                        fb[3:] = out
-                        fb[2] = now()
-                        put(encode_fields(_FB, fb))
-                        if st != "running":
-                            self._set("running", "first target (late, held)")
-                        if self.late == 1:
-                            self.log(f"late target seq {seq}: {lag * 1e-6:.1f} ms late "
-                                     f"(> {fresh_ns * 1e-6:.1f} ms): dropped, command held")
-                            self.publish_status()  # the first one is news; the rest at 10 Hz
-                        continue
-                    if lag > self.max_lag_ns:
-                        self.max_lag_ns = lag
-                if st != "running":
-                    self._set("running", "first target")
-                if tid == _TID:
-                    v, o = m, _I_D
-                else:
-                    v, o = m[_I_VALUES], slot
-                    if len(v) < slot + 4:
-                        self.rejects.add(f"Targets with {len(v)} values: no site {slot // 4}")
-                        continue
-                flags = loop.refuse(v[o], v[o + 1], v[o + 2], v[o + 3])
-                if flags & FLAG_JUMP and self._late_run:
-                    self.refused += 1
-                    self._safing(f"target seq {seq} is beyond the per-step jump limit from the "
-                                 f"command held over {self._late_run} late target(s)")
-                    return
-                self._late_run = 0
-                if flags:
-                    loop.hold(flags)
-                    self.refused += 1
-                else:
-                    loop.step(v[o], v[o + 1], v[o + 2], v[o + 3])
-                self._expected = seq + 1
-                self.last_seq = seq
-                t_m = mono()
-                if st == "running" and t_m - self._last_valid > self.max_gap_ns:
-                    self.max_gap_ns = t_m - self._last_valid
-                self._last_valid = t_m
-                fb[0] = seq
-                fb[1] = t_rx
-                fb[3:] = out
-                fb[2] = now()
-                put(encode_fields(_FB, fb))
-                self.steps += 1
-                if flags and self.refused == 1:
-                    self.publish_status()  # the first refusal is news; the rest at 10 Hz
-                if has_fault and loop.fault:
-                    self._safing(f"plant fault: {loop.fault}")
+                if self._on_target(m, tid, t_rx):
                     return
             elif tid == _CID:
                 if self._control(m):
                     return
             else:
                 self.rejects.add(f"unexpected message type {tid} on the target stream")
+
+    def _on_wake(self) -> bool:
+        """A wake-up (lost master, watchdog); True when it sent the slave safing."""
+        if self.master_lost_ns and self.state in _LIVE:
+            self._safing("master lost: its liveliness token is gone (killed, or its link down "
+                         "beyond Zenoh's lease)")
+            return True
+        wd_ns = self._wd_ns
+        if self.state == "running" and time.monotonic_ns() - self._last_valid >= wd_ns:
+            self._safing(f"watchdog: no valid target for {wd_ns * 1e-6:.0f} ms (master lost or "
+                         f"link down)")
+            return True
+        return False
+
+    def _on_target(self, m: list, tid: int, t_rx: int) -> bool:
+        """One Target / Targets received at ``t_rx`` [ns]: dropped, held (late), refused or
+        executed, and answered; True when it sent the slave safing."""
+        st = self.state
+        r = self._admit(m, tid, st)
+        if r == _GO and self._realtime:
+            r = self._fresh(m, st, t_rx)
+        if r != _GO:
+            return r == _END
+        if st != "running":
+            self._set("running", "first target")
+        return self._execute(m, tid, t_rx, st)
+
+    def _admit(self, m: list, tid: int, st: str) -> int:
+        """_GO for this test's next target; _SKIP when dropped (idle, another test's nonce),
+        _END when out of order (safing)."""
+        if st != "running" and st != "armed":
+            self.dropped += 1
+            self.dropped_idle += 1
+            return _SKIP
+        if m[_I_NONCE if tid == _TID else _I_TS_NONCE] != self.nonce:
+            # another test's target (a replay under the same run id): never executed, and no
+            # reason to leave this test either
+            self.dropped += 1
+            self.dropped_nonce += 1
+            if self.dropped_nonce == 1:
+                self.publish_status()
+            return _SKIP
+        seq = m[_I_SEQ]
+        if seq != self._expected:
+            self.dropped += 1
+            self.dropped_order += 1
+            self._safing(f"target seq {seq} out of order (expected {self._expected})")
+            return _END
+        return _GO
+
+    def _fresh(self, m: list, st: str, t_rx: int) -> int:
+        """Realtime: _GO for a fresh target; a late one is held and answered (_SKIP); _END
+        (safing) when valid targets stopped for the watchdog's bound (late ones do not count)."""
+        seq = m[_I_SEQ]
+        wd_ns = self._wd_ns
+        if st == "running" and time.monotonic_ns() - self._last_valid > wd_ns:
+            self.dropped += 1
+            self.dropped_stale += 1
+            self._safing(f"watchdog: no valid target for {wd_ns * 1e-6:.0f} ms (target seq "
+                         f"{seq} arrived after it)")
+            return _END
+        lag = t_rx - m[_I_TNS]
+        if lag < self._floor_ns:
+            self._floor_ns = lag
+        lag -= self._floor_ns
+        if lag > self.fresh_ns:
+            self._hold_late(seq, t_rx, lag, st)
+            return _SKIP
+        if lag > self.max_lag_ns:
+            self.max_lag_ns = lag
+        return _GO
+
+    def _hold_late(self, seq: int, t_rx: int, lag_ns: int, st: str) -> None:
+        """A late target: dropped, never executed; the loop holds its command for that dt and
+        the answer (late at the master anyway) carries what that dt measured, flagged
+        FLAG_HELD, so the step grid and the recording stay complete."""
+        self.dropped += 1
+        self.dropped_stale += 1
+        self.late += 1
+        self._late_run += 1
+        self._expected = seq + 1
+        self.loop.hold(FLAG_HELD)
+        self._answer(seq, t_rx)
+        if st != "running":
+            self._set("running", "first target (late, held)")
+        if self.late == 1:
+            self.log(f"late target seq {seq}: {lag_ns * 1e-6:.1f} ms late "
+                     f"(> {self.fresh_ns * 1e-6:.1f} ms): dropped, command held")
+            self.publish_status()  # the first one is news; the rest at 10 Hz
+
+    def _execute(self, m: list, tid: int, t_rx: int, st: str) -> bool:
+        """Execute (or refuse and hold) an admitted target and answer it; True when it sent
+        the slave safing (a jump after late targets, a plant fault)."""
+        if tid == _TID:
+            v, o = m, _I_D
+        else:
+            v, o = m[_I_VALUES], self._slot
+            if o < 0 or len(v) < o + _PER_SITE:
+                self.rejects.add(self._no_slot(len(v)))
+                return False
+        loop = self.loop
+        seq = m[_I_SEQ]
+        flags = loop.refuse(v[o], v[o + 1], v[o + 2], v[o + 3])
+        if flags & FLAG_JUMP and self._late_run:
+            self.refused += 1
+            self._safing(f"target seq {seq} is beyond the per-step jump limit from the command "
+                         f"held over {self._late_run} late target(s)")
+            return True
+        self._late_run = 0
+        if flags:
+            loop.hold(flags)
+            self.refused += 1
+        else:
+            loop.step(v[o], v[o + 1], v[o + 2], v[o + 3])
+        self._expected = seq + 1
+        self.last_seq = seq
+        t_m = time.monotonic_ns()
+        if st == "running" and t_m - self._last_valid > self.max_gap_ns:
+            self.max_gap_ns = t_m - self._last_valid
+        self._last_valid = t_m
+        self._answer(seq, t_rx)
+        self.steps += 1
+        if flags and self.refused == 1:
+            self.publish_status()  # the first refusal is news; the rest at 10 Hz
+        if self._has_fault and loop.fault:
+            self._safing(f"plant fault: {loop.fault}")
+            return True
+        return False
+
+    def _no_slot(self, n_values: int) -> str:
+        if self._slot < 0:
+            return (f"Targets message for {self.node!r}, which has no site index (a slave "
+                    "built without site_index takes its own target stream only)")
+        return f"Targets with {n_values} values: no site {self.site_index}"
+
+    def _answer(self, seq: int, t_rx: int) -> None:
+        """The Feedback of target ``seq``: the loop's ``out`` and the receive / send times."""
+        fb = self._fb
+        fb[_FB_SEQ] = seq
+        fb[_FB_RX] = t_rx
+        fb[_FB_VALUES:] = self.loop.out
+        fb[_FB_TX] = time.time_ns()
+        self.pub.put(encode_fields(_FB, fb))
 
     def _control(self, m: list) -> bool:
         """Handle a Control; True when it ended the serve loop."""

@@ -1,0 +1,1 @@
+"""Shaking-table + AMD sites: the emulated plant, the ideal site, the kind's constants."""

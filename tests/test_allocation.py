@@ -7,8 +7,7 @@ import numpy as np
 
 from rths_core.config import Config
 from rths_master.core import StepCore
-from rths_slave_actuator.loop import ActuatorLoop
-from rths_slave_table.loop import TableLoop
+from rths_slave.servo import ServoLoop
 
 N = 10_000
 
@@ -30,8 +29,8 @@ def test_master_model_and_slave_loops_do_not_grow():
     t = np.arange(N + 600) * cfg.run.dt_s
     ag = 0.5 * np.sin(2 * math.pi * 2 * t)
     core = StepCore(cfg, ag, -ag / (2 * math.pi * 2) ** 2)
-    act = ActuatorLoop(cfg.sites["actuator"], cfg.run.dt_s)
-    tab = TableLoop(cfg.sites["table"], cfg.run.dt_s)
+    act = ServoLoop(cfg.sites["actuator"], cfg.run.dt_s)
+    tab = ServoLoop(cfg.sites["table"], cfg.run.dt_s)
     outs = [act.out, tab.out]
 
     def step(_i):

@@ -14,8 +14,7 @@ from rths_master.core import StepCore
 from rths_master.ground import prepare_ground
 from rths_master.loop import MasterLoop
 from rths_slave.runtime import SlaveRuntime
-from rths_slave_actuator.loop import ActuatorLoop
-from rths_slave_table.loop import TableLoop
+from rths_slave.servo import ServoLoop
 
 
 def run(abort: bool):
@@ -24,9 +23,9 @@ def run(abort: bool):
     h = config_hash(cfg)
     bus = MemoryBus()
     slaves = [
-        SlaveRuntime("actuator", "m", ActuatorLoop(cfg.sites["actuator"], cfg.run.dt_s),
-                     MemoryTransport(bus), h, log=lambda m: None),
-        SlaveRuntime("table", "m", TableLoop(cfg.sites["table"], cfg.run.dt_s),
+        SlaveRuntime("actuator", "m", ServoLoop(cfg.sites["actuator"], cfg.run.dt_s),
+                     MemoryTransport(bus), h, log=lambda m: None, site_index=0),
+        SlaveRuntime("table", "m", ServoLoop(cfg.sites["table"], cfg.run.dt_s),
                      MemoryTransport(bus), h, log=lambda m: None, site_index=1),
     ]
     threads = [threading.Thread(target=s.serve_forever) for s in slaves]
@@ -47,7 +46,7 @@ def run(abort: bool):
 @pytest.mark.parametrize("abort", [False, True])
 def test_limit_sensor_trip(abort):
     res, table = run(abort)
-    assert table.amd.limit_tripped  # the emulated device did cut its motor
+    assert table.plant.amd.limit_tripped  # the emulated device did cut its motor
     step = res.amd_limit_tripped_step
     assert step is not None and 2500 < step < 5000
     if abort:

@@ -9,8 +9,7 @@ import pytest
 from rths.delay_test import drive, sine_delay
 from rths_core.config import Config, load_config
 from rths_core.numerics.control import Ats, Pid, Tracker, Tsc
-from rths_slave_actuator.loop import ActuatorLoop
-from rths_slave_table.loop import TableLoop
+from rths_slave.servo import ServoLoop
 
 DT = 0.002
 ATS = ['actuator.controller.compensator="ats"']
@@ -86,7 +85,7 @@ def test_ats_in_the_actuator_loop_removes_the_delay():
     d = sine_delay(cfg, "actuator", 2.0)
     assert abs(d["delay_xcorr_s"]) < 0.004
     assert d["amp_ratio"] == pytest.approx(1.0, abs=0.05)
-    loop = ActuatorLoop(cfg.sites["actuator"], DT)
+    loop = ServoLoop(cfg.sites["actuator"], DT)
     for k in range(3000):
         loop.step(0.002 * math.sin(2 * math.pi * 2.0 * k * DT), 0, 0, 0)
     assert loop.ctrl.ats.a1 == pytest.approx(0.043, abs=0.01)  # ~ the plant's delay
@@ -124,8 +123,8 @@ def test_substeps_and_custom_tf_keep_the_loop_consistent():
 @pytest.mark.parametrize("sets", [[], ATS + ["actuator.plant.substeps=4"]])
 def test_loops_do_not_grow_memory(sets):
     cfg = load_config(None, sets + ["table.plant.substeps=2"])
-    act = ActuatorLoop(cfg.sites["actuator"], DT)
-    tab = TableLoop(cfg.sites["table"], DT)
+    act = ServoLoop(cfg.sites["actuator"], DT)
+    tab = ServoLoop(cfg.sites["table"], DT)
 
     def run(k0, n):
         for k in range(k0, k0 + n):

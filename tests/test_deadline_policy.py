@@ -16,8 +16,7 @@ from rths_master.ground import prepare_ground
 from rths_master.loop import MasterLoop
 from rths_master.summary import build_summary
 from rths_slave.runtime import SlaveRuntime
-from rths_slave_actuator.loop import ActuatorLoop
-from rths_slave_table.loop import TableLoop
+from rths_slave.servo import ServoLoop
 
 MAX_MISS = 4
 
@@ -57,10 +56,11 @@ def test_late_slave_is_counted_then_aborts(pace):
     h = config_hash(cfg)
     bus = MemoryBus()
     release = threading.Event()
-    held = HeldLoop(ActuatorLoop(cfg.sites["actuator"], cfg.run.dt_s), release)
+    held = HeldLoop(ServoLoop(cfg.sites["actuator"], cfg.run.dt_s), release)
     slaves = [
-        SlaveRuntime("actuator", "t", held, MemoryTransport(bus), h, log=lambda m: None),
-        SlaveRuntime("table", "t", TableLoop(cfg.sites["table"], cfg.run.dt_s),
+        SlaveRuntime("actuator", "t", held, MemoryTransport(bus), h, log=lambda m: None,
+                     site_index=0),
+        SlaveRuntime("table", "t", ServoLoop(cfg.sites["table"], cfg.run.dt_s),
                      MemoryTransport(bus), h, log=lambda m: None, site_index=1),
     ]
     reasons: dict[str, str] = {}

@@ -196,13 +196,12 @@ def _direct_states(cfg):
     (not through rths_master.local, so the driver itself is under test too)."""
     from rths_master.core import StepCore
     from rths_master.ground import prepare_ground
-    from rths_slave_actuator.loop import ActuatorLoop
-    from rths_slave_table.loop import TableLoop
+    from rths_slave.servo import ServoLoop
 
     ag, zg = prepare_ground(cfg)
     core = StepCore(cfg, ag, zg)
-    act = ActuatorLoop(cfg.sites["actuator"], cfg.run.dt_s, seed=cfg.run.seed)
-    tab = TableLoop(cfg.sites["table"], cfg.run.dt_s, seed=cfg.run.seed + 100)
+    act = ServoLoop(cfg.sites["actuator"], cfg.run.dt_s, seed=cfg.run.seed)
+    tab = ServoLoop(cfg.sites["table"], cfg.run.dt_s, seed=cfg.run.seed + 100)
     out = []
     for _ in range(core.n_steps):
         seq = core.predict()

@@ -19,7 +19,7 @@ from rths_master.core import StepCore
 from rths_master.ground import prepare_ground
 from rths_master.loop import HandshakeError, MasterLoop
 from rths_slave.runtime import SlaveRuntime
-from rths_slave_actuator.loop import ActuatorLoop
+from rths_slave.servo import ServoLoop
 
 RUN = "hs"
 
@@ -38,7 +38,7 @@ def _master(cfg, t):
 
 
 def _slave(cfg, t):
-    return SlaveRuntime("actuator", RUN, ActuatorLoop(cfg.sites["actuator"], cfg.run.dt_s), t,
+    return SlaveRuntime("actuator", RUN, ServoLoop(cfg.sites["actuator"], cfg.run.dt_s), t,
                         config_hash(cfg), log=lambda m: None)
 
 

@@ -22,8 +22,7 @@ from rths_master.core import StepCore
 from rths_master.ground import prepare_ground
 from rths_master.loop import MasterLoop
 from rths_slave.runtime import SlaveRuntime
-from rths_slave_actuator.loop import ActuatorLoop
-from rths_slave_table.loop import TableLoop
+from rths_slave.servo import ServoLoop
 
 DT_S = 0.01
 LATE_SEQ = 100
@@ -95,9 +94,9 @@ def test_one_late_target_is_dropped_held_counted_and_the_run_completes(figure):
     spy = _Spy(zs["actuator"], run)
     try:
         slaves = [
-            SlaveRuntime("actuator", run, ActuatorLoop(cfg.sites["actuator"], DT_S), spy, h,
-                         safety=cfg.safety, pace="realtime", log=lambda m: None),
-            SlaveRuntime("table", run, TableLoop(cfg.sites["table"], DT_S), zs["table"], h,
+            SlaveRuntime("actuator", run, ServoLoop(cfg.sites["actuator"], DT_S), spy, h,
+                         safety=cfg.safety, pace="realtime", log=lambda m: None, site_index=0),
+            SlaveRuntime("table", run, ServoLoop(cfg.sites["table"], DT_S), zs["table"], h,
                          safety=cfg.safety, pace="realtime", log=lambda m: None, site_index=1),
         ]
         reasons: dict[str, str] = {}

@@ -37,7 +37,7 @@ from rths_master.ground import prepare_ground
 from rths_master.loop import HandshakeError, MasterLoop
 from rths_master.status_watch import StatusWatch
 from rths_slave.runtime import SlaveRuntime
-from rths_slave_actuator.loop import ActuatorLoop
+from rths_slave.servo import ServoLoop
 
 RUN = "sec"
 SETTLE_S = 1.5  # TLS session set-up between two peers on this loaded VM
@@ -312,7 +312,7 @@ def test_a_target_of_another_test_is_never_executed(figure):
     nonce_a, nonce_b = 0x1234_5678_9ABC_DEF0, 0x0FED_CBA9_8765_4321
     with ZenohTransport([f"tcp/127.0.0.1:{pm}"], []) as master_t, \
             ZenohTransport([f"tcp/127.0.0.1:{ps}"], [f"tcp/127.0.0.1:{pm}"]) as slave_t:
-        rt = SlaveRuntime("actuator", RUN, ActuatorLoop(cfg.sites["actuator"], cfg.run.dt_s),
+        rt = SlaveRuntime("actuator", RUN, ServoLoop(cfg.sites["actuator"], cfg.run.dt_s),
                           slave_t, config_hash(cfg), site_index=0, log=lambda m: None)
         assert rt.insecure is True  # plain TCP: it says so
         th = threading.Thread(target=rt.serve_forever, daemon=True)

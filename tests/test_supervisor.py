@@ -26,8 +26,7 @@ from protocol.transport import MemoryBus, MemoryTransport
 from rths_core.config import ConfigError, load_config
 from rths_master.status_watch import StatusWatch, abort_until_acked
 from rths_slave.runtime import SlaveRuntime
-from rths_slave_actuator.loop import ActuatorLoop
-from rths_slave_table.loop import TableLoop
+from rths_slave.servo import ServoLoop
 
 RUN = "sup"
 
@@ -39,8 +38,7 @@ class Bench:
         self.cfg = load_config(None, [f"run.dt_s={dt}", *sets])
         self.bus = MemoryBus()
         self.m = MemoryTransport(self.bus)
-        loop = (ActuatorLoop(self.cfg.sites["actuator"], self.cfg.run.dt_s) if node == "actuator"
-                else TableLoop(self.cfg.sites["table"], self.cfg.run.dt_s))
+        loop = ServoLoop(self.cfg.sites[node], self.cfg.run.dt_s)
         self.node = node
         self.logs: list[str] = []
         self.fb = self.m.subscribe(keys.feedback(RUN, node))
@@ -299,7 +297,7 @@ def test_table_limits_refuse(bench):
     assert fb[FEEDBACK_I["flags"]] & FLAG_ACCEL
     # the AMD's limit sensor cut its motor: the device protects itself, the table goes on
     # tracking and every feedback reports the trip (the master's policy decides)
-    bench.rt.loop.amd._tripped = True  # the device's own latch (as after a trip)
+    bench.rt.loop.plant.amd._tripped = True  # the device's own latch (as after a trip)
     bench.target(d=0.001)  # the step in which the device reports its trip
     fb = bench.target(d=0.001)
     assert fb[FEEDBACK_I["flags"]] & (FLAG_REFUSED | FLAG_LIMIT_SWITCH) == FLAG_LIMIT_SWITCH

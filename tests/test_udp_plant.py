@@ -14,8 +14,7 @@ from protocol.messages import FLAG_FORCE
 from protocol.udp_plant import PlantLinkError
 from rths.orchestrate import free_udp_port
 from rths_core.config import load_config
-from rths_slave_actuator.loop import ActuatorLoop
-from rths_slave_table.loop import TableLoop
+from rths_slave.servo import ServoLoop
 
 DT = 0.002
 
@@ -42,14 +41,14 @@ def targets(n):
         yield 0.004 * math.sin(2 * math.pi * 2 * t), 300.0 * math.sin(2 * math.pi * 1.5 * t)
 
 
-@pytest.mark.parametrize("site, loop_cls, sets", [
-    ("actuator", ActuatorLoop, []),
-    ("actuator", ActuatorLoop, ["actuator.specimen.force_noise_std_n=50.0"]),
+@pytest.mark.parametrize("site, sets", [
+    ("actuator", []),
+    ("actuator", ["actuator.specimen.force_noise_std_n=50.0"]),
     # a force capacity the 4 mm sine exceeds (50 kN): the limit flag comes through UDP too
-    ("actuator", ActuatorLoop, ["actuator.plant.max_force_n=20000"]),
-    ("table", TableLoop, ["table.plant.noise_std_mps2=0.01", "table.plant.quantization_m=1e-5"]),
+    ("actuator", ["actuator.plant.max_force_n=20000"]),
+    ("table", ["table.plant.noise_std_mps2=0.01", "table.plant.quantization_m=1e-5"]),
 ])
-def test_udp_loop_equals_the_direct_emulator(tmp_path, site, loop_cls, sets):
+def test_udp_loop_equals_the_direct_emulator(tmp_path, site, sets):
     """Every feedback field, bit for bit, over 1500 steps (no fault injected)."""
     proc, addr, stats = start_controller(site, sets, tmp_path)
     try:
@@ -58,8 +57,8 @@ def test_udp_loop_equals_the_direct_emulator(tmp_path, site, loop_cls, sets):
                                      f'{site}.plant.address="{addr}"',
                                      f"{site}.plant.timeout_s=0.5"])
         seed = 0 if site == "actuator" else 100  # as rths.nodes.run_slave seeds them
-        direct = loop_cls(direct_cfg.sites[site], DT, seed=seed)
-        udp = loop_cls(udp_cfg.sites[site], DT, seed=seed)
+        direct = ServoLoop(direct_cfg.sites[site], DT, seed=seed)
+        udp = ServoLoop(udp_cfg.sites[site], DT, seed=seed)
         udp.io.probe(20.0)
         peak = 0.0
         seen = 0
@@ -88,7 +87,7 @@ def test_dropped_and_corrupted_answers_are_counted_and_held(tmp_path):
         cfg = load_config(None, ['actuator.plant.kind="udp"', f'actuator.plant.address="{addr}"',
                                  "actuator.plant.timeout_s=0.05",
                                  "actuator.plant.max_consecutive_misses=50"])
-        loop = ActuatorLoop(cfg.sites["actuator"], DT)
+        loop = ServoLoop(cfg.sites["actuator"], DT)
         loop.io.probe(20.0)
         held = 0
         for r, _ in targets(600):
@@ -116,7 +115,7 @@ def test_consecutive_misses_set_the_fault_by_policy(tmp_path):
         cfg = load_config(None, ['actuator.plant.kind="udp"', f'actuator.plant.address="{addr}"',
                                  "actuator.plant.timeout_s=0.02",
                                  "actuator.plant.max_consecutive_misses=3"])
-        loop = ActuatorLoop(cfg.sites["actuator"], DT)
+        loop = ServoLoop(cfg.sites["actuator"], DT)
         loop.io.probe(20.0)
         steps = 0
         for r, _ in targets(2000):
@@ -137,7 +136,7 @@ def test_consecutive_misses_set_the_fault_by_policy(tmp_path):
 def test_no_controller_is_a_clear_error():
     cfg = load_config(None, ['actuator.plant.kind="udp"',
                              f'actuator.plant.address="udp/127.0.0.1:{free_udp_port()}"'])
-    loop = ActuatorLoop(cfg.sites["actuator"], DT)
+    loop = ServoLoop(cfg.sites["actuator"], DT)
     t0 = time.monotonic()
     with pytest.raises(PlantLinkError, match="no lab controller answering at udp/127.0.0.1"):
         loop.io.probe(0.5)
@@ -179,7 +178,7 @@ def test_interlock_status_makes_the_loop_go_safe():
     th.start()
     cfg = load_config(None, ['table.plant.kind="udp"', "table.plant.timeout_s=1.0",
                              f'table.plant.address="udp/127.0.0.1:{port}"'])
-    loop = TableLoop(cfg.sites["table"], DT)
+    loop = ServoLoop(cfg.sites["table"], DT)
     loop.step(0.0, 0.0, 0.0, 0.0)
     assert not loop.fault
     loop.step(0.0, 0.0, 0.0, 0.0)
@@ -200,7 +199,7 @@ def test_udp_step_keeps_no_memory(tmp_path):
     try:
         cfg = load_config(None, ['table.plant.kind="udp"', f'table.plant.address="{addr}"',
                                  "table.plant.timeout_s=0.5"])
-        loop = TableLoop(cfg.sites["table"], DT)
+        loop = ServoLoop(cfg.sites["table"], DT)
         loop.io.probe(20.0)
 
         def step(k):
@@ -215,8 +214,8 @@ def test_udp_step_keeps_no_memory(tmp_path):
 
 @pytest.mark.timing
 @pytest.mark.fault
-@pytest.mark.parametrize("site, loop_cls", [("actuator", ActuatorLoop), ("table", TableLoop)])
-def test_safe_ramp_with_sensor_noise_ends_within_its_bound(tmp_path, site, loop_cls, figure):
+@pytest.mark.parametrize("site", ["actuator", "table"])
+def test_safe_ramp_with_sensor_noise_ends_within_its_bound(tmp_path, site, figure):
     """+-5 um of sensor noise on every reading (it used to keep a slave "safing" for minutes:
     the ramp waited for |reading| < 1 um): the ramp ends once its command is 0 and the reading
     is within plant.safe_tolerance_m, well inside the ramp's time + plant.safe_settle_s."""
@@ -226,7 +225,7 @@ def test_safe_ramp_with_sensor_noise_ends_within_its_bound(tmp_path, site, loop_
         cfg = load_config(None, [f'{site}.plant.kind="udp"', f'{site}.plant.address="{addr}"',
                                  f"{site}.plant.timeout_s=0.5"])
         pc = cfg.sites[site].plant
-        loop = loop_cls(cfg.sites[site], DT)
+        loop = ServoLoop(cfg.sites[site], DT)
         loop.io.probe(20.0)
         for r, _ in targets(300):  # to a few mm, then ramp from there
             loop.step(r, 0.0, 0.0, 0.0)
@@ -258,7 +257,7 @@ def test_safe_ramp_names_a_reading_that_never_settles(tmp_path):
         cfg = load_config(None, ['actuator.plant.kind="udp"', f'actuator.plant.address="{addr}"',
                                  "actuator.plant.timeout_s=0.5",
                                  "actuator.plant.safe_settle_s=0.2"])
-        loop = ActuatorLoop(cfg.sites["actuator"], DT)
+        loop = ServoLoop(cfg.sites["actuator"], DT)
         loop.io.probe(20.0)
         loop.step(0.0, 0.0, 0.0, 0.0)
         n = 0
@@ -271,17 +270,17 @@ def test_safe_ramp_names_a_reading_that_never_settles(tmp_path):
         stop_controller(proc, stats)
 
 
-@pytest.mark.parametrize("site, loop_cls", [("actuator", ActuatorLoop), ("table", TableLoop)])
-def test_a_udp_loop_re_armed_after_safe_runs_again(tmp_path, site, loop_cls):
+@pytest.mark.parametrize("site", ["actuator", "table"])
+def test_a_udp_loop_re_armed_after_safe_runs_again(tmp_path, site):
     """A slave over UDP that went safe is re-armed (``reset``, as the supervisor does on a new
     arm after ``safe``) and runs a second test against the same lab controller: the jump check
-    starts from where the plant is and the loop tracks again (``TableLoop.reset`` read the
+    starts from where the plant is and the loop tracks again (``ServoLoop.reset`` read the
     emulator's table, which a UDP loop does not have: AttributeError)."""
     proc, addr, stats = start_controller(site, [], tmp_path)
     try:
         cfg = load_config(None, [f'{site}.plant.kind="udp"', f'{site}.plant.address="{addr}"',
                                  f"{site}.plant.timeout_s=0.5"])
-        loop = loop_cls(cfg.sites[site], DT)
+        loop = ServoLoop(cfg.sites[site], DT)
         loop.io.probe(20.0)
         for r, _ in targets(300):
             loop.step(r, 0.0, 0.0, 0.0)
