@@ -10,7 +10,7 @@ import time
 import pytest
 
 from protocol import keys
-from protocol.codec import FEEDBACK_I, decode, encode_control, encode_target
+from protocol.codec import FEEDBACK_I, decode, encode_control, encode_fields, encode_target
 from protocol.messages import (
     FLAG_ACCEL,
     FLAG_HELD,
@@ -20,6 +20,7 @@ from protocol.messages import (
     FLAG_STROKE,
     FLAG_VELOCITY,
     FLAGS_LIMIT,
+    Targets,
 )
 from protocol.pace import arm_reason
 from protocol.transport import MemoryBus, MemoryTransport
@@ -95,6 +96,27 @@ def test_lifecycle_is_published(bench):
     assert order == ["waiting", "armed", "running", "safing", "safe"]
     assert bench.reason == ["end"]
     assert bench.watch.latest["actuator"].executed == 5
+
+
+@pytest.mark.parametrize("bench", [("table", "afap", "0.002")], indirect=True)
+def test_a_slave_without_a_site_index_rejects_combined_targets(bench):
+    """Its slot in a Targets message is never guessed from its name ("table" is not site 1):
+    the message is rejected with a reason, and the same step on its own stream (the canary)
+    does run."""
+    bench.arm("afap")
+    shared = bench.m.publisher(keys.targets(RUN))
+    shared.put(encode_fields(Targets.TYPE_ID, [1, time.time_ns(), [0.0] * 4 + [1e-4] * 4, 0]))
+    fb = bench.target(d=1e-4)  # seq 1 again: the Targets one was not executed
+    assert fb[FEEDBACK_I["seq"]] == 1 and bench.rt.steps == 1
+    assert bench.rt.rejects.count == 1
+    assert "'table', which has no site index" in bench.rt.rejects.first[0]
+
+
+def test_a_negative_site_index_is_a_clear_error():
+    cfg = load_config(None, [])
+    with pytest.raises(ValueError, match="site_index -1 of 'table': must be >= 0"):
+        SlaveRuntime("table", RUN, ServoLoop(cfg.sites["table"], cfg.run.dt_s),
+                     MemoryTransport(MemoryBus()), "h", site_index=-1)
 
 
 def test_status_at_about_10_hz(bench):
