@@ -188,13 +188,20 @@ def figure(rep: dict, hist: dict, path: str | Path) -> None:
     plt.close(fig)
 
 
+def tool_site(cfg: Config, slave: str | None) -> str:
+    """The site a tool (``rths delay``, ``rths identify``) runs on: ``--slave``, by default the
+    config's first actuator site, else its first site; ConfigError for an unknown one."""
+    if slave is None:
+        slave = (cfg.site_names("actuator") or cfg.site_names())[0]
+    if slave not in cfg.sites:
+        raise ConfigError(f"--slave {slave}: not a site of this config (sites: "
+                          f"{', '.join(cfg.site_names())})")
+    return slave
+
+
 def cmd_delay(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, args.sets)
-    if args.slave is None:  # the config's first actuator site, else its first site
-        args.slave = (cfg.site_names("actuator") or cfg.site_names())[0]
-    if args.slave not in cfg.sites:
-        raise ConfigError(f"--slave {args.slave}: not a site of this config (sites: "
-                          f"{', '.join(cfg.site_names())})")
+    args.slave = tool_site(cfg, args.slave)
     rep, hist = delay_report(cfg, args.slave, amp_m=args.amp_mm * 1e-3)
     _print(rep)
     if args.json:

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from scipy import optimize
 
-from rths_core.config import Config, ConfigError, load_config
+from rths_core.config import Config, load_config
 from rths_slave.kinds import emulated_plant
 
 STEP_M = 0.001  # step height A [m]
@@ -150,12 +150,10 @@ def _print(res: dict) -> None:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
+    from rths.delay_test import tool_site
+
     cfg = load_config(args.config, args.sets)
-    if args.slave is None:  # the config's first actuator site, else its first site
-        args.slave = (cfg.site_names("actuator") or cfg.site_names())[0]
-    if args.slave not in cfg.sites:
-        raise ConfigError(f"--slave {args.slave}: not a site of this config (sites: "
-                          f"{', '.join(cfg.site_names())})")
+    args.slave = tool_site(cfg, args.slave)
     res = identify(cfg, args.slave, args.sample_hz)
     _print(res)
     if args.json:

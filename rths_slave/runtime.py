@@ -161,24 +161,7 @@ class SlaveRuntime:
         self.state = "waiting"
         self.reason = ""
         self.rejects = RejectCounter()
-        # counters (also in every Status)
-        self.steps = 0  # targets executed (refused ones held) since the start
-        self.refused = 0
-        self.dropped = 0
-        self.dropped_stale = 0
-        self.dropped_order = 0
-        self.dropped_idle = 0  # targets while waiting / safing / safe
-        self.dropped_nonce = 0  # targets of another test (not the armed one's nonce)
-        self.nonce: int | None = None  # the nonce of the arm the slave is armed for
-        self.late = 0  # late targets dropped and held (part of dropped_stale / dropped)
-        self._late_run = 0  # late targets since the last executed one
-        self.master_lost_ns = 0  # time.time_ns() the master's liveliness went (0: present)
-        self._master_seen = False
-        self.max_lag_ns = 0  # largest lag of an executed target (realtime)
-        self.max_gap_ns = 0  # longest time between two valid targets while running
-        self.last_seq = 0
-        self.end_reason = ""
-        self.t_safing_ns = 0  # time.time_ns() when safing began (measurements, tests)
+        self._init_counters()
         self._expected = 1
         self._floor_ns = 1 << 62
         self._last_valid = time.monotonic_ns()
@@ -198,8 +181,34 @@ class SlaveRuntime:
         self._has_fault = hasattr(loop, "fault")
         self._wd_ns = self.watchdog_ns()
         self._realtime = self.pace == "realtime"
-        # declared once (configure)
-        # its own target stream (targets, controls) and the combined targets of all slaves
+        self._fb = [0] * (len(Feedback.model_fields))
+        self._sched = (nice, cpus)
+        self.os_scheduling: dict = {}
+        self._declare(transport, run, node, serve_hello)
+
+    def _init_counters(self) -> None:
+        """The counters (also in every Status) and the per-test state, zeroed."""
+        self.steps = 0  # targets executed (refused ones held) since the start
+        self.refused = 0
+        self.dropped = 0
+        self.dropped_stale = 0
+        self.dropped_order = 0
+        self.dropped_idle = 0  # targets while waiting / safing / safe
+        self.dropped_nonce = 0  # targets of another test (not the armed one's nonce)
+        self.nonce: int | None = None  # the nonce of the arm the slave is armed for
+        self.late = 0  # late targets dropped and held (part of dropped_stale / dropped)
+        self._late_run = 0  # late targets since the last executed one
+        self.master_lost_ns = 0  # time.time_ns() the master's liveliness went (0: present)
+        self._master_seen = False
+        self.max_lag_ns = 0  # largest lag of an executed target (realtime)
+        self.max_gap_ns = 0  # longest time between two valid targets while running
+        self.last_seq = 0
+        self.end_reason = ""
+        self.t_safing_ns = 0  # time.time_ns() when safing began (measurements, tests)
+
+    def _declare(self, transport: Transport, run: str, node: str, serve_hello: bool) -> None:
+        """Declared once: its own target stream (targets, controls) and the combined targets
+        of all slaves, the feedback and status publishers, hello and liveliness."""
         self.own_key = keys.target(run, node)
         self.shared_key = keys.targets(run)
         self.chan = transport.subscribe(f"{keys.ROOT}/{run}/*/target", capacity=4096)
@@ -210,9 +219,6 @@ class SlaveRuntime:
         transport.liveliness(keys.alive(run, node))
         if hasattr(transport, "watch_liveliness"):
             transport.watch_liveliness(keys.alive(run, "master"), self._master_liveliness)
-        self._fb = [0] * (len(Feedback.model_fields))
-        self._sched = (nice, cpus)
-        self.os_scheduling: dict = {}
 
     def _master_liveliness(self, key: str, alive: bool) -> None:
         """The master's token came (a new master of this run clears a loss) or went: wake the

@@ -6,6 +6,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
+from protocol.slave_out import CMD, CTRL_FF
 from rths.delay_test import drive, sine_delay
 from rths_core.config import Config, load_config
 from rths_core.numerics.control import Ats, Pid, Tracker, Tsc
@@ -89,7 +90,7 @@ def test_ats_in_the_actuator_loop_removes_the_delay():
     for k in range(3000):
         loop.step(0.002 * math.sin(2 * math.pi * 2.0 * k * DT), 0, 0, 0)
     assert loop.ctrl.ats.a1 == pytest.approx(0.043, abs=0.01)  # ~ the plant's delay
-    assert loop.out[8] == loop.out[4]  # ff = the ATS command (PID off)
+    assert loop.out[CTRL_FF] == loop.out[CMD]  # ff = the ATS command (PID off)
 
 
 def test_tracker_publishes_terms():

@@ -23,6 +23,7 @@ from protocol.messages import (
     Targets,
 )
 from protocol.pace import arm_reason
+from protocol.slave_out import CMD
 from protocol.transport import MemoryBus, MemoryTransport
 from rths_core.config import ConfigError, load_config
 from rths_master.status_watch import StatusWatch, abort_until_acked
@@ -180,7 +181,7 @@ def test_late_target_then_a_jump_from_the_held_command_goes_safe(bench):
     fb = decode(bench.fb.recv().payload)  # the late one: answered as held
     assert fb[FEEDBACK_I["seq"]] == 4 and fb[FEEDBACK_I["flags"]] & FLAG_HELD
     assert bench.fb.try_recv() is None  # the jumping target did not run
-    assert abs(bench.rt.loop.out[4]) < 1e-3
+    assert abs(bench.rt.loop.out[CMD]) < 1e-3
 
 
 @pytest.mark.parametrize("bench", [("actuator", "realtime", "0.02", "safety.watchdog_steps=10")],
@@ -281,7 +282,7 @@ def test_safe_ramp_runs_in_wall_time(bench):
     bench.arm()
     for k in range(1, 40):  # creep to 4 mm at 0.1 mm per step (inside every limit)
         bench.target(d=1e-4 * k)
-    u0 = abs(bench.rt.loop.out[4])
+    u0 = abs(bench.rt.loop.out[CMD])
     t0 = time.monotonic()
     bench.pub.put(encode_control(bench.seq, time.time_ns(), "abort", "ramp"))
     bench.th.join(60)

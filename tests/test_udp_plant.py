@@ -10,7 +10,8 @@ import time
 import pytest
 
 from protocol import udp_frame as uf
-from protocol.messages import FLAG_FORCE
+from protocol.messages import FLAG_FORCE, FLAG_HELD
+from protocol.slave_out import CMD, DISP, FLAGS
 from protocol.udp_plant import PlantLinkError
 from rths.orchestrate import free_udp_port
 from rths_core.config import load_config
@@ -93,9 +94,9 @@ def test_dropped_and_corrupted_answers_are_counted_and_held(tmp_path):
         for r, _ in targets(600):
             y_before = loop.io.disp_m
             loop.step(r, 0.0, 0.0, 0.0)
-            if loop.out[11] & 1:  # FLAG_HELD: the measurement of the last step is kept
+            if loop.out[FLAGS] & FLAG_HELD:  # the measurement of the last step is kept
                 held += 1
-                assert loop.out[0] == y_before
+                assert loop.out[DISP] == y_before
         s = loop.io.stats()
         loop.io.close()
     finally:
@@ -229,7 +230,7 @@ def test_safe_ramp_with_sensor_noise_ends_within_its_bound(tmp_path, site, figur
         loop.io.probe(20.0)
         for r, _ in targets(300):  # to a few mm, then ramp from there
             loop.step(r, 0.0, 0.0, 0.0)
-        u0 = abs(loop.out[4])
+        u0 = abs(loop.out[CMD])
         rate = 0.01 if site == "actuator" else 0.02  # the ramps' speeds [m/s]
         bound = int((u0 / rate + pc.safe_settle_s) / DT) + 1
         n = 0
@@ -239,7 +240,7 @@ def test_safe_ramp_with_sensor_noise_ends_within_its_bound(tmp_path, site, figur
         print(f"{site}: ramp from {u0 * 1e3:.2f} mm ended after {n} steps ({n * DT:.3f} s; "
               f"bound {bound} steps): {loop.safe_note}")
         figure("UDP safe ramp with 5 um sensor noise", f"{site} ramp", n * DT * 1e3)
-        assert loop.out[4] == 0.0
+        assert loop.out[CMD] == 0.0
         assert "within" in loop.safe_note and "measured" in loop.safe_note
         assert n * DT < u0 / rate + pc.safe_settle_s / 2  # on the command + tolerance, not luck
         loop.io.close()
@@ -294,7 +295,7 @@ def test_a_udp_loop_re_armed_after_safe_runs_again(tmp_path, site):
         for r, _ in targets(300):  # the second test: the same sine again
             assert loop.refuse(r, 0.0, 0.0, 0.0) == 0  # no jump from a stale reference
             loop.step(r, 0.0, 0.0, 0.0)
-            peak = max(peak, abs(loop.out[0]))
+            peak = max(peak, abs(loop.out[DISP]))
         assert 0.002 < peak < 0.006  # it tracks the 4 mm sine again (measured displacement)
         assert loop.io.stats()["misses"] == 0
         loop.io.close()
