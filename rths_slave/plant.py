@@ -4,9 +4,10 @@ over UDP (``protocol.udp_plant.UdpPlant``)."""
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 
+@runtime_checkable
 class Plant(Protocol):
     """Measured values after the last exchange: ``disp_m``, ``vel_mps``, ``accel_mps2``,
     ``force_n``, ``amd_stroke_m``, ``amd_vel_mps`` and ``status`` (``protocol.udp_frame.ST_*``

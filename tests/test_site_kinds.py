@@ -103,3 +103,21 @@ def test_the_delay_test_seeds_with_the_sites_seed():
     run_seed = _trace(ServoLoop(site, cfg.run.dt_s, seed=cfg.run.seed))
     assert not np.array_equal(own, run_seed)  # the seed does show in the measurement
     np.testing.assert_array_equal(_trace(delay_loop(cfg, "table")), own)
+
+
+def test_the_emulated_plants_and_the_udp_plant_are_plants():
+    from protocol.udp_plant import UdpPlant
+    from rths.controller_emulator import make_plant
+    from rths_slave.plant import Plant
+
+    cfg = load_config(None, [])
+    for name in cfg.site_names():
+        loop = make_loop(cfg, name)
+        assert isinstance(loop.plant, Plant)
+        # the controller emulator serves the very class the slave steps
+        assert type(make_plant(name, cfg)) is type(loop.plant)
+    udp = UdpPlant("udp/127.0.0.1:9", "table", 0.001, 3)
+    try:
+        assert isinstance(udp, Plant)
+    finally:
+        udp.close()
