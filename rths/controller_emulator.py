@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, field
 
 from protocol import udp_frame as uf
 from rths_core.config import Config
-from rths_slave.kinds import emulated_plant
+from rths_slave import kinds
 from rths_slave.plant import Plant
 
 
@@ -64,11 +64,8 @@ def make_plant(site: str, cfg: Config) -> Plant:
     """Site ``site``'s emulated plant (its kind's, ``rths_slave.kinds``) stepped once per
     command frame, at the inner step dt / substeps, seeded like the slave's own emulator
     (``rths_slave.kinds.site_seed``); an unknown site is a ValueError."""
-    if site not in cfg.sites:
-        raise ValueError(f"unknown site {site!r}: the config's sites are "
-                         f"{', '.join(cfg.site_names())}")
-    dt_s = cfg.run.dt_s / cfg.sites[site].plant.substeps
-    return emulated_plant(cfg, site, dt_s, dt_s)
+    dt_s = cfg.run.dt_s / kinds.site_config(cfg, site).plant.substeps
+    return kinds.emulated_plant(cfg, site, dt_s, dt_s)
 
 
 def _measurement(p: Plant) -> tuple:

@@ -51,16 +51,18 @@ def kind_of(site) -> SiteKind:
             from None
 
 
-def _known(cfg: Config, name: str) -> None:
+def site_config(cfg: Config, name: str):
+    """The config of site ``name``; an unknown site is a ValueError naming the known ones."""
     if name not in cfg.sites:
         raise ValueError(f"unknown site {name!r}: the config's sites are "
                          f"{', '.join(cfg.site_names())}")
+    return cfg.sites[name]
 
 
 def site_index(cfg: Config, name: str) -> int:
     """Position of site ``name`` in the config (its slot in a Targets message); an unknown
     site is a ValueError."""
-    _known(cfg, name)
+    site_config(cfg, name)
     return cfg.site_names().index(name)
 
 
@@ -72,8 +74,7 @@ def site_seed(cfg: Config, name: str) -> int:
 def check_emulated_site(cfg: Config, name: str) -> None:
     """Before a slave starts: its emulated plant can run at the step (a clear error now
     rather than a diverging plant later); nothing to check for a lab controller."""
-    _known(cfg, name)
-    site = cfg.sites[name]
+    site = site_config(cfg, name)
     check = kind_of(site).check_emulator
     if site.plant.kind == "emulator" and check is not None:
         check(name, site, cfg.run.dt_s)
@@ -81,8 +82,7 @@ def check_emulated_site(cfg: Config, name: str) -> None:
 
 def emulated_plant(cfg: Config, name: str, inner_dt_s: float, step_dt_s: float):
     """Site ``name``'s emulated plant, seeded with the site's seed (``site_seed``)."""
-    _known(cfg, name)
-    site = cfg.sites[name]
+    site = site_config(cfg, name)
     return kind_of(site).emulator(site, inner_dt_s, step_dt_s, site_seed(cfg, name))
 
 

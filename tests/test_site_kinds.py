@@ -69,8 +69,10 @@ def test_every_config_kind_has_a_registry_entry():
 
 def test_an_unknown_site_is_a_clear_error():
     cfg = load_config(None, [])
-    for fn in (kinds.site_index, kinds.site_seed, make_loop, delay_loop,
-               kinds.check_emulated_site):
+    from rths.controller_emulator import make_plant
+
+    for fn in (kinds.site_config, kinds.site_index, kinds.site_seed, make_loop, delay_loop,
+               kinds.check_emulated_site, lambda c, n: make_plant(n, c)):
         with pytest.raises(ValueError, match="unknown site 'nope': the config's sites are "
                                              "actuator, table"):
             fn(cfg, "nope")
