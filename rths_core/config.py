@@ -17,6 +17,8 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from protocol.udp_frame import parse_udp_address
+from rths_core.site_kinds import SPECS as SITE_KIND_SPECS
+from rths_core.site_kinds import spec as site_kind_spec
 
 Positive = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
@@ -601,16 +603,17 @@ class Config(_Frozen):
             if not name or bad or name in RESERVED_NODE_NAMES:
                 raise ValueError(f"sites: {name!r} is not a usable site name (key-safe, not "
                                  f"{', '.join(RESERVED_NODE_NAMES)})")
-            if site.kind == "actuator" and site.story > self.n_stories:
-                raise ValueError(f"sites.{name}.story = {site.story}: the model has "
-                                 f"{self.n_stories} stor{'y' if self.n_stories == 1 else 'ies'}")
-            if site.kind == "table" and site.floor > self.n_dof:
-                raise ValueError(f"sites.{name}.floor = {site.floor}: the model has "
-                                 f"{self.n_dof} floor(s)")
-        stories = [s.story for s in self.sites.values() if s.kind == "actuator"]
-        dup = {s for s in stories if stories.count(s) > 1}
-        if dup:
-            raise ValueError(f"sites: more than one actuator site on story {sorted(dup)}")
+            sk = site_kind_spec(site.kind)
+            most, what = sk.limit(self.n_stories, self.n_dof)
+            if sk.where(site) > most:
+                raise ValueError(f"sites.{name}.{sk.location} = {sk.where(site)}: the model "
+                                 f"has {what}")
+        for sk in SITE_KIND_SPECS.values():
+            at = [sk.where(self.sites[n]) for n in self.site_names(sk.kind)]
+            dup = {w for w in at if at.count(w) > 1} if sk.exclusive else set()
+            if dup:
+                raise ValueError(f"sites: more than one {sk.kind} site on {sk.location} "
+                                 f"{sorted(dup)}")
         missing = [n for n in ("master", *self.sites, "recorder")
                    if n not in self.network.endpoints]
         if missing:

@@ -19,43 +19,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from protocol.messages import (
-    FEEDBACK_VALUES,
-    FLAG_ACCEL,
-    FLAG_FORCE,
-    FLAG_HELD,
-    FLAG_JUMP,
-    FLAG_LIMIT_SWITCH,
-    FLAG_REFUSED,
-    FLAG_SAFE,
-    FLAG_STOPPER,
-    FLAG_STROKE,
-    FLAG_VELOCITY,
-    FLAGS_LIMIT,
-    TARGET_VALUES,
-)
+from protocol.messages import FEEDBACK_VALUES, FLAG_HELD, FLAG_SAFE, TARGET_VALUES
 from rths_core.config import Config
+from rths_master.kinds import kind_of, limit_names
 from rths_master.model_build import build_model
-from rths_master.setup import make_setup
 
 N_TV = len(TARGET_VALUES)
 N_FB = len(FEEDBACK_VALUES)
 FB_I = {name: i for i, name in enumerate(FEEDBACK_VALUES)}
 TV_I = {name: i for i, name in enumerate(TARGET_VALUES)}
 _F = FB_I["force_n"]
-_DISP = FB_I["disp_m"]
 _FLAGS = FB_I["flags"]
-_STROKE = FB_I["amd_stroke_m"]
-# limit flags that always stop the test (the AMD limit sensor / stopper: per config)
-_ABORT_FLAGS = FLAGS_LIMIT & ~(FLAG_LIMIT_SWITCH | FLAG_STOPPER)
-_FLAG_NAMES = ((FLAG_STROKE, "stroke"), (FLAG_REFUSED, "target refused"),
-               (FLAG_VELOCITY, "velocity"), (FLAG_JUMP, "per-step jump"),
-               (FLAG_ACCEL, "acceleration"), (FLAG_FORCE, "force"))
 
-
-def limit_names(flags: int) -> str:
-    """The limits a feedback's flags name, e.g. 'target refused, velocity'."""
-    return ", ".join(n for f, n in _FLAG_NAMES if flags & f)
+__all__ = ["StepCore", "StepRecord", "limit_names"]
 
 
 class StepRecord:
@@ -112,8 +88,9 @@ class StepCore:
         self.n_steps = len(self.ag) - 1
         self.names = cfg.site_names()
         self.kinds = [cfg.sites[n].kind for n in self.names]
-        self.setups = [make_setup(n, cfg.sites[n], cfg, force_correction=force_correction)
-                       for n in self.names]
+        self.site_kinds = [kind_of(cfg.sites[n]) for n in self.names]
+        self.setups = [sk.make_setup(n, cfg.sites[n], cfg, force_correction=force_correction)
+                       for n, sk in zip(self.names, self.site_kinds, strict=True)]
         ns = len(self.names)
         self.n_sites = ns
         # the step's targets per site (disp, vel, accel, force) and all of them in one list
@@ -234,36 +211,13 @@ class StepCore:
         who = [self.names[i] for i, c in enumerate(self.consec) if c >= mm]
         if who:
             return f"{mm} consecutive deadline misses of {' and '.join(who)} at step {seq}"
-        for i, setup in enumerate(self.setups):
-            fb = self.last[i]
-            fl = int(fb[_FLAGS])
-            name = setup.name
+        for i, sk in enumerate(self.site_kinds):
+            fl = int(self.last[i][_FLAGS])
             if fl & FLAG_SAFE:
-                return f"{name} went to its safe state on its own at step {seq}"
-            if setup.kind == "actuator" and not fl & _ABORT_FLAGS:
-                d = self.targets[i][0]
-                if abs(d) > setup.stroke_m:
-                    fl |= FLAG_STROKE  # the target alone is beyond the stroke: unstable test
-            if fl & _ABORT_FLAGS:
-                if setup.kind == "actuator" and fl & FLAG_STROKE and not fl & FLAG_REFUSED:
-                    d = self.targets[i][0]
-                    y = float(fb[_DISP])
-                    if abs(y) >= setup.stroke_m and abs(y) > abs(d):  # the reading, not the target
-                        return (f"{name}: measured deformation {y * 1e3:+.1f} mm at the actuator "
-                                f"stroke ({setup.stroke_m * 1e3:.0f} mm; target "
-                                f"{d * 1e3:+.1f} mm) at step {seq}")
-                    return (f"{name}: specimen deformation {d * 1e3:+.1f} mm (story drift "
-                            f"{d / setup.s_d * 1e3:+.1f} mm) at what the actuator stroke allows "
-                            f"({setup.stroke_m * 1e3:.0f} mm) at step {seq}: unstable test "
-                            f"stopped")
-                return f"{name} at its limits ({limit_names(fl)}) at step {seq}"
-            if setup.kind == "table":
-                if fl & (FLAG_LIMIT_SWITCH | FLAG_STOPPER):
-                    if self.amd_limit_tripped_step is None:
-                        self.amd_limit_tripped_step = seq
-                    if self.abort_on_limit:
-                        return (f"AMD limit sensor of {name} tripped (stroke "
-                                f"{fb[_STROKE]:+.3f} m) at step {seq}")
+                return f"{self.names[i]} went to its safe state on its own at step {seq}"
+            why = sk.check(self, i, fl)  # the kind's own limits (rths_master.kinds)
+            if why is not None:
+                return why
         return None
 
     # -- the step as a State message --------------------------------------------------------

@@ -190,6 +190,217 @@ class RunResult:
     sent: dict = field(default_factory=dict)
 
 
+class _Exchange:
+    """One run's transport: every site's targets out, its feedback in (into the loop's
+    arrays), the step's state or recorder bundle out; counts what the recorder should log.
+    Lists are built once and reused every step; a target's bytes are encoded once."""
+
+    def __init__(self, loop: MasterLoop) -> None:
+        self.loop = loop
+        self.core = loop.core
+        self.col = loop.collector
+        names = loop.sites
+        ns = len(names)
+        self.ns = ns
+        self.nonce = loop.nonce
+        self.rtt = [loop.rtt[i] for i in range(ns)]
+        self.srx = [loop.t_slave_rx[i] for i in range(ns)]
+        self.stx = [loop.t_slave_tx[i] for i in range(ns)]
+        self.puts = [p.put for p in loop.pub_t]
+        self.put_all = loop.pub_all.put if loop.pub_all is not None else None
+        self.put_state = loop.pub_state.put
+        self.put_log = loop.pub_log.put if loop.pub_log is not None else None
+        self.k_target = [f"{s}/target" for s in names]
+        self.k_feedback = [f"{s}/feedback" for s in names]
+        self.got = [False] * ns
+        self.fbs: list[list] = [[] for _ in range(ns)]
+        self.rtt_step = [-1] * ns
+        self.enc_t: list[bytes] = [b""] * ns  # the step's Target bytes per site (bundle)
+        self.items: list[list] = []  # the step's bundle items
+        self.t_send = 0
+        # what the recorder should log (bundle mode: the bundles' items and master/state's
+        # controls; "all": every put of the master); compared on the receipt
+        self.n_steps = 0
+        self.fb_sent = [0] * ns
+        self.late_sent: dict[str, int] = {}
+        self.ctl_sends = 0
+
+    def send_control(self, seq: int, cmd: str, reason: str) -> None:
+        """A control (arm, end, abort) on every site's target key."""
+        self.ctl_sends += 1
+        t = time.time_ns()
+        for put in self.puts:
+            put(encode_control(seq, t, cmd, reason, self.nonce))
+
+    def arm(self) -> None:
+        """Arm every site (the arm's reason tells its supervisor the pace), start the state."""
+        self.send_control(0, "arm", arm_reason(self.loop.pace))
+        self.put_state(encode_control(0, time.time_ns(), "start", "", self.nonce))
+
+    def send_targets(self, seq: int) -> tuple[int, int]:
+        """Publish step ``seq``'s targets (one ``Targets`` put, or one ``Target`` per site);
+        returns (send time [ns, wall clock], send time [ns, monotonic])."""
+        t_send = time.time_ns()
+        t_mono = time.monotonic_ns()
+        self.t_send = t_send
+        core = self.core
+        nonce = self.nonce
+        if self.put_all is not None:
+            self.put_all(encode_fields(_TARGETS, (seq, t_send, core.flat, nonce)))
+            if self.put_log is not None:
+                for i, t in enumerate(core.targets):
+                    self.enc_t[i] = encode_fields(_TG, (seq, t_send, t[0], t[1], t[2], t[3],
+                                                        nonce))
+            return t_send, t_mono
+        enc = self.enc_t
+        for i, t in enumerate(core.targets):
+            b = encode_fields(_TG, (seq, t_send, t[0], t[1], t[2], t[3], nonce))
+            enc[i] = b
+            self.puts[i](b)
+        return t_send, t_mono
+
+    def take_feedback(self, seq: int, t_send: int) -> list[bool]:
+        """Step ``seq``'s feedback from the collector into the loop's arrays (RTT, the slaves'
+        time stamps; bundle mode: the items, late feedback included); returns got per site."""
+        col = self.col
+        got = self.got
+        with col.lock:
+            col.expected = -1  # anything arriving from now on is late
+            got[:] = col.got
+            slots, t_rx, fbs, rtt_step = col.slot, col.t_rx, self.fbs, self.rtt_step
+            for i in range(self.ns):
+                if got[i]:
+                    m = slots[i]
+                    fbs[i] = m[_FB_BASE:]
+                    r = t_rx[i] - t_send
+                    self.rtt[i][seq] = r
+                    rtt_step[i] = r
+                    self.srx[i][seq] = m[_TRX]
+                    self.stx[i][seq] = m[_TTX]
+                else:
+                    rtt_step[i] = -1
+            if self.put_log is not None:
+                self._bundle_items(got, t_send, t_rx, col.raw)
+        self.loop.t_send[seq] = t_send
+        return got
+
+    def _bundle_items(self, got: list[bool], t_send: int, t_rx: list[int],
+                      raws: list[bytes]) -> None:
+        k_t = self.k_target
+        items = [[k_t[i], t_send, self.enc_t[i]] for i in range(self.ns)]
+        for i in range(self.ns):
+            if got[i]:
+                items.append([self.k_feedback[i], t_rx[i], raws[i]])
+                self.fb_sent[i] += 1
+        col = self.col
+        if col.late_items:
+            for it in col.late_items:
+                self.late_sent[it[0]] = self.late_sent.get(it[0], 0) + 1
+            items.extend(col.late_items)
+            col.late_items = []
+        self.items = items
+
+    def publish_state(self, seq: int) -> None:
+        """The corrected step's State (bundle mode: in the bundle with the exchange). Put after
+        the exchange: a put while the slaves answer competes with them for the cores
+        (measured: deferring it into the next step's wait made afap 0-25 % slower)."""
+        t_st = time.time_ns()
+        b_state = encode_fields(_ST, self.core.state_fields(t_st, self.rtt_step,
+                                                            self.loop._state))
+        if self.put_log is not None:
+            self.items.append(["master/state", t_st, b_state])
+            self.put_log(encode_fields(_BUNDLE, (seq, time.time_ns(), self.items)))
+        else:
+            self.put_state(b_state)
+        self.n_steps += 1
+
+
+class _Afap:
+    """afap pacing: the next step as soon as every feedback is in, received on the loop's
+    thread; a watchdog wakes the receive when no step completed for ``afap_timeout_s``."""
+
+    def __init__(self, loop: MasterLoop) -> None:
+        self.loop = loop
+        self.timeout_s = loop.cfg.timing.afap_timeout_s
+        self.stopped = threading.Event()
+
+    def start(self) -> None:
+        self.loop._progress_ns = time.monotonic_ns()
+        threading.Thread(target=self.loop._afap_watchdog, args=(self.stopped,), daemon=True,
+                         name="afap-watchdog").start()
+
+    def begin(self, t_start_ns: int) -> None:
+        pass
+
+    def wait(self, t_sent_mono_ns: int) -> bool:
+        ok = self.loop.collector.collect(self.timeout_s)
+        self.loop._progress_ns = time.monotonic_ns()
+        return ok
+
+    def silent(self, got: list[bool], seq: int) -> str | None:
+        """Why a step without every feedback stops the run (afap: a silent node)."""
+        names = self.loop.sites
+        silent = [names[i] for i in range(len(names)) if not got[i]]
+        return (f"{' and '.join(silent)} silent for {self.timeout_s:.1f} s at step {seq} "
+                f"(node died or hung?)") if silent else None
+
+    def tick(self, t_m_ns: int, res: RunResult) -> None:
+        pass
+
+    def stop(self) -> None:
+        self.stopped.set()
+
+
+class _Realtime:
+    """realtime pacing: each feedback window is ``deadline_fraction * dt`` after the send (a
+    receiver thread hands the feedback over); the next step at t0 + (k+1) dt (sleep until
+    ``spin_s`` before, then spin); more than a period behind re-anchors the clock."""
+
+    def __init__(self, loop: MasterLoop) -> None:
+        self.col = loop.collector
+        t = loop.cfg.timing
+        self.dt_ns = int(round(loop.cfg.run.dt_s * 1e9))
+        self.deadline_ns = int(t.deadline_fraction * self.dt_ns)
+        self.spin_ns = int(t.spin_s * 1e9)
+        self.t_tick = 0
+
+    def start(self) -> None:
+        self.col.start()
+
+    def begin(self, t_start_ns: int) -> None:
+        self.t_tick = t_start_ns
+
+    def wait(self, t_sent_mono_ns: int) -> bool:
+        # the window is measured from the send, so a step that starts late (the master was
+        # descheduled) still gives the slaves their window
+        rem = (t_sent_mono_ns + self.deadline_ns - time.monotonic_ns()) * 1e-9
+        return self.col.event.wait(rem) if rem > 0 else self.col.event.is_set()
+
+    def silent(self, got: list[bool], seq: int) -> str | None:
+        return None  # a miss is held by the step core (timing.max_consecutive_misses)
+
+    def tick(self, t_m_ns: int, res: RunResult) -> None:
+        dt_ns = self.dt_ns
+        self.t_tick += dt_ns
+        if t_m_ns - self.t_tick > dt_ns:
+            # more than a period behind: re-anchor the clock instead of running catch-up
+            # steps back to back (each step keeps its full window)
+            res.overruns += 1
+            self.t_tick = t_m_ns
+        mono = time.monotonic_ns
+        rem = self.t_tick - mono()
+        if rem > self.spin_ns:
+            time.sleep((rem - self.spin_ns) * 1e-9)
+        while mono() < self.t_tick:
+            pass
+
+    def stop(self) -> None:
+        pass
+
+
+PACERS = {"afap": _Afap, "realtime": _Realtime}  # one pacer per pace (config run.pace)
+
+
 class MasterLoop:
     def __init__(self, cfg: Config, core: StepCore, transport: Transport, run: str,
                  config_hash: str, *, pace: str | None = None,
@@ -352,209 +563,99 @@ class MasterLoop:
 
     # -- run ---------------------------------------------------------------------------------
     def run(self, hellos: dict | None = None) -> RunResult:
-        cfg = self.cfg
-        core = self.core
-        names = self.sites
-        ns = len(names)
-        res = RunResult(hellos=hellos or {}, misses=core.misses)
-        col = self.collector
-        realtime = self.pace == "realtime"
-        wd_stop = threading.Event()
-        if realtime:
-            col.start()
-        else:
-            self._progress_ns = time.monotonic_ns()
-            threading.Thread(target=self._afap_watchdog, args=(wd_stop,), daemon=True,
-                             name="afap-watchdog").start()
-        for p in self.pub_t:  # the arm tells the slaves' supervisors the pace
-            p.put(encode_control(0, time.time_ns(), "arm", arm_reason(self.pace), self.nonce))
-        self.pub_state.put(encode_control(0, time.time_ns(), "start", "", self.nonce))
-        # what the recorder should log (bundle mode: the bundles' items and master/state's
-        # controls; "all": every put of the master); counted here, compared on the receipt
-        n_steps_sent = 0
-        fb_sent = [0] * ns
-        late_sent: dict[str, int] = {}
-        ctl_sends = [1]  # the arm on each site's target key
-        rtt = [self.rtt[i] for i in range(ns)]
-        srx = [self.t_slave_rx[i] for i in range(ns)]
-        stx = [self.t_slave_tx[i] for i in range(ns)]
-        t_sends = self.t_send
-        periods = self.period_ns
-        targets, flat = core.targets, core.flat
-        puts = [p.put for p in self.pub_t]
-        put_s = self.pub_state.put
-        bundle = self.bundle
-        combined = self.combined
-        put_all = self.pub_all.put if self.pub_all is not None else None
-        put_log = self.pub_log.put if self.pub_log is not None else None
-        k_target = [f"{s}/target" for s in names]
-        k_feedback = [f"{s}/feedback" for s in names]
-        state = self._state
-        now = time.time_ns
-        mono = time.monotonic_ns
-        dt_ns = int(round(cfg.run.dt_s * 1e9))
-        deadline_ns = int(cfg.timing.deadline_fraction * dt_ns)
-        spin_ns = int(cfg.timing.spin_s * 1e9)
-        afap_timeout = cfg.timing.afap_timeout_s
-        got = [False] * ns
-        fbs: list[list] = [[] for _ in range(ns)]
-        rtt_step = [-1] * ns
-        wait = col.event.wait
-        sleep = time.sleep
-        progress = self.progress
-        prog_every_ns = int(self.progress_every_s * 1e9)
-        next_prog = mono() + prog_every_ns
-        n = self.n
-        nonce = self.nonce
-        abort = None
-        res.os_scheduling = apply_os_scheduling(cfg.timing.nice, cfg.timing.cpus)
+        """Arm the slaves, run every step (``_steps``) and finish (``_finish``: end or abort,
+        acknowledged); returns what happened."""
+        res = RunResult(hellos=hellos or {}, misses=self.core.misses)
+        pacer = PACERS[self.pace](self)
+        ex = _Exchange(self)
+        pacer.start()
+        ex.arm()
+        res.os_scheduling = apply_os_scheduling(self.cfg.timing.nice, self.cfg.timing.cpus)
         self._running = True
         gc.collect()
         gc.freeze()
         gc.disable()
-        t_start = mono()
-        t_tick = t_start
-        t_prev = t_start
+        t_start = time.monotonic_ns()
+        abort = None
         try:
-            for _ in range(n):
-                seq = core.predict()
-                col.arm(seq)
-                t_send = now()
-                t_sent_mono = mono()
-                if combined:
-                    put_all(encode_fields(_TARGETS, (seq, t_send, flat, nonce)))
-                else:
-                    for i in range(ns):
-                        t = targets[i]
-                        puts[i](encode_fields(_TG, (seq, t_send, t[0], t[1], t[2], t[3],
-                                                    nonce)))
-                if realtime:
-                    # the feedback window is measured from the send, so a step that starts
-                    # late (the master was descheduled) still gives the slaves their window
-                    rem = (t_sent_mono + deadline_ns - mono()) * 1e-9
-                    ok = wait(rem) if rem > 0 else col.event.is_set()
-                else:
-                    ok = col.collect(afap_timeout)
-                    self._progress_ns = mono()
-                with col.lock:
-                    col.expected = -1  # anything arriving from now on is late
-                    got[:] = col.got
-                    slots = col.slot
-                    t_rx = col.t_rx
-                    raws = col.raw
-                    for i in range(ns):
-                        if got[i]:
-                            m = slots[i]
-                            fbs[i] = m[_FB_BASE:]
-                            r = t_rx[i] - t_send
-                            rtt[i][seq] = r
-                            rtt_step[i] = r
-                            srx[i][seq] = m[_TRX]
-                            stx[i][seq] = m[_TTX]
-                        else:
-                            rtt_step[i] = -1
-                    if bundle:
-                        items = [[k_target[i], t_send,
-                                  encode_fields(_TG, (seq, t_send, *targets[i], nonce))]
-                                 for i in range(ns)]
-                        for i in range(ns):
-                            if got[i]:
-                                items.append([k_feedback[i], t_rx[i], raws[i]])
-                                fb_sent[i] += 1
-                        if col.late_items:
-                            for it in col.late_items:
-                                late_sent[it[0]] = late_sent.get(it[0], 0) + 1
-                            items.extend(col.late_items)
-                            col.late_items = []
-                t_sends[seq] = t_send
-                core.correct(fbs, got)
-                # published here, after the exchange: a put while the slaves answer competes
-                # with them for the two cores (measured: deferring it into the next step's
-                # wait made afap 0-25 % slower). Bundle mode: the state travels in the bundle,
-                # so the master makes two puts per step (targets, bundle)
-                t_st = now()
-                b_state = encode_fields(_ST, core.state_fields(t_st, rtt_step, state))
-                if bundle:
-                    items.append(["master/state", t_st, b_state])
-                    put_log(encode_fields(_BUNDLE, (seq, now(), items)))
-                else:
-                    put_s(b_state)
-                n_steps_sent += 1
-                res.steps = seq
-                if self.stop_reason is not None:  # a dead node: the truest reason first
-                    abort = self.stop_reason
-                    break
-                abort = core.check()
-                if abort is not None:
-                    if not ok and not realtime and not all(got):
-                        silent = [names[i] for i in range(ns) if not got[i]]
-                        abort = (f"{' and '.join(silent)} silent for {afap_timeout:.1f} s "
-                                 f"at step {seq} (node died or hung?)")
-                    break
-                if not ok and not realtime:
-                    silent = [names[i] for i in range(ns) if not got[i]]
-                    abort = (f"{' and '.join(silent)} silent for {afap_timeout:.1f} s at step "
-                             f"{seq} (node died or hung?)")
-                    break
-                if self.stop_reason is not None:
-                    abort = self.stop_reason
-                    break
-                t_m = mono()
-                periods[seq] = t_m - t_prev
-                t_prev = t_m
-                if progress is not None and t_m >= next_prog:
-                    next_prog = t_m + prog_every_ns
-                    progress(self._progress_dict(seq))
-                if realtime:
-                    t_tick += dt_ns
-                    if t_m - t_tick > dt_ns:
-                        # more than a period behind: re-anchor the clock instead of running
-                        # catch-up steps back to back (each step keeps its full window)
-                        res.overruns += 1
-                        t_tick = t_m
-                    rem = t_tick - mono()
-                    if rem > spin_ns:
-                        sleep((rem - spin_ns) * 1e-9)
-                    while mono() < t_tick:
-                        pass
+            abort = self._steps(ex, pacer, res, t_start)
         except KeyboardInterrupt:
             abort = "interrupted by the user (Ctrl-C)"
         finally:
-            wd_stop.set()
-            self._running = False
-            self._ending = True
+            pacer.stop()
             gc.enable()
             gc.unfreeze()
-            res.wall_s = (mono() - t_start) * 1e-9
-            cmd, reason = ("abort", abort) if abort else ("end", "")
+            res.wall_s = (time.monotonic_ns() - t_start) * 1e-9
+            self._finish(ex, res, abort)
+        if self.progress is not None:
+            self.progress(self._progress_dict(res.steps) | {"done": True})
+        return res
 
-            def send() -> None:
-                t = now()
-                ctl_sends[0] += 1
-                for p in self.pub_t:
-                    p.put(encode_control(res.steps, t, cmd, reason or "", nonce))
+    def _steps(self, ex: _Exchange, pacer, res: RunResult, t_start: int) -> str | None:
+        """Every step k -> k+1 until the last or a reason to stop (returned; None: the end)."""
+        core = self.core
+        col = self.collector
+        periods = self.period_ns
+        mono = time.monotonic_ns
+        progress = self.progress
+        prog_every_ns = int(self.progress_every_s * 1e9)
+        next_prog = t_start + prog_every_ns
+        t_prev = t_start
+        pacer.begin(t_start)
+        for _ in range(self.n):
+            seq = core.predict()
+            col.arm(seq)
+            t_send, t_sent_mono = ex.send_targets(seq)
+            ok = pacer.wait(t_sent_mono)
+            got = ex.take_feedback(seq, t_send)
+            core.correct(ex.fbs, got)
+            ex.publish_state(seq)
+            res.steps = seq
+            abort = self._why_stop(pacer, ok, got, seq)
+            if abort is not None:
+                return abort
+            t_m = mono()
+            periods[seq] = t_m - t_prev
+            t_prev = t_m
+            if progress is not None and t_m >= next_prog:
+                next_prog = t_m + prog_every_ns
+                progress(self._progress_dict(seq))
+            pacer.tick(t_m, res)
+        return None
 
-            if abort:  # repeated until every live slave's supervisor acknowledges it
-                live = [s for s in names if s not in self.dead]
-                self.abort_acks = abort_until_acked(self.status, live, send, timeout_s=1.0)
-            else:
-                send()
-                # each slave's Status after the end carries its final counts (late_targets)
-                live = [s for s in names if s not in self.dead]
-                self.status.wait_for(lambda st: all(
-                    n in st and st[n].state in ("safing", "safe")
-                    and st[n].reason.startswith("end") for n in live), 1.0)
-            self.pub_state.put(encode_control(res.steps, now(), cmd, reason or "", nonce))
-            res.sent = self._sent_counts(n_steps_sent, fb_sent, late_sent, ctl_sends[0])
+    def _why_stop(self, pacer, ok: bool, got: list[bool], seq: int) -> str | None:
+        """The one place that decides why the run stops after step ``seq`` (None: go on): a
+        dead node or a slave that went safe (set from another thread: the truest reason),
+        afap a silent slave, else the step core's safety policy."""
+        if self.stop_reason is not None:
+            return self.stop_reason
+        reason = self.core.check()
+        silent = None if ok else pacer.silent(got, seq)
+        return self.stop_reason or silent or reason
+
+    def _finish(self, ex: _Exchange, res: RunResult, abort: str | None) -> None:
+        """End (or abort, repeated until every live slave acknowledges it) and fill ``res``."""
+        self._running = False
+        self._ending = True
+        cmd, reason = ("abort", abort) if abort else ("end", "")
+        live = [s for s in self.sites if s not in self.dead]
+        if abort:
+            self.abort_acks = abort_until_acked(
+                self.status, live, lambda: ex.send_control(res.steps, cmd, reason), timeout_s=1.0)
+        else:
+            ex.send_control(res.steps, cmd, reason)
+            # each slave's Status after the end carries its final counts (late_targets)
+            self.status.wait_for(lambda st: all(
+                n in st and st[n].state in ("safing", "safe")
+                and st[n].reason.startswith("end") for n in live), 1.0)
+        self.pub_state.put(encode_control(res.steps, time.time_ns(), cmd, reason, self.nonce))
+        res.sent = self._sent_counts(ex.n_steps, ex.fb_sent, ex.late_sent, ex.ctl_sends)
         if abort:
             res.status = "aborted"
             res.abort_reason = abort
-        res.amd_limit_tripped_step = core.amd_limit_tripped_step
-        res.late = list(col.late)
-        res.rejected = col.rejects.count
-        if progress is not None:
-            progress(self._progress_dict(res.steps) | {"done": True})
-        return res
+        res.amd_limit_tripped_step = self.core.amd_limit_tripped_step
+        res.late = list(self.collector.late)
+        res.rejected = self.collector.rejects.count
 
     def _sent_counts(self, steps: int, fb_sent: list[int], late_sent: dict[str, int],
                      ctl_sends: int) -> dict[str, int]:

@@ -13,6 +13,7 @@ from rths_core.config import Config
 from rths_core.numerics.integrators import MdofIntegrator, make_integrator
 from rths_core.numerics.restoring import NumericalRestoring
 from rths_core.numerics.structure import Structure
+from rths_core.site_kinds import spec
 from rths_core.structure_model import build_springs, build_structure
 
 
@@ -44,7 +45,7 @@ class NumericalModel:
 
 def build_model(cfg: Config) -> NumericalModel:
     s = build_structure(cfg.model)
-    tested = {site.story - 1 for site in cfg.sites.values() if site.kind == "actuator"}
+    tested = {spec(site.kind).tested_story(site) for site in cfg.sites.values()} - {None}
     springs = build_springs(cfg.model, s)
     both = sorted(k + 1 for k in tested & set(springs))
     if both:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from rths_core.config import ActuatorSite, AmdControlConfig, ForceCorrectionConfig, TableSite
 from rths_core.numerics.filters import Passthrough, make_force_correction
+from rths_core.site_kinds import spec as site_kind_spec
 
 
 class ActuatorSetup:
@@ -29,8 +30,7 @@ class ActuatorSetup:
                  *, force_correction: bool = True) -> None:
         self.name = name
         self.kind = "actuator"
-        self.above = site.story - 1
-        self.below = site.story - 2
+        self.above, self.below = site_kind_spec(site.kind).dofs(site)
         self.s_d = site.disp_scale
         self.s_f = site.force_scale
         self.corr = make_force_correction(fc, dt_s) if force_correction else Passthrough()
@@ -72,7 +72,7 @@ class TableSetup:
     def __init__(self, name: str, site: TableSite, amd: AmdControlConfig) -> None:
         self.name = name
         self.kind = "table"
-        self.dof = site.floor - 1
+        self.dof = site_kind_spec(site.kind).dofs(site)[0]
         self.s_amd = site.amd_force_scale
         self.g = amd.gain_n_s_per_m
         self.amd_on = amd.enabled
@@ -101,12 +101,3 @@ class TableSetup:
         self.f_corr = force_n
         return force_n
 
-
-def make_setup(name: str, site, cfg, *, force_correction: bool = True
-               ) -> ActuatorSetup | TableSetup:
-    if site.kind == "actuator":
-        return ActuatorSetup(name, site, cfg.force_correction, cfg.run.dt_s,
-                             force_correction=force_correction)
-    if site.kind == "table":
-        return TableSetup(name, site, cfg.amd_control)
-    raise ValueError(f"site {name!r}: unknown kind {site.kind!r}")

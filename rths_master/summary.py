@@ -7,6 +7,7 @@ import numpy as np
 from rths_core.config import Config
 from rths_core.metrics import delay_xcorr, tracking_errors
 from rths_master.core import StepRecord
+from rths_master.kinds import ABORT_FLAGS, KINDS, abs_peak, kind_of, limit_names
 
 
 def budget_ms(cfg: Config) -> float:
@@ -45,10 +46,6 @@ def story_drifts(x: np.ndarray, stories: list[tuple[int, int]]) -> np.ndarray:
     return d
 
 
-def _peak(a: np.ndarray) -> float:
-    return float(np.abs(a).max()) if a.size else 0.0
-
-
 def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None, steps: int,
                   rec: StepRecord, rtt_ns: np.ndarray | None, misses: int, wall_s: float,
                   stories: list[tuple[int, int]] | None = None) -> dict:
@@ -60,8 +57,6 @@ def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None,
     stories = stories if stories is not None else [(i - 1, i) for i in range(x.shape[1])]
     drift = story_drifts(x, stories)
     a_abs = rec.a_abs[:n]
-    act = [s for s in rec.sites if cfg.sites[s].kind == "actuator"]
-    tab = [s for s in rec.sites if cfg.sites[s].kind == "table"]
     s: dict = {
         "status": status,
         "abort_reason": abort_reason,
@@ -74,14 +69,13 @@ def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None,
         "amd_control": cfg.amd_control.enabled,
         "force_correction": cfg.force_correction.kind,
         "sites": {name: cfg.sites[name].kind for name in rec.sites},
-        "peak_drift_m": _peak(drift),
-        "peak_abs_floor_accel_mps2": _peak(a_abs),
-        "peak_specimen_force_n": max((_peak(rec.fb(a, "force_n")[:n]) for a in act),
-                                     default=0.0),
-        "peak_amd_stroke_m": max((_peak(rec.fb(t, "amd_stroke_m")[:n]) for t in tab),
-                                 default=0.0),
-        "per_story": [{"story": j + 1, "peak_drift_m": _peak(drift[:, j]),
-                       "peak_abs_floor_accel_mps2": _peak(a_abs[:, stories[j][1]])}
+        "peak_drift_m": abs_peak(drift),
+        "peak_abs_floor_accel_mps2": abs_peak(a_abs),
+        **{k.peak_key: max((abs_peak(rec.fb(x, k.peak_field)[:n]) for x in rec.sites
+                            if kind_of(cfg.sites[x]) is k), default=0.0)
+           for k in KINDS.values()},
+        "per_story": [{"story": j + 1, "peak_drift_m": abs_peak(drift[:, j]),
+                       "peak_abs_floor_accel_mps2": abs_peak(a_abs[:, stories[j][1]])}
                       for j in range(len(stories))],
         "tracking": {name: tracking(rec.tgt(name, "disp_m")[1:n], rec.fb(name, "disp_m")[1:n],
                                     dt) for name in rec.sites},
@@ -98,30 +92,14 @@ def limit_trips(cfg: Config, rec: StepRecord, steps: int) -> list[dict]:
     """Every limit a site reported in steps 1..``steps`` (first step, what, text): the AMD
     limit sensor / stopper of a table (with the peak stroke [m]) and any site's limit flags
     (``protocol.messages.FLAGS_LIMIT``)."""
-    from protocol.messages import FLAG_LIMIT_SWITCH, FLAG_STOPPER, FLAGS_LIMIT
-    from rths_master.core import limit_names
     out: list[dict] = []
     n = steps + 1
     dt = cfg.run.dt_s
     for name in rec.sites:
         fl = rec.fb(name, "flags")[1:n].astype(np.int64)
         site = cfg.sites[name]
-        if site.kind == "table":
-            amd = site.amd
-            hit = np.flatnonzero(fl & (FLAG_LIMIT_SWITCH | FLAG_STOPPER))
-            if hit.size:
-                k = int(hit[0]) + 1
-                peak = _peak(rec.fb(name, "amd_stroke_m")[1:n])
-                what = ("stopper" if (fl & FLAG_STOPPER).any() else "limit sensor")
-                out.append({"site": name, "what": f"AMD {what}", "step": k, "t_s": k * dt,
-                            "peak_stroke_m": peak, "text": (
-                                f"AMD limit sensor of {name} tripped at step {k} (t = "
-                                f"{k * dt:.3f} s, stroke {peak * 1e3:.1f} mm > "
-                                f"{amd.limit_sensor_m * 1e3:.0f} mm"
-                                + (f", on the {amd.stopper_m * 1e3:.0f} mm stoppers"
-                                   if what == "stopper" else "") + ")")})
-        other = FLAGS_LIMIT & ~(FLAG_LIMIT_SWITCH | FLAG_STOPPER)
-        hit = np.flatnonzero(fl & other)
+        out += kind_of(site).limit_trips(name, site, fl, rec, n, dt)
+        hit = np.flatnonzero(fl & ABORT_FLAGS)
         if hit.size:
             k = int(hit[0]) + 1
             names = limit_names(int(np.bitwise_or.reduce(fl[hit])))
