@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 
 from recordings.streams import NativeRecording, load_recording
+from rths_core.config import upgrade_legacy
+from rths_core.site_kinds import spec as site_kind_spec
 
 STATE = "master/state"
 
@@ -50,18 +52,52 @@ class RunSignals:
         return node
 
     @property
+    def site_configs(self) -> dict[str, dict]:
+        """Per site (config order) its stored config section; a recording of the one-story
+        form (sections ``actuator``/``table``) is read as the config reads it."""
+        cfg = self.cfg
+        if cfg and "sites" not in cfg:
+            cfg = upgrade_legacy(cfg, endpoints=False)
+        sites = cfg.get("sites") or {}
+        return {str(n): (c if isinstance(c, dict) else {}) for n, c in sites.items()}
+
+    @property
     def sites(self) -> list[str]:
         """Site names in the config's order (the order of the State's per-site lists)."""
-        named = list(self.cfg.get("sites", {}) or {})
+        named = list(self.site_configs)
         if named:
             return named
         return [s.split("/")[0] for s in self.rec.streams if s.endswith("/feedback")]
 
+    def site_config(self, site: str) -> dict:
+        """The stored config of ``site``; a site the recording's config lacks is an error."""
+        cfgs = self.site_configs
+        if site not in cfgs:
+            raise ValueError(f"site {site!r} is not in this recording's config (sites: "
+                             f"{', '.join(cfgs) or 'none stored'})")
+        return cfgs[site]
+
     def kind(self, site: str) -> str:
-        return str(self.cfg_value(f"sites.{site}.kind", site))
+        """The site's kind from the recording's stored config (never from its name)."""
+        kind = self.site_config(site).get("kind")
+        if not kind:
+            raise ValueError(f"site {site!r}: the recording's config names no kind")
+        return str(kind)
 
     def sites_of(self, kind: str) -> list[str]:
-        return [s for s in self.sites if self.kind(s) == kind]
+        return [s for s in self.site_configs if self.kind(s) == kind]
+
+    def first_of(self, kind: str, site: str | None = None) -> str:
+        """``site`` (checked to be a ``kind`` site) or the recording's first ``kind`` site."""
+        if site is not None:
+            if self.kind(site) != kind:
+                raise ValueError(f"site {site!r} is a {self.kind(site)} site, not a {kind}")
+            return site
+        of = self.sites_of(kind)
+        if not of:
+            raise ValueError(f"this recording has no {kind} site (sites: "
+                             f"{', '.join(self.sites) or 'none'})")
+        return of[0]
 
     @property
     def n_dof(self) -> int:
@@ -70,11 +106,13 @@ class RunSignals:
         return sum(1 for c in cols if c.startswith("disp_m["))
 
     def _site_index(self, site: str) -> int:
-        return self.sites.index(site) if site in self.sites else 0
+        """The site's index in the State's per-site lists (config order)."""
+        self.site_config(site)
+        return self.sites.index(site)
 
-    def _table_dof(self) -> int:
-        tabs = self.sites_of("table")
-        return int(self.cfg_value(f"sites.{tabs[0]}.floor", 1)) - 1 if tabs else 0
+    def _dof(self, site: str) -> int:
+        """The DOF a site acts on, from its kind's location field (rths_core.site_kinds)."""
+        return site_kind_spec(self.kind(site)).dofs(self.site_config(site))[0]
 
     @property
     def status(self) -> tuple[str, str]:
@@ -100,7 +138,7 @@ class RunSignals:
         named = f"{base}_{site}_{unit}" if unit else f"{base}_{site}"
         if named in cols:
             return self._col(stream, named)
-        i = self.sites.index(site) if site in self.sites else -1
+        i = self._site_index(site)
         listed = f"{base}_{unit}[{i}]" if unit else f"{base}[{i}]"
         return self._col(stream, listed)
 
@@ -129,8 +167,7 @@ class RunSignals:
         return self._col(STATE, f"restoring_n[{dof}]")
 
     def _actuator(self, site: str | None) -> str:
-        acts = self.sites_of("actuator")
-        return site or (acts[0] if acts else "actuator")
+        return self.first_of("actuator", site)
 
     def force_meas_n(self, site: str | None = None) -> np.ndarray:
         """Measured specimen force f_m the master received (first actuator site default)."""
@@ -140,16 +177,19 @@ class RunSignals:
         """Corrected specimen force f~_m the model used."""
         return self._col(STATE, f"force_corr_n[{self._site_index(self._actuator(site))}]")
 
-    def amd_force_model_n(self) -> np.ndarray:
-        """AMD force on the model (measured reaction x s_amd) at the table's floor."""
-        return self._col(STATE, f"control_n[{self._table_dof()}]")
-
-    def amd_cmd_model_n(self) -> np.ndarray:
-        """Desired control force u = -G x' on the model (the table's target q_d x s_amd)."""
-        tabs = self.sites_of("table")
-        if not tabs:
+    def amd_force_model_n(self, site: str | None = None) -> np.ndarray:
+        """AMD force on the model (measured reaction x s_amd) at the table's floor (the first
+        table site by default; none: NaN)."""
+        if site is None and not self.sites_of("table"):
             return np.full(self.n, np.nan)
-        return self._col(f"{tabs[0]}/target", "force_n") * amd_force_scale(self)
+        return self._col(STATE, f"control_n[{self._dof(self._table(site))}]")
+
+    def amd_cmd_model_n(self, site: str | None = None) -> np.ndarray:
+        """Desired control force u = -G x' on the model (the table's target q_d x s_amd)."""
+        if site is None and not self.sites_of("table"):
+            return np.full(self.n, np.nan)
+        site = self._table(site)
+        return self._col(f"{site}/target", "force_n") * amd_force_scale(self, site)
 
     def rtt_ns(self, site: str) -> np.ndarray:
         """Round trip of the site's exchange [ns]; -1 = miss."""
@@ -168,8 +208,7 @@ class RunSignals:
         return self._col(f"{site}/feedback", "disp_m")
 
     def _table(self, site: str | None) -> str:
-        tabs = self.sites_of("table")
-        return site or (tabs[0] if tabs else "table")
+        return self.first_of("table", site)
 
     def amd_stroke_m(self, site: str | None = None) -> np.ndarray:
         """AMD mass stroke of a table site (the first by default) [m]."""
@@ -198,24 +237,24 @@ def _first(sig: RunSignals, *dotted: str, default: Any = None) -> Any:
     return default
 
 
-def disp_scale(sig: RunSignals) -> float:
-    """Specimen deformation per story drift s_d [-]."""
-    return float(_first(sig, "sites.actuator.disp_scale", "coupling.disp_scale", default=0.5))
+def disp_scale(sig: RunSignals, site: str | None = None) -> float:
+    """Specimen deformation per story drift s_d [-] of an actuator site (the first)."""
+    return float(sig.site_config(sig.first_of("actuator", site)).get("disp_scale", 0.5))
 
 
-def amd_force_scale(sig: RunSignals) -> float:
-    """Force on the model per newton of physical AMD reaction s_amd [-]."""
-    return float(_first(sig, "sites.table.amd_force_scale", "coupling.amd_force_scale",
-                        default=1.0))
+def amd_force_scale(sig: RunSignals, site: str | None = None) -> float:
+    """Force on the model per newton of physical AMD reaction s_amd [-] of a table site."""
+    return float(sig.site_config(sig.first_of("table", site)).get("amd_force_scale", 1.0))
 
 
 def amd_control_on(sig: RunSignals) -> bool:
     return bool(_first(sig, "amd_control.enabled", default=False))
 
 
-def amd_limits(sig: RunSignals, site: str = "table") -> dict[str, float]:
-    """AMD limit sensor and stopper [m], max force [N] and velocity [m/s] (Table 1)."""
-    amd = _first(sig, f"sites.{site}.amd", f"{site}.amd", default={}) or {}
+def amd_limits(sig: RunSignals, site: str | None = None) -> dict[str, float]:
+    """AMD limit sensor and stopper [m], max force [N] and velocity [m/s] (Table 1) of a
+    table site (the first)."""
+    amd = sig.site_config(sig.first_of("table", site)).get("amd") or {}
     return {k: float(amd.get(k, d)) for k, d in (("limit_sensor_m", 0.395),
                                                   ("stopper_m", 0.408),
                                                   ("max_force_n", 1500.0),

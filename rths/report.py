@@ -69,6 +69,11 @@ def _peak(x: np.ndarray) -> float:
     return float(np.max(np.abs(x))) if x.size else 0.0
 
 
+def _peak_of(sig: RunSignals, kind: str, signal) -> float:
+    """The peak of ``signal(site)`` over the recording's ``kind`` sites (none: 0)."""
+    return max((_peak(signal(site)) for site in sig.sites_of(kind)), default=0.0)
+
+
 def run_metrics(sig: RunSignals) -> dict[str, Any]:
     """The metrics table row of one run (SI units in the names)."""
     status, reason = sig.status
@@ -82,10 +87,10 @@ def run_metrics(sig: RunSignals) -> dict[str, Any]:
         * 1e3,
         "peak_abs_accel_mps2": max(_peak(sig.abs_accel_mps2(j))
                                    for j in range(max(1, sig.n_dof))),
-        "peak_specimen_force_kn": _peak(sig.force_meas_n()) / 1e3,
-        "peak_amd_stroke_mm": _peak(sig.amd_stroke_m()) * 1e3,
-        "peak_amd_vel_mps": _peak(sig.amd_vel_mps()),
-        "peak_amd_force_n": _peak(sig.amd_reaction_n()),
+        "peak_specimen_force_kn": _peak_of(sig, "actuator", sig.force_meas_n) / 1e3,
+        "peak_amd_stroke_mm": _peak_of(sig, "table", sig.amd_stroke_m) * 1e3,
+        "peak_amd_vel_mps": _peak_of(sig, "table", sig.amd_vel_mps),
+        "peak_amd_force_n": _peak_of(sig, "table", sig.amd_reaction_n),
     }
     if sig.pace == "simulate":
         return m
@@ -214,7 +219,7 @@ def _hysteresis_of(f: _Figures, s: RunSignals, site: str, name: str) -> None:
     f.save(fig, name, f"Specimen hysteresis loops of {site} (paper Fig. 8 / 11)")
 
 
-def _amd(f: _Figures, s: RunSignals, site: str = "table") -> None:
+def _amd(f: _Figures, s: RunSignals, site: str) -> None:
     t = s.t_s
     lim = amd_limits(s, site)
     fig, ax = f.plt.subplots(3, 1, figsize=(10, 7.5), sharex=True)
@@ -235,7 +240,8 @@ def _amd(f: _Figures, s: RunSignals, site: str = "table") -> None:
         a.legend(loc="upper left", fontsize=8)
         a.grid(alpha=0.3)
     ax[-1].set_xlabel("simulated time t [s]")
-    f.save(fig, "amd", f"AMD against its limits (physical device; s_amd = {amd_force_scale(s):g})")
+    f.save(fig, "amd",
+           f"AMD against its limits (physical device; s_amd = {amd_force_scale(s, site):g})")
 
 
 def _latency(f: _Figures, s: RunSignals, m: dict[str, Any]) -> None:
