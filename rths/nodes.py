@@ -340,7 +340,10 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                                 else f"stopped by {sig}")
 
         res = run_with_signals(loop.run, stop)
-        summary = _master_summary(cfg, pace, core, loop, res, run_id)
+        summary = build_summary(cfg, pace, res.status, res.abort_reason, res.steps, core.rec,
+                                loop.rtt, sum(res.misses), res.wall_s, core.stories,
+                                amd_limit_tripped_step=res.amd_limit_tripped_step,
+                                **loop.summary_sections(res, run_id))
         rec_hello = hellos.get("recorder")
         if rec_hello:  # within the session: the receipt query needs it
             from rths_master.loop import hello_info
@@ -376,31 +379,6 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
 
 
 DEAD_RECORDER_RECEIPT_S = 3.0  # master: how long to ask a recorder that went for its reason
-
-
-def _master_summary(cfg: Config, pace: str, core, loop, res, run_id: str) -> dict:
-    """The master's summary of a finished loop (before the recorder's receipt)."""
-    from rths_master.summary import build_summary
-    summary = build_summary(cfg, pace, res.status, res.abort_reason, res.steps, core.rec,
-                            loop.rtt, sum(res.misses), res.wall_s, core.stories)
-    summary["latency"].update(loop.latency_section(res.steps))
-    summary["latency"]["os_scheduling"] = res.os_scheduling
-    summary["amd_limit_tripped_step"] = res.amd_limit_tripped_step
-    summary["latency"]["late_feedback"] = int(sum(res.late))
-    summary["latency"]["overruns"] = res.overruns
-    summary["late_targets"] = loop.late_targets()  # per site: dropped by its slave and held
-    summary["rejected_messages"] = res.rejected
-    summary["abort_acks"] = loop.abort_acks
-    # a Status or hello answer whose node is not the one of its key (forged): refused
-    summary["rejected_status"] = loop.status.rejects.count
-    summary["rejected_hellos"] = loop.hello_rejects.count
-    summary["insecure_nodes"] = sorted(set(loop.insecure_nodes)
-                                       | ({"master"} if not getattr(loop.t, "secure", False)
-                                          else set()))
-    summary["dead_nodes"] = sorted(loop.dead)
-    summary["dead_nodes_t_ns"] = dict(loop.dead)  # when the master noticed (time.time_ns())
-    summary["run_id"] = run_id
-    return summary
 
 
 def _write(path: Path | None, summary: dict) -> None:

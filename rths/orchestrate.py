@@ -31,6 +31,7 @@ from pathlib import Path
 from rths.preflight import preflight
 from rths_core.config import Config, validate_config
 from rths_core.process import PARENT_ENV, stop_children
+from rths_master.summary import with_sections
 
 
 def free_ports(n: int) -> list[int]:
@@ -337,8 +338,9 @@ def _follow(procs: dict[str, subprocess.Popen], others: list[str], n_steps: int,
 
 def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str,
            required: bool = True) -> dict:
-    """The master's summary with the recorder's statistics; with ``required`` (recording.
-    required) a recording that failed makes a completed test ``aborted``."""
+    """The master's summary with the recorder's statistics (the ``recording`` section) and
+    the ``run`` section; with ``required`` (recording.required) a recording that failed makes
+    a completed test ``incomplete``. The caller writes the file (once, with ``security``)."""
     try:
         summary = json.loads(paths.summary.read_text())
     except (OSError, json.JSONDecodeError):
@@ -373,11 +375,9 @@ def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str,
         # the master finished, the recording did not (e.g. its last chunk did not fit)
         summary["status"] = "incomplete"
         summary["abort_reason"] = f"recording incomplete: {err}"
-    summary["run_id"] = run_id
-    summary["run_dir"] = str(paths.run_dir)
-    summary["exit_codes"] = {r: p.returncode for r, p in procs.items()}
-    paths.summary.write_text(json.dumps(summary, indent=2))
-    return summary
+    return with_sections(summary, run={
+        "run_id": run_id, "run_dir": str(paths.run_dir),
+        "exit_codes": {r: p.returncode for r, p in procs.items()}})
 
 
 def _tail(path: Path, n: int = 3) -> str:

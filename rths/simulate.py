@@ -22,7 +22,7 @@ from rths.ideal_sites import ideal_loop
 from rths_core.config import Config
 from rths_master.core import StepCore, StepRecord
 from rths_master.local import run_local
-from rths_master.summary import budget_ms
+from rths_master.summary import no_latency, with_sections
 
 
 def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",
@@ -66,7 +66,7 @@ def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",
 
     try:
         summary, core = run_local(cfg, loops, pace="simulate", force_correction=False,
-                                  on_step=on_step, progress=progress)
+                                  on_step=on_step, progress=progress, latency=no_latency(cfg))
         if writer is not None:  # the run's end, as the master sends it: end or abort + reason
             seq = summary["steps"]
             t_end = base + seq * dt_ns
@@ -94,10 +94,9 @@ def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",
     finally:
         if writer is not None:
             writer.close()
-    summary["latency"] = {"budget_ms": budget_ms(cfg), "rtt_p50_ms": 0.0, "rtt_p99_ms": 0.0,
-                          "rtt_p999_ms": 0.0, "rtt_max_ms": 0.0, "deadline_misses": 0}
-    summary["recording"] = {"path": str(out) if out else None,
-                            "messages": writer.messages_written if writer else 0, "lost": 0}
+    with_sections(summary, recording={"path": str(out) if out else None,
+                                      "messages": writer.messages_written if writer else 0,
+                                      "lost": 0})
     return summary, core.rec
 
 

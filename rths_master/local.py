@@ -20,8 +20,10 @@ from rths_master.summary import build_summary
 
 def run_local(cfg: Config, loops: list, *, pace: str, force_correction: bool = True,
               on_step: Callable[[StepCore], None] | None = None,
-              progress: Callable[[int, int], None] | None = None) -> tuple[dict, StepCore]:
-    """Run ``cfg`` with ``loops`` (one per site, config order); returns (summary, core)."""
+              progress: Callable[[int, int], None] | None = None,
+              **sections: dict | None) -> tuple[dict, StepCore]:
+    """Run ``cfg`` with ``loops`` (one per site, config order); returns (summary, core).
+    ``sections``: the summary's named optional sections (``rths_master.summary``)."""
     ag, zg = prepare_ground(cfg)
     core = StepCore(cfg, ag, zg, force_correction=force_correction)
     outs = [lp.out for lp in loops]
@@ -46,6 +48,6 @@ def run_local(cfg: Config, loops: list, *, pace: str, force_correction: bool = T
             break
     wall = time.monotonic() - t0
     summary = build_summary(cfg, pace, status, reason, steps, core.rec, None, 0, wall,
-                            core.stories)
-    summary["amd_limit_tripped_step"] = core.amd_limit_tripped_step
+                            core.stories, amd_limit_tripped_step=core.amd_limit_tripped_step,
+                            **sections)
     return summary, core

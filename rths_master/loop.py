@@ -735,6 +735,28 @@ class MasterLoop:
             "misses": int(sum(self.core.misses)),
         }
 
+    def summary_sections(self, res: RunResult, run_id: str) -> dict[str, dict]:
+        """The summary sections only the Zenoh master knows (``build_summary(**...)``): the
+        latency section's per-slave figures and counts, the master's own counts (late
+        targets, rejected messages, abort acks, insecure and dead nodes) and the run id."""
+        lat = self.latency_section(res.steps)
+        lat.update(os_scheduling=res.os_scheduling, late_feedback=int(sum(res.late)),
+                   overruns=res.overruns)
+        master = {
+            "late_targets": self.late_targets(),  # per site: dropped by its slave and held
+            "rejected_messages": res.rejected,
+            "abort_acks": self.abort_acks,
+            # a Status or hello answer whose node is not the one of its key (forged): refused
+            "rejected_status": self.status.rejects.count,
+            "rejected_hellos": self.hello_rejects.count,
+            "insecure_nodes": sorted(set(self.insecure_nodes)
+                                     | ({"master"} if not getattr(self.t, "secure", False)
+                                        else set())),
+            "dead_nodes": sorted(self.dead),
+            "dead_nodes_t_ns": dict(self.dead),  # when the master noticed (time.time_ns())
+        }
+        return {"latency": lat, "master": master, "run": {"run_id": run_id}}
+
     def late_targets(self) -> dict[str, int]:
         """Per site: late targets its supervisor dropped and held (Status ``late``, the latest
         seen; the run goes on, the master counts each as a miss)."""

@@ -48,9 +48,13 @@ def story_drifts(x: np.ndarray, stories: list[tuple[int, int]]) -> np.ndarray:
 
 def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None, steps: int,
                   rec: StepRecord, rtt_ns: np.ndarray | None, misses: int, wall_s: float,
-                  stories: list[tuple[int, int]] | None = None) -> dict:
-    """The summary of a run from its ``StepRecord`` (rows 0..steps). Keys of the one-story
-    paper case stay as they were; ``per_story`` and ``tracking.<site>`` cover any model."""
+                  stories: list[tuple[int, int]] | None = None, *,
+                  amd_limit_tripped_step: int | None = None, **sections) -> dict:
+    """The summary of a run from its ``StepRecord`` (rows 0..steps), the one builder every
+    driver uses (in-process, ``rths simulate``, ``rths master``, ``rths run``). Keys of the
+    one-story paper case stay as they were; ``per_story`` and ``tracking.<site>`` cover any
+    model. ``rtt_ns`` (sites x steps, -1 = miss) gives the ``latency`` section; the named
+    optional ``sections`` are added by ``with_sections``."""
     n = steps + 1
     dt = cfg.run.dt_s
     x = rec.x[:n]
@@ -83,9 +87,41 @@ def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None,
         "realtime_factor": (steps * dt / wall_s) if wall_s > 0 else 0.0,
     }
     s["limit_trips"] = limit_trips(cfg, rec, steps)
+    s["amd_limit_tripped_step"] = amd_limit_tripped_step
     if rtt_ns is not None:
         s["latency"] = latency(rtt_ns[:, 1:n], misses, budget_ms(cfg))
-    return s
+    return with_sections(s, **sections)
+
+
+# the summary's named optional sections: nested under their name, or (``TOP_LEVEL``) keys of
+# the summary itself
+SECTIONS = ("latency", "recording", "security", "master", "run")
+TOP_LEVEL = ("master", "run")
+
+
+def with_sections(summary: dict, **sections: dict | None) -> dict:
+    """Add named sections to ``summary`` (in place; returned): ``latency`` (merged into the
+    latency section: the master's per-slave figures, counts), ``recording`` (path, messages,
+    lost, the receipt), ``security``, ``master`` (the Zenoh master's own counts: late
+    targets, rejected messages, abort acks, dead nodes) and ``run`` (run id, run dir, exit
+    codes) as top-level keys. None leaves a section as it is; an unknown name is an error."""
+    for name, sec in sections.items():
+        if name not in SECTIONS:
+            raise ValueError(f"unknown summary section {name!r} (known: {', '.join(SECTIONS)})")
+        if sec is None:
+            continue
+        if name in TOP_LEVEL:
+            summary.update(sec)
+        elif name == "latency":
+            summary.setdefault("latency", {}).update(sec)
+        else:
+            summary[name] = sec
+    return summary
+
+
+def no_latency(cfg: Config) -> dict:
+    """The latency section of a run without a network (in-process, ``rths simulate``)."""
+    return latency(np.zeros((0, 0), dtype=np.int64), 0, budget_ms(cfg))
 
 
 def limit_trips(cfg: Config, rec: StepRecord, steps: int) -> list[dict]:
