@@ -21,6 +21,7 @@ import numpy as np
 
 from protocol.messages import FEEDBACK_VALUES, FLAG_HELD, FLAG_SAFE, TARGET_VALUES
 from rths_core.config import Config
+from rths_core.numerics.integrators import ChenRiclesMdof
 from rths_master.kinds import kind_of, limit_names
 from rths_master.model_build import build_model
 
@@ -44,17 +45,24 @@ class StepRecord:
     def __init__(self, n_steps: int, n_dof: int, sites: list[str]) -> None:
         n = n_steps + 1
         self.sites = list(sites)
-        self.x = np.zeros((n, n_dof))
-        self.v = np.zeros((n, n_dof))
-        self.a = np.zeros((n, n_dof))
-        self.a_abs = np.zeros((n, n_dof))
-        self.restoring = np.zeros((n, n_dof))
-        self.control = np.zeros((n, n_dof))
-        self.target = {s: np.zeros((n, N_TV)) for s in sites}
-        self.feedback = {s: np.zeros((n, N_FB)) for s in sites}
-        self.force_corr = {s: np.zeros(n) for s in sites}
-        self.u = {s: np.zeros(n) for s in sites}
-        self.held = {s: np.zeros(n, dtype=bool) for s in sites}
+        ns = len(self.sites)
+        d = n_dof
+        # one row per step holds everything (the step core writes it in one assignment); the
+        # per-DOF arrays and the per-site dicts are views into it (column blocks)
+        widths = (d, d, d, d, d, d, ns * N_TV, ns * N_FB, ns, ns)
+        self.data = np.zeros((n, sum(widths)))
+        cols = np.cumsum((0, *widths))
+        blocks = [self.data[:, cols[j]:cols[j + 1]] for j in range(len(widths))]
+        self.x, self.v, self.a, self.a_abs, self.restoring, self.control = blocks[:6]
+        self.target_all = blocks[6].reshape(n, ns, N_TV)  # [step, site, value]
+        self.feedback_all = blocks[7].reshape(n, ns, N_FB)
+        self.force_corr_all, self.u_all = blocks[8], blocks[9]
+        self.held_all = np.zeros((n, ns), dtype=bool)
+        self.target = {s: self.target_all[:, i] for i, s in enumerate(self.sites)}
+        self.feedback = {s: self.feedback_all[:, i] for i, s in enumerate(self.sites)}
+        self.force_corr = {s: self.force_corr_all[:, i] for i, s in enumerate(self.sites)}
+        self.u = {s: self.u_all[:, i] for i, s in enumerate(self.sites)}
+        self.held = {s: self.held_all[:, i] for i, s in enumerate(self.sites)}
 
     def tgt(self, site: str, name: str) -> np.ndarray:
         """Column ``name`` (a ``Target`` value field) of ``site``'s targets."""
@@ -111,6 +119,11 @@ class StepCore:
         self.max_miss = t.max_consecutive_misses
         self.abort_on_limit = cfg.amd_control.abort_on_limit_sensor
         self.rec = StepRecord(self.n_steps, self.n_dof, self.names)
+        self._row = [0.0] * self.rec.data.shape[1]  # the record's row, reused every step
+        self._j_tg = 6 * self.n_dof  # where the targets start in it
+        # one DOF: the step in Python floats (numpy's per-call cost on 1-element arrays was
+        # most of the step); the same operations in the same order, so bit-identical
+        self._scalar = _ScalarChenRicles.of(self)
         self.reset()
 
     def reset(self) -> None:
@@ -129,11 +142,16 @@ class StepCore:
 
     def predict(self) -> int:
         """Advance to step k+1 and fill every site's targets; returns k+1 (the seq)."""
-        integ = self.integ
-        integ.predict()
         k1 = self.k + 1
         self.k = k1
-        x, v, a = integ.x, integ.v, integ.a_pred
+        sc = self._scalar
+        if sc is not None:
+            sc.predict()
+            x, v, a = sc.xs, sc.vs, sc.aps
+        else:
+            integ = self.integ
+            integ.predict()
+            x, v, a = integ.x, integ.v, integ.a_pred
         z, ag = self.zg[k1], self.ag[k1]
         flat = self.flat
         j = 0
@@ -162,41 +180,53 @@ class StepCore:
     def correct_forces(self, forces: list[float]) -> None:
         """The model's part of ``correct``: measured force per site -> a_{k+1}; record."""
         k = self.k
-        x = self.integ.x
-        r = self.restoring
-        c = self.control
-        self.numerical.compute(x, r)
-        c.fill(0.0)
+        sc = self._scalar
+        if sc is not None:
+            r, c = sc.restoring_start(), sc.cs
+            c[0] = 0.0
+        else:
+            r, c = self.restoring, self.control
+            self.numerical.compute(self.integ.x, r)
+            c.fill(0.0)
         fm, fcorr = self.force_meas, self.force_corr
         for i, setup in enumerate(self.setups):
             f = forces[i]
             fm[i] = f
             fcorr[i] = setup.apply(f, r, c)
-        f_ext = self.f_ext
-        np.multiply(self.minus_m_iota, self.ag[k], out=f_ext)
-        f_ext += c
-        self.integ.correct(f_ext, r)
+        if sc is not None:
+            sc.correct(self.ag[k], self.restoring, self.control)
+        else:
+            f_ext = self.f_ext
+            np.multiply(self.minus_m_iota, self.ag[k], out=f_ext)
+            f_ext += c
+            self.integ.correct(f_ext, r)
         self._record(k)
 
     def _record(self, k: int) -> None:
+        """Step ``k``'s row of the record, built as one list and written at once."""
         integ = self.integ
-        rec = self.rec
-        rec.x[k] = integ.x
-        rec.v[k] = integ.v
-        rec.a[k] = integ.a
-        a_abs = rec.a_abs[k]
-        a_abs[:] = integ.a
-        a_abs += self.ag[k]
-        rec.restoring[k] = self.restoring
-        rec.control[k] = self.control
-        flags = self.flags
-        for i, name in enumerate(self.names):
-            rec.target[name][k] = self.targets[i]
-            rec.feedback[name][k] = self.last[i]
-            rec.force_corr[name][k] = self.force_corr[i]
-            rec.u[name][k] = getattr(self.setups[i], "u", 0.0)
-            if flags and self.consec[i]:
-                rec.held[name][k] = True
+        ag = self.ag[k]
+        row = self._row
+        if self._scalar is not None:
+            x, v, a = integ.x.item(0), integ.v.item(0), integ.a.item(0)
+            row[0:6] = (x, v, a, a + ag, self.restoring.item(0), self.control.item(0))
+        else:
+            a = integ.a.tolist()
+            row[0:self._j_tg] = [*integ.x.tolist(), *integ.v.tolist(), *a,
+                                 *[ai + ag for ai in a], *self.restoring.tolist(),
+                                 *self.control.tolist()]
+        j = self._j_tg
+        row[j:j + len(self.flat)] = self.flat
+        j += len(self.flat)
+        for fb in self.last:
+            row[j:j + N_FB] = fb
+            j += N_FB
+        ns = self.n_sites
+        row[j:j + ns] = self.force_corr
+        row[j + ns:] = [s.u for s in self.setups]
+        self.rec.data[k] = row
+        if self.flags:
+            self.rec.held_all[k] = [c > 0 for c in self.consec]
 
     # -- the one safety policy --------------------------------------------------------------
     def check(self) -> str | None:
@@ -242,3 +272,70 @@ class StepCore:
         out[14] = self.consec
         out[15] = self.flags
         return out
+
+
+class _ScalarChenRicles:
+    """The one-DOF step of ``ChenRiclesMdof`` and ``NumericalRestoring`` in Python floats:
+    the operations of their numpy code (1 x 1 products, the same order), so the results are
+    bit-identical. The integrator's arrays stay the state (read and written each step), so
+    every reader (record, State, replay) and a caller that resets them see the same.
+    Setups index 1-element lists."""
+
+    __slots__ = ("integ", "dt", "dta", "dt2a", "c", "m_inv", "kn", "springs", "mmi",
+                 "xs", "vs", "aps", "rs", "cs")
+
+    @classmethod
+    def of(cls, core: StepCore) -> _ScalarChenRicles | None:
+        integ = core.integ
+        if core.n_dof != 1 or type(integ) is not ChenRiclesMdof:
+            return None
+        return cls(core)
+
+    def __init__(self, core: StepCore) -> None:
+        integ = core.integ
+        self.integ = integ
+        self.dt = float(integ.dt)
+        self.dta = float(integ._dt_alpha[0, 0])
+        self.dt2a = float(integ._dt2_alpha[0, 0])
+        self.c = float(integ.C[0, 0])
+        self.m_inv = float(integ._m_inv[0, 0])
+        num = core.numerical
+        self.kn = float(num.K_num[0, 0])
+        self.springs = tuple(sp for _b, _a, sp in num._springs)
+        self.mmi = float(core.minus_m_iota[0])
+        self.xs, self.vs, self.aps, self.rs, self.cs = [0.0], [0.0], [0.0], [0.0], [0.0]
+
+    def predict(self) -> None:
+        """x, v explicit from the integrator's state (its arrays stay the state: a caller may
+        reset them)."""
+        integ = self.integ
+        ix, iv = integ.x, integ.v
+        a = integ.a.item(0)
+        v0 = iv.item(0)
+        x = ix.item(0) + v0 * self.dt
+        x = x + self.dt2a * a
+        v = v0 + self.dta * a
+        self.xs[0], self.vs[0], self.aps[0] = x, v, a
+        integ.a_pred[0] = a
+        ix[0] = x
+        iv[0] = v
+
+    def restoring_start(self) -> list:
+        """R_num(x) of the numerical part (linear plus story springs) in ``rs``."""
+        x = self.integ.x.item(0)
+        r = self.kn * x
+        for sp in self.springs:
+            r = r + sp.force(x)
+        self.rs[0] = r
+        return self.rs
+
+    def correct(self, ag: float, restoring: np.ndarray, control: np.ndarray) -> None:
+        """a_{k+1} = M^-1 (f_ext - C v - R) with f_ext = -M iota ag + control."""
+        r, c = self.rs[0], self.cs[0]
+        f = self.mmi * ag
+        f = f + c
+        t = f - self.c * self.integ.v.item(0)
+        t = t - r
+        self.integ.a[0] = self.m_inv * t
+        restoring[0] = r
+        control[0] = c

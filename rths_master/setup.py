@@ -24,7 +24,8 @@ class ActuatorSetup:
     """Specimen of story ``story`` (1-based): DOF ``above`` = story - 1, ``below`` = story - 2
     (-1 = the ground)."""
 
-    __slots__ = ("name", "kind", "above", "below", "s_d", "s_f", "corr", "stroke_m", "f_corr")
+    __slots__ = ("name", "kind", "above", "below", "s_d", "s_f", "corr", "stroke_m", "f_corr",
+                 "u")
 
     def __init__(self, name: str, site: ActuatorSite, fc: ForceCorrectionConfig, dt_s: float,
                  *, force_correction: bool = True) -> None:
@@ -36,6 +37,7 @@ class ActuatorSetup:
         self.corr = make_force_correction(fc, dt_s) if force_correction else Passthrough()
         self.stroke_m = site.plant.stroke_m
         self.f_corr = 0.0
+        self.u = 0.0  # no control force (the record's ``u``)
 
     def reset(self) -> None:
         self.corr.reset()
