@@ -327,7 +327,8 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
         except HandshakeError as exc:
             events.event("handshake_failed", f"handshake failed: {exc}")
             summary = build_summary(cfg, pace, "aborted", f"handshake failed: {exc}", 0,
-                                    core.rec, loop.rtt, 0, 0.0, core.stories)
+                                    core.rec, loop.rtt, 0, 0.0, core.stories,
+                                    run={"run_id": run_id})
             _write(summary_path, summary)
             loop.close()
             return 2, summary

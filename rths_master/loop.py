@@ -12,8 +12,12 @@ over the transport and keeps time. Per step k -> k+1:
   6. ``core.check()``; 7. realtime: sleep to the next tick t0 + (k+1) dt (sleep until
      ``spin_s`` before, then a short spin).
 
-Feedback is received by one thread blocking on the feedback channel (``recv()`` releases the
-GIL); it hands each sample to the loop through per-slave slots and a ``threading.Event``.
+``MasterLoop.run`` arms, runs ``_steps`` and ``_finish``es; the pace is a pacer (``PACERS``:
+``_Afap``, ``_Realtime``: how to wait for the feedback, what a silent step means, the tick);
+``_Exchange`` moves one step's targets, feedback and state; ``_why_stop`` is the one place
+that decides why the run stops. realtime: feedback is received by one thread blocking on
+the feedback channel (``recv()`` releases the GIL); it hands each sample to the loop through
+per-slave slots and a ``threading.Event``; afap receives on the loop's own thread.
 Everything the loop stores goes into arrays preallocated in ``__init__``, including the four
 time stamps of every exchange (master send, slave receive / send, master receive):
 ``latency_section`` turns them into per-slave RTT, processing time, one-way estimates and the
