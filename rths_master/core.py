@@ -238,9 +238,10 @@ class StepCore:
         allows (an unstable test)."""
         seq = self.k
         mm = self.max_miss
-        who = [self.names[i] for i, c in enumerate(self.consec) if c >= mm]
-        if who:
-            return f"{mm} consecutive deadline misses of {' and '.join(who)} at step {seq}"
+        if self.flags & FLAG_HELD or mm <= 0:  # a site missed this step (else none counts)
+            who = [self.names[i] for i, c in enumerate(self.consec) if c >= mm]
+            if who:
+                return f"{mm} consecutive deadline misses of {' and '.join(who)} at step {seq}"
         for i, sk in enumerate(self.site_kinds):
             fl = int(self.last[i][_FLAGS])
             if fl & FLAG_SAFE:
