@@ -1,5 +1,6 @@
-"""A site kind is one unit: the slave side's registry (``rths_slave.kinds``) is the one place
-that knows the kinds; a site's index, kind and seed come from the config, never its name."""
+"""A site kind is one unit: the registries (``rths_slave.kinds``, ``rths_master.kinds``, the
+spec ``rths_core.site_kinds``) are the one place that knows the kinds; a site's index, kind
+and seed come from the config, never its name."""
 
 from __future__ import annotations
 
@@ -20,23 +21,16 @@ ROOT = Path(__file__).resolve().parent.parent
 PRODUCT = ("protocol", "plant_emulators", "rths_core", "rths_slave", "rths_slave_actuator",
            "rths_slave_table", "rths_master", "recordings", "rths")
 REGISTRY_FILES = {"kinds.py", "site_kinds.py"}
-# the files of this part of the redesign (the slave side): none may switch on a kind
-SLAVE_SIDE = ("rths_slave/", "rths_slave_actuator/", "rths_slave_table/", "plant_emulators/",
-              "protocol/udp_plant.py", "rths/controller_emulator.py", "rths/ideal_sites.py",
-              "rths/delay_test.py", "rths/identify.py", "rths/nodes.py")
-# offenders in other parts, to be emptied when their registries are merged (printed meanwhile)
-KNOWN = {"rths_core/config.py", "rths_master/core.py", "rths_master/setup.py",
-         "rths_master/model_build.py", "rths_master/summary.py"}
 KIND_TEST = re.compile(r"""kind\s*[!=]=\s*["'](actuator|table)["']""")
 
 
-def _offenders() -> dict[str, list[str]]:
+def _offenders(root: Path = ROOT) -> dict[str, list[str]]:
     found: dict[str, list[str]] = {}
     for pkg in PRODUCT:
-        for f in sorted((ROOT / pkg).rglob("*.py")):
+        for f in sorted((root / pkg).rglob("*.py")):
             if f.name in REGISTRY_FILES:
                 continue
-            rel = str(f.relative_to(ROOT))
+            rel = str(f.relative_to(root))
             for i, line in enumerate(f.read_text().splitlines(), 1):
                 if KIND_TEST.search(line):
                     found.setdefault(rel, []).append(f"{rel}:{i}: {line.strip()}")
@@ -49,16 +43,15 @@ def test_the_grep_finds_a_kind_switch(tmp_path):
     assert not KIND_TEST.search('kinds.KINDS["table"]')
 
 
-def test_no_slave_side_file_switches_on_a_kind():
+def test_no_file_but_the_registries_switches_on_a_kind(tmp_path):
+    # the canary: the same scan finds a switch planted in a product package, not in a registry
+    (tmp_path / "rths_master").mkdir()
+    (tmp_path / "rths_master" / "kinds.py").write_text('ok = site.kind == "table"\n')
+    (tmp_path / "rths_master" / "loop.py").write_text('bad = site.kind == "table"\n')
+    assert list(_offenders(tmp_path)) == ["rths_master/loop.py"]
     found = _offenders()
-    for rel in sorted(found):
-        if rel in KNOWN:
-            print("known (another part's file):", *found[rel], sep="\n  ")
-    ours = [line for rel, lines in found.items() if rel.startswith(SLAVE_SIDE)
-            for line in lines]
-    assert not ours, "kind switches outside the registry:\n" + "\n".join(ours)
-    new = sorted(set(found) - KNOWN - {r for r in found if r.startswith(SLAVE_SIDE)})
-    print("new offenders in other parts (for the lead):", new)
+    lines = [line for rel in sorted(found) for line in found[rel]]
+    assert not lines, "kind switches outside the registries:\n" + "\n".join(lines)
 
 
 def test_every_config_kind_has_a_registry_entry():
