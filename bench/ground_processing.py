@@ -18,7 +18,7 @@ import os
 import numpy as np
 
 from rths.inprocess import run_inprocess
-from rths.simulate import simulate
+from rths.simulation import simulate
 from rths_core.config import load_config
 from rths_core.ground_motion import load_record
 from rths_master.ground import prepare_ground_motion

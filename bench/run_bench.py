@@ -13,7 +13,7 @@
 3. afap throughput: steps per second of the whole El Centro run vs. bare round trips per second;
 4. the cost of security: the bare ping-pong at 500 Hz over mutual TLS with the project's access
    control against plain TCP, alternating (tcp, tls, tcp, tls; 4 s each);
-5. codec encode+decode time per message; pure numerical steps per second (``rths.simulate``);
+5. codec encode+decode time per message; pure numerical steps per second (``rths.simulation``);
 6. the start-up cost of ``rths run``'s per-run certificates (``--startup-only`` runs just it).
 
 Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate (same
@@ -321,7 +321,7 @@ def codec_bench(n: int = 50_000) -> dict:
 
 
 def numerics_bench() -> dict:
-    from rths.simulate import simulate
+    from rths.simulation import simulate
     cfg = _cfg([])
     t0 = time.perf_counter()
     s, _ = simulate(cfg, None)

@@ -23,7 +23,7 @@ from typing import Any
 _API = {  # name -> (module, attribute)
     "load_config": ("rths_core.config", "load_config"),
     "Config": ("rths_core.config", "Config"),
-    "simulate": ("rths.simulate", "simulate"),
+    "simulate": ("rths.simulation", "simulate"),
     "run": ("rths.orchestrate", "run_distributed"),
     "open_recording": ("recordings.streams", "load_recording"),
 }

@@ -149,7 +149,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from rths.orchestrate import new_run_id, plan_paths
-    from rths.simulate import simulate
+    from rths.simulation import simulate
 
     _refuse_overwrite(args.out, args.force)
     cfg = _load(args)

@@ -309,7 +309,7 @@ def numerical_twin(path: Path, out: Path) -> Path:
     ground input equals the recorded one."""
     from recordings.mcap_io import RecordingError
     from recordings.meta import attached_ground, attached_record_file
-    from rths.simulate import simulate
+    from rths.simulation import simulate
     from rths_core.config import validate_config
 
     rec = load_signals(path).rec

@@ -41,3 +41,11 @@ def test_unknown_name_is_a_clear_error():
         assert "no_such_thing" in str(e)
     else:
         raise AssertionError("an unknown name must raise")
+
+
+def test_the_api_names_survive_the_import_of_every_module():
+    # a submodule named like an API name would replace it on the package once imported
+    import pkgutil
+
+    for m in pkgutil.iter_modules(rths.__path__):
+        assert m.name not in rths.__all__, f"rths/{m.name}.py shadows rths.{m.name}"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from recordings.signals import amd_force_scale, disp_scale, load_signals
-from rths.simulate import simulate
+from rths.simulation import simulate
 from rths_core.config import read_config_data, validate_config
 
 ROOT = Path(__file__).resolve().parents[1]

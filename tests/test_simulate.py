@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from recordings.mcap_io import read_messages
-from rths.simulate import simulate
+from rths.simulation import simulate
 from rths_core.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -14,7 +14,7 @@ from recordings.mcap_io import read_messages
 from recordings.replay import replay
 from rths.inprocess import run_inprocess
 from rths.orchestrate import run_distributed
-from rths.simulate import simulate
+from rths.simulation import simulate
 from rths_core.config import ConfigError, load_config
 from rths_master.ground import prepare_ground
 
