@@ -18,6 +18,7 @@ import os
 import threading
 import time
 from collections.abc import Callable
+from importlib.metadata import PackageNotFoundError, version
 from typing import Protocol
 
 import zenoh
@@ -41,7 +42,6 @@ class SecuritySettings(Protocol):
 
 
 def zenoh_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
     try:
         return version("eclipse-zenoh")
     except PackageNotFoundError:

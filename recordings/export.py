@@ -40,14 +40,19 @@ from typing import Any
 import msgpack
 import numpy as np
 
+from protocol.codec import DecodeError, decode, to_dict
+from protocol.messages import BY_NAME, json_schema
+from recordings.info import run_info
 from recordings.mcap_io import (
     EXPORT_METADATA,
     McapLogWriter,
     RecordingError,
+    read_attachments,
     read_messages,
     read_metadata,
     read_schemas,
 )
+from recordings.streams import load_recording
 
 __all__ = ["FORMATS", "JSON_ENCODING", "ExportError", "default_decode", "export",
            "export_json", "format_for"]
@@ -195,7 +200,6 @@ def export(src: Path | str, dst: Path | str, fmt: str | None = None,
     Raises ``ExportError`` (destination refused, unknown format) or ``RecordingError`` (``src``
     is not a complete native recording, e.g. an export).
     """
-    from recordings.streams import load_recording
 
     src, dst = Path(src), Path(dst)
     fmt = format_for(dst, fmt)
@@ -278,7 +282,6 @@ def _stored_summary(path: Path) -> dict | None:
 def _write_mat(rec, path: Path) -> int:
     import scipy.io
 
-    from recordings.info import run_info
 
     out: dict[str, Any] = {}
     for sname, s in rec.streams.items():
@@ -320,7 +323,6 @@ def _write_mat(rec, path: Path) -> int:
 
 
 def _foxglove_schema(msg_type: str) -> dict[str, Any]:
-    from protocol.messages import BY_NAME, json_schema
 
     schema = json_schema(BY_NAME[msg_type])
     schema.setdefault("properties", {})
@@ -330,9 +332,6 @@ def _foxglove_schema(msg_type: str) -> dict[str, Any]:
 
 
 def _write_foxglove(rec, path: Path) -> int:
-    from protocol.codec import DecodeError, decode, to_dict
-    from protocol.messages import BY_NAME
-    from recordings.mcap_io import read_attachments
 
     dt_ns = rec.dt_s * 1e9
     encode = json.JSONEncoder(ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode

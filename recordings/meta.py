@@ -35,6 +35,9 @@ import numpy as np
 
 from protocol import PROTOCOL_VERSION
 from recordings.mcap_io import read_attachments
+from rths_core.config import config_hash
+from rths_core.ground_motion import find_record_file
+from rths_master.ground import prepare_ground, records_dir
 
 GROUND_ATTACHMENT = "ground_motion.npy"
 RECORD_PREFIX = "record/"
@@ -80,7 +83,6 @@ def sites_of(cfg: Any) -> dict[str, str]:
 
 def run_metadata(cfg: Any, run_id: str, pace: str) -> dict[str, dict[str, str]]:
     """The metadata records of a recording of ``cfg`` (see the module docstring)."""
-    from rths_core.config import config_hash
 
     gm = cfg.ground_motion
     return {
@@ -122,8 +124,6 @@ def run_attachments(cfg: Any) -> Attachments:
     ``McapLogWriter.add_attachment``. Raises the ground-motion loader's ``RecordError`` when the
     record cannot be found (the run could not start either).
     """
-    from rths_core.ground_motion import find_record_file
-    from rths_master.ground import prepare_ground, records_dir
 
     ag, zg = prepare_ground(cfg)
     out: Attachments = [(GROUND_ATTACHMENT, NPY_MEDIA_TYPE,

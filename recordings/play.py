@@ -14,6 +14,7 @@ it never imports zenoh.
 from __future__ import annotations
 
 import fnmatch
+import json
 import threading
 import time
 from collections.abc import Callable
@@ -66,7 +67,6 @@ def _wanted(stream: str, key: str, patterns: tuple[str, ...]) -> bool:
 
 def schedule(path: Path | str, opts: PlayOptions) -> list[Scheduled]:
     """The messages to play, with their times on the test's timeline (seq·Δt - start_s)."""
-    import json
 
     path = Path(path)
     require_native(path, "play")

@@ -39,6 +39,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import mcap
 import msgpack
 
 from protocol import PROTOCOL_VERSION, keys
@@ -55,6 +56,7 @@ from protocol.messages import (
     json_schema,
 )
 from protocol.transport import WAKE, Transport, TransportClosed
+from protocol.zenoh_transport import zenoh_version
 from recordings.mcap_io import McapLogWriter
 
 _NAMES = {m.TYPE_ID: m.__name__ for m in MESSAGE_TYPES}
@@ -372,9 +374,7 @@ def _fsync_dir(path: Path) -> None:
 
 
 def host_metadata() -> dict[str, str]:
-    import mcap
 
-    from protocol.zenoh_transport import zenoh_version
     return {
         "host": socket.gethostname(), "platform": platform.platform(),
         "python": sys.version.split()[0], "protocol_version": str(PROTOCOL_VERSION),

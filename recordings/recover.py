@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
 
+import lz4.frame
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
@@ -166,7 +167,6 @@ def _decode_chunk(body: bytes | memoryview) -> list[object]:
         elif chunk.compression == "":
             data = chunk.data
         elif chunk.compression == "lz4":
-            import lz4.frame  # type: ignore[import-not-found]  # optional dependency
 
             data = lz4.frame.decompress(chunk.data)
         else:

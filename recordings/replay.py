@@ -17,10 +17,14 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from protocol.codec import STATE_I, decode
 from recordings.mcap_io import RecordingError, read_messages, read_metadata, require_native
 from recordings.meta import attached_ground
 from rths_core.config import validate_config
+from rths_master.core import StepCore
+from rths_master.ground import prepare_ground
 
 
 @dataclass
@@ -34,10 +38,7 @@ class ReplayReport:
 
 
 def replay(path: Path, records_dir: str | None = None) -> ReplayReport:
-    import numpy as np
 
-    from rths_master.core import StepCore
-    from rths_master.ground import prepare_ground
 
     require_native(path, "replay")
     meta = read_metadata(path)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import datetime as dt
 import ipaddress
 import os
+import sys
 from pathlib import Path
 
 from cryptography import x509
@@ -201,7 +202,6 @@ def add_certs_parser(sub) -> None:
 
 
 def _cmd_certs(args) -> int:
-    import sys
     try:
         if args.what == "init":
             d = args.dir if args.dir is not None else default_dir()

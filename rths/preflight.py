@@ -12,6 +12,8 @@ import tempfile
 from pathlib import Path
 
 from rths_core.config import Config, ConfigError, check_amd_substep
+from rths_core.ground_motion import load_record
+from rths_master.ground import records_dir
 
 # float64 arrays per step held by the master (records, time stamps) and by the ground-motion
 # preparation (padded record, filter passes, integrals), with headroom: an upper estimate
@@ -74,8 +76,6 @@ def check_memory(n_steps: int, available: int | None = None) -> None:
 def preflight(cfg: Config, outputs: list[Path]) -> int:
     """Every check before a test starts; returns the planned number of steps. A record that
     cannot be read raises the ground-motion module's ``RecordError``."""
-    from rths_core.ground_motion import load_record
-    from rths_master.ground import records_dir
 
     check_writable(*outputs)
     for name in cfg.site_names("table"):  # the table slaves' AMD emulator, before any start

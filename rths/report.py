@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from recordings.mcap_io import RecordingError
+from recordings.meta import attached_ground, attached_record_file
 from recordings.signals import (
     RunSignals,
     amd_control_on,
@@ -44,6 +46,8 @@ from recordings.signals import (
     deadline_s,
     load_signals,
 )
+from rths.simulation import simulate
+from rths_core.config import validate_config
 from rths_core.metrics import delay_xcorr, loop_area, tracking_errors
 
 FORMATS = ("png", "pdf", "svg")
@@ -307,10 +311,6 @@ def numerical_twin(path: Path, out: Path) -> Path:
     """Run ``rths simulate`` of the recording's config into ``out`` (an MCAP), from the record
     file attached to the recording (no records folder needed); checks that the simulation's
     ground input equals the recorded one."""
-    from recordings.mcap_io import RecordingError
-    from recordings.meta import attached_ground, attached_record_file
-    from rths.simulation import simulate
-    from rths_core.config import validate_config
 
     rec = load_signals(path).rec
     data = json.loads(json.dumps(rec.config))

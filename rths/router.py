@@ -20,6 +20,7 @@ import ipaddress
 import signal
 import threading
 
+from protocol.zenoh_transport import Router
 from rths_core.config import ConfigError
 from rths_core.events import EventLog
 
@@ -40,7 +41,6 @@ def run_router(listen: list[str], connect: list[str], *, insecure: bool = False,
                log_format: str = "text", tls_dir: str = "",
                nodes: list[str] | None = None) -> int:
     """Run until SIGINT/SIGTERM (exit 0); 1 on a bad endpoint or a refused listen."""
-    from protocol.zenoh_transport import Router
 
     events = EventLog("router", log_format)  # type: ignore[arg-type]
     listen = listen or ["tcp/127.0.0.1:7447"]

@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import ctypes
+import os
 import signal
+import subprocess
+import sys
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -52,7 +57,6 @@ def apply_os_scheduling(nice: int | None = None, cpus: list[int] | None = None) 
     only removes choices from the scheduler. ``None`` leaves a setting alone. The environment
     variables ``RTHS_NICE`` (int) and ``RTHS_CPUS`` (comma list) override the arguments.
     """
-    import os
 
     env_nice = os.environ.get("RTHS_NICE")
     env_cpus = os.environ.get("RTHS_CPUS")
@@ -90,9 +94,6 @@ def die_with_parent() -> None:
     when the parent dies (``prctl(PR_SET_PDEATHSIG)``; a slave then ramps to safe and exits),
     and exit at once if the parent is already gone (the race before the prctl). No-op
     elsewhere and on systems without prctl."""
-    import ctypes
-    import os
-    import sys
 
     want = os.environ.get(PARENT_ENV)
     if not want:
@@ -110,8 +111,6 @@ def die_with_parent() -> None:
 def stop_children(procs: list, grace_s: float = 10.0) -> None:
     """SIGTERM every child still running (a slave ramps to safe on it), SIGKILL those still
     there after ``grace_s``; reaps them all."""
-    import subprocess
-    import time
 
     live = [p for p in procs if p.poll() is None]
     for p in live:
