@@ -549,13 +549,14 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-_HARD_EXIT = False  # set for `rths node`: see the end of this module
+_HARD_EXIT = False  # set for the commands that hold a Zenoh session: see the end of this module
+_SESSION_CMDS = ("node", "latency", "router")
 
 
 def main(argv: list[str] | None = None) -> int:
     global _HARD_EXIT
     args = build_parser().parse_args(argv)
-    _HARD_EXIT = args.cmd == "node"
+    _HARD_EXIT = args.cmd in _SESSION_CMDS
     try:
         return args.fn(args)
     except ConfigError as exc:
@@ -590,9 +591,10 @@ def main(argv: list[str] | None = None) -> int:
 if __name__ == "__main__":
     rc = main()
     if _HARD_EXIT:
-        # a node process: its Zenoh session is closed and its files are written and synced by
-        # now; skip the interpreter's finalization, where a node was seen (rarely) to die of
-        # SIGABRT from the transport's threads after a clean end (exit -6 instead of its code)
+        # a node, a latency responder or a router: its Zenoh session is closed and its files
+        # are written and synced by now; skip the interpreter's finalization, where such a
+        # process was seen (rarely) to die of SIGABRT from the transport's threads after a clean
+        # end ("FATAL: exception not rethrown", exit -6 instead of its code)
         import os
         sys.stdout.flush()
         sys.stderr.flush()
