@@ -49,6 +49,10 @@ class RunConfig(_Frozen):
         return v
 
 
+MIN_RETURN_S = 1.0  # ground_motion.return_s minimum [s]
+MIN_TAPER_S = 0.1  # ground_motion.taper_s minimum when not 0 [s]
+
+
 class GroundMotionConfig(_Frozen):
     record: str = Field("elcentro", description="built-in name, file path, or name in records_dir")
     scale: float = Field(0.2, gt=0, le=10.0,
@@ -69,6 +73,22 @@ class GroundMotionConfig(_Frozen):
     pad_s: Positive = Field(
         5.0, description="lead-in at rest before the record (legacy: also the zero padding of "
         "the high-pass filter) [s]")
+
+    @model_validator(mode="after")
+    def _windows(self) -> GroundMotionConfig:
+        # the return to rest over P moves the record's end displacement d back with an
+        # acceleration ~ 2 pi d / P^2: at P = 0.49 ms it was a 6.45e6 m/s^2 pulse, blamed on the
+        # specimen as an unstable test; a structure's periods are ~0.05..5 s
+        if self.return_s < MIN_RETURN_S:
+            raise ValueError(f"return_s = {self.return_s:g} s: the ground's return to rest needs "
+                             f"at least {MIN_RETURN_S:g} s (over P it takes an acceleration ~ "
+                             f"2 pi d / P^2 to bring the record's end displacement d back; a "
+                             f"shorter window is a pulse that shakes the structure)")
+        if self.taper_s is not None and 0 < self.taper_s < MIN_TAPER_S:
+            raise ValueError(f"taper_s = {self.taper_s:g} s: a taper is 0 (none) or at least "
+                             f"{MIN_TAPER_S:g} s (a shorter half-cosine is a step in the record's "
+                             f"first and last samples, not a taper)")
+        return self
 
 
 class _FrozenFinite(_Frozen):
@@ -107,6 +127,34 @@ class SpringConfig(_FrozenFinite):
         return self
 
 
+class PartitionConfig(_FrozenFinite):
+    """The part of the model a site's specimen stands in for (substructuring as data): the
+    site acts along b (a story's drift operator, or weights on DOFs) and the numerical model
+    keeps M - mass b b^T, C - damping b b^T, K - stiffness b b^T; the ground loads the full M.
+    vRTHS benchmark: dofs = [1], mass 29.13 kg, damping 114.2 N s/m, stiffness 1.19e6 N/m."""
+
+    story: int = Field(0, ge=0, description="sdof / shear_building shorthand: the 1-based story "
+                       "whose drift the specimen follows (0 = give dofs)")
+    dofs: tuple[Annotated[int, Field(ge=1)], ...] = Field(
+        (), description="the 1-based DOFs the site acts on (any model)")
+    weights: tuple[float, ...] = Field(
+        (), description="entries of b on dofs (default 1 each; a story between DOFs i < j: "
+        "[-1, 1])")
+    mass_kg: NonNeg = Field(0.0, description="experimental mass me taken out of M [kg]")
+    damping_n_s_per_m: NonNeg = Field(0.0, description="experimental damping ce [N s/m]")
+    stiffness_n_per_m: NonNeg = Field(0.0, description="experimental stiffness ke [N/m]")
+
+    @model_validator(mode="after")
+    def _one_form(self) -> PartitionConfig:
+        if bool(self.story) == bool(self.dofs):
+            raise ValueError("give story (a shear building's story) or dofs, not both or neither")
+        if self.weights and len(self.weights) != len(self.dofs):
+            raise ValueError(f"weights: {len(self.weights)} values for {len(self.dofs)} dofs")
+        if len(set(self.dofs)) != len(self.dofs):
+            raise ValueError(f"dofs {list(self.dofs)} repeat a DOF")
+        return self
+
+
 class ModelConfig(_FrozenFinite):
     """Numerical model M x'' + C x' + R(x) = -M iota z'' + F: an SDOF (Table 3 of the paper), an
     N-story shear building, or M, C, K from a file (.npz / .json / .toml)."""
@@ -126,6 +174,12 @@ class ModelConfig(_FrozenFinite):
     story_springs: dict[str, SpringConfig] = Field(
         default_factory=dict, description="nonlinear springs of untested stories, keyed by the "
         "1-based story number as a string (\"2\"); other untested stories are linear")
+    ground_influence: tuple[float, ...] = Field(
+        (), description="ground influence vector iota, one entry per DOF (default: the file's "
+        "iota, or ones)")
+    partitions: dict[str, PartitionConfig] = Field(
+        default_factory=dict, description="per experimental site (by name): the part of the "
+        "model its specimen stands in for, subtracted from the numerical model")
 
     @property
     def n_stories(self) -> int:
@@ -151,6 +205,19 @@ class ModelConfig(_FrozenFinite):
                 raise ValueError(f"modal damping needs 1 or {n} ratios")
         if self.kind == "matrices" and not self.matrices_file:
             raise ValueError("kind = 'matrices' needs matrices_file")
+        n_dof = {"sdof": 1, "shear_building": len(self.masses_kg)}.get(self.kind)
+        if n_dof is not None and self.ground_influence and len(self.ground_influence) != n_dof:
+            raise ValueError(f"ground_influence: {len(self.ground_influence)} values for "
+                             f"{n_dof} DOF(s)")
+        for name, part in self.partitions.items():
+            if part.story and part.story > self.n_stories:
+                raise ValueError(f"partitions.{name}.story = {part.story}: the model has "
+                                 f"{self.n_stories} stor{'y' if self.n_stories == 1 else 'ies'}"
+                                 + (" (general matrices: give dofs)" if not self.n_stories
+                                    else ""))
+            if n_dof is not None and part.dofs and max(part.dofs) > n_dof:
+                raise ValueError(f"partitions.{name}.dofs = {list(part.dofs)}: the model has "
+                                 f"{n_dof} DOF(s)")
         for key in self.story_springs:
             if not key.isdigit() or not 1 <= int(key) <= self.n_stories:
                 raise ValueError(f"story_springs: {key!r} is not a story number in "
@@ -674,6 +741,15 @@ def apply_overrides(data: dict[str, Any], overrides: list[str], source: str) -> 
     return out
 
 
+def _got(e: Any) -> str:
+    """' (got value)' for a scalar input; nothing for a section (a dict or list: its keys are
+    in the message, printing it dumped the whole model section)."""
+    if "input" not in e or isinstance(e["input"], (dict, list, tuple)):
+        return ""
+    text = repr(e["input"])
+    return f" (got {text if len(text) <= 80 else text[:77] + '...'})"
+
+
 def _format_errors(err: ValidationError, source: str, overrides: list[str] = ()) -> str:
     """One line per error; an error in a value an override set names that ``--set``."""
     sets = {item.split("=", 1)[0].strip(): item for item in overrides}
@@ -688,7 +764,7 @@ def _format_errors(err: ValidationError, source: str, overrides: list[str] = ())
         culprit = next((item for key, item in sets.items()
                         if loc == key or loc.startswith(key + ".") or key.startswith(loc + ".")),
                        None)
-        lines.append(f"  {loc}: {e['msg']}" + (f" (got {e['input']!r})" if "input" in e else "")
+        lines.append(f"  {loc}: {e['msg'].removeprefix('Value error, ')}" + _got(e)
                      + (f" — from --set {culprit}" if culprit else ""))
     return "\n".join(lines)
 
@@ -715,6 +791,28 @@ def validate_config(data: dict[str, Any], source: str = "<config>",
         raise ConfigError(_format_errors(exc, source, overrides)) from None
 
 
+PATH_KEYS = (("model", "matrices_file"), ("ground_motion", "record"),
+             ("ground_motion", "records_dir"))
+
+
+def _expand_paths(data: dict[str, Any], source: str) -> None:
+    """``$VAR`` / ``${VAR}`` in the path keys (e.g. ``${RTHS_VRTHS}/Case_1.mat``): an unset
+    variable is an error that names the key."""
+    import os
+    import re
+
+    for section, key in PATH_KEYS:
+        sec = data.get(section)
+        if not isinstance(sec, dict) or not isinstance(sec.get(key), str):
+            continue
+        value = sec[key]
+        for var in re.findall(r"\$\{?([A-Za-z_][A-Za-z0-9_]*)\}?", value):
+            if not os.environ.get(var):
+                raise ConfigError(f"{source}: {section}.{key} = {value!r} names ${var}, which "
+                                  f"is not set (export it, or --set {section}.{key}=...)")
+        sec[key] = os.path.expandvars(value)
+
+
 def load_config(path: str | Path | None, overrides: list[str] | None = None) -> Config:
     """Load ``path`` (TOML/JSON; None = defaults), apply overrides, validate once."""
     data: dict[str, Any] = {}
@@ -723,6 +821,7 @@ def load_config(path: str | Path | None, overrides: list[str] | None = None) -> 
         p = Path(path)
         data = read_config_data(p)
         source = str(p)
+        _expand_paths(data, source)
         m = data.get("model")
         if isinstance(m, dict) and isinstance(m.get("matrices_file"), str) and m["matrices_file"]:
             f = Path(m["matrices_file"])  # relative to the config file, not the working dir

@@ -551,9 +551,36 @@ def read_two_column(path: str | os.PathLike[str], units: str = "auto") -> Ground
     return GroundMotion(_stem(path), dt_s, np.asarray(a) * factor, src)
 
 
+def read_mat_record(path: str | os.PathLike[str], units: str = "mps2") -> GroundMotion:
+    """A MATLAB record (e.g. the vRTHS benchmark's ``ElCentro.mat``): one 2 x N (or N x 2)
+    array of time [s] and acceleration (``units``, default m/s^2) at a uniform step."""
+    import scipy.io  # noqa: PLC0415
+
+    path = Path(path)
+    try:
+        data = scipy.io.loadmat(path)
+    except (OSError, ValueError) as exc:
+        raise RecordError(f"{path}: not a readable MATLAB file: {exc}") from None
+    arrays = [(k, np.asarray(v)) for k, v in data.items() if not k.startswith("__")
+              and isinstance(v, np.ndarray) and v.ndim == 2 and 2 in v.shape and v.size > 4]
+    if len(arrays) != 1:
+        raise RecordError(f"{path}: expected one 2 x N array (time, acceleration), found "
+                          f"{[k for k, _ in arrays] or 'none'}")
+    name, arr = arrays[0]
+    arr = np.asarray(arr, dtype=float)
+    t, a = (arr[0], arr[1]) if arr.shape[0] == 2 else (arr[:, 0], arr[:, 1])
+    steps = np.diff(t)
+    dt_s = float(np.median(steps))
+    if not (dt_s > 0 and np.all(np.abs(steps - dt_s) <= 1e-6 * dt_s + 1e-9)):
+        raise RecordError(f"{path}: {name}: the time row is not uniformly spaced")
+    factor = _check_units(units, path)
+    return GroundMotion(_stem(path), dt_s, a * factor, f"{path} ({name}, MATLAB, {units})")
+
+
 def read_record(path: str | os.PathLike[str], **kw: str) -> GroundMotion:
     """Read a record file, choosing the reader from its extension and content.
 
+    * ``.mat`` → :func:`read_mat_record`;
     * ``.AT2`` extension, or "PEER" in line 1, or NPTS/DT in line 4 → :func:`read_peer_at2`;
     * first non-blank line starts with ``;``, or a ``SAMPLING RATE=`` line → :func:`read_jma_text`;
     * otherwise → :func:`read_two_column`.
@@ -561,6 +588,8 @@ def read_record(path: str | os.PathLike[str], **kw: str) -> GroundMotion:
     Keyword arguments (``units``, ``component``) are passed to the chosen reader.
     """
     path = Path(path)
+    if path.suffix.lower() == ".mat":
+        return read_mat_record(path, **kw)
     lines = _read_lines(path)
     head = lines[:20]
     if (

@@ -7,9 +7,12 @@ second story) and 0-based in the numerics.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
-from rths_core.config import DampingConfig, ModelConfig, SpringConfig
+import numpy as np
+
+from rths_core.config import DampingConfig, ModelConfig, PartitionConfig, SpringConfig
 from rths_core.numerics.hysteresis import Bilinear, BoucWen, LinearSpring, Spring
 from rths_core.numerics.structure import (
     Damping,
@@ -17,7 +20,10 @@ from rths_core.numerics.structure import (
     RayleighDamping,
     StoryDamping,
     Structure,
+    StructureError,
+    action_vector,
     from_matrices,
+    partitioned,
     sdof,
     shear_building,
 )
@@ -32,16 +38,49 @@ def build_damping(d: DampingConfig) -> Damping:
 
 
 def build_structure(model: ModelConfig, base_dir: str | Path | None = None) -> Structure:
-    """The Structure of ``model``; a relative matrices_file is looked up in ``base_dir``."""
+    """The numerical Structure of ``model``: the full model (a relative matrices_file is looked
+    up in ``base_dir``) with ``ground_influence`` and less the ``partitions``."""
+    return partition_structure(build_full_structure(model, base_dir), model)
+
+
+def build_full_structure(model: ModelConfig, base_dir: str | Path | None = None) -> Structure:
+    """The Structure of ``model`` before any partition (the reference structure)."""
     if model.kind == "sdof":
-        return sdof(model.mass_kg, model.stiffness_n_per_m, model.damping_n_s_per_m)
-    if model.kind == "shear_building":
-        return shear_building(model.masses_kg, model.story_stiffness_n_per_m,
-                              build_damping(model.damping))
-    path = Path(model.matrices_file)
-    if base_dir is not None and not path.is_absolute():
-        path = Path(base_dir) / path
-    return from_matrices(path)
+        s = sdof(model.mass_kg, model.stiffness_n_per_m, model.damping_n_s_per_m)
+    elif model.kind == "shear_building":
+        s = shear_building(model.masses_kg, model.story_stiffness_n_per_m,
+                           build_damping(model.damping))
+    else:
+        path = Path(model.matrices_file)
+        if base_dir is not None and not path.is_absolute():
+            path = Path(base_dir) / path
+        s = from_matrices(path)
+    if model.ground_influence:
+        iota = np.asarray(model.ground_influence, dtype=float)
+        if iota.shape != (s.n_dof,):
+            raise StructureError(f"model.ground_influence: {iota.size} values for the model's "
+                                 f"{s.n_dof} DOFs")
+        s = replace(s, iota=iota)
+    return s
+
+
+def site_action_vector(structure: Structure, part: PartitionConfig) -> np.ndarray:
+    """b (n,) of a partition: its story's drift operator or its weights on its DOFs."""
+    if part.story:
+        return action_vector(structure, story=part.story - 1)
+    return action_vector(structure, dofs=[d - 1 for d in part.dofs], weights=part.weights)
+
+
+def partition_structure(structure: Structure, model: ModelConfig) -> Structure:
+    """``structure`` less each of ``model.partitions`` (errors name the site)."""
+    for name, part in model.partitions.items():
+        try:
+            b = site_action_vector(structure, part)
+            structure = partitioned(structure, b, part.mass_kg, part.damping_n_s_per_m,
+                                    part.stiffness_n_per_m)
+        except StructureError as exc:
+            raise StructureError(f"model.partitions.{name}: {exc}") from None
+    return structure
 
 
 def build_spring(spring: SpringConfig, k0_n_per_m: float) -> Spring:

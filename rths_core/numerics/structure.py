@@ -47,10 +47,18 @@ class Structure:
     iota: np.ndarray
     stories: tuple[tuple[int, int], ...] = ()
     story_k: tuple[float, ...] = ()
+    ground_mass: np.ndarray | None = None  # the mass the ground loads; None = M (see partitioned)
 
     @property
     def n_dof(self) -> int:
         return self.M.shape[0]
+
+    @property
+    def ground_load(self) -> np.ndarray:
+        """(n,) [kg]: the ground force is -ground_load z'' (M iota, or the full model's mass
+        times iota for a numerical substructure, :func:`partitioned`)."""
+        Mg = self.M if self.ground_mass is None else self.ground_mass
+        return Mg @ self.iota
 
     def drift_operator(self, story: int) -> np.ndarray:
         """b (n,) with drift d = b . x [m] of ``story`` (0-based): +1 above, -1 below."""
@@ -194,12 +202,75 @@ def shear_building(
     )
 
 
+def action_vector(structure: Structure, *, story: int | None = None,
+                  dofs: Sequence[int] = (), weights: Sequence[float] = ()) -> np.ndarray:
+    """b (n,) along which a site acts: the drift operator of ``story`` (0-based), or the entries
+    ``weights`` (default 1 each) on the 0-based ``dofs``; exactly one of the two."""
+    if (story is None) == (not dofs):
+        raise StructureError("an experimental site acts on a story or on DOFs (give one)")
+    if story is not None:
+        return structure.drift_operator(story)
+    n = structure.n_dof
+    w = tuple(weights) if weights else (1.0,) * len(dofs)
+    if len(w) != len(dofs):
+        raise StructureError(f"{len(w)} weights for {len(dofs)} DOFs")
+    if len(set(dofs)) != len(dofs) or not all(0 <= d < n for d in dofs):
+        raise StructureError(f"DOFs {[d + 1 for d in dofs]} must be distinct, in 1..{n}")
+    b = np.zeros(n)
+    for d, v in zip(dofs, w, strict=True):
+        b[d] = float(v)
+    if not np.any(b):
+        raise StructureError("the action vector is zero (all weights 0)")
+    return b
+
+
+def partitioned(structure: Structure, b: np.ndarray, mass_kg: float = 0.0,
+                damping_n_s_per_m: float = 0.0, stiffness_n_per_m: float = 0.0) -> Structure:
+    """The numerical substructure once an experimental part is taken out along b (n,):
+
+        M_n = M - me b b^T,  C_n = C - ce b b^T,  K_n = K - ke b b^T,
+        M_n x'' + C_n x' + K_n x + b f_e = -M iota z''   (the ground through the full mass)
+
+    with f_e = me b.x'' + ce b.x' + ke b.x the specimen's force (vRTHS: b = e_1, Me, Ce, Ke =
+    diag(me, ce, ke, 0, ..)). A story along b loses ke of its story stiffness. M_n must stay
+    positive definite and K_n, C_n positive semi-definite."""
+    b = np.asarray(b, dtype=float)
+    n = structure.n_dof
+    if b.shape != (n,):
+        raise StructureError(f"action vector of shape {b.shape}, expected ({n},)")
+    vals = (mass_kg, damping_n_s_per_m, stiffness_n_per_m)
+    if not all(math.isfinite(v) and v >= 0 for v in vals):
+        raise StructureError("partition: mass, damping and stiffness must be finite and >= 0")
+    bb = np.outer(b, b)
+    M, C, K = (A - v * bb for A, v in zip((structure.M, structure.C, structure.K), vals,
+                                          strict=True))
+    if not _is_pos_def(M):
+        raise StructureError(f"partition: the numerical mass M - Me is not positive definite "
+                             f"(the experimental mass {mass_kg:g} kg is as large as the model's)")
+    for name, A, v in (("K - Ke", K, stiffness_n_per_m), ("C - Ce", C, damping_n_s_per_m)):
+        lam = float(np.min(np.linalg.eigvalsh(A)))
+        if lam < -1e-9 * max(float(np.max(np.abs(A))), 1.0):
+            raise StructureError(f"partition: the numerical {name} has a negative eigenvalue "
+                                 f"({lam:.3g}): the experimental part ({v:g}) exceeds the model's")
+    story_k = list(structure.story_k)
+    for s in range(len(structure.stories)):
+        if np.array_equal(structure.drift_operator(s), b):
+            story_k[s] -= stiffness_n_per_m
+    Mg = structure.M if structure.ground_mass is None else structure.ground_mass
+    return Structure(M=M, C=C, K=K, iota=structure.iota, stories=structure.stories,
+                     story_k=tuple(story_k), ground_mass=Mg)
+
+
 # ------------------------------------------------------------------------------ file loader
 
 
 def _read_arrays(path: Path) -> dict[str, object]:
     suffix = path.suffix.lower()
     try:
+        if suffix == ".mat":  # MATLAB (e.g. the vRTHS benchmark's Case_N.mat: M, C, K)
+            import scipy.io  # noqa: PLC0415
+
+            return {k: v for k, v in scipy.io.loadmat(path).items() if not k.startswith("__")}
         if suffix == ".npz":
             with np.load(path, allow_pickle=False) as z:
                 return {key: z[key] for key in z.files}
@@ -207,7 +278,7 @@ def _read_arrays(path: Path) -> dict[str, object]:
     except OSError as exc:
         raise StructureError(f"{path}: cannot read: {exc.strerror or exc}") from exc
     except ValueError as exc:  # not a zip / pickled content
-        raise StructureError(f"{path}: not a valid .npz file: {exc}") from exc
+        raise StructureError(f"{path}: not a valid {suffix} file: {exc}") from exc
     try:
         if suffix == ".json":
             data = json.loads(raw)
@@ -215,7 +286,7 @@ def _read_arrays(path: Path) -> dict[str, object]:
             data = tomllib.loads(raw.decode())
         else:
             raise StructureError(f"{path}: unknown matrices format {suffix!r} "
-                                 "(use .npz, .json or .toml)")
+                                 "(use .npz, .json, .toml or .mat)")
     except (json.JSONDecodeError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise StructureError(f"{path}: not valid {suffix.lstrip('.')}: {exc}") from exc
     if not isinstance(data, dict):
@@ -253,8 +324,8 @@ def _is_pos_def(A: np.ndarray) -> bool:
 def from_matrices(path: str | Path) -> Structure:
     """Read M [kg], C [N s/m], K [N/m] (n x n) and optional iota (n,) from a file.
 
-    ``.npz``: arrays named M, C, K, iota. ``.json`` / ``.toml``: keys M, C, K as nested lists
-    (rows), iota a list. M and K must be symmetric positive definite, C symmetric; iota
+    ``.npz`` / ``.mat``: arrays named M, C, K, iota. ``.json`` / ``.toml``: keys M, C, K as
+    nested lists (rows), iota a list. M and K must be symmetric positive definite, C symmetric; iota
     defaults to ones. The model has no stories (tested stories cannot be expressed).
     """
     p = Path(path)
@@ -269,6 +340,8 @@ def from_matrices(path: str | Path) -> Structure:
         raise StructureError(f"{p}: K is not positive definite (unrestrained or negative mode)")
     if "iota" in data:
         iota = np.asarray(data["iota"], dtype=float)
+        if iota.ndim == 2 and 1 in iota.shape:  # a MATLAB row or column
+            iota = iota.reshape(-1)
         if iota.shape != (n,):
             raise StructureError(f"{p}: iota has shape {iota.shape}, expected ({n},)")
         if not np.all(np.isfinite(iota)):
