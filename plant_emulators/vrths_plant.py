@@ -56,9 +56,11 @@ class VrthsPlantParams:
         for name in ("a1b0", "b2", "me_kg", "ke_n_per_m", "volts", "m_per_v", "n_per_v"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {getattr(self, name)!r}")
-        for name in ("a2", "a3", "b1", "zeta_e", "noise_rms_v"):
+        for name in ("a2", "b1", "zeta_e", "noise_rms_v"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)!r}")
+        if not math.isfinite(self.a3):  # N(3.3, 1.3^2): a draw may be negative
+            raise ValueError(f"a3 must be finite, got {self.a3!r}")
         if not 1 <= self.bits <= 32:
             raise ValueError(f"bits must be in 1..32, got {self.bits}")
 

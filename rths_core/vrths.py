@@ -28,11 +28,15 @@ from typing import Protocol
 import numpy as np
 from scipy.linalg import expm
 
-from plant_emulators.vrths_plant import VrthsPlant, VrthsPlantParams
+from plant_emulators.vrths_plant import VrthsPlant, VrthsPlantParams, perturbed_plants
 from rths_core.benchmark_criteria import Criteria, criteria
+from rths_core.config import PidConfig
+from rths_core.numerics.compensation import FilteredAts, LeadPi, ModelFeedforward
+from rths_core.numerics.control import Ats, Tracker
+from rths_core.numerics.structure import Structure, action_vector, partitioned
 
 __all__ = ["CASES", "DATA_ENV", "DT_S", "PUBLISHED_SAMPLE", "SCALE", "LoopResult", "data_dir",
-           "load_case", "load_record", "partition", "run_loop"]
+           "load_case", "load_record", "numerical_substructure", "reference_response", "run_loop"]
 
 DATA_ENV = "RTHS_VRTHS"
 DT_S = 1.0 / 4096.0
@@ -87,45 +91,43 @@ def load_record(directory: str | os.PathLike[str] | None = None, name: str = "El
     return float(np.median(np.diff(t))), a
 
 
-def partition(M: np.ndarray, C: np.ndarray, K: np.ndarray, dof: int, me: float, ce: float,
-              ke: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """M - Me, C - Ce, K - Ke with Me = me e_dof e_dof^T (likewise C, K), 0-based ``dof``."""
-    out = [np.array(A, dtype=float) for A in (M, C, K)]
-    for A, v in zip(out, (me, ce, ke), strict=True):
-        A[dof, dof] -= v
-    return out[0], out[1], out[2]
+def numerical_substructure(M: np.ndarray, C: np.ndarray, K: np.ndarray,
+                           plant: VrthsPlantParams) -> Structure:
+    """The benchmark's partition: M - Me, C - Ce, K - Ke with Me, Ce, Ke = diag(me, ce, ke, 0..)
+    of ``plant`` (its ke perturbed too, as the benchmark does: K_r = Ke + K_n stays K); the
+    ground through the full M."""
+    full = Structure(M=np.asarray(M, float), C=np.asarray(C, float), K=np.asarray(K, float),
+                     iota=np.ones(M.shape[0]))
+    b = action_vector(full, dofs=[0])
+    return partitioned(full, b, plant.me_kg, plant.ce_n_s_per_m, plant.ke_n_per_m)
 
 
-def _zoh(M: np.ndarray, C: np.ndarray, K: np.ndarray, dt_s: float, n_in: int
-         ) -> tuple[np.ndarray, np.ndarray]:
-    """Ad, Bd of s = [y; y'], M y'' + C y' + K y = [-M 1, -e1][a_g, f] (n_in inputs)."""
-    n = M.shape[0]
-    Minv = np.linalg.inv(M)
-    A = np.zeros((2 * n, 2 * n))
-    A[:n, n:] = np.eye(n)
-    A[n:, :n] = -Minv @ K
-    A[n:, n:] = -Minv @ C
-    B = np.zeros((2 * n, n_in))
-    B[n:, 0] = -np.ones(n)  # -M^-1 M iota, iota = 1
-    if n_in > 1:
-        B[n:, 1] = -Minv[:, 0]
-    big = np.zeros((2 * n + n_in, 2 * n + n_in))
-    big[:2 * n, :2 * n] = A * dt_s
-    big[:2 * n, 2 * n:] = B * dt_s
-    e = expm(big)
+def _zoh(s: Structure, inputs: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ad (2n, 2n), Bd (2n, m) of q = [y; y'] for M y'' + C y' + K y = inputs @ w (inputs:
+    (n, m) force patterns), ZOH-exact at dt_s: expm([[A, B], [0, 0]] dt)."""
+    n, m = s.n_dof, inputs.shape[1]
+    Minv = np.linalg.inv(s.M)
+    big = np.zeros((2 * n + m, 2 * n + m))
+    big[:n, n:2 * n] = np.eye(n)
+    big[n:2 * n, :n] = -Minv @ s.K
+    big[n:2 * n, n:2 * n] = -Minv @ s.C
+    big[n:2 * n, 2 * n:] = Minv @ inputs
+    e = expm(big * dt_s)
     return e[:2 * n, :2 * n], e[:2 * n, 2 * n:]
 
 
 def reference_response(M: np.ndarray, C: np.ndarray, K: np.ndarray, ag: np.ndarray,
                        dt_s: float) -> np.ndarray:
     """Floor displacements (len(ag), n) of the reference structure alone, ZOH-exact."""
-    Ad, Bd = _zoh(M, C, K, dt_s, 1)
-    n = M.shape[0]
-    s = np.zeros(2 * n)
+    full = Structure(M=np.asarray(M, float), C=np.asarray(C, float), K=np.asarray(K, float),
+                     iota=np.ones(M.shape[0]))
+    Ad, Bd = _zoh(full, -full.ground_load[:, None], dt_s)
+    n = full.n_dof
+    q = np.zeros(2 * n)
     out = np.empty((ag.size, n))
     for k in range(ag.size):
-        out[k] = s[:n]
-        s = Ad @ s + Bd[:, 0] * ag[k]
+        out[k] = q[:n]
+        q = Ad @ q + Bd[:, 0] * ag[k]
     return out
 
 
@@ -157,27 +159,31 @@ class LoopResult:
 def run_loop(controller: Controller, M: np.ndarray, C: np.ndarray, K: np.ndarray,
              ag: np.ndarray, *, plant: VrthsPlantParams | None = None, dt_s: float = DT_S,
              noise: bool = True, quantize: bool = True, seed: int = 0,
-             x_r: np.ndarray | None = None) -> LoopResult:
+             x_r: np.ndarray | None = None, force_delay_samples: int = 1) -> LoopResult:
     """Close ``controller`` around the benchmark plant and the partitioned substructure of
-    (M, C, K) under ``ag`` [m/s^2] sampled at dt_s (see the module notes for the order)."""
+    (M, C, K) under ``ag`` [m/s^2] sampled at dt_s (see the module notes for the order).
+    ``force_delay_samples``: 1 = the benchmark's (the force measured at t_k drives the step
+    t_k -> t_k+1); 0 = the force measured at t_k+1, after the command (a runtime that uses
+    the same step's force); 2 = one sample later than the benchmark."""
+    if force_delay_samples not in (0, 1, 2):
+        raise ValueError("force_delay_samples must be 0, 1 or 2")
     p = plant if plant is not None else VrthsPlantParams()
     pl = VrthsPlant(p, dt_s, noise=noise, quantize=quantize, seed=seed)
-    Mn, Cn, Kn = partition(M, C, K, 0, p.me_kg, p.ce_n_s_per_m, p.ke_n_per_m)
-    # the ground loads the full mass: B[:, 0] = -Mn^-1 M 1
-    Ad, Bd = _zoh(Mn, Cn, Kn, dt_s, 2)
-    n = M.shape[0]
-    ratio = np.linalg.solve(Mn, M @ np.ones(n))
-    Bg = np.zeros(2 * n)
-    Bg[n:] = -ratio
-    Bd_g = _zoh_input(Mn, Cn, Kn, dt_s, Bg)
-    Bd_f = Bd[:, 1]
+    num = numerical_substructure(M, C, K, p)
+    n = num.n_dof
+    b = np.zeros(n)
+    b[0] = 1.0
+    # inputs: the ground (-M iota a_g, full mass) and the specimen's force (-b f_m)
+    Ad, Bd = _zoh(num, np.stack([-num.ground_load, -b], axis=1), dt_s)
+    Bd_g, Bd_f = Bd[:, 0].copy(), Bd[:, 1].copy()
     N = ag.size
     y_n = np.empty((N, n))
     x_m = np.empty(N)
     u_out = np.empty(N)
     f_out = np.empty(N)
     s = np.zeros(2 * n)
-    ym, fm = pl.x_m, pl.force_m
+    ym = pl.x_m
+    f_prev = f_now = pl.force_m  # f_m(t_{k-1}), f_m(t_k)
     for k in range(N):
         y_n[k] = s[:n]
         r = float(s[0])
@@ -185,23 +191,108 @@ def run_loop(controller: Controller, M: np.ndarray, C: np.ndarray, K: np.ndarray
         x_m[k] = ym
         u_out[k] = u
         f_out[k] = pl.force
-        s = Ad @ s + Bd_g * ag[k] + Bd_f * fm
         ym = pl.step(u)
-        fm = pl.force_m
+        f_next = pl.force_m
+        fm = f_now if force_delay_samples == 1 else (f_next if force_delay_samples == 0
+                                                     else f_prev)
+        s = Ad @ s + Bd_g * ag[k] + Bd_f * fm
+        f_prev, f_now = f_now, f_next
     if x_r is None:
         x_r = reference_response(M, C, K, ag, dt_s)
     j = criteria(x_m, y_n, x_r, dt_s, force_n=f_out, max_force_n=p.max_force_n)
     return LoopResult(dt_s, y_n, x_r, x_m, u_out, f_out, j)
 
 
-def _zoh_input(M: np.ndarray, C: np.ndarray, K: np.ndarray, dt_s: float, b: np.ndarray
-               ) -> np.ndarray:
-    """Bd of one input with continuous input vector b (2n,) for the (M, C, K) state space."""
-    n = M.shape[0]
-    Minv = np.linalg.inv(M)
-    big = np.zeros((2 * n + 1, 2 * n + 1))
-    big[:n, n:2 * n] = np.eye(n) * dt_s
-    big[n:2 * n, :n] = -Minv @ K * dt_s
-    big[n:2 * n, n:2 * n] = -Minv @ C * dt_s
-    big[:2 * n, 2 * n] = b * dt_s
-    return expm(big)[:2 * n, 2 * n]
+# ------------------------------------------------------------------ controllers and the table
+
+CONTROLLERS = ("sample", "pid_tsc", "ats", "ats_filtered", "model_ff")
+# PID+TSC tuned on the nominal plant of case 1 (El Centro x 0.4, noise): P, Ti, TSC order 2
+PID_TSC = {"p_gain": 2.0, "ti_s": 0.02, "tsc_order": 2, "tsc_tau_s": 0.010}
+# ATS (today's and filtered): a1 starts at the plant's ~25 ms lag
+ATS = {"window_s": 1.0, "a0_bounds": (0.5, 2.0), "a1_bounds_s": (0.0, 0.1),
+       "a2_bounds_s2": (0.0, 0.002), "rate_per_s": (0.5, 0.05, 0.002), "min_rms_m": 1e-4,
+       "a1_init_s": 0.025}
+ATS_CUTOFF_HZ = 20.0
+MODEL_FF_PI = (0.5, 20.0)  # kp [-], ki [1/s] of the feedback beside the model feedforward
+
+
+def identification_record(plant: VrthsPlantParams | None = None, dt_s: float = DT_S,
+                          duration_s: float = 20.0, amplitude_m: float = 1e-3, seed: int = 1
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """(u, x_m): a multisine command 0.2..20 Hz through the plant with noise and A/D, the
+    record a lab would take to identify the plant (``x_m[k]`` follows ``u[k]``)."""
+    p = plant if plant is not None else VrthsPlantParams()
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(round(duration_s / dt_s))) * dt_s
+    freqs = np.linspace(0.2, 20.0, 40)
+    u = sum(amplitude_m / math.sqrt(i) * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
+            for i, f in enumerate(freqs, 1))
+    pl = VrthsPlant(p, dt_s, seed=seed)
+    y = np.array([pl.step(float(v)) for v in u])
+    return np.asarray(u), y
+
+
+def make_controller(name: str, dt_s: float = DT_S, model_coeffs: tuple[float, ...] = ()
+                    ) -> Controller:
+    """A fresh controller by name (CONTROLLERS); ``model_coeffs`` for "model_ff"."""
+    if name == "sample":
+        return LeadPi(dt_s)
+    if name == "pid_tsc":
+        return Tracker(PidConfig(**PID_TSC), dt_s)
+    if name == "ats":
+        return _Feedforward(Ats(dt_s, **ATS))
+    if name == "ats_filtered":
+        return _Feedforward(FilteredAts(dt_s, **ATS, cutoff_hz=ATS_CUTOFF_HZ))
+    if name == "model_ff":
+        if not model_coeffs:
+            raise ValueError("model_ff needs the identified model's coefficients")
+        return ModelFeedforward(model_coeffs, dt_s, kp=MODEL_FF_PI[0], ki_per_s=MODEL_FF_PI[1])
+    raise ValueError(f"unknown controller {name!r}; one of {CONTROLLERS}")
+
+
+class _Feedforward:
+    """ATS alone as a controller: u = ATS(r) from y_m (no PID)."""
+
+    __slots__ = ("ats",)
+
+    def __init__(self, ats) -> None:
+        self.ats = ats
+
+    def step(self, r: float, y_m: float) -> float:
+        return self.ats.step(r, y_m)
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """One controller on one case: the nominal run and the perturbed ones."""
+
+    controller: str
+    case: int
+    nominal: Criteria
+    perturbed: tuple[Criteria, ...]
+
+    def worst(self, name: str) -> float:
+        return max([self.nominal[name], *(c[name] for c in self.perturbed)])
+
+    @property
+    def force_limit_hit(self) -> bool:
+        return self.nominal.force_limit_hit or any(c.force_limit_hit for c in self.perturbed)
+
+
+def run_case(controller: str, case: int, directory: str | os.PathLike[str] | None = None, *,
+             n_perturbed: int = 20, seed: int = 0, model_coeffs: tuple[float, ...] = (),
+             progress=None) -> CaseResult:
+    """The nominal plant and ``n_perturbed`` perturbed ones (seeded), noise and A/D on."""
+    M, C, K = load_case(case, directory)
+    dt_rec, accel = load_record(directory)
+    ag = ground_at(dt_rec, accel, DT_S)
+    x_r = reference_response(M, C, K, ag, DT_S)
+    plants = [VrthsPlantParams(), *perturbed_plants(n_perturbed, seed=seed + case)]
+    out = []
+    for i, p in enumerate(plants):
+        res = run_loop(make_controller(controller, model_coeffs=model_coeffs), M, C, K, ag,
+                       plant=p, seed=seed + 1000 * case + i, x_r=x_r)
+        out.append(res.j)
+        if progress is not None:
+            progress(controller, case, i, len(plants), res.j)
+    return CaseResult(controller, case, out[0], tuple(out[1:]))
