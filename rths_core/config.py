@@ -58,10 +58,11 @@ class GroundMotionConfig(_Frozen):
     scale: float = Field(0.2, gt=0, le=10.0,
                          description="amplitude scale factor on the acceleration [-], <= 10")
     records_dir: str = Field("", description="where named records are looked up (or RTHS_RECORDS)")
-    processing: Literal["baseline", "legacy"] = Field(
+    processing: Literal["baseline", "legacy", "none"] = Field(
         "baseline", description="baseline: the record as recorded (zero-line offset removed, "
         "ground at rest before it, return to rest after it); legacy: the first processing "
-        "(detrend, taper, zero-phase high-pass), kept to reproduce earlier runs")
+        "(detrend, taper, zero-phase high-pass), kept to reproduce earlier runs; none: the "
+        "samples as given (resampled linearly), for records that start and end at rest")
     taper_s: NonNeg | None = Field(
         None, description="half-cosine taper at each end of the record [s]; unset = 0 for "
         "baseline, 1 for legacy")

@@ -997,7 +997,49 @@ def baseline_kinematics(
     )
 
 
-PROCESSINGS = ("baseline", "legacy")
+def raw_kinematics(gm: GroundMotion, dt_s: float, pad_s: float = 5.0) -> GroundKinematics:
+    """The record as given (``processing = "none"``): linearly resampled to ``dt_s`` after a
+    lead-in of ``pad_s`` at rest, velocity and displacement its trapezoidal integrals; no zero
+    line, no taper, no return to rest. For records that already start and end at rest (the
+    vRTHS benchmark's, padded with zeros): the run sees exactly the benchmark's input."""
+    dt_s = float(dt_s)
+    if not (math.isfinite(dt_s) and dt_s > 0.0):
+        raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
+    pad_s = _check_length(pad_s, "pad_s")
+    g = gm if math.isclose(gm.dt_s, dt_s, rel_tol=1e-12) else gm.resampled(dt_s)
+    n_pad = int(round(pad_s / dt_s))
+    accel = np.concatenate([np.zeros(n_pad), np.asarray(g.accel_mps2, dtype=np.float64)])
+    vel, disp = _integrate(accel, dt_s)
+    return GroundKinematics(dt_s=dt_s, accel_mps2=accel, vel_mps=vel, disp_m=disp,
+                            start_s=-n_pad * dt_s,
+                            source=f"{g.source}; as recorded, lead-in {pad_s:g} s at rest")
+
+
+class GroundCheckError(ValueError):
+    """The processed ground motion is not the record (peak acceleration or velocity)."""
+
+
+def check_processed(gm: GroundMotion, kin: GroundKinematics, tolerance: float = 0.05) -> None:
+    """Stop before a run whose processed input is not the record: the peak |a| and the peak
+    |v| (v the trapezoidal integral of the record, from rest) of ``kin`` must be within
+    ``tolerance`` (relative) of the record's; the message says by how much and where to look
+    (``ground_motion.return_s``, ``taper_s``, ``highpass_hz``)."""
+    rec_v = cumulative_trapezoid(np.asarray(gm.accel_mps2, float), dx=gm.dt_s, initial=0.0)
+    pairs = (("peak acceleration", gm.pga_mps2, float(np.max(np.abs(kin.accel_mps2))),
+              "m/s2"),
+             ("peak velocity", float(np.max(np.abs(rec_v))),
+              float(np.max(np.abs(kin.vel_mps))), "m/s"))
+    for what, rec, got, unit in pairs:
+        if rec > 0 and abs(got - rec) > tolerance * rec:
+            raise GroundCheckError(
+                f"{gm.name}: the processed ground motion's {what} is {got:.4g} {unit}, the "
+                f"record's {rec:.4g} {unit} ({100 * (got / rec - 1):+.1f} %, more than "
+                f"{100 * tolerance:g} %): the processing changed the input (a short "
+                f"ground_motion.return_s or taper_s, or the legacy high-pass); the test "
+                f"would not be of this record")
+
+
+PROCESSINGS = ("baseline", "legacy", "none")
 """Names accepted by :func:`ground_kinematics` (and ``ground_motion.processing``)."""
 
 
@@ -1016,10 +1058,13 @@ def ground_kinematics(
 
     ``"baseline"`` → :func:`baseline_kinematics` (``taper_s``, ``pad_s``, ``return_s``);
     ``"legacy"`` → :func:`legacy_kinematics` (``highpass_hz``, ``order``, ``taper_s``,
-    ``pad_s``). ``taper_s = None`` takes each one's default: 0 s for baseline, 1 s for legacy.
+    ``pad_s``); ``"none"`` → :func:`raw_kinematics` (``pad_s``). ``taper_s = None`` takes each
+    one's default: 0 s for baseline, 1 s for legacy.
     """
     if processing == "baseline":
         return baseline_kinematics(gm, dt_s, 0.0 if taper_s is None else taper_s, pad_s, return_s)
+    if processing == "none":
+        return raw_kinematics(gm, dt_s, pad_s=pad_s)
     if processing == "legacy":
         return legacy_kinematics(gm, dt_s, highpass_hz=highpass_hz, order=order,
                                  taper_s=1.0 if taper_s is None else taper_s, pad_s=pad_s)
