@@ -144,3 +144,31 @@ def test_sample_controller_reproduces_the_published_tracking(case):
     for name in CRITERIA[3:]:
         assert lo * pub[name] <= j[name] <= hi * pub[name], (name, j[name], pub[name])
     assert not j.force_limit_hit and 3000 < j.peak_force_n < 8900
+
+
+def test_benchmark_plant_and_compensators_do_not_allocate_per_step():
+    """Configure allocates, step computes: the plant and the new controllers keep no memory."""
+    import tracemalloc
+
+    from rths_core.numerics.compensation import FilteredAts, ModelFeedforward
+
+    pl = VrthsPlant(VrthsPlantParams(), DT, seed=1)
+    ctrls = [LeadPi(DT), ModelFeedforward((1.0, 0.025, 1e-4, 3.6e-7), DT, kp=0.5, ki_per_s=20),
+             FilteredAts(DT, **vrths.ATS)]
+    ym = [0.0] * len(ctrls)
+
+    def step(i):
+        r = 1e-3 * math.sin(2 * math.pi * 2.0 * i * DT)
+        for j, c in enumerate(ctrls):
+            ym[j] = pl.step(c.step(r, ym[j]))
+
+    for i in range(6000):  # past the ATS window (1 s)
+        step(i)
+    tracemalloc.start()
+    snap0 = tracemalloc.take_snapshot()
+    for i in range(6000, 16000):
+        step(i)
+    snap1 = tracemalloc.take_snapshot()
+    tracemalloc.stop()
+    assert sum(s.size_diff for s in snap1.compare_to(snap0, "filename")) < 2048
+    assert abs(pl.x) > 1e-5  # it really ran
