@@ -38,13 +38,9 @@ def build_damping(d: DampingConfig) -> Damping:
 
 
 def build_structure(model: ModelConfig, base_dir: str | Path | None = None) -> Structure:
-    """The numerical Structure of ``model``: the full model (a relative matrices_file is looked
-    up in ``base_dir``) with ``ground_influence`` and less the ``partitions``."""
-    return partition_structure(build_full_structure(model, base_dir), model)
-
-
-def build_full_structure(model: ModelConfig, base_dir: str | Path | None = None) -> Structure:
-    """The Structure of ``model`` before any partition (the reference structure)."""
+    """The Structure of ``model`` (the whole model, the reference structure) with its
+    ``ground_influence``; a relative matrices_file is looked up in ``base_dir``. The numerical
+    substructure, less the ``partitions``: :func:`build_numerical_structure`."""
     if model.kind == "sdof":
         s = sdof(model.mass_kg, model.stiffness_n_per_m, model.damping_n_s_per_m)
     elif model.kind == "shear_building":
@@ -62,6 +58,13 @@ def build_full_structure(model: ModelConfig, base_dir: str | Path | None = None)
                                  f"{s.n_dof} DOFs")
         s = replace(s, iota=iota)
     return s
+
+
+def build_numerical_structure(model: ModelConfig, base_dir: str | Path | None = None
+                              ) -> Structure:
+    """The numerical substructure: :func:`build_structure` less ``model.partitions`` (the
+    ground still through the full mass, ``Structure.ground_load``)."""
+    return partition_structure(build_structure(model, base_dir), model)
 
 
 def site_action_vector(structure: Structure, part: PartitionConfig) -> np.ndarray:

@@ -16,7 +16,7 @@ from rths_core.numerics.structure import (
     partitioned,
     shear_building,
 )
-from rths_core.structure_model import build_full_structure, build_structure
+from rths_core.structure_model import build_numerical_structure, build_structure
 
 MASSES = (1000.0, 1100.0, 900.0)
 STORY_K = (2.0e7, 1.6e7, 1.2e7)
@@ -40,10 +40,10 @@ def _shear(**partitions) -> ModelConfig:
 def test_matrices_with_a_partitioned_dof_equal_the_shear_building_by_story(
         tmp_path, story, dofs, weights):
     sb = _shear(actuator={"story": story, **PART})
-    full = build_full_structure(sb)
+    full = build_structure(sb)
     mat = ModelConfig(kind="matrices", matrices_file=_matrices_file(tmp_path, full),
                       partitions={"actuator": {"dofs": dofs, "weights": weights, **PART}})
-    a, b = build_structure(sb), build_structure(mat)
+    a, b = build_numerical_structure(sb), build_numerical_structure(mat)
     for name in ("M", "C", "K", "ground_load"):
         # the file stores the same floats (JSON round-trips doubles exactly): bit for bit
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
@@ -66,21 +66,21 @@ def test_benchmark_partition_keeps_k_minus_ke():
 
 def test_ground_influence_from_config():
     m = ModelConfig(kind="sdof", ground_influence=(0.5,))
-    np.testing.assert_array_equal(build_structure(m).ground_load, [0.5 * m.mass_kg])
+    np.testing.assert_array_equal(build_numerical_structure(m).ground_load, [0.5 * m.mass_kg])
     with pytest.raises(ValueError, match="ground_influence: 2 values for 1 DOF"):
         ModelConfig(kind="sdof", ground_influence=(1.0, 1.0))
 
 
 def test_partition_errors_say_what_is_wrong(tmp_path):
     with pytest.raises(StructureError, match="positive definite"):
-        build_structure(_shear(actuator={"dofs": (1,), "mass_kg": 2000.0}))
+        build_numerical_structure(_shear(actuator={"dofs": (1,), "mass_kg": 2000.0}))
     with pytest.raises(StructureError, match=r"partitions\.actuator: .*K - Ke.*negative"):
-        build_structure(_shear(actuator={"story": 1, "stiffness_n_per_m": 3e7}))
-    full = build_full_structure(_shear())
+        build_numerical_structure(_shear(actuator={"story": 1, "stiffness_n_per_m": 3e7}))
+    full = build_structure(_shear())
     mat = ModelConfig(kind="matrices", matrices_file=_matrices_file(tmp_path, full),
                       partitions={"a": {"dofs": (4,)}})
     with pytest.raises(StructureError, match=r"DOFs \[4\] must be distinct, in 1..3"):
-        build_structure(mat)
+        build_numerical_structure(mat)
 
 
 @pytest.mark.parametrize(("part", "match"), [
