@@ -12,7 +12,8 @@ actuator force is the specimen's restoring force f = me x'' + ce x' + ke x [N] (
 cell reads). States z = [v / a1b0, v' / a1b0, x, x', x''], ZOH-exact at ``dt_s``.
 
 Sensors (per sample): x_m = Q_x(x + n_x), f_m = Q_f(f + n_f), n ~ N(0, sigma^2); Q rounds to
-the A/D step over +-3.8 V and saturates there; the command goes through the D/A (same step).
+the A/D step of +-3.8 V over 18 bits; the displacement saturates at +-3.8 V (30 mm), the force
+is not clipped (see ``VrthsPlant``); the command goes through the D/A (same step, +-3.8 V).
 """
 
 from __future__ import annotations
@@ -143,7 +144,10 @@ class VrthsPlant:
         self._fc = (ke, ce, me)
         lsb = p.lsb_v
         self._qx, self._qf, self._qu = lsb * p.m_per_v, lsb * p.n_per_v, lsb * p.m_per_v
-        self._lim_x, self._lim_f = p.volts * p.m_per_v, p.volts * p.n_per_v
+        # the force channel is quantised but not clipped: its +-3.8 V would be 4165 N, below
+        # the actuator's 8900 N, and the published results (case 3 reaches ~7.6 kN) are those
+        # of an unclipped force
+        self._lim_x, self._lim_f = p.volts * p.m_per_v, math.inf
         self._lim_u = self._lim_x
         self._sx, self._sf = p.noise_rms_v * p.m_per_v, p.noise_rms_v * p.n_per_v
         self._z = [0.0] * 5
@@ -187,5 +191,47 @@ class VrthsPlant:
         self.x, self.velocity = z[2], z[3]
         self.force = ke * z[2] + ce * z[3] + me * z[4]
         self.x_m = self._read(self.x, self._sx, self._qx, self._lim_x)
+        self.force_m = self._read(self.force, self._sf, self._qf, self._lim_f)
+        return self.x_m
+
+
+class IdealDelayPlant(VrthsPlant):
+    """An ideal actuator that reproduces its command exactly ``delay_samples`` steps later on
+    the benchmark's specimen (x_k+1 = u_{k-d}; f = me x'' + ce x' + ke x from backward
+    differences), with the same sensors, noise and A/D as :class:`VrthsPlant`: the reference
+    "pure delay" the benchmark's global criteria are sensitive to."""
+
+    __slots__ = ("delay_samples", "_buf", "_head", "_x1", "_x2")
+
+    def __init__(self, params: VrthsPlantParams, dt_s: float, *, delay_samples: int = 0,
+                 noise: bool = True, quantize: bool = True, seed: int = 0) -> None:
+        if delay_samples < 0:
+            raise ValueError(f"delay_samples must be >= 0, got {delay_samples}")
+        self.delay_samples = delay_samples
+        self._buf = [0.0] * (delay_samples + 1)
+        super().__init__(params, dt_s, noise=noise, quantize=quantize, seed=seed)
+
+    def reset(self) -> None:
+        for i in range(len(self._buf)):
+            self._buf[i] = 0.0
+        self._head = 0
+        self._x1 = self._x2 = 0.0
+        super().reset()
+
+    def step(self, u: float) -> float:
+        buf, h = self._buf, self._head
+        buf[h] = u
+        h = h + 1 if h + 1 < len(buf) else 0
+        self._head = h
+        x = buf[h]  # the command of delay_samples steps ago
+        inv = 1.0 / self.dt_s
+        v = (x - self._x1) * inv
+        a = (x - 2.0 * self._x1 + self._x2) * inv * inv
+        self._x2, self._x1 = self._x1, x
+        self.u_applied = u
+        ke, ce, me = self._fc
+        self.x, self.velocity = x, v
+        self.force = ke * x + ce * v + me * a
+        self.x_m = self._read(x, self._sx, self._qx, self._lim_x)
         self.force_m = self._read(self.force, self._sf, self._qf, self._lim_f)
         return self.x_m

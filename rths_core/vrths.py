@@ -12,9 +12,11 @@ measurement x_m(t_k); the plant holds u_k over [t_k, t_k+1); the numerical subst
 
     (M - Me) y'' + (C - Ce) y' + (K - Ke) y = -M iota a_g - e1 f_m
 
-advances from t_k to t_k+1 (ZOH-exact) with a_g and the measured force f_m(t_k) held, the
-force of the previous sample's command. The reference structure (M, C, K alone) is integrated
-by the same discretisation.
+advances from t_k to t_k+1 (ZOH-exact) with a_g(t_k) and the force of the previous sample,
+f_m(t_k-1), held (``force_delay_samples = 2``: two samples from the force's measurement to the
+end of the step that uses it; this order reproduces the published sample-controller row, J1..J9
+within 3 %). A runtime that uses the same step's force is ``force_delay_samples = 0``. The
+reference structure (M, C, K alone) is integrated by the same discretisation.
 """
 
 from __future__ import annotations
@@ -28,7 +30,12 @@ from typing import Protocol
 import numpy as np
 from scipy.linalg import expm
 
-from plant_emulators.vrths_plant import VrthsPlant, VrthsPlantParams, perturbed_plants
+from plant_emulators.vrths_plant import (
+    IdealDelayPlant,
+    VrthsPlant,
+    VrthsPlantParams,
+    perturbed_plants,
+)
 from rths_core.benchmark_criteria import Criteria, criteria
 from rths_core.config import PidConfig
 from rths_core.numerics.compensation import FilteredAts, LeadPi, ModelFeedforward
@@ -159,16 +166,22 @@ class LoopResult:
 def run_loop(controller: Controller, M: np.ndarray, C: np.ndarray, K: np.ndarray,
              ag: np.ndarray, *, plant: VrthsPlantParams | None = None, dt_s: float = DT_S,
              noise: bool = True, quantize: bool = True, seed: int = 0,
-             x_r: np.ndarray | None = None, force_delay_samples: int = 1) -> LoopResult:
+             x_r: np.ndarray | None = None, force_delay_samples: int = 2,
+             ideal_delay_samples: int | None = None) -> LoopResult:
     """Close ``controller`` around the benchmark plant and the partitioned substructure of
     (M, C, K) under ``ag`` [m/s^2] sampled at dt_s (see the module notes for the order).
-    ``force_delay_samples``: 1 = the benchmark's (the force measured at t_k drives the step
-    t_k -> t_k+1); 0 = the force measured at t_k+1, after the command (a runtime that uses
-    the same step's force); 2 = one sample later than the benchmark."""
+    ``force_delay_samples`` d: the step t_k -> t_k+1 takes f_m(t_k+1-d): 2 = the benchmark's
+    (the previous sample's force), 1 = the force at t_k, 0 = the force at t_k+1 that followed
+    the command u_k (a runtime that uses the same step's force). ``ideal_delay_samples``:
+    replace the plant by an ideal actuator that reproduces the command that many steps later
+    (``IdealDelayPlant``, same sensors)."""
     if force_delay_samples not in (0, 1, 2):
         raise ValueError("force_delay_samples must be 0, 1 or 2")
     p = plant if plant is not None else VrthsPlantParams()
-    pl = VrthsPlant(p, dt_s, noise=noise, quantize=quantize, seed=seed)
+    pl = (VrthsPlant(p, dt_s, noise=noise, quantize=quantize, seed=seed)
+          if ideal_delay_samples is None else
+          IdealDelayPlant(p, dt_s, delay_samples=ideal_delay_samples, noise=noise,
+                          quantize=quantize, seed=seed))
     num = numerical_substructure(M, C, K, p)
     n = num.n_dof
     b = np.zeros(n)

@@ -122,28 +122,26 @@ def test_benchmark_files_are_read_as_model_and_record(tmp_path, monkeypatch):
 
 @needs_data
 @pytest.mark.parametrize("case", vrths.CASES)
-def test_sample_controller_reproduces_the_published_tracking(case):
+def test_sample_controller_reproduces_the_published_row(case):
     """The sample controller (phase lead + PI, Tustin) around the benchmark plant and the
-    partitioned case, the benchmark's noise, A/D and loop order, El Centro x 0.4.
-
-    Tolerances (see docs/benchmarks.md): J1 is the published 4.6 ms to the sample (0.24 ms);
-    J2 within 5 %; J3 within 12 % (case 3: 9.1 vs 10.2). The global criteria J4..J9 depend on
-    the numerical substructure's response: cases 1, 2, 4 within -20..+20 % of the published row,
-    case 3 +20..+45 % (not reproduced with the published data and loop; docs/benchmarks.md):
-    checked as bands, so a regression beyond them fails."""
-    lo, hi = (1.0, 1.5) if case == 3 else (0.8, 1.2)
+    partitioned case, the benchmark's noise, A/D and loop order (the previous sample's force),
+    El Centro x 0.4: J1..J9 within 5 % of the published row (measured: within 3 %; J1 is 19
+    samples, 4.64 ms, against the published 4.6). With the same step's force instead (a
+    runtime's order, one sample less) the global criteria J4..J9 come out 9..16 % lower: the
+    loop order, not the controller, is the difference."""
     M, C, K = vrths.load_case(case, DATA)
     dt_rec, accel = vrths.load_record(DATA)
     ag = vrths.ground_at(dt_rec, accel, DT)
-    res = vrths.run_loop(LeadPi(DT), M, C, K, ag)
+    x_r = vrths.reference_response(M, C, K, ag, DT)
+    res = vrths.run_loop(LeadPi(DT), M, C, K, ag, x_r=x_r)
     pub = dict(zip(CRITERIA, vrths.PUBLISHED_SAMPLE[case], strict=True))
-    j = res.j
-    assert abs(j["J1"] - pub["J1"]) <= 1e3 * DT + 1e-9
-    assert j["J2"] == pytest.approx(pub["J2"], rel=0.05)
-    assert j["J3"] == pytest.approx(pub["J3"], rel=0.12)
+    for name in CRITERIA:
+        assert res.j[name] == pytest.approx(pub[name], rel=0.05), (name, res.j[name], pub[name])
+    assert not res.j.force_limit_hit and 3000 < res.j.peak_force_n < 8900
+    same_step = vrths.run_loop(LeadPi(DT), M, C, K, ag, x_r=x_r, force_delay_samples=0)
+    assert same_step.j["J2"] == pytest.approx(pub["J2"], rel=0.05)  # the tracking is the same
     for name in CRITERIA[3:]:
-        assert lo * pub[name] <= j[name] <= hi * pub[name], (name, j[name], pub[name])
-    assert not j.force_limit_hit and 3000 < j.peak_force_n < 8900
+        assert 0.80 * pub[name] < same_step.j[name] < 0.93 * pub[name], name
 
 
 def test_benchmark_plant_and_compensators_do_not_allocate_per_step():
