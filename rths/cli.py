@@ -16,6 +16,7 @@
     rths info FILE [--json] | rths recover IN OUT | rths export IN OUT [--format csv|mat|foxglove]
     rths report FILE [--compare OTHER ...] [--format png|pdf|svg] [--out DIR]
     rths replay FILE (re-run the model, check bit for bit) | rths play FILE (republish on Zenoh)
+    rths benchmark vrths [--data DIR] [--perturbed N] [--figures DIR]   (the vRTHS benchmark)
 
 Exit codes: see EXIT_CODES (0 completed, 1 bad input, 2 aborted, 3 check failed, 64 usage).
 """
@@ -483,6 +484,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: the node asked about)")
     p.set_defaults(fn=cmd_status)
 
+    from rths.benchmark import add_benchmark_parser
     from rths.certs import add_certs_parser
     from rths.delay_test import add_delay_parser
     from rths.identify import add_identify_parser
@@ -495,6 +497,7 @@ def build_parser() -> argparse.ArgumentParser:
     from rths.controller_emulator import add_controller_emulator_parser
     add_controller_emulator_parser(sub)
     add_certs_parser(sub)
+    add_benchmark_parser(sub)
 
     p = sub.add_parser("info", help="describe a recording: status, steps, durations, record, "
                                     "sites, channels, versions")
