@@ -42,8 +42,10 @@ from rths_core.numerics.compensation import FilteredAts, LeadPi, ModelFeedforwar
 from rths_core.numerics.control import Ats, Tracker
 from rths_core.numerics.structure import Structure, action_vector, partitioned
 
-__all__ = ["CASES", "DATA_ENV", "DT_S", "PUBLISHED_SAMPLE", "SCALE", "LoopResult", "data_dir",
-           "load_case", "load_record", "numerical_substructure", "reference_response", "run_loop"]
+__all__ = ["CASES", "CONTROLLERS", "DATA_ENV", "DT_S", "PUBLISHED_SAMPLE", "SCALE", "CaseResult",
+           "LoopResult", "data_dir", "identification_record", "load_case", "load_record",
+           "make_controller", "numerical_substructure", "reference_response", "run_case",
+           "run_loop"]
 
 DATA_ENV = "RTHS_VRTHS"
 DT_S = 1.0 / 4096.0

@@ -70,7 +70,7 @@ class LeadPi:
     for recording (u = fb). ``limit_m`` clamps u (the PI integrator is held while clamped).
     """
 
-    __slots__ = ("lead", "pi", "limit", "ff", "fb", "_kp", "_ki_half_dt", "_integ", "_e1")
+    __slots__ = ("lead", "limit", "ff", "fb", "_kp", "_ki_half_dt", "_integ", "_e1")
 
     def __init__(self, dt_s: float, lead_n1: float = 50.8316, lead_w_rad_s: float = 8570.397,
                  kp: float = 2.0, ki_per_s: float = 95.0, limit_m: float = math.inf) -> None:
