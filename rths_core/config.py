@@ -260,10 +260,25 @@ class PidConfig(_Frozen):
     output_limit_m: Positive = Field(0.05, description="anti-windup clamp on the command [m]")
     tsc_order: Literal[0, 1, 2] = Field(1, description="time series compensator order")
     tsc_tau_s: NonNeg = Field(0.007, description="TSC lead: r(t+tau) ~ r + r' tau [s]")
-    compensator: Literal["tsc", "ats"] = Field(
+    compensator: Literal["tsc", "ats", "ats_filtered", "lead_pi", "model_ff"] = Field(
         "tsc", description="reference compensator: tsc = Taylor series (tsc_order, tsc_tau_s), "
         "PID on TSC(r) - y_m; ats = adaptive time series (Chae et al. 2013), "
-        "u = a0 r + a1 r' + a2 r'' (+ PID on r - y_m if enabled)")
+        "u = a0 r + a1 r' + a2 r'' (+ PID on r - y_m if enabled); ats_filtered = ATS fitted "
+        "on low-passed command and measurement (ats_filter_hz), robust to sensor noise; "
+        "lead_pi = the vRTHS benchmark's sample controller u = PI(Gt r - y_m), Gt a phase "
+        "lead (lead_gain, lead_pole_rad_s), PI = p_gain (1 + 1 / (ti_s s)), Tustin; "
+        "model_ff = model-based feedforward u = sum c_i r^(i) (model_coeffs) + PI(r - y_m)")
+    lead_gain: float = Field(
+        50.8316, gt=1.0, description="lead_pi: Gt(s) = (lead_gain s + w) / (s + w), its "
+        "high-frequency gain [-] (DC gain 1)")
+    lead_pole_rad_s: Positive = Field(8570.397, description="lead_pi: the lead's pole w [rad/s]")
+    model_coeffs: tuple[float, ...] = Field(
+        (), description="model_ff: c0 [-], c1 [s], c2 [s^2], c3 [s^3] of the inverse plant model "
+        "1 / G(s) = c0 + c1 s + ... (`rths identify` proposes them)")
+    ats_filter_hz: Positive = Field(
+        20.0, description="ats_filtered: corner of the low-pass on both sides of the fit [Hz]")
+    ats_filter_order: int = Field(3, ge=1, le=8, description="ats_filtered: first-order "
+                                  "sections of that low-pass")
     ats_window_s: Positive = Field(1.0, description="ATS least-squares moving window [s]")
     ats_a0_bounds: tuple[float, float] = Field((0.5, 2.0), description="ATS a0 range [-]")
     ats_a1_bounds_s: tuple[float, float] = Field((0.0, 0.1), description="ATS a1 range [s]")
@@ -283,7 +298,23 @@ class PidConfig(_Frozen):
                 raise ValueError(f"{name}: lower bound {lo} exceeds upper bound {hi}")
         if min(self.ats_rate_per_s) < 0:
             raise ValueError("ats_rate_per_s: rates must be >= 0")
+        if self.compensator == "model_ff" and not 2 <= len(self.model_coeffs) <= 4:
+            raise ValueError(f"compensator = 'model_ff' needs model_coeffs: 2 to 4 coefficients "
+                             f"c0, c1 [s], ... of 1 / G(s) (got {len(self.model_coeffs)}; "
+                             f"`rths identify` proposes them)")
         return self
+
+
+class VrthsPlantConfig(_Frozen):
+    """The vRTHS benchmark's plant (``plant_emulators.vrths_plant``): the nominal values, or a
+    perturbed plant's a3, b1, b2, ke; its sensors' noise and 18-bit A/D."""
+
+    a3: float = Field(3.3, description="actuator a3 [1/s] (sigma 1.3)")
+    b1: NonNeg = Field(425.0, description="servo-valve b1 [1/s] (sigma 3.3)")
+    b2: Positive = Field(9.9976e4, description="servo-valve b2 [1/s^2] (sigma 3.3e3)")
+    ke_n_per_m: Positive = Field(1.19e6, description="specimen stiffness ke [N/m] (sigma 5e4)")
+    noise: bool = Field(True, description="sensor noise 0.002 V RMS (16 um, 2.2 N)")
+    quantize: bool = Field(True, description="18-bit A/D and D/A over +-3.8 V")
 
 
 def _check_tf(num: tuple[float, ...], den: tuple[float, ...]) -> None:
@@ -347,6 +378,11 @@ class HydraulicPlantConfig(_ServoPlantConfig):
         "(FLAG_FORCE) [N]")
     noise_std_m: NonNeg = Field(0.0, description="displacement sensor noise [m]")
     quantization_m: NonNeg = Field(0.0, description="ADC step [m]")
+    model: Literal["fopdt", "vrths"] = Field(
+        "fopdt", description="emulated plant: fopdt = lag_s, dead_time_s, gain (or tf_num / "
+        "tf_den) deforming the specimen; vrths = the vRTHS benchmark's actuator coupled to its "
+        "linear specimen (plant.vrths; the force is the plant's, the specimen section unused)")
+    vrths: VrthsPlantConfig = VrthsPlantConfig()
 
 
 class RCColumnConfig(_Frozen):
@@ -673,11 +709,21 @@ class Config(_Frozen):
                                  f"{', '.join(RESERVED_NODE_NAMES)})")
             sk = site_kind_spec(site.kind)
             most, what = sk.limit(self.n_stories, self.n_dof)
-            if sk.where(site) > most:
+            if name in self.model.partitions:  # it acts where its partition says
+                if site.kind != "actuator":
+                    raise ValueError(f"model.partitions.{name}: site {name!r} is a "
+                                     f"{site.kind}; a partition stands for a specimen "
+                                     f"(an actuator site)")
+            elif sk.where(site) > most:
                 raise ValueError(f"sites.{name}.{sk.location} = {sk.where(site)}: the model "
                                  f"has {what}")
+        unknown = sorted(set(self.model.partitions) - set(self.sites))
+        if unknown:
+            raise ValueError(f"model.partitions: {', '.join(unknown)} not among the sites "
+                             f"({', '.join(self.sites)})")
         for sk in SITE_KIND_SPECS.values():
-            at = [sk.where(self.sites[n]) for n in self.site_names(sk.kind)]
+            at = [sk.where(self.sites[n]) for n in self.site_names(sk.kind)
+                  if n not in self.model.partitions]
             dup = {w for w in at if at.count(w) > 1} if sk.exclusive else set()
             if dup:
                 raise ValueError(f"sites: more than one {sk.kind} site on {sk.location} "

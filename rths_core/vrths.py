@@ -38,8 +38,8 @@ from plant_emulators.vrths_plant import (
 )
 from rths_core.benchmark_criteria import Criteria, criteria
 from rths_core.config import PidConfig
-from rths_core.numerics.compensation import FilteredAts, LeadPi, ModelFeedforward
-from rths_core.numerics.control import Ats, Tracker
+from rths_core.numerics.compensation import LeadPi, ModelFeedforward
+from rths_core.numerics.control import Ats, FilteredAts, Tracker
 from rths_core.numerics.structure import Structure, action_vector, partitioned
 
 __all__ = ["CASES", "CONTROLLERS", "DATA_ENV", "DT_S", "PUBLISHED_SAMPLE", "SCALE", "CaseResult",

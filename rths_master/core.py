@@ -89,7 +89,7 @@ class StepCore:
         self.integ = m.integrator
         self.numerical = m.numerical
         self.stories = m.stories
-        self.minus_m_iota = -(m.M @ m.iota)
+        self.minus_m_iota = -m.structure.ground_load  # -M iota (a partitioned model: full M)
         # plain Python lists: indexing them on the hot path allocates nothing new
         self.ag: list[float] = [float(v) for v in ground_accel_mps2]
         self.zg: list[float] = [float(v) for v in ground_disp_m]

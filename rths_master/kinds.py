@@ -20,7 +20,7 @@ from protocol.messages import (
     FLAGS_LIMIT,
 )
 from rths_core.site_kinds import spec
-from rths_master.setup import ActuatorSetup, TableSetup
+from rths_master.setup import ActuatorSetup, PartitionSetup, TableSetup
 
 # limit flags that always stop the test (the AMD limit sensor / stopper: per config)
 ABORT_FLAGS = FLAGS_LIMIT & ~(FLAG_LIMIT_SWITCH | FLAG_STOPPER)
@@ -74,6 +74,12 @@ class ActuatorKind(MasterKind):
     peak_field = "force_n"
 
     def make_setup(self, name: str, site, cfg, *, force_correction: bool = True):
+        part = cfg.model.partitions.get(name)
+        if part is not None:  # the specimen is a partition of the model: it acts along b
+            from rths_core.structure_model import build_structure, site_action_vector
+            b = site_action_vector(build_structure(cfg.model), part)
+            return PartitionSetup(name, site, cfg.force_correction, cfg.run.dt_s, b,
+                                  force_correction=force_correction)
         return ActuatorSetup(name, site, cfg.force_correction, cfg.run.dt_s,
                              force_correction=force_correction)
 

@@ -14,7 +14,7 @@ from rths_core.numerics.integrators import MdofIntegrator, make_integrator
 from rths_core.numerics.restoring import NumericalRestoring
 from rths_core.numerics.structure import Structure
 from rths_core.site_kinds import spec
-from rths_core.structure_model import build_springs, build_structure
+from rths_core.structure_model import build_numerical_structure, build_springs
 
 
 @dataclass
@@ -44,8 +44,9 @@ class NumericalModel:
 
 
 def build_model(cfg: Config) -> NumericalModel:
-    s = build_structure(cfg.model)
-    tested = {spec(site.kind).tested_story(site) for site in cfg.sites.values()} - {None}
+    s = build_numerical_structure(cfg.model)  # less the partitions, the ground on the full M
+    tested = {spec(site.kind).tested_story(site) for name, site in cfg.sites.items()
+              if name not in cfg.model.partitions} - {None}
     springs = build_springs(cfg.model, s)
     both = sorted(k + 1 for k in tested & set(springs))
     if both:

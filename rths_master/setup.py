@@ -8,6 +8,8 @@ Actuator site on story s (drift d_s = x_s - x_{s-1}, x_0 = 0; Fig. 4 of the pape
     delta_d = s_d d_s,  delta'_d = s_d d'_s,  delta''_d = s_d d''_s,  force 0
     story restoring force on the model  R_s = s_f f~_m,  f~_m = correction(f_m)
     (added to DOF s, subtracted from DOF s-1)
+Actuator site on a partition (``model.partitions.<site>``, action vector b):
+    delta_d = s_d b.x (and b.x', b.x''), force on the model s_f f~_m b
 Table site on floor f (carrying the AMD):
     y_d = x_f + z,  y'_d = x'_f,  y''_d = x''_f + z'',  q_d = u / s_amd,  u = -G x'_f
     AMD force on the model  F_f = s_amd q_m  (q_m: measured reaction on the floor)
@@ -63,6 +65,40 @@ class ActuatorSetup:
         restoring[self.above] += r
         if self.below >= 0:
             restoring[self.below] -= r
+        return fc
+
+
+class PartitionSetup(ActuatorSetup):
+    """A specimen standing in for a partition of the model (``model.partitions.<site>``): it
+    acts along b (a story's drift operator or weights on DOFs):
+
+        delta_d = s_d b.x  (likewise b.x', b.x''),   force on the model  s_f f~_m b
+
+    (the numerical model already lacks the partition's Me, Ce, Ke)."""
+
+    __slots__ = ("b", "_nz")
+
+    def __init__(self, name: str, site: ActuatorSite, fc: ForceCorrectionConfig, dt_s: float,
+                 b, *, force_correction: bool = True) -> None:
+        super().__init__(name, site, fc, dt_s, force_correction=force_correction)
+        self.b = [float(v) for v in b]
+        self._nz = tuple((i, v) for i, v in enumerate(self.b) if v != 0.0)
+        first = self._nz[0][0]
+        self.above, self.below = first, -1  # (where a scalar path would look; not used here)
+
+    def drift(self, x) -> float:
+        """b . x [m] of a per-DOF vector."""
+        acc = 0.0
+        for i, v in self._nz:
+            acc += v * float(x[i])
+        return acc
+
+    def apply(self, force_n: float, restoring, control) -> float:
+        fc = self.corr.step(force_n)
+        self.f_corr = fc
+        r = self.s_f * fc
+        for i, v in self._nz:
+            restoring[i] += r * v
         return fc
 
 

@@ -32,7 +32,7 @@ class SiteKind:
 
 
 KINDS: dict[str, SiteKind] = {
-    "actuator": SiteKind("actuator", actuator.ActuatorEmulator, actuator.IdealActuator,
+    "actuator": SiteKind("actuator", actuator.make_emulator, actuator.IdealActuator,
                          actuator.actuator_limits, actuator.SAFE_RAMP_MPS, force_command=False,
                          refuse_accel=False, flag_saturated_command=True, flag_force=True),
     "table": SiteKind("table", table.TableEmulator, table.IdealTable, table.table_limits,

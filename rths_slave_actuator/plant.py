@@ -12,6 +12,7 @@ from plant_emulators.emulated_plant import EmulatedPlant
 from plant_emulators.hydraulic_actuator import HydraulicActuator, HydraulicActuatorParams
 from plant_emulators.rc_column import RCColumn, RCColumnParams
 from plant_emulators.transfer_function import TransferFunctionParams
+from plant_emulators.vrths_plant import VrthsPlant, VrthsPlantParams
 from protocol.slave_out import CMD, CTRL_FF, DISP, FORCE, VEL, new_out
 from protocol.udp_frame import ST_STROKE
 from rths_core.config import ActuatorSlaveConfig
@@ -53,6 +54,9 @@ def make_specimen(cfg: ActuatorSlaveConfig, dt_s: float = 1.0) -> RCColumn | Lin
     """The emulated specimen; ``dt_s``: the interval between its force() calls (a linear
     specimen with damping or mass differentiates its deformation)."""
     sp = cfg.specimen
+    if cfg.plant.model == "vrths":  # the benchmark's specimen (rths simulate's ideal site)
+        p = VrthsPlantParams(ke_n_per_m=cfg.plant.vrths.ke_n_per_m)
+        return LinearSpring(p.ke_n_per_m, p.ce_n_s_per_m, p.me_kg, dt_s)
     if sp.model == "linear":
         return LinearSpring(sp.k0_n_per_m, sp.damping_n_s_per_m, sp.mass_kg, dt_s)
     return RCColumn(RCColumnParams(k0_n_per_m=sp.k0_n_per_m))
@@ -109,6 +113,56 @@ class ActuatorEmulator(EmulatedPlant):
         self.disp_m = y
         self.force_n = self.specimen.force(act.true_disp_m)
         return u_m == 0.0 and abs(y) < REST_DISP_M
+
+
+class VrthsActuatorEmulator(EmulatedPlant):
+    """``plant.model = "vrths"``: the vRTHS benchmark's actuator coupled to its linear
+    specimen (``plant_emulators.vrths_plant.VrthsPlant``, the nominal plant or the one of
+    ``plant.vrths``) as a ``Plant``: ``exchange`` steps it one inner step (D/A, noise, A/D);
+    ``end_step`` reports its measured force (the actuator's, = the specimen's) and the
+    velocity by a backward difference over ``step_dt_s``. The specimen section is unused."""
+
+    def __init__(self, cfg: ActuatorSlaveConfig, inner_dt_s: float, step_dt_s: float,
+                 seed: int) -> None:
+        super().__init__()
+        v = cfg.plant.vrths
+        params = VrthsPlantParams(a3=v.a3, b1=v.b1, b2=v.b2, ke_n_per_m=v.ke_n_per_m)
+        self.plant = VrthsPlant(params, inner_dt_s, noise=v.noise, quantize=v.quantize,
+                                seed=seed)
+        self.step_dt_s = step_dt_s
+        self._stroke = cfg.plant.stroke_m
+        self._y_prev = 0.0
+        self.disp_m = self.plant.x_m
+
+    def exchange(self, disp_cmd_m: float, force_cmd_n: float, flags: int) -> bool:
+        self.disp_m = self.plant.step(disp_cmd_m)
+        return True
+
+    def end_step(self) -> None:
+        y = self.disp_m
+        self.force_n = self.plant.force_m
+        self.vel_mps = (y - self._y_prev) / self.step_dt_s
+        self._y_prev = y
+        self.status = ST_STROKE if (y >= self._stroke or y <= -self._stroke) else 0
+
+    def safe_step(self, u_m: float, substeps: int) -> bool:
+        """``substeps`` inner steps at the command ``u_m``; True once the command is 0 and the
+        true displacement near 0 (the measurement is noisy)."""
+        pl = self.plant
+        for _ in range(substeps):
+            pl.step(u_m)
+        self.disp_m = pl.x_m
+        self.force_n = pl.force_m
+        return u_m == 0.0 and abs(pl.x) < REST_DISP_M
+
+
+def make_emulator(cfg: ActuatorSlaveConfig, inner_dt_s: float, step_dt_s: float,
+                  seed: int) -> EmulatedPlant:
+    """The emulated plant of ``plant.model``: the FOPDT actuator and the specimen, or the
+    vRTHS benchmark's coupled plant."""
+    if cfg.plant.model == "vrths":
+        return VrthsActuatorEmulator(cfg, inner_dt_s, step_dt_s, seed)
+    return ActuatorEmulator(cfg, inner_dt_s, step_dt_s, seed)
 
 
 class IdealActuator:

@@ -148,7 +148,8 @@ def test_benchmark_plant_and_compensators_do_not_allocate_per_step():
     """Configure allocates, step computes: the plant and the new controllers keep no memory."""
     import tracemalloc
 
-    from rths_core.numerics.compensation import FilteredAts, ModelFeedforward
+    from rths_core.numerics.compensation import ModelFeedforward
+    from rths_core.numerics.control import FilteredAts
 
     pl = VrthsPlant(VrthsPlantParams(), DT, seed=1)
     ctrls = [LeadPi(DT), ModelFeedforward((1.0, 0.025, 1e-4, 3.6e-7), DT, kp=0.5, ki_per_s=20),

@@ -1,5 +1,6 @@
-"""Tracking controllers beside PID+TSC and ATS (:mod:`rths_core.numerics.control`), each
-allocation-free per step (coefficients and buffers made at configure time):
+"""Tracking controllers beside PID+TSC and ATS (:mod:`rths_core.numerics.control`, which
+also holds :class:`~rths_core.numerics.control.FilteredAts` and the ``Tracker`` that picks one
+by config), each allocation-free per step (coefficients and buffers made at configure time):
 
 * :class:`Tustin1`: a first-order section (n1 s + n0) / (d1 s + d0), Tustin at dt;
 * :class:`LeadPi`: the vRTHS benchmark's sample controller (Silva et al. 2020): a phase lead
@@ -8,8 +9,6 @@ allocation-free per step (coefficients and buffers made at configure time):
 * :class:`ModelFeedforward`: model-based feedforward (Phillips & Spencer 2013): the inverse of
   an identified all-pole plant model b0 / (s^n + a_{n-1} s^{n-1} + ... + a0) applied to the
   target, plus a PI feedback on the tracking error;
-* :class:`FilteredAts`: ATS whose regression runs on low-pass filtered command and measurement
-  (the same filter on both sides keeps the plant relation), robust to sensor noise;
 * :func:`fit_all_pole` / :func:`identify_all_pole`: the low-order model, from a frequency
   response or from a record of command and measurement.
 """
@@ -20,10 +19,7 @@ import math
 
 import numpy as np
 
-from rths_core.numerics.control import Ats
-
-__all__ = ["FilteredAts", "LeadPi", "ModelFeedforward", "Tustin1", "fit_all_pole",
-           "identify_all_pole"]
+__all__ = ["LeadPi", "ModelFeedforward", "Tustin1", "fit_all_pole", "identify_all_pole"]
 
 
 class Tustin1:
@@ -66,11 +62,12 @@ class LeadPi:
     (the order that reproduces the published J1 = 4.6 ms; u = r~ + Gc (r - y_m) gives 2 ms).
 
     Defaults: the published blocks (50.8316 s + 8570.397) / (s + 8570.397) and 2 + 95 / s.
-    ``step(r, y_m)`` returns u [m]; ``ff`` (the led target) and ``fb`` (the PI term) [m] are kept
-    for recording (u = fb). ``limit_m`` clamps u (the PI integrator is held while clamped).
+    ``step(r, y_m)`` returns u [m]; ``ff`` (the led target), ``fb`` (the PI term, = u) and the
+    error ``e`` [m] are kept for recording. ``limit_m`` clamps u (the PI integrator is held
+    while clamped).
     """
 
-    __slots__ = ("lead", "limit", "ff", "fb", "_kp", "_ki_half_dt", "_integ", "_e1")
+    __slots__ = ("lead", "limit", "ff", "fb", "e", "_kp", "_ki_half_dt", "_integ", "_e1")
 
     def __init__(self, dt_s: float, lead_n1: float = 50.8316, lead_w_rad_s: float = 8570.397,
                  kp: float = 2.0, ki_per_s: float = 95.0, limit_m: float = math.inf) -> None:
@@ -86,11 +83,12 @@ class LeadPi:
     def reset(self) -> None:
         self.lead.reset()
         self._integ = self._e1 = 0.0
-        self.ff = self.fb = 0.0
+        self.ff = self.fb = self.e = 0.0
 
     def step(self, r: float, y_m: float) -> float:
         ff = self.lead.step(r)
         e = ff - y_m
+        self.e = e
         integ = self._integ + self._ki_half_dt * (e + self._e1)
         self._e1 = e
         fb = self._kp * e + integ
@@ -114,11 +112,11 @@ class ModelFeedforward:
     c = the inverse of the identified all-pole model G(s) = 1 / (c0 + c1 s + ... + c_n s^n)
     (:func:`fit_all_pole`, :func:`identify_all_pole`); r^(i) are backward differences of the
     target (r' lags dt / 2, r'' dt: negligible at kHz rates). ``coeffs`` = (c0, c1 [s], c2
-    [s^2], ...), n = 1..3. ``ff`` and ``fb`` [m] are kept for recording.
+    [s^2], ...), n = 1..3. ``ff``, ``fb`` and the error ``e`` [m] are kept for recording.
     """
 
     __slots__ = ("coeffs", "kp", "_ki_dt", "limit", "_inv_dt", "_hist", "_diff", "_n",
-                 "_integ", "ff", "fb")
+                 "_integ", "ff", "fb", "e")
 
     def __init__(self, coeffs: tuple[float, ...], dt_s: float, kp: float = 0.0,
                  ki_per_s: float = 0.0, limit_m: float = math.inf) -> None:
@@ -137,7 +135,7 @@ class ModelFeedforward:
         for i in range(len(self._hist)):
             self._hist[i] = 0.0
         self._n = 0
-        self._integ = self.ff = self.fb = 0.0
+        self._integ = self.ff = self.fb = self.e = 0.0
 
     def step(self, r: float, y_m: float) -> float:
         h, d = self._hist, self._diff
@@ -158,6 +156,7 @@ class ModelFeedforward:
             if self._n > order:
                 ff += self.coeffs[order] * d[0]
         e = r - y_m
+        self.e = e
         integ = self._integ + self._ki_dt * e
         fb = self.kp * e + integ
         u = ff + fb
@@ -169,52 +168,6 @@ class ModelFeedforward:
         else:
             self._integ = integ
         self.ff, self.fb = ff, fb
-        return u
-
-
-class FilteredAts(Ats):
-    """ATS whose least-squares fit sees the command and the measurement through the same
-    low-pass filter F (``filter_order`` first-order sections at ``cutoff_hz``), robust to
-    sensor noise: for a linear plant u = a0 y + a1 y' + a2 y'' implies F u = a0 F y + a1 (F y)'
-    + a2 (F y)'' (F commutes with the derivatives), while the noise on the differences of y,
-    ~ sigma / dt^2 at 4096 Hz (660 m/s^2 for 16 um) against a signal of ~1 m/s^2, shrinks to
-    ~ sigma (2 pi f_c)^2 sqrt(f_c dt). Unfiltered (:class:`Ats`) the regressors' noise biases the
-    fit towards zero (errors in variables): a1 and a2 collapse. The command is computed on the
-    unfiltered target as in :class:`Ats`; the other parameters are :class:`Ats`'s.
-    """
-
-    __slots__ = ("_fy", "_fu", "_alpha", "cutoff_hz")
-
-    def __init__(self, dt_s: float, window_s: float, a0_bounds: tuple[float, float],
-                 a1_bounds_s: tuple[float, float], a2_bounds_s2: tuple[float, float],
-                 rate_per_s: tuple[float, float, float], min_rms_m: float = 1e-4,
-                 a1_init_s: float = 0.0, cutoff_hz: float = 20.0, filter_order: int = 3) -> None:
-        if not (cutoff_hz > 0 and 1 <= filter_order <= 8 and cutoff_hz < 0.5 / dt_s):
-            raise ValueError("FilteredAts: 0 < cutoff_hz < Nyquist, filter_order in 1..8")
-        self.cutoff_hz = cutoff_hz
-        self._alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt_s)  # exact pole
-        self._fy = [0.0] * filter_order
-        self._fu = [0.0] * filter_order
-        super().__init__(dt_s, window_s, a0_bounds, a1_bounds_s, a2_bounds_s2, rate_per_s,
-                         min_rms_m, a1_init_s)
-
-    def reset(self) -> None:
-        super().reset()
-        for i in range(len(self._fy)):
-            self._fy[i] = 0.0
-            self._fu[i] = 0.0
-
-    def _filter(self, state: list[float], x: float) -> float:
-        a = self._alpha
-        for i in range(len(state)):
-            x = state[i] + a * (x - state[i])
-            state[i] = x
-        return x
-
-    def step(self, r: float, y_prev: float) -> float:
-        """The command u_k [m] for r_k given y_{k-1} [m]; the fit sees F y and F u."""
-        u = super().step(r, self._filter(self._fy, y_prev))
-        self._u1 = self._filter(self._fu, u)  # the regression's u_{k-1}, filtered like y
         return u
 
 

@@ -10,6 +10,10 @@ The P, I, D and TSC terms are exposed so they can be recorded.
 
 from __future__ import annotations
 
+import math
+
+from rths_core.numerics.compensation import LeadPi, ModelFeedforward
+
 
 class Tsc:
     """Backward-difference Taylor predictor of the reference, tau ahead [s]."""
@@ -241,6 +245,52 @@ class Ats:
         return u
 
 
+class FilteredAts(Ats):
+    """ATS whose least-squares fit sees the command and the measurement through the same
+    low-pass filter F (``filter_order`` first-order sections at ``cutoff_hz``), robust to
+    sensor noise: for a linear plant u = a0 y + a1 y' + a2 y'' implies F u = a0 F y + a1 (F y)'
+    + a2 (F y)'' (F commutes with the derivatives), while the noise on the differences of y,
+    ~ sigma / dt^2 at 4096 Hz (660 m/s^2 for 16 um) against a signal of ~1 m/s^2, shrinks to
+    ~ sigma (2 pi f_c)^2 sqrt(f_c dt). Unfiltered (:class:`Ats`) the regressors' noise biases the
+    fit towards zero (errors in variables): a1 and a2 collapse. The command is computed on the
+    unfiltered target as in :class:`Ats`; the other parameters are :class:`Ats`'s.
+    """
+
+    __slots__ = ("_fy", "_fu", "_alpha", "cutoff_hz")
+
+    def __init__(self, dt_s: float, window_s: float, a0_bounds: tuple[float, float],
+                 a1_bounds_s: tuple[float, float], a2_bounds_s2: tuple[float, float],
+                 rate_per_s: tuple[float, float, float], min_rms_m: float = 1e-4,
+                 a1_init_s: float = 0.0, cutoff_hz: float = 20.0, filter_order: int = 3) -> None:
+        if not (cutoff_hz > 0 and 1 <= filter_order <= 8 and cutoff_hz < 0.5 / dt_s):
+            raise ValueError("FilteredAts: 0 < cutoff_hz < Nyquist, filter_order in 1..8")
+        self.cutoff_hz = cutoff_hz
+        self._alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt_s)  # exact pole
+        self._fy = [0.0] * filter_order
+        self._fu = [0.0] * filter_order
+        super().__init__(dt_s, window_s, a0_bounds, a1_bounds_s, a2_bounds_s2, rate_per_s,
+                         min_rms_m, a1_init_s)
+
+    def reset(self) -> None:
+        super().reset()
+        for i in range(len(self._fy)):
+            self._fy[i] = 0.0
+            self._fu[i] = 0.0
+
+    def _filter(self, state: list[float], x: float) -> float:
+        a = self._alpha
+        for i in range(len(state)):
+            x = state[i] + a * (x - state[i])
+            state[i] = x
+        return x
+
+    def step(self, r: float, y_prev: float) -> float:
+        """The command u_k [m] for r_k given y_{k-1} [m]; the fit sees F y and F u."""
+        u = super().step(r, self._filter(self._fy, y_prev))
+        self._u1 = self._filter(self._fu, u)  # the regression's u_{k-1}, filtered like y
+        return u
+
+
 def _toward(a: float, target: float, max_step: float) -> float:
     """Move a towards target by at most max_step."""
     d = target - a
@@ -256,22 +306,42 @@ class Tracker:
 
     compensator "tsc":  u = PID(TSC(r) - y_m)          (PID off: u = TSC(r))
     compensator "ats":  u = ATS(r) + PID(r - y_m)      (PID off: u = ATS(r))
+    "ats_filtered":     the same with :class:`FilteredAts` (the fit on low-passed signals)
+    "lead_pi":          u = PI(Gt r - y_m), the vRTHS sample controller
+                        (:class:`~rths_core.numerics.compensation.LeadPi`, PI = P (1 + 1/(Ti s)))
+    "model_ff":         u = sum c_i r^(i) + PI(r - y_m)
+                        (:class:`~rths_core.numerics.compensation.ModelFeedforward`)
 
-    ``c`` is a ``rths_core.config.PidConfig``. After ``step`` the terms p, i, d (PID, already times
-    P) and ff (the TSC reference or the ATS command) [m] are available for recording.
+    ``c`` is a ``rths_core.config.PidConfig``. After ``step`` the terms p, i, d (the feedback's,
+    already times P) and ff (the TSC reference, the ATS or model command, the led target) [m]
+    are available for recording. ``pid.limit`` is the command's clamp for every compensator.
     """
 
-    __slots__ = ("pid", "tsc", "ats", "p", "i", "d", "ff", "_ats_on", "limit")
+    __slots__ = ("pid", "tsc", "ats", "alt", "p", "i", "d", "ff", "_ats_on", "limit", "_kp")
 
     def __init__(self, c, dt_s: float) -> None:
         self.pid = Pid(c.p_gain, c.ti_s, c.td_s, c.derivative_filter_s, dt_s, c.output_limit_m,
                        enabled=c.enabled)
         self.limit = c.output_limit_m
         self.tsc = Tsc(c.tsc_order, c.tsc_tau_s, dt_s)
-        self._ats_on = c.compensator == "ats"
-        self.ats = (Ats(dt_s, c.ats_window_s, c.ats_a0_bounds, c.ats_a1_bounds_s,
-                        c.ats_a2_bounds_s2, c.ats_rate_per_s, c.ats_min_rms_m,
-                        a1_init_s=c.tsc_tau_s) if self._ats_on else None)
+        comp = getattr(c, "compensator", "tsc")
+        self._ats_on = comp in ("ats", "ats_filtered")
+        self.ats = None
+        if self._ats_on:
+            args = (dt_s, c.ats_window_s, c.ats_a0_bounds, c.ats_a1_bounds_s,
+                    c.ats_a2_bounds_s2, c.ats_rate_per_s, c.ats_min_rms_m)
+            self.ats = (Ats(*args, a1_init_s=c.tsc_tau_s) if comp == "ats" else
+                        FilteredAts(*args, a1_init_s=c.tsc_tau_s, cutoff_hz=c.ats_filter_hz,
+                                    filter_order=c.ats_filter_order))
+        self._kp = c.p_gain if c.enabled else 0.0
+        ki = self._kp / c.ti_s
+        self.alt = None
+        if comp == "lead_pi":
+            self.alt = LeadPi(dt_s, c.lead_gain, c.lead_pole_rad_s, self._kp, ki,
+                              c.output_limit_m)
+        elif comp == "model_ff":
+            self.alt = ModelFeedforward(tuple(c.model_coeffs), dt_s, self._kp, ki,
+                                        c.output_limit_m)
         self.p = self.i = self.d = self.ff = 0.0
 
     def reset(self) -> None:
@@ -279,10 +349,20 @@ class Tracker:
         self.tsc.reset()
         if self.ats is not None:
             self.ats.reset()
+        if self.alt is not None:
+            self.alt.reset()
         self.p = self.i = self.d = self.ff = 0.0
 
     def step(self, r: float, y_m: float) -> float:
         """Command u [m] for the reference r [m] given the latest measurement y_m [m]."""
+        alt = self.alt
+        if alt is not None:
+            u = alt.step(r, y_m)
+            self.ff = alt.ff
+            self.p = self._kp * alt.e
+            self.i = alt.fb - self.p
+            self.d = 0.0
+            return u
         pid = self.pid
         if self._ats_on:
             ff = self.ats.step(r, y_m)
