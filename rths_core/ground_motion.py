@@ -1015,15 +1015,17 @@ def raw_kinematics(gm: GroundMotion, dt_s: float, pad_s: float = 5.0) -> GroundK
                             source=f"{g.source}; as recorded, lead-in {pad_s:g} s at rest")
 
 
-class GroundCheckError(ValueError):
+class GroundCheckError(RecordError):
     """The processed ground motion is not the record (peak acceleration or velocity)."""
 
 
-def check_processed(gm: GroundMotion, kin: GroundKinematics, tolerance: float = 0.05) -> None:
+def check_processed(gm: GroundMotion, kin: GroundKinematics, tolerance: float = 0.10) -> None:
     """Stop before a run whose processed input is not the record: the peak |a| and the peak
     |v| (v the trapezoidal integral of the record, from rest) of ``kin`` must be within
-    ``tolerance`` (relative) of the record's; the message says by how much and where to look
-    (``ground_motion.return_s``, ``taper_s``, ``highpass_hz``)."""
+    ``tolerance`` (relative, 10 %: a deliberate 1 s taper of El Centro moves its peak velocity
+    by 5.8 %; the return in two steps that made a 6.45e6 m/s^2 pulse is far beyond) of the
+    record's; the message says by how much and where to look (``ground_motion.return_s``,
+    ``taper_s``, ``highpass_hz``)."""
     rec_v = cumulative_trapezoid(np.asarray(gm.accel_mps2, float), dx=gm.dt_s, initial=0.0)
     pairs = (("peak acceleration", gm.pga_mps2, float(np.max(np.abs(kin.accel_mps2))),
               "m/s2"),

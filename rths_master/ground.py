@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from rths_core.config import Config
-from rths_core.ground_motion import ground_kinematics, load_record
+from rths_core.ground_motion import check_processed, ground_kinematics, load_record
 
 
 def records_dir(cfg: Config) -> Path | None:
@@ -22,13 +22,17 @@ def prepare_ground_motion(cfg: Config) -> tuple[np.ndarray, np.ndarray, np.ndarr
     Sample 0 is the start of the lead-in (``ground_motion.pad_s`` before the record, ground
     at rest). The run ends ``run.tail_s`` after the record (``baseline``: at least
     ``ground_motion.return_s``, so the ground is back at rest), or at ``run.duration_s`` if
-    that is set; past the processed samples z is held, z' = z'' = 0.
+    that is set; past the processed samples z is held, z' = z'' = 0. The processed peak
+    acceleration and velocity must be within 10 % of the record's (``check_processed``; not
+    for ``legacy``, which high-passes the record on purpose).
     """
     gmc = cfg.ground_motion
     gm = load_record(gmc.record, records_dir(cfg)).scaled(gmc.scale)
     dt = cfg.run.dt_s
     kin = ground_kinematics(gm, dt, gmc.processing, taper_s=gmc.taper_s, pad_s=gmc.pad_s,
                             return_s=gmc.return_s, highpass_hz=gmc.highpass_hz)
+    if gmc.processing != "legacy":  # (legacy high-passes the record on purpose)
+        check_processed(gm, kin)  # peak a and v within 10 % of the record's, or a clear stop
     tail_s = cfg.run.tail_s
     if gmc.processing == "baseline":
         tail_s = max(tail_s, gmc.return_s)

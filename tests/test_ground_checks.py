@@ -43,8 +43,19 @@ def test_check_processed_stops_a_processing_that_changed_the_record():
     gm = GroundMotion("drift", DT, BURST + 0.05)
     kin = baseline_kinematics(gm, DT, pad_s=1.0)
     with pytest.raises(GroundCheckError, match=r"drift: the processed ground motion's peak "
-                                               r"velocity is .* more than 5 %"):
+                                               r"velocity is .* more than 10 %"):
         check_processed(gm, kin)
     with pytest.raises(GroundCheckError, match="peak acceleration"):
         check_processed(GroundMotion("b", DT, BURST),
                         ground_kinematics(GroundMotion("b", DT, 0.5 * BURST), DT, "none"))
+
+
+def test_a_run_stops_before_it_starts_when_the_processing_changed_the_record():
+    from rths_core.config import validate_config
+    from rths_master.ground import prepare_ground_motion
+
+    cfg = validate_config({"ground_motion": {"record": "elcentro", "taper_s": 5.0}})
+    with pytest.raises(GroundCheckError, match="elcentro: the processed ground motion's peak"):
+        prepare_ground_motion(cfg)
+    ok = validate_config({"ground_motion": {"record": "elcentro", "taper_s": 1.0}})
+    assert prepare_ground_motion(ok)[0].size > 0  # the canary: a 1 s taper passes
