@@ -2,8 +2,10 @@
 nominal plant and N perturbed ones (noise and A/D on), J1..J9 printed the benchmark's way
 beside the published sample-controller row, and figures.
 
-The runs are in-process, in pure numerics (``rths_core.vrths.run_loop``: the controller, the
-benchmark plant and the partitioned numerical substructure, in the benchmark's loop order).
+The runs are in-process: in pure numerics (``rths_core.vrths.run_loop``: the controller, the
+benchmark plant and the partitioned numerical substructure, in the benchmark's loop order), or
+with ``--runtime`` from the cases' configs (``examples/benchmarks/vrths/caseN.toml``) through
+the step core and the real servo loop (``rths.inprocess``; the runtime's loop order).
 The data are the benchmark's own files, from ``--data DIR`` or ``$RTHS_VRTHS``.
 """
 
@@ -21,6 +23,7 @@ import numpy as np
 from rths_core import vrths
 from rths_core.benchmark_criteria import CRITERIA
 
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "benchmarks" / "vrths"
 LABELS = {"sample": "sample (lead + PI)", "pid_tsc": "PID + TSC", "ats": "ATS",
           "ats_filtered": "ATS, filtered", "model_ff": "model feedforward"}
 
@@ -40,6 +43,12 @@ def add_benchmark_parser(sub) -> None:
     p.add_argument("--jobs", type=int, default=1, help="worker processes")
     p.add_argument("--json", metavar="F", help="write every run's criteria to F")
     p.add_argument("--figures", metavar="DIR", help="write the figures (PNG) to DIR")
+    p.add_argument("--runtime", action="store_true",
+                   help="run each case from its config (examples/benchmarks/vrths/caseN.toml) "
+                        "through the step core and the real servo loop instead of the "
+                        "pure-numerics loop (the runtime's loop order: the same step's force)")
+    p.add_argument("--configs", metavar="DIR", default=str(EXAMPLES),
+                   help="with --runtime: the folder of case1.toml .. case4.toml")
     p.set_defaults(fn=cmd_benchmark)
 
 
@@ -51,21 +60,103 @@ def _parse_list(text: str, allowed, what: str, conv=str) -> list:
     return items
 
 
+def controller_overrides(controller: str, coeffs: tuple[float, ...] = ()) -> list[str]:
+    """``--set`` items that make the example's site use ``controller`` (as in
+    ``rths_core.vrths.make_controller``)."""
+    c = "sites.actuator.controller."
+    if controller == "sample":
+        return []
+    if controller == "pid_tsc":
+        return [f"{c}compensator=\"tsc\"", *(f"{c}{k}={v}" for k, v in vrths.PID_TSC.items())]
+    if controller in ("ats", "ats_filtered"):
+        a = vrths.ATS
+        return [f"{c}compensator=\"{controller}\"", f"{c}enabled=false",
+                f"{c}ats_window_s={a['window_s']}", f"{c}ats_a0_bounds={list(a['a0_bounds'])}",
+                f"{c}ats_a1_bounds_s={list(a['a1_bounds_s'])}",
+                f"{c}ats_a2_bounds_s2={list(a['a2_bounds_s2'])}",
+                f"{c}ats_rate_per_s={list(a['rate_per_s'])}", f"{c}ats_min_rms_m={a['min_rms_m']}",
+                f"{c}tsc_tau_s={a['a1_init_s']}", f"{c}ats_filter_hz={vrths.ATS_CUTOFF_HZ}"]
+    if controller == "model_ff":
+        kp, ki = vrths.MODEL_FF_PI
+        return [f"{c}compensator=\"model_ff\"", f"{c}model_coeffs={list(coeffs)}",
+                f"{c}p_gain={kp}", f"{c}ti_s={kp / ki}"]
+    raise ValueError(f"unknown controller {controller!r}")
+
+
+def plant_overrides(p) -> list[str]:
+    """``--set`` items for a (perturbed) benchmark plant: the emulated plant's a3, b1, b2, ke
+    and, as the benchmark does, the partition's ke and ce."""
+    v = "sites.actuator.plant.vrths."
+    part = "model.partitions.actuator."
+    return [f"{v}a3={p.a3!r}", f"{v}b1={p.b1!r}", f"{v}b2={p.b2!r}",
+            f"{v}ke_n_per_m={p.ke_n_per_m!r}", f"{part}stiffness_n_per_m={p.ke_n_per_m!r}",
+            f"{part}damping_n_s_per_m={p.ce_n_s_per_m!r}"]
+
+
+def runtime_criteria(cfg, rec, directory: str, case: int):
+    """J1..J9 of an in-process run's record: y_n the model's DOFs, x_m the site's measured
+    displacement read one sample later (the runtime's feedback of step k follows the command
+    of step k; the benchmark's x_m(t_k) precedes u_k), x_r the reference structure alone."""
+    from rths_core.benchmark_criteria import criteria
+    from rths_master.ground import prepare_ground
+
+    ag, _ = prepare_ground(cfg)
+    n = len(ag)
+    M, C, K = vrths.load_case(case, directory)
+    y_n = np.asarray(rec.x)[:n]
+    x_m = np.roll(np.asarray(rec.fb("actuator", "disp_m"))[:n], 1)
+    x_r = vrths.reference_response(M, C, K, ag, cfg.run.dt_s)
+    return criteria(x_m, y_n, x_r, cfg.run.dt_s,
+                    force_n=np.asarray(rec.fb("actuator", "force_n"))[:n])
+
+
+def run_case_runtime(controller: str, case: int, directory: str, configs: str, *,
+                     n_perturbed: int = 20, seed: int = 0, model_coeffs: tuple = ()):
+    """The case's config run in-process (step core + servo loop) with the nominal plant and
+    ``n_perturbed`` perturbed ones (the same draws as ``rths_core.vrths.run_case``)."""
+    import os
+
+    from plant_emulators.vrths_plant import VrthsPlantParams, perturbed_plants
+    from rths.inprocess import run_inprocess
+    from rths_core.config import load_config
+
+    os.environ[vrths.DATA_ENV] = directory  # the example configs name ${RTHS_VRTHS}
+    plants = [VrthsPlantParams(), *perturbed_plants(n_perturbed, seed=seed + case)]
+    out = []
+    for i, p in enumerate(plants):
+        sets = [*controller_overrides(controller, model_coeffs), *plant_overrides(p),
+                f"run.seed={seed + 1000 * case + i}"]
+        cfg = load_config(Path(configs) / f"case{case}.toml", sets)
+        summary, rec = run_inprocess(cfg)
+        if summary["status"] != "completed":
+            raise RuntimeError(f"case {case}, {controller}, plant {i}: {summary['status']}: "
+                               f"{summary.get('reason')}")
+        out.append(runtime_criteria(cfg, rec, directory, case))
+    return vrths.CaseResult(controller, case, out[0], tuple(out[1:]))
+
+
 def _job(args: tuple) -> dict:
-    controller, case, n, seed, coeffs, directory = args
+    controller, case, n, seed, coeffs, directory, configs = args
     t0 = time.monotonic()
-    r = vrths.run_case(controller, case, directory, n_perturbed=n, seed=seed, model_coeffs=coeffs)
+    if configs:
+        r = run_case_runtime(controller, case, directory, configs, n_perturbed=n, seed=seed,
+                             model_coeffs=coeffs)
+    else:
+        r = vrths.run_case(controller, case, directory, n_perturbed=n, seed=seed,
+                           model_coeffs=coeffs)
     runs = [r.nominal, *r.perturbed]
     return {"controller": controller, "case": case, "seconds": round(time.monotonic() - t0, 1),
             "runs": [c.as_dict() for c in runs], "peak_force_n": [c.peak_force_n for c in runs],
             "force_limit_hit": [c.force_limit_hit for c in runs]}
 
 
-def table(results: list[dict], case: int) -> str:
+def table(results: list[dict], case: int, how: str = "pure numerics, the benchmark's loop order"
+          ) -> str:
     """The benchmark's table of one case: the published sample row, then per controller the
     nominal run and, over the perturbed ones, mean, standard deviation and worst."""
     w = 29
-    lines = [f"case {case}  (J1 [ms], J2..J9 [%]; El Centro x {vrths.SCALE:g}, noise and A/D)",
+    lines = [f"case {case}  (J1 [ms], J2..J9 [%]; El Centro x {vrths.SCALE:g}, noise and A/D; "
+             f"{how})",
              " " * w + "".join(f"{j:>7}" for j in CRITERIA) + "   peak force",
              f"{'published sample':<{w}}"
              + "".join(f"{v:7.1f}" for v in vrths.PUBLISHED_SAMPLE[case])]
@@ -135,8 +226,10 @@ def figures(results: list[dict], out_dir: Path, directory: str, coeffs) -> list[
 
 
 def run(data: str | None, controllers: list[str], cases: list[int], n_perturbed: int,
-        seed: int = 0, jobs: int = 1, progress=print) -> tuple[list[dict], tuple[float, ...]]:
-    """All runs; returns (results, the model feedforward's identified coefficients)."""
+        seed: int = 0, jobs: int = 1, progress=print, configs: str = ""
+        ) -> tuple[list[dict], tuple[float, ...]]:
+    """All runs (``configs``: the runtime from those case configs, else pure numerics);
+    returns (results, the model feedforward's identified coefficients)."""
     from rths_core.numerics.compensation import identify_all_pole
 
     directory = str(vrths.data_dir(data))
@@ -146,7 +239,8 @@ def run(data: str | None, controllers: list[str], cases: list[int], n_perturbed:
         coeffs = identify_all_pole(u, y, vrths.DT_S, order=3)
         progress("model feedforward: identified from a 20 s noisy multisine record, 1/G(s) = "
                  + " + ".join(f"{c:.4g} s^{i}" for i, c in enumerate(coeffs)))
-    todo = [(c, k, n_perturbed, seed, coeffs, directory) for c in controllers for k in cases]
+    todo = [(c, k, n_perturbed, seed, coeffs, directory, configs) for c in controllers
+            for k in cases]
     total = len(todo) * (1 + n_perturbed)
     results: list[dict] = []
     t0 = time.monotonic()
@@ -176,9 +270,11 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         print(msg, file=sys.stderr, flush=True)
 
     results, coeffs = run(directory, controllers, cases, args.perturbed, args.seed, args.jobs,
-                          progress)
+                          progress, configs=args.configs if args.runtime else "")
+    how = ("the runtime: step core + servo loop, the same step's force" if args.runtime else
+           "pure numerics, the benchmark's loop order")
     for k in cases:
-        print("\n" + table(results, k))
+        print("\n" + table(results, k, how))
     if args.json:
         Path(args.json).write_text(json.dumps({"model_coeffs": coeffs, "results": results},
                                               indent=1))

@@ -41,3 +41,15 @@ def test_benchmark_input_errors(capsys, tmp_path, monkeypatch):
     with pytest.raises(SystemExit) as e:
         main(["benchmark", "other"])
     assert e.value.code == 64
+
+
+@pytest.mark.skipif(not (DATA / "Case_1.mat").is_file(), reason=f"no benchmark files in {DATA}")
+def test_benchmark_through_the_runtime(capsys):
+    """--runtime: the case's config through the step core and the servo loop."""
+    rc = main(["benchmark", "vrths", "--data", str(DATA), "--runtime", "--cases", "4",
+               "--perturbed", "0", "--controllers", "pid_tsc"])
+    out, _ = capsys.readouterr()
+    assert rc == 0 and "the runtime: step core + servo loop" in out
+    row = next(line for line in out.splitlines() if line.startswith("PID + TSC, nominal"))
+    j = [float(v) for v in row.split(",", 1)[1].split()[1:10]]
+    assert j[0] <= 1.0 and j[1] <= 3.0  # J1 <= 1 ms, J2 <= 3 % with the benchmark's noise

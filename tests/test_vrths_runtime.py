@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rths.benchmark import runtime_criteria
 from rths.inprocess import run_inprocess
 from rths_core import vrths
-from rths_core.benchmark_criteria import CRITERIA, criteria
+from rths_core.benchmark_criteria import CRITERIA
 from rths_core.config import ConfigError, PidConfig, load_config, validate_config
 from rths_core.numerics.compensation import LeadPi, ModelFeedforward
 from rths_core.numerics.control import FilteredAts, Tracker
@@ -54,19 +55,15 @@ def test_case1_runs_from_config_alone_with_the_published_tracking(data_env):
     cfg = load_config(CASES[0])
     summary, rec = run_inprocess(cfg)
     assert summary["status"] == "completed"
-    ag, _ = prepare_ground(cfg)
-    M, C, K = vrths.load_case(1, DATA)
-    n = len(ag)
-    y_n = np.asarray(rec.x)[:n]
-    np.testing.assert_array_equal(np.asarray(rec.tgt("actuator", "disp_m"))[:n], y_n[:, 0])
-    x_m = np.roll(np.asarray(rec.fb("actuator", "disp_m"))[:n], 1)
-    x_r = vrths.reference_response(M, C, K, ag, DT)
-    j = criteria(x_m, y_n, x_r, DT, force_n=np.asarray(rec.fb("actuator", "force_n"))[:n])
+    np.testing.assert_array_equal(rec.tgt("actuator", "disp_m"), np.asarray(rec.x)[:, 0])
+    j = runtime_criteria(cfg, rec, str(DATA), 1)
     pub = dict(zip(CRITERIA, vrths.PUBLISHED_SAMPLE[1], strict=True))
     for name in ("J1", "J2", "J3"):
         assert j[name] == pytest.approx(pub[name], rel=0.05), name
     assert not j.force_limit_hit
-    same_step = vrths.run_loop(LeadPi(DT), M, C, K, ag, x_r=x_r, force_delay_samples=0)
+    ag, _ = prepare_ground(cfg)
+    M, C, K = vrths.load_case(1, DATA)
+    same_step = vrths.run_loop(LeadPi(DT), M, C, K, ag, force_delay_samples=0)
     for name in CRITERIA[3:]:
         assert j[name] == pytest.approx(same_step.j[name], rel=0.05), name
         assert 0.8 * pub[name] < j[name] < 0.91 * pub[name], name
