@@ -118,12 +118,31 @@ def identify(cfg: Config, slave: str = "actuator", sample_hz: float = 10_000.0) 
     with_tau = _with_controller(pid_cfg, slave, tsc_order=1, tsc_tau_s=tau)
     residual = sine_delay(with_tau, slave, 2.0)["delay_xcorr_s"]
     from rths.delay_test import CONVENTION
-    return {"slave": slave, "convention": CONVENTION,
+    return {"slave": slave, "convention": CONVENTION, "model_ff": model_feedforward(cfg, slave),
             "method": "tangent at the inflection point", "sample_hz": sample_hz,
             "L_s": tan["L_s"], "T_s": tan["T_s"], "gain": tan["gain"], **pid,
             "tsc_tau_s": tau, "pid_only_delay_2hz_s": pid_only,
             "residual_delay_2hz_s": residual,
             "least_squares": ls}
+
+
+def model_feedforward(cfg: Config, slave: str, duration_s: float = 20.0,
+                      order: int = 3) -> dict:
+    """The inverse plant model of ``compensator = "model_ff"``: a multisine command (0.2..20
+    Hz, 1 mm) through the site's emulated plant at its inner step, then the all-pole fit of
+    the filtered record (``identify_all_pole``); returns the proposed ``model_coeffs``."""
+    from rths_core.numerics.compensation import identify_all_pole, multisine
+
+    site = cfg.sites[slave]
+    dt = cfg.run.dt_s / site.plant.substeps
+    u = multisine(int(round(duration_s / dt)), dt, 1e-3)
+    plant = emulated_plant(cfg, slave, dt, dt)
+    y = np.empty(u.size)
+    for k, v in enumerate(u):
+        plant.exchange(float(v), 0.0, 0)
+        y[k] = plant.disp_m
+    c = identify_all_pole(u, y, dt, order=order)
+    return {"model_coeffs": list(c), "order": order, "record_s": duration_s, "dt_s": dt}
 
 
 def _print(res: dict) -> None:
@@ -146,6 +165,10 @@ def _print(res: dict) -> None:
     t.add_row("proposed TSC lead tau", f"{res['tsc_tau_s'] * 1e3:.1f} ms", "")
     t.add_row("residual delay with tau (2 Hz)", f"{res['residual_delay_2hz_s'] * 1e3:.1f} ms",
               "")
+    mf = res.get("model_ff")
+    if mf:
+        t.add_row("model_ff: model_coeffs (1/G = c0 + c1 s + ...)",
+                  "[" + ", ".join(f"{c:.4g}" for c in mf["model_coeffs"]) + "]", "")
     Console().print(t)
 
 
@@ -163,7 +186,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 def add_identify_parser(subparsers) -> argparse.ArgumentParser:
     """``rths identify CONFIG [--slave SITE] [--json FILE] [--sample-hz F]``."""
-    p = subparsers.add_parser("identify", help="step test: FOPDT fit, PID gains, TSC lead")
+    p = subparsers.add_parser("identify", help="step test: FOPDT fit, PID gains, TSC lead; "
+                                               "multisine: model_ff's inverse plant model")
     p.add_argument("config", nargs="?", help="TOML/JSON config (default: built-in defaults)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value")

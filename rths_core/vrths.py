@@ -38,7 +38,7 @@ from plant_emulators.vrths_plant import (
 )
 from rths_core.benchmark_criteria import Criteria, criteria
 from rths_core.config import PidConfig
-from rths_core.numerics.compensation import LeadPi, ModelFeedforward
+from rths_core.numerics.compensation import LeadPi, ModelFeedforward, multisine
 from rths_core.numerics.control import Ats, FilteredAts, Tracker
 from rths_core.numerics.structure import Structure, action_vector, partitioned
 
@@ -237,14 +237,10 @@ def identification_record(plant: VrthsPlantParams | None = None, dt_s: float = D
     """(u, x_m): a multisine command 0.2..20 Hz through the plant with noise and A/D, the
     record a lab would take to identify the plant (``x_m[k]`` follows ``u[k]``)."""
     p = plant if plant is not None else VrthsPlantParams()
-    rng = np.random.default_rng(seed)
-    t = np.arange(int(round(duration_s / dt_s))) * dt_s
-    freqs = np.linspace(0.2, 20.0, 40)
-    u = sum(amplitude_m / math.sqrt(i) * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
-            for i, f in enumerate(freqs, 1))
+    u = multisine(int(round(duration_s / dt_s)), dt_s, amplitude_m, seed=seed)
     pl = VrthsPlant(p, dt_s, seed=seed)
     y = np.array([pl.step(float(v)) for v in u])
-    return np.asarray(u), y
+    return u, y
 
 
 def make_controller(name: str, dt_s: float = DT_S, model_coeffs: tuple[float, ...] = ()

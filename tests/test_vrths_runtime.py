@@ -99,3 +99,19 @@ def test_partitions_must_name_actuator_sites():
         validate_config({"model": {**model, "partitions": {"table": {"story": 1}}}})
     cfg = validate_config({"model": {**model, "partitions": {"actuator": {"dofs": [2]}}}})
     assert "actuator" in cfg.model.partitions  # the canary: an actuator site may have one
+
+
+@needs_data
+def test_identify_proposes_the_model_feedforward(data_env):
+    """``rths identify``'s multisine on the site's emulated plant (the benchmark's, with its
+    noise) proposes model_coeffs close to the fit of the exact plant's frequency response."""
+    from plant_emulators.vrths_plant import VrthsPlantParams
+    from rths.identify import model_feedforward
+    from rths_core.numerics.compensation import fit_all_pole
+
+    res = model_feedforward(load_config(CASES[0]), "actuator")
+    f = np.linspace(0.1, 20.0, 200)
+    exact = fit_all_pole(f, VrthsPlantParams().frequency_response(f), order=3)
+    c = res["model_coeffs"]
+    assert c[0] == pytest.approx(exact[0], rel=0.02) and c[1] == pytest.approx(exact[1], rel=0.05)
+    assert c[2] == pytest.approx(exact[2], rel=0.1)

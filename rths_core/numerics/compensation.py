@@ -19,7 +19,8 @@ import math
 
 import numpy as np
 
-__all__ = ["LeadPi", "ModelFeedforward", "Tustin1", "fit_all_pole", "identify_all_pole"]
+__all__ = ["LeadPi", "ModelFeedforward", "Tustin1", "fit_all_pole", "identify_all_pole",
+           "multisine"]
 
 
 class Tustin1:
@@ -205,3 +206,15 @@ def identify_all_pole(u: np.ndarray, y: np.ndarray, dt_s: float, order: int = 2,
     trim = slice(order + 1, -order - 1)
     A = np.stack([c[trim] for c in cols], axis=1)
     return tuple(float(c) for c in np.linalg.lstsq(A, uf[trim], rcond=None)[0])
+
+
+def multisine(n: int, dt_s: float, amplitude_m: float = 1e-3, f_lo_hz: float = 0.2,
+              f_hi_hz: float = 20.0, n_freqs: int = 40, seed: int = 1) -> np.ndarray:
+    """A command for :func:`identify_all_pole`: n samples at dt_s of 40 sines from f_lo to
+    f_hi [Hz], amplitudes amplitude_m / sqrt(i) (i = 1..), random phases (seeded) [m]."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * dt_s
+    u = np.zeros(n)
+    for i, f in enumerate(np.linspace(f_lo_hz, f_hi_hz, n_freqs), 1):
+        u += amplitude_m / math.sqrt(i) * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
+    return u
