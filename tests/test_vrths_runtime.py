@@ -115,3 +115,27 @@ def test_identify_proposes_the_model_feedforward(data_env):
     c = res["model_coeffs"]
     assert c[0] == pytest.approx(exact[0], rel=0.02) and c[1] == pytest.approx(exact[1], rel=0.05)
     assert c[2] == pytest.approx(exact[2], rel=0.1)
+
+
+def test_a_partition_site_acts_along_its_vector_like_a_story_site():
+    """The master's setup of a site on a partition: the story form routes targets and force
+    like the story site it replaces; the DOF form along its weights."""
+    from rths_core.config import ActuatorSite, ForceCorrectionConfig
+    from rths_master.setup import ActuatorSetup, PartitionSetup
+
+    site = ActuatorSite(story=2, disp_scale=0.5, force_scale=4.0)
+    fc = ForceCorrectionConfig(kind="none")
+    story = ActuatorSetup("a", site, fc, 0.01)
+    part = PartitionSetup("a", site, fc, 0.01, [-1.0, 1.0, 0.0])
+    x, v, a = np.array([1e-3, 3e-3, 4e-3]), np.array([0.1, 0.3, 0.2]), np.array([1., 2., 5.])
+    t1, t2 = [0.0] * 4, [0.0] * 4
+    story.targets(x, v, a, 0.0, 0.0, t1)
+    part.targets(x, v, a, 0.0, 0.0, t2)
+    assert t1 == t2 == [0.5 * 2e-3, 0.5 * 0.2, 0.5 * 1.0, 0.0]
+    r1, r2 = np.zeros(3), np.zeros(3)
+    story.apply(100.0, r1, None)
+    part.apply(100.0, r2, None)
+    np.testing.assert_array_equal(r1, r2)
+    r3 = np.zeros(3)
+    PartitionSetup("b", site, fc, 0.01, [0.0, 0.0, 2.0]).apply(10.0, r3, None)
+    np.testing.assert_array_equal(r3, [0.0, 0.0, 2.0 * 4.0 * 10.0])
