@@ -131,7 +131,8 @@ def test_a_partition_site_acts_along_its_vector_like_a_story_site():
     t1, t2 = [0.0] * 4, [0.0] * 4
     story.targets(x, v, a, 0.0, 0.0, t1)
     part.targets(x, v, a, 0.0, 0.0, t2)
-    assert t1 == t2 == [0.5 * 2e-3, 0.5 * 0.2, 0.5 * 1.0, 0.0]
+    assert t1 == t2  # bit for bit
+    np.testing.assert_allclose(t1, [0.5 * 2e-3, 0.5 * 0.2, 0.5 * 1.0, 0.0], rtol=1e-12)
     r1, r2 = np.zeros(3), np.zeros(3)
     story.apply(100.0, r1, None)
     part.apply(100.0, r2, None)
