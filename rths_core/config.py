@@ -710,7 +710,7 @@ class Config(_Frozen):
             sk = site_kind_spec(site.kind)
             most, what = sk.limit(self.n_stories, self.n_dof)
             if name in self.model.partitions:  # it acts where its partition says
-                if site.kind != "actuator":
+                if sk.location != "story":  # a kind whose specimen is part of the model
                     raise ValueError(f"model.partitions.{name}: site {name!r} is a "
                                      f"{site.kind}; a partition stands for a specimen "
                                      f"(an actuator site)")
