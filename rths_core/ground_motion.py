@@ -1041,8 +1041,9 @@ def check_processed(gm: GroundMotion, kin: GroundKinematics, tolerance: float = 
                 f"would not be of this record")
 
 
-PROCESSINGS = ("baseline", "legacy", "none")
-"""Names accepted by :func:`ground_kinematics` (and ``ground_motion.processing``)."""
+PROCESSINGS = ("baseline", "legacy")
+"""The corrections :func:`ground_kinematics` offers (the ground at rest before and after the
+record); it also accepts ``"none"``, the samples as given (:func:`raw_kinematics`)."""
 
 
 def ground_kinematics(
@@ -1070,4 +1071,4 @@ def ground_kinematics(
     if processing == "legacy":
         return legacy_kinematics(gm, dt_s, highpass_hz=highpass_hz, order=order,
                                  taper_s=1.0 if taper_s is None else taper_s, pad_s=pad_s)
-    raise ValueError(f"processing must be one of {PROCESSINGS}, got {processing!r}")
+    raise ValueError(f"processing must be one of {(*PROCESSINGS, 'none')}, got {processing!r}")
