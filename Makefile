@@ -6,8 +6,10 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 # ground-motion records for the tests (JMA Kobe, JR Takatori): the workplace's shared folder
 RECORDS ?= $(abspath $(firstword $(wildcard ../shared/ground_motions /work/shared/ground_motions)))
+# the vRTHS benchmark's own .mat files (Case_1..4.mat, ElCentro.mat): the same shared folder
+VRTHS ?= $(abspath $(firstword $(wildcard ../shared/benchmarks/vrths /work/shared/benchmarks/vrths)))
 
-.PHONY: venv sysdeps demo demo-realtime test bench faults lint clean
+.PHONY: venv sysdeps demo demo-realtime test bench bench-vrths faults lint clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -42,10 +44,14 @@ sysdeps:
 		apt-get install -y -qq iproute2 >/dev/null; } || echo "iproute2 missing: netns tests skip"
 
 test: venv sysdeps
-	RTHS_RECORDS=$(RECORDS) $(BIN)/pytest -q
+	RTHS_RECORDS=$(RECORDS) RTHS_VRTHS=$(VRTHS) $(BIN)/pytest -q
 
 bench: venv
 	$(BIN)/python -m bench.run_bench
+
+# the vRTHS benchmark's table: 5 controllers x 4 cases x 21 plants (about 30 min on 2 cores)
+bench-vrths: venv
+	RTHS_VRTHS=$(VRTHS) $(BIN)/python -m bench.vrths
 
 # the fault matrix (tests marked `fault`) 5 times at rest and 5 times beside a CPU hog: medians
 # and worst cases per row; FAULTS_ARGS=--update-docs rewrites the table in docs/faults.md
