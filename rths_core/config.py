@@ -51,15 +51,20 @@ class RunConfig(_Frozen):
         return v
 
 
+MIN_RETURN_S = 1.0  # ground_motion.return_s minimum [s]
+MIN_TAPER_S = 0.1  # ground_motion.taper_s minimum when not 0 [s]
+
+
 class GroundMotionConfig(_Frozen):
     record: str = Field("elcentro", description="built-in name, file path, or name in records_dir")
     scale: float = Field(0.2, gt=0, le=10.0,
                          description="amplitude scale factor on the acceleration [-], <= 10")
     records_dir: str = Field("", description="where named records are looked up (or RTHS_RECORDS)")
-    processing: Literal["baseline", "legacy"] = Field(
+    processing: Literal["baseline", "legacy", "none"] = Field(
         "baseline", description="baseline: the record as recorded (zero-line offset removed, "
         "ground at rest before it, return to rest after it); legacy: the first processing "
-        "(detrend, taper, zero-phase high-pass), kept to reproduce earlier runs")
+        "(detrend, taper, zero-phase high-pass), kept to reproduce earlier runs; none: the "
+        "samples as given (resampled linearly), for records that start and end at rest")
     taper_s: NonNeg | None = Field(
         None, description="half-cosine taper at each end of the record [s]; unset = 0 for "
         "baseline, 1 for legacy")
@@ -71,6 +76,22 @@ class GroundMotionConfig(_Frozen):
     pad_s: Positive = Field(
         5.0, description="lead-in at rest before the record (legacy: also the zero padding of "
         "the high-pass filter) [s]")
+
+    @model_validator(mode="after")
+    def _windows(self) -> GroundMotionConfig:
+        # the return to rest over P moves the record's end displacement d back with an
+        # acceleration ~ 2 pi d / P^2: at P = 0.49 ms it was a 6.45e6 m/s^2 pulse, blamed on the
+        # specimen as an unstable test; a structure's periods are ~0.05..5 s
+        if self.return_s < MIN_RETURN_S:
+            raise ValueError(f"return_s = {self.return_s:g} s: the ground's return to rest needs "
+                             f"at least {MIN_RETURN_S:g} s (over P it takes an acceleration ~ "
+                             f"2 pi d / P^2 to bring the record's end displacement d back; a "
+                             f"shorter window is a pulse that shakes the structure)")
+        if self.taper_s is not None and 0 < self.taper_s < MIN_TAPER_S:
+            raise ValueError(f"taper_s = {self.taper_s:g} s: a taper is 0 (none) or at least "
+                             f"{MIN_TAPER_S:g} s (a shorter half-cosine is a step in the record's "
+                             f"first and last samples, not a taper)")
+        return self
 
 
 class _FrozenFinite(_Frozen):
@@ -109,6 +130,34 @@ class SpringConfig(_FrozenFinite):
         return self
 
 
+class PartitionConfig(_FrozenFinite):
+    """The part of the model a site's specimen stands in for (substructuring as data): the
+    site acts along b (a story's drift operator, or weights on DOFs) and the numerical model
+    keeps M - mass b b^T, C - damping b b^T, K - stiffness b b^T; the ground loads the full M.
+    vRTHS benchmark: dofs = [1], mass 29.13 kg, damping 114.2 N s/m, stiffness 1.19e6 N/m."""
+
+    story: int = Field(0, ge=0, description="sdof / shear_building shorthand: the 1-based story "
+                       "whose drift the specimen follows (0 = give dofs)")
+    dofs: tuple[Annotated[int, Field(ge=1)], ...] = Field(
+        (), description="the 1-based DOFs the site acts on (any model)")
+    weights: tuple[float, ...] = Field(
+        (), description="entries of b on dofs (default 1 each; a story between DOFs i < j: "
+        "[-1, 1])")
+    mass_kg: NonNeg = Field(0.0, description="experimental mass me taken out of M [kg]")
+    damping_n_s_per_m: NonNeg = Field(0.0, description="experimental damping ce [N s/m]")
+    stiffness_n_per_m: NonNeg = Field(0.0, description="experimental stiffness ke [N/m]")
+
+    @model_validator(mode="after")
+    def _one_form(self) -> PartitionConfig:
+        if bool(self.story) == bool(self.dofs):
+            raise ValueError("give story (a shear building's story) or dofs, not both or neither")
+        if self.weights and len(self.weights) != len(self.dofs):
+            raise ValueError(f"weights: {len(self.weights)} values for {len(self.dofs)} dofs")
+        if len(set(self.dofs)) != len(self.dofs):
+            raise ValueError(f"dofs {list(self.dofs)} repeat a DOF")
+        return self
+
+
 class ModelConfig(_FrozenFinite):
     """Numerical model M x'' + C x' + R(x) = -M iota z'' + F: an SDOF (Table 3 of the paper), an
     N-story shear building, or M, C, K from a file (.npz / .json / .toml)."""
@@ -128,6 +177,12 @@ class ModelConfig(_FrozenFinite):
     story_springs: dict[str, SpringConfig] = Field(
         default_factory=dict, description="nonlinear springs of untested stories, keyed by the "
         "1-based story number as a string (\"2\"); other untested stories are linear")
+    ground_influence: tuple[float, ...] = Field(
+        (), description="ground influence vector iota, one entry per DOF (default: the file's "
+        "iota, or ones)")
+    partitions: dict[str, PartitionConfig] = Field(
+        default_factory=dict, description="per experimental site (by name): the part of the "
+        "model its specimen stands in for, subtracted from the numerical model")
 
     @property
     def n_stories(self) -> int:
@@ -153,6 +208,19 @@ class ModelConfig(_FrozenFinite):
                 raise ValueError(f"modal damping needs 1 or {n} ratios")
         if self.kind == "matrices" and not self.matrices_file:
             raise ValueError("kind = 'matrices' needs matrices_file")
+        n_dof = {"sdof": 1, "shear_building": len(self.masses_kg)}.get(self.kind)
+        if n_dof is not None and self.ground_influence and len(self.ground_influence) != n_dof:
+            raise ValueError(f"ground_influence: {len(self.ground_influence)} values for "
+                             f"{n_dof} DOF(s)")
+        for name, part in self.partitions.items():
+            if part.story and part.story > self.n_stories:
+                raise ValueError(f"partitions.{name}.story = {part.story}: the model has "
+                                 f"{self.n_stories} stor{'y' if self.n_stories == 1 else 'ies'}"
+                                 + (" (general matrices: give dofs)" if not self.n_stories
+                                    else ""))
+            if n_dof is not None and part.dofs and max(part.dofs) > n_dof:
+                raise ValueError(f"partitions.{name}.dofs = {list(part.dofs)}: the model has "
+                                 f"{n_dof} DOF(s)")
         for key in self.story_springs:
             if not key.isdigit() or not 1 <= int(key) <= self.n_stories:
                 raise ValueError(f"story_springs: {key!r} is not a story number in "
@@ -192,10 +260,25 @@ class PidConfig(_Frozen):
     output_limit_m: Positive = Field(0.05, description="anti-windup clamp on the command [m]")
     tsc_order: Literal[0, 1, 2] = Field(1, description="time series compensator order")
     tsc_tau_s: NonNeg = Field(0.007, description="TSC lead: r(t+tau) ~ r + r' tau [s]")
-    compensator: Literal["tsc", "ats"] = Field(
+    compensator: Literal["tsc", "ats", "ats_filtered", "lead_pi", "model_ff"] = Field(
         "tsc", description="reference compensator: tsc = Taylor series (tsc_order, tsc_tau_s), "
         "PID on TSC(r) - y_m; ats = adaptive time series (Chae et al. 2013), "
-        "u = a0 r + a1 r' + a2 r'' (+ PID on r - y_m if enabled)")
+        "u = a0 r + a1 r' + a2 r'' (+ PID on r - y_m if enabled); ats_filtered = ATS fitted "
+        "on low-passed command and measurement (ats_filter_hz), robust to sensor noise; "
+        "lead_pi = the vRTHS benchmark's sample controller u = PI(Gt r - y_m), Gt a phase "
+        "lead (lead_gain, lead_pole_rad_s), PI = p_gain (1 + 1 / (ti_s s)), Tustin; "
+        "model_ff = model-based feedforward u = sum c_i r^(i) (model_coeffs) + PI(r - y_m)")
+    lead_gain: float = Field(
+        50.8316, gt=1.0, description="lead_pi: Gt(s) = (lead_gain s + w) / (s + w), its "
+        "high-frequency gain [-] (DC gain 1)")
+    lead_pole_rad_s: Positive = Field(8570.397, description="lead_pi: the lead's pole w [rad/s]")
+    model_coeffs: tuple[float, ...] = Field(
+        (), description="model_ff: c0 [-], c1 [s], c2 [s^2], c3 [s^3] of the inverse plant model "
+        "1 / G(s) = c0 + c1 s + ... (`rths identify` proposes them)")
+    ats_filter_hz: Positive = Field(
+        20.0, description="ats_filtered: corner of the low-pass on both sides of the fit [Hz]")
+    ats_filter_order: int = Field(3, ge=1, le=8, description="ats_filtered: first-order "
+                                  "sections of that low-pass")
     ats_window_s: Positive = Field(1.0, description="ATS least-squares moving window [s]")
     ats_a0_bounds: tuple[float, float] = Field((0.5, 2.0), description="ATS a0 range [-]")
     ats_a1_bounds_s: tuple[float, float] = Field((0.0, 0.1), description="ATS a1 range [s]")
@@ -215,7 +298,23 @@ class PidConfig(_Frozen):
                 raise ValueError(f"{name}: lower bound {lo} exceeds upper bound {hi}")
         if min(self.ats_rate_per_s) < 0:
             raise ValueError("ats_rate_per_s: rates must be >= 0")
+        if self.compensator == "model_ff" and not 2 <= len(self.model_coeffs) <= 4:
+            raise ValueError(f"compensator = 'model_ff' needs model_coeffs: 2 to 4 coefficients "
+                             f"c0, c1 [s], ... of 1 / G(s) (got {len(self.model_coeffs)}; "
+                             f"`rths identify` proposes them)")
         return self
+
+
+class VrthsPlantConfig(_Frozen):
+    """The vRTHS benchmark's plant (``plant_emulators.vrths_plant``): the nominal values, or a
+    perturbed plant's a3, b1, b2, ke; its sensors' noise and 18-bit A/D."""
+
+    a3: float = Field(3.3, description="actuator a3 [1/s] (sigma 1.3)")
+    b1: NonNeg = Field(425.0, description="servo-valve b1 [1/s] (sigma 3.3)")
+    b2: Positive = Field(9.9976e4, description="servo-valve b2 [1/s^2] (sigma 3.3e3)")
+    ke_n_per_m: Positive = Field(1.19e6, description="specimen stiffness ke [N/m] (sigma 5e4)")
+    noise: bool = Field(True, description="sensor noise 0.002 V RMS (16 um, 2.2 N)")
+    quantize: bool = Field(True, description="18-bit A/D and D/A over +-3.8 V")
 
 
 def _check_tf(num: tuple[float, ...], den: tuple[float, ...]) -> None:
@@ -279,6 +378,11 @@ class HydraulicPlantConfig(_ServoPlantConfig):
         "(FLAG_FORCE) [N]")
     noise_std_m: NonNeg = Field(0.0, description="displacement sensor noise [m]")
     quantization_m: NonNeg = Field(0.0, description="ADC step [m]")
+    model: Literal["fopdt", "vrths"] = Field(
+        "fopdt", description="emulated plant: fopdt = lag_s, dead_time_s, gain (or tf_num / "
+        "tf_den) deforming the specimen; vrths = the vRTHS benchmark's actuator coupled to its "
+        "linear specimen (plant.vrths; the force is the plant's, the specimen section unused)")
+    vrths: VrthsPlantConfig = VrthsPlantConfig()
 
 
 class RCColumnConfig(_Frozen):
@@ -605,11 +709,21 @@ class Config(_Frozen):
                                  f"{', '.join(RESERVED_NODE_NAMES)})")
             sk = site_kind_spec(site.kind)
             most, what = sk.limit(self.n_stories, self.n_dof)
-            if sk.where(site) > most:
+            if name in self.model.partitions:  # it acts where its partition says
+                if sk.location != "story":  # a kind whose specimen is part of the model
+                    raise ValueError(f"model.partitions.{name}: site {name!r} is a "
+                                     f"{site.kind}; a partition stands for a specimen "
+                                     f"(an actuator site)")
+            elif sk.where(site) > most:
                 raise ValueError(f"sites.{name}.{sk.location} = {sk.where(site)}: the model "
                                  f"has {what}")
+        unknown = sorted(set(self.model.partitions) - set(self.sites))
+        if unknown:
+            raise ValueError(f"model.partitions: {', '.join(unknown)} not among the sites "
+                             f"({', '.join(self.sites)})")
         for sk in SITE_KIND_SPECS.values():
-            at = [sk.where(self.sites[n]) for n in self.site_names(sk.kind)]
+            at = [sk.where(self.sites[n]) for n in self.site_names(sk.kind)
+                  if n not in self.model.partitions]
             dup = {w for w in at if at.count(w) > 1} if sk.exclusive else set()
             if dup:
                 raise ValueError(f"sites: more than one {sk.kind} site on {sk.location} "
@@ -677,6 +791,15 @@ def apply_overrides(data: dict[str, Any], overrides: list[str], source: str) -> 
     return out
 
 
+def _got(e: Any) -> str:
+    """' (got value)' for a scalar input; nothing for a section (a dict or list: its keys are
+    in the message, printing it dumped the whole model section)."""
+    if "input" not in e or isinstance(e["input"], (dict, list, tuple)):
+        return ""
+    text = repr(e["input"])
+    return f" (got {text if len(text) <= 80 else text[:77] + '...'})"
+
+
 def _format_errors(err: ValidationError, source: str, overrides: list[str] = ()) -> str:
     """One line per error; an error in a value an override set names that ``--set``."""
     sets = {item.split("=", 1)[0].strip(): item for item in overrides}
@@ -691,7 +814,7 @@ def _format_errors(err: ValidationError, source: str, overrides: list[str] = ())
         culprit = next((item for key, item in sets.items()
                         if loc == key or loc.startswith(key + ".") or key.startswith(loc + ".")),
                        None)
-        lines.append(f"  {loc}: {e['msg']}" + (f" (got {e['input']!r})" if "input" in e else "")
+        lines.append(f"  {loc}: {e['msg'].removeprefix('Value error, ')}" + _got(e)
                      + (f" — from --set {culprit}" if culprit else ""))
     return "\n".join(lines)
 
@@ -718,6 +841,28 @@ def validate_config(data: dict[str, Any], source: str = "<config>",
         raise ConfigError(_format_errors(exc, source, overrides)) from None
 
 
+PATH_KEYS = (("model", "matrices_file"), ("ground_motion", "record"),
+             ("ground_motion", "records_dir"))
+
+
+def _expand_paths(data: dict[str, Any], source: str) -> None:
+    """``$VAR`` / ``${VAR}`` in the path keys (e.g. ``${RTHS_VRTHS}/Case_1.mat``): an unset
+    variable is an error that names the key."""
+    import os
+    import re
+
+    for section, key in PATH_KEYS:
+        sec = data.get(section)
+        if not isinstance(sec, dict) or not isinstance(sec.get(key), str):
+            continue
+        value = sec[key]
+        for var in re.findall(r"\$\{?([A-Za-z_][A-Za-z0-9_]*)\}?", value):
+            if not os.environ.get(var):
+                raise ConfigError(f"{source}: {section}.{key} = {value!r} names ${var}, which "
+                                  f"is not set (export it, or --set {section}.{key}=...)")
+        sec[key] = os.path.expandvars(value)
+
+
 def load_config(path: str | Path | None, overrides: list[str] | None = None) -> Config:
     """Load ``path`` (TOML/JSON; None = defaults), apply overrides, validate once."""
     data: dict[str, Any] = {}
@@ -726,6 +871,7 @@ def load_config(path: str | Path | None, overrides: list[str] | None = None) -> 
         p = Path(path)
         data = read_config_data(p)
         source = str(p)
+        _expand_paths(data, source)
         m = data.get("model")
         if isinstance(m, dict) and isinstance(m.get("matrices_file"), str) and m["matrices_file"]:
             f = Path(m["matrices_file"])  # relative to the config file, not the working dir

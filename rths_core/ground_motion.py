@@ -551,9 +551,36 @@ def read_two_column(path: str | os.PathLike[str], units: str = "auto") -> Ground
     return GroundMotion(_stem(path), dt_s, np.asarray(a) * factor, src)
 
 
+def read_mat_record(path: str | os.PathLike[str], units: str = "mps2") -> GroundMotion:
+    """A MATLAB record (e.g. the vRTHS benchmark's ``ElCentro.mat``): one 2 x N (or N x 2)
+    array of time [s] and acceleration (``units``, default m/s^2) at a uniform step."""
+    import scipy.io  # noqa: PLC0415
+
+    path = Path(path)
+    try:
+        data = scipy.io.loadmat(path)
+    except (OSError, ValueError) as exc:
+        raise RecordError(f"{path}: not a readable MATLAB file: {exc}") from None
+    arrays = [(k, np.asarray(v)) for k, v in data.items() if not k.startswith("__")
+              and isinstance(v, np.ndarray) and v.ndim == 2 and 2 in v.shape and v.size > 4]
+    if len(arrays) != 1:
+        raise RecordError(f"{path}: expected one 2 x N array (time, acceleration), found "
+                          f"{[k for k, _ in arrays] or 'none'}")
+    name, arr = arrays[0]
+    arr = np.asarray(arr, dtype=float)
+    t, a = (arr[0], arr[1]) if arr.shape[0] == 2 else (arr[:, 0], arr[:, 1])
+    steps = np.diff(t)
+    dt_s = float(np.median(steps))
+    if not (dt_s > 0 and np.all(np.abs(steps - dt_s) <= 1e-6 * dt_s + 1e-9)):
+        raise RecordError(f"{path}: {name}: the time row is not uniformly spaced")
+    factor = _check_units(units, path)
+    return GroundMotion(_stem(path), dt_s, a * factor, f"{path} ({name}, MATLAB, {units})")
+
+
 def read_record(path: str | os.PathLike[str], **kw: str) -> GroundMotion:
     """Read a record file, choosing the reader from its extension and content.
 
+    * ``.mat`` → :func:`read_mat_record`;
     * ``.AT2`` extension, or "PEER" in line 1, or NPTS/DT in line 4 → :func:`read_peer_at2`;
     * first non-blank line starts with ``;``, or a ``SAMPLING RATE=`` line → :func:`read_jma_text`;
     * otherwise → :func:`read_two_column`.
@@ -561,6 +588,8 @@ def read_record(path: str | os.PathLike[str], **kw: str) -> GroundMotion:
     Keyword arguments (``units``, ``component``) are passed to the chosen reader.
     """
     path = Path(path)
+    if path.suffix.lower() == ".mat":
+        return read_mat_record(path, **kw)
     lines = _read_lines(path)
     head = lines[:20]
     if (
@@ -968,8 +997,53 @@ def baseline_kinematics(
     )
 
 
+def raw_kinematics(gm: GroundMotion, dt_s: float, pad_s: float = 5.0) -> GroundKinematics:
+    """The record as given (``processing = "none"``): linearly resampled to ``dt_s`` after a
+    lead-in of ``pad_s`` at rest, velocity and displacement its trapezoidal integrals; no zero
+    line, no taper, no return to rest. For records that already start and end at rest (the
+    vRTHS benchmark's, padded with zeros): the run sees exactly the benchmark's input."""
+    dt_s = float(dt_s)
+    if not (math.isfinite(dt_s) and dt_s > 0.0):
+        raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
+    pad_s = _check_length(pad_s, "pad_s")
+    g = gm if math.isclose(gm.dt_s, dt_s, rel_tol=1e-12) else gm.resampled(dt_s)
+    n_pad = int(round(pad_s / dt_s))
+    accel = np.concatenate([np.zeros(n_pad), np.asarray(g.accel_mps2, dtype=np.float64)])
+    vel, disp = _integrate(accel, dt_s)
+    return GroundKinematics(dt_s=dt_s, accel_mps2=accel, vel_mps=vel, disp_m=disp,
+                            start_s=-n_pad * dt_s,
+                            source=f"{g.source}; as recorded, lead-in {pad_s:g} s at rest")
+
+
+class GroundCheckError(RecordError):
+    """The processed ground motion is not the record (peak acceleration or velocity)."""
+
+
+def check_processed(gm: GroundMotion, kin: GroundKinematics, tolerance: float = 0.10) -> None:
+    """Stop before a run whose processed input is not the record: the peak |a| and the peak
+    |v| (v the trapezoidal integral of the record, from rest) of ``kin`` must be within
+    ``tolerance`` (relative, 10 %: a deliberate 1 s taper of El Centro moves its peak velocity
+    by 5.8 %; the return in two steps that made a 6.45e6 m/s^2 pulse is far beyond) of the
+    record's; the message says by how much and where to look (``ground_motion.return_s``,
+    ``taper_s``, ``highpass_hz``)."""
+    rec_v = cumulative_trapezoid(np.asarray(gm.accel_mps2, float), dx=gm.dt_s, initial=0.0)
+    pairs = (("peak acceleration", gm.pga_mps2, float(np.max(np.abs(kin.accel_mps2))),
+              "m/s2"),
+             ("peak velocity", float(np.max(np.abs(rec_v))),
+              float(np.max(np.abs(kin.vel_mps))), "m/s"))
+    for what, rec, got, unit in pairs:
+        if rec > 0 and abs(got - rec) > tolerance * rec:
+            raise GroundCheckError(
+                f"{gm.name}: the processed ground motion's {what} is {got:.4g} {unit}, the "
+                f"record's {rec:.4g} {unit} ({100 * (got / rec - 1):+.1f} %, more than "
+                f"{100 * tolerance:g} %): the processing changed the input (a short "
+                f"ground_motion.return_s or taper_s, or the legacy high-pass); the test "
+                f"would not be of this record")
+
+
 PROCESSINGS = ("baseline", "legacy")
-"""Names accepted by :func:`ground_kinematics` (and ``ground_motion.processing``)."""
+"""The corrections :func:`ground_kinematics` offers (the ground at rest before and after the
+record); it also accepts ``"none"``, the samples as given (:func:`raw_kinematics`)."""
 
 
 def ground_kinematics(
@@ -987,11 +1061,14 @@ def ground_kinematics(
 
     ``"baseline"`` → :func:`baseline_kinematics` (``taper_s``, ``pad_s``, ``return_s``);
     ``"legacy"`` → :func:`legacy_kinematics` (``highpass_hz``, ``order``, ``taper_s``,
-    ``pad_s``). ``taper_s = None`` takes each one's default: 0 s for baseline, 1 s for legacy.
+    ``pad_s``); ``"none"`` → :func:`raw_kinematics` (``pad_s``). ``taper_s = None`` takes each
+    one's default: 0 s for baseline, 1 s for legacy.
     """
     if processing == "baseline":
         return baseline_kinematics(gm, dt_s, 0.0 if taper_s is None else taper_s, pad_s, return_s)
+    if processing == "none":
+        return raw_kinematics(gm, dt_s, pad_s=pad_s)
     if processing == "legacy":
         return legacy_kinematics(gm, dt_s, highpass_hz=highpass_hz, order=order,
                                  taper_s=1.0 if taper_s is None else taper_s, pad_s=pad_s)
-    raise ValueError(f"processing must be one of {PROCESSINGS}, got {processing!r}")
+    raise ValueError(f"processing must be one of {(*PROCESSINGS, 'none')}, got {processing!r}")
