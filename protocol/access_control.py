@@ -13,6 +13,9 @@ certificate (Zenoh's ``access_control.subjects[].cert_common_names``; TLS proves
 site ``S``     put ``rths/*/S/feedback`` and ``rths/*/S/status`` only; answer on its own keys
 ``recorder``   no put at all; answer its own ``hello`` and ``rths/*/recorder/receipt``
                (only the master may query it), hold its liveliness token
+``console``    put exactly the operator keys ``rths/*/console/arm``, ``.../start``,
+               ``.../stop`` (``rths console``; always in the policy: a lab without a
+               ``console`` certificate simply has no console)
 =============  ====================================================================
 
 Every node may write only keys under its own name (feedback, status, liveliness token, hello
@@ -33,6 +36,8 @@ from pathlib import Path
 
 MASTER = "master"
 RECORDER = "recorder"
+CONSOLE = "console"
+OPERATOR_KEYS = tuple(f"rths/*/{CONSOLE}/{a}" for a in ("arm", "start", "stop"))
 RUN = "rths/*"  # every run id: the policy does not depend on the run
 # Largest message a node accepts (Zenoh's defragmentation limit, transport/link/rx); ours are
 # < 2 KiB (a Bundle of one step, a Hello with limits); anything bigger is dropped by Zenoh
@@ -72,17 +77,19 @@ def _node_rules(node: str, role: str) -> list[dict]:
         ]
     if role == "site":
         return common + [_rule(f"{node}-put", ["put"], [f"{own}/feedback", f"{own}/status"])]
+    if role == "console":
+        return common + [_rule(f"{node}-put", ["put"], list(OPERATOR_KEYS))]
     return common  # recorder: nothing to put
 
 
 def role_of(node: str) -> str:
-    return "master" if node == MASTER else "recorder" if node == RECORDER else "site"
+    return {MASTER: "master", RECORDER: "recorder", CONSOLE: "console"}.get(node, "site")
 
 
 def acl_config(nodes: Iterable[str]) -> dict:
     """Zenoh ``access_control`` section for a test whose nodes are ``nodes`` (the keys of
-    ``network.endpoints``: master, recorder and any number of sites)."""
-    names = sorted(set(nodes))
+    ``network.endpoints``: master, recorder and any number of sites) and the ``console``."""
+    names = sorted(set(nodes) | {CONSOLE})
     if MASTER not in names:
         raise SecurityError("access control needs a 'master' node")
     rules = [_rule("egress-to-nodes", ALL_MESSAGES, ["**"], flows=("egress",))]

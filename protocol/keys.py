@@ -9,7 +9,10 @@ bundle), and per node
 ``rths/<run>/<node>/hello`` (handshake queryable), ``rths/<run>/<node>/alive`` (liveliness),
 ``rths/<run>/recorder/receipt`` (the master's query after its end/abort: the recorder drains,
 closes and fsyncs its file, then answers with what it wrote) and, for slaves,
-``rths/<run>/<node>/status`` (the supervisor's lifecycle state).
+``rths/<run>/<node>/status`` (the supervisor's lifecycle state);
+``rths/<run>/console/arm|start|stop`` (an operator's action from ``rths console``:
+``protocol.messages.Operator``; the master takes arm and start, the master and every slave's
+supervisor take stop).
 """
 
 from __future__ import annotations
@@ -74,6 +77,17 @@ def all_of_run(run: str) -> str:
 
 def hello_all(run: str) -> str:
     return f"{ROOT}/{_check(run, 'run')}/*/hello"
+
+
+CONSOLE = "console"  # the operator console's node name (and certificate common name)
+OPERATOR_ACTIONS = ("arm", "start", "stop")
+
+
+def operator(run: str, action: str) -> str:
+    """``rths/<run>/console/<action>``: an operator's arm, start or stop (``Operator``)."""
+    if action not in OPERATOR_ACTIONS:
+        raise ValueError(f"operator action {action!r}: one of {', '.join(OPERATOR_ACTIONS)}")
+    return key(run, CONSOLE, action)
 
 
 def split(k: str) -> tuple[str, str, str]:

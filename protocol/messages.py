@@ -153,8 +153,22 @@ class Status(_Msg):
                       "dropped, never executed, the previous command held for that dt")
 
 
+class Operator(_Msg):
+    """Console -> master and every slave's supervisor, on ``rths/<run>/console/<command>``: an
+    operator's deliberate action. ``who``/``where`` name the person and the place so the
+    run's end reason and recording say who stopped it."""
+
+    TYPE_ID: ClassVar[int] = 9
+    seq: int = Field(description="the console's action counter (repeats of one STOP share it)")
+    t_ns: int = Field(description="console time when sent [ns]")
+    command: str = Field(description="arm | start | stop")
+    who: str = Field(description="the operator (name given to the console)")
+    where: str = Field(description="the console's host and the browser's address")
+    reason: str = Field("", description="free text from the operator")
+
+
 MESSAGE_TYPES: tuple[type[_Msg], ...] = (Target, Feedback, State, Control, Hello, Bundle,
-                                         Targets, Status)
+                                         Targets, Status, Operator)
 BY_ID: dict[int, type[_Msg]] = {m.TYPE_ID: m for m in MESSAGE_TYPES}
 BY_NAME: dict[str, type[_Msg]] = {m.__name__: m for m in MESSAGE_TYPES}
 

@@ -23,7 +23,8 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-DEFAULT_NODES = ("master", "actuator", "table", "recorder")
+# console: the operator console (`rths console`), allowed exactly arm / start / stop
+DEFAULT_NODES = ("master", "actuator", "table", "recorder", "console")
 CA_DAYS = 3650
 NODE_DAYS = 825
 _BAD_NAME = set("/\\*$#?@ \t.")

@@ -21,7 +21,7 @@ from rths.cli import main
 from rths.nodes import insecure_listen
 from rths_core.config import ConfigError, load_config
 
-NODES = ("master", "actuator", "table", "recorder")
+NODES = ("master", "actuator", "table", "recorder", "console")
 
 
 @pytest.fixture(scope="module")
@@ -88,8 +88,8 @@ def test_acl_is_generated_from_the_node_names():
     acl = acl_config(["master", "actuator", "table", "table2", "recorder"])
     assert acl["enabled"] and acl["default_permission"] == "deny"
     cns = {s["id"]: s["cert_common_names"] for s in acl["subjects"]}
-    assert sorted(v[0] for v in cns.values()) == sorted(
-        ["master", "actuator", "table", "table2", "recorder"])
+    assert sorted(v[0] for v in cns.values()) == sorted(  # the console is always a subject
+        ["master", "actuator", "table", "table2", "recorder", "console"])
     rules = {r["id"]: r for r in acl["rules"]}
 
     def puts(node):
@@ -101,11 +101,13 @@ def test_acl_is_generated_from_the_node_names():
     assert puts("actuator") == ["rths/*/actuator/feedback", "rths/*/actuator/status"]
     assert puts("table2") == ["rths/*/table2/feedback", "rths/*/table2/status"]
     assert puts("recorder") == []
+    assert puts("console") == ["rths/*/console/arm", "rths/*/console/start",
+                               "rths/*/console/stop"]
     # egress only towards the known nodes
     egress = [r for r in acl["rules"] if "egress" in r["flows"]]
     assert len(egress) == 1
     pol = next(p for p in acl["policies"] if p["rules"] == [egress[0]["id"]])
-    assert len(pol["subjects"]) == 5
+    assert len(pol["subjects"]) == 6
     with pytest.raises(SecurityError):
         acl_config(["actuator", "table"])
 
@@ -252,3 +254,19 @@ def test_daemon_refuses_to_start_without_tls_even_on_loopback(capsys, lab):
     with pytest.raises(CertError):
         from rths.certs import make_node_cert
         make_node_cert(lab, "")
+
+
+def test_acl_the_console_may_put_exactly_arm_start_stop_and_nobody_else_may():
+    nodes = ["master", "actuator", "table", "recorder"]
+    acl = acl_config(nodes)
+    ops = [f"rths/r1/console/{a}" for a in ("arm", "start", "stop")]
+    for k in ops:
+        assert _allowed(acl, "console", "put", k)
+        for other in (*nodes, "rogue"):
+            assert not _allowed(acl, other, "put", k), (other, k)
+    for k in ("rths/r1/actuator/target", "rths/r1/slaves/target", "rths/r1/master/state",
+              "rths/r1/table/status", "rths/r1/console/abort", "rths/r1/console/end"):
+        assert not _allowed(acl, "console", "put", k), k
+    assert not _allowed(acl, "console", "query", "rths/r1/recorder/receipt")
+    assert _allowed(acl, "console", "query", "rths/r1/table/hello")  # the pre-test view
+    assert _allowed(acl, "console", "declare_subscriber", "rths/r1/master/log")
