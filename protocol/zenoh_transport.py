@@ -228,6 +228,17 @@ class ZenohTransport:
         self._channels.append(ch)
         return ch
 
+    def subscribe_latest(self, key_expr: str, capacity: int = 4096) -> _ZChannel:
+        """A subscriber whose queue drops its oldest sample when full (Zenoh ring channel)
+        instead of blocking the session's receive path: an observer (``rths console``, the
+        Foxglove bridge) that falls behind loses samples; it never slows a BLOCK publisher
+        (the master's) by back-pressure."""
+        sub = self.session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(capacity))
+        self._entities.append(sub)
+        ch = _ZChannel(self.session, sub, key_expr)
+        self._channels.append(ch)
+        return ch
+
     def scope(self) -> ZenohTransport:
         """A transport on the same session whose ``close()`` undeclares only what was declared
         through it (a daemon's per-run entities); the session stays open."""

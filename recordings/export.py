@@ -50,7 +50,7 @@ from recordings.mcap_io import (
 )
 
 __all__ = ["FORMATS", "JSON_ENCODING", "ExportError", "default_decode", "export",
-           "export_json", "format_for"]
+           "export_json", "foxglove_schema", "format_for"]
 
 JSON_ENCODING = "json"
 
@@ -319,7 +319,8 @@ def _write_mat(rec, path: Path) -> int:
     return len(_grid(rec))
 
 
-def _foxglove_schema(msg_type: str) -> dict[str, Any]:
+def foxglove_schema(msg_type: str) -> dict[str, Any]:
+    """The JSON schema of a Foxglove channel of ``msg_type`` (export and live bridge)."""
     from protocol.messages import BY_NAME, json_schema
 
     schema = json_schema(BY_NAME[msg_type])
@@ -351,7 +352,7 @@ def _write_foxglove(rec, path: Path) -> int:
     with McapLogWriter(path, chunk_size=1024 * 1024, message_encoding=JSON_ENCODING,
                        profile="") as w:
         for t in sorted({it[2].msg_type for it in items}):
-            w.add_schema(t, _foxglove_schema(t))
+            w.add_schema(t, foxglove_schema(t))
         for name, data in rec.metadata.items():
             w.add_metadata(name, data)
         w.add_metadata(EXPORT_METADATA, {"format": "foxglove", "source": str(rec.path),

@@ -495,6 +495,8 @@ def build_parser() -> argparse.ArgumentParser:
     from rths.controller_emulator import add_controller_emulator_parser
     add_controller_emulator_parser(sub)
     add_certs_parser(sub)
+    from rths.console.cli import add_console_parser
+    add_console_parser(sub)
 
     p = sub.add_parser("info", help="describe a recording: status, steps, durations, record, "
                                     "sites, channels, versions")

@@ -1,0 +1,102 @@
+"""``rths foxglove-bridge``: a run's streams on a Foxglove WebSocket server (``foxglove-sdk``).
+
+Channels and schemas are those of the Foxglove export (``rths export IN OUT.mcap``,
+``recordings.export``): one channel per stream on its key ``rths/<run>/<stream>`` (the master's
+Bundle unpacked onto the keys of its items, as the recorder stores them), JSON messages with a
+``t_s`` field (simulated time seq·Δt) and the message's JSON schema (the protocol's pydantic
+model, ``protocol.messages.json_schema``, plus ``t_s``), schema name = the message type. A lab's
+Foxglove layout therefore works on live data, on ``rths play`` and on exported files alike
+(``rths/console/foxglove_layout_paper.json`` for the paper's test). Log time on the bridge is
+the receive time (wall clock, ns); in the export it is the simulated time.
+
+It subscribes like the console (``rths.console.attach``): the master's ``master/**`` and the
+statuses, ring channels, never a live slave's hot streams; every message is forwarded (no
+decimation: Foxglove draws 500 Hz fine, and the bridge is a process of its own).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from typing import Any
+
+from protocol import keys
+from protocol.codec import DecodeError, decode, to_dict, type_name
+from protocol.messages import Bundle
+from recordings.export import _jsonable, foxglove_schema
+from rths.console.attach import drain
+
+
+class FoxgloveBridge:
+    """Forwards run ``run_id``'s messages from ``transport`` to a Foxglove WebSocket server."""
+
+    def __init__(self, transport: Any, run_id: str, dt_s: float, *, host: str = "127.0.0.1",
+                 port: int = 0, hot_streams: bool = False) -> None:
+        import foxglove
+
+        self._fg = foxglove
+        self.run_id = run_id
+        self.dt_s = dt_s
+        self.ctx = foxglove.Context()
+        self.server = foxglove.start_server(name=f"rths {run_id}", host=host, port=port,
+                                            context=self.ctx)
+        self.port = self.server.port
+        self.channels: dict[tuple[str, str], Any] = {}
+        self.forwarded = 0
+        self.skipped = 0
+        exprs = [f"rths/{run_id}/master/**", keys.status_all(run_id)]
+        if hot_streams:  # a playback: everything, no loop to disturb
+            exprs = [keys.all_of_run(run_id)]
+        self._chans = [transport.subscribe_latest(e, 8192) for e in exprs]
+        self._stop = threading.Event()
+        self._threads = [threading.Thread(target=self._rx, args=(c,), daemon=True,
+                                          name=f"foxglove-rx {c.key_expr}") for c in self._chans]
+        self._lock = threading.Lock()
+
+    def start(self) -> FoxgloveBridge:
+        for th in self._threads:
+            th.start()
+        return self
+
+    def _channel(self, topic: str, msg_type: str) -> Any:
+        ch = self.channels.get((topic, msg_type))
+        if ch is None:
+            schema = self._fg.Schema(name=msg_type, encoding="jsonschema",
+                                     data=json.dumps(foxglove_schema(msg_type)).encode())
+            ch = self._fg.Channel(topic, schema=schema, message_encoding="json",
+                                  context=self.ctx)
+            self.channels[(topic, msg_type)] = ch
+        return ch
+
+    def forward(self, stream: str, payload: bytes, t_ns: int) -> None:
+        """One message on ``rths/<run>/<stream>`` (a Bundle: each of its items)."""
+        try:
+            m = decode(payload)
+        except DecodeError:
+            self.skipped += 1
+            return
+        if m[0] == Bundle.TYPE_ID:
+            for key, _t, data in m[4]:
+                self.forward(key, data, t_ns)
+            return
+        d = to_dict(m)
+        if "seq" not in d:  # Hello: nothing to plot (as in the export)
+            self.skipped += 1
+            return
+        obj = {"t_s": d["seq"] * self.dt_s, **_jsonable(d)}
+        with self._lock:
+            ch = self._channel(f"rths/{self.run_id}/{stream}", type_name(m[0]))
+            ch.log(json.dumps(obj, allow_nan=False, separators=(",", ":")).encode(),
+                   log_time=t_ns)
+            self.forwarded += 1
+
+    def _rx(self, chan: Any) -> None:
+        drain(chan, len(f"rths/{self.run_id}/"), self.forward, self._stop)
+
+    def close(self) -> None:
+        self._stop.set()
+        for c in self._chans:
+            c.close()
+        for th in self._threads:
+            th.join(timeout=2.0)
+        self.server.stop()
