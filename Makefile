@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # ground-motion records for the tests (JMA Kobe, JR Takatori): the workplace's shared folder
 RECORDS ?= $(abspath $(firstword $(wildcard ../shared/ground_motions /work/shared/ground_motions)))
 
-.PHONY: venv sysdeps demo demo-realtime test bench faults lint clean
+.PHONY: venv sysdeps demo demo-realtime test bench faults lint clean console-js
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -36,10 +36,27 @@ demo-realtime: venv
 	ln -sfn $$(basename $$d) runs/demo-realtime/latest && \
 	$(BIN)/rths info $$d/recording.mcap && exit $$rc
 
-# system packages the tests need: iproute2 for the network-namespace tests
+# system packages the tests need: iproute2 for the network-namespace tests, Debian's chromium
+# and its driver for the console's browser tests (Playwright drives /usr/bin/chromium; a
+# browser download by `playwright install` is never used); apt-get update once, if missing
+SYSPKGS = $(if $(shell command -v ip),,iproute2) $(if $(wildcard /usr/bin/chromium),,chromium) \
+	$(if $(wildcard /usr/bin/chromedriver),,chromium-driver)
 sysdeps:
-	@command -v ip >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && apt-get update -qq && \
-		apt-get install -y -qq iproute2 >/dev/null; } || echo "iproute2 missing: netns tests skip"
+	@[ -z "$(strip $(SYSPKGS))" ] || { [ "$$(id -u)" = 0 ] && apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(SYSPKGS) >/dev/null; } || \
+		echo "missing $(SYSPKGS): netns / console browser tests skip"
+
+# the console's plotting library from the npm registry (uPlot, MIT), shipped in the package
+# with its licence: `make console-js` refreshes it (UPLOT_VERSION=x.y.z for another version)
+UPLOT_VERSION ?= 1.6.32
+VENDOR := rths/console/static/vendor
+console-js:
+	@t=$$(mktemp -d) && cd $$t && npm pack --silent uplot@$(UPLOT_VERSION) >/dev/null && \
+		tar xzf uplot-$(UPLOT_VERSION).tgz && cd $(CURDIR) && \
+		cp $$t/package/dist/uPlot.iife.min.js $$t/package/dist/uPlot.min.css $(VENDOR)/ && \
+		cp $$t/package/LICENSE $(VENDOR)/uPlot.LICENSE && \
+		echo "uPlot $(UPLOT_VERSION) (npm: uplot), MIT; refreshed by \`make console-js\`" \
+			> $(VENDOR)/README && rm -rf $$t && echo "uPlot $(UPLOT_VERSION) -> $(VENDOR)"
 
 test: venv sysdeps
 	RTHS_RECORDS=$(RECORDS) $(BIN)/pytest -q

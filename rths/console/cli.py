@@ -33,7 +33,9 @@ def _open(args: argparse.Namespace):
     if args.records:
         sets.append(f"ground_motion.records_dir={json.dumps(args.records)}")
     src = load_source(Path(args.source), args.run_id, sets)
-    t = open_session(src.cfg, args.connect, insecure=args.insecure)
+    # a recording's tls_dir was the run's (`rths play` publishes over plain TCP anyway)
+    t = open_session(src.cfg, args.connect,
+                     insecure=args.insecure or src.recording is not None)
     run_id = src.run_id
     if not run_id:
         print("rths console: waiting for a master to answer ...", file=sys.stderr)

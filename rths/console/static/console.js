@@ -10,6 +10,12 @@
     figuresShown: false };
   window.rthsConsole = state; // read by the tests (rows received, values)
 
+  // tick labels with enough digits for small ranges (uPlot's default rounds 0.0004 to 0)
+  function ticks(u, vals) {
+    const span = Math.max(...vals.map(Math.abs)) || 1;
+    const d = Math.max(0, Math.min(6, 2 - Math.floor(Math.log10(span))));
+    return vals.map((v) => v.toFixed(d));
+  }
   function fmt(v, d) { return v === null || v === undefined || Number.isNaN(v) ? "—" : v.toFixed(d); }
   function esc(s) { return String(s).replace(/[&<>"']/g, (c) => ({ "&": "&amp;", "<": "&lt;",
     ">": "&gt;", '"': "&quot;", "'": "&#39;" }[c])); }
@@ -39,7 +45,7 @@
     const width = Math.max(520, el.clientWidth || 560);
     const opts = { width, height: 210, cursor: { drag: { x: false, y: false } },
       scales: { x: { time: false } }, legend: { live: true },
-      axes: [{ label: "t [s]" }, { label: unit, size: 60 }],
+      axes: [{ label: "t [s]" }, { label: unit, size: 64, values: ticks }],
       series: [{ label: "t [s]", value: (u, v) => fmt(v, 2) }].concat(series.map((s, i) => ({
         label: s.label, stroke: s.color || COLORS[i % COLORS.length], width: s.width || 1.5,
         dash: s.dash, points: { show: false },
@@ -142,7 +148,7 @@
     if (!g.t_s || !g.t_s.length) return;
     const el = $("chart-ground");
     new uPlot({ width: Math.max(600, el.clientWidth || 900), height: 170, scales: { x: { time: false } },
-      axes: [{ label: "t [s]" }, { label: "m/s²" }], legend: { show: false },
+      axes: [{ label: "t [s]" }, { label: "m/s²", size: 64, values: ticks }], legend: { show: false },
       series: [{}, { label: "z''", stroke: "#444", width: 1, points: { show: false } }] },
     [g.t_s, g.accel_mps2], el);
     state.ground = true;
@@ -166,6 +172,9 @@
         `<td>${esc(v.host)}</td><td>${v.pid || ""}</td><td class="muted">${vers}</td>` +
         `<td class="mono">${hash}</td><td>${link}</td></tr>`;
     });
+    if (snap.preflight.source === "playback")
+      rows.push('<tr><td colspan="8" class="muted">a played-back recording: the nodes\' liveliness ' +
+        "and hellos are not recorded (the test's own summary is shown at its end)</td></tr>");
     $("nodes").querySelector("tbody").innerHTML = rows.join("");
   }
   function renderPreflight(snap) {
