@@ -106,6 +106,10 @@ def cmd_bridge(args: argparse.Namespace) -> int:
     if opened is None:
         return 1
     src, t, run_id = opened
+    if args.layout:
+        from rths.console.foxglove_layout import write_layout
+        kinds = {n: s.kind for n, s in src.cfg.sites.items()}
+        print(f"layout: {write_layout(args.layout, run_id, kinds, src.cfg.n_dof)}")
     host, _, port = args.bind.rpartition(":")
     b = FoxgloveBridge(t, run_id, src.cfg.run.dt_s, host=host or "127.0.0.1", port=int(port),
                        hot_streams=src.recording is not None).start()
@@ -133,4 +137,6 @@ def add_console_parser(sub) -> None:
                                                "(live or played back)")
     _source_args(p)
     p.add_argument("--bind", default="127.0.0.1:8765", metavar="HOST:PORT")
+    p.add_argument("--layout", metavar="F.json", help="also write a Foxglove layout of this run "
+                                                       "(its run id and sites) to F.json")
     p.set_defaults(fn=cmd_bridge)

@@ -7,7 +7,9 @@ Bundle unpacked onto the keys of its items, as the recorder stores them), JSON m
 model, ``protocol.messages.json_schema``, plus ``t_s``), schema name = the message type. A lab's
 Foxglove layout therefore works on live data, on ``rths play`` and on exported files alike
 (``rths/console/foxglove_layout_paper.json`` for the paper's test). Log time on the bridge is
-the receive time (wall clock, ns); in the export it is the simulated time.
+the receive time (wall clock, ns); in the export it is the simulated time. A Foxglove topic
+has one schema, so the lifecycle ``Control`` messages that share a key with a step stream
+(``master/state``, ``<site>/target``) go to ``<key>/control``.
 
 It subscribes like the console (``rths.console.attach``): the master's ``master/**`` and the
 statuses, ring channels, never a live slave's hot streams; every message is forwarded (no
@@ -22,7 +24,7 @@ from typing import Any
 
 from protocol import keys
 from protocol.codec import DecodeError, decode, to_dict, type_name
-from protocol.messages import Bundle
+from protocol.messages import Bundle, Control
 from recordings.export import _jsonable, foxglove_schema
 from rths.console.attach import drain
 
@@ -84,8 +86,11 @@ class FoxgloveBridge:
             self.skipped += 1
             return
         obj = {"t_s": d["seq"] * self.dt_s, **_jsonable(d)}
+        topic = f"rths/{self.run_id}/{stream}"
+        if m[0] == Control.TYPE_ID:  # a Foxglove topic has one schema: the step type's
+            topic += "/control"
         with self._lock:
-            ch = self._channel(f"rths/{self.run_id}/{stream}", type_name(m[0]))
+            ch = self._channel(topic, type_name(m[0]))
             ch.log(json.dumps(obj, allow_nan=False, separators=(",", ":")).encode(),
                    log_time=t_ns)
             self.forwarded += 1
