@@ -48,7 +48,8 @@ def _run(rate: float, duration_s: float, out_dir: Path, attach: bool, tag: str) 
                      list(map(float, ag)))
         with ZenohTransport([], eps) as tc, ZenohTransport([], eps) as tb:
             c = Console(src, tc, run_id, figures=False).start()
-            b = FoxgloveBridge(tb, run_id, cfg.run.dt_s, port=0).start()
+            b = FoxgloveBridge(tb, run_id, cfg.run.dt_s, port=0,
+                               sites=tuple(cfg.site_names())).start()
             stop.wait()
             attached["rows"] = len(c.model.rows)
             attached["steps_seen"] = c.model.steps_seen

@@ -291,7 +291,8 @@ def test_foxglove_bridge_state_and_feedback_decode_with_the_advertised_schemas(r
     play = _play(rec, ep, "--loop")
     try:
         with ZenohTransport([], [ep]) as t:
-            b = FoxgloveBridge(t, src.run_id, src.cfg.run.dt_s, port=0, hot_streams=True).start()
+            b = FoxgloveBridge(t, src.run_id, src.cfg.run.dt_s, port=0, hot_streams=True,
+                               sites=tuple(src.cfg.site_names())).start()
             try:
                 chans, msgs = _foxglove_client(b.port, ("master/state", "actuator/feedback"),
                                                60)

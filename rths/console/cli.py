@@ -112,7 +112,8 @@ def cmd_bridge(args: argparse.Namespace) -> int:
         print(f"layout: {write_layout(args.layout, run_id, kinds, src.cfg.n_dof)}")
     host, _, port = args.bind.rpartition(":")
     b = FoxgloveBridge(t, run_id, src.cfg.run.dt_s, host=host or "127.0.0.1", port=int(port),
-                       hot_streams=src.recording is not None).start()
+                       hot_streams=src.recording is not None,
+                       sites=tuple(src.cfg.site_names())).start()
     print(f"rths foxglove-bridge: run {run_id} at ws://{host}:{b.port}", flush=True)
     return _serve(b, t)
 

@@ -33,7 +33,10 @@ class FoxgloveBridge:
     """Forwards run ``run_id``'s messages from ``transport`` to a Foxglove WebSocket server."""
 
     def __init__(self, transport: Any, run_id: str, dt_s: float, *, host: str = "127.0.0.1",
-                 port: int = 0, hot_streams: bool = False) -> None:
+                 port: int = 0, hot_streams: bool = False, sites: tuple[str, ...] = ()) -> None:
+        """``sites``: their channels (and the master's) are made at once, so a client that
+        connects before the test sees them all advertised (a channel made while a client
+        connects was seen, once in a few runs, refused to its subscribe)."""
         import foxglove
 
         self._fg = foxglove
@@ -54,6 +57,11 @@ class FoxgloveBridge:
         self._threads = [threading.Thread(target=self._rx, args=(c,), daemon=True,
                                           name=f"foxglove-rx {c.key_expr}") for c in self._chans]
         self._lock = threading.Lock()
+        for stream, msg_type in [("master/state", "State"), ("master/state/control", "Control"),
+                                 *((f"{n}/{k}", t) for n in sites for k, t in (
+                                     ("target", "Target"), ("target/control", "Control"),
+                                     ("feedback", "Feedback"), ("status", "Status")))]:
+            self._channel(f"rths/{run_id}/{stream}", msg_type)
 
     def start(self) -> FoxgloveBridge:
         for th in self._threads:
