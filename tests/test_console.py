@@ -321,3 +321,38 @@ def test_foxglove_bridge_state_and_feedback_decode_with_the_advertised_schemas(r
     live = json.loads(next(c["schema"] for c, _ in msgs if c["schemaName"] == "Feedback"))
     assert exported == live
     assert not math.isnan(msgs[0][1]["t_s"])
+
+
+def test_operator_watch_takes_arm_start_and_the_first_stop_from_the_console_keys():
+    """A node's OperatorWatch (real Zenoh): arm and start are taken in order, STOP calls
+    on_stop once with who/where, a payload on the wrong key is refused."""
+    from rths.operator import OperatorWatch
+    (port,) = free_ports(1)
+    ep = f"tcp/127.0.0.1:{port}"
+    stops = []
+    with ZenohTransport([ep], []) as node, ZenohTransport([], [ep]) as ct:
+        w = OperatorWatch(node, "r1", ("arm", "start", "stop"), on_stop=stops.append)
+        from rths.console.app import Source, layout_for
+        from rths_core.config import load_config
+        cfg = load_config(None)
+        model = ConsoleModel(layout_for(Source(cfg, "r1", None, [0.0], [0.0]), "r1"))
+        a = Attachment(ct, model, "r1")
+        try:
+            _wait(lambda: a._pub("arm").pub.matching_status.matching, 10, "the watch")
+            assert w.wait_for("arm", timeout_s=0.2) is None  # nothing yet
+            a.operator("arm", "ann", "bench 3")
+            got = w.wait_for("arm", timeout_s=10)
+            assert got["who"] == "ann" and got["where"] == "bench 3"
+            wrong = Operator(seq=9, t_ns=0, command="stop", who="x", where="y")
+            a._pub("start").put(encode_model(wrong))  # a stop on the start key: refused
+            a.operator("start", "ann", "bench 3")
+            assert w.wait_for("start", timeout_s=10)["command"] == "start"
+            assert w.rejected == 1 and stops == []
+            a.operator("stop", "ann", "bench 3", "oil leak")
+            a.operator("stop", "bob", "office")
+            _wait(lambda: len(w.log) == 4, 10, "both stops")
+            assert stops == ["operator stop by ann at bench 3: oil leak"]
+            assert w.wait_for("arm", timeout_s=1) is None  # after a STOP nothing is armed
+        finally:
+            a.close()
+            w.close()

@@ -147,7 +147,9 @@
   function drawGround(g) {
     if (!g.t_s || !g.t_s.length) return;
     const el = $("chart-ground");
-    new uPlot({ width: Math.max(600, el.clientWidth || 900), height: 170, scales: { x: { time: false } },
+    const m = 1.1 * Math.max(1e-6, ...g.accel_mps2.map(Math.abs));
+    new uPlot({ width: Math.max(600, el.clientWidth || 900), height: 190,
+      scales: { x: { time: false }, y: { range: () => [-m, m] } },
       axes: [{ label: "t [s]" }, { label: "m/s²", size: 64, values: ticks }], legend: { show: false },
       series: [{}, { label: "z''", stroke: "#444", width: 1, points: { show: false } }] },
     [g.t_s, g.accel_mps2], el);
