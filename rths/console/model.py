@@ -316,6 +316,9 @@ class ConsoleModel:
             self._event("status", node, f"{node}: {d['state']}"
                         + (f" ({d['reason']})" if d["reason"] else ""))
         v.state, v.reason = d["state"], d["reason"]
+        if d["state"] == "armed" and self.phase == "waiting":  # a live console sees no arm
+            self.phase = "armed"                               # Control (a slave's key)
+            self._event("lifecycle", "arm", f"armed ({node} says so)")
         v.insecure = d["insecure"]
         v.status = {k: d[k] for k in ("seq", "executed", "dropped", "refused", "late",
                                        "dropped_nonce", "flags")}
