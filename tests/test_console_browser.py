@@ -41,14 +41,16 @@ def rec(tmp_path_factory):
 
 
 def start_console(source: Path, *args: str) -> tuple[subprocess.Popen, str]:
-    """``rths console SOURCE ARGS`` as a process; returns it and the page's URL."""
+    """``rths console SOURCE ARGS`` as a process (its stderr in ``console.log`` beside
+    SOURCE); returns it and the page's URL."""
     (http_port,) = free_ports(1)
+    log = open(Path(source).parent / "console.log", "w")
     p = subprocess.Popen([sys.executable, "-m", "rths.cli", "console", str(source), *args,
                           "--bind", f"127.0.0.1:{http_port}"], env=env(),
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=log, text=True)
     line = p.stdout.readline()
     m = re.search(r"at (http://\S+)", line)
-    assert m, (line, p.stderr.read() if p.poll() is not None else "")
+    assert m, (line, (Path(source).parent / "console.log").read_text())
     return p, m.group(1)
 
 

@@ -16,8 +16,9 @@ What it subscribes to, and why it adds no work to the loop:
 
 Every subscription is a ring channel (``ZenohTransport.subscribe_latest``): a console that
 falls behind drops its oldest samples; it never back-pressures the master's BLOCK publisher.
-Hellos are polled (``rths/*/*/hello``: the health-probe form, which binds no daemon to a run)
-only while no test is running: a queryable runs Python in the answering node.
+Hellos are polled only while no test is running (a queryable runs Python in the answering
+node): the health-probe form ``rths/*/*/hello``, which binds no daemon to a run, and the run's
+own ``rths/<run>/*/hello`` once its master is alive.
 
 STOP is put on ``rths/<run>/console/stop`` with the console's own session, which is connected
 to every node (peer to peer): it reaches the master and each slave's supervisor directly, and
@@ -99,9 +100,13 @@ class Attachment:
             self.model.liveliness(node, alive)
 
     def poll_hellos_once(self, timeout_s: float = 1.0) -> int:
-        """Ask every node for its hello (health-probe form); returns the answers taken."""
+        """Ask every node for its hello; returns the answers taken. While the run's master is
+        alive (the daemons are bound to its run) the run's own hellos (the recorder's names
+        its file), else the health-probe form, which binds no daemon to a run."""
         n = 0
-        for key, payload in self.t.query(f"{keys.ROOT}/*/*/hello", timeout_s=timeout_s):
+        master = self.model.nodes.get("master")
+        run = self.run_id if master is not None and master.alive else "*"
+        for key, payload in self.t.query(f"{keys.ROOT}/{run}/*/hello", timeout_s=timeout_s):
             try:
                 run, node, _ = keys.split(key)
             except ValueError:
