@@ -127,6 +127,7 @@ class NodeView:
     pid: int = 0
     config_hash: str = ""
     insecure: bool | None = None
+    protocol_version: int = 0
     info: dict = field(default_factory=dict)
     status: dict = field(default_factory=dict)  # the last Status (slaves)
 
@@ -135,7 +136,8 @@ class NodeView:
                 "reason": self.reason, "host": self.host, "pid": self.pid,
                 "config_hash": self.config_hash,
                 "hash_match": (self.config_hash == config_hash) if self.config_hash else None,
-                "insecure": self.insecure, "info": self.info, "status": self.status}
+                "insecure": self.insecure, "protocol_version": self.protocol_version,
+                "info": self.info, "status": self.status}
 
 
 class ConsoleModel:
@@ -329,6 +331,7 @@ class ConsoleModel:
             return
         v.host, v.pid, v.config_hash, v.insecure = d["host"], d["pid"], d["config_hash"], \
             d["insecure"]
+        v.protocol_version = d["protocol_version"]
         try:
             info = json.loads(d["info"])
         except ValueError:

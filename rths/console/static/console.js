@@ -164,9 +164,14 @@
       const hash = v.hash_match === null ? '<span class="muted">—</span>' :
         v.hash_match ? `<span class="ok">✓ match</span>` :
           `<span class="bad">✗ ${esc(v.config_hash)}</span>`;
-      const vers = v.info && v.info.versions ? Object.entries(v.info.versions).slice(0, 3)
-        .map(([k, x]) => `${esc(k)} ${esc(x)}`).join(", ") : (v.info && v.info.rths ? esc(v.info.rths) : "");
-      const st = v.state ? esc(v.state) + (v.reason ? ` <span class="muted">(${esc(v.reason)})</span>` : "") :
+      const vers = (v.protocol_version ? `protocol ${v.protocol_version}` : "") +
+        (v.info && v.info.versions ? ", " + Object.entries(v.info.versions).slice(0, 3)
+          .map(([k, x]) => `${esc(k)} ${esc(x)}`).join(", ") : "");
+      // the master and the recorder publish no Status: the run's phase, the recorder's file
+      let state = v.state, reason = v.reason;
+      if (!state && v.name === "master" && v.alive) state = snap.phase;
+      if (!state && v.name === "recorder" && v.alive) { state = "ready"; reason = (snap.recording || {}).path ? "file known" : ""; }
+      const st = state ? esc(state) + (reason ? ` <span class="muted">(${esc(reason)})</span>` : "") :
         '<span class="muted">—</span>';
       const link = v.insecure === null ? "" : v.insecure ? '<span class="warn">insecure</span>' : '<span class="ok">TLS</span>';
       return `<tr data-node="${esc(v.name)}" data-ready="${v.alive && v.hash_match !== false ? 1 : 0}">` +
