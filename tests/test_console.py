@@ -356,3 +356,43 @@ def test_operator_watch_takes_arm_start_and_the_first_stop_from_the_console_keys
         finally:
             a.close()
             w.close()
+
+
+def test_with_tls_only_the_console_certificate_may_stop_and_a_node_cannot_forge_it(tmp_path):
+    """Mutual TLS and the generated access control, real Zenoh: the actuator's supervisor
+    session takes the console certificate's STOP; the table's certificate (a node of the lab,
+    not the console) putting the same key is denied on ingress, while its own status gets
+    through (the canary)."""
+    from protocol.zenoh_transport import secure_config
+    from rths.certs import init_lab
+    from rths.operator import OperatorWatch
+    lab = tmp_path / "certs"
+    init_lab(lab)  # makes the console's certificate too
+    nodes = ["master", "actuator", "table", "recorder"]
+    (port,) = free_ports(1)
+    ep = f"tcp/127.0.0.1:{port}"
+
+    def session(cn, listen, connect):
+        conf = secure_config(cn, nodes, listen, connect, str(lab))
+        return ZenohTransport(listen, connect, conf, secure=True)
+
+    stops = []
+    with session("actuator", [ep], []) as act:
+        w = OperatorWatch(act, "r1", ("stop",), on_stop=stops.append)
+        canary = act.subscribe("rths/r1/table/status")
+        with session("table", [], [ep]) as table, session("console", [], [ep]) as console:
+            forged = Operator(seq=1, t_ns=0, command="stop", who="table", where="lab B")
+            t_pub = table.publisher(keys.operator("r1", "stop"), block=True)
+            s_pub = table.publisher("rths/r1/table/status", block=True)
+            c_pub = console.publisher(keys.operator("r1", "stop"), block=True)
+            _wait(s_pub.matching, 20, "the TLS link")
+            t_pub.put(encode_model(forged))
+            s_pub.put(b"canary")
+            assert canary.recv().payload == b"canary"
+            time.sleep(0.3)  # the forged stop would have come before the canary; and later
+            assert stops == [] and w.log == []
+            real = Operator(seq=1, t_ns=0, command="stop", who="ann", where="office")
+            c_pub.put(encode_model(real))
+            _wait(lambda: stops, 10, "the console's stop")
+            assert stops == ["operator stop by ann at office"]
+        w.close()
