@@ -378,6 +378,11 @@ def evaluate(r: dict) -> list[dict]:
     checks.append({"target": "afap >= 0.6x bare round trips/s", "value": a["steps_per_s"],
                    "bare": ba["round_trips_per_s"],
                    "ratio": _ratio(a["steps_per_s"], ba["round_trips_per_s"]), "limit": 0.6})
+    if "console" in r:  # the console adds no more than 10 % to p99 (bench/console_bench.py)
+        cw = r["console"]
+        checks.append({"target": "500Hz p99 with console + bridge <= 1.1x without",
+                       "value": cw["with"]["rtt_p99_ms"], "bare": cw["without"]["rtt_p99_ms"],
+                       "ratio": cw["p99_ratio"] or float("inf"), "limit": 1.1})
     c = max(r["codec"]["target_us"], r["codec"]["feedback_us"])
     checks.append({"target": "codec < 10 us/message", "value": c, "bare": "", "ratio": c,
                    "limit": 10.0})
@@ -544,6 +549,11 @@ def main(argv: list[str] | None = None) -> int:
     print("[bench] security: bare ping-pong over TLS + access control vs TCP", file=sys.stderr,
           flush=True)
     r["tls"] = tls_vs_tcp(500.0, 4.0 if args.quick else 16.0)
+    print("[bench] console: 500 Hz runs without / with rths console + foxglove-bridge",
+          file=sys.stderr, flush=True)
+    from bench.console_bench import console_cost
+    r["console"] = console_cost(4.0 if args.quick else 10.0, 1 if args.quick else 2,
+                                puts=1000 if args.quick else 5000)
     r["startup"] = startup_cost(out_dir, 2 if args.quick else 3)
     r["codec"] = codec_bench(10_000 if args.quick else 50_000)
     r["numerics"] = numerics_bench()
