@@ -43,12 +43,15 @@
   function strip(parent, title, unit, series) {
     const el = chartBox(parent, title, unit);
     const width = Math.max(520, el.clientWidth || 560);
+    const counts = series.some((s) => s.axis === "count"); // e.g. misses: a right-hand axis
+    const axes = [{ label: "t [s]" }, { label: unit, size: 64, values: ticks }];
+    if (counts) axes.push({ scale: "count", side: 1, label: "count", size: 50, grid: { show: false } });
     const opts = { width, height: 210, cursor: { drag: { x: false, y: false } },
-      scales: { x: { time: false } }, legend: { live: true },
-      axes: [{ label: "t [s]" }, { label: unit, size: 64, values: ticks }],
+      scales: { x: { time: false }, ...(counts ? { count: { range: (u, lo, hi) => [0, Math.max(1, hi)] } } : {}) },
+      legend: { live: true }, axes,
       series: [{ label: "t [s]", value: (u, v) => fmt(v, 2) }].concat(series.map((s, i) => ({
         label: s.label, stroke: s.color || COLORS[i % COLORS.length], width: s.width || 1.5,
-        dash: s.dash, points: { show: false },
+        dash: s.dash, points: { show: false }, ...(s.axis === "count" ? { scale: "count" } : {}),
         value: (u, v) => fmt(v, s.digits === undefined ? 3 : s.digits) }))) };
     const u = new uPlot(opts, [[]].concat(series.map(() => [])), el);
     state.charts.push({ u, series });
@@ -118,10 +121,10 @@
       strip(sites, `${n}: force, measured and corrected`, "kN", [
         { label: "raw", col: `${n}.force_raw_n`, scale: 1e-3 },
         { label: "corrected", col: `${n}.force_corr_n`, scale: 1e-3 }]);
-      strip(sites, `${n}: round trip vs deadline ${dl.toFixed(2)} ms, misses per point`, "ms", [
+      strip(sites, `${n}: round trip vs deadline ${dl.toFixed(2)} ms, and misses per chart point`, "ms", [
         { label: "RTT (worst of point)", col: `${n}.rtt_ms`, digits: 3 },
         { label: "deadline", constant: dl, color: "#c62828", dash: [6, 4] },
-        { label: "misses", col: `${n}.misses`, color: "#ff7f0e", digits: 0 }]);
+        { label: "misses (right axis)", col: `${n}.misses`, color: "#ff7f0e", digits: 0, axis: "count" }]);
       if (s.kind === "table") {
         const ls = s.amd_limit_sensor_m * 1e3, st = s.amd_stopper_m * 1e3;
         strip(sites, `${n}: AMD stroke vs limit sensor ±${ls.toFixed(0)} mm, stoppers ±${st.toFixed(0)} mm`, "mm", [
