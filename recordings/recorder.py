@@ -32,6 +32,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import shutil
 import socket
 import sys
 import threading
@@ -140,9 +141,14 @@ class Recorder:
         self._token = transport.liveliness(keys.alive(run, "recorder"))
 
     def _hello(self) -> bytes:
+        info: dict = {"path": str(self.path)}
+        try:  # the free disk where the file grows (the operator's console shows it)
+            info["free_bytes"] = shutil.disk_usage(Path(self.path).resolve().parent).free
+        except OSError:
+            pass
         return encode_model(Hello(node="recorder", config_hash=self.config_hash,
                                   pid=os.getpid(), host=socket.gethostname(),
-                                  info=json.dumps({"path": str(self.path)}),
+                                  info=json.dumps(info),
                                   insecure=not getattr(self.t, "secure", False)))
 
     def _log_bundle(self, obj: list, t_rx: int, payload: bytes, topic: str) -> None:

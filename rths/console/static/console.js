@@ -199,10 +199,13 @@
     }
     $("latency-preflight").querySelector(".body").innerHTML = html;
     const d = p.disk, rec = snap.recording || {};
+    const recNode = snap.nodes.find((v) => v.name === "recorder") || {};
+    const rf = recNode.info && recNode.info.free_bytes;
     $("disk").querySelector(".body").innerHTML =
       (rec.path ? `<div>file <span class="mono">${esc(rec.path)}</span></div>` : "") +
-      (d ? `<div>free disk <b>${(d.free_bytes / 1e9).toFixed(1)} GB</b> of ${(d.total_bytes / 1e9).toFixed(0)} GB at <span class="mono">${esc(d.path)}</span></div>` :
-        '<div class="muted">free disk: not known here</div>');
+      (rf !== undefined ? `<div>free disk at the recorder (${esc(recNode.host)}): <b>${(rf / 1e9).toFixed(1)} GB</b></div>` : "") +
+      (d ? `<div>free disk here: <b>${(d.free_bytes / 1e9).toFixed(1)} GB</b> of ${(d.total_bytes / 1e9).toFixed(0)} GB at <span class="mono">${esc(d.path)}</span> (run.out_dir)</div>` :
+        (rf === undefined ? '<div class="muted">free disk: not known here</div>' : ""));
   }
   function renderSummary(snap) {
     const s = snap.summary || {};
