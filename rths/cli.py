@@ -214,7 +214,8 @@ def cmd_node(args: argparse.Namespace) -> int:
     need = tuple(n for n in (*cfg.site_names(), "recorder") if n not in args.without)
     return nodes.run_master(cfg, args.run_id or _new_run_id(cfg),
                             Path(args.summary) if args.summary else None,
-                            pace=args.pace, progress=args.progress, need=need, events=events)
+                            pace=args.pace, progress=args.progress, need=need, events=events,
+                            wait_for_operator=args.wait_for_operator)
 
 
 def _new_run_id(cfg: Config) -> str:
@@ -235,7 +236,8 @@ def _master_with_display(cfg: Config, args: argparse.Namespace, events) -> int:
     prog = Progress(len(prepare_ground(cfg)[0]) - 1)
     try:
         code, summary = nodes.run_master_test(cfg, run_id, summary_path, pace=args.pace,
-                                              need=need, progress=prog.update, events=events)
+                                              need=need, progress=prog.update, events=events,
+                                              wait_for_operator=args.wait_for_operator)
     finally:
         prog.stop()
     _print_summary(summary)
@@ -429,6 +431,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "figures")
     p.add_argument("--without", action="append", default=[], choices=("recorder",),
                    help="master: do not wait for this node")
+    p.add_argument("--wait-for-operator", action="store_true",
+                   help="master: arm and start only on the operator's Arm and Start "
+                        "(rths console); default: at once after the handshake")
     p.add_argument("--out", help="recorder: one test into this MCAP (implies --once)")
     p.add_argument("--out-dir", help="recorder daemon: one <run id>.mcap per test here "
                    "(default: run.out_dir)")
@@ -449,6 +454,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--summary", help="summary JSON path")
     p.add_argument("--without", action="append", default=[], choices=("recorder",),
                    help="do not wait for this node")
+    p.add_argument("--wait-for-operator", action="store_true",
+                   help="arm and start only on the operator's Arm and Start "
+                        "(rths console); default: at once after the handshake")
     p.add_argument("--no-report", action="store_true", help="skip the figures")
     p.add_argument("--insecure", action="store_true",
                    help="run without TLS (isolated networks only)")

@@ -55,6 +55,13 @@ class _SlaveSession:
                                pace=pace or cfg.run.pace,
                                afap_timeout_s=cfg.timing.afap_timeout_s, log=events.log,
                                nice=cfg.timing.nice, cpus=cfg.timing.cpus, serve_hello=False)
+        from rths.operator import OperatorWatch
+        # the operator's STOP (rths console) reaches this supervisor directly
+        self.ops = OperatorWatch(scope, run_id, ("stop",), on_stop=self._operator_stop)
+
+    def _operator_stop(self, reason: str) -> None:
+        self.events.event("operator_stop", reason)
+        self.rt.operator_stop(reason)
 
     def hello(self) -> bytes:
         return self.rt._hello()
@@ -70,6 +77,7 @@ class _SlaveSession:
 
     def close(self) -> None:
         self.rt.publish_status()  # the final state once more before the keys go away
+        self.ops.close()
         self.scope.close()
         if self.loop.io is not None:
             st = self.loop.io.stats()
@@ -276,23 +284,26 @@ def run_recorder(cfg: Config, run_id: str | None, out: Path | None, stats_path: 
 
 def run_master(cfg: Config, run_id: str, summary_path: Path | None, pace: str | None = None,
                progress: str = "jsonl", need: tuple[str, ...] | None = None,
-               events: EventLog | None = None) -> int:
+               events: EventLog | None = None, wait_for_operator: bool = False) -> int:
     """``rths node master``: one test; progress as JSON lines on stdout (``rths run`` reads
     them) or none."""
     from rths_master.loop import dump_progress_jsonl
     code, _ = run_master_test(cfg, run_id, summary_path, pace=pace, need=need,
                               progress=dump_progress_jsonl if progress == "jsonl" else None,
-                              events=events)
+                              events=events, wait_for_operator=wait_for_operator)
     return code
 
 
 def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                     pace: str | None = None, need: tuple[str, ...] | None = None,
                     progress: Callable[[dict], None] | None = None,
-                    events: EventLog | None = None) -> tuple[int, dict]:
+                    events: EventLog | None = None,
+                    wait_for_operator: bool = False) -> tuple[int, dict]:
     """A master against waiting nodes: says at once which nodes it waits for and when each
     answers, runs the test, returns (exit code, summary). The recorder's hello names its file
-    (``summary["recording"]["path"]``, on ``["host"]``)."""
+    (``summary["recording"]["path"]``, on ``["host"]``). ``wait_for_operator``: after the
+    handshake the arm waits for the operator's Arm and the first step for their Start
+    (``rths console``); an operator's STOP aborts the test at any time (also without it)."""
     from protocol.zenoh_transport import open_network
     from rths.preflight import check_writable
     from rths_master.core import StepCore
@@ -339,7 +350,35 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
             loop.stop_reason = ("interrupted by the user (Ctrl-C, SIGINT)" if sig == "SIGINT"
                                 else f"stopped by {sig}")
 
-        res = run_with_signals(loop.run, stop)
+        from rths.operator import OperatorWatch
+
+        def operator_stop(reason: str) -> None:
+            events.event("operator_stop", reason)
+            if loop.stop_reason is None:
+                loop.stop_reason = reason
+            loop.collector.stopping = True
+
+        ops = OperatorWatch(t, run_id, ("arm", "start", "stop") if wait_for_operator
+                            else ("stop",), on_stop=operator_stop)
+
+        def operator(action: str, what: str) -> None:
+            events.event("waiting_for_operator", f"waiting for the operator's {what} "
+                         f"(rths console)", action=action)
+            d = ops.wait_for(action, cancelled=lambda: loop.stop_reason is not None)
+            if d is not None:
+                events.event(f"operator_{action}", f"{action} by {d['who']} at {d['where']}",
+                             who=d["who"], where=d["where"])
+
+        def run() -> object:
+            if wait_for_operator:
+                operator("arm", "Arm")
+                loop.before_start = lambda: operator("start", "Start")
+            return loop.run()
+
+        try:
+            res = run_with_signals(run, stop)
+        finally:
+            ops.close()
         summary = _master_summary(cfg, pace, core, loop, res, run_id)
         rec_hello = hellos.get("recorder")
         if rec_hello:  # within the session: the receipt query needs it

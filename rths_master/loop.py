@@ -231,6 +231,9 @@ class MasterLoop:
         transport.liveliness(keys.alive(run, "master"))
         self._state = [0] * len(State.model_fields)
         self.stop_reason: str | None = None  # set from another thread to stop the run
+        # --wait-for-operator: called after the arm, returns once the operator's Start (or a
+        # STOP: stop_reason set) came (rths.nodes with rths.operator.OperatorWatch)
+        self.before_start: Callable[[], None] | None = None
         # the slaves' supervisors: a slave that goes safe on its own stops the run at once;
         # the abort's acknowledgements
         self._running = False
@@ -256,7 +259,9 @@ class MasterLoop:
         that reason."""
         if (self._running and st.node in self.sites and st.state in ("safing", "safe")
                 and not st.reason.startswith(("abort", "end")) and self.stop_reason is None):
-            self.stop_reason = f"{st.node} went safe: {st.reason} (at step {self.core.k})"
+            # an operator's STOP reached the slave first: the operator's reason, as is
+            self.stop_reason = (st.reason if st.reason.startswith("operator stop") else
+                                f"{st.node} went safe: {st.reason} (at step {self.core.k})")
             self.collector.stopping = True
             self.fb_chan.wake()
 
@@ -368,6 +373,9 @@ class MasterLoop:
                              name="afap-watchdog").start()
         for p in self.pub_t:  # the arm tells the slaves' supervisors the pace
             p.put(encode_control(0, time.time_ns(), "arm", arm_reason(self.pace), self.nonce))
+        if self.before_start is not None:  # the operator's Start (or STOP)
+            self._running = True  # a slave going safe meanwhile stops the test
+            self.before_start()
         self.pub_state.put(encode_control(0, time.time_ns(), "start", "", self.nonce))
         # what the recorder should log (bundle mode: the bundles' items and master/state's
         # controls; "all": every put of the master); counted here, compared on the receipt
@@ -406,7 +414,7 @@ class MasterLoop:
         next_prog = mono() + prog_every_ns
         n = self.n
         nonce = self.nonce
-        abort = None
+        abort = self.stop_reason  # a STOP before the start: no step at all
         res.os_scheduling = apply_os_scheduling(cfg.timing.nice, cfg.timing.cpus)
         self._running = True
         gc.collect()
@@ -416,7 +424,7 @@ class MasterLoop:
         t_tick = t_start
         t_prev = t_start
         try:
-            for _ in range(n):
+            for _ in range(n if abort is None else 0):
                 seq = core.predict()
                 col.arm(seq)
                 t_send = now()

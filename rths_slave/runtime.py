@@ -175,6 +175,7 @@ class SlaveRuntime:
         self._last_valid = time.monotonic_ns()
         self._stop = threading.Event()
         self._stop_reason = ""
+        self._operator_stop = ""  # an operator's STOP (rths console), from another thread
         self._done = False
         dt_ns = int(round(loop.dt * 1e9))
         self.dt_ns = dt_ns
@@ -263,6 +264,14 @@ class SlaveRuntime:
                 wait_ns = min(wait_ns, rem)
             self._stop.wait(max(wait_ns, 100_000) * 1e-9)
 
+    def operator_stop(self, reason: str) -> None:
+        """From another thread: an operator's STOP (``rths.operator.OperatorWatch``, the
+        console's put, which reaches this supervisor directly): an armed or running slave
+        goes safing at once, whatever the master does; it then stays safe, acknowledging the
+        master's abort."""
+        self._operator_stop = reason
+        self.chan.wake()
+
     def stop(self, reason: str) -> None:
         """From another thread (a signal): ramp to safe and end."""
         self._stop_reason = reason
@@ -322,6 +331,9 @@ class SlaveRuntime:
                 return
             t_rx = now()
             if rx is WAKE:
+                if self._operator_stop and self.state in _LIVE:
+                    self._safing(self._operator_stop)
+                    return
                 if self.master_lost_ns and self.state in _LIVE:
                     self._safing("master lost: its liveliness token is gone (killed, or "
                                  "its link down beyond Zenoh's lease)")
@@ -469,6 +481,8 @@ class SlaveRuntime:
             self._late_run = 0
             self._last_valid = time.monotonic_ns()
             self._set("armed", f"armed by the master ({self.pace})")
+            if self._operator_stop:  # the operator stopped this test before its arm
+                self.chan.wake()
             return True  # re-read pace and watchdog in a fresh _serve
         return False
 
