@@ -153,8 +153,10 @@ def test_console_arms_starts_and_stops_a_live_run_in_chromium(tmp_path):
                                   st.columns["disp_m[0]"][np.searchsorted(st.seq, seq)])
     fb = r.streams["actuator/feedback"]
     meas = np.asarray([np.nan if v is None else v for v in cols["actuator.meas_m"]])
-    ok = ~np.isnan(meas)
-    np.testing.assert_array_equal(meas[ok], fb.columns["disp_m"][np.searchsorted(fb.seq, seq)][ok])
+    ok = ~np.isnan(meas)  # a step whose feedback missed its deadline has no point
+    assert ok.mean() > 0.5 and np.isin(seq[ok], fb.seq).all()
+    np.testing.assert_array_equal(meas[ok], fb.columns["disp_m"][np.searchsorted(fb.seq,
+                                                                                 seq[ok])])
     print(f"STOP to every slave safe in the page: {stop_s:.2f} s; screenshots {out}")
 
 
