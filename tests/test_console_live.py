@@ -100,6 +100,9 @@ def test_console_arms_starts_and_stops_a_live_run_in_chromium(tmp_path):
             _ready(page)
             assert page.inner_text("#phase").lower() == "waiting"
             assert not page.is_disabled("#btn-arm") and page.is_disabled("#btn-start")
+            page.wait_for_function("document.getElementById('disk').textContent"
+                                   ".includes('free disk at the recorder')", timeout=20000)
+            assert str(lab.mcap) in page.inner_text("#disk")
             page.screenshot(path=str(out / "live-before.png"), full_page=True)
             page.fill("#who", WHO)
             page.click("#btn-arm")
