@@ -236,9 +236,15 @@ class _Exchange:
         for put in self.puts:
             put(encode_control(seq, t, cmd, reason, self.nonce))
 
-    def arm(self) -> None:
-        """Arm every site (the arm's reason tells its supervisor the pace), start the state."""
+    def arm(self, start: bool = True) -> None:
+        """Arm every site (the arm's reason tells its supervisor the pace), start the state
+        (``start=False``: later, ``start()``, on the operator's Start)."""
         self.send_control(0, "arm", arm_reason(self.loop.pace))
+        if start:
+            self.start()
+
+    def start(self) -> None:
+        """The start Control on the state stream (the recorder's and the console's)."""
         self.put_state(encode_control(0, time.time_ns(), "start", "", self.nonce))
 
     def send_targets(self, seq: int) -> tuple[int, int]:
@@ -446,6 +452,9 @@ class MasterLoop:
         transport.liveliness(keys.alive(run, "master"))
         self._state = [0] * len(State.model_fields)
         self.stop_reason: str | None = None  # set from another thread to stop the run
+        # --wait-for-operator: called after the arm, returns once the operator's Start (or a
+        # STOP: stop_reason set) came (rths.nodes with rths.operator.OperatorWatch)
+        self.before_start: Callable[[], None] | None = None
         # the slaves' supervisors: a slave that goes safe on its own stops the run at once;
         # the abort's acknowledgements
         self._running = False
@@ -471,7 +480,9 @@ class MasterLoop:
         that reason."""
         if (self._running and st.node in self.sites and st.state in ("safing", "safe")
                 and not st.reason.startswith(("abort", "end")) and self.stop_reason is None):
-            self.stop_reason = f"{st.node} went safe: {st.reason} (at step {self.core.k})"
+            # an operator's STOP reached the slave first: the operator's reason, as is
+            self.stop_reason = (st.reason if st.reason.startswith("operator stop") else
+                                f"{st.node} went safe: {st.reason} (at step {self.core.k})")
             self.collector.stopping = True
             self.fb_chan.wake()
 
@@ -572,17 +583,25 @@ class MasterLoop:
         res = RunResult(hellos=hellos or {}, misses=self.core.misses)
         pacer = PACERS[self.pace](self)
         ex = _Exchange(self)
-        pacer.start()
-        ex.arm()
+        if self.before_start is not None:  # --wait-for-operator: arm, then the operator's
+            ex.arm(start=False)              # Start (or a STOP: stop_reason set)
+            self._running = True  # a slave that goes safe meanwhile stops the test
+            self.before_start()
+            ex.start()
+            pacer.start()
+        else:
+            pacer.start()
+            ex.arm()
         res.os_scheduling = apply_os_scheduling(self.cfg.timing.nice, self.cfg.timing.cpus)
         self._running = True
         gc.collect()
         gc.freeze()
         gc.disable()
         t_start = time.monotonic_ns()
-        abort = None
+        abort = self.stop_reason  # a STOP before the start: no step at all
         try:
-            abort = self._steps(ex, pacer, res, t_start)
+            if abort is None:
+                abort = self._steps(ex, pacer, res, t_start)
         except KeyboardInterrupt:
             abort = "interrupted by the user (Ctrl-C)"
         finally:
