@@ -396,3 +396,34 @@ def test_with_tls_only_the_console_certificate_may_stop_and_a_node_cannot_forge_
             _wait(lambda: stops, 10, "the console's stop")
             assert stops == ["operator stop by ann at office"]
         w.close()
+
+
+def test_bundles_as_the_master_sends_them_give_the_same_rows_and_limit_events(rec):
+    """Live, the console reads the master's per-step Bundle (between chart rows only the
+    state and the feedbacks' flags and stroke): the same rows as the recording's streams, and
+    a limit flag raised between two rows is an event of its own step."""
+    from protocol.codec import encode_fields
+    from protocol.messages import Bundle
+    from rths.console.app import layout_for
+    src = load_source(rec)
+    by: dict[int, list] = {}
+    for m in read_messages(rec):
+        if m.msg_type in ("Target", "Feedback", "State"):
+            by.setdefault(m.sequence, []).append([m.topic.split("/", 2)[2], 0, m.payload])
+    live = ConsoleModel(layout_for(src, src.run_id))
+    played = ConsoleModel(layout_for(src, src.run_id))
+    for m in read_messages(rec):
+        played.ingest(m.topic.split("/", 2)[2], m.payload)
+    last = max(by)
+    fb = Feedback(seq=last - 3, t_rx_ns=0, t_tx_ns=0, disp_m=0, vel_mps=0, accel_mps2=0,
+                  force_n=0, cmd_m=0, ctrl_p=0, ctrl_i=0, ctrl_d=0, ctrl_ff=0,
+                  amd_stroke_m=0.41, amd_vel_mps=0, flags=FLAG_LIMIT_SWITCH)
+    by[last - 3].append(["table/feedback", 0, encode_model(fb)])  # (last - 3) % 10 != 0
+    by[last - 2].append(["table/feedback", 0, b"\x93\x02\x02\x00"])  # malformed: counted
+    for s in sorted(by):
+        live.ingest("master/log", encode_fields(Bundle.TYPE_ID, (s, 0, by[s])))
+    assert live.rows == played.rows and len(live.rows) == last // 10
+    ev = [e for e in live.events if e["kind"] == "limit"]
+    assert len(ev) == 1 and ev[0]["step"] == last - 3 and ev[0]["site"] == "table"
+    assert live._summary()["peak_amd_stroke_m"]["table"] == pytest.approx(0.41)
+    assert live.rejected == 1

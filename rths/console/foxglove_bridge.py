@@ -48,6 +48,7 @@ class FoxgloveBridge:
         self.port = self.server.port
         self.channels: dict[tuple[str, str], Any] = {}
         self.forwarded = 0
+        self.unsubscribed = 0  # messages of channels no client subscribed to (not encoded)
         self.skipped = 0
         exprs = [f"rths/{run_id}/master/**", keys.status_all(run_id)]
         if hot_streams:  # a playback: everything, no loop to disturb
@@ -93,12 +94,15 @@ class FoxgloveBridge:
         if "seq" not in d:  # Hello: nothing to plot (as in the export)
             self.skipped += 1
             return
-        obj = {"t_s": d["seq"] * self.dt_s, **_jsonable(d)}
         topic = f"rths/{self.run_id}/{stream}"
         if m[0] == Control.TYPE_ID:  # a Foxglove topic has one schema: the step type's
             topic += "/control"
         with self._lock:
             ch = self._channel(topic, type_name(m[0]))
+            if not ch.has_sinks():  # no client subscribed to it: nothing to encode
+                self.unsubscribed += 1
+                return
+            obj = {"t_s": d["seq"] * self.dt_s, **_jsonable(d)}
             ch.log(json.dumps(obj, allow_nan=False, separators=(",", ":")).encode(),
                    log_time=t_ns)
             self.forwarded += 1

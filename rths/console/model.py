@@ -21,8 +21,10 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+import msgpack
+
 from protocol import messages as _m
-from protocol.codec import DecodeError, decode, to_dict
+from protocol.codec import FEEDBACK_I, DecodeError, decode, to_dict
 from protocol.messages import (
     FLAGS_LIMIT,
     Bundle,
@@ -36,6 +38,9 @@ from protocol.messages import (
     Targets,
 )
 
+_FB_SEQ, _FB_DISP = FEEDBACK_I["seq"], FEEDBACK_I["disp_m"]
+_FB_STROKE, _FB_FLAGS = FEEDBACK_I["amd_stroke_m"], FEEDBACK_I["flags"]
+_FB_LEN = 2 + len(Feedback.model_fields)
 FLAG_NAMES = {_m.FLAG_HELD: "held", _m.FLAG_STROKE: "stroke",
               _m.FLAG_LIMIT_SWITCH: "AMD limit sensor", _m.FLAG_STOPPER: "AMD stopper",
               _m.FLAG_SAFE: "safe", _m.FLAG_REFUSED: "refused", _m.FLAG_VELOCITY: "velocity",
@@ -197,7 +202,13 @@ class ConsoleModel:
         tid = m[0]
         node, _, name = stream.partition("/")
         if tid == Bundle.TYPE_ID:
-            for key, t, data in m[4]:
+            row = m[2] % self.every == 0  # between chart rows only what folds into them:
+            for key, t, data in m[4]:     # the state, a feedback's flags and AMD stroke
+                if not row and key.endswith("/target"):
+                    continue
+                if not row and key.endswith("/feedback"):
+                    self._feedback_flags(key.partition("/")[0], data)
+                    continue
                 try:
                     self._ingest(key, decode(data), t)
                 except DecodeError:
@@ -214,7 +225,7 @@ class ConsoleModel:
                 if 4 * i < len(vals):
                     self._target[i] = (m[2], vals[4 * i])
         elif tid == Feedback.TYPE_ID:
-            self._feedback(node, to_dict(m))
+            self._feedback(node, m[_FB_SEQ], m[_FB_DISP], m[_FB_STROKE], m[_FB_FLAGS])
         elif tid == Control.TYPE_ID:
             self._control(node, to_dict(m))
         elif tid == Status.TYPE_ID:
@@ -232,19 +243,36 @@ class ConsoleModel:
                             "seq": self.last_seq, "t_s": self.last_seq * self.layout.dt_s,
                             **extra})
 
-    def _feedback(self, node: str, d: dict) -> None:
+    def _feedback_flags(self, node: str, data: bytes) -> None:
+        """A feedback between chart rows: only its flags (limit events) and AMD stroke (the
+        peak) count, read without validating every field (a full decode is 6 us a message;
+        the console's ingest of a 500 Hz run stays a few % of a core)."""
+        try:
+            m = msgpack.unpackb(data, raw=False)
+            ok = (type(m) is list and len(m) == _FB_LEN and m[0] == Feedback.TYPE_ID
+                  and type(m[_FB_SEQ]) is int and type(m[_FB_FLAGS]) is int
+                  and type(m[_FB_STROKE]) in (float, int) and math.isfinite(m[_FB_STROKE]))
+        except Exception:
+            ok = False
+        if not ok:
+            self.rejected += 1
+            return
+        self._feedback(node, m[_FB_SEQ], math.nan, float(m[_FB_STROKE]), m[_FB_FLAGS])
+
+    def _feedback(self, node: str, seq: int, disp_m: float, stroke_m: float,
+                  flags: int) -> None:
         i = self._site_i.get(node)
         if i is None:
             return
-        self._fb[i] = (d["seq"], d["disp_m"], d["amd_stroke_m"], d["flags"])
-        self._peak_stroke[i] = max(self._peak_stroke[i], abs(d["amd_stroke_m"]))
-        lim = d["flags"] & FLAGS_LIMIT
+        self._fb[i] = (seq, disp_m, stroke_m, flags)
+        self._peak_stroke[i] = max(self._peak_stroke[i], abs(stroke_m))
+        lim = flags & FLAGS_LIMIT
         new = lim & ~self.limit_flags.get(node, 0)
         if new:
             self.limit_flags[node] = self.limit_flags.get(node, 0) | lim
             self._event("limit", node, f"{node}: {', '.join(flag_names(new))} at step "
-                        f"{d['seq']} (t = {d['seq'] * self.layout.dt_s:.3f} s)",
-                        site=node, flags=flag_names(new), step=d["seq"])
+                        f"{seq} (t = {seq * self.layout.dt_s:.3f} s)",
+                        site=node, flags=flag_names(new), step=seq)
 
     def _state(self, d: dict) -> None:
         seq = d["seq"]
