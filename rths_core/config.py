@@ -382,7 +382,7 @@ class TableSite(_Frozen):
 TableSlaveConfig = TableSite  # the name before sites (one table)
 SiteConfig = Annotated[ActuatorSite | TableSite, Field(discriminator="kind")]
 SITE_KINDS = ("actuator", "table")
-RESERVED_NODE_NAMES = ("master", "recorder", "slaves")
+RESERVED_NODE_NAMES = ("master", "recorder", "slaves", "console")  # console: rths console
 
 
 class TimingConfig(_Frozen):
