@@ -215,7 +215,8 @@ def cmd_node(args: argparse.Namespace) -> int:
     need = tuple(n for n in (*cfg.site_names(), "recorder") if n not in args.without)
     return nodes.run_master(cfg, args.run_id or _new_run_id(cfg),
                             Path(args.summary) if args.summary else None,
-                            pace=args.pace, progress=args.progress, need=need, events=events)
+                            pace=args.pace, progress=args.progress, need=need, events=events,
+                            wait_for_operator=args.wait_for_operator)
 
 
 def _new_run_id(cfg: Config) -> str:
@@ -236,7 +237,8 @@ def _master_with_display(cfg: Config, args: argparse.Namespace, events) -> int:
     prog = Progress(len(prepare_ground(cfg)[0]) - 1)
     try:
         code, summary = nodes.run_master_test(cfg, run_id, summary_path, pace=args.pace,
-                                              need=need, progress=prog.update, events=events)
+                                              need=need, progress=prog.update, events=events,
+                                              wait_for_operator=args.wait_for_operator)
     finally:
         prog.stop()
     _print_summary(summary)
@@ -430,6 +432,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "figures")
     p.add_argument("--without", action="append", default=[], choices=("recorder",),
                    help="master: do not wait for this node")
+    p.add_argument("--wait-for-operator", action="store_true",
+                   help="master: arm and start only on the operator's Arm and Start "
+                        "(rths console); default: at once after the handshake")
     p.add_argument("--out", help="recorder: one test into this MCAP (implies --once)")
     p.add_argument("--out-dir", help="recorder daemon: one <run id>.mcap per test here "
                    "(default: run.out_dir)")
@@ -450,6 +455,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--summary", help="summary JSON path")
     p.add_argument("--without", action="append", default=[], choices=("recorder",),
                    help="do not wait for this node")
+    p.add_argument("--wait-for-operator", action="store_true",
+                   help="arm and start only on the operator's Arm and Start "
+                        "(rths console); default: at once after the handshake")
     p.add_argument("--no-report", action="store_true", help="skip the figures")
     p.add_argument("--insecure", action="store_true",
                    help="run without TLS (isolated networks only)")
@@ -498,6 +506,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_controller_emulator_parser(sub)
     add_certs_parser(sub)
     add_benchmark_parser(sub)
+    from rths.console.cli import add_console_parser
+    add_console_parser(sub)
 
     p = sub.add_parser("info", help="describe a recording: status, steps, durations, record, "
                                     "sites, channels, versions")

@@ -167,6 +167,7 @@ class SlaveRuntime:
         self._last_valid = time.monotonic_ns()
         self._stop = threading.Event()
         self._stop_reason = ""
+        self._operator_stop = ""  # an operator's STOP (rths console), from another thread
         self._done = False
         dt_ns = int(round(loop.dt * 1e9))
         self.dt_ns = dt_ns
@@ -284,6 +285,14 @@ class SlaveRuntime:
                 wait_ns = min(wait_ns, rem)
             self._stop.wait(max(wait_ns, 100_000) * 1e-9)
 
+    def operator_stop(self, reason: str) -> None:
+        """From another thread: an operator's STOP (``rths.operator.OperatorWatch``, the
+        console's put, which reaches this supervisor directly): an armed or running slave
+        goes safing at once, whatever the master does; it then stays safe, acknowledging the
+        master's abort."""
+        self._operator_stop = reason
+        self.chan.wake()
+
     def stop(self, reason: str) -> None:
         """From another thread (a signal): ramp to safe and end."""
         self._stop_reason = reason
@@ -357,7 +366,11 @@ class SlaveRuntime:
                 self.rejects.add(f"unexpected message type {tid} on the target stream")
 
     def _on_wake(self) -> bool:
-        """A wake-up (lost master, watchdog); True when it sent the slave safing."""
+        """A wake-up (an operator's STOP, lost master, watchdog); True when it sent the slave
+        safing."""
+        if self._operator_stop and self.state in _LIVE:
+            self._safing(self._operator_stop)
+            return True
         if self.master_lost_ns and self.state in _LIVE:
             self._safing("master lost: its liveliness token is gone (killed, or its link down "
                          "beyond Zenoh's lease)")
@@ -529,6 +542,8 @@ class SlaveRuntime:
             self._late_run = 0
             self._last_valid = time.monotonic_ns()
             self._set("armed", f"armed by the master ({self.pace})")
+            if self._operator_stop:  # the operator stopped this test before its arm
+                self.chan.wake()
             return True  # re-read pace and watchdog in a fresh _serve
         return False
 
