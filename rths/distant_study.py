@@ -1,0 +1,286 @@
+"""A delay-tolerant coupling in one process: the master's step core and every site's slave loop
+(PID + TSC against the emulated plant, or the ideal sites of ``rths simulate``) joined by an
+emulated link of ``delay_ms`` each way, +-``jitter`` (uniform, a fraction of the delay), and
+``loss`` (a TCP segment lost: delivered one retransmission later, ``2 delay``, holding up the
+stream behind it). No network, no clock: a deterministic study of the numerics.
+
+Per step k (time k dt, the master's own clock, never waiting):
+    slave:  executes seq s = k - p (p = the playout in steps) from its playout buffer, or
+            extrapolated when that target is not there yet (it then arrives stale: dropped)
+    master: predicts step k; takes every feedback arrived by k dt; the newest, of seq j, is
+            n = k - j steps old; each site's force is compensated for that age
+            (``rths_core.numerics.link.AgeCompensator``), then the step is corrected
+
+    python -m rths.distant_study [--json F] [--figure F.png] [--loops real|ideal]
+
+prints peak drift and the actuator's J2 for every compensation and one-way delay.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import random
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from rths.ideal_sites import ideal_loop
+from rths_core.config import Config
+from rths_core.numerics.link import AgeCompensator, LinkDelayEstimator, playout_steps
+from rths_master.core import FB_I, N_FB, N_TV, StepCore
+from rths_master.ground import prepare_ground
+from rths_master.local import run_local
+from rths_master.summary import story_drifts, tracking
+from rths_slave.playout import EXTRAPOLATED, MISSING, PlayoutBuffer
+from rths_slave.site_loops import make_loop
+
+CASE = Path(__file__).resolve().parent.parent / "examples" / "paper" / "elcentro20_amd.toml"
+DELAYS_MS = (0.0, 5.0, 10.0, 25.0, 50.0)
+_F = FB_I["force_n"]
+
+
+def paper_case() -> Config:
+    """El Centro 1940 NS x 0.2 with AMD control (the demo)."""
+    with open(CASE, "rb") as f:
+        return Config.model_validate(tomllib.load(f))
+
+
+def _loops(cfg: Config, kind: str) -> list:
+    if kind == "real":
+        return [make_loop(cfg, n) for n in cfg.site_names()]
+    if kind == "ideal":
+        return [ideal_loop(cfg.sites[n], cfg.run.dt_s) for n in cfg.site_names()]
+    raise ValueError(f"loops {kind!r}: real or ideal")
+
+
+def _arrivals(rng: random.Random, n: int, send_s: np.ndarray, delay_s: float, jitter: float,
+              loss: float) -> np.ndarray:
+    """Arrival times of n messages sent at ``send_s`` over one TCP stream (in order)."""
+    out = np.empty(n)
+    last = -math.inf
+    for i in range(n):
+        d = delay_s * (1.0 + rng.uniform(-jitter, jitter))
+        if loss and rng.random() < loss:
+            d += 2.0 * delay_s  # retransmitted one round trip later
+        last = max(last, send_s[i] + d)
+        out[i] = last
+    return out
+
+
+def _input(kind: str, target) -> float:
+    """The compensator's input of a site, from the master's own target: the specimen
+    deformation of an actuator, the commanded AMD force of a table (the measured deformation
+    would also take out the servo's residual delay, which the force correction already
+    does: measured, twice the lead, -30 % peak drift)."""
+    return target[0] if kind == "actuator" else target[3]
+
+
+def compensator_for(cfg: Config, name: str, kind: str, *, lam: float = 0.99, order: int = 1,
+                    span: int = 5) -> AgeCompensator:
+    """A site's compensator; the tangent stiffness starts from the specimen's k0 (actuator) or
+    1 N/N (the AMD's force per command)."""
+    site = cfg.sites[name]
+    dt = cfg.run.dt_s
+    if site.kind == "actuator":
+        return AgeCompensator(kind, dt_s=dt, k0=site.specimen.k0_n_per_m, lam=lam,
+                              min_du=1e-7, order=order, span=span)
+    return AgeCompensator(kind, dt_s=dt, k0=1.0, lam=lam, min_du=1e-3, order=order, span=span)
+
+
+def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: float = 0.2,
+                loss: float = 0.001, seed: int = 1, loops: str = "real", order: int = 1,
+                margin_steps: int = 1, max_extrapolate: int = 10, max_age_steps: int | None = None,
+                force_correction: bool | None = None, ahead: float = 0.0) -> dict:
+    """One closed-loop test over the emulated link; returns its figures.
+
+    ``compensation``: ``"none"``, ``"stiffness"``, ``"lead"`` (``order`` 1 or 2), or
+    ``"lockstep"`` (no delay at all, the step core's own in-process run). The playout is the
+    slowest forward delay the jitter allows plus ``margin_steps``; the slave executes
+    ``h = round(ahead p)`` steps ahead of it, its targets extrapolated h steps (0: none); ``max_age_steps`` (default:
+    the round trip at +jitter plus 20 steps) is the age beyond which the master aborts."""
+    dt = cfg.run.dt_s
+    fc = (loops == "real") if force_correction is None else force_correction
+    if compensation == "lockstep":
+        summary, core = run_local(cfg, _loops(cfg, loops), pace="inprocess", force_correction=fc)
+        return _figures(cfg, core, core.rec.tgt, core.rec.fb, core.k, summary["status"],
+                        summary["abort_reason"], {"delay_ms": 0.0, "compensation": "lockstep"})
+    ag, zg = prepare_ground(cfg)
+    core = StepCore(cfg, ag, zg, force_correction=fc)
+    names, kinds = core.names, core.kinds
+    ns, n = core.n_sites, core.n_steps
+    lps = _loops(cfg, loops)
+    d = delay_ms * 1e-3
+    p = playout_steps(d * (1 - jitter), 2 * jitter * d, dt, margin_steps * dt)
+    h = int(round(ahead * p))
+    if max_age_steps is None:
+        # the slowest return, one retransmission (2 d) and 20 steps of margin
+        max_age_steps = p - h + math.ceil(d * (3 + jitter) / dt) + 20
+    rng = random.Random(seed)
+    send = np.arange(n + 1) * dt
+    fwd = [_arrivals(rng, n + 1, send, d, jitter, loss) for _ in range(ns)]
+    exec_t = send + (p - h) * dt  # seq s runs at (s - h + p) dt
+    ret = [_arrivals(rng, n + 1, exec_t, d, jitter, loss) for _ in range(ns)]
+    # what the master sent (by seq) and what each slave measured (by seq)
+    sent = np.zeros((ns, n + 1, N_TV))
+    done = np.zeros((ns, n + 1, N_TV))  # what each slave executed (by seq)
+    meas = np.zeros((ns, n + 1, N_FB))
+    bufs = [PlayoutBuffer(p + 8, N_TV, dt, order=2, max_extrapolate=max_extrapolate)
+            for _ in range(ns)]
+    cmd = [[0.0] * N_TV for _ in range(ns)]
+    cmd_h = [[0.0] * N_TV for _ in range(ns)]
+    per = compensation if isinstance(compensation, dict) else dict.fromkeys(names, compensation)
+    comps = [compensator_for(cfg, nm, per[nm], order=order) for nm in names]
+    est_f = [LinkDelayEstimator(window=2000) for _ in range(ns)]
+    est_r = [LinkDelayEstimator(window=2000) for _ in range(ns)]
+    skew = [rng.randrange(-10**12, 10**12) for _ in range(ns)]  # slave clock offsets [ns]
+    pushed = [0] * ns  # targets handed to the slave so far (by arrival)
+    got = [0] * ns     # feedbacks the master has (seq of the newest, 0 = none)
+    rows = [[0.0] * (N_FB - 1) + [0] for _ in range(ns)]
+    ages = np.zeros((ns, n + 1), dtype=np.int32)
+    counts = {"stale": [0] * ns, "extrapolated": [0] * ns, "missing": [0] * ns}
+    status, reason = "completed", None
+    for k in range(1, n + 1):
+        t = k * dt
+        # slaves: targets arrived by now into the buffer; execute seq k - p on their clock
+        for i in range(ns):
+            b = bufs[i]
+            fa = fwd[i]
+            while pushed[i] < k - 1 and fa[pushed[i] + 1] <= t:
+                s = pushed[i] + 1
+                pushed[i] = s
+                t_rx = int(fa[s] * 1e9) + skew[i]
+                est_f[i].update(s, int(send[s] * 1e9), t_rx)
+                b.push(s, int(exec_t[s] * 1e9) + skew[i], sent[i, s])
+            s = k - p
+            if s >= 1:
+                r = b.take(cmd[i])
+                if r == EXTRAPOLATED:
+                    counts["extrapolated"][i] += 1
+                elif r == MISSING:
+                    counts["missing"][i] += 1
+                c = cmd[i]
+                if h:  # ahead: extrapolated h steps further (held while missing)
+                    if r != MISSING:
+                        b.extrap.predict(h + s - b.extrap.seq, cmd_h[i])
+                    c = cmd_h[i]
+                    s += h
+                if s > n:
+                    continue
+                lps[i].step(c[0], c[1], c[2], c[3])
+                meas[i, s] = lps[i].out
+                done[i, s] = c
+        seq = core.predict()
+        for i in range(ns):
+            sent[i, seq] = core.targets[i]
+        # master: feedbacks arrived by now; compensate the age of the newest
+        for i in range(ns):
+            ra = ret[i]
+            j = got[i]
+            while j + 1 <= min(k - p + h, n) and ra[j + 1] <= t:
+                j += 1
+                est_r[i].update(j, int(exec_t[j] * 1e9) + skew[i], int(ra[j] * 1e9))
+                comps[i].observe(j, _input(kinds[i], done[i, j]), meas[i, j, _F])
+            got[i] = j
+            if j == 0:
+                continue
+            age = seq - j
+            ages[i, seq] = age
+            row = rows[i]
+            row[:] = meas[i, j]
+            row[_F] = comps[i].predict(_input(kinds[i], core.targets[i]), age)
+        core.correct(rows)
+        reason = core.check()
+        if reason is None:
+            late = [x for x in range(ns) if got[x] and ages[x, seq] > max_age_steps]
+            if late or (k > max_age_steps and not all(got)):
+                x = late[0] if late else got.index(0)
+                reason = (f"{names[x]}: feedback {ages[x, seq] * dt * 1e3:.0f} ms old at step "
+                          f"{seq}, beyond the {max_age_steps * dt * 1e3:.0f} ms the "
+                          f"compensation was sized for")
+        if reason is not None:
+            status = "aborted"
+            break
+    for i in range(ns):
+        counts["stale"][i] = bufs[i].stale
+    k_end = core.k
+    extra = {"delay_ms": delay_ms, "compensation": compensation, "playout_steps": p,
+             "ahead_steps": h, "age_steps_p50": {nm: float(np.median(ages[i, 1:k_end + 1]))
+                               for i, nm in enumerate(names)},
+             "age_steps_max": {nm: int(ages[i, 1:k_end + 1].max()) for i, nm in enumerate(names)},
+             "forward_lag_q999_ms": {nm: est_f[i].lag_quantile_ns(0.999) * 1e-6
+                                     for i, nm in enumerate(names)},
+             "forward_jitter_ms": {nm: est_f[i].jitter_ns * 1e-6 for i, nm in enumerate(names)},
+             "return_lag_q999_ms": {nm: est_r[i].lag_quantile_ns(0.999) * 1e-6
+                                    for i, nm in enumerate(names)},
+             **{k_: dict(zip(names, v, strict=True)) for k_, v in counts.items()}}
+    extra["stiffness_final"] = {nm: float(comps[i].stiff.k) for i, nm in enumerate(names)
+                                if comps[i].kind == "stiffness"}
+
+    def tgt(site, name):  # what each slave executed, by seq
+        return done[names.index(site), :, {"disp_m": 0}[name]]
+
+    def fb(site, name):  # what each slave measured, by seq
+        return meas[names.index(site), :, FB_I[name]]
+
+    return _figures(cfg, core, tgt, fb, max(0, k_end - p + h), status, reason, extra)
+
+
+def _figures(cfg: Config, core: StepCore, tgt, fb, steps_tracked: int, status: str,
+             reason: str | None, extra: dict) -> dict:
+    k = core.k
+    drifts = story_drifts(core.rec.x[:k + 1], core.stories)
+    peak = float(np.abs(drifts).max()) if drifts.size else 0.0
+    tr = {}
+    for name in cfg.site_names("actuator"):
+        m = steps_tracked + 1
+        tr[name] = tracking(tgt(name, "disp_m")[1:m], fb(name, "disp_m")[1:m], cfg.run.dt_s)
+    return {"status": status, "abort_reason": reason, "steps": k, "peak_drift_m": peak,
+            "tracking": tr, **extra}
+
+
+def study(cfg: Config, delays_ms=DELAYS_MS, compensations=("none", "stiffness", "lead"),
+          **kw) -> dict:
+    """Every compensation at every delay, plus the lockstep reference."""
+    out = {"reference": run_delayed(cfg, 0.0, "lockstep", **kw), "runs": []}
+    for c in compensations:
+        for d in delays_ms:
+            out["runs"].append(run_delayed(cfg, d, c, **kw))
+    return out
+
+
+def table(res: dict) -> str:
+    ref = res["reference"]
+    d0 = ref["peak_drift_m"]
+    j0 = next(iter(ref["tracking"].values()))["J2"]
+    lines = [f"reference (lockstep, no delay): peak drift {d0 * 1e3:.3f} mm, J2 {j0:.3f}",
+             f"{'compensation':>12} {'delay':>6} {'status':>9} {'drift mm':>9} {'vs ref':>7} "
+             f"{'J2':>6} {'age p50':>7} {'stale':>5} {'extrap':>6}"]
+    for r in res["runs"]:
+        j2 = next(iter(r["tracking"].values()))["J2"] if r["tracking"] else float("nan")
+        age = max(r.get("age_steps_p50", {0: 0}).values())
+        lines.append(f"{r['compensation']:>12} {r['delay_ms']:>4.0f}ms {r['status']:>9} "
+                     f"{r['peak_drift_m'] * 1e3:>9.3f} {r['peak_drift_m'] / d0 - 1:>+7.1%} "
+                     f"{j2:>6.3f} {age:>7.0f} {sum(r.get('stale', {0: 0}).values()):>5} "
+                     f"{sum(r.get('extrapolated', {0: 0}).values()):>6}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--loops", choices=("real", "ideal"), default="real")
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args(argv)
+    res = study(paper_case(), loops=a.loops, seed=a.seed)
+    print(table(res))
+    if a.json:
+        a.json.write_text(json.dumps(res, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
