@@ -94,14 +94,15 @@ def compensator_for(cfg: Config, name: str, kind: str, *, lam: float = 0.99, ord
 def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: float = 0.2,
                 loss: float = 0.001, seed: int = 1, loops: str = "real", order: int = 1,
                 margin_steps: int = 1, max_extrapolate: int = 10, max_age_steps: int | None = None,
-                force_correction: bool | None = None, ahead: float = 0.0) -> dict:
+                force_correction: bool | None = None, ahead: float = 1.0) -> dict:
     """One closed-loop test over the emulated link; returns its figures.
 
     ``compensation``: ``"none"``, ``"stiffness"``, ``"lead"`` (``order`` 1 or 2), or
-    ``"lockstep"`` (no delay at all, the step core's own in-process run). The playout is the
-    slowest forward delay the jitter allows plus ``margin_steps``; the slave executes
-    ``h = round(ahead p)`` steps ahead of it, its targets extrapolated h steps (0: none); ``max_age_steps`` (default:
-    the round trip at +jitter plus 20 steps) is the age beyond which the master aborts."""
+    ``"lockstep"`` (no delay at all, the step core's own in-process run). The playout p is
+    the slowest forward delay the jitter allows plus ``margin_steps``; the slave executes
+    ``h = round(ahead p)`` steps ahead of it, its targets extrapolated h steps (0: none).
+    ``max_age_steps`` (default: the slowest return, one retransmission and 20 steps) is the
+    feedback age beyond which the master aborts."""
     dt = cfg.run.dt_s
     fc = (loops == "real") if force_correction is None else force_correction
     if compensation == "lockstep":
@@ -242,13 +243,15 @@ def _figures(cfg: Config, core: StepCore, tgt, fb, steps_tracked: int, status: s
             "tracking": tr, **extra}
 
 
-def study(cfg: Config, delays_ms=DELAYS_MS, compensations=("none", "stiffness", "lead"),
-          **kw) -> dict:
-    """Every compensation at every delay, plus the lockstep reference."""
+def study(cfg: Config, delays_ms=DELAYS_MS, compensations=("none", "lead", "stiffness"),
+          aheads=(0.0, 1.0), **kw) -> dict:
+    """Every compensation at every delay, with and without the slave's extrapolation over its
+    playout, plus the lockstep reference (no delay)."""
     out = {"reference": run_delayed(cfg, 0.0, "lockstep", **kw), "runs": []}
-    for c in compensations:
-        for d in delays_ms:
-            out["runs"].append(run_delayed(cfg, d, c, **kw))
+    for ah in aheads:
+        for c in compensations:
+            for d in delays_ms:
+                out["runs"].append(run_delayed(cfg, d, c, ahead=ah, **kw))
     return out
 
 
@@ -257,12 +260,13 @@ def table(res: dict) -> str:
     d0 = ref["peak_drift_m"]
     j0 = next(iter(ref["tracking"].values()))["J2"]
     lines = [f"reference (lockstep, no delay): peak drift {d0 * 1e3:.3f} mm, J2 {j0:.3f}",
-             f"{'compensation':>12} {'delay':>6} {'status':>9} {'drift mm':>9} {'vs ref':>7} "
-             f"{'J2':>6} {'age p50':>7} {'stale':>5} {'extrap':>6}"]
+             f"{'compensation':>12} {'ahead':>5} {'delay':>6} {'status':>9} {'drift mm':>9} "
+             f"{'vs ref':>7} {'J2':>6} {'age p50':>7} {'stale':>5} {'extrap':>6}"]
     for r in res["runs"]:
         j2 = next(iter(r["tracking"].values()))["J2"] if r["tracking"] else float("nan")
         age = max(r.get("age_steps_p50", {0: 0}).values())
-        lines.append(f"{r['compensation']:>12} {r['delay_ms']:>4.0f}ms {r['status']:>9} "
+        lines.append(f"{r['compensation']:>12} {r['ahead_steps']:>5} {r['delay_ms']:>4.0f}ms "
+                     f"{r['status']:>9} "
                      f"{r['peak_drift_m'] * 1e3:>9.3f} {r['peak_drift_m'] / d0 - 1:>+7.1%} "
                      f"{j2:>6.3f} {age:>7.0f} {sum(r.get('stale', {0: 0}).values()):>5} "
                      f"{sum(r.get('extrapolated', {0: 0}).values()):>6}")

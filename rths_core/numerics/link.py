@@ -16,7 +16,9 @@ Jitter is also kept as RFC 3550's running mean of |Delta raw| (gain 1/16), loss 
 Target extrapolation (the TSC idea applied to the link): a target not in the playout buffer
 when due is predicted from the last ones received, h steps ahead,
 
-    r(s + h) = r_s + r'_s h dt + r''_s (h dt)^2 / 2     (order 0, 1, 2; backward differences)
+    r(s + h) = r_s + h D r_s + h (h + 1) / 2 D^2 r_s     (order 0, 1, 2; D: backward
+                                                        difference; Newton's form, exact on
+                                                        a polynomial of its order)
 
 Feedback-age compensation on the master: the feedback it has is n steps old (force f_j,
 input u_j = the site's measured deformation, or its commanded AMD force). Three predictors of
@@ -154,8 +156,8 @@ def playout_steps(fwd_min_s: float, lag_q_s: float, dt_s: float, margin_s: float
 
 class TargetExtrapolator:
     """The last three targets of a stream (``n_values`` each, by seq); ``predict`` fills the
-    values ``h`` steps after the newest by a Taylor series of backward differences (order 0,
-    1, 2), as the TSC does for the servo's delay."""
+    values ``h`` steps after the newest from backward differences (order 0, 1, 2: Newton's
+    backward form of the TSC's Taylor series, exact on a polynomial of its order)."""
 
     __slots__ = ("order", "dt", "n", "_r0", "_r1", "_r2", "_seq", "_have")
 
@@ -201,7 +203,7 @@ class TargetExtrapolator:
                 d1 = r0[i] - r1[i]
                 v += d1 * h
                 if order == 2:
-                    v += 0.5 * (r0[i] - 2.0 * r1[i] + r2[i]) * h * h
+                    v += 0.5 * (r0[i] - 2.0 * r1[i] + r2[i]) * h * (h + 1)
             out[i] = v
 
 

@@ -6,10 +6,18 @@ with a due time ``t_rx + delay + U(-jitter, +jitter)`` (never earlier than the c
 a TCP stream is not reordered) and a writer thread that sends it when due (a sleep; no spin,
 two shared cores). TCP_NODELAY on both sides, so Zenoh's small frames are not coalesced.
 
-    python tests/tools/delay_proxy.py --listen 127.0.0.1:7447 --to 10.0.0.1:7447 \
-        --delay-ms 0.5 --jitter-ms 0.1
+Jitter is ``--jitter-ms`` or ``--jitter-frac`` of the delay (0.2: +-20 %). ``--loss P`` loses
+a chunk with probability P the way TCP sees it: the segment is retransmitted, so the chunk
+arrives ``--loss-penalty-ms`` later (default: one round trip, 2 x delay, a fast retransmit)
+and the stream behind it waits (head-of-line blocking); a dropped byte would break the
+stream. Each direction draws from its own generator seeded by ``--seed``, the connection's
+index and the direction, so a run's delays are reproducible.
 
-Runs until SIGINT/SIGTERM; prints the delays it applied (chunks, mean, min, max) on exit.
+    python tests/tools/delay_proxy.py --listen 127.0.0.1:7447 --to 10.0.0.1:7447 \
+        --delay-ms 25 --jitter-frac 0.2 --loss 0.001 --seed 1
+
+Runs until SIGINT/SIGTERM; prints the delays it applied (chunks, mean, min, max, losses) on
+exit.
 """
 
 from __future__ import annotations
@@ -28,11 +36,15 @@ class _Pipe:
     """One direction: src -> dst, each chunk delayed."""
 
     def __init__(self, src: socket.socket, dst: socket.socket, delay_s: float, jitter_s: float,
-                 rng: random.Random, stats: list) -> None:
+                 rng: random.Random, stats: list, loss: float = 0.0, penalty_s: float = 0.0,
+                 losses: list | None = None) -> None:
         self.src, self.dst = src, dst
         self.delay_s, self.jitter_s = delay_s, jitter_s
         self.rng = rng
         self.stats = stats  # applied delays [s]
+        self.loss, self.penalty_s = loss, penalty_s
+        self.losses = losses if losses is not None else []  # t_rx of each lost chunk
+        self.planned: list[float] = []  # per chunk, the delay drawn (jitter + any loss) [s]
         self.q: collections.deque = collections.deque()
         self.cond = threading.Condition()
         self.eof = False
@@ -54,8 +66,12 @@ class _Pipe:
                     self.eof = True
                     self.cond.notify()
                     return
-                due = max(t + self.delay_s + self.rng.uniform(-self.jitter_s, self.jitter_s),
-                          last_due)
+                d = self.delay_s + self.rng.uniform(-self.jitter_s, self.jitter_s)
+                if self.loss and self.rng.random() < self.loss:
+                    d += self.penalty_s  # retransmitted; the stream behind it waits
+                    self.losses.append(t)
+                self.planned.append(d)
+                due = max(t + d, last_due)
                 last_due = due
                 self.q.append((due, t, data))
                 self.cond.notify()
@@ -87,13 +103,23 @@ class DelayProxy:
     """Accepts on ``listen`` and forwards each connection to ``target``, both ways delayed."""
 
     def __init__(self, listen: tuple[str, int], target: tuple[str, int], delay_s: float,
-                 jitter_s: float, seed: int = 0) -> None:
+                 jitter_s: float, seed: int = 0, loss: float = 0.0,
+                 loss_penalty_s: float | None = None) -> None:
         if not 0 <= jitter_s <= delay_s:
             raise ValueError("need 0 <= jitter <= delay")
+        if not 0 <= loss < 1:
+            raise ValueError("need 0 <= loss < 1")
         self.target = target
         self.delay_s, self.jitter_s = delay_s, jitter_s
-        self.rng = random.Random(seed)
+        self.seed = seed
+        self.loss = loss
+        self.penalty_s = 2 * delay_s if loss_penalty_s is None else loss_penalty_s
+        if self.penalty_s < 0:
+            raise ValueError("need loss penalty >= 0")
+        self.connections = 0
+        self.pipes: list[_Pipe] = []  # (client -> upstream, upstream -> client) per connection
         self.delays: list[float] = []
+        self.losses: list[float] = []
         self.srv = socket.create_server(listen, reuse_port=False)
         self.address = self.srv.getsockname()[:2]
 
@@ -111,8 +137,14 @@ class DelayProxy:
             upstream.settimeout(None)
             for s in (client, upstream):
                 s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            for a, b in ((client, upstream), (upstream, client)):
-                _Pipe(a, b, self.delay_s, self.jitter_s, self.rng, self.delays).start()
+            n = self.connections
+            self.connections += 1
+            for direction, (a, b) in enumerate(((client, upstream), (upstream, client))):
+                rng = random.Random(f"{self.seed}:{n}:{direction}")
+                pipe = _Pipe(a, b, self.delay_s, self.jitter_s, rng, self.delays, self.loss,
+                             self.penalty_s, self.losses)
+                self.pipes.append(pipe)
+                pipe.start()
 
     def close(self) -> None:
         self.srv.close()
@@ -122,7 +154,8 @@ class DelayProxy:
         if not d:
             return "delay proxy: no data"
         return (f"delay proxy: {len(d)} chunks, applied delay mean {sum(d) / len(d) * 1e3:.3f} "
-                f"ms, min {min(d) * 1e3:.3f} ms, max {max(d) * 1e3:.3f} ms")
+                f"ms, min {min(d) * 1e3:.3f} ms, max {max(d) * 1e3:.3f} ms, "
+                f"{len(self.losses)} lost (retransmitted {self.penalty_s * 1e3:.3f} ms later)")
 
 
 def _addr(text: str) -> tuple[str, int]:
@@ -135,15 +168,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--listen", required=True, type=_addr, metavar="HOST:PORT")
     ap.add_argument("--to", required=True, type=_addr, metavar="HOST:PORT")
     ap.add_argument("--delay-ms", type=float, default=0.5, help="one-way delay [ms]")
-    ap.add_argument("--jitter-ms", type=float, default=0.1, help="uniform +- jitter [ms]")
+    j = ap.add_mutually_exclusive_group()
+    j.add_argument("--jitter-ms", type=float, default=0.1, help="uniform +- jitter [ms]")
+    j.add_argument("--jitter-frac", type=float, help="uniform +- jitter, a fraction of the delay")
+    ap.add_argument("--loss", type=float, default=0.0,
+                    help="probability a chunk is lost (retransmitted, see --loss-penalty-ms)")
+    ap.add_argument("--loss-penalty-ms", type=float,
+                    help="extra delay of a lost chunk [ms] (default: 2 x --delay-ms)")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
-    proxy = DelayProxy(a.listen, a.to, a.delay_ms * 1e-3, a.jitter_ms * 1e-3, a.seed)
+    jitter_ms = a.jitter_ms if a.jitter_frac is None else a.jitter_frac * a.delay_ms
+    try:
+        proxy = DelayProxy(a.listen, a.to, a.delay_ms * 1e-3, jitter_ms * 1e-3, a.seed,
+                           a.loss, None if a.loss_penalty_ms is None else a.loss_penalty_ms * 1e-3)
+    except ValueError as exc:
+        ap.error(str(exc))
     done = threading.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda *_: done.set())
     threading.Thread(target=proxy.serve_forever, daemon=True).start()
-    print(f"delay proxy {a.listen} -> {a.to}: {a.delay_ms} +- {a.jitter_ms} ms", flush=True)
+    print(f"delay proxy {a.listen} -> {a.to}: {a.delay_ms} +- {jitter_ms:g} ms, loss {a.loss:g}",
+          flush=True)
     done.wait()
     proxy.close()
     print(proxy.report(), flush=True)
