@@ -11,9 +11,11 @@ Per step k (time k dt, the master's own clock, never waiting):
             n = k - j steps old; each site's force is compensated for that age
             (``rths_core.numerics.link.AgeCompensator``), then the step is corrected
 
-    python -m rths.distant_study [--json F] [--figure F.png] [--loops real|ideal]
+    python -m rths.distant_study [--json F] [--loops real|ideal]
+    python -m rths.distant_study --margins docs/distributed_margins.png
 
-prints peak drift and the actuator's J2 for every compensation and one-way delay.
+prints peak drift and the actuator's J2 for every compensation and one-way delay; with
+``--margins`` the delay margins of the coupled loop (``rths_core.numerics.delay_margin``).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import numpy as np
 
 from rths.ideal_sites import ideal_loop
 from rths_core.config import Config
+from rths_core.numerics.delay_margin import delay_margin_ms
 from rths_core.numerics.link import AgeCompensator, LinkDelayEstimator, playout_steps
 from rths_master.core import FB_I, N_FB, N_TV, StepCore
 from rths_master.ground import prepare_ground
@@ -135,8 +138,8 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
     cmd_h = [[0.0] * N_TV for _ in range(ns)]
     per = compensation if isinstance(compensation, dict) else dict.fromkeys(names, compensation)
     comps = [compensator_for(cfg, nm, per[nm], order=order) for nm in names]
-    est_f = [LinkDelayEstimator(window=2000) for _ in range(ns)]
-    est_r = [LinkDelayEstimator(window=2000) for _ in range(ns)]
+    est_f = [LinkDelayEstimator(window=20000) for _ in range(ns)]
+    est_r = [LinkDelayEstimator(window=20000) for _ in range(ns)]
     skew = [rng.randrange(-10**12, 10**12) for _ in range(ns)]  # slave clock offsets [ns]
     pushed = [0] * ns  # targets handed to the slave so far (by arrival)
     got = [0] * ns     # feedbacks the master has (seq of the newest, 0 = none)
@@ -212,11 +215,9 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
              "ahead_steps": h, "age_steps_p50": {nm: float(np.median(ages[i, 1:k_end + 1]))
                                for i, nm in enumerate(names)},
              "age_steps_max": {nm: int(ages[i, 1:k_end + 1].max()) for i, nm in enumerate(names)},
-             "forward_lag_q999_ms": {nm: est_f[i].lag_quantile_ns(0.999) * 1e-6
-                                     for i, nm in enumerate(names)},
+             "forward_lag_ms": {nm: _lags(est_f[i]) for i, nm in enumerate(names)},
+             "return_lag_ms": {nm: _lags(est_r[i]) for i, nm in enumerate(names)},
              "forward_jitter_ms": {nm: est_f[i].jitter_ns * 1e-6 for i, nm in enumerate(names)},
-             "return_lag_q999_ms": {nm: est_r[i].lag_quantile_ns(0.999) * 1e-6
-                                    for i, nm in enumerate(names)},
              **{k_: dict(zip(names, v, strict=True)) for k_, v in counts.items()}}
     extra["stiffness_final"] = {nm: float(comps[i].stiff.k) for i, nm in enumerate(names)
                                 if comps[i].kind == "stiffness"}
@@ -228,6 +229,11 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
         return meas[names.index(site), :, FB_I[name]]
 
     return _figures(cfg, core, tgt, fb, max(0, k_end - p + h), status, reason, extra)
+
+
+def _lags(est: LinkDelayEstimator) -> dict:
+    """The lag quantiles of a stream's last window [ms] (above its fastest delay)."""
+    return {f"q{q * 100:g}": est.lag_quantile_ns(q) * 1e-6 for q in (0.5, 0.95, 0.999)}
 
 
 def _figures(cfg: Config, core: StepCore, tgt, fb, steps_tracked: int, status: str,
@@ -273,12 +279,63 @@ def table(res: dict) -> str:
     return "\n".join(lines)
 
 
+SHARES = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+FREQS_HZ = (1.0, 2.0, 5.0)
+MARGIN_CASES = (("none", 0.0), ("stiffness", -0.1), ("stiffness_hold", -0.1),
+                ("stiffness", -0.05), ("stiffness", 0.1), ("stiffness_hold", 0.1))
+
+
+def margins(max_ms: float = 100.0, zeta: float = 0.05, dt_s: float = 0.002) -> dict:
+    """One-way delay margin [ms] per case (variant, stiffness error), frequency and share."""
+    out = {}
+    for variant, eps in MARGIN_CASES:
+        for f in FREQS_HZ:
+            out[f"{variant} eps={eps:+g} f={f:g}Hz"] = [
+                delay_margin_ms(variant, share=r, f_hz=f, zeta=zeta, dt_s=dt_s, eps=eps,
+                                max_ms=max_ms) for r in SHARES]
+    return out
+
+
+def margin_figure(res: dict, path: Path, max_ms: float = 100.0) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(FREQS_HZ), figsize=(12, 4), sharey=True)
+    for ax, f in zip(axes, FREQS_HZ, strict=True):
+        for variant, eps in MARGIN_CASES:
+            y = [min(v, max_ms) for v in res[f"{variant} eps={eps:+g} f={f:g}Hz"]]
+            label = {"none": "no compensation",
+                     "stiffness": f"stiffness + slave extrapolation, K error {eps:+.0%}",
+                     "stiffness_hold": f"stiffness, slave without extrapolation, K error "
+                                       f"{eps:+.0%}"}[variant]
+            ax.plot(SHARES, y, marker="o", ms=3, label=label)
+        ax.set_title(f"model frequency {f:g} Hz, damping 5 %")
+        ax.set_xlabel("specimen share of the stiffness k_e / k")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel(f"one-way delay margin [ms] (top = stable to {max_ms:g} ms)")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--loops", choices=("real", "ideal"), default="real")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--margins", type=Path, metavar="FIG.png",
+                    help="the delay margins of the coupled loop instead (figure, and --json)")
     a = ap.parse_args(argv)
+    if a.margins:
+        m = margins()
+        margin_figure(m, a.margins)
+        for name, v in m.items():
+            print(f"{name:>36}: " + " ".join(f"{x:5.0f}" for x in v))
+        if a.json:
+            a.json.write_text(json.dumps({"shares": SHARES, "margins_ms": m}, indent=1))
+        return 0
     res = study(paper_case(), loops=a.loops, seed=a.seed)
     print(table(res))
     if a.json:
