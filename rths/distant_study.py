@@ -33,7 +33,12 @@ import numpy as np
 from rths.ideal_sites import ideal_loop
 from rths_core.config import Config
 from rths_core.numerics.delay_margin import delay_margin_ms
-from rths_core.numerics.link import AgeCompensator, LinkDelayEstimator, playout_steps
+from rths_core.numerics.link import (
+    AgeCompensator,
+    LinkDelayEstimator,
+    LinkMonitor,
+    playout_steps,
+)
 from rths_master.core import FB_I, N_FB, N_TV, StepCore
 from rths_master.ground import prepare_ground
 from rths_master.local import run_local
@@ -139,7 +144,7 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
     per = compensation if isinstance(compensation, dict) else dict.fromkeys(names, compensation)
     comps = [compensator_for(cfg, nm, per[nm], order=order) for nm in names]
     est_f = [LinkDelayEstimator(window=20000) for _ in range(ns)]
-    est_r = [LinkDelayEstimator(window=20000) for _ in range(ns)]
+    mons = [LinkMonitor(nm, dt, max_age_steps, window=20000) for nm in names]
     skew = [rng.randrange(-10**12, 10**12) for _ in range(ns)]  # slave clock offsets [ns]
     pushed = [0] * ns  # targets handed to the slave so far (by arrival)
     got = [0] * ns     # feedbacks the master has (seq of the newest, 0 = none)
@@ -186,7 +191,7 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
             j = got[i]
             while j + 1 <= min(k - p + h, n) and ra[j + 1] <= t:
                 j += 1
-                est_r[i].update(j, int(exec_t[j] * 1e9) + skew[i], int(ra[j] * 1e9))
+                mons[i].feedback(j, int(exec_t[j] * 1e9) + skew[i], int(ra[j] * 1e9))
                 comps[i].observe(j, _input(kinds[i], done[i, j]), meas[i, j, _F])
             got[i] = j
             if j == 0:
@@ -198,13 +203,9 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
             row[_F] = comps[i].predict(_input(kinds[i], core.targets[i]), age)
         core.correct(rows)
         reason = core.check()
-        if reason is None:
-            late = [x for x in range(ns) if got[x] and ages[x, seq] > max_age_steps]
-            if late or (k > max_age_steps and not all(got)):
-                x = late[0] if late else got.index(0)
-                reason = (f"{names[x]}: feedback {ages[x, seq] * dt * 1e3:.0f} ms old at step "
-                          f"{seq}, beyond the {max_age_steps * dt * 1e3:.0f} ms the "
-                          f"compensation was sized for")
+        for mon in mons:
+            why = mon.step(seq)
+            reason = reason or why
         if reason is not None:
             status = "aborted"
             break
@@ -216,7 +217,8 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
                                for i, nm in enumerate(names)},
              "age_steps_max": {nm: int(ages[i, 1:k_end + 1].max()) for i, nm in enumerate(names)},
              "forward_lag_ms": {nm: _lags(est_f[i]) for i, nm in enumerate(names)},
-             "return_lag_ms": {nm: _lags(est_r[i]) for i, nm in enumerate(names)},
+             "return_lag_ms": {nm: _lags(mons[i].ret) for i, nm in enumerate(names)},
+             "link": {nm: mons[i].summary() for i, nm in enumerate(names)},
              "forward_jitter_ms": {nm: est_f[i].jitter_ns * 1e-6 for i, nm in enumerate(names)},
              **{k_: dict(zip(names, v, strict=True)) for k_, v in counts.items()}}
     extra["stiffness_final"] = {nm: float(comps[i].stiff.k) for i, nm in enumerate(names)

@@ -10,6 +10,7 @@ import pytest
 from rths_core.numerics.link import (
     AgeCompensator,
     LinkDelayEstimator,
+    LinkMonitor,
     TangentStiffness,
     TargetExtrapolator,
     playout_steps,
@@ -163,6 +164,7 @@ def test_link_numerics_do_not_grow():
     buf = PlayoutBuffer(16, 4, 0.002)
     comp = AgeCompensator("stiffness", dt_s=0.002, k0=1e7, min_du=1e-9)
     lead = AgeCompensator("lead", dt_s=0.002, order=2)
+    mon = LinkMonitor("actuator", 0.002, 50, window=500)
     vals = [0.0, 0.0, 0.0, 0.0]
     out = [0.0, 0.0, 0.0, 0.0]
 
@@ -177,6 +179,8 @@ def test_link_numerics_do_not_grow():
         for c in (comp, lead):
             c.observe(s, vals[0], 1e7 * vals[0])
             c.predict(vals[0], 30)
+        mon.feedback(s, s * 2 * MS, s * 2 * MS + 20 * MS + (s * 7919) % (3 * MS))
+        mon.step(s + 12)
 
     # traced from before the warm-up: the rings replace objects made in it (a ring of
     # per-step values untraced at the start would read as growth of its size)
@@ -190,3 +194,29 @@ def test_link_numerics_do_not_grow():
     tracemalloc.stop()
     assert sum(d.size_diff for d in snap1.compare_to(snap0, "filename")) < 2048
     assert buf.extrapolated > 0 and comp.stiff.updates > 0
+
+
+def test_link_monitor_ages_and_aborts_naming_the_site_and_the_delay():
+    """Feedback of step k - 6 arrives by step k (a 12 ms round trip at 2 ms), then the link is
+    cut: the age grows and the monitor stops the test once beyond its sizing (10 steps)."""
+    mon = LinkMonitor("actuator", 0.002, 10)
+    for k in range(1, 400):
+        j = k - 6
+        if j >= 1:
+            assert mon.feedback(j, j * 2 * MS + 7 * MS + 555, k * 2 * MS)
+        assert mon.step(k) is None, k
+    assert not mon.feedback(300, 0, 400 * 2 * MS)  # an old one is not the one to use
+    reason = None
+    k = 400
+    while reason is None:  # cut
+        k += 1
+        reason = mon.step(k)
+    assert k == 393 + 11
+    assert reason.startswith("actuator: feedback 22 ms old at step 404, beyond the 20 ms the "
+                             "compensation was sized for")
+    s = mon.summary()
+    assert s["age_p50_ms"] == 12.0 and s["age_max_ms"] == 22.0 and s["steps_over_sizing"] == 1
+    assert s["age_assumed_max_ms"] == 20.0 and s["return_loss"] == 0.0
+    # the first steps (no feedback yet) count from step 0 and abort too
+    fresh = LinkMonitor("table", 0.002, 3)
+    assert [fresh.step(k) is None for k in (1, 2, 3, 4)] == [True, True, True, False]

@@ -337,3 +337,84 @@ class AgeCompensator:
             if f2 is not None:
                 out += 0.5 * (f - 2.0 * f1 + f2) / (s * s) * age * age
         return out
+
+
+class LinkMonitor:
+    """The master's view of one site's delay-tolerant link: per feedback the return path's
+    lag (``LinkDelayEstimator`` on the slave's send stamp vs the master's receipt), the
+    newest seq and so the age of the feedback at each step, the histogram of ages, and the
+    abort rule: an age beyond ``max_age_steps`` (what the compensation was sized for)."""
+
+    __slots__ = ("site", "dt_s", "max_age_steps", "ret", "newest", "age", "max_age_seen",
+                 "_ages", "_over")
+
+    def __init__(self, site: str, dt_s: float, max_age_steps: int, window: int = 5000) -> None:
+        if dt_s <= 0 or max_age_steps < 1:
+            raise ValueError("dt_s > 0, max_age_steps >= 1")
+        self.site, self.dt_s, self.max_age_steps = site, dt_s, int(max_age_steps)
+        self.ret = LinkDelayEstimator(window=window)
+        self._ages = [0] * (self.max_age_steps + 2)  # the last bin: beyond the sizing
+        self.reset()
+
+    def reset(self) -> None:
+        self.ret.reset()
+        for i in range(len(self._ages)):
+            self._ages[i] = 0
+        self.newest = 0  # seq of the newest feedback (0: none yet)
+        self.age = 0
+        self.max_age_seen = 0
+        self._over = 0
+
+    def feedback(self, seq: int, t_tx_ns: int, t_rx_ns: int) -> bool:
+        """A feedback of ``seq`` sent at ``t_tx_ns`` (slave clock), received at ``t_rx_ns``
+        (master clock); True if it is newer than any before (the one to use)."""
+        self.ret.update(seq, t_tx_ns, t_rx_ns)
+        if seq > self.newest:
+            self.newest = seq
+            return True
+        return False
+
+    def step(self, k: int) -> str | None:
+        """Step ``k`` is being integrated: its feedback's age; the reason to abort, or None.
+        Before the first feedback the age counts from step 0."""
+        age = k - self.newest
+        self.age = age
+        if age > self.max_age_seen:
+            self.max_age_seen = age
+        last = len(self._ages) - 1
+        self._ages[age if age < last else last] += 1
+        if age > self.max_age_steps:
+            self._over += 1
+            dt_ms = self.dt_s * 1e3
+            return (f"{self.site}: feedback {age * dt_ms:.0f} ms old at step {k}, beyond the "
+                    f"{self.max_age_steps * dt_ms:.0f} ms the compensation was sized for "
+                    f"(return lag p99.9 {self.ret.lag_quantile_ns(0.999) * 1e-6:.1f} ms)")
+        return None
+
+    def age_quantile_steps(self, q: float) -> int:
+        """The q-quantile of the ages seen [steps] (max_age_steps + 1: beyond the sizing)."""
+        n = sum(self._ages)
+        if n == 0:
+            return 0
+        need = math.ceil(q * n)
+        acc = 0
+        for i, c in enumerate(self._ages):
+            acc += c
+            if acc >= need:
+                return i
+        return len(self._ages) - 1
+
+    def summary(self) -> dict:
+        """Per-site figures for the summary [ms]: the ages against the sizing, the return
+        path's lag quantiles, jitter and loss."""
+        dt_ms = self.dt_s * 1e3
+        r = self.ret
+        return {"age_p50_ms": self.age_quantile_steps(0.5) * dt_ms,
+                "age_p99_ms": self.age_quantile_steps(0.99) * dt_ms,
+                "age_max_ms": self.max_age_seen * dt_ms,
+                "age_assumed_max_ms": self.max_age_steps * dt_ms,
+                "steps_over_sizing": self._over,
+                "return_lag_p50_ms": r.lag_quantile_ns(0.5) * 1e-6,
+                "return_lag_p999_ms": r.lag_quantile_ns(0.999) * 1e-6,
+                "return_jitter_ms": r.jitter_ns * 1e-6,
+                "return_loss": r.loss}
