@@ -87,12 +87,13 @@ def _input(kind: str, target) -> float:
     return target[0] if kind == "actuator" else target[3]
 
 
-def compensator_for(cfg: Config, name: str, kind: str, *, lam: float = 0.99, order: int = 1,
+def compensator_for(cfg: Config, name: str, kind: str, *, lam: float | None = None, order: int = 1,
                     span: int = 5) -> AgeCompensator:
     """A site's compensator; the tangent stiffness starts from the specimen's k0 (actuator) or
     1 N/N (the AMD's force per command)."""
     site = cfg.sites[name]
     dt = cfg.run.dt_s
+    lam = cfg.link.stiffness_forgetting if lam is None else lam
     if site.kind == "actuator":
         return AgeCompensator(kind, dt_s=dt, k0=site.specimen.k0_n_per_m, lam=lam,
                               min_du=1e-7, order=order, span=span)
@@ -101,7 +102,8 @@ def compensator_for(cfg: Config, name: str, kind: str, *, lam: float = 0.99, ord
 
 def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: float = 0.2,
                 loss: float = 0.001, seed: int = 1, loops: str = "real", order: int = 1,
-                margin_steps: int = 1, max_extrapolate: int = 10, max_age_steps: int | None = None,
+                margin_steps: int = 1, max_extrapolate: int | None = None,
+                max_age_steps: int | None = None,
                 force_correction: bool | None = None, ahead: float = 1.0) -> dict:
     """One closed-loop test over the emulated link; returns its figures.
 
@@ -137,7 +139,10 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
     sent = np.zeros((ns, n + 1, N_TV))
     done = np.zeros((ns, n + 1, N_TV))  # what each slave executed (by seq)
     meas = np.zeros((ns, n + 1, N_FB))
-    bufs = [PlayoutBuffer(p + 8, N_TV, dt, order=2, max_extrapolate=max_extrapolate)
+    lk = cfg.link  # the slave's extrapolation and bounds as configured
+    mx = lk.max_extrapolate_steps if max_extrapolate is None else max_extrapolate
+    bufs = [PlayoutBuffer(max(lk.buffer_steps, p + 8), N_TV, dt, order=lk.extrapolation_order,
+                          max_extrapolate=mx)
             for _ in range(ns)]
     cmd = [[0.0] * N_TV for _ in range(ns)]
     cmd_h = [[0.0] * N_TV for _ in range(ns)]

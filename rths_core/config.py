@@ -500,6 +500,61 @@ class SafetyConfig(_Frozen):
         "every state change) [Hz]")
 
 
+class LinkSiteConfig(_Frozen):
+    """One site's link in the delay-tolerant coupling (docs/distributed.md: sizing)."""
+
+    forward_ms: NonNeg = Field(
+        0.0, description="the fastest one-way delay master -> site, measured (rths latency: "
+        "half the minimum round trip on a symmetric link) [ms]")
+    playout_ms: NonNeg = Field(
+        0.0, description="the lag above the fastest forward delay a target may take and still "
+        "run on time (the link's jitter quantile plus a margin); later ones are stale [ms]")
+    max_age_ms: Positive | None = Field(
+        None, description="the master aborts when this site's newest feedback is older [ms] "
+        "(default: 3 forward + playout + 20 steps: the return, one TCP retransmission, margin)")
+
+    def ahead_steps(self, dt_s: float) -> int:
+        """Steps between a target's send and its execution, which the slave runs ahead."""
+        return max(1, math.ceil((self.forward_ms + self.playout_ms) * 1e-3 / dt_s - 1e-9))
+
+    def max_age_steps(self, dt_s: float) -> int:
+        """The feedback age [steps] the compensation is sized for."""
+        if self.max_age_ms is not None:
+            return max(1, math.floor(self.max_age_ms * 1e-3 / dt_s + 1e-9))
+        return math.ceil((3 * self.forward_ms + self.playout_ms) * 1e-3 / dt_s - 1e-9) + 20
+
+
+class LinkConfig(_Frozen):
+    """How the master and the sites are coupled: ``lockstep`` (every step waits for every
+    site's feedback, the default) or ``delay_tolerant`` (labs far apart: the master on its own
+    clock compensating the feedback's age, each slave on its own from a playout buffer;
+    docs/distributed.md)."""
+
+    coupling: Literal["lockstep", "delay_tolerant"] = "lockstep"
+    compensation: Literal["none", "stiffness", "lead"] = Field(
+        "stiffness", description="the master's compensation of the feedback's age: none "
+        "(hold), stiffness (on-line chord stiffness prediction, chosen by measurement), lead")
+    stiffness_forgetting: float = Field(
+        0.99, gt=0, le=1, description="forgetting factor of the on-line stiffness (memory "
+        "~ 1/(1 - lambda) feedbacks)")
+    extrapolate: bool = Field(
+        True, description="the slave runs its targets ahead over the forward delay and "
+        "playout, extrapolated (the TSC idea applied to the link)")
+    extrapolation_order: int = Field(2, ge=0, le=2, description="order of that extrapolation")
+    max_extrapolate_steps: int = Field(
+        10, ge=0, le=10_000, description="a gap in the target stream (a loss, a stall) is "
+        "bridged by extrapolation for at most this many steps, then the command is held")
+    buffer_steps: int = Field(
+        256, ge=1, le=100_000, description="the playout buffer's bound: targets more than this "
+        "many steps ahead of the last executed are dropped")
+    default: LinkSiteConfig = LinkSiteConfig()
+    sites: dict[str, LinkSiteConfig] = Field(
+        default_factory=dict, description="per-site links (by site name) instead of default")
+
+    def site(self, name: str) -> LinkSiteConfig:
+        return self.sites.get(name, self.default)
+
+
 def _default_sites() -> dict[str, Any]:
     return {"actuator": ActuatorSite(), "table": TableSite()}
 
@@ -586,6 +641,7 @@ class Config(_Frozen):
     network: NetworkConfig = NetworkConfig()
     recording: RecordingConfig = RecordingConfig()
     safety: SafetyConfig = SafetyConfig()
+    link: LinkConfig = LinkConfig()
 
     @model_validator(mode="before")
     @classmethod
@@ -615,6 +671,21 @@ class Config(_Frozen):
                    if n not in self.network.endpoints]
         if missing:
             raise ValueError(f"network.endpoints: no endpoint for {', '.join(missing)}")
+        return self
+
+    @model_validator(mode="after")
+    def _link(self) -> Config:
+        unknown = sorted(set(self.link.sites) - set(self.sites))
+        if unknown:
+            verb = "is" if len(unknown) == 1 else "are"
+            raise ValueError(f"link.sites: {', '.join(unknown)} {verb} not a site of the test "
+                             f"({', '.join(self.sites)})")
+        if self.link.coupling == "delay_tolerant":
+            for name in self.sites:
+                ls = self.link.site(name)
+                if ls.max_age_steps(self.run.dt_s) < ls.ahead_steps(self.run.dt_s):
+                    raise ValueError(f"link: max_age_ms of site {name!r} is shorter than its "
+                                     f"forward_ms + playout_ms")
         return self
 
     @property
