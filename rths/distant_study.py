@@ -43,7 +43,7 @@ from rths_master.core import FB_I, N_FB, N_TV, StepCore
 from rths_master.ground import prepare_ground
 from rths_master.local import run_local
 from rths_master.summary import story_drifts, tracking
-from rths_slave.playout import EXTRAPOLATED, MISSING, PlayoutBuffer
+from rths_slave.distant import SlaveLink
 from rths_slave.site_loops import make_loop
 
 CASE = Path(__file__).resolve().parent.parent / "examples" / "paper" / "elcentro20_amd.toml"
@@ -68,14 +68,18 @@ def _loops(cfg: Config, kind: str) -> list:
 def _arrivals(rng: random.Random, n: int, send_s: np.ndarray, delay_s: float, jitter: float,
               loss: float) -> np.ndarray:
     """Arrival times of n messages sent at ``send_s`` over one TCP stream (in order)."""
+    return np.maximum.accumulate(send_s + _delays(rng, n, delay_s, jitter, loss))
+
+
+def _delays(rng: random.Random, n: int, delay_s: float, jitter: float, loss: float
+            ) -> np.ndarray:
+    """n one-way delays: d (1 + U(-jitter, jitter)), plus 2 d for a lost (retransmitted) one."""
     out = np.empty(n)
-    last = -math.inf
     for i in range(n):
-        d = delay_s * (1.0 + rng.uniform(-jitter, jitter))
+        x = delay_s * (1.0 + rng.uniform(-jitter, jitter))
         if loss and rng.random() < loss:
-            d += 2.0 * delay_s  # retransmitted one round trip later
-        last = max(last, send_s[i] + d)
-        out[i] = last
+            x += 2.0 * delay_s
+        out[i] = x
     return out
 
 
@@ -132,71 +136,64 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
         max_age_steps = p - h + math.ceil(d * (3 + jitter) / dt) + 20
     rng = random.Random(seed)
     send = np.arange(n + 1) * dt
+    send_ns = [int(round(x * 1e9)) for x in send]
     fwd = [_arrivals(rng, n + 1, send, d, jitter, loss) for _ in range(ns)]
-    exec_t = send + (p - h) * dt  # seq s runs at (s - h + p) dt
-    ret = [_arrivals(rng, n + 1, exec_t, d, jitter, loss) for _ in range(ns)]
+    # each feedback's return delay (the stream keeps it in order: max with the one before)
+    ret_d = [_delays(rng, n + 1, d, jitter, loss) for _ in range(ns)]
     # what the master sent (by seq) and what each slave measured (by seq)
     sent = np.zeros((ns, n + 1, N_TV))
     done = np.zeros((ns, n + 1, N_TV))  # what each slave executed (by seq)
     meas = np.zeros((ns, n + 1, N_FB))
     lk = cfg.link  # the slave's extrapolation and bounds as configured
     mx = lk.max_extrapolate_steps if max_extrapolate is None else max_extrapolate
-    bufs = [PlayoutBuffer(max(lk.buffer_steps, p + 8), N_TV, dt, order=lk.extrapolation_order,
-                          max_extrapolate=mx)
-            for _ in range(ns)]
+    playout_ms = (2 * jitter * d + margin_steps * dt) * 1e3  # the lag above the fastest
+    links = [SlaveLink(dt, playout_ms, h, N_TV, capacity=max(lk.buffer_steps, p + 8),
+                       order=lk.extrapolation_order, max_extrapolate=mx, window=20000)
+             for _ in range(ns)]
     cmd = [[0.0] * N_TV for _ in range(ns)]
-    cmd_h = [[0.0] * N_TV for _ in range(ns)]
     per = compensation if isinstance(compensation, dict) else dict.fromkeys(names, compensation)
     comps = [compensator_for(cfg, nm, per[nm], order=order) for nm in names]
-    est_f = [LinkDelayEstimator(window=20000) for _ in range(ns)]
-    mons = [LinkMonitor(nm, dt, max_age_steps, window=20000) for nm in names]
+    mons = [LinkMonitor(nm, dt, max_age_steps, window=20000, start_steps=lnk.warmup)
+            for nm, lnk in zip(names, links, strict=True)]
     skew = [rng.randrange(-10**12, 10**12) for _ in range(ns)]  # slave clock offsets [ns]
     pushed = [0] * ns  # targets handed to the slave so far (by arrival)
+    ran: list[list[tuple[float, int, int]]] = [[] for _ in range(ns)]  # (arrival, seq, t_tx)
+    head = [0] * ns    # the master's position in ``ran``
+    last_ret = [-math.inf] * ns
     got = [0] * ns     # feedbacks the master has (seq of the newest, 0 = none)
     rows = [[0.0] * (N_FB - 1) + [0] for _ in range(ns)]
     ages = np.zeros((ns, n + 1), dtype=np.int32)
-    counts = {"stale": [0] * ns, "extrapolated": [0] * ns, "missing": [0] * ns}
     status, reason = "completed", None
     for k in range(1, n + 1):
         t = k * dt
-        # slaves: targets arrived by now into the buffer; execute seq k - p on their clock
+        t_ns = send_ns[k]
+        # slaves: targets arrived by now into the buffer; one tick of their own clock
         for i in range(ns):
-            b = bufs[i]
+            lnk = links[i]
             fa = fwd[i]
             while pushed[i] < k - 1 and fa[pushed[i] + 1] <= t:
                 s = pushed[i] + 1
                 pushed[i] = s
-                t_rx = int(fa[s] * 1e9) + skew[i]
-                est_f[i].update(s, int(send[s] * 1e9), t_rx)
-                b.push(s, int(exec_t[s] * 1e9) + skew[i], sent[i, s])
-            s = k - p
-            if s >= 1:
-                r = b.take(cmd[i])
-                if r == EXTRAPOLATED:
-                    counts["extrapolated"][i] += 1
-                elif r == MISSING:
-                    counts["missing"][i] += 1
+                lnk.receive(s, send_ns[s], int(round(fa[s] * 1e9)) + skew[i], sent[i, s])
+            e = lnk.tick(t_ns + skew[i], cmd[i])
+            if 1 <= e <= n:
                 c = cmd[i]
-                if h:  # ahead: extrapolated h steps further (held while missing)
-                    if r != MISSING:
-                        b.extrap.predict(h + s - b.extrap.seq, cmd_h[i])
-                    c = cmd_h[i]
-                    s += h
-                if s > n:
-                    continue
                 lps[i].step(c[0], c[1], c[2], c[3])
-                meas[i, s] = lps[i].out
-                done[i, s] = c
+                meas[i, e] = lps[i].out
+                done[i, e] = c
+                last_ret[i] = max(last_ret[i], t + ret_d[i][e])
+                ran[i].append((last_ret[i], e, t_ns + skew[i]))
         seq = core.predict()
         for i in range(ns):
             sent[i, seq] = core.targets[i]
         # master: feedbacks arrived by now; compensate the age of the newest
         for i in range(ns):
-            ra = ret[i]
+            q = ran[i]
             j = got[i]
-            while j + 1 <= min(k - p + h, n) and ra[j + 1] <= t:
-                j += 1
-                mons[i].feedback(j, int(exec_t[j] * 1e9) + skew[i], int(ra[j] * 1e9))
+            while head[i] < len(q) and q[head[i]][0] <= t:
+                t_arr, j, t_tx = q[head[i]]
+                head[i] += 1
+                mons[i].feedback(j, t_tx, int(round(t_arr * 1e9)))
                 comps[i].observe(j, _input(kinds[i], done[i, j]), meas[i, j, _F])
             got[i] = j
             if j == 0:
@@ -214,17 +211,20 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
         if reason is not None:
             status = "aborted"
             break
-    for i in range(ns):
-        counts["stale"][i] = bufs[i].stale
+    counts = {"stale": [lnk.buf.stale for lnk in links],
+              "extrapolated": [lnk.buf.extrapolated for lnk in links],
+              "missing": [lnk.buf.missing for lnk in links],
+              "skipped": [lnk.skipped for lnk in links]}
     k_end = core.k
     extra = {"delay_ms": delay_ms, "compensation": compensation, "playout_steps": p,
              "ahead_steps": h, "age_steps_p50": {nm: float(np.median(ages[i, 1:k_end + 1]))
                                for i, nm in enumerate(names)},
              "age_steps_max": {nm: int(ages[i, 1:k_end + 1].max()) for i, nm in enumerate(names)},
-             "forward_lag_ms": {nm: _lags(est_f[i]) for i, nm in enumerate(names)},
+             "forward_lag_ms": {nm: _lags(links[i].est) for i, nm in enumerate(names)},
              "return_lag_ms": {nm: _lags(mons[i].ret) for i, nm in enumerate(names)},
              "link": {nm: mons[i].summary() for i, nm in enumerate(names)},
-             "forward_jitter_ms": {nm: est_f[i].jitter_ns * 1e-6 for i, nm in enumerate(names)},
+             "forward_jitter_ms": {nm: links[i].est.jitter_ns * 1e-6
+                                   for i, nm in enumerate(names)},
              **{k_: dict(zip(names, v, strict=True)) for k_, v in counts.items()}}
     extra["stiffness_final"] = {nm: float(comps[i].stiff.k) for i, nm in enumerate(names)
                                 if comps[i].kind == "stiffness"}
@@ -235,7 +235,7 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
     def fb(site, name):  # what each slave measured, by seq
         return meas[names.index(site), :, FB_I[name]]
 
-    return _figures(cfg, core, tgt, fb, max(0, k_end - p + h), status, reason, extra)
+    return _figures(cfg, core, tgt, fb, max(0, max(got)), status, reason, extra)
 
 
 def _lags(est: LinkDelayEstimator) -> dict:

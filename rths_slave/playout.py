@@ -57,6 +57,9 @@ class PlayoutBuffer:
         """Buffer the target of ``seq`` due at ``due_ns``: OK, STALE, OVERFLOW or DUPLICATE."""
         if seq <= self.executed:
             self.stale += 1
+            ex = self.extrap
+            if seq == ex.seq + 1:  # late, but the history the next extrapolation needs
+                ex.push(seq, values)
             return STALE
         if seq > self.executed + self.capacity:
             self.overflow += 1
@@ -71,6 +74,17 @@ class PlayoutBuffer:
         self._due[i] = due_ns
         self.depth += 1
         return OK
+
+    def discard_through(self, seq: int) -> None:
+        """Drop everything up to ``seq`` uncounted (before the start); the next seq to execute
+        is ``seq + 1``."""
+        if seq <= self.executed:
+            return
+        for i in range(self.capacity):
+            if 0 <= self._seq[i] <= seq:
+                self._seq[i] = -1
+                self.depth -= 1
+        self.executed = seq
 
     def next_due_ns(self) -> int | None:
         """When the next seq is to run: its own due time if buffered, else one dt after the

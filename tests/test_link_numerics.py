@@ -217,6 +217,55 @@ def test_link_monitor_ages_and_aborts_naming_the_site_and_the_delay():
     s = mon.summary()
     assert s["age_p50_ms"] == 12.0 and s["age_max_ms"] == 22.0 and s["steps_over_sizing"] == 1
     assert s["age_assumed_max_ms"] == 20.0 and s["return_loss"] == 0.0
-    # the first steps (no feedback yet) count from step 0 and abort too
-    fresh = LinkMonitor("table", 0.002, 3)
-    assert [fresh.step(k) is None for k in (1, 2, 3, 4)] == [True, True, True, False]
+    # before the first feedback the age counts from the slave's warm-up, and aborts too
+    fresh = LinkMonitor("table", 0.002, 3, start_steps=10)
+    assert [fresh.step(k) is None for k in (1, 12, 13, 14)] == [True, True, True, False]
+
+
+def test_slave_link_runs_on_its_own_clock_ahead_and_bridges_a_gap():
+    """25 ms +- 5 ms forward, the slave's clock 1 s off: after its warm-up (250 targets) seq s
+    runs once its due time (t_send + floor + playout) has come, extrapolated 3 steps ahead;
+    a retransmitted target holds up the stream: the ones behind it arrive after their time
+    (stale), bridged for 10 steps, then held."""
+    from rths_slave.distant import SlaveLink
+
+    dt = 2 * MS
+    link = SlaveLink(0.002, playout_ms=10.0, ahead_steps=3, n_values=1, order=1,
+                     max_extrapolate=10)
+    rng = random.Random(5)
+    skew = 1_000_000_000
+    arrivals = []
+    last = 0
+    for s in range(1, 401):
+        t = s * dt + int(25 * MS * (1 + rng.uniform(-0.2, 0.2)))
+        if s == 300:
+            t += 50 * MS  # retransmitted one round trip later
+        last = max(last, t)
+        arrivals.append((last, s))
+    out = [0.0]
+    ran = {}
+    i = 0
+    for k in range(1, 414):  # to the last target's due time (seq 400: k = 416)
+        t_local = k * dt + skew
+        while i < len(arrivals) and arrivals[i][0] + skew <= t_local:
+            t_rx, s = arrivals[i]
+            link.receive(s, s * dt, t_rx + skew, [float(s)])  # the value of a target: its seq
+            i += 1
+        e = link.tick(t_local, out)
+        if e:
+            ran[e] = (k, out[0])
+    assert link.offset_ns - skew == link.est.floor_all_ns - skew < 21 * MS  # the fastest
+    # one seq per tick, in order, none skipped after the start
+    seqs = sorted(ran)
+    assert seqs == list(range(seqs[0], seqs[-1] + 1)) and link.skipped == 0
+    ks = [ran[s][0] for s in seqs]
+    assert ks == list(range(ks[0], ks[0] + len(ks)))
+    # in steady state a target runs (d_min + playout) / dt = 15.2 -> 16 steps after its
+    # send, 3 ahead: the value of seq s is s (a ramp, exact ahead)
+    assert ran[290][0] - (290 - 3) == 16 and ran[290][1] == pytest.approx(290)
+    b = link.buf
+    assert b.stale > 10 and b.extrapolated == 10 and b.extrapolated + b.missing == b.stale
+    assert ran[303 + 9][1] == pytest.approx(312)  # bridged: still exact on a ramp
+    assert ran[303 + 10][1] == pytest.approx(312)  # then held
+    # the stale ones were still history: right after the gap the extrapolation is exact again
+    assert ran[321 + 3][1] == pytest.approx(324)

@@ -343,15 +343,18 @@ class LinkMonitor:
     """The master's view of one site's delay-tolerant link: per feedback the return path's
     lag (``LinkDelayEstimator`` on the slave's send stamp vs the master's receipt), the
     newest seq and so the age of the feedback at each step, the histogram of ages, and the
-    abort rule: an age beyond ``max_age_steps`` (what the compensation was sized for)."""
+    abort rule: an age beyond ``max_age_steps`` (what the compensation was sized for). Before
+    the first feedback the age counts from step ``start_steps`` (the slave's warm-up)."""
 
-    __slots__ = ("site", "dt_s", "max_age_steps", "ret", "newest", "age", "max_age_seen",
-                 "_ages", "_over")
+    __slots__ = ("site", "dt_s", "max_age_steps", "start_steps", "ret", "newest", "age",
+                 "max_age_seen", "_ages", "_over")
 
-    def __init__(self, site: str, dt_s: float, max_age_steps: int, window: int = 5000) -> None:
-        if dt_s <= 0 or max_age_steps < 1:
-            raise ValueError("dt_s > 0, max_age_steps >= 1")
+    def __init__(self, site: str, dt_s: float, max_age_steps: int, window: int = 5000,
+                 start_steps: int = 0) -> None:
+        if dt_s <= 0 or max_age_steps < 1 or start_steps < 0:
+            raise ValueError("dt_s > 0, max_age_steps >= 1, start_steps >= 0")
         self.site, self.dt_s, self.max_age_steps = site, dt_s, int(max_age_steps)
+        self.start_steps = int(start_steps)
         self.ret = LinkDelayEstimator(window=window)
         self._ages = [0] * (self.max_age_steps + 2)  # the last bin: beyond the sizing
         self.reset()
@@ -376,8 +379,10 @@ class LinkMonitor:
 
     def step(self, k: int) -> str | None:
         """Step ``k`` is being integrated: its feedback's age; the reason to abort, or None.
-        Before the first feedback the age counts from step 0."""
-        age = k - self.newest
+        Before the first feedback the age counts from step ``start_steps``."""
+        age = k - (self.newest or self.start_steps)
+        if age < 0:
+            age = 0
         self.age = age
         if age > self.max_age_seen:
             self.max_age_seen = age
