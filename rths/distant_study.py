@@ -108,7 +108,8 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
                 loss: float = 0.001, seed: int = 1, loops: str = "real", order: int = 1,
                 margin_steps: int = 1, max_extrapolate: int | None = None,
                 max_age_steps: int | None = None,
-                force_correction: bool | None = None, ahead: float = 1.0) -> dict:
+                force_correction: bool | None = None, ahead: float = 1.0,
+                executed_input: bool = True) -> dict:
     """One closed-loop test over the emulated link; returns its figures.
 
     ``compensation``: ``"none"``, ``"stiffness"``, ``"lead"`` (``order`` 1 or 2), or
@@ -116,7 +117,8 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
     the slowest forward delay the jitter allows plus ``margin_steps``; the slave executes
     ``h = round(ahead p)`` steps ahead of it, its targets extrapolated h steps (0: none).
     ``max_age_steps`` (default: the slowest return, one retransmission and 20 steps) is the
-    feedback age beyond which the master aborts."""
+    feedback age beyond which the master aborts. ``executed_input``: the compensator's input
+    u_j is what the slave executed for step j (else the master's own target of j)."""
     dt = cfg.run.dt_s
     fc = (loops == "real") if force_correction is None else force_correction
     if compensation == "lockstep":
@@ -194,7 +196,8 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
                 t_arr, j, t_tx = q[head[i]]
                 head[i] += 1
                 mons[i].feedback(j, t_tx, int(round(t_arr * 1e9)))
-                comps[i].observe(j, _input(kinds[i], done[i, j]), meas[i, j, _F])
+                u = done[i, j] if executed_input else sent[i, j]
+                comps[i].observe(j, _input(kinds[i], u), meas[i, j, _F])
             got[i] = j
             if j == 0:
                 continue
