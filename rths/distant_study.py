@@ -34,12 +34,11 @@ from rths.ideal_sites import ideal_loop
 from rths_core.config import Config
 from rths_core.numerics.delay_margin import delay_margin_ms
 from rths_core.numerics.link import (
-    AgeCompensator,
     LinkDelayEstimator,
-    LinkMonitor,
     playout_steps,
 )
 from rths_master.core import FB_I, N_FB, N_TV, StepCore
+from rths_master.distant import DistantCoupling, site_input
 from rths_master.ground import prepare_ground
 from rths_master.local import run_local
 from rths_master.summary import story_drifts, tracking
@@ -48,7 +47,6 @@ from rths_slave.site_loops import make_loop
 
 CASE = Path(__file__).resolve().parent.parent / "examples" / "paper" / "elcentro20_amd.toml"
 DELAYS_MS = (0.0, 5.0, 10.0, 25.0, 50.0)
-_F = FB_I["force_n"]
 
 
 def paper_case() -> Config:
@@ -81,27 +79,6 @@ def _delays(rng: random.Random, n: int, delay_s: float, jitter: float, loss: flo
             x += 2.0 * delay_s
         out[i] = x
     return out
-
-
-def _input(kind: str, target) -> float:
-    """The compensator's input of a site, from the master's own target: the specimen
-    deformation of an actuator, the commanded AMD force of a table (the measured deformation
-    would also take out the servo's residual delay, which the force correction already
-    does: measured, twice the lead, -30 % peak drift)."""
-    return target[0] if kind == "actuator" else target[3]
-
-
-def compensator_for(cfg: Config, name: str, kind: str, *, lam: float | None = None, order: int = 1,
-                    span: int = 5) -> AgeCompensator:
-    """A site's compensator; the tangent stiffness starts from the specimen's k0 (actuator) or
-    1 N/N (the AMD's force per command)."""
-    site = cfg.sites[name]
-    dt = cfg.run.dt_s
-    lam = cfg.link.stiffness_forgetting if lam is None else lam
-    if site.kind == "actuator":
-        return AgeCompensator(kind, dt_s=dt, k0=site.specimen.k0_n_per_m, lam=lam,
-                              min_du=1e-7, order=order, span=span)
-    return AgeCompensator(kind, dt_s=dt, k0=1.0, lam=lam, min_du=1e-3, order=order, span=span)
 
 
 def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: float = 0.2,
@@ -153,18 +130,14 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
                        order=lk.extrapolation_order, max_extrapolate=mx, window=20000)
              for _ in range(ns)]
     cmd = [[0.0] * N_TV for _ in range(ns)]
-    per = compensation if isinstance(compensation, dict) else dict.fromkeys(names, compensation)
-    comps = [compensator_for(cfg, nm, per[nm], order=order) for nm in names]
-    mons = [LinkMonitor(nm, dt, max_age_steps, window=20000, start_steps=lnk.warmup)
-            for nm, lnk in zip(names, links, strict=True)]
+    cpl = DistantCoupling(cfg, core, compensation=compensation, max_age_steps=max_age_steps,
+                          start_steps=links[0].warmup, window=20000, order=order)
+    mons, comps = cpl.monitors, cpl.comps
     skew = [rng.randrange(-10**12, 10**12) for _ in range(ns)]  # slave clock offsets [ns]
     pushed = [0] * ns  # targets handed to the slave so far (by arrival)
     ran: list[list[tuple[float, int, int]]] = [[] for _ in range(ns)]  # (arrival, seq, t_tx)
     head = [0] * ns    # the master's position in ``ran``
     last_ret = [-math.inf] * ns
-    got = [0] * ns     # feedbacks the master has (seq of the newest, 0 = none)
-    rows = [[0.0] * (N_FB - 1) + [0] for _ in range(ns)]
-    ages = np.zeros((ns, n + 1), dtype=np.int32)
     status, reason = "completed", None
     for k in range(1, n + 1):
         t = k * dt
@@ -191,26 +164,16 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
         # master: feedbacks arrived by now; compensate the age of the newest
         for i in range(ns):
             q = ran[i]
-            j = got[i]
             while head[i] < len(q) and q[head[i]][0] <= t:
                 t_arr, j, t_tx = q[head[i]]
                 head[i] += 1
-                mons[i].feedback(j, t_tx, int(round(t_arr * 1e9)))
                 u = done[i, j] if executed_input else sent[i, j]
-                comps[i].observe(j, _input(kinds[i], u), meas[i, j, _F])
-            got[i] = j
-            if j == 0:
-                continue
-            age = seq - j
-            ages[i, seq] = age
-            row = rows[i]
-            row[:] = meas[i, j]
-            row[_F] = comps[i].predict(_input(kinds[i], core.targets[i]), age)
-        core.correct(rows)
+                cpl.feedback(i, j, meas[i, j], site_input(kinds[i], u), t_tx,
+                             int(round(t_arr * 1e9)))
+        core.correct(cpl.rows())
         reason = core.check()
-        for mon in mons:
-            why = mon.step(seq)
-            reason = reason or why
+        why = cpl.check()
+        reason = reason or why
         if reason is not None:
             status = "aborted"
             break
@@ -218,11 +181,10 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
               "extrapolated": [lnk.buf.extrapolated for lnk in links],
               "missing": [lnk.buf.missing for lnk in links],
               "skipped": [lnk.skipped for lnk in links]}
-    k_end = core.k
     extra = {"delay_ms": delay_ms, "compensation": compensation, "playout_steps": p,
-             "ahead_steps": h, "age_steps_p50": {nm: float(np.median(ages[i, 1:k_end + 1]))
-                               for i, nm in enumerate(names)},
-             "age_steps_max": {nm: int(ages[i, 1:k_end + 1].max()) for i, nm in enumerate(names)},
+             "ahead_steps": h,
+             "age_steps_p50": {nm: mons[i].age_quantile_steps(0.5) for i, nm in enumerate(names)},
+             "age_steps_max": {nm: mons[i].max_age_seen for i, nm in enumerate(names)},
              "forward_lag_ms": {nm: _lags(links[i].est) for i, nm in enumerate(names)},
              "return_lag_ms": {nm: _lags(mons[i].ret) for i, nm in enumerate(names)},
              "link": {nm: mons[i].summary() for i, nm in enumerate(names)},
@@ -238,7 +200,7 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
     def fb(site, name):  # what each slave measured, by seq
         return meas[names.index(site), :, FB_I[name]]
 
-    return _figures(cfg, core, tgt, fb, max(0, max(got)), status, reason, extra)
+    return _figures(cfg, core, tgt, fb, max(cpl.newest), status, reason, extra)
 
 
 def _lags(est: LinkDelayEstimator) -> dict:

@@ -57,3 +57,51 @@ def test_master_aborts_naming_the_site_and_the_delay():
     assert "feedback" in r["abort_reason"] and "ms old" in r["abort_reason"]
     assert r["abort_reason"].split(":")[0] in ("actuator", "table")
     assert "beyond the 10 ms the compensation was sized for" in r["abort_reason"]
+
+
+def test_master_coupling_predicts_each_force_over_its_age():
+    """rths_master.distant.DistantCoupling over the step core: a linear specimen answered
+    6 steps late; once the stiffness is learnt the force the model gets is k x the
+    deformation the master sends for this step, not the 6-step-old one."""
+    import math
+
+    import numpy as np
+
+    from rths_core.config import Config
+    from rths_master.core import N_FB, StepCore
+    from rths_master.distant import DistantCoupling
+
+    cfg = Config()
+    t = np.arange(3101) * cfg.run.dt_s
+    ag = 0.5 * np.sin(2 * math.pi * 2 * t)
+    core = StepCore(cfg, ag, -ag / (2 * math.pi * 2) ** 2, force_correction=False)
+    cpl = DistantCoupling(cfg, core, compensation={"actuator": "stiffness", "table": "none"},
+                          max_age_steps=20)
+    k = 12.5e6
+    sent = {}
+    for _ in range(3000):
+        seq = core.predict()
+        sent[seq] = [list(x) for x in core.targets]
+        j = seq - 6
+        if j >= 1:
+            for i in range(2):
+                fb = [0.0] * (N_FB - 1) + [0]
+                fb[0] = sent[j][i][0]
+                fb[3] = k * sent[j][i][0] if i == 0 else sent[j][i][3]
+                cpl.feedback(i, j, fb, sent[j][i][0 if i == 0 else 3], j * 2_000_000,
+                             seq * 2_000_000)
+        rows = cpl.rows()
+        core.correct(rows)
+        assert core.check() is None and cpl.check() is None
+    assert rows[0][3] == pytest.approx(k * core.targets[0][0], rel=1e-6)
+    assert rows[1][3] == sent[seq - 6][1][3]  # none: held
+    s = cpl.summary()
+    assert s["actuator"]["age_p50_ms"] == 12.0 and s["actuator"]["compensation"] == "stiffness"
+    assert s["actuator"]["stiffness_final"] == pytest.approx(k, rel=1e-6)
+    reason, steps = None, 0
+    while reason is None and steps < 30:  # a cut: no feedback any more; the sizing runs out
+        core.predict()
+        steps += 1
+        reason = cpl.check()
+    assert steps == 20 - 6 + 1  # the newest was 6 steps old
+    assert reason.startswith(f"actuator: feedback 42 ms old at step {core.k}, beyond the 40 ms")
