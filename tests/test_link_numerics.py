@@ -269,3 +269,47 @@ def test_slave_link_runs_on_its_own_clock_ahead_and_bridges_a_gap():
     assert ran[303 + 10][1] == pytest.approx(312)  # then held
     # the stale ones were still history: right after the gap the extrapolation is exact again
     assert ran[321 + 3][1] == pytest.approx(324)
+
+
+def test_slave_link_and_master_coupling_do_not_grow():
+    """The per-step paths of both ends: SlaveLink.receive + tick, DistantCoupling.feedback +
+    rows + check over the step core."""
+    import numpy as np
+
+    from rths_core.config import Config
+    from rths_master.core import N_FB, StepCore
+    from rths_master.distant import DistantCoupling
+    from rths_slave.distant import SlaveLink
+
+    cfg = Config()
+    n = 13_000
+    t = np.arange(n + 10) * cfg.run.dt_s
+    ag = 0.5 * np.sin(2 * math.pi * 2 * t)
+    core = StepCore(cfg, ag, -ag / (2 * math.pi * 2) ** 2, force_correction=False)
+    cpl = DistantCoupling(cfg, core, compensation="stiffness", max_age_steps=100)
+    link = SlaveLink(0.002, 4.0, 5, 4, warmup=10)
+    out = [0.0] * 4
+    fb = [0.0] * (N_FB - 1) + [0]
+
+    def step(i):
+        seq = core.predict()
+        link.receive(seq, seq * 2 * MS, seq * 2 * MS + 7 * MS + (seq * 7919) % MS, core.targets[0])
+        e = link.tick(seq * 2 * MS + 12 * MS, out)
+        if e:
+            fb[0] = out[0]
+            fb[3] = 1e7 * out[0]
+            cpl.feedback(0, e, fb, out[0], seq * 2 * MS, seq * 2 * MS + 5 * MS)
+            cpl.feedback(1, e, fb, out[3], seq * 2 * MS, seq * 2 * MS + 5 * MS)
+        core.correct(cpl.rows())
+        cpl.check()
+
+    tracemalloc.start()
+    for i in range(2000):
+        step(i)
+    snap0 = tracemalloc.take_snapshot()
+    for i in range(2000, 12000):
+        step(i)
+    snap1 = tracemalloc.take_snapshot()
+    tracemalloc.stop()
+    assert sum(d.size_diff for d in snap1.compare_to(snap0, "filename")) < 2048
+    assert cpl.newest[0] > 11_000 and link.buf.stale == 0
