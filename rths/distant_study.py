@@ -43,6 +43,7 @@ from rths_master.ground import prepare_ground
 from rths_master.local import run_local
 from rths_master.summary import story_drifts, tracking
 from rths_slave.distant import SlaveLink
+from rths_slave.playout import HAVE
 from rths_slave.site_loops import make_loop
 
 CASE = Path(__file__).resolve().parent.parent / "examples" / "paper" / "elcentro20_amd.toml"
@@ -86,7 +87,7 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
                 margin_steps: int = 1, max_extrapolate: int | None = None,
                 max_age_steps: int | None = None,
                 force_correction: bool | None = None, ahead: float = 1.0,
-                executed_input: bool = True) -> dict:
+                executed_input: bool = True, cut_s: tuple[float, float] | None = None) -> dict:
     """One closed-loop test over the emulated link; returns its figures.
 
     ``compensation``: ``"none"``, ``"stiffness"``, ``"lead"`` (``order`` 1 or 2), or
@@ -95,7 +96,11 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
     ``h = round(ahead p)`` steps ahead of it, its targets extrapolated h steps (0: none).
     ``max_age_steps`` (default: the slowest return, one retransmission and 20 steps) is the
     feedback age beyond which the master aborts. ``executed_input``: the compensator's input
-    u_j is what the slave executed for step j (else the master's own target of j)."""
+    u_j is what the slave executed for step j (else the master's own target of j).
+    ``cut_s = (start, duration)``: every link is cut then (TCP holds what is sent and delivers
+    it when the link is back); the slaves keep ticking after the master's abort (which cannot
+    reach them) and go safe on their watchdog (``safety.watchdog_steps`` ticks without a
+    target of their own: ``safe_at_s``)."""
     dt = cfg.run.dt_s
     fc = (loops == "real") if force_correction is None else force_correction
     if compensation == "lockstep":
@@ -117,6 +122,9 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
     send = np.arange(n + 1) * dt
     send_ns = [int(round(x * 1e9)) for x in send]
     fwd = [_arrivals(rng, n + 1, send, d, jitter, loss) for _ in range(ns)]
+    c0, c1 = (math.inf, math.inf) if cut_s is None else (cut_s[0], cut_s[0] + cut_s[1])
+    for fa in fwd:  # held by the cut, delivered when it ends
+        fa[(fa >= c0) & (fa < c1)] = c1
     # each feedback's return delay (the stream keeps it in order: max with the one before)
     ret_d = [_delays(rng, n + 1, d, jitter, loss) for _ in range(ns)]
     # what the master sent (by seq) and what each slave measured (by seq)
@@ -138,26 +146,51 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
     ran: list[list[tuple[float, int, int]]] = [[] for _ in range(ns)]  # (arrival, seq, t_tx)
     head = [0] * ns    # the master's position in ``ran``
     last_ret = [-math.inf] * ns
-    status, reason = "completed", None
-    for k in range(1, n + 1):
+    wd = cfg.safety.watchdog_steps
+    no_valid = [0] * ns   # slave ticks in a row without a target of its own (the watchdog)
+    safe_at: list[float | None] = [None] * ns
+    stale_executed = [0] * ns
+    sent_upto = [0]       # the master's last target (it stops at its abort)
+
+    def slaves(k: int) -> None:
+        """Targets arrived by now into the buffer; one tick of each slave's own clock."""
         t = k * dt
-        t_ns = send_ns[k]
-        # slaves: targets arrived by now into the buffer; one tick of their own clock
+        t_ns = int(round(t * 1e9))
         for i in range(ns):
+            if safe_at[i] is not None:
+                continue
             lnk = links[i]
             fa = fwd[i]
-            while pushed[i] < k - 1 and fa[pushed[i] + 1] <= t:
+            while pushed[i] < sent_upto[0] and fa[pushed[i] + 1] <= t:
                 s = pushed[i] + 1
                 pushed[i] = s
                 lnk.receive(s, send_ns[s], int(round(fa[s] * 1e9)) + skew[i], sent[i, s])
             e = lnk.tick(t_ns + skew[i], cmd[i])
+            if e and lnk.last_code == HAVE:
+                no_valid[i] = 0
+                if fa[lnk.seq_base] > t:
+                    stale_executed[i] += 1  # (never: the buffer drops it)
+            elif lnk.offset_ns is not None:
+                no_valid[i] += 1
+                if no_valid[i] >= wd:
+                    safe_at[i] = t
+                    continue
             if 1 <= e <= n:
                 c = cmd[i]
                 lps[i].step(c[0], c[1], c[2], c[3])
                 meas[i, e] = lps[i].out
                 done[i, e] = c
-                last_ret[i] = max(last_ret[i], t + ret_d[i][e])
+                r = t + ret_d[i][e]
+                if c0 <= r < c1:
+                    r = c1
+                last_ret[i] = max(last_ret[i], r)
                 ran[i].append((last_ret[i], e, t_ns + skew[i]))
+
+    status, reason = "completed", None
+    for k in range(1, n + 1):
+        t = k * dt
+        slaves(k)
+        sent_upto[0] = k - 1
         seq = core.predict()
         for i in range(ns):
             sent[i, seq] = core.targets[i]
@@ -174,15 +207,24 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
         reason = core.check()
         why = cpl.check()
         reason = reason or why
+        sent_upto[0] = seq
         if reason is not None:
             status = "aborted"
             break
+    k_abort = core.k
+    if status == "aborted":  # the slaves go on, on their own, until safe
+        kk = core.k
+        while kk < core.k + int(3.0 / dt) and any(x is None for x in safe_at):
+            kk += 1
+            slaves(kk)
     counts = {"stale": [lnk.buf.stale for lnk in links],
               "extrapolated": [lnk.buf.extrapolated for lnk in links],
               "missing": [lnk.buf.missing for lnk in links],
               "skipped": [lnk.skipped for lnk in links]}
     extra = {"delay_ms": delay_ms, "compensation": compensation, "playout_steps": p,
-             "ahead_steps": h,
+             "ahead_steps": h, "abort_t_s": k_abort * dt if status == "aborted" else None,
+             "safe_at_s": dict(zip(names, safe_at, strict=True)),
+             "stale_executed": dict(zip(names, stale_executed, strict=True)),
              "age_steps_p50": {nm: mons[i].age_quantile_steps(0.5) for i, nm in enumerate(names)},
              "age_steps_max": {nm: mons[i].max_age_seen for i, nm in enumerate(names)},
              "forward_lag_ms": {nm: _lags(links[i].est) for i, nm in enumerate(names)},

@@ -105,3 +105,23 @@ def test_master_coupling_predicts_each_force_over_its_age():
         reason = cpl.check()
     assert steps == 20 - 6 + 1  # the newest was 6 steps old
     assert reason.startswith(f"actuator: feedback 42 ms old at step {core.k}, beyond the 40 ms")
+
+
+def test_a_cut_link_aborts_the_master_and_takes_every_slave_safe():
+    """Issue 17: a 1 s cut at 25 ms delay: the master aborts naming the site and the age
+    within its sizing; every slave goes safe on its own watchdog (the abort cannot reach it)
+    within watchdog_steps dt of its last target; no stale target is ever executed."""
+    cfg = paper_case()
+    r = run_delayed(cfg, 25.0, "stiffness", cut_s=(15.0, 1.0))
+    assert r["status"] == "aborted"
+    site = r["abort_reason"].split(":")[0]
+    assert site in ("actuator", "table") and "ms old at step" in r["abort_reason"]
+    sized_s = max(v["age_assumed_max_ms"] for v in r["link"].values()) * 1e-3
+    assert 15.0 < r["abort_t_s"] <= 15.0 + sized_s + 0.002
+    bound_s = cfg.safety.watchdog_steps * cfg.run.dt_s
+    for name, t_safe in r["safe_at_s"].items():
+        assert t_safe is not None, name
+        # its last target ran at most playout + one step after the cut began
+        assert 15.0 + bound_s <= t_safe <= 15.0 + bound_s + 0.05, (name, t_safe)
+        assert t_safe < 16.0  # safe before the link is back
+    assert r["stale_executed"] == {"actuator": 0, "table": 0}
