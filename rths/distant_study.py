@@ -11,7 +11,7 @@ Per step k (time k dt, the master's own clock, never waiting):
             n = k - j steps old; each site's force is compensated for that age
             (``rths_core.numerics.link.AgeCompensator``), then the step is corrected
 
-    python -m rths.distant_study [--json F] [--loops real|ideal]
+    python -m rths.distant_study [--json F] [--figure F.png] [--loops real|ideal]
     python -m rths.distant_study --margins docs/distributed_margins.png
 
 prints peak drift and the actuator's J2 for every compensation and one-way delay; with
@@ -334,11 +334,49 @@ def margin_figure(res: dict, path: Path, max_ms: float = 100.0) -> None:
     plt.close(fig)
 
 
+def study_figure(res: dict, path: Path) -> None:
+    """Peak drift and J2 against the one-way delay, per compensation (relative to lockstep)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ref = res["reference"]
+    d0 = ref["peak_drift_m"]
+    j0 = ref["tracking"]["actuator"]["J2"]
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    keys = sorted({(r["compensation"], r["ahead_steps"] > 0) for r in res["runs"]})
+    for comp, ahead in keys:
+        rs = [r for r in res["runs"] if r["compensation"] == comp and (r["ahead_steps"] > 0)
+              == ahead]
+        x = [r["delay_ms"] for r in rs]
+        label = f"{comp}{' + slave extrapolation' if ahead else ''}"
+        style = "-" if ahead else "--"
+        a1.plot(x, [r["peak_drift_m"] / d0 for r in rs], style, marker="o", label=label)
+        a2.plot(x, [r["tracking"]["actuator"]["J2"] / j0 for r in rs], style, marker="o",
+                label=label)
+    for ax, what in ((a1, "peak drift"), (a2, "actuator J2")):
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.set_xlabel("one-way delay per link [ms] (+-20 % jitter, 0.1 % loss)")
+        ax.set_ylabel(f"{what} / lockstep without delay")
+        ax.grid(True, alpha=0.3)
+    a1.axhspan(0.95, 1.05, color="g", alpha=0.15)
+    a1.set_yscale("log")
+    a2.axhspan(0.5, 2.0, color="g", alpha=0.1)
+    a1.legend(fontsize=7)
+    fig.suptitle("El Centro x 0.2 with AMD, real slave loops, dt = 2 ms")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--loops", choices=("real", "ideal"), default="real")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--figure", type=Path, metavar="FIG.png", help="the study's figure")
+    ap.add_argument("--from-json", type=Path, metavar="F",
+                    help="draw the study's figure and table from an earlier --json")
     ap.add_argument("--margins", type=Path, metavar="FIG.png",
                     help="the delay margins of the coupled loop instead (figure, and --json)")
     a = ap.parse_args(argv)
@@ -350,7 +388,12 @@ def main(argv: list[str] | None = None) -> int:
         if a.json:
             a.json.write_text(json.dumps({"shares": SHARES, "margins_ms": m}, indent=1))
         return 0
-    res = study(paper_case(), loops=a.loops, seed=a.seed)
+    if a.from_json:
+        res = json.loads(a.from_json.read_text())
+    else:
+        res = study(paper_case(), loops=a.loops, seed=a.seed)
+    if a.figure:
+        study_figure(res, a.figure)
     print(table(res))
     if a.json:
         a.json.write_text(json.dumps(res, indent=1, default=float))
