@@ -235,6 +235,12 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
              **{k_: dict(zip(names, v, strict=True)) for k_, v in counts.items()}}
     extra["stiffness_final"] = {nm: float(comps[i].stiff.k) for i, nm in enumerate(names)
                                 if comps[i].kind == "stiffness"}
+    m = max(cpl.newest) + 1
+    # the same against the master's own targets (the executed ones differ by the link's
+    # extrapolation): what a summary without the executed target on the wire would report
+    extra["tracking_vs_master_targets"] = {
+        nm: tracking(sent[i, 1:m, 0], meas[i, 1:m, FB_I["disp_m"]], dt)
+        for i, nm in enumerate(names) if kinds[i] == "actuator"}
 
     def tgt(site, name):  # what each slave executed, by seq
         return done[names.index(site), :, {"disp_m": 0}[name]]
