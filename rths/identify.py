@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 from scipy import optimize
 
-from rths_core.config import Config, ConfigError, load_config
+from rths_core.config import Config, load_config
+from rths_slave.kinds import emulated_plant
 
 STEP_M = 0.001  # step height A [m]
 
@@ -48,24 +49,10 @@ def step_test(cfg: Config, slave: str, sample_hz: float, duration_s: float = 0.5
     dt = 1.0 / sample_hz
     n = int(round(duration_s / dt))
     y = np.zeros(n + 1)
-    site = cfg.sites.get(slave)
-    kind = site.kind if site is not None else None
-    if kind == "actuator":
-        from rths_slave_actuator.loop import make_actuator
-        act = make_actuator(site, dt, cfg.run.seed)
-        for k in range(n):
-            y[k + 1] = act.step(step_m)
-    elif kind == "table":
-        from plant_emulators.sensor import Sensor
-        from rths_slave_table.loop import make_table
-        p = site.plant
-        tab = make_table(site, dt, cfg.run.seed)
-        sensor = Sensor(p.disp_noise_std_m, p.quantization_m, cfg.run.seed + 2)
-        for k in range(n):
-            tab.step(step_m)
-            y[k + 1] = sensor.read(tab.disp_m)
-    else:
-        raise ValueError(f"unknown site {slave!r} (sites: {', '.join(cfg.site_names())})")
+    plant = emulated_plant(cfg, slave, dt, dt)  # the site's seed
+    for k in range(n):
+        plant.exchange(step_m, 0.0, 0)
+        y[k + 1] = plant.disp_m
     return np.arange(n + 1) * dt, y
 
 
@@ -163,12 +150,10 @@ def _print(res: dict) -> None:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
+    from rths.delay_test import tool_site
+
     cfg = load_config(args.config, args.sets)
-    if args.slave is None:  # the config's first actuator site, else its first site
-        args.slave = (cfg.site_names("actuator") or cfg.site_names())[0]
-    if args.slave not in cfg.sites:
-        raise ConfigError(f"--slave {args.slave}: not a site of this config (sites: "
-                          f"{', '.join(cfg.site_names())})")
+    args.slave = tool_site(cfg, args.slave)
     res = identify(cfg, args.slave, args.sample_hz)
     _print(res)
     if args.json:

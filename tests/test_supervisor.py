@@ -10,7 +10,7 @@ import time
 import pytest
 
 from protocol import keys
-from protocol.codec import FEEDBACK_I, decode, encode_control, encode_target
+from protocol.codec import FEEDBACK_I, decode, encode_control, encode_fields, encode_target
 from protocol.messages import (
     FLAG_ACCEL,
     FLAG_HELD,
@@ -20,14 +20,15 @@ from protocol.messages import (
     FLAG_STROKE,
     FLAG_VELOCITY,
     FLAGS_LIMIT,
+    Targets,
 )
 from protocol.pace import arm_reason
+from protocol.slave_out import CMD
 from protocol.transport import MemoryBus, MemoryTransport
 from rths_core.config import ConfigError, load_config
 from rths_master.status_watch import StatusWatch, abort_until_acked
 from rths_slave.runtime import SlaveRuntime
-from rths_slave_actuator.loop import ActuatorLoop
-from rths_slave_table.loop import TableLoop
+from rths_slave.servo import ServoLoop
 
 RUN = "sup"
 
@@ -39,8 +40,7 @@ class Bench:
         self.cfg = load_config(None, [f"run.dt_s={dt}", *sets])
         self.bus = MemoryBus()
         self.m = MemoryTransport(self.bus)
-        loop = (ActuatorLoop(self.cfg.sites["actuator"], self.cfg.run.dt_s) if node == "actuator"
-                else TableLoop(self.cfg.sites["table"], self.cfg.run.dt_s))
+        loop = ServoLoop(self.cfg.sites[node], self.cfg.run.dt_s)
         self.node = node
         self.logs: list[str] = []
         self.fb = self.m.subscribe(keys.feedback(RUN, node))
@@ -97,6 +97,27 @@ def test_lifecycle_is_published(bench):
     assert order == ["waiting", "armed", "running", "safing", "safe"]
     assert bench.reason == ["end"]
     assert bench.watch.latest["actuator"].executed == 5
+
+
+@pytest.mark.parametrize("bench", [("table", "afap", "0.002")], indirect=True)
+def test_a_slave_without_a_site_index_rejects_combined_targets(bench):
+    """Its slot in a Targets message is never guessed from its name ("table" is not site 1):
+    the message is rejected with a reason, and the same step on its own stream (the canary)
+    does run."""
+    bench.arm("afap")
+    shared = bench.m.publisher(keys.targets(RUN))
+    shared.put(encode_fields(Targets.TYPE_ID, [1, time.time_ns(), [0.0] * 4 + [1e-4] * 4, 0]))
+    fb = bench.target(d=1e-4)  # seq 1 again: the Targets one was not executed
+    assert fb[FEEDBACK_I["seq"]] == 1 and bench.rt.steps == 1
+    assert bench.rt.rejects.count == 1
+    assert "'table', which has no site index" in bench.rt.rejects.first[0]
+
+
+def test_a_negative_site_index_is_a_clear_error():
+    cfg = load_config(None, [])
+    with pytest.raises(ValueError, match="site_index -1 of 'table': must be >= 0"):
+        SlaveRuntime("table", RUN, ServoLoop(cfg.sites["table"], cfg.run.dt_s),
+                     MemoryTransport(MemoryBus()), "h", site_index=-1)
 
 
 def test_status_at_about_10_hz(bench):
@@ -160,7 +181,7 @@ def test_late_target_then_a_jump_from_the_held_command_goes_safe(bench):
     fb = decode(bench.fb.recv().payload)  # the late one: answered as held
     assert fb[FEEDBACK_I["seq"]] == 4 and fb[FEEDBACK_I["flags"]] & FLAG_HELD
     assert bench.fb.try_recv() is None  # the jumping target did not run
-    assert abs(bench.rt.loop.out[4]) < 1e-3
+    assert abs(bench.rt.loop.out[CMD]) < 1e-3
 
 
 @pytest.mark.parametrize("bench", [("actuator", "realtime", "0.02", "safety.watchdog_steps=10")],
@@ -261,7 +282,7 @@ def test_safe_ramp_runs_in_wall_time(bench):
     bench.arm()
     for k in range(1, 40):  # creep to 4 mm at 0.1 mm per step (inside every limit)
         bench.target(d=1e-4 * k)
-    u0 = abs(bench.rt.loop.out[4])
+    u0 = abs(bench.rt.loop.out[CMD])
     t0 = time.monotonic()
     bench.pub.put(encode_control(bench.seq, time.time_ns(), "abort", "ramp"))
     bench.th.join(60)
@@ -299,7 +320,7 @@ def test_table_limits_refuse(bench):
     assert fb[FEEDBACK_I["flags"]] & FLAG_ACCEL
     # the AMD's limit sensor cut its motor: the device protects itself, the table goes on
     # tracking and every feedback reports the trip (the master's policy decides)
-    bench.rt.loop.amd._tripped = True  # the device's own latch (as after a trip)
+    bench.rt.loop.plant.amd._tripped = True  # the device's own latch (as after a trip)
     bench.target(d=0.001)  # the step in which the device reports its trip
     fb = bench.target(d=0.001)
     assert fb[FEEDBACK_I["flags"]] & (FLAG_REFUSED | FLAG_LIMIT_SWITCH) == FLAG_LIMIT_SWITCH
