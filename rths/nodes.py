@@ -54,7 +54,8 @@ class _SlaveSession:
                                site_index=cfg.site_names().index(node), safety=cfg.safety,
                                pace=pace or cfg.run.pace,
                                afap_timeout_s=cfg.timing.afap_timeout_s, log=events.log,
-                               nice=cfg.timing.nice, cpus=cfg.timing.cpus, serve_hello=False)
+                               nice=cfg.timing.nice, cpus=cfg.timing.cpus, serve_hello=False,
+                               link=cfg.link)
 
     def hello(self) -> bytes:
         return self.rt._hello()

@@ -513,7 +513,8 @@ class LinkSiteConfig(_Frozen):
         "run on time (the link's jitter quantile plus a margin); later ones are stale [ms]")
     max_age_ms: Positive | None = Field(
         None, description="the master aborts when this site's newest feedback is older [ms] "
-        "(default: 3 forward + playout + 20 steps: the return, one TCP retransmission, margin)")
+        "(default: 3 forward + playout + 20 steps: the return, one TCP retransmission, margin; "
+        "at least timing.max_consecutive_misses steps, lockstep's tolerance of stalls)")
 
     def ahead_steps(self, dt_s: float) -> int:
         """Steps between a target's send and its execution, which the slave runs ahead."""
@@ -686,6 +687,12 @@ class Config(_Frozen):
         if self.link.coupling == "delay_tolerant":
             for name in self.sites:
                 ls = self.link.site(name)
+                if ls.playout_ms < self.run.dt_s * 1e3:
+                    raise ValueError(f"link: playout_ms of site {name!r} is "
+                                     f"{ls.playout_ms:g} ms, less than one step "
+                                     f"({self.run.dt_s * 1e3:g} ms): the slave takes its "
+                                     f"targets once per tick, so the playout must cover a tick "
+                                     f"plus the link's jitter (docs/distributed.md)")
                 if ls.max_age_steps(self.run.dt_s) < ls.ahead_steps(self.run.dt_s):
                     raise ValueError(f"link: max_age_ms of site {name!r} is shorter than its "
                                      f"forward_ms + playout_ms")

@@ -47,7 +47,8 @@ class DistantCoupling:
     """Every site's newest feedback, compensator and ``LinkMonitor`` for ``core``.
 
     ``compensation``: one kind for all sites or {site: kind} (default ``link.compensation``);
-    ``max_age_steps``: per site (default from ``link``: ``LinkSiteConfig.max_age_steps``);
+    ``max_age_steps``: per site (default: ``link``'s ``max_age_ms`` when set, else its
+    sizing but at least ``timing.max_consecutive_misses``, lockstep's tolerance of stalls);
     ``start_steps``: the slaves' warm-up (no feedback is expected before)."""
 
     def __init__(self, cfg: Config, core: StepCore, *, compensation: str | dict | None = None,
@@ -62,8 +63,10 @@ class DistantCoupling:
         if missing:
             raise ValueError(f"compensation: no kind for site(s) {', '.join(missing)}")
         self.comps = [compensator_for(cfg, n, per[n], order=order) for n in names]
-        if max_age_steps is None:
-            ages = [cfg.link.site(n).max_age_steps(dt) for n in names]
+        if max_age_steps is None:  # as configured, else at least lockstep's miss tolerance
+            ages = [cfg.link.site(n).max_age_steps(dt) if cfg.link.site(n).max_age_ms
+                    else max(cfg.link.site(n).max_age_steps(dt),
+                             cfg.timing.max_consecutive_misses) for n in names]
         elif isinstance(max_age_steps, int):
             ages = [max_age_steps] * len(names)
         else:

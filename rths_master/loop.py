@@ -71,6 +71,7 @@ class HandshakeError(RuntimeError):
     pass
 
 
+DT_WARMUP_STEPS = 250  # the slaves' SlaveLink warm-up: no feedback is expected before
 SEQ_WINDOW = 10_000  # steps: a feedback older than this (or for a step not sent) is rejected
 
 
@@ -241,10 +242,11 @@ class _Exchange:
         self.send_control(0, "arm", arm_reason(self.loop.pace))
         self.put_state(encode_control(0, time.time_ns(), "start", "", self.nonce))
 
-    def send_targets(self, seq: int) -> tuple[int, int]:
-        """Publish step ``seq``'s targets (one ``Targets`` put, or one ``Target`` per site);
-        returns (send time [ns, wall clock], send time [ns, monotonic])."""
-        t_send = time.time_ns()
+    def send_targets(self, seq: int, t_stamp: int | None = None) -> tuple[int, int]:
+        """Publish step ``seq``'s targets (one ``Targets`` put, or one ``Target`` per site)
+        stamped with the send time, or ``t_stamp`` (the delay-tolerant coupling: the step's
+        scheduled time); returns (that stamp [ns, wall clock], send time [ns, monotonic])."""
+        t_send = time.time_ns() if t_stamp is None else t_stamp
         t_mono = time.monotonic_ns()
         self.t_send = t_send
         core = self.core
@@ -464,6 +466,14 @@ class MasterLoop:
         # hello answers refused because their node is not the one of their key (forged)
         self.hello_rejects = RejectCounter()
         self.insecure_nodes: list[str] = []  # nodes whose hello says they run without TLS
+        # link.coupling = "delay_tolerant" (realtime): the master on its own clock, never
+        # waiting, each site's newest feedback compensated for its age (docs/distributed.md)
+        self.distant = None
+        if cfg.link.coupling == "delay_tolerant" and self.pace == "realtime":
+            from rths_master.distant import DistantCoupling
+            self.distant = DistantCoupling(cfg, core, start_steps=DT_WARMUP_STEPS)
+            self.dt_meas = np.zeros((ns, n + 1))  # measured deformation by feedback seq
+            self.dt_got = np.zeros((ns, n + 1), dtype=bool)
 
     def _on_status(self, st) -> None:
         """A site's supervisor reports safing/safe for a reason of its own (watchdog, lost
@@ -582,7 +592,8 @@ class MasterLoop:
         t_start = time.monotonic_ns()
         abort = None
         try:
-            abort = self._steps(ex, pacer, res, t_start)
+            steps = self._steps if self.distant is None else self._steps_distant
+            abort = steps(ex, pacer, res, t_start)
         except KeyboardInterrupt:
             abort = "interrupted by the user (Ctrl-C)"
         finally:
@@ -626,6 +637,97 @@ class MasterLoop:
                 progress(self._progress_dict(seq))
             pacer.tick(t_m, res)
         return None
+
+    def _steps_distant(self, ex: _Exchange, pacer, res: RunResult, t_start: int) -> str | None:
+        """The delay-tolerant coupling's steps: on the master's clock, never waiting; every
+        feedback arrived since the last step goes to ``DistantCoupling`` (the newest per site
+        is used, its force predicted over its age) and to the recorder's bundle."""
+        from rths_master.distant import site_input
+
+        core = self.core
+        col = self.collector
+        cpl = self.distant
+        kinds = core.kinds
+        idx = {st: i for i, st in enumerate(col.streams)}
+        rec_t = [core.rec.target[s] for s in self.sites]
+        meas, mgot = self.dt_meas, self.dt_got
+        n_got = [0] * len(self.sites)
+        mono = time.monotonic_ns
+        progress = self.progress
+        prog_every_ns = int(self.progress_every_s * 1e9)
+        next_prog = t_start + prog_every_ns
+        col.expected = -1  # every feedback is kept as it comes (col.late_items)
+        # the schedule: step k at t0 + k dt. Targets carry it (their execution time is it plus
+        # the playout at each slave); after a stall the master catches up step by step rather
+        # than re-anchoring (its late targets are stale at the slaves, which bridge and hold)
+        dt_ns = int(round(self.cfg.run.dt_s * 1e9))
+        t0_wall = time.time_ns()
+        t0_mono = mono()
+        spin_ns = int(self.cfg.timing.spin_s * 1e9)
+        for _ in range(self.n):
+            seq = core.predict()
+            t_send, _t_mono = ex.send_targets(seq, t0_wall + seq * dt_ns)
+            col.sent = seq
+            with col.lock:
+                arrived = col.late_items
+                col.late_items = []
+            for it in arrived:
+                i = idx[it[0]]
+                try:
+                    m = decode(it[2], expect=_FB)
+                except DecodeError:
+                    continue
+                j = m[_SEQ]
+                if not 1 <= j <= seq:
+                    continue
+                vals = m[_FB_BASE:]
+                cpl.feedback(i, j, vals, site_input(kinds[i], rec_t[i][j]), m[_TTX], it[1])
+                meas[i, j] = vals[0]
+                mgot[i, j] = True
+                n_got[i] += 1
+            if ex.put_log is not None:
+                items = [[ex.k_target[i], t_send, ex.enc_t[i]] for i in range(ex.ns)]
+                for it in arrived:
+                    ex.late_sent[it[0]] = ex.late_sent.get(it[0], 0) + 1
+                items.extend(arrived)
+                ex.items = items
+            self.t_send[seq] = t_send
+            core.correct(cpl.rows())
+            ex.publish_state(seq)
+            res.steps = seq
+            abort = self.stop_reason or core.check() or cpl.check()
+            if abort is not None:
+                return abort
+            t_m = mono()
+            if progress is not None and t_m >= next_prog:
+                next_prog = t_m + prog_every_ns
+                progress(self._progress_dict(seq))
+            t_tick = t0_mono + (seq + 1) * dt_ns
+            rem = t_tick - mono()
+            if rem > spin_ns:
+                time.sleep((rem - spin_ns) * 1e-9)
+            elif rem < -dt_ns:
+                res.overruns += 1  # behind its schedule: the next steps catch up
+            while mono() < t_tick:
+                pass
+        return None
+
+    def link_section(self, steps: int) -> dict | None:
+        """The summary's ``link`` section (delay-tolerant coupling; None in lockstep): per
+        site the age of the feedback against its sizing, the return path's lag, jitter and
+        loss, the compensation; the actuators' tracking by feedback seq."""
+        if self.distant is None:
+            return None
+        from rths_master.summary import tracking
+        out = {"coupling": "delay_tolerant", "sites": self.distant.summary(), "tracking": {}}
+        n = steps + 1
+        for i, s in enumerate(self.sites):
+            if self.core.kinds[i] != "actuator":
+                continue
+            ok = self.dt_got[i, 1:n]
+            d = self.core.rec.tgt(s, "disp_m")[1:n][ok]
+            out["tracking"][s] = tracking(d, self.dt_meas[i, 1:n][ok], self.cfg.run.dt_s)
+        return out
 
     def _why_stop(self, pacer, ok: bool, got: list[bool], seq: int) -> str | None:
         """The one place that decides why the run stops after step ``seq`` (None: go on): a
@@ -759,7 +861,8 @@ class MasterLoop:
             "dead_nodes": sorted(self.dead),
             "dead_nodes_t_ns": dict(self.dead),  # when the master noticed (time.time_ns())
         }
-        return {"latency": lat, "master": master, "run": {"run_id": run_id}}
+        return {"latency": lat, "master": master, "run": {"run_id": run_id},
+                "link": self.link_section(res.steps)}
 
     def late_targets(self) -> dict[str, int]:
         """Per site: late targets its supervisor dropped and held (Status ``late``, the latest

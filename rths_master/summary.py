@@ -95,7 +95,7 @@ def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None,
 
 # the summary's named optional sections: nested under their name, or (``TOP_LEVEL``) keys of
 # the summary itself
-SECTIONS = ("latency", "recording", "security", "master", "run")
+SECTIONS = ("latency", "recording", "security", "master", "run", "link")
 TOP_LEVEL = ("master", "run")
 
 
@@ -104,7 +104,9 @@ def with_sections(summary: dict, **sections: dict | None) -> dict:
     latency section: the master's per-slave figures, counts), ``recording`` (path, messages,
     lost, the receipt), ``security``, ``master`` (the Zenoh master's own counts: late
     targets, rejected messages, abort acks, dead nodes) and ``run`` (run id, run dir, exit
-    codes) as top-level keys. None leaves a section as it is; an unknown name is an error."""
+    codes) as top-level keys, ``link`` (the delay-tolerant coupling's per-site figures; its
+    ``tracking`` replaces the sites' tracking, measured against each feedback's own seq).
+    None leaves a section as it is; an unknown name is an error."""
     for name, sec in sections.items():
         if name not in SECTIONS:
             raise ValueError(f"unknown summary section {name!r} (known: {', '.join(SECTIONS)})")
@@ -114,6 +116,10 @@ def with_sections(summary: dict, **sections: dict | None) -> dict:
             summary.update(sec)
         elif name == "latency":
             summary.setdefault("latency", {}).update(sec)
+        elif name == "link":  # the delay-tolerant coupling: its tracking is by feedback seq
+            sec = dict(sec)
+            summary.setdefault("tracking", {}).update(sec.pop("tracking", {}))
+            summary["link"] = sec
         else:
             summary[name] = sec
     return summary

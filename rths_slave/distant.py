@@ -19,8 +19,17 @@ slave's clock) and owns the loop and the supervisor's rules around it.
 
 from __future__ import annotations
 
+import time
+
+from protocol.codec import TARGET_I, TARGETS_I, DecodeError, decode
+from protocol.messages import Control, Target, Targets
+from protocol.transport import WAKE, TransportClosed
 from rths_core.numerics.link import LinkDelayEstimator
 from rths_slave.playout import HAVE, MISSING, PlayoutBuffer
+
+_TID, _TSID, _CID = Target.TYPE_ID, Targets.TYPE_ID, Control.TYPE_ID
+_I_SEQ, _I_TNS, _I_D = TARGET_I["seq"], TARGET_I["t_ns"], TARGET_I["disp_m"]
+_I_NONCE, _I_TS_NONCE, _I_VALUES = TARGET_I["nonce"], TARGETS_I["nonce"], TARGETS_I["values"]
 
 
 class SlaveLink:
@@ -100,3 +109,138 @@ class SlaveLink:
         for i in range(len(out)):
             held[i] = out[i]
         return s + h
+
+
+def make_slave_link(link_cfg, node: str, dt_s: float) -> SlaveLink | None:
+    """The ``SlaveLink`` of ``node`` for ``link_cfg`` (``rths_core.config.LinkConfig``), or
+    None in lockstep."""
+    if link_cfg is None or link_cfg.coupling != "delay_tolerant":
+        return None
+    site = link_cfg.site(node)
+    ahead = site.ahead_steps(dt_s) if link_cfg.extrapolate else 0
+    return SlaveLink(dt_s, site.playout_ms, ahead, 4,
+                     capacity=max(link_cfg.buffer_steps, ahead + 8),
+                     order=link_cfg.extrapolation_order,
+                     max_extrapolate=link_cfg.max_extrapolate_steps)
+
+
+def serve_distant(rt) -> None:
+    """The supervisor's serve loop in the delay-tolerant coupling (realtime): on the slave's
+    own clock, one tick per dt. Each tick drains the target stream into the ``SlaveLink``
+    (targets of this test, in order: an old or duplicate seq is dropped, a stale one too:
+    counted as late, never executed), then runs the seq due (``SlaveLink.tick``) through the
+    loop (refused targets held) and answers it. Valid targets for the watchdog are the ones
+    that came in time (``HAVE``): bridged and held steps do not count, so a cut link takes the
+    slave safe within ``safety.watchdog_steps`` dt; a lost master at once. ``rt`` is the
+    ``rths_slave.runtime.SlaveRuntime``."""
+    from rths_slave.playout import OK, STALE
+
+    link = rt._dt_link
+    loop = rt.loop
+    try_recv = rt.chan.try_recv
+    own_key, shared_key = rt.own_key, rt.shared_key
+    now, mono = time.time_ns, time.monotonic_ns
+    dt_ns = rt.dt_ns
+    wd_ns = rt._wd_ns
+    vals = rt._dt_vals
+    cmd = rt._dt_cmd
+    slot = rt._slot
+    t_next = mono()
+    while True:
+        while True:  # the stream so far
+            try:
+                rx = try_recv()
+            except TransportClosed:
+                rt._safing(rt._stop_reason or "transport closed", final=True)
+                return
+            if rx is None:
+                break
+            if rx is WAKE:
+                if rt._on_wake():
+                    return
+                continue
+            if rx.key != own_key and rx.key != shared_key:
+                continue
+            try:
+                m = decode(rx.payload)
+            except DecodeError as exc:
+                rt.rejects.add(str(exc))
+                continue
+            tid = m[0]
+            if tid == _TID or tid == _TSID:
+                st = rt.state
+                if st != "running" and st != "armed":
+                    rt.dropped += 1
+                    rt.dropped_idle += 1
+                    continue
+                if m[_I_NONCE if tid == _TID else _I_TS_NONCE] != rt.nonce:
+                    rt.dropped += 1
+                    rt.dropped_nonce += 1
+                    continue
+                seq = m[_I_SEQ]
+                if seq < rt._expected:  # a duplicate or older one: never executed
+                    rt.dropped += 1
+                    rt.dropped_order += 1
+                    continue
+                rt._expected = seq + 1
+                if tid == _TID:
+                    v, o = m, _I_D
+                else:
+                    v, o = m[_I_VALUES], slot
+                    if o < 0 or len(v) < o + 4:
+                        rt.rejects.add(rt._no_slot(len(v)))
+                        continue
+                vals[0], vals[1], vals[2], vals[3] = v[o], v[o + 1], v[o + 2], v[o + 3]
+                code = link.receive(seq, m[_I_TNS], now(), vals)
+                if code == STALE:  # after its execution time: dropped, never executed
+                    rt.dropped += 1
+                    rt.dropped_stale += 1
+                    rt.late += 1
+                elif code != OK:
+                    rt.dropped += 1
+                    rt.dropped_stale += 1
+            elif tid == _CID:
+                if rt._control(m):
+                    return
+            else:
+                rt.rejects.add(f"unexpected message type {tid} on the target stream")
+        if rt.master_lost_ns and rt.state in ("armed", "running"):
+            rt._safing("master lost: its liveliness token is gone (killed, or its link down "
+                       "beyond Zenoh's lease)")
+            return
+        t_m = mono()
+        if rt.state == "running" and t_m - rt._last_valid >= wd_ns:
+            rt._safing(f"watchdog: no target in time for {wd_ns * 1e-6:.0f} ms (link cut or "
+                       f"master lost; {link.buf.extrapolated} bridged, {link.buf.missing} "
+                       f"held, {link.buf.stale} stale)")
+            return
+        t_rx = now()
+        e = link.tick(t_rx, cmd)
+        if e:
+            if rt.state == "armed":  # the warm-up is over: the watchdog runs from here
+                rt._set("running", "first target (delay-tolerant)")
+                rt._last_valid = t_m
+            flags = loop.refuse(cmd[0], cmd[1], cmd[2], cmd[3])
+            if flags:
+                loop.hold(flags)
+                rt.refused += 1
+            else:
+                loop.step(cmd[0], cmd[1], cmd[2], cmd[3])
+            if link.last_code == HAVE:
+                if t_m - rt._last_valid > rt.max_gap_ns:
+                    rt.max_gap_ns = t_m - rt._last_valid
+                rt._last_valid = t_m
+            rt.last_seq = e
+            rt.steps += 1
+            rt._answer(e, t_rx)
+            if flags and rt.refused == 1:
+                rt.publish_status()
+            if rt._has_fault and loop.fault:
+                rt._safing(f"plant fault: {loop.fault}")
+                return
+        t_next += dt_ns
+        rem = t_next - mono()
+        if rem > 0:
+            time.sleep(rem * 1e-9)
+        elif rem < -dt_ns:
+            t_next = mono()  # re-anchored after a stall (the link's schedule catches up)

@@ -88,8 +88,9 @@ from protocol.messages import (
 from protocol.pace import ARM_PACE_PREFIX
 from protocol.slave_out import FLAGS, TARGET_VALUES_PER_SITE
 from protocol.transport import WAKE, Transport, TransportClosed
-from rths_core.config import SafetyConfig
+from rths_core.config import LinkConfig, SafetyConfig
 from rths_core.process import apply_os_scheduling
+from rths_slave.distant import make_slave_link, serve_distant
 
 
 class SlaveLoop(Protocol):
@@ -145,7 +146,8 @@ class SlaveRuntime:
                  safety: SafetyConfig | None = None, pace: str = "afap",
                  afap_timeout_s: float = 5.0, log: Callable[[str], None] | None = None,
                  nice: int | None = None, cpus: list[int] | None = None,
-                 serve_hello: bool = True, insecure: bool | None = None) -> None:
+                 serve_hello: bool = True, insecure: bool | None = None,
+                 link: LinkConfig | None = None) -> None:
         self.node = node
         # reported in every Status and Hello; default: whether the transport runs without TLS
         self.insecure = (not getattr(transport, "secure", False) if insecure is None
@@ -184,6 +186,11 @@ class SlaveRuntime:
         self._fb = [0] * (len(Feedback.model_fields))
         self._sched = (nice, cpus)
         self.os_scheduling: dict = {}
+        # link.coupling = "delay_tolerant" (realtime): the slave runs on its own clock from a
+        # playout buffer (rths_slave.distant, docs/distributed.md); None: lockstep
+        self._dt_link = make_slave_link(link, node, loop.dt)
+        self._dt_vals = [0.0] * _PER_SITE
+        self._dt_cmd = [0.0] * _PER_SITE
         self._declare(transport, run, node, serve_hello)
 
     def _init_counters(self) -> None:
@@ -327,6 +334,8 @@ class SlaveRuntime:
         own_key, shared_key = self.own_key, self.shared_key
         self._wd_ns = self.watchdog_ns()
         self._realtime = self.pace == "realtime"
+        if self._dt_link is not None and self._realtime and self.state in _LIVE:
+            return serve_distant(self)
         while True:
             try:
                 rx = recv()
@@ -528,6 +537,8 @@ class SlaveRuntime:
             self._floor_ns = 1 << 62
             self._late_run = 0
             self._last_valid = time.monotonic_ns()
+            if self._dt_link is not None:
+                self._dt_link.reset()
             self._set("armed", f"armed by the master ({self.pace})")
             return True  # re-read pace and watchdog in a fresh _serve
         return False

@@ -30,6 +30,8 @@ def test_delay_tolerant_sizing_per_site():
     ({"coupling": "delay_tolerant", "default": {"forward_ms": 25.0, "playout_ms": 10.0,
                                                 "max_age_ms": 20.0}},
      "max_age_ms of site 'actuator' is shorter than its forward_ms \\+ playout_ms"),
+    ({"coupling": "delay_tolerant"}, "playout_ms of site 'actuator' is 0 ms, less than one "
+                                     "step"),
     ({"coupling": "async"}, "coupling"),
     ({"compensation": "magic"}, "compensation"),
     ({"default": {"playout_ms": -1.0}}, "playout_ms"),
