@@ -1,0 +1,34 @@
+"""The delay-tolerant coupling over real Zenoh sessions on loopback (one process per node,
+``rths run``): lockstep stays the default; with ``link.coupling = "delay_tolerant"`` in
+realtime the master runs on its own schedule without waiting, the slaves on their own clocks
+from their playout buffers, and the summary carries the link's figures."""
+
+import pytest
+
+from rths.orchestrate import run_distributed
+from rths_core.config import load_config
+
+pytestmark = pytest.mark.timing  # realtime on a shared machine
+
+
+def test_delay_tolerant_realtime_run_completes_with_its_link_figures(tmp_path):
+    sets = ["run.duration_s=8.0", f"run.out_dir='{tmp_path}'", "run.name='dt'"]
+    cfg = load_config(None, [*sets, 'link.coupling="delay_tolerant"',
+                             "link.default.playout_ms=6"])
+    code, s = run_distributed(cfg, pace="realtime", out=tmp_path / "dt.mcap",
+                              summary=tmp_path / "dt.json", quiet=True, insecure=True)
+    assert code == 0 and s["status"] == "completed", s.get("abort_reason")
+    assert s["steps"] == 4000
+    link = s["link"]
+    assert link["coupling"] == "delay_tolerant"
+    for site in ("actuator", "table"):
+        fig = link["sites"][site]
+        assert fig["compensation"] == "stiffness"
+        # it ran without waiting: the newest feedback a few steps old, never beyond the sizing
+        assert 0 < fig["age_p50_ms"] <= 100.0 and fig["steps_over_sizing"] == 0
+        assert fig["age_max_ms"] <= fig["age_assumed_max_ms"]
+        assert fig["return_lag_p50_ms"] < 5.0
+    # the actuator tracked what it was sent, by feedback seq (not the model's newest row)
+    assert 0.05 < s["tracking"]["actuator"]["J2"] < 0.5
+    assert s["recording"]["confirmed"] and not s["recording"]["missing"]
+    assert s["recording"]["sent"]["actuator/feedback"] > 3000
