@@ -42,7 +42,7 @@ from rths_master.distant import DistantCoupling, site_input
 from rths_master.ground import prepare_ground
 from rths_master.local import run_local
 from rths_master.summary import story_drifts, tracking
-from rths_slave.distant import SlaveLink
+from rths_slave.distant import SlaveLink, target_orders
 from rths_slave.playout import HAVE
 from rths_slave.site_loops import make_loop
 
@@ -135,7 +135,8 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
     mx = lk.max_extrapolate_steps if max_extrapolate is None else max_extrapolate
     playout_ms = (2 * jitter * d + margin_steps * dt) * 1e3  # the lag above the fastest
     links = [SlaveLink(dt, playout_ms, h, N_TV, capacity=max(lk.buffer_steps, p + 8),
-                       order=lk.extrapolation_order, max_extrapolate=mx, window=20000)
+                       order=lk.extrapolation_order, max_extrapolate=mx, window=20000,
+                       orders=target_orders(lk.extrapolation_order))
              for _ in range(ns)]
     cmd = [[0.0] * N_TV for _ in range(ns)]
     cpl = DistantCoupling(cfg, core, compensation=compensation, max_age_steps=max_age_steps,

@@ -40,7 +40,8 @@ class SlaveLink:
 
     def __init__(self, dt_s: float, playout_ms: float, ahead_steps: int, n_values: int, *,
                  capacity: int = 256, order: int = 2, max_extrapolate: int = 10,
-                 window: int = 5000, warmup: int = 250) -> None:
+                 window: int = 5000, warmup: int = 250,
+                 orders: tuple[int, ...] | None = None) -> None:
         if playout_ms < 0 or ahead_steps < 0 or capacity <= ahead_steps or warmup < 1:
             raise ValueError("playout_ms >= 0, 0 <= ahead_steps < capacity, warmup >= 1")
         self.warmup = int(warmup)
@@ -49,7 +50,7 @@ class SlaveLink:
         self.ahead = int(ahead_steps)
         self.est = LinkDelayEstimator(window=window)
         self.buf = PlayoutBuffer(capacity, n_values, dt_s, order=order,
-                                 max_extrapolate=max_extrapolate)
+                                 max_extrapolate=max_extrapolate, orders=orders)
         self._base = [0.0] * n_values  # the target the extrapolation starts from
         self._held = [0.0] * n_values
         self.reset()
@@ -118,10 +119,19 @@ def make_slave_link(link_cfg, node: str, dt_s: float) -> SlaveLink | None:
         return None
     site = link_cfg.site(node)
     ahead = site.ahead_steps(dt_s) if link_cfg.extrapolate else 0
+    o = link_cfg.extrapolation_order
     return SlaveLink(dt_s, site.playout_ms, ahead, 4,
-                     capacity=max(link_cfg.buffer_steps, ahead + 8),
-                     order=link_cfg.extrapolation_order,
-                     max_extrapolate=link_cfg.max_extrapolate_steps)
+                     capacity=max(link_cfg.buffer_steps, ahead + 8), order=o,
+                     max_extrapolate=link_cfg.max_extrapolate_steps,
+                     orders=target_orders(o))
+
+
+def target_orders(order: int) -> tuple[int, int, int, int]:
+    """Extrapolation order per target value (displacement, velocity, acceleration, force):
+    the configured one for the displacement, at most 1 for velocity and force, 0 (held) for
+    the acceleration, whose noise an extrapolation over many steps would amplify beyond the
+    table's limit (measured across 25 ms links: order 2 got targets refused)."""
+    return (order, min(order, 1), 0, min(order, 1))
 
 
 def serve_distant(rt) -> None:

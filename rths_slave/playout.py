@@ -30,7 +30,7 @@ class PlayoutBuffer:
                  "missing", "depth")
 
     def __init__(self, capacity: int, n_values: int, dt_s: float, *, order: int = 2,
-                 max_extrapolate: int = 5) -> None:
+                 max_extrapolate: int = 5, orders: tuple[int, ...] | None = None) -> None:
         if capacity < 1 or n_values < 1 or dt_s <= 0 or max_extrapolate < 0:
             raise ValueError("capacity >= 1, n_values >= 1, dt_s > 0, max_extrapolate >= 0")
         self.capacity, self.n = int(capacity), int(n_values)
@@ -39,7 +39,7 @@ class PlayoutBuffer:
         self._vals = [[0.0] * self.n for _ in range(self.capacity)]
         self._seq = [-1] * self.capacity
         self._due = [0] * self.capacity
-        self.extrap = TargetExtrapolator(order, dt_s, self.n)
+        self.extrap = TargetExtrapolator(order, dt_s, self.n, orders)
         self.reset()
 
     def reset(self, executed: int = 0) -> None:

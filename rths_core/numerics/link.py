@@ -159,12 +159,19 @@ class TargetExtrapolator:
     values ``h`` steps after the newest from backward differences (order 0, 1, 2: Newton's
     backward form of the TSC's Taylor series, exact on a polynomial of its order)."""
 
-    __slots__ = ("order", "dt", "n", "_r0", "_r1", "_r2", "_seq", "_have")
+    __slots__ = ("order", "orders", "dt", "n", "_r0", "_r1", "_r2", "_seq", "_have")
 
-    def __init__(self, order: int, dt_s: float, n_values: int) -> None:
+    def __init__(self, order: int, dt_s: float, n_values: int,
+                 orders: tuple[int, ...] | None = None) -> None:
         if order not in (0, 1, 2) or dt_s <= 0 or n_values < 1:
             raise ValueError("order in {0,1,2}, dt_s > 0, n_values >= 1")
+        if orders is not None and (len(orders) != n_values
+                                   or any(o not in (0, 1, 2) for o in orders)):
+            raise ValueError("orders: one of 0, 1, 2 per value")
         self.order, self.dt, self.n = order, dt_s, n_values
+        # per value (e.g. a target's displacement 2, velocity 1, acceleration 0: a noisy
+        # signal extrapolated far amplifies its noise by h (h + 1) / 2)
+        self.orders = tuple(orders) if orders is not None else (order,) * n_values
         self._r0 = [0.0] * n_values  # newest
         self._r1 = [0.0] * n_values
         self._r2 = [0.0] * n_values
@@ -196,9 +203,11 @@ class TargetExtrapolator:
     def predict(self, h: int, out: list) -> None:
         """Fill ``out`` with the values ``h`` >= 0 steps after the newest target."""
         r0, r1, r2 = self._r0, self._r1, self._r2
-        order = min(self.order, self._have - 1)
+        top = self._have - 1
+        orders = self.orders
         for i in range(self.n):
             v = r0[i]
+            order = orders[i] if orders[i] < top else top
             if order >= 1:
                 d1 = r0[i] - r1[i]
                 v += d1 * h

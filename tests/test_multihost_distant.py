@@ -1,0 +1,72 @@
+"""Issue 17 across four network namespaces (tests/test_multihost.py's "machines": a router,
+the office with the master and the recorder, two labs each behind tests/tools/delay_proxy.py):
+the delay-tolerant coupling at 25 ms one way per lab link, +-20 % jitter, 0.1 % loss, in real
+time, against the same test on loopback in lockstep (afap). Needs root and iproute2."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from harness import RTHS, NodeProcs, needs_netns, wait_for_file
+from test_multihost import PROXY, client, four_hosts  # noqa: F401  (the fixture)
+
+pytestmark = [needs_netns, pytest.mark.timing]
+
+DELAY_MS, FRAC, LOSS = 25.0, 0.2, 0.001
+BASE = ["--set", "run.duration_s=15"]  # the lead-in and the strong motion of El Centro
+LINK = ["--set", 'link.coupling="delay_tolerant"',
+        # the fastest one way (25 ms - 20 %), the playout: the jitter's span, a tick, a margin
+        "--set", f"link.default.forward_ms={DELAY_MS * (1 - FRAC):g}",
+        "--set", f"link.default.playout_ms={2 * FRAC * DELAY_MS + 4:g}"]
+
+
+def test_delay_tolerant_coupling_across_25_ms_links(four_hosts, tmp_path):  # noqa: F811
+    ns, ip = four_hosts
+    ref = subprocess.run([*RTHS, "run", *BASE, "--pace", "afap", "--out",
+                          str(tmp_path / "ref.mcap"), "--summary", str(tmp_path / "ref.json"),
+                          "--set", f"run.out_dir='{tmp_path}'", "--quiet", "--no-report",
+                          "--insecure"], capture_output=True, text=True, timeout=180)
+    assert ref.returncode == 0, ref.stderr[-3000:]
+    router = f"tcp/{ip['router']}:7447"
+    p = NodeProcs(tmp_path)
+    try:
+        p.start("router", [*RTHS, "router", "--listen", router, "--insecure"],
+                netns=ns["router"])
+        for lab, site in (("laba", "actuator"), ("labb", "table")):
+            p.start(f"proxy-{site}", [sys.executable, PROXY, "--listen", "127.0.0.1:7447",
+                                      "--to", f"{ip['router']}:7447", "--delay-ms",
+                                      str(DELAY_MS), "--jitter-frac", str(FRAC), "--loss",
+                                      str(LOSS), "--seed", "1"], netns=ns[lab])
+            p.start(site, [*RTHS, "node", site, *BASE, *LINK, *client("tcp/127.0.0.1:7447"),
+                           "--insecure"], netns=ns[lab])
+        p.start("recorder", [*RTHS, "node", "recorder", *BASE, *LINK, *client(router),
+                             "--insecure", "--out-dir", str(tmp_path / "rec")],
+                netns=ns["office"])
+        p.start("dt", [*RTHS, "node", "master", *BASE, *LINK, *client(router), "--insecure",
+                       "--run-id", "dt", "--pace", "realtime", "--summary",
+                       str(tmp_path / "dt.json")], netns=ns["office"])
+        assert p.wait("dt", 240) == 0, p.log("dt")
+        wait_for_file(tmp_path / "rec" / "dt.stats.json")
+        for name in ("actuator", "table", "recorder", "router", "proxy-actuator",
+                     "proxy-table"):
+            p.terminate(name, 15)
+    finally:
+        p.close()
+    s = json.loads((tmp_path / "dt.json").read_text())
+    r = json.loads((tmp_path / "ref.json").read_text())
+    report = {"ref_peak_drift_mm": r["peak_drift_m"] * 1e3,
+              "peak_drift_mm": s["peak_drift_m"] * 1e3,
+              "drift_vs_ref": s["peak_drift_m"] / r["peak_drift_m"] - 1,
+              "J2": s["tracking"]["actuator"]["J2"], "ref_J2": r["tracking"]["actuator"]["J2"],
+              "late_targets": s.get("late_targets"),
+              "link": s["link"]["sites"]}
+    print("multihost delay-tolerant 25 ms", json.dumps(report))
+    print(p.log("proxy-actuator").strip().splitlines()[-1])
+    assert s["status"] == "completed" and s["steps"] == r["steps"], s.get("abort_reason")
+    for site, fig in s["link"]["sites"].items():
+        # the feedback really was a round trip through the proxies old
+        assert fig["age_p50_ms"] >= DELAY_MS * (1 - FRAC) - 2, (site, fig)
+        assert fig["steps_over_sizing"] == 0
+    assert s["peak_drift_m"] == pytest.approx(r["peak_drift_m"], rel=0.25)
+    assert s["tracking"]["actuator"]["J2"] < 2 * r["tracking"]["actuator"]["J2"]
