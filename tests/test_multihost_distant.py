@@ -13,17 +13,28 @@ from test_multihost import PROXY, client, four_hosts  # noqa: F401  (the fixture
 
 pytestmark = [needs_netns, pytest.mark.timing]
 
-DELAY_MS, FRAC, LOSS = 25.0, 0.2, 0.001
+FRAC, LOSS = 0.2, 0.001
 BASE = ["--set", "run.duration_s=15"]  # the lead-in and the strong motion of El Centro
-LINK = ["--set", 'link.coupling="delay_tolerant"',
-        # the fastest one way (25 ms - 20 %), the playout: the jitter's span, a tick, a margin
-        "--set", f"link.default.forward_ms={DELAY_MS * (1 - FRAC):g}",
-        "--set", f"link.default.playout_ms={2 * FRAC * DELAY_MS + 4:g}"]
 
 
-def test_delay_tolerant_coupling_across_25_ms_links(four_hosts, tmp_path):  # noqa: F811
+def link(delay_ms: float, compensation: str = "stiffness") -> list[str]:
+    """The link's sizing: the fastest one way (delay - 20 %), the playout: the jitter's span,
+    a tick and a margin."""
+    return ["--set", 'link.coupling="delay_tolerant"',
+            "--set", f"link.default.forward_ms={delay_ms * (1 - FRAC):g}",
+            "--set", f"link.default.playout_ms={2 * FRAC * delay_ms + 4:g}",
+            "--set", f'link.compensation="{compensation}"',
+            "--set", f"link.extrapolate={'true' if compensation != 'none' else 'false'}"]
+
+
+@pytest.mark.parametrize("delay_ms, compensation", [(5.0, "stiffness"), (10.0, "stiffness"),
+                                                    (25.0, "stiffness"), (25.0, "none")])
+def test_delay_tolerant_coupling_across_slow_links(four_hosts, tmp_path, delay_ms,  # noqa: F811
+                                                   compensation):
     ns, ip = four_hosts
-    ref = subprocess.run([*RTHS, "run", *BASE, "--pace", "afap", "--out",
+    DELAY_MS = delay_ms
+    LINK = link(delay_ms, compensation)
+    ref = subprocess.run([*RTHS, "run", *BASE, "--pace", "afap", "--out",  # lockstep
                           str(tmp_path / "ref.mcap"), "--summary", str(tmp_path / "ref.json"),
                           "--set", f"run.out_dir='{tmp_path}'", "--quiet", "--no-report",
                           "--insecure"], capture_output=True, text=True, timeout=180)
@@ -61,12 +72,16 @@ def test_delay_tolerant_coupling_across_25_ms_links(four_hosts, tmp_path):  # no
               "J2": s["tracking"]["actuator"]["J2"], "ref_J2": r["tracking"]["actuator"]["J2"],
               "late_targets": s.get("late_targets"),
               "link": s["link"]["sites"]}
-    print("multihost delay-tolerant 25 ms", json.dumps(report))
+    print(f"multihost delay-tolerant {delay_ms:g} ms {compensation}", json.dumps(report))
     print(p.log("proxy-actuator").strip().splitlines()[-1])
+    if compensation == "none":  # the canary: the same link uncompensated goes far off or stops
+        assert (s["status"] == "aborted"
+                or abs(s["peak_drift_m"] / r["peak_drift_m"] - 1) > 0.2), report
+        return
     assert s["status"] == "completed" and s["steps"] == r["steps"], s.get("abort_reason")
     for site, fig in s["link"]["sites"].items():
         # the feedback really was a round trip through the proxies old
         assert fig["age_p50_ms"] >= DELAY_MS * (1 - FRAC) - 2, (site, fig)
         assert fig["steps_over_sizing"] == 0
-    assert s["peak_drift_m"] == pytest.approx(r["peak_drift_m"], rel=0.25)
+    assert s["peak_drift_m"] == pytest.approx(r["peak_drift_m"], rel=0.05)
     assert s["tracking"]["actuator"]["J2"] < 2 * r["tracking"]["actuator"]["J2"]
