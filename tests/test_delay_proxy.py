@@ -81,3 +81,31 @@ def test_proxy_rejects_bad_options():
         DelayProxy(("127.0.0.1", 0), ("127.0.0.1", 9), 0.01, 0.0, loss=1.5)
     with pytest.raises(ValueError, match="jitter"):
         DelayProxy(("127.0.0.1", 0), ("127.0.0.1", 9), 0.01, 0.02)
+
+
+def test_proxy_cut_holds_everything_then_delivers_it():
+    srv = socket.create_server(("127.0.0.1", 0))
+    got: dict[int, float] = {}
+    done = threading.Event()
+    threading.Thread(target=_sink, args=(srv, 40, got, done), daemon=True).start()
+    proxy = DelayProxy(("127.0.0.1", 0), srv.getsockname()[:2], 0.005, 0.0)
+    threading.Thread(target=proxy.serve_forever, daemon=True).start()
+    try:
+        c = socket.create_connection(proxy.address, timeout=5)
+        c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sent = {}
+        for seq in range(40):
+            if seq == 10:
+                proxy.cut(0.3)
+            sent[seq] = time.monotonic()
+            c.sendall(struct.pack("<Id", seq, sent[seq]))
+            time.sleep(0.002)
+        assert done.wait(10), len(got)
+        c.close()
+    finally:
+        proxy.close()
+        srv.close()
+    assert all(got[s] - sent[s] < 0.1 for s in range(8))  # before the cut
+    t_back = sent[10] + 0.3
+    assert all(got[s] >= t_back - 1e-3 for s in range(10, 40))  # held until it was back
+    assert sorted(got, key=got.get) == list(range(40))  # in order

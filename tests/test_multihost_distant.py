@@ -88,3 +88,67 @@ def test_delay_tolerant_coupling_across_slow_links(four_hosts, tmp_path, delay_m
         assert fig["steps_over_sizing"] == 0
     assert s["peak_drift_m"] == pytest.approx(r["peak_drift_m"], rel=0.05)
     assert s["tracking"]["actuator"]["J2"] < 2 * r["tracking"]["actuator"]["J2"]
+
+
+def test_a_1_s_cut_at_25_ms_takes_every_slave_safe(four_hosts, tmp_path):  # noqa: F811
+    """Issue 17: a link cut of 1 s at 25 ms (both lab links, SIGUSR1 to their proxies): the
+    master aborts naming the site and why; every slave, which the abort cannot reach, goes
+    safe on its own watchdog within watchdog_steps dt of the cut; none executes a stale
+    target (the ones held by the cut arrive after their execution time)."""
+    import signal
+    import time
+
+    ns, ip = four_hosts
+    router = f"tcp/{ip['router']}:7447"
+    lk = link(25.0)
+    p = NodeProcs(tmp_path)
+    try:
+        p.start("router", [*RTHS, "router", "--listen", router, "--insecure"],
+                netns=ns["router"])
+        for lab, site in (("laba", "actuator"), ("labb", "table")):
+            p.start(f"proxy-{site}", [sys.executable, PROXY, "--listen", "127.0.0.1:7447",
+                                      "--to", f"{ip['router']}:7447", "--delay-ms", "25",
+                                      "--jitter-frac", str(FRAC), "--loss", str(LOSS),
+                                      "--cut-s", "1.0"], netns=ns[lab])
+            p.start(site, [*RTHS, "node", site, *BASE, *lk, *client("tcp/127.0.0.1:7447"),
+                           "--insecure", "--log-format", "json"], netns=ns[lab])
+        p.start("recorder", [*RTHS, "node", "recorder", *BASE, *lk, *client(router),
+                             "--insecure", "--out-dir", str(tmp_path / "rec")],
+                netns=ns["office"])
+        p.start("cut", [*RTHS, "node", "master", *BASE, *lk, *client(router), "--insecure",
+                        "--run-id", "cut", "--pace", "realtime", "--progress", "jsonl",
+                        "--summary", str(tmp_path / "cut.json")], netns=ns["office"],
+                progress=True)
+        p.wait_step(4000, "cut")  # 8 s in: running, in the strong motion
+        t_cut = time.time_ns()
+        for site in ("actuator", "table"):
+            p[f"proxy-{site}"].send_signal(signal.SIGUSR1)
+        assert p.wait_end("cut", 60) == 2, p.log("cut")
+        for site in ("actuator", "table"):  # each reports safe (its Status, after the cut)
+            t_end = time.monotonic() + 10
+            while "-> safe:" not in p.log(site) and time.monotonic() < t_end:
+                time.sleep(0.1)
+        logs = {site: p.log(site) for site in ("actuator", "table")}
+        for name in ("actuator", "table", "recorder", "router", "proxy-actuator",
+                     "proxy-table"):
+            p.terminate(name, 15)
+    finally:
+        p.close()
+    s = json.loads((tmp_path / "cut.json").read_text())
+    print("multihost cut 25 ms", s["abort_reason"], json.dumps(s.get("late_targets")))
+    assert s["status"] == "aborted"
+    assert s["abort_reason"].split(":")[0].split(" ")[0] in ("actuator", "table")
+    assert "feedback" in s["abort_reason"] or "watchdog" in s["abort_reason"]
+    bound_ns = 250 * 2_000_000  # safety.watchdog_steps x dt
+    for site, text in logs.items():
+        safing = [json.loads(x) for x in text.splitlines()
+                  if x.startswith("{") and "running -> safing" in x]
+        assert safing, (site, text[-2000:])
+        ev = safing[0]
+        assert "safing: watchdog: no" in ev["msg"], ev  # its own watchdog, not an abort
+        print(f"multihost cut: {site} safing {(ev['t_ns'] - t_cut) * 1e-6:.0f} ms after the cut")
+        # its last target in time ran at most its playout after the cut
+        assert ev["t_ns"] - t_cut <= bound_ns + 100_000_000, (site, ev["t_ns"] - t_cut)
+    # what the cut held came after its execution time: dropped as stale, never executed (a
+    # slave executes a target only from its playout buffer, which refuses those)
+    assert all(v > 0 for v in s["late_targets"].values()), s["late_targets"]

@@ -16,8 +16,9 @@ index and the direction, so a run's delays are reproducible.
     python tests/tools/delay_proxy.py --listen 127.0.0.1:7447 --to 10.0.0.1:7447 \
         --delay-ms 25 --jitter-frac 0.2 --loss 0.001 --seed 1
 
-Runs until SIGINT/SIGTERM; prints the delays it applied (chunks, mean, min, max, losses) on
-exit.
+SIGUSR1 cuts the link for ``--cut-s`` (1 s): nothing goes through, what is sent meanwhile is
+held and delivered when it is back (a TCP link through a dead router for a while). Runs until
+SIGINT/SIGTERM; prints the delays it applied (chunks, mean, min, max, losses) on exit.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ class _Pipe:
 
     def __init__(self, src: socket.socket, dst: socket.socket, delay_s: float, jitter_s: float,
                  rng: random.Random, stats: list, loss: float = 0.0, penalty_s: float = 0.0,
-                 losses: list | None = None) -> None:
+                 losses: list | None = None, cut: list | None = None) -> None:
         self.src, self.dst = src, dst
         self.delay_s, self.jitter_s = delay_s, jitter_s
         self.rng = rng
@@ -45,6 +46,7 @@ class _Pipe:
         self.loss, self.penalty_s = loss, penalty_s
         self.losses = losses if losses is not None else []  # t_rx of each lost chunk
         self.planned: list[float] = []  # per chunk, the delay drawn (jitter + any loss) [s]
+        self.cut = cut if cut is not None else [0.0]  # [monotonic time the link is back]
         self.q: collections.deque = collections.deque()
         self.cond = threading.Condition()
         self.eof = False
@@ -87,6 +89,8 @@ class _Pipe:
             rem = due - time.monotonic()
             if rem > 0:
                 time.sleep(rem)
+            while (rem := self.cut[0] - time.monotonic()) > 0:  # cut: held until it is back
+                time.sleep(rem)
             try:
                 self.dst.sendall(data)
             except OSError:
@@ -117,6 +121,7 @@ class DelayProxy:
         if self.penalty_s < 0:
             raise ValueError("need loss penalty >= 0")
         self.connections = 0
+        self.cut_until = [0.0]  # monotonic time a cut ends (shared by every pipe)
         self.pipes: list[_Pipe] = []  # (client -> upstream, upstream -> client) per connection
         self.delays: list[float] = []
         self.losses: list[float] = []
@@ -142,9 +147,14 @@ class DelayProxy:
             for direction, (a, b) in enumerate(((client, upstream), (upstream, client))):
                 rng = random.Random(f"{self.seed}:{n}:{direction}")
                 pipe = _Pipe(a, b, self.delay_s, self.jitter_s, rng, self.delays, self.loss,
-                             self.penalty_s, self.losses)
+                             self.penalty_s, self.losses, self.cut_until)
                 self.pipes.append(pipe)
                 pipe.start()
+
+    def cut(self, duration_s: float) -> None:
+        """Cut the link for ``duration_s``: nothing goes through (TCP keeps it, delivered when
+        the link is back)."""
+        self.cut_until[0] = time.monotonic() + duration_s
 
     def close(self) -> None:
         self.srv.close()
@@ -176,6 +186,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--loss-penalty-ms", type=float,
                     help="extra delay of a lost chunk [ms] (default: 2 x --delay-ms)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cut-s", type=float, default=1.0,
+                    help="SIGUSR1 cuts the link for this long [s] (held, then delivered)")
     a = ap.parse_args(argv)
     jitter_ms = a.jitter_ms if a.jitter_frac is None else a.jitter_frac * a.delay_ms
     try:
@@ -186,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     done = threading.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda *_: done.set())
+    signal.signal(signal.SIGUSR1, lambda *_: proxy.cut(a.cut_s))
     threading.Thread(target=proxy.serve_forever, daemon=True).start()
     print(f"delay proxy {a.listen} -> {a.to}: {a.delay_ms} +- {jitter_ms:g} ms, loss {a.loss:g}",
           flush=True)
