@@ -63,6 +63,16 @@ class SlaveLink:
         self.seq_base = 0  # the seq of the target executed (before ``ahead``)
         self.offset_ns: int | None = None  # the schedule's offset, fixed after the warm-up
 
+    def report(self) -> str:
+        """One line: the forward path as this slave measured it and what its buffer did."""
+        e, b = self.est, self.buf
+        return (f"delay-tolerant link: forward lag p50 {e.lag_quantile_ns(0.5) * 1e-6:.1f} ms, "
+                f"p99.9 {e.lag_quantile_ns(0.999) * 1e-6:.1f} ms above the fastest, jitter "
+                f"{e.jitter_ns * 1e-6:.2f} ms, loss {e.loss:.2%}; playout "
+                f"{self.playout_ns * 1e-6:g} ms, {self.ahead} steps ahead; {b.stale} stale, "
+                f"{b.extrapolated} bridged, {b.missing} held, {self.skipped} skipped, "
+                f"{b.overflow} beyond the buffer")
+
     def receive(self, seq: int, t_send_ns: int, t_rx_ns: int, values) -> int:
         """A target arrived: into the buffer (``rths_slave.playout`` codes: OK, STALE, ...)."""
         self.est.update(seq, t_send_ns, t_rx_ns)

@@ -324,6 +324,8 @@ class SlaveRuntime:
                  f"{self.max_lag_ns * 1e-6:.3f} ms, longest gap between valid targets "
                  f"{self.max_gap_ns * 1e-6:.1f} ms, {self.rejects.count} rejected messages"
                  + (f" (first: {self.rejects.first[0]})" if self.rejects.first else ""))
+        if self._dt_link is not None:
+            self.log(self._dt_link.report())
         return self.end_reason
 
     def _serve(self) -> None:
