@@ -54,7 +54,8 @@ class _SlaveSession:
                                site_index=cfg.site_names().index(node), safety=cfg.safety,
                                pace=pace or cfg.run.pace,
                                afap_timeout_s=cfg.timing.afap_timeout_s, log=events.log,
-                               nice=cfg.timing.nice, cpus=cfg.timing.cpus, serve_hello=False)
+                               nice=cfg.timing.nice, cpus=cfg.timing.cpus, serve_hello=False,
+                               link=cfg.link)
         from rths.operator import OperatorWatch
         # the operator's STOP (rths console) reaches this supervisor directly
         self.ops = OperatorWatch(scope, run_id, ("stop",), on_stop=self._operator_stop)

@@ -1,0 +1,411 @@
+"""A delay-tolerant coupling in one process: the master's step core and every site's slave loop
+(PID + TSC against the emulated plant, or the ideal sites of ``rths simulate``) joined by an
+emulated link of ``delay_ms`` each way, +-``jitter`` (uniform, a fraction of the delay), and
+``loss`` (a TCP segment lost: delivered one retransmission later, ``2 delay``, holding up the
+stream behind it). No network, no clock: a deterministic study of the numerics.
+
+Per step k (time k dt, the master's own clock, never waiting):
+    slave:  executes seq s = k - p (p = the playout in steps) from its playout buffer, or
+            extrapolated when that target is not there yet (it then arrives stale: dropped)
+    master: predicts step k; takes every feedback arrived by k dt; the newest, of seq j, is
+            n = k - j steps old; each site's force is compensated for that age
+            (``rths_core.numerics.link.AgeCompensator``), then the step is corrected
+
+    python -m rths.distant_study [--json F] [--figure F.png] [--loops real|ideal]
+    python -m rths.distant_study --margins docs/distributed_margins.png
+
+prints peak drift and the actuator's J2 for every compensation and one-way delay; with
+``--margins`` the delay margins of the coupled loop (``rths_core.numerics.delay_margin``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import random
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from rths.ideal_sites import ideal_loop
+from rths_core.config import Config
+from rths_core.numerics.delay_margin import delay_margin_ms
+from rths_core.numerics.link import (
+    LinkDelayEstimator,
+    playout_steps,
+)
+from rths_master.core import FB_I, N_FB, N_TV, StepCore
+from rths_master.distant import DistantCoupling, site_input
+from rths_master.ground import prepare_ground
+from rths_master.local import run_local
+from rths_master.summary import story_drifts, tracking
+from rths_slave.distant import SlaveLink, target_orders
+from rths_slave.playout import HAVE
+from rths_slave.site_loops import make_loop
+
+CASE = Path(__file__).resolve().parent.parent / "examples" / "paper" / "elcentro20_amd.toml"
+DELAYS_MS = (0.0, 5.0, 10.0, 25.0, 50.0)
+
+
+def paper_case() -> Config:
+    """El Centro 1940 NS x 0.2 with AMD control (the demo)."""
+    with open(CASE, "rb") as f:
+        return Config.model_validate(tomllib.load(f))
+
+
+def _loops(cfg: Config, kind: str) -> list:
+    if kind == "real":
+        return [make_loop(cfg, n) for n in cfg.site_names()]
+    if kind == "ideal":
+        return [ideal_loop(cfg.sites[n], cfg.run.dt_s) for n in cfg.site_names()]
+    raise ValueError(f"loops {kind!r}: real or ideal")
+
+
+def _arrivals(rng: random.Random, n: int, send_s: np.ndarray, delay_s: float, jitter: float,
+              loss: float) -> np.ndarray:
+    """Arrival times of n messages sent at ``send_s`` over one TCP stream (in order)."""
+    return np.maximum.accumulate(send_s + _delays(rng, n, delay_s, jitter, loss))
+
+
+def _delays(rng: random.Random, n: int, delay_s: float, jitter: float, loss: float
+            ) -> np.ndarray:
+    """n one-way delays: d (1 + U(-jitter, jitter)), plus 2 d for a lost (retransmitted) one."""
+    out = np.empty(n)
+    for i in range(n):
+        x = delay_s * (1.0 + rng.uniform(-jitter, jitter))
+        if loss and rng.random() < loss:
+            x += 2.0 * delay_s
+        out[i] = x
+    return out
+
+
+def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: float = 0.2,
+                loss: float = 0.001, seed: int = 1, loops: str = "real", order: int = 1,
+                margin_steps: int = 1, max_extrapolate: int | None = None,
+                max_age_steps: int | None = None,
+                force_correction: bool | None = None, ahead: float = 1.0,
+                executed_input: bool = True, cut_s: tuple[float, float] | None = None) -> dict:
+    """One closed-loop test over the emulated link; returns its figures.
+
+    ``compensation``: ``"none"``, ``"stiffness"``, ``"lead"`` (``order`` 1 or 2), or
+    ``"lockstep"`` (no delay at all, the step core's own in-process run). The playout p is
+    the slowest forward delay the jitter allows plus ``margin_steps``; the slave executes
+    ``h = round(ahead p)`` steps ahead of it, its targets extrapolated h steps (0: none).
+    ``max_age_steps`` (default: the slowest return, one retransmission and 20 steps) is the
+    feedback age beyond which the master aborts. ``executed_input``: the compensator's input
+    u_j is what the slave executed for step j (else the master's own target of j).
+    ``cut_s = (start, duration)``: every link is cut then (TCP holds what is sent and delivers
+    it when the link is back); the slaves keep ticking after the master's abort (which cannot
+    reach them) and go safe on their watchdog (``safety.watchdog_steps`` ticks without a
+    target of their own: ``safe_at_s``)."""
+    dt = cfg.run.dt_s
+    fc = (loops == "real") if force_correction is None else force_correction
+    if compensation == "lockstep":
+        summary, core = run_local(cfg, _loops(cfg, loops), pace="inprocess", force_correction=fc)
+        return _figures(cfg, core, core.rec.tgt, core.rec.fb, core.k, summary["status"],
+                        summary["abort_reason"], {"delay_ms": 0.0, "compensation": "lockstep"})
+    ag, zg = prepare_ground(cfg)
+    core = StepCore(cfg, ag, zg, force_correction=fc)
+    names, kinds = core.names, core.kinds
+    ns, n = core.n_sites, core.n_steps
+    lps = _loops(cfg, loops)
+    d = delay_ms * 1e-3
+    p = playout_steps(d * (1 - jitter), 2 * jitter * d, dt, margin_steps * dt)
+    h = int(round(ahead * p))
+    if max_age_steps is None:
+        # the slowest return, one retransmission (2 d) and 20 steps of margin
+        max_age_steps = p - h + math.ceil(d * (3 + jitter) / dt) + 20
+    rng = random.Random(seed)
+    send = np.arange(n + 1) * dt
+    send_ns = [int(round(x * 1e9)) for x in send]
+    fwd = [_arrivals(rng, n + 1, send, d, jitter, loss) for _ in range(ns)]
+    c0, c1 = (math.inf, math.inf) if cut_s is None else (cut_s[0], cut_s[0] + cut_s[1])
+    for fa in fwd:  # held by the cut, delivered when it ends
+        fa[(fa >= c0) & (fa < c1)] = c1
+    # each feedback's return delay (the stream keeps it in order: max with the one before)
+    ret_d = [_delays(rng, n + 1, d, jitter, loss) for _ in range(ns)]
+    # what the master sent (by seq) and what each slave measured (by seq)
+    sent = np.zeros((ns, n + 1, N_TV))
+    done = np.zeros((ns, n + 1, N_TV))  # what each slave executed (by seq)
+    meas = np.zeros((ns, n + 1, N_FB))
+    lk = cfg.link  # the slave's extrapolation and bounds as configured
+    mx = lk.max_extrapolate_steps if max_extrapolate is None else max_extrapolate
+    playout_ms = (2 * jitter * d + margin_steps * dt) * 1e3  # the lag above the fastest
+    links = [SlaveLink(dt, playout_ms, h, N_TV, capacity=max(lk.buffer_steps, p + 8),
+                       order=lk.extrapolation_order, max_extrapolate=mx, window=20000,
+                       orders=target_orders(lk.extrapolation_order))
+             for _ in range(ns)]
+    cmd = [[0.0] * N_TV for _ in range(ns)]
+    cpl = DistantCoupling(cfg, core, compensation=compensation, max_age_steps=max_age_steps,
+                          start_steps=links[0].warmup, window=20000, order=order)
+    mons, comps = cpl.monitors, cpl.comps
+    skew = [rng.randrange(-10**12, 10**12) for _ in range(ns)]  # slave clock offsets [ns]
+    pushed = [0] * ns  # targets handed to the slave so far (by arrival)
+    ran: list[list[tuple[float, int, int]]] = [[] for _ in range(ns)]  # (arrival, seq, t_tx)
+    head = [0] * ns    # the master's position in ``ran``
+    last_ret = [-math.inf] * ns
+    wd = cfg.safety.watchdog_steps
+    no_valid = [0] * ns   # slave ticks in a row without a target of its own (the watchdog)
+    safe_at: list[float | None] = [None] * ns
+    stale_executed = [0] * ns
+    sent_upto = [0]       # the master's last target (it stops at its abort)
+
+    def slaves(k: int) -> None:
+        """Targets arrived by now into the buffer; one tick of each slave's own clock."""
+        t = k * dt
+        t_ns = int(round(t * 1e9))
+        for i in range(ns):
+            if safe_at[i] is not None:
+                continue
+            lnk = links[i]
+            fa = fwd[i]
+            while pushed[i] < sent_upto[0] and fa[pushed[i] + 1] <= t:
+                s = pushed[i] + 1
+                pushed[i] = s
+                lnk.receive(s, send_ns[s], int(round(fa[s] * 1e9)) + skew[i], sent[i, s])
+            e = lnk.tick(t_ns + skew[i], cmd[i])
+            if e and lnk.last_code == HAVE:
+                no_valid[i] = 0
+                if fa[lnk.seq_base] > t:
+                    stale_executed[i] += 1  # (never: the buffer drops it)
+            elif lnk.offset_ns is not None:
+                no_valid[i] += 1
+                if no_valid[i] >= wd:
+                    safe_at[i] = t
+                    continue
+            if 1 <= e <= n:
+                c = cmd[i]
+                lps[i].step(c[0], c[1], c[2], c[3])
+                meas[i, e] = lps[i].out
+                done[i, e] = c
+                r = t + ret_d[i][e]
+                if c0 <= r < c1:
+                    r = c1
+                last_ret[i] = max(last_ret[i], r)
+                ran[i].append((last_ret[i], e, t_ns + skew[i]))
+
+    status, reason = "completed", None
+    for k in range(1, n + 1):
+        t = k * dt
+        slaves(k)
+        sent_upto[0] = k - 1
+        seq = core.predict()
+        for i in range(ns):
+            sent[i, seq] = core.targets[i]
+        # master: feedbacks arrived by now; compensate the age of the newest
+        for i in range(ns):
+            q = ran[i]
+            while head[i] < len(q) and q[head[i]][0] <= t:
+                t_arr, j, t_tx = q[head[i]]
+                head[i] += 1
+                u = done[i, j] if executed_input else sent[i, j]
+                cpl.feedback(i, j, meas[i, j], site_input(kinds[i], u), t_tx,
+                             int(round(t_arr * 1e9)))
+        core.correct(cpl.rows())
+        reason = core.check()
+        why = cpl.check()
+        reason = reason or why
+        sent_upto[0] = seq
+        if reason is not None:
+            status = "aborted"
+            break
+    k_abort = core.k
+    if status == "aborted":  # the slaves go on, on their own, until safe
+        kk = core.k
+        while kk < core.k + int(3.0 / dt) and any(x is None for x in safe_at):
+            kk += 1
+            slaves(kk)
+    counts = {"stale": [lnk.buf.stale for lnk in links],
+              "extrapolated": [lnk.buf.extrapolated for lnk in links],
+              "missing": [lnk.buf.missing for lnk in links],
+              "skipped": [lnk.skipped for lnk in links]}
+    extra = {"delay_ms": delay_ms, "compensation": compensation, "playout_steps": p,
+             "ahead_steps": h, "abort_t_s": k_abort * dt if status == "aborted" else None,
+             "safe_at_s": dict(zip(names, safe_at, strict=True)),
+             "stale_executed": dict(zip(names, stale_executed, strict=True)),
+             "age_steps_p50": {nm: mons[i].age_quantile_steps(0.5) for i, nm in enumerate(names)},
+             "age_steps_max": {nm: mons[i].max_age_seen for i, nm in enumerate(names)},
+             "forward_lag_ms": {nm: _lags(links[i].est) for i, nm in enumerate(names)},
+             "return_lag_ms": {nm: _lags(mons[i].ret) for i, nm in enumerate(names)},
+             "link": {nm: mons[i].summary() for i, nm in enumerate(names)},
+             "forward_jitter_ms": {nm: links[i].est.jitter_ns * 1e-6
+                                   for i, nm in enumerate(names)},
+             **{k_: dict(zip(names, v, strict=True)) for k_, v in counts.items()}}
+    extra["stiffness_final"] = {nm: float(comps[i].stiff.k) for i, nm in enumerate(names)
+                                if comps[i].kind == "stiffness"}
+    m = max(cpl.newest) + 1
+    # the same against the master's own targets (the executed ones differ by the link's
+    # extrapolation): what a summary without the executed target on the wire would report
+    extra["tracking_vs_master_targets"] = {
+        nm: tracking(sent[i, 1:m, 0], meas[i, 1:m, FB_I["disp_m"]], dt)
+        for i, nm in enumerate(names) if kinds[i] == "actuator"}
+
+    def tgt(site, name):  # what each slave executed, by seq
+        return done[names.index(site), :, {"disp_m": 0}[name]]
+
+    def fb(site, name):  # what each slave measured, by seq
+        return meas[names.index(site), :, FB_I[name]]
+
+    return _figures(cfg, core, tgt, fb, max(cpl.newest), status, reason, extra)
+
+
+def _lags(est: LinkDelayEstimator) -> dict:
+    """The lag quantiles of a stream's last window [ms] (above its fastest delay)."""
+    return {f"q{q * 100:g}": est.lag_quantile_ns(q) * 1e-6 for q in (0.5, 0.95, 0.999)}
+
+
+def _figures(cfg: Config, core: StepCore, tgt, fb, steps_tracked: int, status: str,
+             reason: str | None, extra: dict) -> dict:
+    k = core.k
+    drifts = story_drifts(core.rec.x[:k + 1], core.stories)
+    peak = float(np.abs(drifts).max()) if drifts.size else 0.0
+    tr = {}
+    for name in cfg.site_names("actuator"):
+        m = steps_tracked + 1
+        tr[name] = tracking(tgt(name, "disp_m")[1:m], fb(name, "disp_m")[1:m], cfg.run.dt_s)
+    return {"status": status, "abort_reason": reason, "steps": k, "peak_drift_m": peak,
+            "tracking": tr, **extra}
+
+
+def study(cfg: Config, delays_ms=DELAYS_MS, compensations=("none", "lead", "stiffness"),
+          aheads=(0.0, 1.0), **kw) -> dict:
+    """Every compensation at every delay, with and without the slave's extrapolation over its
+    playout, plus the lockstep reference (no delay)."""
+    out = {"reference": run_delayed(cfg, 0.0, "lockstep", **kw), "runs": []}
+    for ah in aheads:
+        for c in compensations:
+            for d in delays_ms:
+                out["runs"].append(run_delayed(cfg, d, c, ahead=ah, **kw))
+    return out
+
+
+def table(res: dict) -> str:
+    ref = res["reference"]
+    d0 = ref["peak_drift_m"]
+    j0 = next(iter(ref["tracking"].values()))["J2"]
+    lines = [f"reference (lockstep, no delay): peak drift {d0 * 1e3:.3f} mm, J2 {j0:.3f}",
+             f"{'compensation':>12} {'ahead':>5} {'delay':>6} {'status':>9} {'drift mm':>9} "
+             f"{'vs ref':>7} {'J2':>6} {'age p50':>7} {'stale':>5} {'extrap':>6}"]
+    for r in res["runs"]:
+        j2 = next(iter(r["tracking"].values()))["J2"] if r["tracking"] else float("nan")
+        age = max(r.get("age_steps_p50", {0: 0}).values())
+        lines.append(f"{r['compensation']:>12} {r['ahead_steps']:>5} {r['delay_ms']:>4.0f}ms "
+                     f"{r['status']:>9} "
+                     f"{r['peak_drift_m'] * 1e3:>9.3f} {r['peak_drift_m'] / d0 - 1:>+7.1%} "
+                     f"{j2:>6.3f} {age:>7.0f} {sum(r.get('stale', {0: 0}).values()):>5} "
+                     f"{sum(r.get('extrapolated', {0: 0}).values()):>6}")
+    return "\n".join(lines)
+
+
+SHARES = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+FREQS_HZ = (1.0, 2.0, 5.0)
+MARGIN_CASES = (("none", 0.0), ("stiffness", -0.1), ("stiffness_hold", -0.1),
+                ("stiffness", -0.05), ("stiffness", 0.1), ("stiffness_hold", 0.1))
+
+
+def margins(max_ms: float = 100.0, zeta: float = 0.05, dt_s: float = 0.002) -> dict:
+    """One-way delay margin [ms] per case (variant, stiffness error), frequency and share."""
+    out = {}
+    for variant, eps in MARGIN_CASES:
+        for f in FREQS_HZ:
+            out[f"{variant} eps={eps:+g} f={f:g}Hz"] = [
+                delay_margin_ms(variant, share=r, f_hz=f, zeta=zeta, dt_s=dt_s, eps=eps,
+                                max_ms=max_ms) for r in SHARES]
+    return out
+
+
+def margin_figure(res: dict, path: Path, max_ms: float = 100.0) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(FREQS_HZ), figsize=(12, 4), sharey=True)
+    for ax, f in zip(axes, FREQS_HZ, strict=True):
+        for variant, eps in MARGIN_CASES:
+            y = [min(v, max_ms) for v in res[f"{variant} eps={eps:+g} f={f:g}Hz"]]
+            label = {"none": "no compensation",
+                     "stiffness": f"stiffness + slave extrapolation, K error {eps:+.0%}",
+                     "stiffness_hold": f"stiffness, slave without extrapolation, K error "
+                                       f"{eps:+.0%}"}[variant]
+            ax.plot(SHARES, y, marker="o", ms=3, label=label)
+        ax.set_title(f"model frequency {f:g} Hz, damping 5 %")
+        ax.set_xlabel("specimen share of the stiffness k_e / k")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel(f"one-way delay margin [ms] (top = stable to {max_ms:g} ms)")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def study_figure(res: dict, path: Path) -> None:
+    """Peak drift and J2 against the one-way delay, per compensation (relative to lockstep)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ref = res["reference"]
+    d0 = ref["peak_drift_m"]
+    j0 = ref["tracking"]["actuator"]["J2"]
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    keys = sorted({(r["compensation"], r["ahead_steps"] > 0) for r in res["runs"]})
+    for comp, ahead in keys:
+        rs = [r for r in res["runs"] if r["compensation"] == comp and (r["ahead_steps"] > 0)
+              == ahead]
+        x = [r["delay_ms"] for r in rs]
+        label = f"{comp}{' + slave extrapolation' if ahead else ''}"
+        style = "-" if ahead else "--"
+        a1.plot(x, [r["peak_drift_m"] / d0 for r in rs], style, marker="o", label=label)
+        a2.plot(x, [r["tracking"]["actuator"]["J2"] / j0 for r in rs], style, marker="o",
+                label=label)
+    for ax, what in ((a1, "peak drift"), (a2, "actuator J2")):
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.set_xlabel("one-way delay per link [ms] (+-20 % jitter, 0.1 % loss)")
+        ax.set_ylabel(f"{what} / lockstep without delay")
+        ax.grid(True, alpha=0.3)
+    a1.axhspan(0.95, 1.05, color="g", alpha=0.15)
+    a1.set_yscale("log")
+    a2.axhspan(0.5, 2.0, color="g", alpha=0.1)
+    a1.legend(fontsize=7)
+    fig.suptitle("El Centro x 0.2 with AMD, real slave loops, dt = 2 ms")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--loops", choices=("real", "ideal"), default="real")
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--figure", type=Path, metavar="FIG.png", help="the study's figure")
+    ap.add_argument("--from-json", type=Path, metavar="F",
+                    help="draw the study's figure and table from an earlier --json")
+    ap.add_argument("--margins", type=Path, metavar="FIG.png",
+                    help="the delay margins of the coupled loop instead (figure, and --json)")
+    a = ap.parse_args(argv)
+    if a.margins:
+        m = margins()
+        margin_figure(m, a.margins)
+        for name, v in m.items():
+            print(f"{name:>36}: " + " ".join(f"{x:5.0f}" for x in v))
+        if a.json:
+            a.json.write_text(json.dumps({"shares": SHARES, "margins_ms": m}, indent=1))
+        return 0
+    if a.from_json:
+        res = json.loads(a.from_json.read_text())
+    else:
+        res = study(paper_case(), loops=a.loops, seed=a.seed)
+    if a.figure:
+        study_figure(res, a.figure)
+    print(table(res))
+    if a.json:
+        a.json.write_text(json.dumps(res, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

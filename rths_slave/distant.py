@@ -1,0 +1,266 @@
+"""The slave's end of a delay-tolerant link: targets into the playout buffer with their due
+time on the slave's own clock, and one execution per tick of that clock, run ``ahead`` steps
+by extrapolation (docs/distributed.md). Pure: the caller passes every time (int ns, the
+slave's clock) and owns the loop and the supervisor's rules around it.
+
+    receive(seq, t_send_ns, t_rx_ns, values)   into the buffer; the estimator's lag
+    tick(t_ns, out) -> seq or 0                the next seq is due: taken from the buffer
+                                               (or bridged), then extrapolated ``ahead``
+                                               steps; ``out`` holds what to execute for the
+                                               returned seq (0: nothing due yet)
+
+    due(s) = t_send(s) + offset + playout       offset: the estimator's floor (clock offset
+                                                + fastest forward delay) after ``warmup``
+                                                targets, then fixed: the schedule does not
+                                                move with the floor (a faster route only
+                                                fills the buffer, a slower one makes targets
+                                                stale and the master's feedback older)
+"""
+
+from __future__ import annotations
+
+import time
+
+from protocol.codec import TARGET_I, TARGETS_I, DecodeError, decode
+from protocol.messages import Control, Target, Targets
+from protocol.transport import WAKE, TransportClosed
+from rths_core.numerics.link import LinkDelayEstimator
+from rths_slave.playout import HAVE, MISSING, PlayoutBuffer
+
+_TID, _TSID, _CID = Target.TYPE_ID, Targets.TYPE_ID, Control.TYPE_ID
+_I_SEQ, _I_TNS, _I_D = TARGET_I["seq"], TARGET_I["t_ns"], TARGET_I["disp_m"]
+_I_NONCE, _I_TS_NONCE, _I_VALUES = TARGET_I["nonce"], TARGETS_I["nonce"], TARGETS_I["values"]
+
+
+class SlaveLink:
+    """One slave's link: estimator, bounded playout buffer, extrapolation ahead."""
+
+    __slots__ = ("dt_ns", "playout_ns", "ahead", "warmup", "est", "buf", "_base", "_held",
+                 "skipped", "last_code", "seq_base", "offset_ns")
+
+    def __init__(self, dt_s: float, playout_ms: float, ahead_steps: int, n_values: int, *,
+                 capacity: int = 256, order: int = 2, max_extrapolate: int = 10,
+                 window: int = 5000, warmup: int = 250,
+                 orders: tuple[int, ...] | None = None) -> None:
+        if playout_ms < 0 or ahead_steps < 0 or capacity <= ahead_steps or warmup < 1:
+            raise ValueError("playout_ms >= 0, 0 <= ahead_steps < capacity, warmup >= 1")
+        self.warmup = int(warmup)
+        self.dt_ns = int(round(dt_s * 1e9))
+        self.playout_ns = int(round(playout_ms * 1e6))
+        self.ahead = int(ahead_steps)
+        self.est = LinkDelayEstimator(window=window)
+        self.buf = PlayoutBuffer(capacity, n_values, dt_s, order=order,
+                                 max_extrapolate=max_extrapolate, orders=orders)
+        self._base = [0.0] * n_values  # the target the extrapolation starts from
+        self._held = [0.0] * n_values
+        self.reset()
+
+    def reset(self) -> None:
+        self.est.reset()
+        self.buf.reset()
+        self.skipped = 0
+        self.last_code = HAVE
+        self.seq_base = 0  # the seq of the target executed (before ``ahead``)
+        self.offset_ns: int | None = None  # the schedule's offset, fixed after the warm-up
+
+    def report(self) -> str:
+        """One line: the forward path as this slave measured it and what its buffer did."""
+        e, b = self.est, self.buf
+        return (f"delay-tolerant link: forward lag p50 {e.lag_quantile_ns(0.5) * 1e-6:.1f} ms, "
+                f"p99.9 {e.lag_quantile_ns(0.999) * 1e-6:.1f} ms above the fastest, jitter "
+                f"{e.jitter_ns * 1e-6:.2f} ms, loss {e.loss:.2%}; playout "
+                f"{self.playout_ns * 1e-6:g} ms, {self.ahead} steps ahead; {b.stale} stale, "
+                f"{b.extrapolated} bridged, {b.missing} held, {self.skipped} skipped, "
+                f"{b.overflow} beyond the buffer")
+
+    def receive(self, seq: int, t_send_ns: int, t_rx_ns: int, values) -> int:
+        """A target arrived: into the buffer (``rths_slave.playout`` codes: OK, STALE, ...)."""
+        self.est.update(seq, t_send_ns, t_rx_ns)
+        buf = self.buf
+        if self.offset_ns is None and seq > buf.executed + buf.capacity // 2:
+            buf.discard_through(seq - buf.capacity // 2)  # warming up: keep the newest half
+        return buf.push(seq, t_send_ns, values)  # due times: t_send + offset + playout
+
+    def tick(self, t_ns: int, out: list) -> int:
+        """One tick of the slave's clock at ``t_ns``: the seq to execute now (0: none due),
+        its values in ``out``. More than one seq due (a stall) runs the newest due and counts
+        the others as skipped (not counted at the start, after the warm-up)."""
+        buf = self.buf
+        start = self.offset_ns is None
+        if start:
+            if self.est.received < self.warmup:
+                return 0
+            self.offset_ns = self.est.floor_ns
+        lead = self.offset_ns + self.playout_ns
+        due = buf.next_due_ns()
+        if due is None or due + lead > t_ns:
+            return 0
+        base = self._base
+        code = buf.take(base)
+        while True:  # behind (a stall, or the start): run the newest due, skip the others
+            nxt = buf.next_due_ns()
+            if nxt is None or nxt + lead > t_ns:
+                break
+            code = buf.take(base)
+            if not start:
+                self.skipped += 1
+        self.last_code = code
+        s = buf.executed
+        self.seq_base = s
+        h = self.ahead
+        if code == MISSING:  # beyond the bridge: hold what ran last
+            for i in range(len(out)):
+                out[i] = self._held[i]
+        elif h == 0 or buf.extrap.seq < 0:
+            for i in range(len(out)):
+                out[i] = base[i]
+        else:
+            buf.extrap.predict(h + s - buf.extrap.seq, out)
+        held = self._held
+        for i in range(len(out)):
+            held[i] = out[i]
+        return s + h
+
+
+def make_slave_link(link_cfg, node: str, dt_s: float) -> SlaveLink | None:
+    """The ``SlaveLink`` of ``node`` for ``link_cfg`` (``rths_core.config.LinkConfig``), or
+    None in lockstep."""
+    if link_cfg is None or link_cfg.coupling != "delay_tolerant":
+        return None
+    site = link_cfg.site(node)
+    ahead = site.ahead_steps(dt_s) if link_cfg.extrapolate else 0
+    o = link_cfg.extrapolation_order
+    return SlaveLink(dt_s, site.playout_ms, ahead, 4,
+                     capacity=max(link_cfg.buffer_steps, ahead + 8), order=o,
+                     max_extrapolate=link_cfg.max_extrapolate_steps,
+                     orders=target_orders(o))
+
+
+def target_orders(order: int) -> tuple[int, int, int, int]:
+    """Extrapolation order per target value (displacement, velocity, acceleration, force):
+    the configured one for the displacement, at most 1 for velocity and force, 0 (held) for
+    the acceleration, whose noise an extrapolation over many steps would amplify beyond the
+    table's limit (measured across 25 ms links: order 2 got targets refused)."""
+    return (order, min(order, 1), 0, min(order, 1))
+
+
+def serve_distant(rt) -> None:
+    """The supervisor's serve loop in the delay-tolerant coupling (realtime): on the slave's
+    own clock, one tick per dt. Each tick drains the target stream into the ``SlaveLink``
+    (targets of this test, in order: an old or duplicate seq is dropped, a stale one too:
+    counted as late, never executed), then runs the seq due (``SlaveLink.tick``) through the
+    loop (refused targets held) and answers it. Valid targets for the watchdog are the ones
+    that came in time (``HAVE``): bridged and held steps do not count, so a cut link takes the
+    slave safe within ``safety.watchdog_steps`` dt; a lost master at once. ``rt`` is the
+    ``rths_slave.runtime.SlaveRuntime``."""
+    from rths_slave.playout import OK, STALE
+
+    link = rt._dt_link
+    loop = rt.loop
+    try_recv = rt.chan.try_recv
+    own_key, shared_key = rt.own_key, rt.shared_key
+    now, mono = time.time_ns, time.monotonic_ns
+    dt_ns = rt.dt_ns
+    wd_ns = rt._wd_ns
+    vals = rt._dt_vals
+    cmd = rt._dt_cmd
+    slot = rt._slot
+    t_next = mono()
+    while True:
+        while True:  # the stream so far
+            try:
+                rx = try_recv()
+            except TransportClosed:
+                rt._safing(rt._stop_reason or "transport closed", final=True)
+                return
+            if rx is None:
+                break
+            if rx is WAKE:
+                if rt._on_wake():
+                    return
+                continue
+            if rx.key != own_key and rx.key != shared_key:
+                continue
+            try:
+                m = decode(rx.payload)
+            except DecodeError as exc:
+                rt.rejects.add(str(exc))
+                continue
+            tid = m[0]
+            if tid == _TID or tid == _TSID:
+                st = rt.state
+                if st != "running" and st != "armed":
+                    rt.dropped += 1
+                    rt.dropped_idle += 1
+                    continue
+                if m[_I_NONCE if tid == _TID else _I_TS_NONCE] != rt.nonce:
+                    rt.dropped += 1
+                    rt.dropped_nonce += 1
+                    continue
+                seq = m[_I_SEQ]
+                if seq < rt._expected:  # a duplicate or older one: never executed
+                    rt.dropped += 1
+                    rt.dropped_order += 1
+                    continue
+                rt._expected = seq + 1
+                if tid == _TID:
+                    v, o = m, _I_D
+                else:
+                    v, o = m[_I_VALUES], slot
+                    if o < 0 or len(v) < o + 4:
+                        rt.rejects.add(rt._no_slot(len(v)))
+                        continue
+                vals[0], vals[1], vals[2], vals[3] = v[o], v[o + 1], v[o + 2], v[o + 3]
+                code = link.receive(seq, m[_I_TNS], now(), vals)
+                if code == STALE:  # after its execution time: dropped, never executed
+                    rt.dropped += 1
+                    rt.dropped_stale += 1
+                    rt.late += 1
+                elif code != OK:
+                    rt.dropped += 1
+                    rt.dropped_stale += 1
+            elif tid == _CID:
+                if rt._control(m):
+                    return
+            else:
+                rt.rejects.add(f"unexpected message type {tid} on the target stream")
+        if rt.master_lost_ns and rt.state in ("armed", "running"):
+            rt._safing("master lost: its liveliness token is gone (killed, or its link down "
+                       "beyond Zenoh's lease)")
+            return
+        t_m = mono()
+        if rt.state == "running" and t_m - rt._last_valid >= wd_ns:
+            rt._safing(f"watchdog: no target in time for {wd_ns * 1e-6:.0f} ms (link cut or "
+                       f"master lost; {link.buf.extrapolated} bridged, {link.buf.missing} "
+                       f"held, {link.buf.stale} stale)")
+            return
+        t_rx = now()
+        e = link.tick(t_rx, cmd)
+        if e:
+            if rt.state == "armed":  # the warm-up is over: the watchdog runs from here
+                rt._set("running", "first target (delay-tolerant)")
+                rt._last_valid = t_m
+            flags = loop.refuse(cmd[0], cmd[1], cmd[2], cmd[3])
+            if flags:
+                loop.hold(flags)
+                rt.refused += 1
+            else:
+                loop.step(cmd[0], cmd[1], cmd[2], cmd[3])
+            if link.last_code == HAVE:
+                if t_m - rt._last_valid > rt.max_gap_ns:
+                    rt.max_gap_ns = t_m - rt._last_valid
+                rt._last_valid = t_m
+            rt.last_seq = e
+            rt.steps += 1
+            rt._answer(e, t_rx)
+            if flags and rt.refused == 1:
+                rt.publish_status()
+            if rt._has_fault and loop.fault:
+                rt._safing(f"plant fault: {loop.fault}")
+                return
+        t_next += dt_ns
+        rem = t_next - mono()
+        if rem > 0:
+            time.sleep(rem * 1e-9)
+        elif rem < -dt_ns:
+            t_next = mono()  # re-anchored after a stall (the link's schedule catches up)

@@ -1,0 +1,154 @@
+"""Issue 17 across four network namespaces (tests/test_multihost.py's "machines": a router,
+the office with the master and the recorder, two labs each behind tests/tools/delay_proxy.py):
+the delay-tolerant coupling at 25 ms one way per lab link, +-20 % jitter, 0.1 % loss, in real
+time, against the same test on loopback in lockstep (afap). Needs root and iproute2."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from harness import RTHS, NodeProcs, needs_netns, wait_for_file
+from test_multihost import PROXY, client, four_hosts  # noqa: F401  (the fixture)
+
+pytestmark = [needs_netns, pytest.mark.timing]
+
+FRAC, LOSS = 0.2, 0.001
+BASE = ["--set", "run.duration_s=15"]  # the lead-in and the strong motion of El Centro
+
+
+def link(delay_ms: float, compensation: str = "stiffness") -> list[str]:
+    """The link's sizing: the fastest one way (delay - 20 %), the playout: the jitter's span,
+    a tick and a margin."""
+    return ["--set", 'link.coupling="delay_tolerant"',
+            "--set", f"link.default.forward_ms={delay_ms * (1 - FRAC):g}",
+            "--set", f"link.default.playout_ms={2 * FRAC * delay_ms + 4:g}",
+            "--set", f'link.compensation="{compensation}"',
+            "--set", f"link.extrapolate={'true' if compensation != 'none' else 'false'}"]
+
+
+@pytest.mark.parametrize("delay_ms, compensation", [(5.0, "stiffness"), (10.0, "stiffness"),
+                                                    (25.0, "stiffness"), (25.0, "none"),
+                                                    (50.0, "report")])
+def test_delay_tolerant_coupling_across_slow_links(four_hosts, tmp_path, delay_ms,  # noqa: F811
+                                                   compensation):
+    ns, ip = four_hosts
+    DELAY_MS = delay_ms
+    LINK = link(delay_ms, "stiffness" if compensation == "report" else compensation)
+    ref = subprocess.run([*RTHS, "run", *BASE, "--pace", "afap", "--out",  # lockstep
+                          str(tmp_path / "ref.mcap"), "--summary", str(tmp_path / "ref.json"),
+                          "--set", f"run.out_dir='{tmp_path}'", "--quiet", "--no-report",
+                          "--insecure"], capture_output=True, text=True, timeout=180)
+    assert ref.returncode == 0, ref.stderr[-3000:]
+    router = f"tcp/{ip['router']}:7447"
+    p = NodeProcs(tmp_path)
+    try:
+        p.start("router", [*RTHS, "router", "--listen", router, "--insecure"],
+                netns=ns["router"])
+        for lab, site in (("laba", "actuator"), ("labb", "table")):
+            p.start(f"proxy-{site}", [sys.executable, PROXY, "--listen", "127.0.0.1:7447",
+                                      "--to", f"{ip['router']}:7447", "--delay-ms",
+                                      str(DELAY_MS), "--jitter-frac", str(FRAC), "--loss",
+                                      str(LOSS), "--seed", "1"], netns=ns[lab])
+            p.start(site, [*RTHS, "node", site, *BASE, *LINK, *client("tcp/127.0.0.1:7447"),
+                           "--insecure"], netns=ns[lab])
+        p.start("recorder", [*RTHS, "node", "recorder", *BASE, *LINK, *client(router),
+                             "--insecure", "--out-dir", str(tmp_path / "rec")],
+                netns=ns["office"])
+        p.start("dt", [*RTHS, "node", "master", *BASE, *LINK, *client(router), "--insecure",
+                       "--run-id", "dt", "--pace", "realtime", "--summary",
+                       str(tmp_path / "dt.json")], netns=ns["office"])
+        assert p.wait("dt", 240) == 0, p.log("dt")
+        wait_for_file(tmp_path / "rec" / "dt.stats.json")
+        for name in ("actuator", "table", "recorder", "router", "proxy-actuator",
+                     "proxy-table"):
+            p.terminate(name, 15)
+    finally:
+        p.close()
+    s = json.loads((tmp_path / "dt.json").read_text())
+    r = json.loads((tmp_path / "ref.json").read_text())
+    report = {"ref_peak_drift_mm": r["peak_drift_m"] * 1e3,
+              "peak_drift_mm": s["peak_drift_m"] * 1e3,
+              "drift_vs_ref": s["peak_drift_m"] / r["peak_drift_m"] - 1,
+              "J2": s["tracking"]["actuator"]["J2"], "ref_J2": r["tracking"]["actuator"]["J2"],
+              "late_targets": s.get("late_targets"),
+              "link": s["link"]["sites"]}
+    print(f"multihost delay-tolerant {delay_ms:g} ms {compensation}", json.dumps(report))
+    print(p.log("proxy-actuator").strip().splitlines()[-1])
+    if compensation == "none":  # the canary: the same link uncompensated goes far off or stops
+        assert (s["status"] == "aborted"
+                or abs(s["peak_drift_m"] / r["peak_drift_m"] - 1) > 0.2), report
+        return
+    assert s["status"] == "completed" and s["steps"] == r["steps"], s.get("abort_reason")
+    if compensation == "report":  # 50 ms: the figures are reported (the goal: the same bounds)
+        return
+    for site, fig in s["link"]["sites"].items():
+        # the feedback really was a round trip through the proxies old
+        assert fig["age_p50_ms"] >= DELAY_MS * (1 - FRAC) - 2, (site, fig)
+        assert fig["steps_over_sizing"] == 0
+    assert s["peak_drift_m"] == pytest.approx(r["peak_drift_m"], rel=0.05)
+    assert s["tracking"]["actuator"]["J2"] < 2 * r["tracking"]["actuator"]["J2"]
+
+
+def test_a_1_s_cut_at_25_ms_takes_every_slave_safe(four_hosts, tmp_path):  # noqa: F811
+    """Issue 17: a link cut of 1 s at 25 ms (both lab links, SIGUSR1 to their proxies): the
+    master aborts naming the site and why; every slave, which the abort cannot reach, goes
+    safe on its own watchdog within watchdog_steps dt of the cut; none executes a stale
+    target (the ones held by the cut arrive after their execution time)."""
+    import signal
+    import time
+
+    ns, ip = four_hosts
+    router = f"tcp/{ip['router']}:7447"
+    lk = link(25.0)
+    p = NodeProcs(tmp_path)
+    try:
+        p.start("router", [*RTHS, "router", "--listen", router, "--insecure"],
+                netns=ns["router"])
+        for lab, site in (("laba", "actuator"), ("labb", "table")):
+            p.start(f"proxy-{site}", [sys.executable, PROXY, "--listen", "127.0.0.1:7447",
+                                      "--to", f"{ip['router']}:7447", "--delay-ms", "25",
+                                      "--jitter-frac", str(FRAC), "--loss", str(LOSS),
+                                      "--cut-s", "1.0"], netns=ns[lab])
+            p.start(site, [*RTHS, "node", site, *BASE, *lk, *client("tcp/127.0.0.1:7447"),
+                           "--insecure", "--log-format", "json"], netns=ns[lab])
+        p.start("recorder", [*RTHS, "node", "recorder", *BASE, *lk, *client(router),
+                             "--insecure", "--out-dir", str(tmp_path / "rec")],
+                netns=ns["office"])
+        p.start("cut", [*RTHS, "node", "master", *BASE, *lk, *client(router), "--insecure",
+                        "--run-id", "cut", "--pace", "realtime", "--progress", "jsonl",
+                        "--summary", str(tmp_path / "cut.json")], netns=ns["office"],
+                progress=True)
+        p.wait_step(4000, "cut")  # 8 s in: running, in the strong motion
+        t_cut = time.time_ns()
+        for site in ("actuator", "table"):
+            p[f"proxy-{site}"].send_signal(signal.SIGUSR1)
+        assert p.wait_end("cut", 60) == 2, p.log("cut")
+        for site in ("actuator", "table"):  # each reports safe (its Status, after the cut)
+            t_end = time.monotonic() + 10
+            while "-> safe:" not in p.log(site) and time.monotonic() < t_end:
+                time.sleep(0.1)
+        logs = {site: p.log(site) for site in ("actuator", "table")}
+        for name in ("actuator", "table", "recorder", "router", "proxy-actuator",
+                     "proxy-table"):
+            p.terminate(name, 15)
+    finally:
+        p.close()
+    s = json.loads((tmp_path / "cut.json").read_text())
+    print("multihost cut 25 ms", s["abort_reason"], json.dumps(s.get("late_targets")))
+    assert s["status"] == "aborted"
+    assert s["abort_reason"].split(":")[0].split(" ")[0] in ("actuator", "table")
+    assert "feedback" in s["abort_reason"] or "watchdog" in s["abort_reason"]
+    bound_ns = 250 * 2_000_000  # safety.watchdog_steps x dt
+    for site, text in logs.items():
+        safing = [json.loads(x) for x in text.splitlines()
+                  if x.startswith("{") and "running -> safing" in x]
+        assert safing, (site, text[-2000:])
+        ev = safing[0]
+        assert "safing: watchdog: no" in ev["msg"], ev  # its own watchdog, not an abort
+        print(f"multihost cut: {site} safing {(ev['t_ns'] - t_cut) * 1e-6:.0f} ms after the cut")
+        # its last target in time ran at most its playout after the cut
+        assert ev["t_ns"] - t_cut <= bound_ns + 100_000_000, (site, ev["t_ns"] - t_cut)
+    # what the cut held came after its execution time: dropped as stale, never executed (a
+    # slave executes a target only from its playout buffer, which refuses those)
+    assert all(v > 0 for v in s["late_targets"].values()), s["late_targets"]
