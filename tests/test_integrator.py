@@ -1,31 +1,34 @@
-"""Chen-Ricles integrator and the SDOF model against closed-form answers."""
+"""The Chen-Ricles integrator at one DOF against closed-form answers."""
 
 import math
 
 import numpy as np
 import pytest
 
-from rths_core.numerics.integrators import ChenRicles, SdofParams
+from rths_core.numerics.integrators import ChenRiclesMdof
 
 M, C, K = 160_000.0, 200_000.0, 25_000_000.0
 
 
 def run_sdof(m, c, k, dt, n, x0=0.0, v0=0.0, load=lambda t: 0.0):
-    integ = ChenRicles(SdofParams(m, c, k), dt)
-    integ.reset(x0, v0, (load(0.0) - c * v0 - k * x0) / m)
+    integ = ChenRiclesMdof([[m]], [[c]], [[k]], dt)
+    integ.reset(np.array([x0]), np.array([v0]), np.array([(load(0.0) - c * v0 - k * x0) / m]))
     xs = np.zeros(n + 1)
     xs[0] = x0
+    f, r = np.zeros(1), np.zeros(1)
     for i in range(1, n + 1):
         integ.predict()
-        integ.correct(load(i * dt), k * integ.x)
-        xs[i] = integ.x
+        f[0] = load(i * dt)
+        r[0] = k * integ.x[0]
+        integ.correct(f, r)
+        xs[i] = integ.x[0]
     return xs
 
 
 def test_alpha_is_the_chen_ricles_value():
     dt = 0.002
-    integ = ChenRicles(SdofParams(M, C, K), dt)
-    assert integ.alpha == pytest.approx(4 * M / (4 * M + 2 * dt * C + dt * dt * K))
+    integ = ChenRiclesMdof([[M]], [[C]], [[K]], dt)
+    assert integ.alpha[0, 0] == pytest.approx(4 * M / (4 * M + 2 * dt * C + dt * dt * K))
 
 
 def test_damped_free_vibration_matches_closed_form():
@@ -82,7 +85,7 @@ def test_resonance_amplitude_is_static_over_two_zeta():
 
 
 def test_invalid_parameters_raise():
+    with pytest.raises(ValueError):  # a zero mass: singular (numpy's LinAlgError)
+        ChenRiclesMdof([[0.0]], [[1.0]], [[1.0]], 0.002)
     with pytest.raises(ValueError):
-        SdofParams(0.0, 1.0, 1.0)
-    with pytest.raises(ValueError):
-        ChenRicles(SdofParams(1.0, 1.0, 1.0), 0.0)
+        ChenRiclesMdof([[1.0]], [[1.0]], [[1.0]], 0.0)

@@ -14,11 +14,9 @@ from test_allocation import growth as memory_growth  # tests/ is on the path (ro
 
 from rths_core.ground_motion import elcentro
 from rths_core.numerics.integrators import (
-    ChenRicles,
     ChenRiclesMdof,
     NewmarkExplicit,
     NewmarkImplicit,
-    SdofParams,
     make_integrator,
 )
 from rths_core.numerics.linear_response import exact_response, integrate_response
@@ -153,9 +151,27 @@ def test_unconditionally_stable_at_omega_dt_10(kind):
 # ---------------------------------------------------------------- equivalences, interface
 
 
-def test_mdof_chen_ricles_at_n1_equals_the_scalar_one():
+class _ScalarReference:
+    """Chen-Ricles for one DOF in Python floats, written from the paper's recurrence."""
+
+    def __init__(self, m, c, k, dt):
+        self.m, self.c, self.dt = m, c, dt
+        self.alpha = 4.0 * m / (4.0 * m + 2.0 * dt * c + dt * dt * k)
+
+    def reset(self, x0, v0, a0):
+        self.x, self.v, self.a = x0, v0, a0
+
+    def predict(self):
+        self.x = self.x + self.dt * self.v + self.dt * self.dt * self.alpha * self.a
+        self.v = self.v + self.dt * self.alpha * self.a
+
+    def correct(self, load_n, restoring_n):
+        self.a = (load_n - self.c * self.v - restoring_n) / self.m
+
+
+def test_mdof_chen_ricles_at_n1_equals_the_scalar_recurrence():
     m, c, k, dt = 160_000.0, 200_000.0, 25e6, DT
-    scalar = ChenRicles(SdofParams(m, c, k), dt)
+    scalar = _ScalarReference(m, c, k, dt)
     mdof = ChenRiclesMdof([[m]], [[c]], [[k]], dt)
     scalar.reset(0.01, 0.0, -k * 0.01 / m)
     mdof.reset(np.array([0.01]), np.zeros(1), np.array([-k * 0.01 / m]))
