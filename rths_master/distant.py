@@ -17,6 +17,7 @@ from __future__ import annotations
 from rths_core.config import Config
 from rths_core.numerics.link import AgeCompensator, LinkMonitor
 from rths_master.core import FB_I, N_FB, StepCore
+from rths_master.kinds import KINDS
 
 _F = FB_I["force_n"]
 
@@ -26,7 +27,7 @@ def site_input(kind: str, target) -> float:
     actuator, the commanded AMD force of a table. (Not the measured deformation: that would
     also take out the servo's residual delay, which the force correction already does;
     measured, twice the lead cut the peak drift by 30 %.)"""
-    return target[0] if kind == "actuator" else target[3]
+    return target[KINDS[kind].link_input]
 
 
 def compensator_for(cfg: Config, name: str, kind: str | None = None, *,
@@ -37,10 +38,8 @@ def compensator_for(cfg: Config, name: str, kind: str | None = None, *,
     dt = cfg.run.dt_s
     kind = cfg.link.compensation if kind is None else kind
     lam = cfg.link.stiffness_forgetting if lam is None else lam
-    if site.kind == "actuator":
-        return AgeCompensator(kind, dt_s=dt, k0=site.specimen.k0_n_per_m, lam=lam,
-                              min_du=1e-7, order=order, span=span)
-    return AgeCompensator(kind, dt_s=dt, k0=1.0, lam=lam, min_du=1e-3, order=order, span=span)
+    k0, min_du = KINDS[site.kind].link_stiffness(site)
+    return AgeCompensator(kind, dt_s=dt, k0=k0, lam=lam, min_du=min_du, order=order, span=span)
 
 
 class DistantCoupling:

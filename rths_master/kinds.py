@@ -48,6 +48,8 @@ class MasterKind:
     name = ""
     peak_key = ""
     peak_field = ""
+    link_input = 0  # the target value a delayed feedback's force is compensated over
+    has_amd = False  # an AMD on the site: its stroke against the limit sensor and stoppers
 
     def make_setup(self, name: str, site, cfg, *, force_correction: bool = True):
         raise NotImplementedError
@@ -59,6 +61,11 @@ class MasterKind:
     def limit_trips(self, name: str, site, fl: np.ndarray, rec, n: int, dt: float) -> list:
         """This kind's own entries of the summary's ``limit_trips`` (steps 1..n-1)."""
         return []
+
+    def link_stiffness(self, site) -> tuple[float, float]:
+        """The delayed-feedback compensator's start: (stiffness k0 [force per input unit],
+        the smallest input change a stiffness is estimated over)."""
+        return 1.0, 1e-3  # the AMD's force per command
 
 
 def at_limits(name: str, fl: int, seq: int) -> str | None:
@@ -72,6 +79,10 @@ class ActuatorKind(MasterKind):
     name = "actuator"
     peak_key = "peak_specimen_force_n"
     peak_field = "force_n"
+    link_input = 0  # the specimen deformation
+
+    def link_stiffness(self, site) -> tuple[float, float]:
+        return site.specimen.k0_n_per_m, 1e-7  # the specimen's initial stiffness [N/m]
 
     def make_setup(self, name: str, site, cfg, *, force_correction: bool = True):
         part = cfg.model.partitions.get(name)
@@ -109,6 +120,8 @@ class TableKind(MasterKind):
     name = "table"
     peak_key = "peak_amd_stroke_m"
     peak_field = "amd_stroke_m"
+    link_input = 3  # the commanded AMD force
+    has_amd = True
 
     def make_setup(self, name: str, site, cfg, *, force_correction: bool = True):
         return TableSetup(name, site, cfg.amd_control)

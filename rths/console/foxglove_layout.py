@@ -12,6 +12,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from rths_master.kinds import KINDS
+
 PAPER = Path(__file__).with_name("foxglove_layout_paper.json")
 
 
@@ -56,7 +58,7 @@ def layout(run: str, sites: dict[str, str], n_dof: int = 1) -> dict[str, Any]:
         cfg[f"Plot!force-{name}"] = _plot(f"{name}: force measured / corrected [N]", [
             _p(run, st, f"force_meas_n[{i}]", "measured"),
             _p(run, st, f"force_corr_n[{i}]", "corrected")])
-        if kind == "table":
+        if KINDS[kind].has_amd:
             cfg[f"Plot!amd-{name}"] = _plot(f"{name}: AMD stroke [m]", [
                 _p(run, f"{name}/feedback", "amd_stroke_m", "stroke")])
         else:

@@ -37,6 +37,7 @@ from protocol.messages import (
     Target,
     Targets,
 )
+from rths_master.kinds import KINDS
 
 _FB_SEQ, _FB_DISP = FEEDBACK_I["seq"], FEEDBACK_I["disp_m"]
 _FB_STROKE, _FB_FLAGS = FEEDBACK_I["amd_stroke_m"], FEEDBACK_I["flags"]
@@ -89,7 +90,7 @@ def layout_of(cfg: Any, run_id: str, n_steps: int, config_hash: str) -> RunLayou
     """The layout of ``cfg`` (``rths_core.config.Config``) for run ``run_id``."""
     sites = []
     for name, s in cfg.sites.items():
-        if s.kind == "table":
+        if KINDS[s.kind].has_amd:
             sites.append(SiteLayout(name, s.kind, s.plant.stroke_m, s.amd.limit_sensor_m,
                                     s.amd.stopper_m))
         else:
@@ -112,7 +113,7 @@ def chart_columns(lay: RunLayout) -> list[str]:
         n = s.name
         cols += [f"{n}.target_m", f"{n}.meas_m", f"{n}.error_m", f"{n}.force_raw_n",
                  f"{n}.force_corr_n", f"{n}.rtt_ms", f"{n}.misses"]
-        if s.kind == "table":
+        if KINDS[s.kind].has_amd:
             cols += [f"{n}.amd_stroke_m"]
     cols += [f"story{j + 1}.drift_m" for j in range(lay.n_dof)]
     cols += [f"floor{j + 1}.abs_accel_mps2" for j in range(lay.n_dof)]
@@ -173,7 +174,7 @@ class ConsoleModel:
         self.operator_actions: list[dict[str, Any]] = []
         ns = len(layout.sites)
         self._site_i = {s.name: i for i, s in enumerate(layout.sites)}
-        self._tables = [i for i, s in enumerate(layout.sites) if s.kind == "table"]
+        self._tables = [i for i, s in enumerate(layout.sites) if KINDS[s.kind].has_amd]
         self._target: list[tuple[int, float]] = [(-1, math.nan)] * ns
         self._fb: list[tuple[int, float, float, int]] = [(-1, math.nan, math.nan, 0)] * ns
         self._bucket_rtt = [-1] * ns
@@ -309,7 +310,7 @@ class ConsoleModel:
             r = self._bucket_rtt[i]
             row += [tv, fv, fv - tv, _at(d["force_meas_n"], i), _at(d["force_corr_n"], i),
                     r * 1e-6 if r >= 0 else math.nan, self._bucket_miss[i]]
-            if s.kind == "table":
+            if KINDS[s.kind].has_amd:
                 row.append(stroke if fs == seq else math.nan)
         row += [drift[j] if j < len(drift) else math.nan for j in range(lay.n_dof)]
         row += [_at(d["abs_accel_mps2"], j) for j in range(lay.n_dof)]
