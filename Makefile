@@ -9,7 +9,7 @@ RECORDS ?= $(abspath $(firstword $(wildcard ../shared/ground_motions /work/share
 # the vRTHS benchmark's own .mat files (Case_1..4.mat, ElCentro.mat): the same shared folder
 VRTHS ?= $(abspath $(firstword $(wildcard ../shared/benchmarks/vrths /work/shared/benchmarks/vrths)))
 
-.PHONY: venv sysdeps demo demo-realtime test bench bench-vrths faults lint clean console-js
+.PHONY: venv sysdeps demo demo-realtime test bench bench-vrths distant faults lint clean console-js
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -61,12 +61,17 @@ console-js:
 			> $(VENDOR)/README && rm -rf $$t && echo "uPlot $(UPLOT_VERSION) -> $(VENDOR)"
 
 test: venv sysdeps
-	RTHS_RECORDS=$(RECORDS) RTHS_VRTHS=$(VRTHS) $(BIN)/pytest -q
+	RTHS_RECORDS=$(RECORDS) RTHS_VRTHS=$(VRTHS) $(BIN)/pytest -q -m "not distant"
 
 bench: venv
 	$(BIN)/python -m bench.run_bench
 
 # the vRTHS benchmark's table: 5 controllers x 4 cases x 21 plants (about 30 min on 2 cores)
+# the delay-tolerant coupling across 5-50 ms links (network namespaces + the delay proxy,
+# realtime, several minutes): its bounds are asserted here, not yet reliably met at 25 ms
+distant: venv sysdeps
+	RTHS_RECORDS=$(RECORDS) $(BIN)/pytest -q -s -m distant
+
 bench-vrths: venv
 	RTHS_VRTHS=$(VRTHS) $(BIN)/python -m bench.vrths
 

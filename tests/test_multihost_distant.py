@@ -11,7 +11,7 @@ import pytest
 from harness import RTHS, NodeProcs, needs_netns, wait_for_file
 from test_multihost import PROXY, client, four_hosts  # noqa: F401  (the fixture)
 
-pytestmark = [needs_netns, pytest.mark.timing]
+pytestmark = [needs_netns, pytest.mark.timing, pytest.mark.distant]
 
 FRAC, LOSS = 0.2, 0.001
 BASE = ["--set", "run.duration_s=15"]  # the lead-in and the strong motion of El Centro
