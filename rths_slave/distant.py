@@ -224,9 +224,6 @@ def serve_distant(rt) -> None:
                     return
             else:
                 rt.rejects.add(f"unexpected message type {tid} on the target stream")
-        if rt._operator_stop and rt.state in ("armed", "running"):
-            rt._safing(rt._operator_stop)  # the operator's STOP (rths console), as in lockstep
-            return
         if rt.master_lost_ns and rt.state in ("armed", "running"):
             rt._safing("master lost: its liveliness token is gone (killed, or its link down "
                        "beyond Zenoh's lease)")
