@@ -8,7 +8,7 @@ import pytest
 from rths.orchestrate import run_distributed
 from rths_core.config import load_config
 
-pytestmark = pytest.mark.timing  # realtime on a shared machine
+pytestmark = [pytest.mark.timing, pytest.mark.distant]  # realtime; `make distant` (issue 17 open)
 
 
 def test_delay_tolerant_realtime_run_completes_with_its_link_figures(tmp_path):
