@@ -299,7 +299,7 @@ def per_site_cost(out_dir: Path, duration: float) -> dict:
 def codec_bench(n: int = 50_000) -> dict:
     from protocol.codec import decode, encode_fields, encode_target
     from protocol.messages import Feedback
-    fb = [123456, time.time_ns(), time.time_ns()] + [0.123456789] * 11 + [0]
+    fb = [123456, time.time_ns(), time.time_ns()] + [0.123456789] * 11 + [0, 0.01, 100.0]
     fid = Feedback.TYPE_ID
 
     def tgt() -> None:

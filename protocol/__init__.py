@@ -3,4 +3,4 @@
 This package is the only code that imports zenoh (in ``protocol.zenoh_transport``).
 """
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3

@@ -4,6 +4,8 @@ Wire form: a msgpack array ``[type_id, version, *fields]`` in the order of the p
 (``protocol.messages``). ``decode`` validates the type id, the version, the arity, every
 field's type (int vs float vs str) and that floats are finite, and raises ``DecodeError``
 otherwise; callers count and log rejections (``RejectCounter``) instead of crashing.
+A recording of protocol v2 still decodes (``_LEGACY``): its messages come in this version's
+layout, the fields added since filled (NaN where the value was not recorded).
 Decoded messages are plain lists (``[type_id, version, f0, f1, ...]``): index them with the
 ``*_I`` constants below; no objects are built on the hot path.
 """
@@ -16,7 +18,16 @@ from typing import Any
 import msgpack
 
 from protocol import PROTOCOL_VERSION
-from protocol.messages import BY_ID, MESSAGE_TYPES, Control, Feedback, State, Target, Targets
+from protocol.messages import (
+    BY_ID,
+    MESSAGE_TYPES,
+    Control,
+    Feedback,
+    State,
+    Status,
+    Target,
+    Targets,
+)
 
 
 class DecodeError(ValueError):
@@ -80,6 +91,18 @@ STATE_I = _index(State)
 CONTROL_I = _index(Control)
 TARGETS_I = _index(Targets)
 
+# older versions this one still reads (recordings): per version, the types whose layout
+# changed since, with their field count then; the fields added later are filled with
+# ``_LEGACY_FILL`` (NaN: not recorded) or the model's default
+_LEGACY: dict[int, dict[int, int]] = {
+    2: {Feedback.TYPE_ID: len(Feedback.model_fields) - 2,  # v3 added exec_disp_m, exec_force_n
+        Status.TYPE_ID: len(Status.model_fields) - 7},  # v3 added the link_* figures
+}
+_LEGACY_FILL: dict[int, tuple[Any, ...]] = {
+    Feedback.TYPE_ID: (math.nan, math.nan),  # what the slave took was not on the wire
+    Status.TYPE_ID: tuple(f.default for f in list(Status.model_fields.values())[-7:]),
+}
+
 _packer = msgpack.Packer(use_bin_type=True, use_single_float=False)
 _pack = _packer.pack
 _V = PROTOCOL_VERSION
@@ -119,8 +142,14 @@ def decode(data: bytes | bytearray | memoryview, expect: int | None = None) -> l
         raise DecodeError(f"unknown message type {tid!r}")
     if expect is not None and tid != expect:
         raise DecodeError(f"expected type {expect}, got {tid}")
+    n_old = 0
     if obj[1] != _V:
-        raise DecodeError(f"protocol version {obj[1]!r}, this node speaks {_V}")
+        old = _LEGACY.get(obj[1]) if type(obj[1]) is int else None
+        if old is None:
+            raise DecodeError(f"protocol version {obj[1]!r}, this node speaks {_V}")
+        n_old = old.get(tid, 0)
+        if n_old:
+            kinds = kinds[:n_old]
     if len(obj) != len(kinds) + 2:
         raise DecodeError(f"type {tid}: {len(obj) - 2} fields, expected {len(kinds)}")
     i = 2
@@ -156,6 +185,8 @@ def decode(data: bytes | bytearray | memoryview, expect: int | None = None) -> l
         elif tv is not str:
             raise DecodeError(f"type {tid}: field {_FIELDS[tid][i - 2]} is not a string")
         i += 1
+    if n_old:
+        obj.extend(_LEGACY_FILL[tid])
     return obj
 
 

@@ -53,6 +53,12 @@ class Feedback(_Msg):
     amd_stroke_m: float = Field(description="AMD mass stroke relative to the table [m]")
     amd_vel_mps: float = Field(description="AMD mass velocity relative to the table [m/s]")
     flags: int = Field(description="bit flags, see protocol.messages.FLAG_*")
+    exec_disp_m: float = Field(0.0, description="the target's displacement the slave took for "
+                               "this seq [m]: the target itself in lockstep, the slave's "
+                               "extrapolation of the target stream in the delay-tolerant "
+                               "coupling (a refused one is held: see flags)")
+    exec_force_n: float = Field(0.0, description="the target's force the slave took for this "
+                                "seq [N] (AMD force command of a table), as exec_disp_m")
 
 
 class State(_Msg):
@@ -151,6 +157,15 @@ class Status(_Msg):
     dropped_nonce: int = Field(0, description="targets dropped for another test's nonce")
     late: int = Field(0, description="late targets (older than safety.fresh_steps dt): "
                       "dropped, never executed, the previous command held for that dt")
+    link_lag_p50_ns: int = Field(0, description="delay-tolerant coupling: the forward path's "
+                                 "lag above its fastest delay as this slave measures it, median "
+                                 "[ns] (0 in lockstep)")
+    link_lag_p999_ns: int = Field(0, description="the forward lag's 99.9th percentile [ns]")
+    link_jitter_ns: int = Field(0, description="the forward path's RFC 3550 jitter [ns]")
+    link_loss: float = Field(0.0, description="the forward path's loss (seq gaps) [fraction]")
+    link_bridged: int = Field(0, description="steps run on an extrapolation over a gap")
+    link_held: int = Field(0, description="steps held beyond the extrapolation's bridge")
+    link_skipped: int = Field(0, description="due steps skipped behind a stall of the slave")
 
 
 class Operator(_Msg):
@@ -205,4 +220,7 @@ def json_schema(model: type[_Msg]) -> dict[str, Any]:
 # the value fields of a site's target (after seq, t_ns) and of its feedback (after seq and the
 # two time stamps): the one place record columns, codecs and figures take their names from
 TARGET_VALUES: tuple[str, ...] = tuple(Target.model_fields)[2:6]
-FEEDBACK_VALUES: tuple[str, ...] = tuple(Feedback.model_fields)[3:]
+FEEDBACK_VALUES: tuple[str, ...] = tuple(Feedback.model_fields)[3:list(Feedback.model_fields)
+                                                              .index("flags") + 1]
+# what the slave took for a seq (after the values): the delay-tolerant master's compensator input
+FEEDBACK_EXEC: tuple[str, ...] = ("exec_disp_m", "exec_force_n")

@@ -20,9 +20,12 @@ from recordings.mcap_io import McapLogWriter
 from recordings.meta import run_attachments, run_metadata
 from rths.ideal_sites import ideal_loop
 from rths_core.config import Config
-from rths_master.core import StepCore, StepRecord
+from rths_master.core import N_FB, StepCore, StepRecord
 from rths_master.local import run_local
 from rths_master.summary import no_latency, with_sections
+
+_EXEC_D = list(Feedback.model_fields).index("exec_disp_m")
+_EXEC_F = list(Feedback.model_fields).index("exec_force_n")
 
 
 class _Recording:
@@ -57,7 +60,8 @@ class _Recording:
             write(self.k_t[i], "Target",
                   encode_fields(Target.TYPE_ID, (seq, t_ns, *core.targets[i])), t_ns, t_ns, seq)
             fb[0:3] = (seq, t_ns, t_ns)
-            fb[3:] = core.last[i]
+            fb[3:3 + N_FB] = core.last[i]
+            fb[_EXEC_D], fb[_EXEC_F] = core.targets[i][0], core.targets[i][3]  # lockstep
             write(self.k_f[i], "Feedback", encode_fields(Feedback.TYPE_ID, fb), t_ns, t_ns, seq)
         write(self.k_s, "State",
               encode_fields(State.TYPE_ID, core.state_fields(t_ns, self.no_rtt, self.st)),

@@ -14,12 +14,17 @@ specimen deformation of an actuator, the AMD force command of a table (``site_in
 
 from __future__ import annotations
 
+from protocol.codec import FEEDBACK_I
+from protocol.messages import TARGET_VALUES
 from rths_core.config import Config
 from rths_core.numerics.link import AgeCompensator, LinkMonitor
 from rths_master.core import FB_I, N_FB, StepCore
 from rths_master.kinds import KINDS
 
 _F = FB_I["force_n"]
+# a target value's index -> the Feedback field of the value the slave executed
+_EXEC_AT = {TARGET_VALUES.index("disp_m"): FEEDBACK_I["exec_disp_m"],
+            TARGET_VALUES.index("force_n"): FEEDBACK_I["exec_force_n"]}
 
 
 def site_input(kind: str, target) -> float:
@@ -28,6 +33,13 @@ def site_input(kind: str, target) -> float:
     also take out the servo's residual delay, which the force correction already does;
     measured, twice the lead cut the peak drift by 30 %.)"""
     return target[KINDS[kind].link_input]
+
+
+def executed_input_index(kind: str) -> int:
+    """Where a Feedback (decoded) carries the compensator's input the slave executed for its
+    seq: ``exec_disp_m`` of an actuator, ``exec_force_n`` of a table (``site_input``'s value
+    of the slave's extrapolated target)."""
+    return _EXEC_AT[KINDS[kind].link_input]
 
 
 def compensator_for(cfg: Config, name: str, kind: str | None = None, *,
@@ -93,9 +105,9 @@ class DistantCoupling:
         k = core.k
         for i, row in enumerate(self._rows):
             j = self.newest[i]
-            if j:
+            if j:  # a slave ahead of its targets can answer a seq before the master is there
                 row[_F] = self.comps[i].predict(site_input(self.kinds[i], core.targets[i]),
-                                                k - j)
+                                                k - j if k > j else 0)
         return self._rows
 
     def check(self) -> str | None:

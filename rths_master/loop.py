@@ -63,6 +63,7 @@ _BUNDLE = Bundle.TYPE_ID
 _TARGETS = Targets.TYPE_ID
 _SEQ = FEEDBACK_I["seq"]
 _FB_BASE = FEEDBACK_I["disp_m"]
+_FB_END = FEEDBACK_I["flags"] + 1  # the values: disp_m .. flags (FEEDBACK_VALUES)
 _TRX = FEEDBACK_I["t_rx_ns"]
 _TTX = FEEDBACK_I["t_tx_ns"]
 
@@ -88,7 +89,8 @@ class FeedbackCollector:
         self.lock = threading.Lock()
         self.event = threading.Event()
         self.expected = -1
-        self.sent = 0  # the seq of the latest target (the window's upper end)
+        self.sent = 0  # the seq of the latest target (the window's upper end, with ahead)
+        self.ahead = 0  # delay-tolerant: a slave runs up to this many steps ahead of its targets
         self.got = [False] * n
         self.n_got = 0
         self.slot: list[list | None] = [None] * n
@@ -128,9 +130,9 @@ class FeedbackCollector:
             return
         seq = m[_SEQ]
         if seq != self.expected or self.got[i]:
-            if type(seq) is not int or not self.sent - SEQ_WINDOW <= seq <= self.sent:
+            if type(seq) is not int or not self.sent - SEQ_WINDOW <= seq <= self.sent + self.ahead:
                 self.rejects.add(f"{rx.key}: seq {seq} outside the window "
-                                 f"[{self.sent - SEQ_WINDOW}, {self.sent}]")
+                                 f"[{self.sent - SEQ_WINDOW}, {self.sent + self.ahead}]")
                 return
             self.late[i] += 1
             self.late_items.append([self.streams[i], t, rx.payload])
@@ -283,7 +285,7 @@ class _Exchange:
             for i in range(self.ns):
                 if got[i]:
                     m = slots[i]
-                    fbs[i] = m[_FB_BASE:]
+                    fbs[i] = m[_FB_BASE:_FB_END]
                     r = t_rx[i] - t_send
                     self.rtt[i][seq] = r
                     rtt_step[i] = r
@@ -481,6 +483,10 @@ class MasterLoop:
         if cfg.link.coupling == "delay_tolerant" and self.pace == "realtime":
             from rths_master.distant import DistantCoupling
             self.distant = DistantCoupling(cfg, core, start_steps=DT_WARMUP_STEPS)
+            # a slave answers the seq it ran, its target extrapolated ahead: on a link faster
+            # than its sizing that answer can come before the master sent that seq's target
+            self.collector.ahead = max(cfg.link.site(s).ahead_steps(cfg.run.dt_s)
+                                       for s in self.sites)
             self.dt_meas = np.zeros((ns, n + 1))  # measured deformation by feedback seq
             self.dt_got = np.zeros((ns, n + 1), dtype=bool)
 
@@ -661,14 +667,14 @@ class MasterLoop:
         """The delay-tolerant coupling's steps: on the master's clock, never waiting; every
         feedback arrived since the last step goes to ``DistantCoupling`` (the newest per site
         is used, its force predicted over its age) and to the recorder's bundle."""
-        from rths_master.distant import site_input
+        from rths_master.distant import executed_input_index
 
         core = self.core
         col = self.collector
         cpl = self.distant
         kinds = core.kinds
         idx = {st: i for i, st in enumerate(col.streams)}
-        rec_t = [core.rec.target[s] for s in self.sites]
+        u_at = [executed_input_index(kind) for kind in kinds]  # in a Feedback
         meas, mgot = self.dt_meas, self.dt_got
         n_got = [0] * len(self.sites)
         mono = time.monotonic_ns
@@ -676,6 +682,7 @@ class MasterLoop:
         prog_every_ns = int(self.progress_every_s * 1e9)
         next_prog = t_start + prog_every_ns
         col.expected = -1  # every feedback is kept as it comes (col.late_items)
+        n_steps = self.n
         # the schedule: step k at t0 + k dt. Targets carry it (their execution time is it plus
         # the playout at each slave); after a stall the master catches up step by step rather
         # than re-anchoring (its late targets are stale at the slaves, which bridge and hold)
@@ -697,10 +704,10 @@ class MasterLoop:
                 except DecodeError:
                     continue
                 j = m[_SEQ]
-                if not 1 <= j <= seq:
+                if not 1 <= j <= seq + col.ahead or j > n_steps:
                     continue
-                vals = m[_FB_BASE:]
-                cpl.feedback(i, j, vals, site_input(kinds[i], rec_t[i][j]), m[_TTX], it[1])
+                vals = m[_FB_BASE:_FB_END]
+                cpl.feedback(i, j, vals, m[u_at[i]], m[_TTX], it[1])
                 meas[i, j] = vals[0]
                 mgot[i, j] = True
                 n_got[i] += 1

@@ -81,6 +81,16 @@ class SlaveLink:
             buf.discard_through(seq - buf.capacity // 2)  # warming up: keep the newest half
         return buf.push(seq, t_send_ns, values)  # due times: t_send + offset + playout
 
+    def next_run_ns(self) -> int | None:
+        """When (the slave's clock, ns) the next seq is due: its due time plus the schedule's
+        offset and the playout; None before the schedule is fixed or anything came. The
+        caller ticks just after it (phase-locked: a free-running tick near the due times'
+        phase would find two seqs due one tick and none the next, skipping one)."""
+        if self.offset_ns is None:
+            return None
+        due = self.buf.next_due_ns()
+        return None if due is None else due + self.offset_ns + self.playout_ns
+
     def tick(self, t_ns: int, out: list) -> int:
         """One tick of the slave's clock at ``t_ns``: the seq to execute now (0: none due),
         its values in ``out``. More than one seq due (a stall) runs the newest due and counts
@@ -161,6 +171,7 @@ def serve_distant(rt) -> None:
     own_key, shared_key = rt.own_key, rt.shared_key
     now, mono = time.time_ns, time.monotonic_ns
     dt_ns = rt.dt_ns
+    margin_ns = dt_ns // 4  # past the due time: the sleep's overshoot does not cross a due
     wd_ns = rt._wd_ns
     vals = rt._dt_vals
     cmd = rt._dt_cmd
@@ -246,6 +257,7 @@ def serve_distant(rt) -> None:
                 rt.refused += 1
             else:
                 loop.step(cmd[0], cmd[1], cmd[2], cmd[3])
+                rt.exec_disp_m, rt.exec_force_n = cmd[0], cmd[3]
             if link.last_code == HAVE:
                 if t_m - rt._last_valid > rt.max_gap_ns:
                     rt.max_gap_ns = t_m - rt._last_valid
@@ -259,6 +271,9 @@ def serve_distant(rt) -> None:
                 rt._safing(f"plant fault: {loop.fault}")
                 return
         t_next += dt_ns
+        run_ns = link.next_run_ns()
+        if run_ns is not None:  # phase-locked to the schedule, a quarter step after the due
+            t_next = run_ns + margin_ns + (mono() - now())
         rem = t_next - mono()
         if rem > 0:
             time.sleep(rem * 1e-9)

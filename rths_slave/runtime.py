@@ -132,7 +132,10 @@ _FB_FIELD = {name: i for i, name in enumerate(Feedback.model_fields)}  # in an e
 _FB_SEQ = _FB_FIELD["seq"]
 _FB_RX = _FB_FIELD["t_rx_ns"]
 _FB_TX = _FB_FIELD["t_tx_ns"]
-_FB_VALUES = _FB_FIELD["disp_m"]  # then the loop's out, in order
+_FB_VALUES = _FB_FIELD["disp_m"]  # then the loop's out, in order, to flags
+_FB_VALUES_END = _FB_FIELD["flags"] + 1
+_FB_EXEC_D = _FB_FIELD["exec_disp_m"]
+_FB_EXEC_F = _FB_FIELD["exec_force_n"]
 _PER_SITE = TARGET_VALUES_PER_SITE
 _MAX_SAFE_STEPS = 100_000
 # what a step of target handling says: go on with the target, skip it, the serve loop ends
@@ -206,6 +209,7 @@ class SlaveRuntime:
         self.nonce: int | None = None  # the nonce of the arm the slave is armed for
         self.late = 0  # late targets dropped and held (part of dropped_stale / dropped)
         self._late_run = 0  # late targets since the last executed one
+        self.exec_disp_m = self.exec_force_n = 0.0  # the target last taken (Feedback exec_*)
         self.master_lost_ns = 0  # time.time_ns() the master's liveliness went (0: present)
         self._master_seen = False
         self.max_lag_ns = 0  # largest lag of an executed target (realtime)
@@ -251,7 +255,21 @@ class SlaveRuntime:
         return Status(seq=self.last_seq, t_ns=time.time_ns(), node=self.node, state=self.state,
                       reason=self.reason, executed=self.steps, dropped=self.dropped,
                       refused=self.refused, flags=int(self.loop.out[FLAGS]),
-                      insecure=self.insecure, dropped_nonce=self.dropped_nonce, late=self.late)
+                      insecure=self.insecure, dropped_nonce=self.dropped_nonce, late=self.late,
+                      **self._link_status())
+
+    def _link_status(self) -> dict:
+        """The forward path's figures of a delay-tolerant link for the Status (none in
+        lockstep)."""
+        link = self._dt_link
+        if link is None:
+            return {}
+        e, b = link.est, link.buf
+        return {"link_lag_p50_ns": int(e.lag_quantile_ns(0.5)),
+                "link_lag_p999_ns": int(e.lag_quantile_ns(0.999)),
+                "link_jitter_ns": int(e.jitter_ns), "link_loss": float(e.loss),
+                "link_bridged": b.extrapolated, "link_held": b.missing,
+                "link_skipped": link.skipped}
 
     def publish_status(self) -> None:
         try:
@@ -493,6 +511,7 @@ class SlaveRuntime:
             self.refused += 1
         else:
             loop.step(v[o], v[o + 1], v[o + 2], v[o + 3])
+            self.exec_disp_m, self.exec_force_n = v[o], v[o + 3]
         self._expected = seq + 1
         self.last_seq = seq
         t_m = time.monotonic_ns()
@@ -515,11 +534,15 @@ class SlaveRuntime:
         return f"Targets with {n_values} values: no site {self.site_index}"
 
     def _answer(self, seq: int, t_rx: int) -> None:
-        """The Feedback of target ``seq``: the loop's ``out`` and the receive / send times."""
+        """The Feedback of target ``seq``: the loop's ``out``, the target last taken
+        (``exec_disp_m``, ``exec_force_n``: held over a refusal or a late target) and the
+        receive / send times."""
         fb = self._fb
         fb[_FB_SEQ] = seq
         fb[_FB_RX] = t_rx
-        fb[_FB_VALUES:] = self.loop.out
+        fb[_FB_VALUES:_FB_VALUES_END] = self.loop.out
+        fb[_FB_EXEC_D] = self.exec_disp_m
+        fb[_FB_EXEC_F] = self.exec_force_n
         fb[_FB_TX] = time.time_ns()
         self.pub.put(encode_fields(_FB, fb))
 

@@ -75,9 +75,10 @@ def test_encode_target_matches_model(seq, t, a, b, c, f):
 
 
 def test_feedback_fast_path_and_control():
-    fields = [7, 10, 20] + [0.5] * 11 + [3]
+    fields = [7, 10, 20] + [0.5] * 11 + [3] + [0.01, 2.0]
     d = decode(encode_fields(Feedback.TYPE_ID, fields), expect=Feedback.TYPE_ID)
     assert d[FEEDBACK_I["seq"]] == 7 and d[FEEDBACK_I["flags"]] == 3
+    assert d[FEEDBACK_I["exec_force_n"]] == 2.0
     c = to_model(decode(encode_control(5, 9, "abort", "why")))
     assert c == Control(seq=5, t_ns=9, command="abort", reason="why")
 
@@ -167,3 +168,32 @@ def test_list_fields_are_checked():
     f = list(fields)
     f[i("disp_m")] = [1, 2]  # whole numbers may come as ints: made floats
     assert decode(encode_fields(State.TYPE_ID, f))[2 + i("disp_m")] == [1.0, 2.0]
+
+
+def test_a_v2_recording_still_decodes_in_this_layout():
+    """Protocol v3 added what the slave executed to the Feedback and the forward link's
+    figures to the Status: a v2 message (recordings) decodes with those filled (NaN: not on
+    the wire then; the Status' figures their defaults); its layout is still checked; the
+    unchanged types decode as they were; v1 is refused."""
+    from protocol.messages import Status
+
+    v2_fb = [2, 2, 7, 10, 11] + [0.5] * 11 + [3]
+    d = decode(msgpack.packb(v2_fb))
+    assert len(d) == 2 + len(Feedback.model_fields)
+    assert d[FEEDBACK_I["seq"]] == 7 and d[FEEDBACK_I["flags"]] == 3
+    assert math.isnan(d[FEEDBACK_I["exec_disp_m"]]) and math.isnan(d[FEEDBACK_I["exec_force_n"]])
+    v2_status = [8, 2, 4, 5, "actuator", "running", "", 4, 0, 0, 0, False, 0, 0]
+    st = to_model(decode(msgpack.packb(v2_status)))
+    assert st.node == "actuator" and st.executed == 4 and st.link_lag_p999_ns == 0
+    v2_target = [1, 2, 1, 2, 0.1, 0.2, 0.3, 0.4, 9]
+    assert decode(msgpack.packb(v2_target))[TARGET_I["nonce"]] == 9
+    with pytest.raises(DecodeError, match="fields, expected"):  # a v2 Feedback of v3's arity
+        decode(msgpack.packb(v2_fb + [0.1, 0.2]))
+    with pytest.raises(DecodeError, match="protocol version 1"):
+        decode(msgpack.packb([1, 1, 1, 2, 0.1, 0.2, 0.3, 0.4, 9]))
+    # this version's Feedback carries them
+    fb = Feedback(seq=1, t_rx_ns=0, t_tx_ns=0, disp_m=0, vel_mps=0, accel_mps2=0, force_n=0,
+                  cmd_m=0, ctrl_p=0, ctrl_i=0, ctrl_d=0, ctrl_ff=0, amd_stroke_m=0,
+                  amd_vel_mps=0, flags=0, exec_disp_m=0.012, exec_force_n=-40.0)
+    d = decode(encode_model(fb))
+    assert d[FEEDBACK_I["exec_disp_m"]] == 0.012 and d[FEEDBACK_I["exec_force_n"]] == -40.0

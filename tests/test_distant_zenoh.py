@@ -31,4 +31,7 @@ def test_delay_tolerant_realtime_run_completes_with_its_link_figures(tmp_path):
     # the actuator tracked what it was sent, by feedback seq (not the model's newest row)
     assert 0.05 < s["tracking"]["actuator"]["J2"] < 0.5
     assert s["recording"]["confirmed"] and not s["recording"]["missing"]
-    assert s["recording"]["sent"]["actuator/feedback"] > 3000
+    # every step after the warm-up (250) answered: a slave ahead of its targets answers a seq
+    # before the master sent it on a link faster than its sizing; the master takes it
+    for site in ("actuator", "table"):
+        assert s["recording"]["sent"][f"{site}/feedback"] >= 4000 - 250 - 20
