@@ -314,6 +314,15 @@ class _Exchange:
             col.late_items = []
         self.items = items
 
+    def bundle_arrived(self, t_send: int, arrived: list) -> None:
+        """Bundle mode, delay-tolerant: this step's targets and the feedbacks ``arrived``
+        since the last (counted per stream for the recorder's receipt)."""
+        items = [[self.k_target[i], t_send, self.enc_t[i]] for i in range(self.ns)]
+        for it in arrived:
+            self.late_sent[it[0]] = self.late_sent.get(it[0], 0) + 1
+        items.extend(arrived)
+        self.items = items
+
     def publish_state(self, seq: int) -> None:
         """The corrected step's State (bundle mode: in the bundle with the exchange). Put after
         the exchange: a put while the slaves answer competes with them for the cores
@@ -413,6 +422,74 @@ class _Realtime:
 
 
 PACERS = {"afap": _Afap, "realtime": _Realtime}  # one pacer per pace (config run.pace)
+
+
+class _Schedule:
+    """The delay-tolerant master's clock: step k at t0 + k dt. Targets carry their step's
+    scheduled time (their execution time is it plus the playout at each slave: a target sent
+    late behind a stall is stale there, never executed late); after a stall the master
+    catches up step by step rather than re-anchoring, so the slaves' schedules stay aligned."""
+
+    __slots__ = ("dt_ns", "spin_ns", "t0_wall", "t0_mono")
+
+    def __init__(self, dt_s: float, spin_s: float) -> None:
+        self.dt_ns = int(round(dt_s * 1e9))
+        self.spin_ns = int(spin_s * 1e9)
+        self.t0_wall = time.time_ns()
+        self.t0_mono = time.monotonic_ns()
+
+    def stamp_ns(self, seq: int) -> int:
+        """Step ``seq``'s scheduled time (wall clock, ns)."""
+        return self.t0_wall + seq * self.dt_ns
+
+    def wait(self, seq: int) -> bool:
+        """Until step ``seq + 1``'s time (sleep, then spin the last ``spin_s``); True when
+        already more than a step behind it."""
+        mono = time.monotonic_ns
+        t_tick = self.t0_mono + (seq + 1) * self.dt_ns
+        rem = t_tick - mono()
+        if rem > self.spin_ns:
+            time.sleep((rem - self.spin_ns) * 1e-9)
+        while mono() < t_tick:
+            pass
+        return rem < -self.dt_ns
+
+
+class _DistantIntake:
+    """The delay-tolerant master's feedback intake: each arrived feedback (a collector late
+    item: stream, t_rx_ns, payload) to ``DistantCoupling`` with what its slave executed for
+    its seq (``exec_disp_m`` / ``exec_force_n``), and its measured deformation into the
+    record by seq (the tracking); undecodable ones and seqs out of the window are skipped (the
+    collector counted them)."""
+
+    __slots__ = ("cpl", "idx", "u_at", "meas", "got", "ahead", "n")
+
+    def __init__(self, loop: MasterLoop, cpl) -> None:
+        from rths_master.distant import executed_input_index
+
+        self.cpl = cpl
+        self.idx = {st: i for i, st in enumerate(loop.collector.streams)}
+        self.u_at = [executed_input_index(kind) for kind in loop.core.kinds]  # in a Feedback
+        self.meas, self.got = loop.dt_meas, loop.dt_got
+        self.ahead = loop.collector.ahead
+        self.n = loop.n
+
+    def take(self, arrived: list, seq: int) -> None:
+        """The feedbacks ``arrived`` while step ``seq`` is being integrated."""
+        top = min(seq + self.ahead, self.n)
+        for it in arrived:
+            i = self.idx[it[0]]
+            try:
+                m = decode(it[2], expect=_FB)
+            except DecodeError:
+                continue
+            j = m[_SEQ]
+            if not 1 <= j <= top:
+                continue
+            vals = m[_FB_BASE:_FB_END]
+            self.cpl.feedback(i, j, vals, m[self.u_at[i]], m[_TTX], it[1])
+            self.meas[i, j] = vals[0]
+            self.got[i, j] = True
 
 
 class MasterLoop:
@@ -664,59 +741,27 @@ class MasterLoop:
         return None
 
     def _steps_distant(self, ex: _Exchange, pacer, res: RunResult, t_start: int) -> str | None:
-        """The delay-tolerant coupling's steps: on the master's clock, never waiting; every
-        feedback arrived since the last step goes to ``DistantCoupling`` (the newest per site
-        is used, its force predicted over its age) and to the recorder's bundle."""
-        from rths_master.distant import executed_input_index
-
-        core = self.core
-        col = self.collector
-        cpl = self.distant
-        kinds = core.kinds
-        idx = {st: i for i, st in enumerate(col.streams)}
-        u_at = [executed_input_index(kind) for kind in kinds]  # in a Feedback
-        meas, mgot = self.dt_meas, self.dt_got
-        n_got = [0] * len(self.sites)
-        mono = time.monotonic_ns
+        """The delay-tolerant coupling's steps: on the master's clock (``_Schedule``), never
+        waiting; every feedback arrived since the last step goes to ``DistantCoupling`` (the
+        newest per site is used, its force predicted over its age) and to the recorder's
+        bundle (``_DistantIntake``)."""
+        core, col, cpl = self.core, self.collector, self.distant
+        intake = _DistantIntake(self, cpl)
+        clock = _Schedule(self.cfg.run.dt_s, self.cfg.timing.spin_s)
+        col.expected = -1  # every feedback is kept as it comes (col.late_items)
         progress = self.progress
         prog_every_ns = int(self.progress_every_s * 1e9)
         next_prog = t_start + prog_every_ns
-        col.expected = -1  # every feedback is kept as it comes (col.late_items)
-        n_steps = self.n
-        # the schedule: step k at t0 + k dt. Targets carry it (their execution time is it plus
-        # the playout at each slave); after a stall the master catches up step by step rather
-        # than re-anchoring (its late targets are stale at the slaves, which bridge and hold)
-        dt_ns = int(round(self.cfg.run.dt_s * 1e9))
-        t0_wall = time.time_ns()
-        t0_mono = mono()
-        spin_ns = int(self.cfg.timing.spin_s * 1e9)
         for _ in range(self.n):
             seq = core.predict()
-            t_send, _t_mono = ex.send_targets(seq, t0_wall + seq * dt_ns)
+            t_send, _t_mono = ex.send_targets(seq, clock.stamp_ns(seq))
             col.sent = seq
             with col.lock:
                 arrived = col.late_items
                 col.late_items = []
-            for it in arrived:
-                i = idx[it[0]]
-                try:
-                    m = decode(it[2], expect=_FB)
-                except DecodeError:
-                    continue
-                j = m[_SEQ]
-                if not 1 <= j <= seq + col.ahead or j > n_steps:
-                    continue
-                vals = m[_FB_BASE:_FB_END]
-                cpl.feedback(i, j, vals, m[u_at[i]], m[_TTX], it[1])
-                meas[i, j] = vals[0]
-                mgot[i, j] = True
-                n_got[i] += 1
+            intake.take(arrived, seq)
             if ex.put_log is not None:
-                items = [[ex.k_target[i], t_send, ex.enc_t[i]] for i in range(ex.ns)]
-                for it in arrived:
-                    ex.late_sent[it[0]] = ex.late_sent.get(it[0], 0) + 1
-                items.extend(arrived)
-                ex.items = items
+                ex.bundle_arrived(t_send, arrived)
             self.t_send[seq] = t_send
             core.correct(cpl.rows())
             ex.publish_state(seq)
@@ -724,18 +769,11 @@ class MasterLoop:
             abort = self.stop_reason or core.check() or cpl.check()
             if abort is not None:
                 return abort
-            t_m = mono()
-            if progress is not None and t_m >= next_prog:
-                next_prog = t_m + prog_every_ns
+            if progress is not None and time.monotonic_ns() >= next_prog:
+                next_prog = time.monotonic_ns() + prog_every_ns
                 progress(self._progress_dict(seq))
-            t_tick = t0_mono + (seq + 1) * dt_ns
-            rem = t_tick - mono()
-            if rem > spin_ns:
-                time.sleep((rem - spin_ns) * 1e-9)
-            elif rem < -dt_ns:
+            if clock.wait(seq):
                 res.overruns += 1  # behind its schedule: the next steps catch up
-            while mono() < t_tick:
-                pass
         return None
 
     def link_section(self, steps: int) -> dict | None:

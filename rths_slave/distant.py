@@ -25,7 +25,7 @@ from protocol.codec import TARGET_I, TARGETS_I, DecodeError, decode
 from protocol.messages import Control, Target, Targets
 from protocol.transport import WAKE, TransportClosed
 from rths_core.numerics.link import LinkDelayEstimator
-from rths_slave.playout import HAVE, MISSING, PlayoutBuffer
+from rths_slave.playout import HAVE, MISSING, OK, STALE, PlayoutBuffer
 
 _TID, _TSID, _CID = Target.TYPE_ID, Targets.TYPE_ID, Control.TYPE_ID
 _I_SEQ, _I_TNS, _I_D = TARGET_I["seq"], TARGET_I["t_ns"], TARGET_I["disp_m"]
@@ -156,41 +156,61 @@ def target_orders(order: int) -> tuple[int, int, int, int]:
 
 def serve_distant(rt) -> None:
     """The supervisor's serve loop in the delay-tolerant coupling (realtime): on the slave's
-    own clock, one tick per dt. Each tick drains the target stream into the ``SlaveLink``
-    (targets of this test, in order: an old or duplicate seq is dropped, a stale one too:
-    counted as late, never executed), then runs the seq due (``SlaveLink.tick``) through the
-    loop (refused targets held) and answers it. Valid targets for the watchdog are the ones
-    that came in time (``HAVE``): bridged and held steps do not count, so a cut link takes the
-    slave safe within ``safety.watchdog_steps`` dt; a lost master at once. ``rt`` is the
+    own clock, one tick per dt (``DistantServe``). ``rt`` is the
     ``rths_slave.runtime.SlaveRuntime``."""
-    from rths_slave.playout import OK, STALE
+    DistantServe(rt).run()
 
-    link = rt._dt_link
-    loop = rt.loop
-    try_recv = rt.chan.try_recv
-    own_key, shared_key = rt.own_key, rt.shared_key
-    now, mono = time.time_ns, time.monotonic_ns
-    dt_ns = rt.dt_ns
-    margin_ns = dt_ns // 4  # past the due time: the sleep's overshoot does not cross a due
-    wd_ns = rt._wd_ns
-    vals = rt._dt_vals
-    cmd = rt._dt_cmd
-    slot = rt._slot
-    t_next = mono()
-    while True:
-        while True:  # the stream so far
+
+class DistantServe:
+    """One test's serve loop of a delay-tolerant slave. Each tick:
+
+    1. ``drain``: the target stream so far into the ``SlaveLink`` (targets of this test, in
+       order: an old or duplicate seq is dropped, a stale one too: counted as late, never
+       executed); controls and operator wakes as in lockstep;
+    2. ``lost``: a lost master takes the slave safe at once, the watchdog when no target came
+       in time for ``safety.watchdog_steps`` dt (bridged and held steps are not valid: a cut
+       link takes it safe within that bound);
+    3. ``run_due``: the seq due (``SlaveLink.tick``) through the servo loop (a refused target
+       held, as in lockstep), answered;
+    4. ``sleep``: to the next seq's due time plus a quarter step (phase-locked)."""
+
+    __slots__ = ("rt", "link", "loop", "try_recv", "own_key", "shared_key", "dt_ns",
+                 "margin_ns", "wd_ns", "vals", "cmd", "slot", "t_next")
+
+    def __init__(self, rt) -> None:
+        self.rt = rt
+        self.link = rt._dt_link
+        self.loop = rt.loop
+        self.try_recv = rt.chan.try_recv
+        self.own_key, self.shared_key = rt.own_key, rt.shared_key
+        self.dt_ns = rt.dt_ns
+        self.margin_ns = rt.dt_ns // 4  # past the due: the sleep's overshoot crosses no due
+        self.wd_ns = rt._wd_ns
+        self.vals, self.cmd, self.slot = rt._dt_vals, rt._dt_cmd, rt._slot
+        self.t_next = time.monotonic_ns()
+
+    def run(self) -> None:
+        while not (self.drain() or self.lost() or self.run_due()):
+            self.sleep()
+
+    def drain(self) -> bool:
+        """Every message received so far; True when the serve loop ends (a control, a wake
+        that ends it, the transport closed)."""
+        rt = self.rt
+        try_recv = self.try_recv
+        while True:
             try:
                 rx = try_recv()
             except TransportClosed:
                 rt._safing(rt._stop_reason or "transport closed", final=True)
-                return
+                return True
             if rx is None:
-                break
+                return False
             if rx is WAKE:
                 if rt._on_wake():
-                    return
+                    return True
                 continue
-            if rx.key != own_key and rx.key != shared_key:
+            if rx.key != self.own_key and rx.key != self.shared_key:
                 continue
             try:
                 m = decode(rx.payload)
@@ -199,83 +219,107 @@ def serve_distant(rt) -> None:
                 continue
             tid = m[0]
             if tid == _TID or tid == _TSID:
-                st = rt.state
-                if st != "running" and st != "armed":
-                    rt.dropped += 1
-                    rt.dropped_idle += 1
-                    continue
-                if m[_I_NONCE if tid == _TID else _I_TS_NONCE] != rt.nonce:
-                    rt.dropped += 1
-                    rt.dropped_nonce += 1
-                    continue
-                seq = m[_I_SEQ]
-                if seq < rt._expected:  # a duplicate or older one: never executed
-                    rt.dropped += 1
-                    rt.dropped_order += 1
-                    continue
-                rt._expected = seq + 1
-                if tid == _TID:
-                    v, o = m, _I_D
-                else:
-                    v, o = m[_I_VALUES], slot
-                    if o < 0 or len(v) < o + 4:
-                        rt.rejects.add(rt._no_slot(len(v)))
-                        continue
-                vals[0], vals[1], vals[2], vals[3] = v[o], v[o + 1], v[o + 2], v[o + 3]
-                code = link.receive(seq, m[_I_TNS], now(), vals)
-                if code == STALE:  # after its execution time: dropped, never executed
-                    rt.dropped += 1
-                    rt.dropped_stale += 1
-                    rt.late += 1
-                elif code != OK:
-                    rt.dropped += 1
-                    rt.dropped_stale += 1
+                self.admit(m, tid)
             elif tid == _CID:
                 if rt._control(m):
-                    return
+                    return True
             else:
                 rt.rejects.add(f"unexpected message type {tid} on the target stream")
+
+    def admit(self, m: list, tid: int) -> None:
+        """A target of the stream into the playout buffer, or dropped and counted: not armed,
+        another test's nonce, out of order, stale (after its execution time), overflowing."""
+        rt = self.rt
+        st = rt.state
+        if st != "running" and st != "armed":
+            rt.dropped += 1
+            rt.dropped_idle += 1
+            return
+        if m[_I_NONCE if tid == _TID else _I_TS_NONCE] != rt.nonce:
+            rt.dropped += 1
+            rt.dropped_nonce += 1
+            return
+        seq = m[_I_SEQ]
+        if seq < rt._expected:  # a duplicate or older one: never executed
+            rt.dropped += 1
+            rt.dropped_order += 1
+            return
+        rt._expected = seq + 1
+        if tid == _TID:
+            v, o = m, _I_D
+        else:
+            v, o = m[_I_VALUES], self.slot
+            if o < 0 or len(v) < o + 4:
+                rt.rejects.add(rt._no_slot(len(v)))
+                return
+        vals = self.vals
+        vals[0], vals[1], vals[2], vals[3] = v[o], v[o + 1], v[o + 2], v[o + 3]
+        code = self.link.receive(seq, m[_I_TNS], time.time_ns(), vals)
+        if code != OK:  # stale: after its execution time; or beyond the buffer: dropped
+            rt.dropped += 1
+            rt.dropped_stale += 1
+            if code == STALE:
+                rt.late += 1
+
+    def lost(self) -> bool:
+        """The master lost, or the watchdog: the slave goes safe (True)."""
+        rt = self.rt
         if rt.master_lost_ns and rt.state in ("armed", "running"):
             rt._safing("master lost: its liveliness token is gone (killed, or its link down "
                        "beyond Zenoh's lease)")
-            return
-        t_m = mono()
-        if rt.state == "running" and t_m - rt._last_valid >= wd_ns:
-            rt._safing(f"watchdog: no target in time for {wd_ns * 1e-6:.0f} ms (link cut or "
-                       f"master lost; {link.buf.extrapolated} bridged, {link.buf.missing} "
-                       f"held, {link.buf.stale} stale)")
-            return
-        t_rx = now()
+            return True
+        if rt.state == "running" and time.monotonic_ns() - rt._last_valid >= self.wd_ns:
+            b = self.link.buf
+            rt._safing(f"watchdog: no target in time for {self.wd_ns * 1e-6:.0f} ms (link cut "
+                       f"or master lost; {b.extrapolated} bridged, {b.missing} held, {b.stale} "
+                       f"stale)")
+            return True
+        return False
+
+    def run_due(self) -> bool:
+        """Execute and answer the seq due now, if any; True when a plant fault sent the slave
+        safing."""
+        rt, link, loop, cmd = self.rt, self.link, self.loop, self.cmd
+        t_m = time.monotonic_ns()
+        t_rx = time.time_ns()
         e = link.tick(t_rx, cmd)
-        if e:
-            if rt.state == "armed":  # the warm-up is over: the watchdog runs from here
-                rt._set("running", "first target (delay-tolerant)")
-                rt._last_valid = t_m
-            flags = loop.refuse(cmd[0], cmd[1], cmd[2], cmd[3])
-            if flags:
-                loop.hold(flags)
-                rt.refused += 1
-            else:
-                loop.step(cmd[0], cmd[1], cmd[2], cmd[3])
-                rt.exec_disp_m, rt.exec_force_n = cmd[0], cmd[3]
-            if link.last_code == HAVE:
-                if t_m - rt._last_valid > rt.max_gap_ns:
-                    rt.max_gap_ns = t_m - rt._last_valid
-                rt._last_valid = t_m
-            rt.last_seq = e
-            rt.steps += 1
-            rt._answer(e, t_rx)
-            if flags and rt.refused == 1:
-                rt.publish_status()
-            if rt._has_fault and loop.fault:
-                rt._safing(f"plant fault: {loop.fault}")
-                return
-        t_next += dt_ns
-        run_ns = link.next_run_ns()
-        if run_ns is not None:  # phase-locked to the schedule, a quarter step after the due
-            t_next = run_ns + margin_ns + (mono() - now())
-        rem = t_next - mono()
+        if not e:
+            return False
+        if rt.state == "armed":  # the warm-up is over: the watchdog runs from here
+            rt._set("running", "first target (delay-tolerant)")
+            rt._last_valid = t_m
+        flags = loop.refuse(cmd[0], cmd[1], cmd[2], cmd[3])
+        if flags:
+            loop.hold(flags)
+            rt.refused += 1
+        else:
+            loop.step(cmd[0], cmd[1], cmd[2], cmd[3])
+            rt.exec_disp_m, rt.exec_force_n = cmd[0], cmd[3]
+        if link.last_code == HAVE:  # a target that came in time: valid for the watchdog
+            if t_m - rt._last_valid > rt.max_gap_ns:
+                rt.max_gap_ns = t_m - rt._last_valid
+            rt._last_valid = t_m
+        rt.last_seq = e
+        rt.steps += 1
+        rt._answer(e, t_rx)
+        if flags and rt.refused == 1:
+            rt.publish_status()
+        if rt._has_fault and loop.fault:
+            rt._safing(f"plant fault: {loop.fault}")
+            return True
+        return False
+
+    def sleep(self) -> None:
+        """Until the next seq's due time plus ``margin_ns`` (the schedule is fixed after the
+        warm-up; before it, one dt); at once after a stall of more than a step (re-anchored:
+        the link's schedule catches up, the due seqs but the newest skipped)."""
+        mono = time.monotonic_ns
+        self.t_next += self.dt_ns
+        run_ns = self.link.next_run_ns()
+        if run_ns is not None:  # on the slave's clock; from the wall clock to the monotonic
+            self.t_next = run_ns + self.margin_ns + (mono() - time.time_ns())
+        rem = self.t_next - mono()
         if rem > 0:
             time.sleep(rem * 1e-9)
-        elif rem < -dt_ns:
-            t_next = mono()  # re-anchored after a stall (the link's schedule catches up)
+        elif rem < -self.dt_ns:
+            self.t_next = mono()

@@ -25,7 +25,9 @@ def test_delay_tolerant_realtime_run_completes_with_its_link_figures(tmp_path):
         fig = link["sites"][site]
         assert fig["compensation"] == "stiffness"
         # it ran without waiting: the newest feedback a few steps old, never beyond the sizing
-        assert 0 < fig["age_p50_ms"] <= 100.0 and fig["steps_over_sizing"] == 0
+        # (on loopback, sized for 5 ms one way, the slaves run ahead of the master's step:
+        # an age of 0, their answer of a seq before its target was sent, is taken)
+        assert 0 <= fig["age_p50_ms"] <= 10.0 and fig["steps_over_sizing"] == 0
         assert fig["age_max_ms"] <= fig["age_assumed_max_ms"]
         assert fig["return_lag_p50_ms"] < 5.0
     # the actuator tracked what it was sent, by feedback seq (not the model's newest row)
