@@ -96,6 +96,12 @@ def run_info(path: Path | str) -> dict[str, Any]:
     run_id = run.get("run_id", "") or first_run
     wall_s = rec.duration_s
     channels = _channels(per, encodings, wall_s)
+    receipt = _receipt(meta)
+    for ch in channels:  # a gap no slave answered (the master says so) is not lost here
+        una = (receipt or {}).get("unanswered", {}).get(ch["stream"], 0)
+        if una and "lost" in ch and ch["type"] == "Feedback":
+            ch["unanswered"] = min(una, ch["lost"])
+            ch["lost"] -= ch["unanswered"]
     state = [ch for ch in channels if ch["stream"] == "master/state" and "last_seq" in ch]
     steps = state[0]["last_seq"] if state else 0
     sites = json.loads(run["sites"]) if "sites" in run else {
@@ -103,7 +109,6 @@ def run_info(path: Path | str) -> dict[str, Any]:
                               if ch["stream"].endswith("/feedback")})}
     gm = cfg.get("ground_motion", {})
     export = meta.get(EXPORT_METADATA)
-    receipt = _receipt(meta)
     summary = _json(meta.get("summary", {}).get("json"))
     status, reason = _status(receipt, summary, last_control, reason)
     return {
@@ -143,7 +148,8 @@ def _receipt(meta: dict[str, dict[str, str]]) -> dict[str, Any] | None:
     sent = _json(r.get("sent")) or {}
     written = _json(r.get("written")) or {}
     missing = {t: n - written.get(t, 0) for t, n in sent.items() if n > written.get(t, 0)}
-    return {"sent": sent, "written": written, "missing": missing}
+    unanswered = _json(r.get("unanswered")) or {}  # seqs no slave answered (delay-tolerant)
+    return {"sent": sent, "written": written, "missing": missing, "unanswered": unanswered}
 
 
 def _status(receipt: dict | None, summary: dict | None, last_control: str,
@@ -185,7 +191,7 @@ def format_run_info(d: dict[str, Any]) -> str:
                    + ("" if d["amd_control"] is None else
                       f", AMD control {'on' if d['amd_control'] else 'off'}")),
         ("Sites", ", ".join(f"{n} ({k})" for n, k in d["sites"].items()) or "-"),
-        ("Messages", f"{d['messages']} ({d['lost']} lost)"),
+        ("Messages", f"{d['messages']} ({d['lost']} lost{_unanswered_text(d)})"),
         ("Receipt", _receipt_text(d.get("receipt"))),
         ("Versions", ", ".join(f"{k} {x}" for k, x in v.items() if x) or "-"),
         ("Attachments", ", ".join(f"{a['name']} ({a['bytes']} B)" for a in d["attachments"])
@@ -203,6 +209,12 @@ def format_run_info(d: dict[str, Any]) -> str:
         lines.append("  " + "  ".join(c.rjust(w) if i >= 2 else c.ljust(w)
                                       for i, (c, w) in enumerate(zip(r, widths, strict=True))))
     return "\n".join(lines)
+
+
+def _unanswered_text(d: dict[str, Any]) -> str:
+    n = sum(c.get("unanswered", 0) for c in d["channels"])
+    return (f"; {n} steps no slave answered: skipped behind a stall of a delay-tolerant slave"
+            if n else "")
 
 
 def _receipt_text(r: dict[str, Any] | None) -> str:

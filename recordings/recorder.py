@@ -91,6 +91,17 @@ class RecorderStats:
     written: dict = field(default_factory=dict)  # topic (under rths/<run>/) -> messages
     sent: dict | None = None  # the master's sent counts from its receipt query (None: none)
     missing: dict = field(default_factory=dict)  # topic -> sent - written (> 0 only)
+    # topic -> seqs the master says no slave answered (delay-tolerant: a slave skips due seqs
+    # behind a stall): gaps in the file by design, not lost by the recording
+    unanswered: dict = field(default_factory=dict)
+
+
+def _unanswered(req: dict | None) -> dict[str, int]:
+    """The receipt query's ``unanswered`` counts per topic (non-negative ints; else none)."""
+    una = (req or {}).get("unanswered")
+    if not isinstance(una, dict):
+        return {}
+    return {str(t): n for t, n in una.items() if type(n) is int and n > 0}
 
 
 class Recorder:
@@ -219,8 +230,12 @@ class Recorder:
         return None
 
     def _lost(self) -> int:
-        """Messages missing from the seq ranges seen (duplicates count as received once)."""
-        return sum(max(0, hi - lo + 1 - n) for lo, hi, n in self._seqs.values())
+        """Messages missing from the seq ranges seen (duplicates count as received once),
+        less the seqs the master's receipt says were never answered (``unanswered``)."""
+        una = self.stats.unanswered
+        cut = len(self._prefix)
+        return sum(max(0, hi - lo + 1 - n - una.get(t[cut:], 0))
+                   for t, (lo, hi, n) in self._seqs.items())
 
     def _missing(self) -> dict[str, int]:
         sent = (self._receipt or {}).get("sent") or {}
@@ -277,8 +292,8 @@ class Recorder:
 
     def on_receipt(self, payload: bytes, timeout_s: float = 60.0) -> bytes:
         """The master's receipt query (JSON ``{"sent": {topic: n}, "summary": {...}, "pace":
-        str}``): drain, close, fsync, then answer JSON ``{"written", "missing", "lost",
-        "messages", "error"}``."""
+        str, "unanswered": {topic: n}}``): drain, close, fsync, then answer JSON
+        ``{"written", "missing", "lost", "unanswered", "messages", "error"}``."""
         try:
             req = json.loads(payload or b"{}")
             if not isinstance(req, dict) or not isinstance(req.get("sent", {}), dict):
@@ -293,7 +308,8 @@ class Recorder:
             return json.dumps({"error": "recorder did not close its file in time"}).encode()
         st = self.stats
         return json.dumps({"written": st.written, "missing": st.missing, "lost": st.lost,
-                           "messages": st.messages, "invalid": st.invalid,
+                           "unanswered": st.unanswered, "messages": st.messages,
+                           "invalid": st.invalid,
                            "out_of_window": st.out_of_window, "error": st.error,
                            "path": st.path, "receipt": self._receipt is req}).encode()
 
@@ -325,7 +341,8 @@ class Recorder:
             "sent": json.dumps(self.stats.sent, sort_keys=True),
             "written": json.dumps(self.written, sort_keys=True),
             "missing": json.dumps(self.stats.missing, sort_keys=True),
-            "lost": str(self.stats.lost)})
+            "lost": str(self.stats.lost),
+            "unanswered": json.dumps(self.stats.unanswered, sort_keys=True)})
         if isinstance(req.get("summary"), dict):
             self.writer.add_metadata("summary", {"json": json.dumps(req["summary"])})
         if req.get("pace"):  # the pace the master ran (a daemon recorder cannot know it)
@@ -340,6 +357,7 @@ class Recorder:
             self.stats.topics = len(self._seqs)
             self.stats.written = dict(self.written)
             self.stats.missing = self._missing()
+            self.stats.unanswered = _unanswered(self._receipt)
             self.stats.lost = self._lost() + sum(self.stats.missing.values())
             try:
                 if not self.stats.error:

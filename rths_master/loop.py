@@ -847,13 +847,29 @@ class MasterLoop:
             sent["slaves/target"] = steps
         return sent
 
+    def unanswered(self) -> dict[str, int]:
+        """Per feedback topic, the seqs between a site's first and last answer that it never
+        answered: in the delay-tolerant coupling a slave runs the newest due seq behind a
+        stall and skips the others (none in lockstep, where every step waits for its
+        answer)."""
+        if self.distant is None:
+            return {}
+        out = {}
+        for i, s in enumerate(self.sites):
+            got = np.flatnonzero(self.dt_got[i])
+            if got.size:
+                n = int(got[-1] - got[0] + 1 - got.size)
+                if n:
+                    out[f"{s}/feedback"] = n
+        return out
+
     def confirm_recording(self, sent: dict[str, int], summary: dict, timeout_s: float) -> dict:
         """Ask the recorder (``keys.receipt``) to drain, close and fsync its file and say what
         it wrote; returns the ``summary["recording"]`` section: sent, written, missing per
         topic, lost, error. No answer within ``timeout_s``: ``error`` says so."""
         from rths_master.summary import recording_receipt
-        req = json.dumps({"sent": sent, "pace": self.pace, "summary": summary},
-                         default=str).encode()
+        req = json.dumps({"sent": sent, "pace": self.pace, "summary": summary,
+                          "unanswered": self.unanswered()}, default=str).encode()
         t0 = time.monotonic()
         replies = self.t.query(keys.receipt(self.run_id), timeout_s=timeout_s, payload=req)
         reply = None

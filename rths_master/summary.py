@@ -167,6 +167,7 @@ def recording_receipt(sent: dict[str, int], reply: dict | None, waited_s: float,
     err = str(reply.get("error") or "")
     sec = {"confirmed": not missing and not err, "sent": sent, "written": written,
            "missing": missing, "lost": max(int(reply.get("lost") or 0), sum(missing.values())),
+           "unanswered": dict(reply.get("unanswered") or {}),
            "messages": int(reply.get("messages") or 0),
            "invalid": int(reply.get("invalid") or 0),
            "out_of_window": int(reply.get("out_of_window") or 0), "confirm_wait_s": waited_s}

@@ -37,3 +37,6 @@ def test_delay_tolerant_realtime_run_completes_with_its_link_figures(tmp_path):
     # before the master sent it on a link faster than its sizing; the master takes it
     for site in ("actuator", "table"):
         assert s["recording"]["sent"][f"{site}/feedback"] >= 4000 - 250 - 20
+    # a seq a slave skipped behind a stall is unanswered, not lost by the recording
+    assert s["recording"]["lost"] == 0, s["recording"]
+    assert all(n <= 20 for n in s["recording"]["unanswered"].values()), s["recording"]

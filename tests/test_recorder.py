@@ -23,11 +23,13 @@ def start(tmp_path, name="rec.mcap"):
     return bus, rec, th, MemoryTransport(bus)
 
 
-def confirm(t, sent=None, summary=None, pace=None):
+def confirm(t, sent=None, summary=None, pace=None, unanswered=None):
     """The master's receipt query; returns the recorder's answer (after its close)."""
     req = {"sent": sent or {}, "summary": summary or {"status": "completed"}}
     if pace:
         req["pace"] = pace
+    if unanswered is not None:
+        req["unanswered"] = unanswered
     (_, payload), = t.query(keys.receipt(RUN), 30.0, payload=json.dumps(req).encode())
     return json.loads(payload)
 
@@ -171,6 +173,31 @@ def test_end_alone_closes_nothing_the_receipt_drains_then_answers(tmp_path):
     from recordings.info import run_info
     d = run_info(tmp_path / "receipt.mcap")
     assert d["status"] == "completed" and d["pace"] == "realtime"
+
+
+def test_seqs_no_slave_answered_are_not_lost_by_the_recording(tmp_path):
+    """Delay-tolerant: a slave skips due seqs behind a stall; the master's receipt names
+    them (``unanswered``) and the recorder does not count those gaps as lost; a gap beyond
+    them still is, and info tells the two apart."""
+    from protocol.codec import encode_fields
+    from protocol.messages import Feedback
+
+    bus, rec, th, t = start(tmp_path, "skips.mcap")
+    pub = t.publisher(f"rths/{RUN}/actuator/feedback", block=True)
+    n_fields = len(Feedback.model_fields)
+    seqs = [s for s in range(1, 21) if s not in (5, 6, 9)]  # 3 gaps
+    for seq in seqs:
+        pub.put(encode_fields(Feedback.TYPE_ID, [seq, 10, 20] + [0.0] * (n_fields - 3)))
+    ans = confirm(t, sent={"actuator/feedback": len(seqs)},
+                  unanswered={"actuator/feedback": 2})  # the master never got 2 of them
+    th.join(10)
+    assert ans["missing"] == {} and ans["unanswered"] == {"actuator/feedback": 2}
+    assert ans["lost"] == 1  # the third gap: unexplained, lost
+    from recordings.info import format_run_info, run_info
+    d = run_info(tmp_path / "skips.mcap")
+    ch, = [c for c in d["channels"] if c["stream"] == "actuator/feedback"]
+    assert ch["lost"] == 1 and ch["unanswered"] == 2 and d["lost"] == 1
+    assert "2 steps no slave answered" in format_run_info(d)
 
 
 def test_receipt_with_messages_missing_is_incomplete(tmp_path):
