@@ -320,6 +320,10 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
     need = tuple(need) if need is not None else (*cfg.site_names(), "recorder")
     with open_network("master", cfg.network) as t:
         loop = MasterLoop(cfg, core, t, run_id, config_hash(cfg), pace=pace, progress=progress)
+        if cfg.link.coupling == "delay_tolerant" and pace != "realtime":
+            events.event("coupling", "link.coupling = delay_tolerant needs a clock: this "
+                         f"{pace} run is lockstep (every step waits for every feedback)",
+                         coupling="lockstep", configured="delay_tolerant")
         events.event("waiting_for", f"run {run_id}: waiting for {', '.join(need)}",
                      run=run_id, nodes=list(need))
         t0 = time.monotonic()

@@ -781,6 +781,10 @@ class MasterLoop:
         site the age of the feedback against its sizing, the return path's lag, jitter and
         loss, the compensation; the actuators' tracking by feedback seq."""
         if self.distant is None:
+            if self.cfg.link.coupling == "delay_tolerant":  # afap: no clock to run on
+                return {"coupling": "lockstep", "configured": "delay_tolerant",
+                        "why": f"the delay-tolerant coupling runs in realtime; {self.pace} "
+                               "is lockstep"}
             return None
         from rths_master.summary import tracking
         out = {"coupling": "delay_tolerant", "sites": self.distant.summary(), "tracking": {}}

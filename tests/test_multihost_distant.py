@@ -27,19 +27,31 @@ def link(delay_ms: float, compensation: str = "stiffness") -> list[str]:
             "--set", f"link.extrapolate={'true' if compensation != 'none' else 'false'}"]
 
 
-@pytest.mark.parametrize("delay_ms, compensation", [(5.0, "stiffness"), (10.0, "stiffness"),
-                                                    (25.0, "stiffness"), (25.0, "none"),
-                                                    (50.0, "report")])
-def test_delay_tolerant_coupling_across_slow_links(four_hosts, tmp_path, delay_ms,  # noqa: F811
-                                                   compensation):
-    ns, ip = four_hosts
-    DELAY_MS = delay_ms
-    LINK = link(delay_ms, "stiffness" if compensation == "report" else compensation)
-    ref = subprocess.run([*RTHS, "run", *BASE, "--pace", "afap", "--out",  # lockstep
-                          str(tmp_path / "ref.mcap"), "--summary", str(tmp_path / "ref.json"),
-                          "--set", f"run.out_dir='{tmp_path}'", "--quiet", "--no-report",
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> dict:
+    """The same test on loopback, afap, with the delay-tolerant config: afap has no clock to
+    run that coupling on, so it is lockstep (and says so): the reference of every delay."""
+    tmp = tmp_path_factory.mktemp("ref")
+    ref = subprocess.run([*RTHS, "run", *BASE, *link(25.0), "--pace", "afap", "--out",
+                          str(tmp / "ref.mcap"), "--summary", str(tmp / "ref.json"),
+                          "--set", f"run.out_dir='{tmp}'", "--quiet", "--no-report",
                           "--insecure"], capture_output=True, text=True, timeout=180)
     assert ref.returncode == 0, ref.stderr[-3000:]
+    r = json.loads((tmp / "ref.json").read_text())
+    assert r["link"]["coupling"] == "lockstep" and r["link"]["configured"] == "delay_tolerant"
+    assert "realtime" in r["link"]["why"], r["link"]
+    return r
+
+
+@pytest.mark.parametrize("delay_ms, compensation", [(5.0, "stiffness"), (10.0, "stiffness"),
+                                                    (25.0, "stiffness"), (25.0, "none"),
+                                                    (50.0, "stiffness")])
+def test_delay_tolerant_coupling_across_slow_links(four_hosts, reference, tmp_path,  # noqa: F811
+                                                   delay_ms, compensation):
+    ns, ip = four_hosts
+    DELAY_MS = delay_ms
+    LINK = link(delay_ms, compensation)
+    r = reference
     router = f"tcp/{ip['router']}:7447"
     p = NodeProcs(tmp_path)
     try:
@@ -66,7 +78,6 @@ def test_delay_tolerant_coupling_across_slow_links(four_hosts, tmp_path, delay_m
     finally:
         p.close()
     s = json.loads((tmp_path / "dt.json").read_text())
-    r = json.loads((tmp_path / "ref.json").read_text())
     report = {"ref_peak_drift_mm": r["peak_drift_m"] * 1e3,
               "peak_drift_mm": s["peak_drift_m"] * 1e3,
               "drift_vs_ref": s["peak_drift_m"] / r["peak_drift_m"] - 1,
@@ -80,12 +91,11 @@ def test_delay_tolerant_coupling_across_slow_links(four_hosts, tmp_path, delay_m
                 or abs(s["peak_drift_m"] / r["peak_drift_m"] - 1) > 0.2), report
         return
     assert s["status"] == "completed" and s["steps"] == r["steps"], s.get("abort_reason")
-    if compensation == "report":  # 50 ms: the figures are reported (the goal: the same bounds)
-        return
     for site, fig in s["link"]["sites"].items():
         # the feedback really was a round trip through the proxies old
         assert fig["age_p50_ms"] >= DELAY_MS * (1 - FRAC) - 2, (site, fig)
         assert fig["steps_over_sizing"] == 0
+    assert s["recording"]["confirmed"] and s["recording"]["lost"] == 0, s["recording"]
     assert s["peak_drift_m"] == pytest.approx(r["peak_drift_m"], rel=0.05)
     assert s["tracking"]["actuator"]["J2"] < 2 * r["tracking"]["actuator"]["J2"]
 
