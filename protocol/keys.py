@@ -4,8 +4,9 @@ A site's input and output streams live under the site's name (its node name):
 ``rths/<run>/<site>/target`` (master -> site: targets and control),
 ``rths/<run>/<site>/feedback`` (site -> master);
 ``rths/<run>/slaves/target`` (master -> every site: the step's targets in one message);
-``rths/<run>/master/state`` (states, control) and ``rths/<run>/master/log`` (the recorder's
-bundle), and per node
+``rths/<run>/master/state`` (states, control), ``rths/<run>/master/log`` (the recorder's
+bundle) and ``rths/<run>/master/link`` (delay-tolerant coupling: per-site link figures over
+time, ``LinkStats``), and per node
 ``rths/<run>/<node>/hello`` (handshake queryable), ``rths/<run>/<node>/alive`` (liveliness),
 ``rths/<run>/recorder/receipt`` (the master's query after its end/abort: the recorder drains,
 closes and fsyncs its file, then answers with what it wrote) and, for slaves,
@@ -46,6 +47,11 @@ def feedback(run: str, slave: str) -> str:
 
 def state(run: str) -> str:
     return key(run, "master", "state")
+
+
+def link(run: str) -> str:
+    """The master's per-site link figures over time (``LinkStats``, delay-tolerant only)."""
+    return key(run, "master", "link")
 
 
 def hello(run: str, node: str) -> str:

@@ -182,8 +182,46 @@ class Operator(_Msg):
     reason: str = Field("", description="free text from the operator")
 
 
+class LinkStats(_Msg):
+    """Master -> recorder, on ``rths/<run>/master/link``, in the delay-tolerant coupling only:
+    one site's link figures over time, one per site at ``link.stats_rate_hz`` (and a last one
+    after the end). Forward: the site's latest ``Status`` (its own measurement of the targets
+    it receives); return: the master's ``LinkMonitor`` of the site's feedback; ages = steps·Δt
+    (the age the compensation was sized for: ``age_assumed_ns``)."""
+
+    TYPE_ID: ClassVar[int] = 10
+    seq: int = Field(description="the master's step k when sampled")
+    t_ns: int = Field(description="master time when sampled [ns]")
+    site: str = Field(description="site (node) name")
+    status_seq: int = Field(description="seq of the site's latest Status's last executed "
+                            "target (0: no Status yet)")
+    fwd_lag_p50_ns: int = Field(description="forward path (master -> site): lag above its "
+                                "fastest delay, median over the site's window [ns]")
+    fwd_lag_p999_ns: int = Field(description="forward lag's 99.9th percentile [ns]")
+    fwd_jitter_ns: int = Field(description="forward RFC 3550 jitter [ns]")
+    fwd_loss: float = Field(description="forward loss (target seq gaps) [fraction]")
+    ret_lag_p50_ns: int = Field(description="return path (site -> master): lag above its "
+                                "fastest delay, median over the master's window [ns]")
+    ret_lag_p999_ns: int = Field(description="return lag's 99.9th percentile [ns]")
+    ret_jitter_ns: int = Field(description="return RFC 3550 jitter [ns]")
+    ret_loss: float = Field(description="return loss (feedback seq gaps) [fraction]")
+    age_ns: int = Field(description="the newest feedback's age at step seq [ns]")
+    age_max_ns: int = Field(description="the feedback's largest age since the previous "
+                            "sample [ns]")
+    age_assumed_ns: int = Field(description="the age the compensation was sized for "
+                                "(max_age; beyond it the master aborts) [ns]")
+    bridged: int = Field(description="the site's steps run on an extrapolation over a gap")
+    held: int = Field(description="the site's steps held beyond the extrapolation's bridge")
+    skipped: int = Field(description="the site's due steps skipped behind a stall")
+    late: int = Field(description="the site's stale targets (arrived after their execution "
+                      "time: dropped, never executed)")
+    stiffness: float = Field(description="the compensator's stiffness estimate [N/m] "
+                             "(actuator) or [N/N] (table, AMD force per command); 0 when the "
+                             "compensation is not stiffness")
+
+
 MESSAGE_TYPES: tuple[type[_Msg], ...] = (Target, Feedback, State, Control, Hello, Bundle,
-                                         Targets, Status, Operator)
+                                         Targets, Status, Operator, LinkStats)
 BY_ID: dict[int, type[_Msg]] = {m.TYPE_ID: m for m in MESSAGE_TYPES}
 BY_NAME: dict[str, type[_Msg]] = {m.__name__: m for m in MESSAGE_TYPES}
 

@@ -51,6 +51,7 @@ from protocol.messages import (
     Control,
     Feedback,
     Hello,
+    LinkStats,
     State,
     Target,
     Targets,
@@ -68,6 +69,7 @@ _SEQ_T = {
     State.TYPE_ID: (2, 3),
     Control.TYPE_ID: (2, 3),
     Targets.TYPE_ID: (2, 3),
+    LinkStats.TYPE_ID: (2, 3),
 }
 _GAP_COUNTED = (Target.TYPE_ID, Feedback.TYPE_ID, State.TYPE_ID, Targets.TYPE_ID)
 INVALID_SCHEMA = {"type": "string", "description": "bytes that did not decode as a message, "

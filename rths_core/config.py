@@ -654,6 +654,10 @@ class LinkConfig(_Frozen):
     buffer_steps: int = Field(
         256, ge=1, le=100_000, description="the playout buffer's bound: targets more than this "
         "many steps ahead of the last executed are dropped")
+    stats_rate_hz: float = Field(
+        2.0, gt=0, le=1000, description="delay-tolerant: the master's per-site link figures "
+        "(LinkStats on rths/<run>/master/link, both directions, the feedback's age) per second "
+        "[Hz]")
     default: LinkSiteConfig = LinkSiteConfig()
     sites: dict[str, LinkSiteConfig] = Field(
         default_factory=dict, description="per-site links (by site name) instead of default")

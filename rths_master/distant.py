@@ -121,13 +121,17 @@ class DistantCoupling:
                 reason = why
         return reason
 
-    def summary(self) -> dict:
-        """Per site: ``LinkMonitor.summary`` plus the compensation and its stiffness."""
+    def summary(self, statuses: dict | None = None) -> dict:
+        """Per site: ``LinkMonitor.summary`` (the return path, the ages) plus the compensation
+        and its stiffness, and the forward path's final figures from the site's latest
+        ``Status`` in ``statuses`` (``link_stats.forward_summary``)."""
+        from rths_master.link_stats import forward_summary
         out = {}
         for mon, comp in zip(self.monitors, self.comps, strict=True):
             s = mon.summary()
             s["compensation"] = comp.kind
             if comp.kind == "stiffness":
                 s["stiffness_final"] = comp.stiff.k
+            s.update(forward_summary((statuses or {}).get(mon.site)))
             out[mon.site] = s
         return out

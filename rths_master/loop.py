@@ -480,9 +480,14 @@ class MasterLoop:
         # link.coupling = "delay_tolerant" (realtime): the master on its own clock, never
         # waiting, each site's newest feedback compensated for its age (docs/distributed.md)
         self.distant = None
+        self.link_stats = None  # delay-tolerant: the per-site LinkStats on master/link
         if cfg.link.coupling == "delay_tolerant" and self.pace == "realtime":
             from rths_master.distant import DistantCoupling
+            from rths_master.link_stats import LinkStatsSampler
             self.distant = DistantCoupling(cfg, core, start_steps=DT_WARMUP_STEPS)
+            self.link_stats = LinkStatsSampler(
+                self.distant, cfg.run.dt_s, cfg.link.stats_rate_hz,
+                put=transport.publisher(keys.link(run), block=True).put)
             # a slave answers the seq it ran, its target extrapolated ahead: on a link faster
             # than its sizing that answer can come before the master sent that seq's target
             self.collector.ahead = max(cfg.link.site(s).ahead_steps(cfg.run.dt_s)
@@ -722,6 +727,7 @@ class MasterLoop:
             ex.publish_state(seq)
             res.steps = seq
             abort = self.stop_reason or core.check() or cpl.check()
+            self.link_stats.step(seq, time.time_ns(), self.status.latest)
             if abort is not None:
                 return abort
             t_m = mono()
@@ -745,7 +751,8 @@ class MasterLoop:
         if self.distant is None:
             return None
         from rths_master.summary import tracking
-        out = {"coupling": "delay_tolerant", "sites": self.distant.summary(), "tracking": {}}
+        out = {"coupling": "delay_tolerant", "sites": self.distant.summary(self.status.latest),
+               "tracking": {}}
         n = steps + 1
         for i, s in enumerate(self.sites):
             if self.core.kinds[i] != "actuator":
@@ -780,8 +787,12 @@ class MasterLoop:
             self.status.wait_for(lambda st: all(
                 n in st and st[n].state in ("safing", "safe")
                 and st[n].reason.startswith("end") for n in live), 1.0)
+        if self.link_stats is not None:  # the last sample: the slaves' final counts
+            self.link_stats.final(res.steps, time.time_ns(), self.status.latest)
         self.pub_state.put(encode_control(res.steps, time.time_ns(), cmd, reason, self.nonce))
         res.sent = self._sent_counts(ex.n_steps, ex.fb_sent, ex.late_sent, ex.ctl_sends)
+        if self.link_stats is not None:
+            res.sent["master/link"] = self.link_stats.sent
         if abort:
             res.status = "aborted"
             res.abort_reason = abort

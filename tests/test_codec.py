@@ -175,8 +175,6 @@ def test_a_v2_recording_still_decodes_in_this_layout():
     figures to the Status: a v2 message (recordings) decodes with those filled (NaN: not on
     the wire then; the Status' figures their defaults); its layout is still checked; the
     unchanged types decode as they were; v1 is refused."""
-    from protocol.messages import Status
-
     v2_fb = [2, 2, 7, 10, 11] + [0.5] * 11 + [3]
     d = decode(msgpack.packb(v2_fb))
     assert len(d) == 2 + len(Feedback.model_fields)
