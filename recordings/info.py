@@ -22,6 +22,7 @@ from typing import Any
 
 import msgpack
 
+from protocol.codec import DecodeError, decode, to_dict
 from recordings.mcap_io import (
     EXPORT_METADATA,
     info,
@@ -45,10 +46,42 @@ def _control(payload: bytes, encoding: str) -> tuple[str, str] | None:
         return None
 
 
-def _scan(path: Path, encodings: dict[str, str]) -> tuple[dict, str, str, str]:
+def _fields(payload: bytes, encoding: str) -> dict[str, Any] | None:
+    """A message's fields by name (msgpack wire or a JSON export), None if it does not
+    decode."""
+    try:
+        if encoding == "json":
+            d = json.loads(payload)
+            return d if isinstance(d, dict) else None
+        return to_dict(decode(payload))
+    except (DecodeError, ValueError):
+        return None
+
+
+def _link_rows(samples: dict[str, list[dict[str, Any]]]) -> dict[str, dict[str, Any]]:
+    """Per site, from its ``LinkStats`` (the delay-tolerant link over time): the last
+    sample's forward and return lag p50 / p99.9 and loss, the buffer's counts, the largest
+    feedback age of the run against the assumed one [ms]."""
+    rows = {}
+    for site, ls in samples.items():
+        last = ls[-1]
+        rows[site] = {
+            "samples": len(ls),
+            **{f"{d}_lag_{q}_ms": last[f"{w}_lag_{q}_ns"] * 1e-6
+               for d, w in (("forward", "fwd"), ("return", "ret")) for q in ("p50", "p999")},
+            "forward_loss": last["fwd_loss"], "return_loss": last["ret_loss"],
+            "age_max_ms": max(x["age_max_ns"] for x in ls) * 1e-6,
+            "age_assumed_ms": last["age_assumed_ns"] * 1e-6,
+            **{k: last[k] for k in ("bridged", "held", "skipped", "late")}}
+    return rows
+
+
+def _scan(path: Path, encodings: dict[str, str]) -> tuple[dict, str, str, str, dict]:
     """Per (topic, type): count, first/last log time, step seqs; the master's last control
-    (``end`` or ``abort`` with its reason); the run id of the first topic."""
+    (``end`` or ``abort`` with its reason); the run id of the first topic; per site its
+    ``LinkStats`` (delay-tolerant coupling)."""
     per: dict[tuple[str, str], dict[str, Any]] = {}
+    links: dict[str, list[dict[str, Any]]] = {}
     last_control = reason = run_id = ""
     for m in read_messages(path):
         c = per.setdefault((m.topic, m.msg_type), {"count": 0, "first_log_ns": m.log_time_ns,
@@ -63,8 +96,12 @@ def _scan(path: Path, encodings: dict[str, str]) -> tuple[dict, str, str, str]:
                 last_control, reason = "end", ""
             elif ctl and ctl[0] == "abort":
                 last_control, reason = "abort", ctl[1]
+        elif m.msg_type == "LinkStats":
+            d = _fields(m.payload, encodings.get(m.topic, "msgpack"))
+            if d is not None and isinstance(d.get("site"), str):
+                links.setdefault(d["site"], []).append(d)
         run_id = run_id or stream_of(m.topic)[0]
-    return per, last_control, reason, run_id
+    return per, last_control, reason, run_id, links
 
 
 def _channels(per: dict[tuple[str, str], dict[str, Any]], encodings: dict[str, str],
@@ -92,7 +129,7 @@ def run_info(path: Path | str) -> dict[str, Any]:
     run = meta.get("run", {})
     dt_s = float(run.get("dt_s") or cfg.get("run", {}).get("dt_s", 0.0) or 0.0)
     encodings = {t.topic: t.message_encoding for t in rec.topics.values()}
-    per, last_control, reason, first_run = _scan(path, encodings)
+    per, last_control, reason, first_run, links = _scan(path, encodings)
     run_id = run.get("run_id", "") or first_run
     wall_s = rec.duration_s
     channels = _channels(per, encodings, wall_s)
@@ -125,6 +162,7 @@ def run_info(path: Path | str) -> dict[str, Any]:
         "attachments": [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
                         for a in read_attachments(path).values()],
         "receipt": receipt, "limit_trips": (summary or {}).get("limit_trips", []),
+        "link": _link_rows(links),
     }
 
 
@@ -197,12 +235,28 @@ def format_run_info(d: dict[str, Any]) -> str:
     table = [(c["stream"], c["type"], str(c["count"]), f"{c['rate_hz']:.1f}",
               f"{c['first_seq']}..{c['last_seq']}" if "last_seq" in c else "-",
               str(c.get("lost", "-"))) for c in d["channels"]]
-    widths = [max(len(r[i]) for r in (head, *table)) for i in range(len(head))]
     lines.append("Channels:")
-    for r in (head, *table):
-        lines.append("  " + "  ".join(c.rjust(w) if i >= 2 else c.ljust(w)
-                                      for i, (c, w) in enumerate(zip(r, widths, strict=True))))
+    lines += _table(head, table, 2)
+    if d.get("link"):
+        lines.append("Link (delay-tolerant; lag above the fastest delay, at the end):")
+        head = ("site", "fwd lag p50/p99.9 [ms]", "ret lag p50/p99.9 [ms]", "loss fwd/ret",
+                "age max/assumed [ms]", "bridged/held/skipped/late")
+        table = [(site, f"{r['forward_lag_p50_ms']:.2f} / {r['forward_lag_p999_ms']:.2f}",
+                  f"{r['return_lag_p50_ms']:.2f} / {r['return_lag_p999_ms']:.2f}",
+                  f"{r['forward_loss']:.2%} / {r['return_loss']:.2%}",
+                  f"{r['age_max_ms']:g} / {r['age_assumed_ms']:g}",
+                  f"{r['bridged']}/{r['held']}/{r['skipped']}/{r['late']}")
+                 for site, r in d["link"].items()]
+        lines += _table(head, table, 1)
     return "\n".join(lines)
+
+
+def _table(head: tuple[str, ...], rows: list[tuple[str, ...]], left: int) -> list[str]:
+    """Aligned lines: the first ``left`` columns to the left, the others to the right."""
+    widths = [max(len(r[i]) for r in (head, *rows)) for i in range(len(head))]
+    return ["  " + "  ".join(c.ljust(w) if i < left else c.rjust(w)
+                             for i, (c, w) in enumerate(zip(r, widths, strict=True)))
+            for r in (head, *rows)]
 
 
 def _receipt_text(r: dict[str, Any] | None) -> str:

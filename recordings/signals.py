@@ -19,6 +19,7 @@ from rths_core.config import upgrade_legacy
 from rths_core.site_kinds import spec as site_kind_spec
 
 STATE = "master/state"
+LINK = "master/link"
 
 
 @dataclass(frozen=True)
@@ -220,6 +221,25 @@ class RunSignals:
     def amd_reaction_n(self, site: str | None = None) -> np.ndarray:
         """Physical AMD reaction measured by the table site [N]."""
         return self._col(f"{self._table(site)}/feedback", "force_n")
+
+    # -- the delay-tolerant link over time (LinkStats on master/link; none in lockstep)
+
+    def link_sites(self) -> list[str]:
+        """The sites with link samples, in config order (none: a lockstep recording)."""
+        have = {e.fields.get("site") for e in self.rec.events
+                if e.stream == LINK and e.msg_type == "LinkStats"}
+        return [s for s in self.sites if s in have]
+
+    def link_stats(self, site: str) -> dict[str, np.ndarray]:
+        """The site's link samples in their order: every numeric ``LinkStats`` field (ns,
+        fraction, counts; ``protocol.messages``) as an array, plus ``t_s`` = seq·Δt [s] (the
+        step sampled; the last sample, after the end, at the last step)."""
+        rows = [e.fields for e in self.rec.events if e.stream == LINK
+                and e.msg_type == "LinkStats" and e.fields.get("site") == site]
+        out = {k: np.array([r[k] for r in rows], dtype=float) for k in (rows[0] if rows else {})
+               if k != "site"}
+        out["t_s"] = out.get("seq", np.zeros(0)) * self.rec.dt_s
+        return out
 
 
 def load_signals(path: Path | str, needed_for: str = "report") -> RunSignals:

@@ -17,6 +17,9 @@ removed:
   force against their limits (Table 1);
 * ``latency``: per site round trip vs time with the deadline misses marked, and its histogram
   up to the maximum (marked) — not for ``simulate`` recordings;
+* ``link_<site>``: delay-tolerant recordings only (the master's ``LinkStats``): per site over
+  time the forward and return lag above the fastest delay (p50, p99.9), the feedback's age
+  (now and the largest of each sample's period) against the age assumed, and the loss;
 * ``fig9_numerical``: drift and floor acceleration against the numerical simulation of the
   same config (``rths simulate``, run on demand into ``numerical.mcap`` when no OTHER is
   given, from the recording's own attachments), or against a simulate OTHER;
@@ -291,6 +294,35 @@ def _latency(f: _Figures, s: RunSignals, m: dict[str, Any]) -> None:
     f.save(fig, "latency", what)
 
 
+def _link(f: _Figures, s: RunSignals, site: str) -> None:
+    d = s.link_stats(site)
+    t = d["t_s"]
+    fig, ax = f.plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    for w, name, c in (("fwd", "forward (master → site)", "C0"),
+                       ("ret", "return (site → master)", "C1")):
+        ax[0].plot(t, d[f"{w}_lag_p50_ns"] * 1e-6, "-", color=c, lw=1, label=f"{name} p50")
+        ax[0].plot(t, d[f"{w}_lag_p999_ns"] * 1e-6, "--", color=c, lw=1,
+                   label=f"{name} p99.9")
+        ax[2].plot(t, d[f"{w}_loss"] * 100, ".-", color=c, lw=0.8, ms=3, label=name)
+    ax[0].set_ylabel("lag above the\nfastest delay [ms]")
+    ax[1].plot(t, d["age_ns"] * 1e-6, ".-", lw=0.8, ms=3, label="at the sample")
+    ax[1].plot(t, d["age_max_ns"] * 1e-6, ".-", lw=0.8, ms=3, label="largest in the period")
+    assumed = float(d["age_assumed_ns"][-1]) * 1e-6
+    ax[1].axhline(assumed, color="r", ls="--", lw=0.9,
+                  label=f"assumed (max_age) {assumed:g} ms: beyond it the master aborts")
+    ax[1].set_ylabel("feedback age [ms]")
+    ax[1].set_ylim(0, assumed * 1.1)
+    ax[2].set_ylabel("loss (seq gaps) [%]")
+    ax[2].set_xlabel("simulated time t [s] (the step sampled)")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(loc="upper left", fontsize=8)
+    last = {k: int(d[k][-1]) for k in ("bridged", "held", "skipped", "late")}
+    ax[0].set_title(", ".join(f"{v} {k}" for k, v in last.items())
+                    + f" steps at the end ({len(t)} samples)", fontsize=9)
+    f.save(fig, f"link_{site}", f"The delay-tolerant link of {site} over time")
+
+
 def _overlay(f: _Figures, runs: list[RunSignals], name: str, what: str) -> None:
     fig, ax = f.plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
     for i, s in enumerate(runs):
@@ -356,6 +388,8 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
             _amd(f, s, site)
     if s.pace != "simulate":
         _latency(f, s, m)
+    for site in s.link_sites():  # delay-tolerant recordings only
+        _link(f, s, site)
     if not others and numerical and s.pace != "simulate":
         twin = out_dir / "numerical.mcap"
         twin.unlink(missing_ok=True)  # derived from this recording: made again
@@ -375,7 +409,8 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
     rows = [m, *(run_metrics(o) for o in others)]
     f.files.append(_index(out_dir, case_title(s), rows, f.files, [s, *others]))
     for stale in out_dir.glob(f"*.{fmt}"):  # an earlier report's figure this one did not draw
-        if stale not in f.files and (stale.stem in FIGURES or stale.stem.startswith("amd_")):
+        if stale not in f.files and (stale.stem in FIGURES
+                                     or stale.stem.startswith(("amd_", "link_"))):
             stale.unlink()
     return f.files
 

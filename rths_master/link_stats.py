@@ -33,7 +33,8 @@ def forward_summary(st: Status | None) -> dict:
 
 class LinkStatsSampler:
     """Every ``1/rate_hz`` of the caller's time, one ``LinkStats`` per site of ``coupling``
-    (a ``rths_master.distant.DistantCoupling``: its monitors and compensators); between samples it keeps each site's largest age."""
+    (a ``rths_master.distant.DistantCoupling``: its monitors and compensators); between
+    samples it keeps each site's largest age."""
 
     def __init__(self, coupling, dt_s: float, rate_hz: float, *,
                  put: Callable[[bytes], object] | None = None) -> None:
