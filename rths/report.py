@@ -305,21 +305,26 @@ def _link(f: _Figures, s: RunSignals, site: str) -> None:
                    label=f"{name} p99.9")
         ax[2].plot(t, d[f"{w}_loss"] * 100, ".-", color=c, lw=0.8, ms=3, label=name)
     ax[0].set_ylabel("lag above the\nfastest delay [ms]")
-    ax[1].plot(t, d["age_ns"] * 1e-6, ".-", lw=0.8, ms=3, label="at the sample")
-    ax[1].plot(t, d["age_max_ns"] * 1e-6, ".-", lw=0.8, ms=3, label="largest in the period")
+    dt_ms = s.rec.dt_s * 1e3
+    for k, what in (("age_ns", "at the sample"), ("age_max_ns", "largest in the period")):
+        age = d[k] * 1e-6
+        ax[1].plot(t, np.where(age > 0, age, np.nan), ".-", lw=0.8, ms=3,
+                   label=f"{what} (max {_peak(age):g} ms)")
     assumed = float(d["age_assumed_ns"][-1]) * 1e-6
     ax[1].axhline(assumed, color="r", ls="--", lw=0.9,
                   label=f"assumed (max_age) {assumed:g} ms: beyond it the master aborts")
+    ax[1].set_yscale("log")  # a few steps against a sizing of hundreds of ms
+    ax[1].set_ylim(dt_ms * 0.5, assumed * 2)
     ax[1].set_ylabel("feedback age [ms]")
-    ax[1].set_ylim(0, assumed * 1.1)
     ax[2].set_ylabel("loss (seq gaps) [%]")
     ax[2].set_xlabel("simulated time t [s] (the step sampled)")
     for a in ax:
         a.grid(alpha=0.3)
-        a.legend(loc="upper left", fontsize=8)
+        a.legend(loc="center left" if a is ax[1] else "upper left", fontsize=8)
     last = {k: int(d[k][-1]) for k in ("bridged", "held", "skipped", "late")}
-    ax[0].set_title(", ".join(f"{v} {k}" for k, v in last.items())
-                    + f" steps at the end ({len(t)} samples)", fontsize=9)
+    ax[0].set_title(f"at the end: {last['bridged']} steps bridged, {last['held']} held, "
+                    f"{last['skipped']} skipped, {last['late']} stale targets "
+                    f"({len(t)} samples)", fontsize=9)
     f.save(fig, f"link_{site}", f"The delay-tolerant link of {site} over time")
 
 

@@ -1,37 +1,132 @@
 """The delay-tolerant coupling over real Zenoh sessions on loopback (one process per node,
 ``rths run``): lockstep stays the default; with ``link.coupling = "delay_tolerant"`` in
 realtime the master runs on its own schedule without waiting, the slaves on their own clocks
-from their playout buffers, and the summary carries the link's figures."""
+from their playout buffers, and the summary carries the link's figures; the recording holds
+the master's per-site link figures over time (``LinkStats`` on ``master/link``), which
+``rths info`` and ``rths report`` show. One 8 s run, shared by the tests of this module."""
 
+import json
+import math
+
+import numpy as np
 import pytest
+from rths_cli_helpers import rths
 
+from recordings.info import run_info
+from recordings.signals import load_signals
 from rths.orchestrate import run_distributed
 from rths_core.config import load_config
 
 pytestmark = [pytest.mark.timing, pytest.mark.distant]  # realtime; `make distant` (issue 17 open)
 
+SITES = ("actuator", "table")
+DURATION_S, RATE_HZ = 8.0, 2.0  # link.stats_rate_hz: its default
 
-def test_delay_tolerant_realtime_run_completes_with_its_link_figures(tmp_path):
-    sets = ["run.duration_s=8.0", f"run.out_dir='{tmp_path}'", "run.name='dt'"]
+
+@pytest.fixture(scope="module")
+def dt_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("dt")
+    sets = [f"run.duration_s={DURATION_S}", f"run.out_dir='{tmp}'", "run.name='dt'"]
     cfg = load_config(None, [*sets, 'link.coupling="delay_tolerant"',
                              "link.default.playout_ms=6"])
-    code, s = run_distributed(cfg, pace="realtime", out=tmp_path / "dt.mcap",
-                              summary=tmp_path / "dt.json", quiet=True, insecure=True)
+    assert cfg.link.stats_rate_hz == RATE_HZ
+    code, s = run_distributed(cfg, pace="realtime", out=tmp / "dt.mcap",
+                              summary=tmp / "dt.json", quiet=True, insecure=True)
+    return code, s, tmp / "dt.mcap"
+
+
+def test_delay_tolerant_realtime_run_completes_with_its_link_figures(dt_run):
+    code, s, _ = dt_run
     assert code == 0 and s["status"] == "completed", s.get("abort_reason")
     assert s["steps"] == 4000
     link = s["link"]
     assert link["coupling"] == "delay_tolerant"
-    for site in ("actuator", "table"):
+    for site in SITES:
         fig = link["sites"][site]
         assert fig["compensation"] == "stiffness"
         # it ran without waiting: the newest feedback a few steps old, never beyond the sizing
         assert 0 < fig["age_p50_ms"] <= 100.0 and fig["steps_over_sizing"] == 0
         assert fig["age_max_ms"] <= fig["age_assumed_max_ms"]
         assert fig["return_lag_p50_ms"] < 5.0
+        # the forward path as the slave measured it (its last Status), beside the return
+        for k in ("forward_lag_p50_ms", "forward_lag_p999_ms", "forward_jitter_ms"):
+            assert math.isfinite(fig[k]) and fig[k] >= 0, k
+        assert fig["forward_lag_p50_ms"] <= fig["forward_lag_p999_ms"]
+        assert 0 <= fig["forward_loss"] < 0.01
+        assert all(isinstance(fig[k], int) and fig[k] >= 0
+                   for k in ("bridged", "held", "skipped"))
     # the actuator tracked what it was sent, by feedback seq (not the model's newest row)
     assert 0.05 < s["tracking"]["actuator"]["J2"] < 0.5
     assert s["recording"]["confirmed"] and not s["recording"]["missing"]
     # every step after the warm-up (250) answered: a slave ahead of its targets answers a seq
     # before the master sent it on a link faster than its sizing; the master takes it
-    for site in ("actuator", "table"):
+    for site in SITES:
         assert s["recording"]["sent"][f"{site}/feedback"] >= 4000 - 250 - 20
+
+
+def test_the_recording_holds_each_sites_link_figures_at_the_rate(dt_run):
+    code, s, path = dt_run
+    assert code == 0, s.get("abort_reason")
+    sig = load_signals(path)
+    assert sig.link_sites() == list(SITES)
+    n_total = 0
+    for site in SITES:
+        d = sig.link_stats(site)
+        n = len(d["seq"])
+        n_total += n
+        # one per 1/rate over the run, plus the last one after the end
+        assert DURATION_S * RATE_HZ - 2 <= n <= DURATION_S * RATE_HZ + 2, n
+        gaps_s = np.diff(d["t_ns"][:-1]) * 1e-9
+        assert np.median(gaps_s) == pytest.approx(1 / RATE_HZ, rel=0.1)
+        assert np.all(np.diff(d["seq"]) >= 0) and d["seq"][-1] == s["steps"]
+        for k in ("fwd_lag_p50_ns", "fwd_lag_p999_ns", "fwd_jitter_ns", "fwd_loss",
+                  "ret_lag_p50_ns", "ret_lag_p999_ns", "ret_jitter_ns", "ret_loss"):
+            assert np.all(np.isfinite(d[k]) & (d[k] >= 0)), k
+        # the forward figures are the slave's own (its Status): once it ran targets it has
+        # measured them (a quantile is a 100 us bin's upper edge: > 0), as has the master
+        ran = d["status_seq"] > 0
+        assert ran[-1] and np.all(d["fwd_lag_p50_ns"][ran] > 0)
+        assert d["ret_lag_p50_ns"][-1] > 0
+        fig = s["link"]["sites"][site]
+        assert np.all(d["age_assumed_ns"] == fig["age_assumed_max_ms"] * 1e6)
+        assert np.all(d["age_max_ns"] <= d["age_assumed_ns"])
+        assert d["age_max_ns"].max() * 1e-6 == pytest.approx(fig["age_max_ms"])
+        assert np.all(d["stiffness"] > 0)
+        # the slave's counts only grow; the last sample, after the end, is the summary's
+        for k in ("bridged", "held", "skipped", "late"):
+            assert np.all(np.diff(d[k]) >= 0), k
+        assert [int(d[k][-1]) for k in ("bridged", "held", "skipped")] == [
+            fig["bridged"], fig["held"], fig["skipped"]]
+        assert int(d["late"][-1]) == s["late_targets"][site]
+        assert d["fwd_lag_p999_ns"][-1] * 1e-6 == pytest.approx(fig["forward_lag_p999_ms"])
+    # counted on both sides: the recording is confirmed with them
+    assert s["recording"]["sent"]["master/link"] == n_total
+    assert s["recording"]["written"]["master/link"] == n_total
+
+
+def test_rths_info_and_report_show_the_link(dt_run, tmp_path):
+    code, s, path = dt_run
+    assert code == 0, s.get("abort_reason")
+    d = run_info(path)
+    assert d["status"] == "completed" and set(d["link"]) == set(SITES)
+    for site in SITES:
+        row, fig = d["link"][site], s["link"]["sites"][site]
+        assert row["forward_lag_p999_ms"] == pytest.approx(fig["forward_lag_p999_ms"])
+        assert row["age_max_ms"] == pytest.approx(fig["age_max_ms"])
+        assert row["age_assumed_ms"] == pytest.approx(fig["age_assumed_max_ms"])
+        assert row["late"] == s["late_targets"][site]
+    p = rths("info", path)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    at = lines.index("Link (delay-tolerant; lag above the fastest delay, at the end):")
+    assert "fwd lag p50/p99.9 [ms]" in lines[at + 1] and "age max/assumed [ms]" in lines[at + 1]
+    assert [ln.split()[0] for ln in lines[at + 2:at + 4]] == list(SITES)
+    assert json.loads(rths("info", path, "--json").stdout)["link"] == json.loads(
+        json.dumps(d["link"]))
+    out = tmp_path / "fig"
+    p = rths("report", path, "--no-numerical", "--out", out)
+    assert p.returncode == 0, p.stderr
+    for site in SITES:
+        png = out / f"link_{site}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+        assert png.name in (out / "index.html").read_text()

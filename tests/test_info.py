@@ -10,7 +10,7 @@ from rths_cli_helpers import env, record, rths
 KEYS = {"file", "size_bytes", "native", "export", "run_id", "name", "pace", "security", "status",
         "abort_reason", "steps", "dt_s", "sim_duration_s", "wall_duration_s", "record", "scale",
         "amd_control", "sites", "messages", "lost", "channels", "config_hash", "versions",
-        "host", "attachments", "receipt", "limit_trips"}
+        "host", "attachments", "receipt", "limit_trips", "link"}
 
 
 @pytest.fixture(scope="module")
@@ -31,6 +31,7 @@ def test_info_json(rec):
     assert d["security"] == "tls"  # rths run: mutual TLS by default
     assert d["sites"] == {"actuator": "actuator", "table": "table"}
     assert d["lost"] == 0 and d["messages"] == 5 * 3000 + 2
+    assert d["link"] == {}  # lockstep: no LinkStats, no link row
     state = [c for c in d["channels"] if c["stream"] == "master/state" and c["type"] == "State"]
     assert state[0]["count"] == 3000 and state[0]["first_seq"] == 1 and state[0]["rate_hz"] > 0
     assert {"rths", "numpy", "scipy", "zenoh", "mcap", "python"} <= set(d["versions"])
@@ -49,6 +50,7 @@ def test_info_text_and_pipe(rec):
     p = rths("info", rec)
     assert p.returncode == 0
     assert "Status:      completed" in p.stdout and "6.000 s simulated" in p.stdout
+    assert "Link (" not in p.stdout
     q = _pipe(f"info {rec} | head -1")
     assert q.returncode == 0 and q.stderr == "" and q.stdout.startswith("File:")
     big = _pipe(f"info {rec} --json | head -c 10")

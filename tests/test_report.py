@@ -29,6 +29,7 @@ def test_compare_as_pdf(runs, tmp_path):
     assert "peak_drift_mm" in html and "actuator_J1_mm" in html
     assert "amd.mcap" in html and "off.mcap" in html
     assert not (out / "numerical.mcap").exists()  # an OTHER was given: no simulation
+    assert not list(out.glob("link_*"))  # lockstep: no link figure
 
 
 def test_fig9_from_a_moved_recording_alone(runs, tmp_path):
