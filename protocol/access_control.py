@@ -8,7 +8,7 @@ certificate (Zenoh's ``access_control.subjects[].cert_common_names``; TLS proves
 
 =============  ====================================================================
 ``master``     put ``rths/*/*/target`` (every site's targets and lifecycle controls, and
-               ``rths/<run>/slaves/target``) and ``rths/*/master/**`` (state, log, status);
+               ``rths/<run>/slaves/target``) and ``rths/*/master/**`` (state, log, link, status);
                query anything of a run (handshake ``*/hello``)
 site ``S``     put ``rths/*/S/feedback`` and ``rths/*/S/status`` only; answer on its own keys
 ``recorder``   no put at all; answer its own ``hello`` and ``rths/*/recorder/receipt``
