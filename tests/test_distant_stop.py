@@ -39,7 +39,7 @@ def test_operator_stop_takes_every_delay_tolerant_slave_safe(tmp_path):
             for s in ("actuator", "table")), 10), watch.latest
         pub = obs.z.publisher(keys.operator(n.run, "stop"), block=True)
         t_stop = time.time_ns()
-        for i in range(20):  # the console repeats a STOP until the slaves acknowledge
+        for _ in range(20):  # the console repeats a STOP until the slaves acknowledge
             pub.put(encode_model(Operator(seq=1, t_ns=time.time_ns(), command="stop",
                                           who=WHO, where="test", reason="oil leak")))
             if watch.wait_for(lambda st: all(st[s].state in ("safing", "safe")
