@@ -200,9 +200,10 @@ def step_loop(rate: float, duration: float, out_dir: Path, max_miss: int) -> dic
 
 
 def recorded_timing(mcap: Path, dt: float) -> dict:
-    """From the recording: step-period jitter (State t_ns), miss bursts (State misses_*), and
-    per slave RTT / processing / one-way / clock offset (``protocol.clock.exchange_stats`` over
-    Target t_ns, Feedback t_rx_ns / t_tx_ns and the State's RTT)."""
+    """From the recording: step-period jitter (State t_ns: std, |period - dt| p50/p99/max),
+    miss bursts (State misses_*), and per slave RTT / processing / one-way / clock offset
+    (``protocol.clock.exchange_stats`` over Target t_ns, Feedback t_rx_ns / t_tx_ns and the
+    State's RTT)."""
     import msgpack
 
     from protocol.clock import exchange_stats
@@ -246,7 +247,10 @@ def recorded_timing(mcap: Path, dt: float) -> dict:
     if len(t_state) > 2:
         per = np.diff(np.asarray(t_state, dtype=np.int64)) * 1e-6
         out["period_jitter_ms"] = float(np.std(per))
-        out["period_max_dev_ms"] = float(np.abs(per - dt * 1e3).max())
+        dev = np.abs(per - dt * 1e3)
+        out["period_max_dev_ms"] = float(dev.max())
+        q50, q99 = np.percentile(dev, [50, 99])
+        out["period_dev_p50_ms"], out["period_dev_p99_ms"] = float(q50), float(q99)
     out["slaves"] = {}
     for n in slaves:
         seqs = [k for k, r in rtt[n].items() if r >= 0 and k in t1[n] and k in t23[n]]
