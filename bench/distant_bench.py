@@ -18,7 +18,7 @@ alone: ``python -m bench.distant_bench [--quick] [--duration S] [--out F.json]``
    clock): its steps/s beside lockstep's.
 
 Checks (``evaluate``): the delay-tolerant realtime run completes; each end's per-step cost
-< 5 % of dt; >= 95 % of the steps after the slaves' 250-step warm-up answered (per site).
+< 5 % of dt; >= 85 % of the steps after the slaves' 250-step warm-up answered (per site).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import argparse
 import json
 import math
 import os
+import resource
 import sys
 import time
 from pathlib import Path
@@ -37,6 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 FORWARD_MS = 0.5   # loopback sizing of link.default
 PLAYOUT_MS = 4.0
 WARMUP_STEPS = 250  # the slaves' warm-up (SlaveLink.warmup): no feedback expected before
+UNANSWERED_MAX = 0.15  # of the steps after the warm-up, per site (``evaluate``)
 DT_LINK = ['link.coupling="delay_tolerant"', f"link.default.forward_ms={FORWARD_MS}",
            f"link.default.playout_ms={PLAYOUT_MS}"]
 
@@ -52,16 +54,20 @@ def _pct_diff(a: float, b: float) -> float:
 
 
 def realtime_run(coupling: str, duration_s: float, out_dir: Path, tag: str) -> dict:
-    """One realtime run of the four processes on loopback: the summary's figures and the
-    step period's deviation from the recording."""
+    """One realtime run of the four processes on loopback: the summary's figures, the step
+    period's deviation from the recording, the machine's CPU use (every process) and the
+    CPU time of the run's own processes (``RUSAGE_CHILDREN``: start-up included) [s]."""
     from bench.run_bench import CpuMeter, _cfg, recorded_timing
     from rths.orchestrate import run_distributed
     sets = _sets(duration_s, out_dir, f"dtbench{tag}")
     if coupling == "delay_tolerant":
         sets += DT_LINK
     cfg = _cfg(sets)
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     with CpuMeter() as cpu:
         _, s = run_distributed(cfg, pace="realtime", quiet=True)
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    nodes_cpu_s = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
     lat = s.get("latency", {})
     steps = int(s.get("steps", 0))
     rec = s.get("recording", {})
@@ -70,6 +76,8 @@ def realtime_run(coupling: str, duration_s: float, out_dir: Path, tag: str) -> d
     res = {"coupling": coupling, "status": s.get("status"), "abort_reason": s.get("abort_reason"),
            "steps": steps, "overruns": lat.get("overruns"),
            "deadline_misses": lat.get("deadline_misses"), "cpu_busy_frac": cpu.busy_frac,
+           "nodes_cpu_s": nodes_cpu_s,
+           "nodes_cpu_per_sim_s": nodes_cpu_s / (steps * cfg.run.dt_s) if steps else 0.0,
            "peak_drift_m": s.get("peak_drift_m"), "late_targets": s.get("late_targets", {}),
            "feedbacks": fbs,
            "feedback_per_step": {n: v / steps if steps else 0.0 for n, v in fbs.items()},
@@ -84,19 +92,21 @@ def realtime_run(coupling: str, duration_s: float, out_dir: Path, tag: str) -> d
 
 
 def realtime_pair(duration_s: float, out_dir: Path, reps: int = 1) -> dict:
-    """Lockstep and delay-tolerant realtime runs, alternating ``reps`` times; the last of each
-    is reported, every run kept under ``runs``."""
+    """Lockstep and delay-tolerant realtime runs, alternating ``reps`` times (every run under
+    ``runs``; the last of each also as ``lockstep`` and ``delay_tolerant``)."""
     runs: dict[str, list[dict]] = {"lockstep": [], "delay_tolerant": []}
     for i in range(reps):
         for c in runs:
             print(f"[distant bench] realtime {c} {duration_s:g} s ({i + 1}/{reps})",
                   file=sys.stderr, flush=True)
             runs[c].append(realtime_run(c, duration_s, out_dir, f"{c[0]}{i}"))
-    ls, dtr = runs["lockstep"][-1], runs["delay_tolerant"][-1]
     return {"duration_s": duration_s, "forward_ms": FORWARD_MS, "playout_ms": PLAYOUT_MS,
-            "lockstep": ls, "delay_tolerant": dtr, "runs": runs,
-            "peak_drift_diff_pct": _pct_diff(dtr.get("peak_drift_m") or 0.0,
-                                             ls.get("peak_drift_m") or 0.0)}
+            "lockstep": runs["lockstep"][-1], "delay_tolerant": runs["delay_tolerant"][-1],
+            "runs": runs,
+            "peak_drift_diff_pct": [_pct_diff(d.get("peak_drift_m") or 0.0,
+                                              ls.get("peak_drift_m") or 0.0)
+                                    for ls, d in zip(runs["lockstep"], runs["delay_tolerant"],
+                                                     strict=True)]}
 
 
 def inprocess_afap(duration_s: float) -> dict:
@@ -203,11 +213,12 @@ def zenoh_afap(duration_s: float, out_dir: Path) -> dict:
 
 
 def distant_cost(quick: bool = False, duration_s: float | None = None,
-                 out_dir: Path | None = None) -> dict:
-    """The whole section (``quick``: short runs, indicative figures)."""
+                 out_dir: Path | None = None, reps: int = 1) -> dict:
+    """The whole section (``quick``: short runs, indicative figures; ``reps``: realtime
+    alternations)."""
     dur = duration_s or (4.0 if quick else 15.0)
     out_dir = out_dir or Path("/tmp") / f"rths-distant-bench-{os.getpid()}"
-    r: dict = {"realtime": realtime_pair(dur, out_dir)}
+    r: dict = {"realtime": realtime_pair(dur, out_dir, reps)}
     print("[distant bench] afap in process: lockstep vs delay-tolerant at 0 ms",
           file=sys.stderr, flush=True)
     r["inprocess_afap"] = inprocess_afap(dur)
@@ -219,22 +230,28 @@ def distant_cost(quick: bool = False, duration_s: float | None = None,
 
 def evaluate(r: dict) -> list[dict]:
     """The section's checks, in ``bench.run_bench.evaluate``'s form (ratio against limit:
-    None = must be 1.0, else ratio <= limit). Thresholds: 5 % of dt per end (measured 1 %);
-    at most 5 % of the steps after the warm-up unanswered per site (measured < 0.5 %)."""
-    d = r["realtime"]["delay_tolerant"]
+    None = must be 1.0, else ratio <= limit). Thresholds: 5 % of dt per end (measured 0.3 %
+    each); at most 15 % of the steps after the warm-up unanswered per site: measured 0.4 % at
+    rest and 3.5-10 % with the machine 98 % busy (the slave skips the ticks a stall swallows:
+    never answered), against 27-31 % before the master took the answers of a slave ahead of
+    its targets (the regression this catches)."""
     ps = r["per_step"]
-    checks = [{"target": "delay-tolerant realtime run completed", "value": d["status"],
-               "bare": "", "ratio": float(d["status"] == "completed"), "limit": None},
-              {"target": "delay-tolerant slave end < 5% of dt", "value": ps["slave_link_us"],
+    checks = [{"target": "delay-tolerant slave end < 5% of dt", "value": ps["slave_link_us"],
                "bare": "", "ratio": ps["slave_frac_of_dt"], "limit": 0.05},
               {"target": "delay-tolerant master end < 5% of dt",
                "value": ps["master_coupling_us"], "bare": "", "ratio": ps["master_frac_of_dt"],
                "limit": 0.05}]
-    due = max(d["steps"] - WARMUP_STEPS, 1)
-    for site, n in d["feedbacks"].items():
-        miss = max(0.0, 1.0 - n / due)
-        checks.append({"target": f"delay-tolerant {site} unanswered <= 5% after warm-up",
-                       "value": n, "bare": due, "ratio": miss, "limit": 0.05})
+    runs = r["realtime"]["runs"]["delay_tolerant"]
+    for i, d in enumerate(runs):
+        tag = f" #{i + 1}" if len(runs) > 1 else ""
+        checks.append({"target": f"delay-tolerant realtime run{tag} completed",
+                       "value": d["status"], "bare": "",
+                       "ratio": float(d["status"] == "completed"), "limit": None})
+        due = max(d["steps"] - WARMUP_STEPS, 1)
+        for site, n in d["feedbacks"].items():
+            checks.append({"target": f"delay-tolerant{tag} {site} unanswered <= 15% after "
+                                     f"warm-up", "value": n, "bare": due,
+                           "ratio": max(0.0, 1.0 - n / due), "limit": UNANSWERED_MAX})
     for ch in checks:
         ch["pass"] = bool(ch["ratio"] == 1.0 if ch["limit"] is None
                           else ch["ratio"] <= ch["limit"])
@@ -254,26 +271,29 @@ def print_table(r: dict, console=None) -> None:
                     f"{rt['duration_s']:g} s (forward {rt['forward_ms']:g} ms, playout "
                     f"{rt['playout_ms']:g} ms)")
     for col in ("coupling", "status", "steps", "overruns / misses",
-                "period dev p50/p99/max ms", "CPU", "feedbacks / step", "late targets",
-                "peak drift mm"):
+                "period dev p50/p99/max ms", "CPU machine / nodes", "feedbacks / step",
+                "late targets", "peak drift mm"):
         t.add_column(col, justify="right")
-    for key in ("lockstep", "delay_tolerant"):
-        x = rt[key]
-        t.add_row(key, str(x["status"]), str(x["steps"]),
+    for x in (x for pair in zip(*rt["runs"].values(), strict=True) for x in pair):
+        t.add_row(x["coupling"], str(x["status"]), str(x["steps"]),
                   f"{x.get('overruns')} / {x.get('deadline_misses')}",
                   f"{_ms(x.get('period_dev_p50_ms'))}/{_ms(x.get('period_dev_p99_ms'))}/"
                   f"{_ms(x.get('period_max_dev_ms'))}",
-                  f"{x['cpu_busy_frac'] * 100:.0f} %",
+                  f"{x['cpu_busy_frac'] * 100:.0f} % / {x['nodes_cpu_s']:.1f} s",
                   " ".join(f"{v:.3f}" for v in x["feedback_per_step"].values()),
                   " ".join(str(v) for v in x["late_targets"].values()),
                   f"{(x.get('peak_drift_m') or 0.0) * 1e3:.3f}")
     c.print(t)
-    c.print(f"  peak drift delay-tolerant vs lockstep {rt['peak_drift_diff_pct']:+.2f} %")
-    for site, v in rt["delay_tolerant"].get("link", {}).items():
-        c.print(f"  {site}: age p50/p99/max {v['age_p50_ms']:.1f}/{v['age_p99_ms']:.1f}/"
-                f"{v['age_max_ms']:.1f} ms (sized for {v['age_assumed_max_ms']:.1f} ms), "
-                f"return lag p50 {v['return_lag_p50_ms']:.3f} p99.9 "
-                f"{v['return_lag_p999_ms']:.3f} ms")
+    c.print("  peak drift delay-tolerant vs lockstep (per alternation): " + ", ".join(
+        f"{v:+.2f} %" for v in rt["peak_drift_diff_pct"]))
+    for i, d in enumerate(rt["runs"]["delay_tolerant"]):
+        for site, v in d.get("link", {}).items():
+            c.print(f"  delay-tolerant #{i + 1} {site}: age p50/p99/max {v['age_p50_ms']:.1f}/"
+                    f"{v['age_p99_ms']:.1f}/{v['age_max_ms']:.1f} ms (sized for "
+                    f"{v['age_assumed_max_ms']:.1f} ms), steps over it "
+                    f"{v['steps_over_sizing']}, "
+                    f"return lag p50 {v['return_lag_p50_ms']:.3f} p99.9 "
+                    f"{v['return_lag_p999_ms']:.3f} ms")
     ip, ps, za = r["inprocess_afap"], r["per_step"], r["zenoh_afap"]
     c.print(f"  afap in process: lockstep {ip['lockstep']['steps_per_s']:.0f} steps/s, "
             f"delay-tolerant at 0 ms {ip['delay_tolerant']['steps_per_s']:.0f} steps/s "
@@ -291,10 +311,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench.distant_bench", description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="short runs (indicative figures)")
     ap.add_argument("--duration", type=float, help="simulated s per run (default 15)")
+    ap.add_argument("--reps", type=int, default=1, help="realtime alternations (the last "
+                    "of each is reported)")
     ap.add_argument("--out", type=Path, help="write the figures and checks as JSON")
     args = ap.parse_args(argv)
     os.chdir(ROOT)
-    r = distant_cost(args.quick, args.duration)
+    r = distant_cost(args.quick, args.duration, reps=args.reps)
     r["checks"] = evaluate(r)
     if args.out:
         args.out.write_text(json.dumps(_finite(r), indent=2))

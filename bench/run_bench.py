@@ -14,7 +14,9 @@
 4. the cost of security: the bare ping-pong at 500 Hz over mutual TLS with the project's access
    control against plain TCP, alternating (tcp, tls, tcp, tls; 4 s each);
 5. codec encode+decode time per message; pure numerical steps per second (``rths.simulation``);
-6. the start-up cost of ``rths run``'s per-run certificates (``--startup-only`` runs just it).
+6. the start-up cost of ``rths run``'s per-run certificates (``--startup-only`` runs just it);
+7. the delay-tolerant coupling against lockstep on loopback, realtime and afap, and the
+   per-step cost of each end (``bench.distant_bench``, alone: ``python -m bench.distant_bench``).
 
 Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate (same
 criterion: RTT > deadline_fraction * dt, per exchange), p99 <= 1.5x, p50 <= 1.5x; afap >= 0.6x
@@ -207,7 +209,9 @@ def recorded_timing(mcap: Path, dt: float) -> dict:
     import msgpack
 
     from protocol.clock import exchange_stats
+    from protocol.codec import STATE_I
     from recordings.mcap_io import read_messages
+    _ST_T, _ST_RTT, _ST_MISS = STATE_I["t_ns"], STATE_I["rtt_ns"], STATE_I["misses"]
     slaves = ("actuator", "table")
     t_state: list[int] = []
     t1: dict[str, dict[int, int]] = {n: {} for n in slaves}
@@ -220,10 +224,10 @@ def recorded_timing(mcap: Path, dt: float) -> dict:
             o = msgpack.unpackb(m.payload)
             node = m.topic.split("/")[2]
             if o[0] == 3:
-                t_state.append(o[3])
+                t_state.append(o[_ST_T])
                 for j, n in enumerate(slaves):
-                    rtt[n][o[2]] = o[14 + j]
-                    c = o[16 + j]
+                    rtt[n][o[2]] = o[_ST_RTT][j]
+                    c = o[_ST_MISS][j]
                     longest[n] = max(longest[n], c)
                     bursts[n] += int(c == 10)
             elif o[0] == 1 and node in t1:
@@ -388,6 +392,10 @@ def evaluate(r: dict) -> list[dict]:
                        "value": cw["with"]["rtt_p99_ms"], "bare": cw["without"]["rtt_p99_ms"],
                        "ratio": cw["p99_ratio"] or float("inf"), "limit": 1.1})
     c = max(r["codec"]["target_us"], r["codec"]["feedback_us"])
+    distant = []
+    if "distant" in r:  # judged there (bench/distant_bench.py): appended as they are
+        from bench.distant_bench import evaluate as evaluate_distant
+        distant = evaluate_distant(r["distant"])
     checks.append({"target": "codec < 10 us/message", "value": c, "bare": "", "ratio": c,
                    "limit": 10.0})
     for ch in checks:
@@ -399,7 +407,7 @@ def evaluate(r: dict) -> list[dict]:
         else:
             ok = ch["ratio"] <= lim
         ch["pass"] = bool(ok)
-    return checks
+    return checks + distant
 
 
 def _finite(x: object) -> object:
@@ -484,6 +492,9 @@ def print_table(r: dict) -> None:
                 f"{su['certs_ms_max']:.1f} ms); a 100-step afap rths run "
                 f"{su['run_wall_s_median']['tls']:.2f} s with them vs "
                 f"{su['run_wall_s_median']['insecure']:.2f} s --insecure")
+    if "distant" in r:
+        from bench.distant_bench import print_table as print_distant
+        print_distant(r["distant"], c)
     t2 = Table(title="targets")
     for col in ("target", "value", "bare", "ratio", "limit", "result"):
         t2.add_column(col, justify="right")
@@ -559,6 +570,10 @@ def main(argv: list[str] | None = None) -> int:
     r["console"] = console_cost(4.0 if args.quick else 10.0, 1 if args.quick else 2,
                                 puts=1000 if args.quick else 5000)
     r["startup"] = startup_cost(out_dir, 2 if args.quick else 3)
+    print("[bench] delay-tolerant coupling vs lockstep, loopback (realtime, afap)",
+          file=sys.stderr, flush=True)
+    from bench.distant_bench import distant_cost
+    r["distant"] = distant_cost(args.quick, out_dir=out_dir)
     r["codec"] = codec_bench(10_000 if args.quick else 50_000)
     r["numerics"] = numerics_bench()
     r["checks"] = evaluate(r)
