@@ -278,7 +278,7 @@ def print_table(r: dict, console=None) -> None:
         t.add_row(x["coupling"], str(x["status"]), str(x["steps"]),
                   f"{x.get('overruns')} / {x.get('deadline_misses')}",
                   f"{_ms(x.get('period_dev_p50_ms'))}/{_ms(x.get('period_dev_p99_ms'))}/"
-                  f"{_ms(x.get('period_max_dev_ms'))}",
+                  f"{x.get('period_max_dev_ms', math.nan):.1f}",
                   f"{x['cpu_busy_frac'] * 100:.0f} % / {x['nodes_cpu_s']:.1f} s",
                   " ".join(f"{v:.3f}" for v in x["feedback_per_step"].values()),
                   " ".join(str(v) for v in x["late_targets"].values()),
