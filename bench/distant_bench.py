@@ -193,20 +193,25 @@ def per_step_cost_us(n: int = 20_000, reps: int = 3) -> dict:
             "master_frac_of_dt": best["master_coupling_us"] / dt_us}
 
 
-def zenoh_afap(duration_s: float, out_dir: Path) -> dict:
+def zenoh_afap(duration_s: float, out_dir: Path, reps: int = 2) -> dict:
     """afap over Zenoh (four processes): the default config and the delay-tolerant one (which
-    runs lockstep afap), alternating; steps/s of each."""
+    runs lockstep afap), alternating ``reps`` times; steps/s of each run and their medians."""
     from bench.run_bench import _cfg
     from rths.orchestrate import run_distributed
-    out = {}
-    for key, extra in (("lockstep", []), ("delay_tolerant_config", DT_LINK)):
-        print(f"[distant bench] afap over Zenoh, {key}", file=sys.stderr, flush=True)
-        cfg = _cfg(_sets(duration_s, out_dir, f"dtafap{key[0]}") + extra)
-        _, s = run_distributed(cfg, pace="afap", quiet=True)
-        wall = s.get("wall_s", 0.0)
-        out[key] = {"status": s.get("status"), "steps": s.get("steps", 0), "wall_s": wall,
-                    "steps_per_s": s.get("steps", 0) / wall if wall else 0.0,
-                    "link_section": bool(s.get("link"))}
+    out: dict = {"lockstep": {"runs": []}, "delay_tolerant_config": {"runs": []}}
+    for i in range(reps):
+        for key, extra in (("lockstep", []), ("delay_tolerant_config", DT_LINK)):
+            print(f"[distant bench] afap over Zenoh, {key} ({i + 1}/{reps})", file=sys.stderr,
+                  flush=True)
+            cfg = _cfg(_sets(duration_s, out_dir, f"dtafap{key[0]}{i}") + extra)
+            _, s = run_distributed(cfg, pace="afap", quiet=True)
+            wall = s.get("wall_s", 0.0)
+            out[key]["runs"].append({"status": s.get("status"), "steps": s.get("steps", 0),
+                                     "wall_s": wall,
+                                     "steps_per_s": s.get("steps", 0) / wall if wall else 0.0,
+                                     "link_section": bool(s.get("link"))})
+    for v in out.values():
+        v["steps_per_s"] = float(np.median([x["steps_per_s"] for x in v["runs"]]))
     ls = out["lockstep"]["steps_per_s"]
     out["ratio"] = out["delay_tolerant_config"]["steps_per_s"] / ls if ls else 0.0
     return out
@@ -301,9 +306,13 @@ def print_table(r: dict, console=None) -> None:
     c.print(f"  per step: slave SlaveLink.receive + tick {ps['slave_link_us']:.1f} us, master "
             f"DistantCoupling (2 sites) {ps['master_coupling_us']:.1f} us, step core "
             f"{ps['step_core_us']:.1f} us (best of {ps['reps']} x {ps['steps']} steps)")
-    c.print(f"  afap over Zenoh: lockstep {za['lockstep']['steps_per_s']:.0f} steps/s, "
-            f"delay-tolerant config {za['delay_tolerant_config']['steps_per_s']:.0f} steps/s "
-            f"({za['ratio']:.2f}x; it runs lockstep afap)")
+    def each(key: str) -> str:
+        return ", ".join(f"{x['steps_per_s']:.0f}" for x in za[key]["runs"])
+
+    c.print(f"  afap over Zenoh, median steps/s: lockstep {za['lockstep']['steps_per_s']:.0f} "
+            f"({each('lockstep')}), delay-tolerant config "
+            f"{za['delay_tolerant_config']['steps_per_s']:.0f} ({each('delay_tolerant_config')})"
+            f": {za['ratio']:.2f}x (it runs lockstep afap)")
 
 
 def main(argv: list[str] | None = None) -> int:
