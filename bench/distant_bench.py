@@ -235,11 +235,11 @@ def distant_cost(quick: bool = False, duration_s: float | None = None,
 
 def evaluate(r: dict) -> list[dict]:
     """The section's checks, in ``bench.run_bench.evaluate``'s form (ratio against limit:
-    None = must be 1.0, else ratio <= limit). Thresholds: 5 % of dt per end (measured 0.3 %
-    each); at most 15 % of the steps after the warm-up unanswered per site: measured 0.4 % at
-    rest and 3.5-10 % with the machine 98 % busy (the slave skips the ticks a stall swallows:
-    never answered), against 27-31 % before the master took the answers of a slave ahead of
-    its targets (the regression this catches)."""
+    None = must be 1.0, else ratio <= limit). Thresholds: 5 % of dt per end (measured 0.3-0.4 %
+    each); at most 15 % of the steps after the warm-up unanswered per site: measured 0.1-0.7 %
+    in runs without a stall, 3.5-7.1 % with stalls of 44-132 ms (the slave skips the ticks a
+    stall swallows: never answered), against 27-31 % before the master took the answers of a
+    slave ahead of its targets (the regression this catches)."""
     ps = r["per_step"]
     checks = [{"target": "delay-tolerant slave end < 5% of dt", "value": ps["slave_link_us"],
                "bare": "", "ratio": ps["slave_frac_of_dt"], "limit": 0.05},
