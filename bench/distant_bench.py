@@ -1,11 +1,12 @@
 """The delay-tolerant coupling's cost against lockstep on loopback (a section of ``make bench``;
-alone: ``python -m bench.distant_bench [--quick] [--duration S] [--out F.json]``).
+alone: ``python -m bench.distant_bench [--quick] [--duration S] [--reps N] [--out F.json]``).
 
 1. **realtime over Zenoh** (four processes on loopback, ``rths.orchestrate.run_distributed``):
-   the default test (El Centro x 0.2 with AMD, dt = 2 ms, ``--duration`` 15 s) in lockstep and
-   with ``link.coupling = "delay_tolerant"`` sized for loopback (``forward_ms`` 0.5,
-   ``playout_ms`` 4), alternating: status, steps, overruns and misses, the master's step
-   period's deviation from dt p50/p99/max (State t_ns of the recording), machine CPU use,
+   the default test (El Centro x 0.2 with AMD, dt = 2 ms, ``--duration`` 15 s: 5 s at rest,
+   then 10 s of the record) in lockstep and with ``link.coupling = "delay_tolerant"`` sized
+   for loopback (``forward_ms`` 0.5, ``playout_ms`` 4), alternating (``--reps``): status,
+   steps, overruns and misses, the master's step period's deviation from dt p50/p99/max
+   (State t_ns of the recording), machine CPU use and the run's processes' CPU time,
    feedbacks recorded per step, the ``link`` section (age and return lag per site), the late
    (stale) targets, and the peak drift of each against the other;
 2. **afap in process** (no network, ``rths.distant_study``): steps/s of the lockstep step core
@@ -221,7 +222,7 @@ def distant_cost(quick: bool = False, duration_s: float | None = None,
                  out_dir: Path | None = None, reps: int = 1) -> dict:
     """The whole section (``quick``: short runs, indicative figures; ``reps``: realtime
     alternations)."""
-    dur = duration_s or (4.0 if quick else 15.0)
+    dur = duration_s or (7.0 if quick else 15.0)  # the first 5 s at rest (ground_motion.pad_s)
     out_dir = out_dir or Path("/tmp") / f"rths-distant-bench-{os.getpid()}"
     r: dict = {"realtime": realtime_pair(dur, out_dir, reps)}
     print("[distant bench] afap in process: lockstep vs delay-tolerant at 0 ms",

@@ -20,7 +20,8 @@
 
 Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate (same
 criterion: RTT > deadline_fraction * dt, per exchange), p99 <= 1.5x, p50 <= 1.5x; afap >= 0.6x
-bare round trips per second; codec < 10 us per message. Writes ``bench/results.json`` and prints
+bare round trips per second; codec < 10 us per message; the delay-tolerant section's own
+(``bench.distant_bench.evaluate``). Writes ``bench/results.json`` and prints
 a table. ``--quick``: a one-minute smoke version (short runs; the figures are indicative only).
 """
 
