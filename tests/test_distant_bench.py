@@ -68,3 +68,5 @@ def test_recorded_timing_reads_the_step_period_of_a_real_recording(tmp_path):
     assert "recording_error" not in t, t
     assert 0.0 <= t["period_dev_p50_ms"] <= t["period_dev_p99_ms"] <= t["period_max_dev_ms"]
     assert t["rtt_with_misses"]["rtt_p50_ms"] > 0  # every step answered (afap)
+    for site in ("actuator", "table"):  # Target t_ns, Feedback t_rx/t_tx and the State's RTT
+        assert t["slaves"][site]["exchanges"] == 200 and t["slaves"][site]["rtt_p50_ms"] > 0
