@@ -66,11 +66,14 @@ test: venv sysdeps
 bench: venv
 	$(BIN)/python -m bench.run_bench
 
-# the vRTHS benchmark's table: 5 controllers x 4 cases x 21 plants (about 30 min on 2 cores)
-# the delay-tolerant coupling across 5-50 ms links (network namespaces + the delay proxy,
-# realtime, several minutes): its bounds are asserted here, not yet reliably met at 25 ms
+# the delay-tolerant coupling's acceptance runs, all of them, with their figures printed:
+# 5, 10, 25 and 50 ms links (network namespaces + the delay proxy), the canary, the cut, STOP
+# and the loopback run (about 6 min; make test runs all but 10 and 50 ms)
 distant: venv sysdeps
-	RTHS_RECORDS=$(RECORDS) $(BIN)/pytest -q -s -m distant
+	RTHS_RECORDS=$(RECORDS) $(BIN)/pytest -q -s -m "" tests/test_multihost_distant.py \
+		tests/test_distant_zenoh.py tests/test_distant_stop.py
+
+# the vRTHS benchmark's table: 5 controllers x 4 cases x 21 plants (about 30 min on 2 cores)
 
 bench-vrths: venv
 	RTHS_VRTHS=$(VRTHS) $(BIN)/python -m bench.vrths
