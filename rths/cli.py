@@ -105,10 +105,13 @@ def _print_summary(s: dict) -> None:
     late = s.get("late_targets") or {}
     if late:
         t.add_row("late targets held", " / ".join(f"{k} {v}" for k, v in late.items()))
+    _link_rows(t, s.get("link") or {})
     r = s.get("recording", {})
     if r and "messages" in r:
+        una = sum((r.get("unanswered") or {}).values())
         t.add_row("recording", f"{r.get('path')} ({r.get('messages')} msgs, "
-                               f"{r.get('lost')} lost)")
+                               f"{r.get('lost')} lost"
+                               + (f"; {una} steps no slave answered" if una else "") + ")")
         if r.get("missing"):
             from rths_master.summary import missing_text
             t.add_row("recording incomplete", missing_text(r["missing"]))
@@ -120,6 +123,20 @@ def _print_summary(s: dict) -> None:
         t.add_row("wall time", f"{s['wall_s']:.1f} s ({s.get('realtime_factor', 0):.2f}x "
                                f"real time)")
     c.print(t)
+
+
+def _link_rows(t, link: dict) -> None:
+    """The printed summary's rows of the delay-tolerant coupling (none in lockstep)."""
+    if link.get("coupling") == "lockstep":  # configured, but afap: no clock to run it on
+        t.add_row("coupling", f"lockstep ({link.get('why', '')})")
+        return
+    for site, f in (link.get("sites") or {}).items():
+        t.add_row(f"{site} link", f"age p50 / max {f['age_p50_ms']:g} / {f['age_max_ms']:g} ms "
+                                  f"(sized for {f['age_assumed_max_ms']:g}); lag p99.9 fwd "
+                                  f"{f.get('forward_lag_p999_ms', float('nan')):.1f} / ret "
+                                  f"{f['return_lag_p999_ms']:.1f} ms")
+    for hint in link.get("sizing") or []:
+        t.add_row("link sizing", hint)
 
 
 def cmd_run(args: argparse.Namespace) -> int:

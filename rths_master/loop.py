@@ -462,7 +462,7 @@ class _DistantIntake:
     record by seq (the tracking); undecodable ones and seqs out of the window are skipped (the
     collector counted them)."""
 
-    __slots__ = ("cpl", "idx", "u_at", "meas", "got", "ahead", "n")
+    __slots__ = ("cpl", "idx", "u_at", "meas", "got", "ahead", "n", "early")
 
     def __init__(self, loop: MasterLoop, cpl) -> None:
         from rths_master.distant import executed_input_index
@@ -473,6 +473,7 @@ class _DistantIntake:
         self.meas, self.got = loop.dt_meas, loop.dt_got
         self.ahead = loop.collector.ahead
         self.n = loop.n
+        self.early = loop.dt_ahead
 
     def take(self, arrived: list, seq: int) -> None:
         """The feedbacks ``arrived`` while step ``seq`` is being integrated."""
@@ -486,6 +487,8 @@ class _DistantIntake:
             j = m[_SEQ]
             if not 1 <= j <= top:
                 continue
+            if j > seq:  # answered before the master got there: a link faster than its sizing
+                self.early[i] += 1
             vals = m[_FB_BASE:_FB_END]
             self.cpl.feedback(i, j, vals, m[self.u_at[i]], m[_TTX], it[1])
             self.meas[i, j] = vals[0]
@@ -571,6 +574,7 @@ class MasterLoop:
                                        for s in self.sites)
             self.dt_meas = np.zeros((ns, n + 1))  # measured deformation by feedback seq
             self.dt_got = np.zeros((ns, n + 1), dtype=bool)
+            self.dt_ahead = [0] * ns  # answers of a seq before its target was sent
 
     def _on_status(self, st) -> None:
         """A site's supervisor reports safing/safe for a reason of its own (watchdog, lost
@@ -796,6 +800,7 @@ class MasterLoop:
         out = {"coupling": "delay_tolerant", "sites": self.distant.summary(self.status.latest),
                "tracking": {}}
         n = steps + 1
+        out["sizing"] = self._sizing_hints(out["sites"])
         for i, s in enumerate(self.sites):
             if self.core.kinds[i] != "actuator":
                 continue
@@ -803,6 +808,26 @@ class MasterLoop:
             d = self.core.rec.tgt(s, "disp_m")[1:n][ok]
             out["tracking"][s] = tracking(d, self.dt_meas[i, 1:n][ok], self.cfg.run.dt_s)
         return out
+
+    def _sizing_hints(self, sites: dict) -> list[str]:
+        """Per site ``answered_ahead`` (into ``sites``) and a hint where the link's sizing does
+        not fit the link: more than a tenth of a site's answers came before the master sent
+        their target (its slave runs ahead of the model: forward_ms + playout_ms exceeds the
+        link's delay)."""
+        hints = []
+        dt = self.cfg.run.dt_s
+        for i, s in enumerate(self.sites):
+            early, answered = self.dt_ahead[i], int(self.dt_got[i].sum())
+            sites[s]["answered_ahead"] = early
+            if answered and early > 0.1 * answered:
+                ls = self.cfg.link.site(s)
+                hints.append(
+                    f"{s}: {early:,} of {answered:,} answers came before the master sent their "
+                    f"target: the link is faster than its sizing (forward_ms + playout_ms = "
+                    f"{ls.forward_ms + ls.playout_ms:g} ms, {ls.ahead_steps(dt)} steps ahead), "
+                    "so the slave runs ahead of the model; size forward_ms to the link's "
+                    "fastest one-way delay (rths latency)")
+        return hints
 
     def _why_stop(self, pacer, ok: bool, got: list[bool], seq: int) -> str | None:
         """The one place that decides why the run stops after step ``seq`` (None: go on): a

@@ -27,8 +27,9 @@ DURATION_S, RATE_HZ = 8.0, 2.0  # link.stats_rate_hz: its default
 def dt_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("dt")
     sets = [f"run.duration_s={DURATION_S}", f"run.out_dir='{tmp}'", "run.name='dt'"]
+    # sized for a 20 ms link (on a loopback of ~0.2 ms: the summary must say it does not fit)
     cfg = load_config(None, [*sets, 'link.coupling="delay_tolerant"',
-                             "link.default.playout_ms=6"])
+                             "link.default.forward_ms=20", "link.default.playout_ms=6"])
     assert cfg.link.stats_rate_hz == RATE_HZ
     code, s = run_distributed(cfg, pace="realtime", out=tmp / "dt.mcap",
                               summary=tmp / "dt.json", quiet=True, insecure=True)
@@ -45,7 +46,7 @@ def test_delay_tolerant_realtime_run_completes_with_its_link_figures(dt_run):
         fig = link["sites"][site]
         assert fig["compensation"] == "stiffness"
         # it ran without waiting: the newest feedback a few steps old, never beyond the sizing
-        # (on loopback, sized for 5 ms one way, the slaves run ahead of the master's step:
+        # (on loopback, sized for 20 ms one way, the slaves run ahead of the master's step:
         # an age of 0, their answer of a seq before its target was sent, is taken)
         assert 0 <= fig["age_p50_ms"] <= 10.0 and fig["steps_over_sizing"] == 0
         assert fig["age_max_ms"] <= fig["age_assumed_max_ms"]
@@ -57,6 +58,12 @@ def test_delay_tolerant_realtime_run_completes_with_its_link_figures(dt_run):
         assert 0 <= fig["forward_loss"] < 0.01
         assert all(isinstance(fig[k], int) and fig[k] >= 0
                    for k in ("bridged", "held", "skipped"))
+    # sized for 20 ms one way on a loopback of ~0.2 ms: the slaves answer seqs before the master
+    # sent them, and the summary says the sizing does not fit the link (the multi-host runs,
+    # sized to their links, say nothing: tests/test_multihost_distant.py)
+    assert [h.split(":")[0] for h in link["sizing"]] == list(SITES), link["sizing"]
+    assert all(link["sites"][x]["answered_ahead"] > 0.1 * 3750 for x in SITES)
+    assert "size forward_ms to the link" in link["sizing"][0]
     # the actuator tracked what it was sent, by feedback seq (not the model's newest row)
     assert 0.05 < s["tracking"]["actuator"]["J2"] < 0.5
     assert s["recording"]["confirmed"] and not s["recording"]["missing"]
@@ -140,3 +147,15 @@ def test_rths_info_and_report_show_the_link(dt_run, tmp_path):
         png = out / f"link_{site}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
         assert png.name in (out / "index.html").read_text()
+
+
+def test_the_printed_summary_shows_each_sites_link_and_the_sizing_hint(dt_run, capsys):
+    from rths.cli import _print_summary
+
+    _code, s, _ = dt_run
+    _print_summary(s)
+    err = " ".join(capsys.readouterr().err.split())  # rich wraps long cells
+    for site in SITES:
+        assert f"{site} link" in err and "sized for" in err, err
+    assert "link sizing" in err and "faster than its sizing" in err, err
+    assert "steps no slave answered" in err or not any(s["recording"]["unanswered"].values())

@@ -105,6 +105,7 @@ def test_delay_tolerant_coupling_across_slow_links(four_hosts, reference, tmp_pa
         assert fig["age_p50_ms"] >= DELAY_MS * (1 - FRAC) - 2, (site, fig)
         assert fig["steps_over_sizing"] == 0
     assert s["recording"]["confirmed"] and s["recording"]["lost"] == 0, s["recording"]
+    assert s["link"]["sizing"] == [], s["link"]["sizing"]  # sized to the link: no hint
     assert s["peak_drift_m"] == pytest.approx(r["peak_drift_m"], rel=drift_bound)
     assert s["tracking"]["actuator"]["J2"] < 2 * r["tracking"]["actuator"]["J2"]
 
