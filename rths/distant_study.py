@@ -376,6 +376,27 @@ def study_figure(res: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def seed_sweep(n: int, delay_ms: float, loss: float, forgetting: float | None = None,
+               max_extrapolate: int | None = None, loops: str = "real") -> str:
+    """The chosen scheme (stiffness, the slave ahead) at one delay over ``n`` seeds of the
+    link's jitter and loss: per seed the peak drift against lockstep (the spread a single
+    run hides: at 50 ms a retransmission in the strong motion holds 2 d of the stream)."""
+    cfg = paper_case()
+    if forgetting is not None:
+        cfg = cfg.model_copy(update={"link": cfg.link.model_copy(
+            update={"stiffness_forgetting": forgetting})})
+    ref = run_delayed(cfg, 0.0, "lockstep", loops=loops)
+    lines = [f"{delay_ms:g} ms one way, loss {loss:g}, forgetting "
+             f"{cfg.link.stiffness_forgetting:g}, max_extrapolate {max_extrapolate}: peak "
+             f"drift vs lockstep ({ref['peak_drift_m'] * 1e3:.3f} mm) per seed"]
+    for seed in range(1, n + 1):
+        r = run_delayed(cfg, delay_ms, "stiffness", seed=seed, loss=loss, loops=loops,
+                        max_extrapolate=max_extrapolate)
+        d = r["peak_drift_m"] / ref["peak_drift_m"] - 1
+        lines.append(f"  seed {seed}: {d:+.1%} ({r['status']})")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--loops", choices=("real", "ideal"), default="real")
@@ -386,7 +407,18 @@ def main(argv: list[str] | None = None) -> int:
                     help="draw the study's figure and table from an earlier --json")
     ap.add_argument("--margins", type=Path, metavar="FIG.png",
                     help="the delay margins of the coupled loop instead (figure, and --json)")
+    ap.add_argument("--seeds", type=int, metavar="N",
+                    help="instead: the chosen scheme at --delay-ms over N seeds of the link's "
+                         "jitter and loss, peak drift against lockstep per seed")
+    ap.add_argument("--delay-ms", type=float, default=50.0)
+    ap.add_argument("--loss", type=float, default=0.001)
+    ap.add_argument("--forgetting", type=float, help="link.stiffness_forgetting")
+    ap.add_argument("--max-extrapolate", type=int, help="link.max_extrapolate_steps")
     a = ap.parse_args(argv)
+    if a.seeds:
+        print(seed_sweep(a.seeds, a.delay_ms, a.loss, a.forgetting, a.max_extrapolate,
+                         loops=a.loops))
+        return 0
     if a.margins:
         m = margins()
         margin_figure(m, a.margins)

@@ -125,3 +125,16 @@ def test_a_cut_link_aborts_the_master_and_takes_every_slave_safe():
         assert 15.0 + bound_s <= t_safe <= 15.0 + bound_s + 0.05, (name, t_safe)
         assert t_safe < 16.0  # safe before the link is back
     assert r["stale_executed"] == {"actuator": 0, "table": 0}
+
+
+def test_the_seed_sweep_reports_each_seed_against_lockstep():
+    """``python -m rths.distant_study --seeds N``: the chosen scheme over N seeds of the link's
+    jitter and loss (the sizing rule for slow links in docs/distributed.md comes from it)."""
+    from rths.distant_study import seed_sweep
+
+    text = seed_sweep(2, 10.0, 0.001, forgetting=0.97)
+    lines = text.splitlines()
+    assert "forgetting 0.97" in lines[0] and len(lines) == 3
+    for ln in lines[1:]:
+        pct = float(ln.split(":")[1].split("%")[0])
+        assert "(completed)" in ln and abs(pct) < 5.0, ln

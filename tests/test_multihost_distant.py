@@ -20,8 +20,10 @@ BASE = ["--set", "run.duration_s=15"]  # the lead-in and the strong motion of El
 
 def link(delay_ms: float, compensation: str = "stiffness") -> list[str]:
     """The link's sizing: the fastest one way (delay - 20 %), the playout: the jitter's span,
-    a tick and a margin."""
+    a tick and a margin; beyond 30 ms the stiffness estimate forgets faster (lambda 0.97:
+    docs/distributed.md, "Sizing")."""
     return ["--set", 'link.coupling="delay_tolerant"',
+            "--set", f"link.stiffness_forgetting={0.97 if delay_ms > 30 else 0.99}",
             "--set", f"link.default.forward_ms={delay_ms * (1 - FRAC):g}",
             "--set", f"link.default.playout_ms={2 * FRAC * delay_ms + 4:g}",
             "--set", f'link.compensation="{compensation}"',
@@ -44,14 +46,14 @@ def reference(tmp_path_factory) -> dict:
     return r
 
 
-# (delay one way, compensation, peak drift bound against the reference): 5 % at 5-25 ms (the
-# issue's bound); at 50 ms the figures are reported, bounded only by "stable" (20 %: measured
-# +3.5 % and -9.3 % here; the goal is 5 %). 10 and 50 ms run in `make distant` (make test's
-# time), 5, 25, its canary and the cut in make test.
+# (delay one way, compensation, peak drift bound against the reference): the issue's 5 % at
+# every delay (50 ms with lambda 0.97: +2.4 and +2.7 % measured here; with 0.99 it had been
+# -9.3 and +3.5 %). 10 and 50 ms run in `make distant` (make test's time), 5, 25, its canary
+# and the cut in make test.
 CASES = [(5.0, "stiffness", 0.05),
          pytest.param(10.0, "stiffness", 0.05, marks=pytest.mark.distant),
          (25.0, "stiffness", 0.05), (25.0, "none", None),
-         pytest.param(50.0, "stiffness", 0.20, marks=pytest.mark.distant)]
+         pytest.param(50.0, "stiffness", 0.05, marks=pytest.mark.distant)]
 
 
 @pytest.mark.parametrize("delay_ms, compensation, drift_bound", CASES)
