@@ -149,12 +149,14 @@ def test_rths_info_and_report_show_the_link(dt_run, tmp_path):
         assert png.name in (out / "index.html").read_text()
 
 
-def test_the_printed_summary_shows_each_sites_link_and_the_sizing_hint(dt_run, capsys):
+def test_the_printed_summary_shows_each_sites_link_and_the_sizing_hint(dt_run, capsys,
+                                                                      monkeypatch):
     from rths.cli import _print_summary
 
     _code, s, _ = dt_run
+    monkeypatch.setenv("COLUMNS", "2000")  # rich wraps long cells at the terminal's width
     _print_summary(s)
-    err = " ".join(capsys.readouterr().err.split())  # rich wraps long cells
+    err = " ".join(capsys.readouterr().err.split())
     for site in SITES:
         assert f"{site} link" in err and "sized for" in err, err
     assert "link sizing" in err and "faster than its sizing" in err, err
