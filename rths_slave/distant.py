@@ -21,13 +21,13 @@ from __future__ import annotations
 
 import time
 
-from protocol.codec import TARGET_I, TARGETS_I, DecodeError, decode
-from protocol.messages import Control, Target, Targets
-from protocol.transport import WAKE, TransportClosed
+from protocol.codec import TARGET_I, TARGETS_I
+from protocol.messages import Target
+from protocol.transport import TransportClosed
 from rths_core.numerics.link import LinkDelayEstimator
 from rths_slave.playout import HAVE, MISSING, OK, STALE, PlayoutBuffer
 
-_TID, _TSID, _CID = Target.TYPE_ID, Targets.TYPE_ID, Control.TYPE_ID
+_TID = Target.TYPE_ID
 _I_SEQ, _I_TNS, _I_D = TARGET_I["seq"], TARGET_I["t_ns"], TARGET_I["disp_m"]
 _I_NONCE, _I_TS_NONCE, _I_VALUES = TARGET_I["nonce"], TARGETS_I["nonce"], TARGETS_I["values"]
 
@@ -174,18 +174,16 @@ class DistantServe:
        held, as in lockstep), answered;
     4. ``sleep``: to the next seq's due time plus a quarter step (phase-locked)."""
 
-    __slots__ = ("rt", "link", "loop", "try_recv", "own_key", "shared_key", "dt_ns",
-                 "margin_ns", "wd_ns", "vals", "cmd", "slot", "t_next")
+    __slots__ = ("rt", "link", "loop", "try_recv", "dt_ns", "margin_ns", "vals", "cmd", "slot",
+                 "t_next")
 
     def __init__(self, rt) -> None:
         self.rt = rt
         self.link = rt._dt_link
         self.loop = rt.loop
         self.try_recv = rt.chan.try_recv
-        self.own_key, self.shared_key = rt.own_key, rt.shared_key
         self.dt_ns = rt.dt_ns
         self.margin_ns = rt.dt_ns // 4  # past the due: the sleep's overshoot crosses no due
-        self.wd_ns = rt._wd_ns
         self.vals, self.cmd, self.slot = rt._dt_vals, rt._dt_cmd, rt._slot
         self.t_next = time.monotonic_ns()
 
@@ -194,10 +192,11 @@ class DistantServe:
             self.sleep()
 
     def drain(self) -> bool:
-        """Every message received so far; True when the serve loop ends (a control, a wake
-        that ends it, the transport closed)."""
+        """Every message received so far (``SlaveRuntime._take``: targets to ``admit``);
+        True when the serve loop ends (a control, a wake that ends it, the transport
+        closed)."""
         rt = self.rt
-        try_recv = self.try_recv
+        try_recv, take, admit, now = self.try_recv, rt._take, self.admit, time.time_ns
         while True:
             try:
                 rx = try_recv()
@@ -206,44 +205,28 @@ class DistantServe:
                 return True
             if rx is None:
                 return False
-            if rx is WAKE:
-                if rt._on_wake():
-                    return True
-                continue
-            if rx.key != self.own_key and rx.key != self.shared_key:
-                continue
-            try:
-                m = decode(rx.payload)
-            except DecodeError as exc:
-                rt.rejects.add(str(exc))
-                continue
-            tid = m[0]
-            if tid == _TID or tid == _TSID:
-                self.admit(m, tid)
-            elif tid == _CID:
-                if rt._control(m):
-                    return True
-            else:
-                rt.rejects.add(f"unexpected message type {tid} on the target stream")
+            if take(rx, now(), admit):
+                return True
 
-    def admit(self, m: list, tid: int) -> None:
-        """A target of the stream into the playout buffer, or dropped and counted: not armed,
-        another test's nonce, out of order, stale (after its execution time), overflowing."""
+    def admit(self, m: list, tid: int, t_rx: int) -> bool:
+        """A target of the stream, received at ``t_rx`` [ns], into the playout buffer, or
+        dropped and counted: not armed, another test's nonce, out of order, stale (after its
+        execution time), overflowing. Never ends the serve loop (False)."""
         rt = self.rt
         st = rt.state
         if st != "running" and st != "armed":
             rt.dropped += 1
             rt.dropped_idle += 1
-            return
+            return False
         if m[_I_NONCE if tid == _TID else _I_TS_NONCE] != rt.nonce:
             rt.dropped += 1
             rt.dropped_nonce += 1
-            return
+            return False
         seq = m[_I_SEQ]
         if seq < rt._expected:  # a duplicate or older one: never executed
             rt.dropped += 1
             rt.dropped_order += 1
-            return
+            return False
         rt._expected = seq + 1
         if tid == _TID:
             v, o = m, _I_D
@@ -251,30 +234,23 @@ class DistantServe:
             v, o = m[_I_VALUES], self.slot
             if o < 0 or len(v) < o + 4:
                 rt.rejects.add(rt._no_slot(len(v)))
-                return
+                return False
         vals = self.vals
         vals[0], vals[1], vals[2], vals[3] = v[o], v[o + 1], v[o + 2], v[o + 3]
-        code = self.link.receive(seq, m[_I_TNS], time.time_ns(), vals)
+        code = self.link.receive(seq, m[_I_TNS], t_rx, vals)
         if code != OK:  # stale: after its execution time; or beyond the buffer: dropped
             rt.dropped += 1
             rt.dropped_stale += 1
             if code == STALE:
                 rt.late += 1
+        return False
 
     def lost(self) -> bool:
-        """The master lost, or the watchdog: the slave goes safe (True)."""
-        rt = self.rt
-        if rt.master_lost_ns and rt.state in ("armed", "running"):
-            rt._safing("master lost: its liveliness token is gone (killed, or its link down "
-                       "beyond Zenoh's lease)")
-            return True
-        if rt.state == "running" and time.monotonic_ns() - rt._last_valid >= self.wd_ns:
-            b = self.link.buf
-            rt._safing(f"watchdog: no target in time for {self.wd_ns * 1e-6:.0f} ms (link cut "
-                       f"or master lost; {b.extrapolated} bridged, {b.missing} held, {b.stale} "
-                       f"stale)")
-            return True
-        return False
+        """Checked every tick, as a wake is in lockstep (``SlaveRuntime._on_wake``): an
+        operator's STOP, a lost master, the watchdog (no target in time for
+        ``safety.watchdog_steps`` dt: bridged and held steps are not valid) take the slave
+        safe (True)."""
+        return self.rt._on_wake()
 
     def run_due(self) -> bool:
         """Execute and answer the seq due now, if any; True when a plant fault sent the slave

@@ -360,7 +360,7 @@ class SlaveRuntime:
         it (pace and watchdog are re-read by the next call)."""
         recv = self.chan.recv
         now = time.time_ns
-        own_key, shared_key = self.own_key, self.shared_key
+        take, on_target = self._take, self._on_target
         self._wd_ns = self.watchdog_ns()
         self._realtime = self.pace == "realtime"
         if self._dt_link is not None and self._realtime and self.state in _LIVE:
@@ -371,28 +371,31 @@ class SlaveRuntime:
             except TransportClosed:
                 self._safing(self._stop_reason or "transport closed", final=True)
                 return
-            t_rx = now()
-            if rx is WAKE:
-                if self._on_wake():
-                    return
-                continue
-            k = rx.key
-            if k != own_key and k != shared_key:
-                continue  # another slave's own stream
-            try:
-                m = decode(rx.payload)
-            except DecodeError as exc:
-                self.rejects.add(str(exc))
-                continue
-            tid = m[0]
-            if tid == _TID or tid == _TSID:
-                if self._on_target(m, tid, t_rx):
-                    return
-            elif tid == _CID:
-                if self._control(m):
-                    return
-            else:
-                self.rejects.add(f"unexpected message type {tid} on the target stream")
+            if take(rx, now(), on_target):
+                return
+
+    def _take(self, rx, t_rx: int, on_target) -> bool:
+        """One item of the target stream received at ``t_rx`` [ns] (both serve loops): a wake,
+        a Target / Targets (to ``on_target(m, tid, t_rx)``), a Control; another slave's own
+        stream is skipped, an undecodable or unexpected message counted. True when the serve
+        loop ends."""
+        if rx is WAKE:
+            return self._on_wake()
+        k = rx.key
+        if k != self.own_key and k != self.shared_key:
+            return False  # another slave's own stream
+        try:
+            m = decode(rx.payload)
+        except DecodeError as exc:
+            self.rejects.add(str(exc))
+            return False
+        tid = m[0]
+        if tid == _TID or tid == _TSID:
+            return on_target(m, tid, t_rx)
+        if tid == _CID:
+            return self._control(m)
+        self.rejects.add(f"unexpected message type {tid} on the target stream")
+        return False
 
     def _on_wake(self) -> bool:
         """A wake-up (an operator's STOP, lost master, watchdog); True when it sent the slave
@@ -406,10 +409,20 @@ class SlaveRuntime:
             return True
         wd_ns = self._wd_ns
         if self.state == "running" and time.monotonic_ns() - self._last_valid >= wd_ns:
-            self._safing(f"watchdog: no valid target for {wd_ns * 1e-6:.0f} ms (master lost or "
-                         f"link down)")
+            self._safing(f"watchdog: no valid target for {wd_ns * 1e-6:.0f} ms "
+                         f"({self._watchdog_why()})")
             return True
         return False
+
+    def _watchdog_why(self) -> str:
+        """What a watchdog trip says beyond its bound: a delay-tolerant slave (realtime) what
+        its playout buffer did meanwhile."""
+        link = self._dt_link
+        if link is None or not self._realtime:
+            return "master lost or link down"
+        b = link.buf
+        return (f"link cut or master lost; {b.extrapolated} bridged, {b.missing} held, "
+                f"{b.stale} stale")
 
     def _on_target(self, m: list, tid: int, t_rx: int) -> bool:
         """One Target / Targets received at ``t_rx`` [ns]: dropped, held (late), refused or
