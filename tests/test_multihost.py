@@ -37,6 +37,27 @@ def client(connect: str) -> list[str]:
     return ["--set", 'network.mode="client"', "--set", f'network.connect=["{connect}"]']
 
 
+# what start_labs starts besides the master: terminated by name at a test's end
+LAB_PROCS = ("actuator", "table", "recorder", "router", "proxy-actuator", "proxy-table")
+
+
+def start_labs(p: NodeProcs, ns: dict, ip: dict, out_dir: Path, proxy: list[str],
+               node: list[str], site_extra: list[str] = ()) -> str:
+    """The router, each lab's delay proxy (``proxy``: its delay options) and site daemon, and
+    the office's recorder daemon (writing to ``out_dir``), all client mode with ``node``'s
+    options (``site_extra``: the sites' only); returns the router's endpoint."""
+    router = f"tcp/{ip['router']}:7447"
+    p.start("router", [*RTHS, "router", "--listen", router, "--insecure"], netns=ns["router"])
+    for lab, site in (("laba", "actuator"), ("labb", "table")):
+        p.start(f"proxy-{site}", [sys.executable, PROXY, "--listen", "127.0.0.1:7447",
+                                  "--to", f"{ip['router']}:7447", *proxy], netns=ns[lab])
+        p.start(site, [*RTHS, "node", site, *node, *client("tcp/127.0.0.1:7447"),
+                       "--insecure", *site_extra], netns=ns[lab])
+    p.start("recorder", [*RTHS, "node", "recorder", *node, *client(router), "--insecure",
+                         "--out-dir", str(out_dir)], netns=ns["office"])
+    return router
+
+
 def test_two_labs_through_a_router_with_delay(four_hosts, tmp_path):
     ns, ip = four_hosts
     # the reference: the same test on loopback, peer mode, one machine
@@ -45,20 +66,10 @@ def test_two_labs_through_a_router_with_delay(four_hosts, tmp_path):
                           "--set", f"run.out_dir='{tmp_path}'", "--quiet", "--no-report"],
                          capture_output=True, text=True, timeout=120)
     assert ref.returncode == 0, ref.stderr[-3000:]
-    router = f"tcp/{ip['router']}:7447"
     p = NodeProcs(tmp_path)
     try:
-        p.start("router", [*RTHS, "router", "--listen", router, "--insecure"],
-                netns=ns["router"])
-        for lab, site in (("laba", "actuator"), ("labb", "table")):
-            p.start(f"proxy-{site}", [sys.executable, PROXY, "--listen", "127.0.0.1:7447",
-                                      "--to", f"{ip['router']}:7447", "--delay-ms",
-                                      str(DELAY_MS), "--jitter-ms", str(JITTER_MS)], netns=ns[lab])
-            p.start(site, [*RTHS, "node", site, *BASE, *client("tcp/127.0.0.1:7447"),
-                           "--insecure"], netns=ns[lab])
-        p.start("recorder", [*RTHS, "node", "recorder", *BASE, *client(router), "--insecure",
-                             "--out-dir",
-                             str(tmp_path / "rec")], netns=ns["office"])
+        router = start_labs(p, ns, ip, tmp_path / "rec",
+                            ["--delay-ms", str(DELAY_MS), "--jitter-ms", str(JITTER_MS)], BASE)
         summaries = {}
         for run, pace in (("mh-afap", "afap"), ("mh-rt", "realtime")):
             p.start(run, [*RTHS, "node", "master", *BASE, *client(router), "--insecure",
@@ -68,8 +79,7 @@ def test_two_labs_through_a_router_with_delay(four_hosts, tmp_path):
             assert p.wait(run, 90) == 0, p.log(run)
             summaries[run] = json.loads((tmp_path / f"{run}.json").read_text())
             wait_for_file(tmp_path / "rec" / f"{run}.stats.json")
-        for name in ("actuator", "table", "recorder", "router", "proxy-actuator",
-                     "proxy-table"):
+        for name in LAB_PROCS:
             assert p.terminate(name, 15) == 0, p.log(name)
     finally:
         p.close()

@@ -6,11 +6,10 @@ uncompensated (the canary); a 1 s cut at 25 ms. Needs root and iproute2."""
 
 import json
 import subprocess
-import sys
 
 import pytest
 from harness import RTHS, NodeProcs, needs_netns, wait_for_file
-from test_multihost import PROXY, client, four_hosts  # noqa: F401  (the fixture)
+from test_multihost import LAB_PROCS, client, four_hosts, start_labs  # noqa: F401  (fixture)
 
 pytestmark = [needs_netns, pytest.mark.timing]
 
@@ -63,28 +62,17 @@ def test_delay_tolerant_coupling_across_slow_links(four_hosts, reference, tmp_pa
     DELAY_MS = delay_ms
     LINK = link(delay_ms, compensation)
     r = reference
-    router = f"tcp/{ip['router']}:7447"
     p = NodeProcs(tmp_path)
     try:
-        p.start("router", [*RTHS, "router", "--listen", router, "--insecure"],
-                netns=ns["router"])
-        for lab, site in (("laba", "actuator"), ("labb", "table")):
-            p.start(f"proxy-{site}", [sys.executable, PROXY, "--listen", "127.0.0.1:7447",
-                                      "--to", f"{ip['router']}:7447", "--delay-ms",
-                                      str(DELAY_MS), "--jitter-frac", str(FRAC), "--loss",
-                                      str(LOSS), "--seed", "1"], netns=ns[lab])
-            p.start(site, [*RTHS, "node", site, *BASE, *LINK, *client("tcp/127.0.0.1:7447"),
-                           "--insecure"], netns=ns[lab])
-        p.start("recorder", [*RTHS, "node", "recorder", *BASE, *LINK, *client(router),
-                             "--insecure", "--out-dir", str(tmp_path / "rec")],
-                netns=ns["office"])
+        router = start_labs(p, ns, ip, tmp_path / "rec",
+                            ["--delay-ms", str(DELAY_MS), "--jitter-frac", str(FRAC), "--loss",
+                             str(LOSS), "--seed", "1"], [*BASE, *LINK])
         p.start("dt", [*RTHS, "node", "master", *BASE, *LINK, *client(router), "--insecure",
                        "--run-id", "dt", "--pace", "realtime", "--summary",
                        str(tmp_path / "dt.json")], netns=ns["office"])
         assert p.wait("dt", 240) == 0, p.log("dt")
         wait_for_file(tmp_path / "rec" / "dt.stats.json")
-        for name in ("actuator", "table", "recorder", "router", "proxy-actuator",
-                     "proxy-table"):
+        for name in LAB_PROCS:
             p.terminate(name, 15)
     finally:
         p.close()
@@ -121,22 +109,12 @@ def test_a_1_s_cut_at_25_ms_takes_every_slave_safe(four_hosts, tmp_path):  # noq
     import time
 
     ns, ip = four_hosts
-    router = f"tcp/{ip['router']}:7447"
     lk = link(25.0)
     p = NodeProcs(tmp_path)
     try:
-        p.start("router", [*RTHS, "router", "--listen", router, "--insecure"],
-                netns=ns["router"])
-        for lab, site in (("laba", "actuator"), ("labb", "table")):
-            p.start(f"proxy-{site}", [sys.executable, PROXY, "--listen", "127.0.0.1:7447",
-                                      "--to", f"{ip['router']}:7447", "--delay-ms", "25",
-                                      "--jitter-frac", str(FRAC), "--loss", str(LOSS),
-                                      "--cut-s", "1.0"], netns=ns[lab])
-            p.start(site, [*RTHS, "node", site, *BASE, *lk, *client("tcp/127.0.0.1:7447"),
-                           "--insecure", "--log-format", "json"], netns=ns[lab])
-        p.start("recorder", [*RTHS, "node", "recorder", *BASE, *lk, *client(router),
-                             "--insecure", "--out-dir", str(tmp_path / "rec")],
-                netns=ns["office"])
+        router = start_labs(p, ns, ip, tmp_path / "rec",
+                            ["--delay-ms", "25", "--jitter-frac", str(FRAC), "--loss", str(LOSS),
+                             "--cut-s", "1.0"], [*BASE, *lk], ["--log-format", "json"])
         p.start("cut", [*RTHS, "node", "master", *BASE, *lk, *client(router), "--insecure",
                         "--run-id", "cut", "--pace", "realtime", "--progress", "jsonl",
                         "--summary", str(tmp_path / "cut.json")], netns=ns["office"],
@@ -151,8 +129,7 @@ def test_a_1_s_cut_at_25_ms_takes_every_slave_safe(four_hosts, tmp_path):  # noq
             while "-> safe:" not in p.log(site) and time.monotonic() < t_end:
                 time.sleep(0.1)
         logs = {site: p.log(site) for site in ("actuator", "table")}
-        for name in ("actuator", "table", "recorder", "router", "proxy-actuator",
-                     "proxy-table"):
+        for name in LAB_PROCS:
             p.terminate(name, 15)
     finally:
         p.close()
