@@ -19,8 +19,18 @@ import math
 
 import numpy as np
 
-__all__ = ["LeadPi", "ModelFeedforward", "Tustin1", "fit_all_pole", "identify_all_pole",
+__all__ = ["LeadPi", "ModelFeedforward", "Tustin1", "fit_all_pole", "identify_all_pole", "saturate",
            "multisine"]
+
+
+def saturate(u: float, lim: float) -> float:
+    """``u`` clipped to [-lim, lim]. The controllers here and ``control.Pid`` integrate only
+    while their output is not clipped (conditional integration: no wind-up)."""
+    if u > lim:
+        return lim
+    if u < -lim:
+        return -lim
+    return u
 
 
 class Tustin1:
@@ -93,13 +103,8 @@ class LeadPi:
         integ = self._integ + self._ki_half_dt * (e + self._e1)
         self._e1 = e
         fb = self._kp * e + integ
-        u = fb
-        lim = self.limit
-        if u > lim:
-            u = lim
-        elif u < -lim:
-            u = -lim
-        else:
+        u = saturate(fb, self.limit)
+        if u == fb:  # not clipped: integrate (no wind-up)
             self._integ = integ
         self.ff, self.fb = ff, fb
         return u
@@ -160,13 +165,9 @@ class ModelFeedforward:
         self.e = e
         integ = self._integ + self._ki_dt * e
         fb = self.kp * e + integ
-        u = ff + fb
-        lim = self.limit
-        if u > lim:
-            u = lim
-        elif u < -lim:
-            u = -lim
-        else:
+        u_free = ff + fb
+        u = saturate(u_free, self.limit)
+        if u == u_free:  # not clipped: integrate (no wind-up)
             self._integ = integ
         self.ff, self.fb = ff, fb
         return u

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from rths_core.numerics.compensation import LeadPi, ModelFeedforward
+from rths_core.numerics.compensation import LeadPi, ModelFeedforward, saturate
 
 
 class Tsc:
@@ -85,13 +85,9 @@ class Pid:
         self._e1 = e
         integ = self._integ + e * dt / self.ti
         self.p = kp * e
-        u = feedforward + self.p + kp * integ + self.d
-        lim = self.limit
-        if u > lim:
-            u = lim
-        elif u < -lim:
-            u = -lim
-        else:
+        u_free = feedforward + self.p + kp * integ + self.d
+        u = saturate(u_free, self.limit)
+        if u == u_free:  # not clipped: integrate (no wind-up)
             self._integ = integ
         self.i = kp * self._integ
         return u
