@@ -6,7 +6,8 @@ A site's input and output streams live under the site's name (its node name):
 ``rths/<run>/slaves/target`` (master -> every site: the step's targets in one message);
 ``rths/<run>/master/state`` (states, control), ``rths/<run>/master/log`` (the recorder's
 bundle) and ``rths/<run>/master/link`` (delay-tolerant coupling: per-site link figures over
-time, ``LinkStats``), and per node
+time, ``LinkStats``), ``rths/<run>/master/quality`` (the integrity monitors per
+site over time, ``Quality``), and per node
 ``rths/<run>/<node>/hello`` (handshake queryable), ``rths/<run>/<node>/alive`` (liveliness),
 ``rths/<run>/recorder/receipt`` (the master's query after its end/abort: the recorder drains,
 closes and fsyncs its file, then answers with what it wrote) and, for slaves,
@@ -52,6 +53,11 @@ def state(run: str) -> str:
 def link(run: str) -> str:
     """The master's per-site link figures over time (``LinkStats``, delay-tolerant only)."""
     return key(run, "master", "link")
+
+
+def quality(run: str) -> str:
+    """The master's integrity monitors per site over time (``Quality``, every coupling)."""
+    return key(run, "master", "quality")
 
 
 def hello(run: str, node: str) -> str:

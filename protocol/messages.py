@@ -220,8 +220,49 @@ class LinkStats(_Msg):
                              "compensation is not stiffness")
 
 
+class Quality(_Msg):
+    """Master -> recorder / console / bridge, on ``rths/<run>/master/quality``: one site's
+    integrity monitors at one sample time, per site at ``acceptance.sample_rate_hz`` and a last
+    one after the end (``rths_core.monitors``; criteria and verdict: ``rths_core.acceptance``).
+    Run-wide figures (timing, the verdict so far) are the same in every site's sample of a
+    step. Codes: 0 pass, 1 warn, 2 fail."""
+
+    TYPE_ID: ClassVar[int] = 11
+    seq: int = Field(description="the master's step k when sampled")
+    t_ns: int = Field(description="master time when sampled [ns]")
+    site: str = Field(description="site (node) name")
+    tracking_indicator: float = Field(description="Mercan & Ricles (2009) tracking indicator: "
+                                      "area of the synchronisation subspace plot (measured vs "
+                                      "target) so far [m^2] (actuator) or [(m/s^2)^2] (table); "
+                                      "> 0: the site lags, negative damping added")
+    tracking_indicator_rate: float = Field(description="the indicator's growth over the last "
+                                           "window [unit of the indicator per s]")
+    energy_error_j: float = Field(description="Mosqueda et al. (2007) energy error so far: "
+                                  "the energy the tracking error put into the model [J] "
+                                  "(> 0: energy added)")
+    energy_error_ratio: float = Field(description="energy error / max(input energy, energy "
+                                      "the site dissipated) [fraction]")
+    delay_s: float = Field(description="on-line delay of measured behind target over the "
+                           "sliding window [s] (0 while the window is at rest; the codec refuses NaN)")
+    j1: float = Field(description="tracking error J1 so far: peak |error| [m] or [m/s^2]")
+    j2: float = Field(description="tracking error J2 so far: NRMS of the error [fraction]")
+    j3: float = Field(description="tracking error J3 so far: peak error / peak target "
+                      "[fraction]")
+    saturations: int = Field(description="the site's saturation events so far")
+    misses_frac: float = Field(description="the site's deadline misses / steps so far")
+    held_frac: float = Field(description="run: held (late) targets / steps so far")
+    stall_max_ns: int = Field(description="run: the longest stall so far (largest gap "
+                              "between two steps' ends) [ns]")
+    period_dev_max_ns: int = Field(description="run: the period's largest deviation from "
+                                   "dt so far [ns]")
+    worst: int = Field(description="the site's worst criterion so far: 0 pass, 1 warn, 2 fail")
+    verdict: str = Field(description="the run's verdict so far: valid, questionable, invalid")
+    crossed: str = Field("", description="the criteria at warn or fail so far, by name, "
+                         "comma-separated")
+
+
 MESSAGE_TYPES: tuple[type[_Msg], ...] = (Target, Feedback, State, Control, Hello, Bundle,
-                                         Targets, Status, Operator, LinkStats)
+                                         Targets, Status, Operator, LinkStats, Quality)
 BY_ID: dict[int, type[_Msg]] = {m.TYPE_ID: m for m in MESSAGE_TYPES}
 BY_NAME: dict[str, type[_Msg]] = {m.__name__: m for m in MESSAGE_TYPES}
 
