@@ -20,10 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from rths.packaged import example
 from rths_core import vrths
 from rths_core.benchmark_criteria import CRITERIA
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "benchmarks" / "vrths"
+EXAMPLES = example("benchmarks/vrths")  # the cases' configs, installed with the package
 LABELS = {"sample": "sample (lead + PI)", "pid_tsc": "PID + TSC", "ats": "ATS",
           "ats_filtered": "ATS, filtered", "model_ff": "model feedforward"}
 

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from rths.ideal_sites import ideal_loop
+from rths.packaged import example
 from rths_core.config import Config
 from rths_core.numerics.delay_margin import delay_margin_ms
 from rths_core.numerics.link import (
@@ -46,7 +47,7 @@ from rths_slave.distant import SlaveLink, target_orders
 from rths_slave.playout import HAVE
 from rths_slave.site_loops import make_loop
 
-CASE = Path(__file__).resolve().parent.parent / "examples" / "paper" / "elcentro20_amd.toml"
+CASE = example("paper/elcentro20_amd.toml")
 DELAYS_MS = (0.0, 5.0, 10.0, 25.0, 50.0)
 
 

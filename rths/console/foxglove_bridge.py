@@ -37,7 +37,11 @@ class FoxgloveBridge:
         """``sites``: their channels (and the master's) are made at once, so a client that
         connects before the test sees them all advertised (a channel made while a client
         connects was seen, once in a few runs, refused to its subscribe)."""
-        import foxglove
+        try:
+            import foxglove
+        except ImportError as e:
+            raise RuntimeError("the Foxglove bridge needs the foxglove-sdk package: "
+                               "pip install 'rths[console]'") from e
 
         self._fg = foxglove
         self.run_id = run_id

@@ -1,0 +1,1 @@
+"""The example configs, installed as the package data ``rths.examples`` (``rths.example``)."""
