@@ -241,7 +241,8 @@ def test_a_live_console_never_subscribes_to_a_slave_hot_stream_and_puts_operator
             a.close()
 
 
-def _foxglove_client(port, want, timeout_s):
+def _foxglove_client(port, want, timeout_s, protos=("foxglove.sdk.v1", "foxglove.websocket.v1"),
+                     chosen=None):
     """A minimal Foxglove WebSocket client (subprotocol foxglove.sdk.v1, formerly
     foxglove.websocket.v1): subscribe to every advertised channel whose topic ends with one of
     ``want``; return (channels, messages)."""
@@ -249,8 +250,9 @@ def _foxglove_client(port, want, timeout_s):
 
     async def run():
         chans, msgs, subs = {}, [], {}
-        protos = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
-        async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=protos) as ws:
+        async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=list(protos)) as ws:
+            if chosen is not None:
+                chosen.append(ws.subprotocol)
             end = time.monotonic() + timeout_s
             while time.monotonic() < end:
                 try:
@@ -321,6 +323,34 @@ def test_foxglove_bridge_state_and_feedback_decode_with_the_advertised_schemas(r
     live = json.loads(next(c["schema"] for c, _ in msgs if c["schemaName"] == "Feedback"))
     assert exported == live
     assert not math.isnan(msgs[0][1]["t_s"])
+
+
+@pytest.mark.parametrize("proto", ["foxglove.sdk.v1", "foxglove.websocket.v1"])
+def test_foxglove_bridge_accepts_either_subprotocol_name(rec, proto):
+    """A viewer offering only the protocol's older name (foxglove.websocket.v1) is served as
+    one offering foxglove.sdk.v1: the handshake names what it offered, the stream flows."""
+    from rths.console.foxglove_bridge import FoxgloveBridge
+    (port,) = free_ports(1)
+    ep = f"tcp/127.0.0.1:{port}"
+    src = load_source(rec)
+    play = _play(rec, ep, "--loop")
+    chosen = []
+    try:
+        with ZenohTransport([], [ep]) as t:
+            b = FoxgloveBridge(t, src.run_id, src.cfg.run.dt_s, port=0, hot_streams=True,
+                               sites=tuple(src.cfg.site_names())).start()
+            try:
+                _, msgs = _foxglove_client(b.port, ("master/state", "actuator/feedback"), 60,
+                                           protos=(proto,), chosen=chosen)
+                legacy = b.front.legacy_clients
+            finally:
+                b.close()
+    finally:
+        play.kill()
+    assert chosen == [proto]
+    assert legacy == (proto == "foxglove.websocket.v1")
+    assert {"State", "Feedback"} <= {c["schemaName"] for c, _ in msgs}
+    assert all(obj["t_s"] == pytest.approx(obj["seq"] * 0.002) for _, obj in msgs)
 
 
 def test_operator_watch_takes_arm_start_and_the_first_stop_from_the_console_keys():

@@ -27,6 +27,7 @@ from protocol.codec import DecodeError, decode, to_dict, type_name
 from protocol.messages import Bundle, Control
 from recordings.export import _jsonable, foxglove_schema
 from rths.console.attach import drain
+from rths.console.subprotocol_front import SubprotocolFront
 
 
 class FoxgloveBridge:
@@ -47,9 +48,12 @@ class FoxgloveBridge:
         self.run_id = run_id
         self.dt_s = dt_s
         self.ctx = foxglove.Context()
-        self.server = foxglove.start_server(name=f"rths {run_id}", host=host, port=port,
+        # the SDK's server on a loopback port; clients connect to the front, which accepts the
+        # subprotocol foxglove.websocket.v1 (older viewers) as well as foxglove.sdk.v1
+        self.server = foxglove.start_server(name=f"rths {run_id}", host="127.0.0.1", port=0,
                                             context=self.ctx)
-        self.port = self.server.port
+        self.front = SubprotocolFront(self.server.port, host=host, port=port)
+        self.port = self.front.port
         self.channels: dict[tuple[str, str], Any] = {}
         self.forwarded = 0
         self.unsubscribed = 0  # messages of channels no client subscribed to (not encoded)
@@ -120,4 +124,5 @@ class FoxgloveBridge:
             c.close()
         for th in self._threads:
             th.join(timeout=2.0)
+        self.front.close()
         self.server.stop()
