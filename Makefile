@@ -4,16 +4,24 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+CORE := $(VENV)/.installed-core
 # ground-motion records for the tests (JMA Kobe, JR Takatori): the workplace's shared folder
 RECORDS ?= $(abspath $(firstword $(wildcard ../shared/ground_motions /work/shared/ground_motions)))
 # the vRTHS benchmark's own .mat files (Case_1..4.mat, ElCentro.mat): the same shared folder
 VRTHS ?= $(abspath $(firstword $(wildcard ../shared/benchmarks/vrths /work/shared/benchmarks/vrths)))
 
-.PHONY: venv sysdeps demo demo-realtime test bench bench-vrths distant faults lint clean console-js
+.PHONY: venv sysdeps demo demo-realtime test bench bench-vrths distant faults lint clean console-js \
+	docs
 
-$(STAMP): pyproject.toml
+# what the demo needs: the package and its core dependencies, no extras
+$(CORE): pyproject.toml setup.py
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e .
+	touch $(CORE)
+
+# the tests' (pytest, the notebooks' kernel, pandas, mkdocs for the site...): the [test] extra
+$(STAMP): $(CORE)
 	$(BIN)/pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
@@ -22,7 +30,7 @@ venv: $(STAMP)
 # The paper's case, four OS processes over Zenoh on loopback, lockstep (deterministic).
 # Each run gets a fresh folder runs/demo/<UTC time>/ (recordings are never overwritten), the
 # newest linked as runs/demo/latest.
-demo: venv
+demo: $(CORE)
 	@d=runs/demo/$$(date -u +%Y%m%dT%H%M%S)-$$$$; mkdir -p $$d && \
 	$(BIN)/rths run examples/paper/elcentro20_amd.toml --pace afap \
 		--out $$d/recording.mcap --summary $$d/summary.json; rc=$$?; \
@@ -31,7 +39,7 @@ demo: venv
 
 # The same on the absolute 2 ms clock (the defaults ride out a shared VM's 20-100 ms stalls:
 # late targets are dropped and held, counted in the summary).
-demo-realtime: venv
+demo-realtime: $(CORE)
 	@d=runs/demo-realtime/$$(date -u +%Y%m%dT%H%M%S)-$$$$; mkdir -p $$d && \
 	$(BIN)/rths run examples/paper/elcentro20_amd.toml --pace realtime \
 		--out $$d/recording.mcap --summary $$d/summary.json; rc=$$?; \
@@ -62,6 +70,11 @@ console-js:
 
 test: venv sysdeps
 	RTHS_RECORDS=$(RECORDS) RTHS_VRTHS=$(VRTHS) $(BIN)/pytest -q -m "not distant"
+
+# the documentation site (mkdocs Material, the API reference from the docstrings) into
+# build/site; --strict: a broken link or an unresolved reference fails (tests/test_docs.py too)
+docs: venv
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 bench: venv
 	$(BIN)/python -m bench.run_bench
