@@ -104,7 +104,9 @@ def test_the_demo_from_the_packaged_example(wheel_venv):
     example = _run(venv, work, py, "-c", "import rths; print(rths.example("
                    "'paper/elcentro20_amd.toml'))").stdout.strip()
     assert example.startswith(str(venv))
-    _run(venv, work, str(venv / "bin" / "rths"), "run", example, "--pace", "afap",
+    # the README's command, from a folder that has no examples/: the packaged one by its name
+    _run(venv, work, str(venv / "bin" / "rths"), "run", "examples/paper/elcentro20_amd.toml",
+         "--pace", "afap",
          "--set", "run.duration_s=2.0", "--out", "demo.mcap", "--summary", "demo.json",
          "--quiet", "--no-report", timeout=180)
     summary = json.loads((work / "demo.json").read_text())
