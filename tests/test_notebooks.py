@@ -24,4 +24,7 @@ def test_the_notebook_runs(name, tmp_path):
                             resources={"metadata": {"path": str(tmp_path)}}).execute()
     outs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
     assert not [o for o in outs if o.output_type == "error"]
-    assert outs[-1].output_type == "execute_result"  # the last cell shows its table
+    last = [c for c in nb.cells if c.cell_type == "code"][-1]
+    assert any(o.output_type == "execute_result" for o in last.outputs)  # its table / value
+    if name == "paper_test":  # the drift and the RC column's loop, drawn
+        assert any("image/png" in o.get("data", {}) for o in outs)
