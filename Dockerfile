@@ -1,7 +1,7 @@
 # One image for every rths node; docker-compose.yml starts one container per node.
 FROM python:3.11-slim
 WORKDIR /app
-COPY pyproject.toml README.md ./
+COPY pyproject.toml setup.py README.md LICENSE ./
 COPY rths rths
 COPY rths_core rths_core
 COPY rths_slave rths_slave
