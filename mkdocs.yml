@@ -54,7 +54,7 @@ plugins:
             separate_signature: true
             show_signature_annotations: true
 validation:
-  omitted_files: warn
+  omitted_files: info  # a page not in the nav is still built (other branches add pages)
   absolute_links: warn
   unrecognized_links: warn
   anchors: warn
