@@ -111,9 +111,14 @@ def cmd_bridge(args: argparse.Namespace) -> int:
         kinds = {n: s.kind for n, s in src.cfg.sites.items()}
         print(f"layout: {write_layout(args.layout, run_id, kinds, src.cfg.n_dof)}")
     host, _, port = args.bind.rpartition(":")
-    b = FoxgloveBridge(t, run_id, src.cfg.run.dt_s, host=host or "127.0.0.1", port=int(port),
-                       hot_streams=src.recording is not None,
-                       sites=tuple(src.cfg.site_names())).start()
+    try:
+        b = FoxgloveBridge(t, run_id, src.cfg.run.dt_s, host=host or "127.0.0.1",
+                           port=int(port), hot_streams=src.recording is not None,
+                           sites=tuple(src.cfg.site_names())).start()
+    except RuntimeError as e:  # foxglove-sdk missing: the extra to install
+        print(f"rths foxglove-bridge: {e}", file=sys.stderr)
+        t.close()
+        return 1
     print(f"rths foxglove-bridge: run {run_id} at ws://{host}:{b.port}", flush=True)
     return _serve(b, t)
 
