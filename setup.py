@@ -33,8 +33,16 @@ DATA = {"rths.console": ["*.json"], "rths.console.static": ["*.*"],  # the conso
 _FROM = re.compile(r"^(\s*)from (" + "|".join(LAYERS) + r")(?=[.\s])", re.MULTILINE)
 
 
-def rewrite_imports(source: str) -> str:
-    """The module's source with its layer imports under ``rths._layers``."""
+_IMPORT = re.compile(r"^\s*import (" + "|".join(LAYERS) + r")\b", re.MULTILINE)
+
+
+def rewrite_imports(source: str, name: str = "<module>") -> str:
+    """The module's source with its layer imports under ``rths._layers``; an ``import
+    <layer>`` statement (not rewritten) stops the build, naming the module."""
+    m = _IMPORT.search(source)
+    if m:
+        raise SystemExit(f"{name}: `{m.group(0).strip()}`: import a layer as `from <layer>... "
+                         "import ...` (setup.py rewrites only that form for the wheel)")
     return _FROM.sub(lambda m: f"{m.group(1)}from {PREFIX}{m.group(2)}", source)
 
 
@@ -68,7 +76,8 @@ class BuildPy(build_py):
         out = super().build_module(module, module_file, package)
         if not EDITABLE and out and out[0].endswith(".py"):
             path = Path(out[0])
-            path.write_text(rewrite_imports(path.read_text(encoding="utf-8")), encoding="utf-8")
+            path.write_text(rewrite_imports(path.read_text(encoding="utf-8"), module_file),
+                            encoding="utf-8")
         return out
 
     def run(self) -> None:
