@@ -40,13 +40,16 @@ demo-realtime: venv
 
 # system packages the tests need: iproute2 for the network-namespace tests, Debian's chromium
 # and its driver for the console's browser tests (Playwright drives /usr/bin/chromium; a
-# browser download by `playwright install` is never used); apt-get update once, if missing
+# browser download by `playwright install` is never used), BLAS and LAPACK for OpenSeesPy (the
+# extra rths[opensees]); apt-get update once, if missing
 SYSPKGS = $(if $(shell command -v ip),,iproute2) $(if $(wildcard /usr/bin/chromium),,chromium) \
-	$(if $(wildcard /usr/bin/chromedriver),,chromium-driver)
+	$(if $(wildcard /usr/bin/chromedriver),,chromium-driver) \
+	$(shell ldconfig -p 2>/dev/null | grep -q 'libblas\.so\.3' || echo libblas3) \
+	$(shell ldconfig -p 2>/dev/null | grep -q 'liblapack\.so\.3' || echo liblapack3)
 sysdeps:
 	@[ -z "$(strip $(SYSPKGS))" ] || { [ "$$(id -u)" = 0 ] && apt-get update -qq && \
 		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(SYSPKGS) >/dev/null; } || \
-		echo "missing $(SYSPKGS): netns / console browser tests skip"
+		echo "missing $(SYSPKGS): netns / console browser / OpenSees tests skip"
 
 # the console's plotting library from the npm registry (uPlot, MIT), shipped in the package
 # with its licence: `make console-js` refreshes it (UPLOT_VERSION=x.y.z for another version)

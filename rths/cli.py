@@ -519,6 +519,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_delay_parser(sub)
     add_latency_parser(sub)
     add_modal_parser(sub)
+    from rths.openfresco_cli import add_openfresco_parser
+    add_openfresco_parser(sub)
     from rths.controller_emulator import add_controller_emulator_parser
     add_controller_emulator_parser(sub)
     add_certs_parser(sub)

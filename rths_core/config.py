@@ -158,11 +158,26 @@ class PartitionConfig(_FrozenFinite):
         return self
 
 
+class OpenSeesConfig(_FrozenFinite):
+    """An OpenSeesPy script as the numerical substructure (``rths_core.opensees_model``; see
+    docs/opensees.md): the master integrates the DOFs named here, OpenSees returns the
+    restoring force at them for imposed displacements (static condensation of the rest)."""
+
+    script: str = Field("", description="OpenSeesPy script that builds the model with ops.* "
+                        "(path relative to the config file); no specimen in it")
+    dofs: tuple[tuple[Annotated[int, Field(ge=1)], Annotated[int, Field(ge=1)]], ...] = Field(
+        (), description="the model's DOFs, [node tag, 1-based DOF] each (model DOF i = entry i, "
+        "as model.partitions.<site>.dofs counts them); each carries mass, all other DOFs none")
+    tolerance_m: Positive = Field(1e-12, description="Newton's test on the displacement "
+                                  "increment of the condensed DOFs [m]")
+    max_iterations: int = Field(50, ge=1, description="Newton iterations per step at most")
+
+
 class ModelConfig(_FrozenFinite):
     """Numerical model M x'' + C x' + R(x) = -M iota z'' + F: an SDOF (Table 3 of the paper), an
-    N-story shear building, or M, C, K from a file (.npz / .json / .toml)."""
+    N-story shear building, M, C, K from a file (.npz / .json / .toml) or an OpenSeesPy script."""
 
-    kind: Literal["sdof", "shear_building", "matrices"] = "sdof"
+    kind: Literal["sdof", "shear_building", "matrices", "opensees"] = "sdof"
     mass_kg: Positive = Field(160_000.0, description="sdof: floor mass [kg]")
     stiffness_n_per_m: Positive = Field(
         25_000_000.0, description="sdof: initial story stiffness K = 2k [N/m]")
@@ -183,11 +198,12 @@ class ModelConfig(_FrozenFinite):
     partitions: dict[str, PartitionConfig] = Field(
         default_factory=dict, description="per experimental site (by name): the part of the "
         "model its specimen stands in for, subtracted from the numerical model")
+    opensees: OpenSeesConfig = OpenSeesConfig()
 
     @property
     def n_stories(self) -> int:
-        """Stories of an sdof / shear building; 0 for general matrices."""
-        return {"sdof": 1, "shear_building": len(self.masses_kg), "matrices": 0}[self.kind]
+        """Stories of an sdof / shear building; 0 for general matrices and OpenSees."""
+        return {"sdof": 1, "shear_building": len(self.masses_kg)}.get(self.kind, 0)
 
     @model_validator(mode="after")
     def _consistent(self) -> ModelConfig:
@@ -208,7 +224,10 @@ class ModelConfig(_FrozenFinite):
                 raise ValueError(f"modal damping needs 1 or {n} ratios")
         if self.kind == "matrices" and not self.matrices_file:
             raise ValueError("kind = 'matrices' needs matrices_file")
-        n_dof = {"sdof": 1, "shear_building": len(self.masses_kg)}.get(self.kind)
+        if self.kind == "opensees":
+            _check_opensees(self)
+        n_dof = {"sdof": 1, "shear_building": len(self.masses_kg),
+                 "opensees": len(self.opensees.dofs)}.get(self.kind)
         if n_dof is not None and self.ground_influence and len(self.ground_influence) != n_dof:
             raise ValueError(f"ground_influence: {len(self.ground_influence)} values for "
                              f"{n_dof} DOF(s)")
@@ -228,6 +247,19 @@ class ModelConfig(_FrozenFinite):
                                  "story_springs need a model with stories (sdof or "
                                  "shear_building)")
         return self
+
+
+def _check_opensees(m: ModelConfig) -> None:
+    o = m.opensees
+    if not o.script or not o.dofs:
+        raise ValueError("kind = 'opensees' needs opensees.script and opensees.dofs "
+                         "([[node, dof], ...])")
+    if len(set(o.dofs)) != len(o.dofs):
+        raise ValueError(f"opensees.dofs {[list(d) for d in o.dofs]} repeat a DOF")
+    for name, part in m.partitions.items():
+        if part.mass_kg or part.damping_n_s_per_m:
+            raise ValueError(f"partitions.{name}: an OpenSees model's script leaves the specimen "
+                             "out; give only stiffness_n_per_m (the integrator's estimate)")
 
 
 class AmdControlConfig(_Frozen):
@@ -825,6 +857,8 @@ class Config(_Frozen):
             return 1
         if m.kind == "shear_building":
             return len(m.masses_kg)
+        if m.kind == "opensees":
+            return len(m.opensees.dofs)
         from rths_core.numerics.structure import from_matrices
         return from_matrices(m.matrices_file).n_dof
 
@@ -959,6 +993,11 @@ def load_config(path: str | Path | None, overrides: list[str] | None = None) -> 
             f = Path(m["matrices_file"])  # relative to the config file, not the working dir
             if not f.is_absolute():
                 m["matrices_file"] = str((p.parent / f).resolve())
+        o = m.get("opensees") if isinstance(m, dict) else None
+        if isinstance(o, dict) and isinstance(o.get("script"), str) and o["script"]:
+            f = Path(o["script"])  # likewise the OpenSees script
+            if not f.is_absolute():
+                o["script"] = str((p.parent / f).resolve())
     # sites explicit first, so that --set sites.<name>.... edits a default site
     data = apply_overrides(upgrade_legacy(data, endpoints=False), overrides or [], source)
     return validate_config(data, source, overrides or [])

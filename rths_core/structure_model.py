@@ -46,6 +46,9 @@ def build_structure(model: ModelConfig, base_dir: str | Path | None = None) -> S
     elif model.kind == "shear_building":
         s = shear_building(model.masses_kg, model.story_stiffness_n_per_m,
                            build_damping(model.damping))
+    elif model.kind == "opensees":  # the whole: the script plus the partitions' specimens
+        from rths_core.opensees_model import load_opensees
+        return load_opensees(model).whole
     else:
         path = Path(model.matrices_file)
         if base_dir is not None and not path.is_absolute():
@@ -63,7 +66,11 @@ def build_structure(model: ModelConfig, base_dir: str | Path | None = None) -> S
 def build_numerical_structure(model: ModelConfig, base_dir: str | Path | None = None
                               ) -> Structure:
     """The numerical substructure: :func:`build_structure` less ``model.partitions`` (the
-    ground still through the full mass, ``Structure.ground_load``)."""
+    ground still through the full mass, ``Structure.ground_load``); an OpenSees model's is
+    its script's."""
+    if model.kind == "opensees":
+        from rths_core.opensees_model import load_opensees
+        return load_opensees(model).structure
     return partition_structure(build_structure(model, base_dir), model)
 
 

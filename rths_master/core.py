@@ -22,6 +22,7 @@ import numpy as np
 from protocol.messages import FEEDBACK_VALUES, FLAG_HELD, FLAG_SAFE, TARGET_VALUES
 from rths_core.config import Config
 from rths_core.numerics.integrators import ChenRiclesMdof
+from rths_core.numerics.restoring import NumericalRestoring
 from rths_master.kinds import kind_of, limit_names
 from rths_master.model_build import build_model
 
@@ -288,7 +289,8 @@ class _ScalarChenRicles:
     @classmethod
     def of(cls, core: StepCore) -> _ScalarChenRicles | None:
         integ = core.integ
-        if core.n_dof != 1 or type(integ) is not ChenRiclesMdof:
+        if (core.n_dof != 1 or type(integ) is not ChenRiclesMdof
+                or type(core.numerical) is not NumericalRestoring):  # e.g. OpenSees: no K_num
             return None
         return cls(core)
 

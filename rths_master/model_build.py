@@ -13,6 +13,7 @@ from rths_core.config import Config
 from rths_core.numerics.integrators import MdofIntegrator, make_integrator
 from rths_core.numerics.restoring import NumericalRestoring
 from rths_core.numerics.structure import Structure
+from rths_core.opensees_model import OpenSeesRestoring, load_opensees
 from rths_core.site_kinds import spec
 from rths_core.structure_model import build_numerical_structure, build_springs
 
@@ -21,7 +22,7 @@ from rths_core.structure_model import build_numerical_structure, build_springs
 class NumericalModel:
     structure: Structure
     integrator: MdofIntegrator
-    numerical: NumericalRestoring
+    numerical: NumericalRestoring | OpenSeesRestoring
 
     @property
     def M(self) -> np.ndarray:
@@ -44,6 +45,8 @@ class NumericalModel:
 
 
 def build_model(cfg: Config) -> NumericalModel:
+    if cfg.model.kind == "opensees":
+        return _build_opensees(cfg)
     s = build_numerical_structure(cfg.model)  # less the partitions, the ground on the full M
     tested = {spec(site.kind).tested_story(site) for name, site in cfg.sites.items()
               if name not in cfg.model.partitions} - {None}
@@ -55,3 +58,21 @@ def build_model(cfg: Config) -> NumericalModel:
     integ = make_integrator(cfg.model.integrator, s.M, s.C, s.K, cfg.run.dt_s)
     return NumericalModel(structure=s, integrator=integ,
                           numerical=NumericalRestoring(s, tested, springs))
+
+
+def _build_opensees(cfg: Config) -> NumericalModel:
+    """An OpenSees script's model (``rths_core.opensees_model``): the script is the numerical
+    substructure, OpenSees its restoring force; the integrator's K is the whole structure's
+    (the script's condensed K plus each partition's ke b b^T), so Chen-Ricles follows the
+    trapezoidal rule on a linear test."""
+    bare = sorted(n for n, site in cfg.sites.items()  # a specimen of a story: no partition
+                  if spec(site.kind).location == "story" and n not in cfg.model.partitions)
+    if bare:
+        raise ValueError(f"model.kind = 'opensees': site{'s' if len(bare) > 1 else ''} {bare} "
+                         f"need model.partitions.<site>.dofs (the model DOFs the specimen acts "
+                         f"on; an OpenSees model has no shear-building stories)")
+    om = load_opensees(cfg.model)
+    om.restoring.reset()  # the undeformed model (the script again if a run stepped it)
+    s = om.structure
+    integ = make_integrator(cfg.model.integrator, s.M, s.C, om.whole.K, cfg.run.dt_s)
+    return NumericalModel(structure=s, integrator=integ, numerical=om.restoring)
