@@ -16,7 +16,9 @@
 5. codec encode+decode time per message; pure numerical steps per second (``rths.simulation``);
 6. the start-up cost of ``rths run``'s per-run certificates (``--startup-only`` runs just it);
 7. the delay-tolerant coupling against lockstep on loopback, realtime and afap, and the
-   per-step cost of each end (``bench.distant_bench``, alone: ``python -m bench.distant_bench``).
+   per-step cost of each end (``bench.distant_bench``, alone: ``python -m bench.distant_bench``);
+8. with rths[opensees]: the OpenSees model's part of a step, p50/p99, and the largest frame
+   that holds 500 Hz (``bench.opensees_bench``, alone: ``python -m bench.opensees_bench``).
 
 Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate (same
 criterion: RTT > deadline_fraction * dt, per exchange), p99 <= 1.5x, p50 <= 1.5x; afap >= 0.6x
@@ -496,6 +498,9 @@ def print_table(r: dict) -> None:
     if "distant" in r:
         from bench.distant_bench import print_table as print_distant
         print_distant(r["distant"], c)
+    if "opensees" in r:
+        from bench.opensees_bench import print_table as print_opensees
+        print_opensees(r["opensees"], c)
     t2 = Table(title="targets")
     for col in ("target", "value", "bare", "ratio", "limit", "result"):
         t2.add_column(col, justify="right")
@@ -577,6 +582,12 @@ def main(argv: list[str] | None = None) -> int:
     r["distant"] = distant_cost(args.quick, out_dir=out_dir)
     r["codec"] = codec_bench(10_000 if args.quick else 50_000)
     r["numerics"] = numerics_bench()
+    import importlib.util
+    if importlib.util.find_spec("openseespy") is not None:  # rths[opensees]
+        print("[bench] OpenSees model: the step cost of its part, by frame size",
+              file=sys.stderr, flush=True)
+        from bench.opensees_bench import opensees_cost
+        r["opensees"] = opensees_cost(args.quick)
     r["checks"] = evaluate(r)
     r["wall_s"] = time.monotonic() - t_start
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -96,11 +96,14 @@ def decode_setup(data: bytes, n_dofs: int | None = None) -> tuple[Setup | None, 
     """The 44-byte set-up, or (None, why not). ``n_dofs``: the basic DOFs the site has."""
     if len(data) != SETUP_BYTES:
         return None, f"set-up of {len(data)} bytes, not {SETUP_BYTES}"
-    sizes = SETUP.unpack(data)
-    if any(s < 0 for s in sizes) or sizes[-1] > MAX_DATA_SIZE:
-        swapped = struct.unpack(">" + "i" * len(SETUP_FIELDS), data)
-        if all(0 <= s for s in swapped) and 0 < swapped[-1] <= MAX_DATA_SIZE:
-            return None, "a big-endian client: this site speaks little-endian only"
+    s, why = _checked(SETUP.unpack(data), n_dofs)
+    if s is None and _checked(struct.unpack(">" + "i" * len(SETUP_FIELDS), data), n_dofs)[0]:
+        return None, "a big-endian client: this site speaks little-endian only"
+    return s, why
+
+
+def _checked(sizes: tuple[int, ...], n_dofs: int | None) -> tuple[Setup | None, str]:
+    if any(v < 0 for v in sizes) or sizes[-1] > MAX_DATA_SIZE:
         return None, f"set-up sizes {list(sizes)} are not sizes"
     s = Setup(tuple(sizes))
     n = s.n

@@ -275,7 +275,6 @@ class OpenFrescoLoop(MasterLoop):
 
     def _steps(self, ex, pacer, res: RunResult, t_start: int) -> str | None:
         core: ClientCore = self.core  # type: ignore[assignment]
-        col = self.collector
         pacer.begin(t_start)
         for _ in range(self.n):
             why = core.next_trial(lambda: self.stop_reason)
@@ -284,15 +283,7 @@ class OpenFrescoLoop(MasterLoop):
             if why is not None:
                 return why
             self._progress_ns = time.monotonic_ns()
-            seq = core.predict()
-            col.arm(seq)
-            t_send, t_sent_mono = ex.send_targets(seq)
-            ok = pacer.wait(t_sent_mono)
-            got = ex.take_feedback(seq, t_send)
-            core.correct(ex.fbs, got)
-            ex.publish_state(seq)
-            res.steps = seq
-            abort = self._why_stop(pacer, ok, got, seq)
+            _, abort = self._step(ex, pacer, res)
             if abort is not None:
                 return abort
             core.link.answer(*core.measured())

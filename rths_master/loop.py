@@ -719,8 +719,6 @@ class MasterLoop:
 
     def _steps(self, ex: _Exchange, pacer, res: RunResult, t_start: int) -> str | None:
         """Every step k -> k+1 until the last or a reason to stop (returned; None: the end)."""
-        core = self.core
-        col = self.collector
         periods = self.period_ns
         mono = time.monotonic_ns
         progress = self.progress
@@ -729,15 +727,7 @@ class MasterLoop:
         t_prev = t_start
         pacer.begin(t_start)
         for _ in range(self.n):
-            seq = core.predict()
-            col.arm(seq)
-            t_send, t_sent_mono = ex.send_targets(seq)
-            ok = pacer.wait(t_sent_mono)
-            got = ex.take_feedback(seq, t_send)
-            core.correct(ex.fbs, got)
-            ex.publish_state(seq)
-            res.steps = seq
-            abort = self._why_stop(pacer, ok, got, seq)
+            seq, abort = self._step(ex, pacer, res)
             if abort is not None:
                 return abort
             t_m = mono()
@@ -748,6 +738,20 @@ class MasterLoop:
                 progress(self._progress_dict(seq))
             pacer.tick(t_m, res)
         return None
+
+    def _step(self, ex: _Exchange, pacer, res: RunResult) -> tuple[int, str | None]:
+        """One step k -> k+1: predict, the exchange, correct, the state; (seq, why the run
+        stops or None)."""
+        core = self.core
+        seq = core.predict()
+        self.collector.arm(seq)
+        t_send, t_sent_mono = ex.send_targets(seq)
+        ok = pacer.wait(t_sent_mono)
+        got = ex.take_feedback(seq, t_send)
+        core.correct(ex.fbs, got)
+        ex.publish_state(seq)
+        res.steps = seq
+        return seq, self._why_stop(pacer, ok, got, seq)
 
     def _steps_distant(self, ex: _Exchange, pacer, res: RunResult, t_start: int) -> str | None:
         """The delay-tolerant coupling's steps: on the master's clock (``_Schedule``), never

@@ -7,10 +7,10 @@ unmodified OpenSees model: nothing in it knows about rths but the element's port
 
 GROUND.txt: the ground acceleration [m/s^2], one value a line at DT_S. OUT.npy: the floors' X
 displacements (n_steps + 1, 3) [m]. ``--element``: the specimen as an OpenSees element instead
-(the reference). ``--alpha-os``: OpenSees's alpha-OS integrator (alpha = 1: one trial per
-step, the initial stiffness; what a physical specimen needs, whose noisy force would never let
-Newton converge to 1e-12) instead of Newmark with Newton. The site: ``rths openfresco-site column frame3_site.toml --listen
-tcp/127.0.0.1:PORT ...`` (see README.md).
+(the reference). ``--alpha-os``: OpenSees's alpha-OS integrator (alpha = 1: a predictor and a
+corrector trial a step, the initial stiffness; what a physical specimen needs, whose measured
+force would never let Newton converge to 1e-12) instead of Newmark with Newton. The site:
+``rths openfresco-site column frame3_site.toml --listen tcp/127.0.0.1:PORT ...`` (README.md).
 """
 
 import runpy
