@@ -63,6 +63,11 @@ def opensees() -> Any:
     return ops
 
 
+# OpenSees has one domain per process: every script run replaces it (its count, so a model
+# knows whether the domain is still its own)
+_GENERATION = [0]
+
+
 @dataclass(frozen=True)
 class ScriptDamping:
     """What the script asked for: ``rayleigh`` coefficients or ``modalDamping`` ratios."""
@@ -92,6 +97,7 @@ def run_script(path: Path) -> ScriptDamping:
         return call
 
     ops.wipe()
+    _GENERATION[0] += 1
     try:
         for name in real:
             setattr(ops, name, noted(name))
@@ -143,6 +149,7 @@ class OpenSeesRestoring:
         self.mass = np.zeros(len(self.dofs))
         self._params = tuple(TAG0 + i for i in range(len(self.dofs)))
         self._tied: tuple[tuple[tuple[int, int], ...], ...] = ()
+        self._gen = -1
         self.build()
 
     # ------------------------------------------------------------------------- design time
@@ -151,6 +158,7 @@ class OpenSeesRestoring:
         and the static analysis."""
         ops = opensees()
         self.damping = run_script(self.path)
+        self._gen = _GENERATION[0]
         nodes = set(ops.getNodeTags())
         for node, dof in self.dofs:
             if node not in nodes:
@@ -211,13 +219,18 @@ class OpenSeesRestoring:
         return 0.5 * (K + K.T)
 
     def reset(self) -> None:
-        """Back to the undeformed model (the script runs again if any step was taken)."""
-        if self.steps:
+        """Back to the undeformed model (the script runs again if any step was taken, or if
+        another script replaced the domain since)."""
+        if self.steps or self._gen != _GENERATION[0]:
             self.build()
 
     # ---------------------------------------------------------------------------- per step
     def compute(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
         """out = R(x): x imposed at the DOFs, the rest in equilibrium, committed (once a step)."""
+        if self._gen != _GENERATION[0]:
+            raise OpenSeesError(f"the OpenSees domain is no longer {self.path.name}'s: another "
+                                "script ran since (one OpenSees model per process); reset() "
+                                "builds it again")
         ops = opensees()
         for tag, xi in zip(self._params, x, strict=True):
             ops.updateParameter(tag, float(xi))

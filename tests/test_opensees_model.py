@@ -70,10 +70,12 @@ def test_condensed_model_matches_opensees_eigen():
     ops.system("FullGeneral")
     w2 = np.asarray(ops.eigen("-fullGenLapack", 3))  # 3 modes of 3 masses: Arpack cannot
     assert periods == pytest.approx(2 * np.pi / np.sqrt(w2), rel=1e-6)
-    om = load_opensees(cfg.model)  # the one model again (the eigen run wiped the domain)
-    om.restoring.build()
+    om = load_opensees(cfg.model)  # the one model again: the eigen run replaced its domain
     x = np.array([0.01, -0.02, 0.03])
     r = np.zeros(3)
+    with pytest.raises(OpenSeesError, match="no longer frame3_linear.py's"):
+        om.restoring.compute(x, r)
+    om.restoring.reset()  # builds it again
     om.restoring.compute(x, r)
     assert r == pytest.approx(om.structure.K @ x, rel=1e-9, abs=1e-6)
     assert np.allclose(om.structure.K, om.structure.K.T)
