@@ -2,10 +2,14 @@
 
     Y(s)/U(s) = N(s)/D(s) · e^(−L s)
 
-The rational part is converted to a state space (A, B, C, D) (``scipy.signal.tf2ss``) and
-discretized with a zero-order hold at ``dt_s`` (``scipy.signal.cont2discrete``) once, in
-``__init__``. The dead time is a ring buffer of ``n_delay = round(L / dt_s)`` input samples, so
-the modelled delay is ``n_delay · dt_s`` (exact when L is a multiple of dt_s).
+The rational part is converted to a state space (A, B, C, D) in controller canonical form
+(``tf2ss``, as ``scipy.signal.tf2ss``) and discretized with a zero-order hold at ``dt_s``
+(``zoh``: ``expm([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]]``, as ``scipy.signal.cont2discrete``)
+once, in ``__init__``. Both are written here on numpy and ``scipy.linalg.expm`` so that a
+slave's start-up does not import ``scipy.signal`` (seconds on a loaded machine); the results
+are the same bits (``tests/test_plant_transfer_function.py``). The dead time is a ring buffer
+of ``n_delay = round(L / dt_s)`` input samples, so the modelled delay is ``n_delay · dt_s``
+(exact when L is a multiple of dt_s).
 
 Timing convention: ``step(u_k)`` holds ``u_k`` (after the delay, i.e. ``u_{k − n_delay}``)
 over [t_k, t_k + dt) and returns y(t_k + dt). With ZOH this is the exact continuous response at
@@ -18,9 +22,49 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
-__all__ = ["DeadTimeTF", "TransferFunctionParams"]
+__all__ = ["DeadTimeTF", "TransferFunctionParams", "tf2ss", "zoh"]
+
+
+def tf2ss(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                      np.ndarray]:
+    """(A, B, C, D) of the single-input single-output N(s)/D(s) in controller canonical form,
+    coefficients highest power first, ``den[0] != 0``:
+
+        A = [[-a1 .. -an], [I 0]],  B = e1,  C = b[1:] - b0 a[1:],  D = b0
+
+    with ``a = den / den[0]`` and ``b`` the numerator over ``den[0]``, padded to ``len(den)``
+    (leading numerator zeros below 1e-14 trimmed first, as ``scipy.signal.normalize`` does;
+    ValueError if ``len(num) > len(den)``)."""
+    den = np.trim_zeros(np.atleast_1d(np.asarray(den, float)), "f")
+    num = np.atleast_1d(np.asarray(num, float))
+    num, den = num / den[0], den / den[0]
+    lead = 0
+    while lead < num.size - 1 and abs(num[lead]) <= 1e-14:
+        lead += 1
+    num = num[lead:]
+    m, k = num.size, den.size
+    if m > k:
+        raise ValueError("Improper transfer function. `num` is longer than `den`.")
+    num = np.hstack((np.zeros(k - m), num))[None, :]
+    d = np.atleast_2d(num[:, 0])
+    if k == 1:
+        return np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)), d.reshape((1, 1))
+    a = np.r_[-np.array([den[1:]]), np.eye(k - 2, k - 1)]
+    b = np.eye(k - 1, 1)
+    c = num[:, 1:] - np.outer(num[:, 0], den[1:])
+    return a, b, c, d.reshape((1, 1))
+
+
+def zoh(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd) of x' = A x + B u with u held over each ``dt_s`` [s]:
+    ``expm([[A, B], [0, 0]] dt_s) = [[Ad, Bd], [0, I]]`` (C and D are unchanged)."""
+    from scipy.linalg import expm  # noqa: PLC0415 (configure time only; light beside signal)
+
+    n, m = a.shape[0], b.shape[1]
+    em = np.vstack((np.hstack((a, b)), np.zeros((m, n + m))))
+    ms = expm(dt_s * em)[:n, :]
+    return ms[:, :n], ms[:, n:]
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,13 +151,14 @@ class DeadTimeTF:
         self.relative_degree = params.relative_degree
         self.n_delay = int(round(params.dead_time_s / dt_s))
 
-        a, b, c, d = signal.tf2ss(np.asarray(params.num, float), np.asarray(params.den, float))
+        a, b, c, d = tf2ss(np.asarray(params.num, float), np.asarray(params.den, float))
         n = a.shape[0]
         self.n_states = n
         self._a = a
         self._b = b
         if n > 0:
-            ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, d), dt_s, method="zoh")
+            ad, bd = zoh(a, b, dt_s)
+            cd, dd = c, d
             ca = c @ a
             self._ad = [[float(v) for v in row] for row in ad]
             self._bd = [float(v) for v in bd[:, 0]]

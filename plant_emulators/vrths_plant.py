@@ -23,7 +23,6 @@ import random
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.linalg import expm
 
 __all__ = ["VRTHS_SIGMAS", "VrthsPlant", "VrthsPlantParams", "perturbed_plants"]
 
@@ -138,6 +137,7 @@ class VrthsPlant:
         big = np.zeros((6, 6))
         big[:5, :5] = a * dt_s
         big[:5, 5] = b * dt_s
+        from scipy.linalg import expm  # noqa: PLC0415 (design time only)
         e = expm(big)
         self._ad = [[float(v) for v in row] for row in e[:5, :5]]
         self._bd = [float(v) for v in e[:5, 5]]

@@ -21,7 +21,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy import signal
 
 from protocol.slave_out import DISP
 from rths_core.config import Config, ConfigError, load_config
@@ -84,6 +83,7 @@ def random_signal(cfg: Config, amp_m: float = AMP_M, duration_s: float = 30.0) -
     dt = cfg.run.dt_s
     rng = np.random.default_rng(cfg.run.seed)
     n = int(round(duration_s / dt))
+    from scipy import signal  # noqa: PLC0415 (design time; off the nodes' start-up)
     sos = signal.butter(4, RANDOM_BAND_HZ, btype="bandpass", fs=1.0 / dt, output="sos")
     x = signal.sosfiltfilt(sos, rng.standard_normal(n))
     x *= np.hanning(n) ** 0.1  # soft start and end

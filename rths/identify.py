@@ -31,7 +31,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy import optimize
 
 from rths_core.config import Config, load_config
 from rths_slave.kinds import emulated_plant
@@ -85,6 +84,7 @@ def fit_least_squares(t: np.ndarray, y: np.ndarray, guess: dict,
     def resid(p: np.ndarray) -> np.ndarray:
         return (fopdt_step(t, p[0], p[1], p[2], step_m) - y) / step_m
 
+    from scipy import optimize  # noqa: PLC0415 (design time; off the nodes' start-up)
     r = optimize.least_squares(resid, x0, bounds=([1e-6, 0.0, 1e-5], [np.inf, 1.0, 10.0]),
                                x_scale=[1.0, 0.01, 0.01])
     rms = float(np.sqrt(np.mean(r.fun ** 2)))

@@ -23,8 +23,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy import signal
-from scipy.integrate import cumulative_trapezoid
 
 __all__ = [
     "G_MPS2",
@@ -49,6 +47,21 @@ G_MPS2 = 9.80665
 """Standard gravity (m/s²) used to convert records in g."""
 GAL_MPS2 = 0.01
 """One gal (cm/s²) in m/s²."""
+
+
+def cumulative_trapezoid(y: np.ndarray, dx: float, initial: float = 0.0) -> np.ndarray:
+    """Running trapezoidal integral of ``y`` sampled every ``dx``, starting at ``initial``
+    (0 only): ``out[0] = 0``, ``out[k] = sum_{i<k} dx (y[i] + y[i+1]) / 2``; the bits of
+    ``scipy.integrate.cumulative_trapezoid(y, dx=dx, initial=0)``, without importing
+    scipy.integrate at the master's start-up."""
+    if initial != 0:
+        raise ValueError("initial must be 0")
+    y = np.asarray(y)
+    if y.size == 0:
+        raise ValueError("At least one point is required")
+    res = np.cumsum(dx * (y[1:] + y[:-1]) / 2.0)
+    return np.concatenate((np.full(1, initial, dtype=res.dtype), res))
+
 
 _UNIT_FACTORS: dict[str, float] = {"g": G_MPS2, "gal": GAL_MPS2, "mps2": 1.0}
 
@@ -855,6 +868,8 @@ def legacy_kinematics(
 
     g = gm if math.isclose(gm.dt_s, dt_s, rel_tol=1e-12) else gm.resampled(dt_s)
     accel = np.array(g.accel_mps2, dtype=np.float64)
+    from scipy import signal  # noqa: PLC0415 (legacy processing only; off the master's start)
+
     if accel.size >= 2:
         accel = signal.detrend(accel, type="linear")
     else:

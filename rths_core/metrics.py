@@ -9,7 +9,6 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import signal
 
 __all__ = [
     "delay_frequency_domain",
@@ -99,6 +98,8 @@ def delay_xcorr(
         raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
     d = d - d.mean()
     m = m - m.mean()
+    from scipy import signal  # noqa: PLC0415 (analysis only; off the nodes' start-up)
+
     corr = signal.correlate(m, d, mode="full", method="auto")
     lags = signal.correlation_lags(m.size, d.size, mode="full")
     max_lag = max(1, int(round(max_lag_s / dt_s)))

@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-from scipy.linalg import expm
 
 from plant_emulators.vrths_plant import (
     IdealDelayPlant,
@@ -121,6 +120,7 @@ def _zoh(s: Structure, inputs: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.
     big[n:2 * n, :n] = -Minv @ s.K
     big[n:2 * n, n:2 * n] = -Minv @ s.C
     big[n:2 * n, 2 * n:] = Minv @ inputs
+    from scipy.linalg import expm  # noqa: PLC0415 (design time only)
     e = expm(big * dt_s)
     return e[:2 * n, :2 * n], e[:2 * n, 2 * n:]
 

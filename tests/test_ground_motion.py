@@ -353,3 +353,18 @@ def test_ground_kinematics_elcentro_builtin(processing: str) -> None:
     kin = ground_kinematics(elcentro().scaled(0.2), 0.002, processing)
     assert abs(kin.vel_mps[-1]) < 1e-9 and abs(kin.disp_m[-1]) < 1e-9
     assert 0.005 < np.max(np.abs(kin.disp_m)) < 0.05  # about 2 cm for 20 % El Centro
+
+
+def test_cumulative_trapezoid_bit_identical_to_scipy() -> None:
+    """The master's own running trapezoid (no scipy.integrate at its start-up) is scipy's,
+    bit for bit, on a real record and on short edge cases."""
+    from scipy import integrate
+
+    from rths_core.ground_motion import cumulative_trapezoid
+
+    rng = np.random.default_rng(3)
+    for y in (rng.standard_normal(20_001), np.array([1.5]), np.array([0.25, -3.0])):
+        for dx in (0.002, 0.01, 1.0 / 3.0):
+            ref = integrate.cumulative_trapezoid(y, dx=dx, initial=0.0)
+            ours = cumulative_trapezoid(y, dx=dx, initial=0.0)
+            assert ours.dtype == ref.dtype and np.array_equal(ours, ref)

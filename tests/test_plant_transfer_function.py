@@ -170,3 +170,41 @@ def test_step_allocation_free() -> None:
         tf.derivatives()
 
     assert _net_growth(st) < 500
+
+
+@pytest.mark.parametrize("num, den", [
+    ((1.0,), (0.03, 1.0)),  # FOPDT's lag
+    ((400.0,), (1.0, 28.0, 400.0)),  # a shaking table's second order
+    ((2.0, 3.0), (0.5, 2.0, 7.0)),  # a zero, den[0] != 1
+    ((1.0, 0.0, 2.0), (1.0, 3.0, 5.0)),  # proper: a direct feed-through D
+    ((0.0, 0.0, 4.0), (2.0, 1.0, 3.0)),  # leading numerator zeros
+    ((5.0,), (2.0,)),  # static gain
+    ((1.0, 2.0), (1.0, 0.0, 0.0, 0.0)),  # a triple integrator
+])
+def test_state_space_bit_identical_to_scipy_signal(num: tuple, den: tuple) -> None:
+    """tf2ss and zoh (numpy + scipy.linalg.expm, so that a slave's start-up skips
+    scipy.signal) give scipy.signal's tf2ss and cont2discrete(zoh) bit for bit."""
+    import warnings
+
+    from scipy import signal
+
+    from plant_emulators.transfer_function import tf2ss, zoh
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", signal.BadCoefficients)
+        ref = signal.tf2ss(np.asarray(num, float), np.asarray(den, float))
+    ours = tf2ss(np.asarray(num, float), np.asarray(den, float))
+    for r, o in zip(ref, ours, strict=True):
+        assert r.shape == o.shape and np.array_equal(r, o)
+    a, b, c, d = ours
+    if a.shape[0] > 0 and len(den) > 1:
+        ad, bd, _, _, _ = signal.cont2discrete((a, b, c, d), DT, method="zoh")
+        ad2, bd2 = zoh(a, b, DT)
+        assert np.array_equal(ad, ad2) and np.array_equal(bd, bd2)
+
+
+def test_improper_tf_refused() -> None:
+    from plant_emulators.transfer_function import tf2ss
+
+    with pytest.raises(ValueError, match="Improper"):
+        tf2ss(np.array([1.0, 2.0, 3.0]), np.array([1.0, 2.0]))

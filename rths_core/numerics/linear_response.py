@@ -18,7 +18,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-import scipy.linalg
 
 from rths_core.numerics.integrators import IntegratorKind, make_integrator
 from rths_core.numerics.structure import Structure
@@ -35,6 +34,7 @@ def foh_matrices(structure: Structure, dt_s: float) -> tuple[np.ndarray, np.ndar
     big[: 2 * n, : 2 * n] = A * dt_s
     big[: 2 * n, 2 * n] = B * dt_s
     big[2 * n, 2 * n + 1] = 1.0
+    import scipy.linalg  # noqa: PLC0415 (design time; off the nodes' start-up)
     E = scipy.linalg.expm(big)
     return E[: 2 * n, : 2 * n], E[: 2 * n, 2 * n], E[: 2 * n, 2 * n + 1]
 

@@ -24,7 +24,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.linalg
 
 
 class StructureError(ValueError):
@@ -153,6 +152,7 @@ def damping_matrix(M: np.ndarray, K: np.ndarray, damping: Damping) -> np.ndarray
         if any(not (math.isfinite(v) and v >= 0) for v in c):
             raise StructureError("story damping must be finite and >= 0")
         return _assemble(c, n)
+    import scipy.linalg  # noqa: PLC0415 (design time; off the nodes' start-up)
     w2, phi = scipy.linalg.eigh(K, M)
     omega = np.sqrt(w2)
     if isinstance(damping, RayleighDamping):
@@ -377,6 +377,7 @@ class Modal:
 def modal(structure: Structure) -> Modal:
     """Solve K phi = omega^2 M phi (scipy.linalg.eigh) and derive the modal quantities."""
     M, C, K, iota = structure.M, structure.C, structure.K, structure.iota
+    import scipy.linalg  # noqa: PLC0415 (design time; off the nodes' start-up)
     w2, phi = scipy.linalg.eigh(K, M)
     if np.any(w2 <= 0):
         raise StructureError("K is not positive definite: a mode has omega^2 <= 0")
