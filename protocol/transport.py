@@ -1,9 +1,14 @@
 """The transport interface the nodes use, and an in-memory implementation for tests.
 
 A node only ever: declares publishers once and ``put``s bytes; subscribes to a key expression
-and blocks on ``recv()`` of a bounded FIFO channel; answers one handshake queryable; queries
-the others' handshakes; declares a liveliness token. ``protocol.zenoh_transport`` implements
-the same interface over Zenoh; the step code cannot tell them apart.
+and blocks on ``recv()`` of a bounded FIFO channel (or, an observer, a ring channel that drops
+its oldest sample: ``subscribe_latest``); answers queryables (one key, ``serve`` /
+``serve_request``, or a key expression, ``serve_pattern``) and queries the others'; declares
+and watches liveliness tokens; opens a ``scope`` for one test's entities. ``Transport`` is the
+whole contract (``typing.runtime_checkable``; ``tests/test_transport_contract.py`` checks that
+``MemoryTransport`` and ``protocol.zenoh_transport.ZenohTransport`` implement every member
+with the same signature): callers never probe a transport with ``hasattr``. The step code
+cannot tell the two apart.
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 
 class TransportClosed(Exception):
@@ -32,29 +37,81 @@ class Received:
 WAKE = Received("", b"", 0)
 
 
+@runtime_checkable
 class Publisher(Protocol):
-    def put(self, payload: bytes) -> None: ...
+    def put(self, payload: bytes) -> None:
+        """Send ``payload`` on the publisher's key (dropped or blocking as declared)."""
+
+    def matching(self) -> bool:
+        """True when at least one subscriber matches this publisher's key."""
 
 
+@runtime_checkable
 class Channel(Protocol):
-    def recv(self) -> Received: ...
-    def try_recv(self) -> Received | None: ...
-    def close(self) -> None: ...
-    def wake(self) -> None: ...
+    def recv(self) -> Received:
+        """The next sample, blocking; ``WAKE`` after ``wake()``; ``TransportClosed`` once
+        closed."""
+
+    def try_recv(self) -> Received | None:
+        """The next sample if one is queued, else None."""
+
+    def close(self) -> None:
+        """Undeclare; a blocked ``recv()`` raises ``TransportClosed``."""
+
+    def wake(self) -> None:
+        """Make a blocked ``recv()`` return ``WAKE`` (from another thread)."""
 
 
+@runtime_checkable
 class Transport(Protocol):
-    def publisher(self, key: str, *, realtime: bool = True, block: bool = False) -> Publisher: ...
-    def subscribe(self, key_expr: str, capacity: int = 1024) -> Channel: ...
-    def serve(self, key: str, reply: Callable[[], bytes]) -> None: ...
-    def query(self, selector: str, timeout_s: float,
-              payload: bytes | None = None) -> list[tuple[str, bytes]]: ...
+    """One node's session. ``secure``: it runs over mutual TLS (nodes report the opposite as
+    ``insecure`` in their Hello and Status)."""
+
+    secure: bool
+
+    def publisher(self, key: str, *, realtime: bool = True, block: bool = False) -> Publisher:
+        """Declared once per key. ``realtime``: the express, real-time priority lane (else the
+        data lane); ``block``: congestion control BLOCK (else DROP)."""
+
+    def subscribe(self, key_expr: str, capacity: int = 1024) -> Channel:
+        """A bounded FIFO channel of the samples matching ``key_expr``."""
+
+    def subscribe_latest(self, key_expr: str, capacity: int = 4096) -> Channel:
+        """A ring channel: when full it drops its oldest sample instead of pushing back on
+        the publishers (an observer that falls behind loses samples, never slows a test)."""
+
+    def serve(self, key: str, reply: Callable[[], bytes]) -> None:
+        """A queryable on ``key`` answering ``reply()``."""
+
     def serve_request(self, key: str, reply: Callable[[bytes], bytes],
-                      on_replied: Callable[[], None] | None = None) -> None: ...
-    def liveliness(self, key: str) -> object | None: ...
+                      on_replied: Callable[[], None] | None = None) -> None:
+        """A queryable answering ``reply(query payload)`` (may block); ``on_replied()`` after
+        the answer went out."""
+
+    def serve_pattern(self, key_expr: str,
+                      reply: Callable[[str], tuple[str, bytes] | None]) -> None:
+        """A queryable on a key expression with wildcards: ``reply(query key expression)``
+        gives the (concrete key, payload) to answer with, or None to stay silent."""
+
+    def query(self, selector: str, timeout_s: float,
+              payload: bytes | None = None) -> list[tuple[str, bytes]]:
+        """Every (key, payload) answered for ``selector`` within ``timeout_s``."""
+
+    def liveliness(self, key: str) -> object | None:
+        """Declare a liveliness token on ``key`` (withdrawn at ``close()``)."""
+
     def watch_liveliness(self, key_expr: str,
-                         on_change: Callable[[str, bool], None]) -> None: ...
-    def close(self) -> None: ...
+                         on_change: Callable[[str, bool], None]) -> None:
+        """``on_change(key, alive)`` for every token matching ``key_expr`` that appears
+        (those already there included) or goes."""
+
+    def scope(self) -> Transport:
+        """A transport on the same session whose ``close()`` undeclares only what was
+        declared through it (one test of a daemon); the session stays open."""
+
+    def close(self) -> None:
+        """Undeclare everything declared through this transport (and end its session if it
+        owns one)."""
 
 
 def key_matches(expr: str, key: str) -> bool:
@@ -74,14 +131,57 @@ def key_matches(expr: str, key: str) -> bool:
     return m(0, 0)
 
 
+def key_intersects(a: str, b: str) -> bool:
+    """True when some concrete key matches both key expressions ``a`` and ``b`` (literal
+    chunks, ``*`` and ``**``): a query reaches a queryable declared on a pattern."""
+    x, y = a.split("/"), b.split("/")
+
+    def m(i: int, j: int) -> bool:
+        if i == len(x) and j == len(y):
+            return True
+        if i < len(x) and x[i] == "**":
+            return m(i + 1, j) or (j < len(y) and m(i, j + 1))
+        if j < len(y) and y[j] == "**":
+            return m(i, j + 1) or (i < len(x) and m(i + 1, j))
+        if i == len(x) or j == len(y):
+            return False
+        return (x[i] == y[j] or x[i] == "*" or y[j] == "*") and m(i + 1, j + 1)
+
+    return m(0, 0)
+
+
 class _MemChannel:
-    __slots__ = ("q", "closed")
+    """``latest``: a ring channel (a full one drops its oldest sample)."""
+
+    __slots__ = ("q", "closed", "latest")
 
     _CLOSED = object()
 
-    def __init__(self, capacity: int) -> None:
+    def __init__(self, capacity: int, latest: bool = False) -> None:
         self.q: queue.Queue = queue.Queue(maxsize=capacity)
         self.closed = False
+        self.latest = latest
+
+    def offer(self, item: Received, block: bool) -> None:
+        """Deliver ``item``: a ring channel drops its oldest when full; a FIFO one blocks the
+        publisher (``block``) or drops ``item``, as Zenoh's congestion control would."""
+        if self.latest:
+            while True:
+                try:
+                    self.q.put_nowait(item)
+                    return
+                except queue.Full:
+                    try:
+                        self.q.get_nowait()
+                    except queue.Empty:
+                        continue
+        elif block:
+            self.q.put(item)
+        else:
+            try:
+                self.q.put_nowait(item)
+            except queue.Full:
+                return  # dropped, as Zenoh's CongestionControl.DROP would
 
     def recv(self) -> Received:
         item = self.q.get()
@@ -103,16 +203,21 @@ class _MemChannel:
     def close(self) -> None:
         if not self.closed:
             self.closed = True
-            try:
-                self.q.put_nowait(self._CLOSED)
-            except queue.Full:
-                pass
+            while True:  # a full channel loses its oldest sample to the end marker
+                try:
+                    self.q.put_nowait(self._CLOSED)
+                    return
+                except queue.Full:
+                    try:
+                        self.q.get_nowait()
+                    except queue.Empty:
+                        continue
 
     def wake(self) -> None:
         try:
             self.q.put_nowait(WAKE)
         except queue.Full:
-            pass
+            return  # a full channel wakes its receiver anyway
 
 
 class MemoryBus:
@@ -125,6 +230,8 @@ class MemoryBus:
         self.requests: set[str] = set()  # keys served by serve_request (payload in)
         self.tokens: set[str] = set()
         self.watchers: list[tuple[str, Callable[[str, bool], None]]] = []
+        # queryables on key expressions (serve_pattern): (owner id, expr, reply)
+        self.patterns: list[tuple[int, str, Callable[[str], tuple[str, bytes] | None]]] = []
 
     def token(self, key: str, alive: bool) -> None:
         with self.lock:
@@ -139,13 +246,11 @@ class MemoryBus:
             targets = [ch for expr, ch in self.subs if not ch.closed and key_matches(expr, key)]
         item = Received(key, payload, t)
         for ch in targets:
-            if block:
-                ch.q.put(item)
-            else:
-                try:
-                    ch.q.put_nowait(item)
-                except queue.Full:
-                    pass  # dropped, as Zenoh's CongestionControl.DROP would
+            ch.offer(item, block)
+
+    def matched(self, key: str) -> bool:
+        with self.lock:
+            return any(not ch.closed and key_matches(e, key) for e, ch in self.subs)
 
 
 class _MemPublisher:
@@ -157,8 +262,15 @@ class _MemPublisher:
     def put(self, payload: bytes) -> None:
         self.bus.deliver(self.key, payload, self.block)
 
+    def matching(self) -> bool:
+        return self.bus.matched(self.key)
+
 
 class MemoryTransport:
+    """One node on a ``MemoryBus``; never ``secure``."""
+
+    secure = False
+
     def __init__(self, bus: MemoryBus) -> None:
         self.bus = bus
         self._mine: list[_MemChannel] = []
@@ -169,11 +281,24 @@ class MemoryTransport:
         return _MemPublisher(self.bus, key, block)
 
     def subscribe(self, key_expr: str, capacity: int = 1024) -> _MemChannel:
-        ch = _MemChannel(capacity)
+        return self._channel(key_expr, _MemChannel(capacity))
+
+    def subscribe_latest(self, key_expr: str, capacity: int = 4096) -> _MemChannel:
+        return self._channel(key_expr, _MemChannel(capacity, latest=True))
+
+    def _channel(self, key_expr: str, ch: _MemChannel) -> _MemChannel:
         with self.bus.lock:
             self.bus.subs.append((key_expr, ch))
         self._mine.append(ch)
         return ch
+
+    def scope(self) -> MemoryTransport:
+        return MemoryTransport(self.bus)
+
+    def serve_pattern(self, key_expr: str,
+                      reply: Callable[[str], tuple[str, bytes] | None]) -> None:
+        with self.bus.lock:
+            self.bus.patterns.append((id(self), key_expr, reply))
 
     def serve(self, key: str, reply: Callable[[], bytes]) -> None:
         with self.bus.lock:
@@ -200,7 +325,9 @@ class MemoryTransport:
         with self.bus.lock:
             servers = [(k, f, k in self.bus.requests) for k, f in self.bus.servers.items()
                        if key_matches(selector, k)]
-        return [(k, f(payload or b"") if req else f()) for k, f, req in servers]
+            patterns = [f for _, e, f in self.bus.patterns if key_intersects(e, selector)]
+        out = [(k, f(payload or b"") if req else f()) for k, f, req in servers]
+        return out + [r for r in (f(selector) for f in patterns) if r is not None]
 
     def liveliness(self, key: str) -> None:
         self._tokens.append(key)
@@ -223,3 +350,4 @@ class MemoryTransport:
             self.bus.subs = [(e, c) for e, c in self.bus.subs if c not in self._mine]
             for k in self._served:
                 self.bus.servers.pop(k, None)
+            self.bus.patterns = [p for p in self.bus.patterns if p[0] != id(self)]

@@ -114,7 +114,7 @@ class Player:
 
     def wait_for_subscriber(self, timeout_s: float) -> bool:
         """True as soon as any publisher has a matching subscriber; False after the timeout."""
-        probes = [p.matching for p in self.pubs.values() if hasattr(p, "matching")]
+        probes = [p.matching for p in self.pubs.values()]
         if not probes:
             return True
         end = self.clock() + timeout_s

@@ -164,7 +164,7 @@ class Recorder:
         return encode_model(Hello(node="recorder", config_hash=self.config_hash,
                                   pid=os.getpid(), host=socket.gethostname(),
                                   info=json.dumps(info),
-                                  insecure=not getattr(self.t, "secure", False)))
+                                  insecure=not self.t.secure))
 
     def _log_bundle(self, obj: list, t_rx: int, payload: bytes, topic: str) -> None:
         """Unpack a master's Bundle: log each message on its own topic, wire bytes as sent."""

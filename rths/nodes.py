@@ -182,7 +182,7 @@ class _RecorderSession:
         meta["host"] = {**host_metadata(), **meta["host"]}
         # `rths info` shows it; a TLS session cannot talk to a plain one, so the recorder's
         # own session tells for the whole test
-        meta["run"]["security"] = ("tls" if getattr(scope, "secure", False) else "insecure")
+        meta["run"]["security"] = "tls" if scope.secure else "insecure"
         key_expr = (f"rths/{run_id}/master/**" if cfg.recording.mode == "bundle" else None)
         rec = Recorder(scope, run_id, out, meta, config_hash(cfg), key_expr=key_expr,
                        attachments=run_attachments(cfg), serve_hello=False, claimed=claimed)

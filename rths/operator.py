@@ -17,7 +17,7 @@ from typing import Any
 from protocol import keys
 from protocol.codec import DecodeError, decode, to_dict
 from protocol.messages import Operator
-from protocol.transport import WAKE, TransportClosed
+from protocol.transport import WAKE, Channel, Transport, TransportClosed
 
 OPERATOR_STOP = "operator stop"
 
@@ -29,11 +29,6 @@ def stop_reason(d: dict[str, Any]) -> str:
             + (f": {why}" if why and why != OPERATOR_STOP else ""))
 
 
-def _subscribe(transport: Any, key: str) -> Any:
-    sub = getattr(transport, "subscribe_latest", None) or transport.subscribe
-    return sub(key, 64)
-
-
 class OperatorWatch:
     """Receives the operator's actions of run ``run_id`` on ``transport``.
 
@@ -41,7 +36,7 @@ class OperatorWatch:
     blocks until an arm or start arrives. ``log`` lists every decoded action (dicts).
     """
 
-    def __init__(self, transport: Any, run_id: str, actions: tuple[str, ...] = ("stop",),
+    def __init__(self, transport: Transport, run_id: str, actions: tuple[str, ...] = ("stop",),
                  on_stop: Callable[[str], None] | None = None) -> None:
         self.run_id = run_id
         self.on_stop = on_stop
@@ -50,14 +45,15 @@ class OperatorWatch:
         self.rejected = 0
         self.stopped: str | None = None  # the reason of the first STOP
         self._cond = threading.Condition()
-        self._chans = [_subscribe(transport, keys.operator(run_id, a)) for a in actions]
+        self._chans = [transport.subscribe_latest(keys.operator(run_id, a), 64)
+                       for a in actions]
         self._threads = [threading.Thread(target=self._rx, args=(c,), daemon=True,
                                           name=f"operator-{a}")
                          for c, a in zip(self._chans, actions, strict=True)]
         for th in self._threads:
             th.start()
 
-    def _rx(self, chan: Any) -> None:
+    def _rx(self, chan: Channel) -> None:
         while True:
             try:
                 rx = chan.recv()

@@ -548,8 +548,7 @@ class MasterLoop:
         self._alive: set[str] = set()
         self._ending = False  # end/abort sent: slaves leaving now are not dead nodes
         self._watched = (*self.sites, "recorder")
-        if hasattr(transport, "watch_liveliness"):
-            transport.watch_liveliness(f"{keys.ROOT}/{run}/*/alive", self._liveliness)
+        transport.watch_liveliness(f"{keys.ROOT}/{run}/*/alive", self._liveliness)
         self._progress_ns = 0  # afap: monotonic time of the last completed step (watchdog)
         # this test's nonce, sent in the arm and carried by every target (random, never 0):
         # a slave executes only targets of the arm it is armed for
@@ -616,7 +615,7 @@ class MasterLoop:
         from protocol.codec import encode_model
         return encode_model(Hello(node="master", config_hash=self.config_hash, pid=os.getpid(),
                                   host=socket.gethostname(), info="{}",
-                                  insecure=not getattr(self.t, "secure", False)))
+                                  insecure=not self.t.secure))
 
     # -- handshake ---------------------------------------------------------------------------
     def handshake(self, need: tuple[str, ...] | None = None,
@@ -976,8 +975,7 @@ class MasterLoop:
             "rejected_status": self.status.rejects.count,
             "rejected_hellos": self.hello_rejects.count,
             "insecure_nodes": sorted(set(self.insecure_nodes)
-                                     | ({"master"} if not getattr(self.t, "secure", False)
-                                        else set())),
+                                     | (set() if self.t.secure else {"master"})),
             "dead_nodes": sorted(self.dead),
             "dead_nodes_t_ns": dict(self.dead),  # when the master noticed (time.time_ns())
         }

@@ -153,8 +153,7 @@ class SlaveRuntime:
                  link: LinkConfig | None = None) -> None:
         self.node = node
         # reported in every Status and Hello; default: whether the transport runs without TLS
-        self.insecure = (not getattr(transport, "secure", False) if insecure is None
-                         else insecure)
+        self.insecure = not transport.secure if insecure is None else insecure
         self.run_id = run
         self.loop = loop
         self.t = transport
@@ -229,8 +228,7 @@ class SlaveRuntime:
         if serve_hello:  # a daemon's hello is served by its rths.daemon.RunLobby instead
             transport.serve(keys.hello(run, node), self._hello)
         transport.liveliness(keys.alive(run, node))
-        if hasattr(transport, "watch_liveliness"):
-            transport.watch_liveliness(keys.alive(run, "master"), self._master_liveliness)
+        transport.watch_liveliness(keys.alive(run, "master"), self._master_liveliness)
 
     def _master_liveliness(self, key: str, alive: bool) -> None:
         """The master's token came (a new master of this run clears a loss) or went: wake the
