@@ -166,15 +166,7 @@ class _MemChannel:
         """Deliver ``item``: a ring channel drops its oldest when full; a FIFO one blocks the
         publisher (``block``) or drops ``item``, as Zenoh's congestion control would."""
         if self.latest:
-            while True:
-                try:
-                    self.q.put_nowait(item)
-                    return
-                except queue.Full:
-                    try:
-                        self.q.get_nowait()
-                    except queue.Empty:
-                        continue
+            self._push_over_oldest(item)
         elif block:
             self.q.put(item)
         else:
@@ -182,6 +174,18 @@ class _MemChannel:
                 self.q.put_nowait(item)
             except queue.Full:
                 return  # dropped, as Zenoh's CongestionControl.DROP would
+
+    def _push_over_oldest(self, item: object) -> None:
+        """Queue ``item``, dropping the oldest queued one while the queue is full."""
+        while True:
+            try:
+                self.q.put_nowait(item)
+                return
+            except queue.Full:
+                try:
+                    self.q.get_nowait()
+                except queue.Empty:
+                    continue
 
     def recv(self) -> Received:
         item = self.q.get()
@@ -203,15 +207,7 @@ class _MemChannel:
     def close(self) -> None:
         if not self.closed:
             self.closed = True
-            while True:  # a full channel loses its oldest sample to the end marker
-                try:
-                    self.q.put_nowait(self._CLOSED)
-                    return
-                except queue.Full:
-                    try:
-                        self.q.get_nowait()
-                    except queue.Empty:
-                        continue
+            self._push_over_oldest(self._CLOSED)  # a full channel loses its oldest to it
 
     def wake(self) -> None:
         try:
