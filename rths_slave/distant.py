@@ -21,15 +21,13 @@ from __future__ import annotations
 
 import time
 
-from protocol.codec import TARGET_I, TARGETS_I
-from protocol.messages import Target
+from protocol.codec import TARGET_I
 from protocol.transport import TransportClosed
 from rths_core.numerics.link import LinkDelayEstimator
 from rths_slave.playout import HAVE, MISSING, OK, STALE, PlayoutBuffer
+from rths_slave.supervisor import GO, Supervisor
 
-_TID = Target.TYPE_ID
-_I_SEQ, _I_TNS, _I_D = TARGET_I["seq"], TARGET_I["t_ns"], TARGET_I["disp_m"]
-_I_NONCE, _I_TS_NONCE, _I_VALUES = TARGET_I["nonce"], TARGETS_I["nonce"], TARGETS_I["values"]
+_I_SEQ, _I_TNS = TARGET_I["seq"], TARGET_I["t_ns"]
 
 
 class SlaveLink:
@@ -154,54 +152,50 @@ def target_orders(order: int) -> tuple[int, int, int, int]:
     return (order, min(order, 1), 0, min(order, 1))
 
 
-def serve_distant(rt) -> None:
-    """The supervisor's serve loop in the delay-tolerant coupling (realtime): on the slave's
-    own clock, one tick per dt (``DistantServe``). ``rt`` is the
-    ``rths_slave.runtime.SlaveRuntime``."""
-    DistantServe(rt).run()
-
-
 class DistantServe:
-    """One test's serve loop of a delay-tolerant slave. Each tick:
+    """One test's serve loop of a delay-tolerant slave over the supervisor ``rt``
+    (``rths_slave.supervisor.Supervisor``). Each tick:
 
-    1. ``drain``: the target stream so far into the ``SlaveLink`` (targets of this test, in
-       order: an old or duplicate seq is dropped, a stale one too: counted as late, never
-       executed); controls and operator wakes as in lockstep;
-    2. ``lost``: a lost master takes the slave safe at once, the watchdog when no target came
-       in time for ``safety.watchdog_steps`` dt (bridged and held steps are not valid: a cut
-       link takes it safe within that bound);
-    3. ``run_due``: the seq due (``SlaveLink.tick``) through the servo loop (a refused target
-       held, as in lockstep), answered;
+    1. ``drain``: the target stream so far into the ``SlaveLink`` (``Supervisor.admit`` with
+       gaps: targets of this test, newer than the last one; then a stale one is dropped and
+       counted as late, never executed); controls and operator wakes as in lockstep;
+    2. ``Supervisor.check_wake``: a lost master or an operator's STOP takes the slave safe at
+       once, the watchdog when no target came in time for ``safety.watchdog_steps`` dt
+       (bridged and held steps are not valid: a cut link takes it safe within that bound);
+    3. ``run_due``: the seq due (``SlaveLink.tick``) through ``Supervisor.execute`` (a
+       refused target held, as in lockstep);
     4. ``sleep``: to the next seq's due time plus a quarter step (phase-locked)."""
 
-    __slots__ = ("rt", "link", "loop", "try_recv", "dt_ns", "margin_ns", "vals", "cmd", "slot",
-                 "t_next")
+    __slots__ = ("rt", "link", "try_recv", "dt_ns", "margin_ns", "vals", "cmd", "t_next")
 
-    def __init__(self, rt) -> None:
+    def __init__(self, rt: Supervisor) -> None:
+        if rt.link is None:
+            raise ValueError("DistantServe needs a supervisor with a delay-tolerant link")
         self.rt = rt
-        self.link = rt._dt_link
-        self.loop = rt.loop
+        self.link: SlaveLink = rt.link
         self.try_recv = rt.chan.try_recv
         self.dt_ns = rt.dt_ns
         self.margin_ns = rt.dt_ns // 4  # past the due: the sleep's overshoot crosses no due
-        self.vals, self.cmd, self.slot = rt._dt_vals, rt._dt_cmd, rt._slot
+        self.vals = [0.0] * 4
+        self.cmd = [0.0] * 4
         self.t_next = time.monotonic_ns()
 
     def run(self) -> None:
-        while not (self.drain() or self.lost() or self.run_due()):
+        rt = self.rt
+        while not (self.drain() or rt.check_wake() or self.run_due()):
             self.sleep()
 
     def drain(self) -> bool:
-        """Every message received so far (``SlaveRuntime._take``: targets to ``admit``);
+        """Every message received so far (``Supervisor.take``: targets to ``admit``);
         True when the serve loop ends (a control, a wake that ends it, the transport
         closed)."""
         rt = self.rt
-        try_recv, take, admit, now = self.try_recv, rt._take, self.admit, time.time_ns
+        try_recv, take, admit, now = self.try_recv, rt.take, self.admit, time.time_ns
         while True:
             try:
                 rx = try_recv()
             except TransportClosed:
-                rt._safing(rt._stop_reason or "transport closed", final=True)
+                rt.closed()
                 return True
             if rx is None:
                 return False
@@ -210,80 +204,37 @@ class DistantServe:
 
     def admit(self, m: list, tid: int, t_rx: int) -> bool:
         """A target of the stream, received at ``t_rx`` [ns], into the playout buffer, or
-        dropped and counted: not armed, another test's nonce, out of order, stale (after its
-        execution time), overflowing. Never ends the serve loop (False)."""
+        dropped and counted: the supervisor's admission (not armed, another test's nonce, an
+        old seq), stale (after its execution time: late), overflowing. Never ends the serve
+        loop (False)."""
         rt = self.rt
-        st = rt.state
-        if st != "running" and st != "armed":
-            rt.dropped += 1
-            rt.dropped_idle += 1
+        if rt.admit(m, tid, gaps=True) != GO:
             return False
-        if m[_I_NONCE if tid == _TID else _I_TS_NONCE] != rt.nonce:
-            rt.dropped += 1
-            rt.dropped_nonce += 1
+        where = rt.values(m, tid)
+        if where is None:
             return False
-        seq = m[_I_SEQ]
-        if seq < rt._expected:  # a duplicate or older one: never executed
-            rt.dropped += 1
-            rt.dropped_order += 1
-            return False
-        rt._expected = seq + 1
-        if tid == _TID:
-            v, o = m, _I_D
-        else:
-            v, o = m[_I_VALUES], self.slot
-            if o < 0 or len(v) < o + 4:
-                rt.rejects.add(rt._no_slot(len(v)))
-                return False
+        v, o = where
         vals = self.vals
         vals[0], vals[1], vals[2], vals[3] = v[o], v[o + 1], v[o + 2], v[o + 3]
+        seq = m[_I_SEQ]
         code = self.link.receive(seq, m[_I_TNS], t_rx, vals)
-        if code != OK:  # stale: after its execution time; or beyond the buffer: dropped
+        if code == STALE:
+            rt.count_late(seq)
+        elif code != OK:  # beyond the buffer: dropped
             rt.dropped += 1
             rt.dropped_stale += 1
-            if code == STALE:
-                rt.late += 1
         return False
 
-    def lost(self) -> bool:
-        """Checked every tick, as a wake is in lockstep (``SlaveRuntime._on_wake``): an
-        operator's STOP, a lost master, the watchdog (no target in time for
-        ``safety.watchdog_steps`` dt: bridged and held steps are not valid) take the slave
-        safe (True)."""
-        return self.rt._on_wake()
-
     def run_due(self) -> bool:
-        """Execute and answer the seq due now, if any; True when a plant fault sent the slave
-        safing."""
-        rt, link, loop, cmd = self.rt, self.link, self.loop, self.cmd
-        t_m = time.monotonic_ns()
+        """Execute and answer the seq due now, if any; True when it sent the slave safing."""
+        rt, link, cmd = self.rt, self.link, self.cmd
         t_rx = time.time_ns()
         e = link.tick(t_rx, cmd)
         if not e:
             return False
-        if rt.state == "armed":  # the warm-up is over: the watchdog runs from here
-            rt._set("running", "first target (delay-tolerant)")
-            rt._last_valid = t_m
-        flags = loop.refuse(cmd[0], cmd[1], cmd[2], cmd[3])
-        if flags:
-            loop.hold(flags)
-            rt.refused += 1
-        else:
-            loop.step(cmd[0], cmd[1], cmd[2], cmd[3])
-            rt.exec_disp_m, rt.exec_force_n = cmd[0], cmd[3]
-        if link.last_code == HAVE:  # a target that came in time: valid for the watchdog
-            if t_m - rt._last_valid > rt.max_gap_ns:
-                rt.max_gap_ns = t_m - rt._last_valid
-            rt._last_valid = t_m
-        rt.last_seq = e
-        rt.steps += 1
-        rt._answer(e, t_rx)
-        if flags and rt.refused == 1:
-            rt.publish_status()
-        if rt._has_fault and loop.fault:
-            rt._safing(f"plant fault: {loop.fault}")
-            return True
-        return False
+        rt.begin("first target (delay-tolerant)")  # the warm-up is over: the watchdog runs
+        # a target that came in time is valid for the watchdog; a bridged or held one is not
+        return rt.execute(e, cmd, 0, t_rx, valid=link.last_code == HAVE)
 
     def sleep(self) -> None:
         """Until the next seq's due time plus ``margin_ns`` (the schedule is fixed after the

@@ -76,7 +76,6 @@ from protocol.codec import (
     encode_model,
 )
 from protocol.messages import (
-    FLAG_HELD,
     FLAG_JUMP,
     Control,
     Feedback,
@@ -87,10 +86,12 @@ from protocol.messages import (
 )
 from protocol.pace import ARM_PACE_PREFIX
 from protocol.slave_out import FLAGS, TARGET_VALUES_PER_SITE
-from protocol.transport import WAKE, Transport, TransportClosed
+from protocol.transport import WAKE, Received, Transport, TransportClosed
 from rths_core.config import LinkConfig, SafetyConfig
 from rths_core.process import apply_os_scheduling
-from rths_slave.distant import make_slave_link, serve_distant
+from rths_slave.distant import DistantServe, make_slave_link
+from rths_slave.lockstep import LockstepServe
+from rths_slave.supervisor import END, GO, SKIP, OnTarget
 
 
 class SlaveLoop(Protocol):
@@ -119,7 +120,6 @@ _TSID = Targets.TYPE_ID
 _CID = Control.TYPE_ID
 _FB = Feedback.TYPE_ID
 _I_SEQ = TARGET_I["seq"]
-_I_TNS = TARGET_I["t_ns"]
 _I_D = TARGET_I["disp_m"]  # then vel_mps, accel_mps2, force_n, in that order
 _I_VALUES = TARGETS_I["values"]
 _I_NONCE = TARGET_I["nonce"]  # a Target's nonce
@@ -139,11 +139,13 @@ _FB_EXEC_F = _FB_FIELD["exec_force_n"]
 _PER_SITE = TARGET_VALUES_PER_SITE
 _MAX_SAFE_STEPS = 100_000
 # what a step of target handling says: go on with the target, skip it, the serve loop ends
-_GO, _SKIP, _END = 0, 1, 2
 _LIVE = ("armed", "running")
 
 
 class SlaveRuntime:
+    """The supervisor of one slave (``rths_slave.supervisor.Supervisor``: its public API, the
+    safety rules both serve strategies apply); ``serve_forever`` runs it."""
+
     def __init__(self, node: str, run: str, loop: SlaveLoop, transport: Transport,
                  config_hash: str, *, site_index: int | None = None,
                  safety: SafetyConfig | None = None, pace: str = "afap",
@@ -166,8 +168,8 @@ class SlaveRuntime:
         self.reason = ""
         self.rejects = RejectCounter()
         self._init_counters()
-        self._expected = 1
-        self._floor_ns = 1 << 62
+        self.expected = 1
+        self.floor_ns = 1 << 62
         self._last_valid = time.monotonic_ns()
         self._stop = threading.Event()
         self._stop_reason = ""
@@ -191,9 +193,7 @@ class SlaveRuntime:
         self.os_scheduling: dict = {}
         # link.coupling = "delay_tolerant" (realtime): the slave runs on its own clock from a
         # playout buffer (rths_slave.distant, docs/distributed.md); None: lockstep
-        self._dt_link = make_slave_link(link, node, loop.dt)
-        self._dt_vals = [0.0] * _PER_SITE
-        self._dt_cmd = [0.0] * _PER_SITE
+        self.link = make_slave_link(link, node, loop.dt)
         self._declare(transport, run, node, serve_hello)
 
     def _init_counters(self) -> None:
@@ -259,7 +259,7 @@ class SlaveRuntime:
     def _link_status(self) -> dict:
         """The forward path's figures of a delay-tolerant link for the Status (none in
         lockstep)."""
-        link = self._dt_link
+        link = self.link
         if link is None:
             return {}
         e, b = link.est, link.buf
@@ -349,36 +349,30 @@ class SlaveRuntime:
                  f"{self.max_lag_ns * 1e-6:.3f} ms, longest gap between valid targets "
                  f"{self.max_gap_ns * 1e-6:.1f} ms, {self.rejects.count} rejected messages"
                  + (f" (first: {self.rejects.first[0]})" if self.rejects.first else ""))
-        if self._dt_link is not None:
-            self.log(self._dt_link.report())
+        if self.link is not None:
+            self.log(self.link.report())
         return self.end_reason
 
     def _serve(self) -> None:
-        """Receive and handle messages until one sends the slave safing (then ramp) or re-arms
-        it (pace and watchdog are re-read by the next call)."""
-        recv = self.chan.recv
-        now = time.time_ns
-        take, on_target = self._take, self._on_target
+        """One strategy's serve loop until a message sends the slave safing (then ramp) or
+        re-arms it (pace and watchdog are re-read by the next call): the delay-tolerant one
+        (``rths_slave.distant.DistantServe``) for an armed slave of such a link in realtime,
+        else lockstep (``rths_slave.lockstep.LockstepServe``)."""
         self._wd_ns = self.watchdog_ns()
         self._realtime = self.pace == "realtime"
-        if self._dt_link is not None and self._realtime and self.state in _LIVE:
-            return serve_distant(self)
-        while True:
-            try:
-                rx = recv()
-            except TransportClosed:
-                self._safing(self._stop_reason or "transport closed", final=True)
-                return
-            if take(rx, now(), on_target):
-                return
+        if self.link is not None and self._realtime and self.state in _LIVE:
+            DistantServe(self).run()
+        else:
+            LockstepServe(self).run()
 
-    def _take(self, rx, t_rx: int, on_target) -> bool:
-        """One item of the target stream received at ``t_rx`` [ns] (both serve loops): a wake,
-        a Target / Targets (to ``on_target(m, tid, t_rx)``), a Control; another slave's own
-        stream is skipped, an undecodable or unexpected message counted. True when the serve
-        loop ends."""
+    # -- the supervisor's public API: what both serve strategies call -------------------------
+    def take(self, rx: Received, t_rx: int, on_target: OnTarget) -> bool:
+        """One item of the target stream received at ``t_rx`` [ns]: a wake (``check_wake``),
+        a Target / Targets (to the strategy's ``on_target(m, tid, t_rx)``), a Control; another
+        slave's own stream is skipped, an undecodable or unexpected message counted. True
+        when the serve loop ends."""
         if rx is WAKE:
-            return self._on_wake()
+            return self.check_wake()
         k = rx.key
         if k != self.own_key and k != self.shared_key:
             return False  # another slave's own stream
@@ -395,53 +389,52 @@ class SlaveRuntime:
         self.rejects.add(f"unexpected message type {tid} on the target stream")
         return False
 
-    def _on_wake(self) -> bool:
-        """A wake-up (an operator's STOP, lost master, watchdog); True when it sent the slave
-        safing."""
+    def closed(self) -> None:
+        """The target channel closed (a signal's ``stop``, or the session): ramp and end."""
+        self.go_safe(self._stop_reason or "transport closed", final=True)
+
+    def check_wake(self) -> bool:
+        """The rules a wake-up checks (lockstep: on a wake; delay-tolerant: every tick): an
+        operator's STOP, a lost master, the watchdog take an armed / running slave safe (True).
+        """
         if self._operator_stop and self.state in _LIVE:
-            self._safing(self._operator_stop)
+            self.go_safe(self._operator_stop)
             return True
         if self.master_lost_ns and self.state in _LIVE:
-            self._safing("master lost: its liveliness token is gone (killed, or its link down "
+            self.go_safe("master lost: its liveliness token is gone (killed, or its link down "
                          "beyond Zenoh's lease)")
             return True
-        wd_ns = self._wd_ns
-        if self.state == "running" and time.monotonic_ns() - self._last_valid >= wd_ns:
-            self._safing(f"watchdog: no valid target for {wd_ns * 1e-6:.0f} ms "
+        if self.watchdog_expired(time.monotonic_ns()):
+            self.go_safe(f"watchdog: no valid target for {self._wd_ns * 1e-6:.0f} ms "
                          f"({self._watchdog_why()})")
             return True
         return False
 
+    def watchdog_expired(self, t_mono_ns: int) -> bool:
+        """The watchdog's rule: running with no valid target for ``watchdog_ns()`` (late,
+        bridged and held ones are not valid)."""
+        return self.state == "running" and t_mono_ns - self._last_valid >= self._wd_ns
+
     def _watchdog_why(self) -> str:
         """What a watchdog trip says beyond its bound: a delay-tolerant slave (realtime) what
         its playout buffer did meanwhile."""
-        link = self._dt_link
+        link = self.link
         if link is None or not self._realtime:
             return "master lost or link down"
         b = link.buf
         return (f"link cut or master lost; {b.extrapolated} bridged, {b.missing} held, "
                 f"{b.stale} stale")
 
-    def _on_target(self, m: list, tid: int, t_rx: int) -> bool:
-        """One Target / Targets received at ``t_rx`` [ns]: dropped, held (late), refused or
-        executed, and answered; True when it sent the slave safing."""
+    def admit(self, m: list, tid: int, *, gaps: bool = False) -> int:
+        """The admission rules of a Target / Targets ``m``: GO for this test's next target;
+        SKIP when dropped and counted (the slave idle, another test's nonce; with ``gaps``
+        (delay-tolerant: the playout buffer bridges missing seqs) a seq not newer than the
+        last admitted one); END when out of order without ``gaps`` (the slave goes safing)."""
         st = self.state
-        r = self._admit(m, tid, st)
-        if r == _GO and self._realtime:
-            r = self._fresh(m, st, t_rx)
-        if r != _GO:
-            return r == _END
-        if st != "running":
-            self._set("running", "first target")
-        return self._execute(m, tid, t_rx, st)
-
-    def _admit(self, m: list, tid: int, st: str) -> int:
-        """_GO for this test's next target; _SKIP when dropped (idle, another test's nonce),
-        _END when out of order (safing)."""
         if st != "running" and st != "armed":
             self.dropped += 1
             self.dropped_idle += 1
-            return _SKIP
+            return SKIP
         if m[_I_NONCE if tid == _TID else _I_TS_NONCE] != self.nonce:
             # another test's target (a replay under the same run id): never executed, and no
             # reason to leave this test either
@@ -449,71 +442,58 @@ class SlaveRuntime:
             self.dropped_nonce += 1
             if self.dropped_nonce == 1:
                 self.publish_status()
-            return _SKIP
+            return SKIP
         seq = m[_I_SEQ]
-        if seq != self._expected:
+        if gaps:
+            if seq < self.expected:  # a duplicate or older one: never executed
+                self.dropped += 1
+                self.dropped_order += 1
+                return SKIP
+            self.expected = seq + 1
+            return GO
+        if seq != self.expected:
             self.dropped += 1
             self.dropped_order += 1
-            self._safing(f"target seq {seq} out of order (expected {self._expected})")
-            return _END
-        return _GO
+            self.go_safe(f"target seq {seq} out of order (expected {self.expected})")
+            return END
+        return GO
 
-    def _fresh(self, m: list, st: str, t_rx: int) -> int:
-        """Realtime: _GO for a fresh target; a late one is held and answered (_SKIP); _END
-        (safing) when valid targets stopped for the watchdog's bound (late ones do not count)."""
-        seq = m[_I_SEQ]
-        wd_ns = self._wd_ns
-        if st == "running" and time.monotonic_ns() - self._last_valid > wd_ns:
-            self.dropped += 1
-            self.dropped_stale += 1
-            self._safing(f"watchdog: no valid target for {wd_ns * 1e-6:.0f} ms (target seq "
-                         f"{seq} arrived after it)")
-            return _END
-        lag = t_rx - m[_I_TNS]
-        if lag < self._floor_ns:
-            self._floor_ns = lag
-        lag -= self._floor_ns
-        if lag > self.fresh_ns:
-            self._hold_late(seq, t_rx, lag, st)
-            return _SKIP
-        if lag > self.max_lag_ns:
-            self.max_lag_ns = lag
-        return _GO
-
-    def _hold_late(self, seq: int, t_rx: int, lag_ns: int, st: str) -> None:
-        """A late target: dropped, never executed; the loop holds its command for that dt and
-        the answer (late at the master anyway) carries what that dt measured, flagged
-        FLAG_HELD, so the step grid and the recording stay complete."""
-        self.dropped += 1
-        self.dropped_stale += 1
-        self.late += 1
-        self._late_run += 1
-        self._expected = seq + 1
-        self.loop.hold(FLAG_HELD)
-        self._answer(seq, t_rx)
-        if st != "running":
-            self._set("running", "first target (late, held)")
-        if self.late == 1:
-            self.log(f"late target seq {seq}: {lag_ns * 1e-6:.1f} ms late "
-                     f"(> {self.fresh_ns * 1e-6:.1f} ms): dropped, command held")
-            self.publish_status()  # the first one is news; the rest at 10 Hz
-
-    def _execute(self, m: list, tid: int, t_rx: int, st: str) -> bool:
-        """Execute (or refuse and hold) an admitted target and answer it; True when it sent
-        the slave safing (a jump after late targets, a plant fault)."""
+    def values(self, m: list, tid: int) -> tuple[list, int] | None:
+        """Where this site's four target values (disp_m, vel_mps, accel_mps2, force_n) start
+        in ``m``: its own Target, or its slot of a Targets; None (rejected, counted) when a
+        Targets has no slot for this site."""
         if tid == _TID:
-            v, o = m, _I_D
-        else:
-            v, o = m[_I_VALUES], self._slot
-            if o < 0 or len(v) < o + _PER_SITE:
-                self.rejects.add(self._no_slot(len(v)))
-                return False
+            return m, _I_D
+        v, o = m[_I_VALUES], self._slot
+        if o < 0 or len(v) < o + _PER_SITE:
+            self.rejects.add(self._no_slot(len(v)))
+            return None
+        return v, o
+
+    def begin(self, reason: str) -> None:
+        """An armed slave's first target: running, the watchdog from now."""
+        if self.state != "running":
+            self._set("running", reason)
+            self._last_valid = time.monotonic_ns()
+
+    def hold(self, seq: int, t_rx: int, flags: int) -> None:
+        """One dt holding the previous command instead of the late target ``seq``, answered
+        with ``flags``; not a valid target for the watchdog (and the next executed target
+        must be within the jump limit of the held command: ``execute``)."""
+        self._late_run += 1
+        self.loop.hold(flags)
+        self.answer(seq, t_rx)
+
+    def execute(self, seq: int, v: list, o: int, t_rx: int, *, valid: bool = True) -> bool:
+        """Execute target ``seq`` (``v[o:o + 4]``) or, when it breaks a limit, refuse it and
+        hold; answer it. ``valid``: it counts for the watchdog (a target that came in time;
+        not a bridged one). True when it sent the slave safing: a jump from a command held
+        over late targets, a plant fault."""
         loop = self.loop
-        seq = m[_I_SEQ]
         flags = loop.refuse(v[o], v[o + 1], v[o + 2], v[o + 3])
         if flags & FLAG_JUMP and self._late_run:
             self.refused += 1
-            self._safing(f"target seq {seq} is beyond the per-step jump limit from the command "
+            self.go_safe(f"target seq {seq} is beyond the per-step jump limit from the command "
                          f"held over {self._late_run} late target(s)")
             return True
         self._late_run = 0
@@ -523,20 +503,34 @@ class SlaveRuntime:
         else:
             loop.step(v[o], v[o + 1], v[o + 2], v[o + 3])
             self.exec_disp_m, self.exec_force_n = v[o], v[o + 3]
-        self._expected = seq + 1
         self.last_seq = seq
-        t_m = time.monotonic_ns()
-        if st == "running" and t_m - self._last_valid > self.max_gap_ns:
-            self.max_gap_ns = t_m - self._last_valid
-        self._last_valid = t_m
-        self._answer(seq, t_rx)
+        if valid:
+            t_m = time.monotonic_ns()
+            if self.state == "running" and t_m - self._last_valid > self.max_gap_ns:
+                self.max_gap_ns = t_m - self._last_valid
+            self._last_valid = t_m
+        self.answer(seq, t_rx)
         self.steps += 1
         if flags and self.refused == 1:
             self.publish_status()  # the first refusal is news; the rest at 10 Hz
         if self._has_fault and loop.fault:
-            self._safing(f"plant fault: {loop.fault}")
+            self.go_safe(f"plant fault: {loop.fault}")
             return True
         return False
+
+    def count_late(self, seq: int, lag_ns: int | None = None) -> None:
+        """A late target: dropped, never executed, counted in ``late``; the first one logged
+        and published. ``lag_ns``: lockstep's lag beyond the fastest (the command is held for
+        it); None: a delay-tolerant target that came after its execution time (bridged)."""
+        self.dropped += 1
+        self.dropped_stale += 1
+        self.late += 1
+        if self.late == 1:
+            self.log(f"late target seq {seq}: " + (
+                "after its execution time: dropped (the playout buffer bridged it)"
+                if lag_ns is None else f"{lag_ns * 1e-6:.1f} ms late (> "
+                f"{self.fresh_ns * 1e-6:.1f} ms): dropped, command held"))
+            self.publish_status()  # the first one is news; the rest at 10 Hz
 
     def _no_slot(self, n_values: int) -> str:
         if self._slot < 0:
@@ -544,7 +538,7 @@ class SlaveRuntime:
                     "built without site_index takes its own target stream only)")
         return f"Targets with {n_values} values: no site {self.site_index}"
 
-    def _answer(self, seq: int, t_rx: int) -> None:
+    def answer(self, seq: int, t_rx: int) -> None:
         """The Feedback of target ``seq``: the loop's ``out``, the target last taken
         (``exec_disp_m``, ``exec_force_n``: held over a refusal or a late target) and the
         receive / send times."""
@@ -564,7 +558,7 @@ class SlaveRuntime:
         if cmd in ("end", "abort"):
             text = f"{cmd}: {reason}" if reason else cmd
             if self.state in _LIVE:
-                self._safing(text, final=True)
+                self.go_safe(text, final=True)
             else:  # waiting or safe already: acknowledge and end
                 self.end_reason = text
                 self._set(self.state, text)
@@ -581,13 +575,13 @@ class SlaveRuntime:
                 if reset is not None:
                     reset()
                 self._set("waiting", "re-armed after the safe state")
-            self._expected = m[_I_CSEQ] + 1
+            self.expected = m[_I_CSEQ] + 1
             self.nonce = m[_I_CNONCE]
-            self._floor_ns = 1 << 62
+            self.floor_ns = 1 << 62
             self._late_run = 0
             self._last_valid = time.monotonic_ns()
-            if self._dt_link is not None:
-                self._dt_link.reset()
+            if self.link is not None:
+                self.link.reset()
             self._set("armed", f"armed by the master ({self.pace})")
             if self._operator_stop:  # the operator stopped this test before its arm
                 self.chan.wake()
@@ -595,7 +589,7 @@ class SlaveRuntime:
         return False
 
     # -- safing ------------------------------------------------------------------------------
-    def _safing(self, reason: str, final: bool = False) -> None:
+    def go_safe(self, reason: str, final: bool = False) -> None:
         """Ramp to the safe state, one safe_step per dt (wall time in realtime), draining the
         channel meanwhile; ``final``: the node ends afterwards (else it waits, safe)."""
         self.t_safing_ns = time.time_ns()
