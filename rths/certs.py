@@ -18,11 +18,11 @@ import ipaddress
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from cryptography import x509
-from cryptography.hazmat.primitives import hashes, serialization
-from cryptography.hazmat.primitives.asymmetric import ec
-from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+if TYPE_CHECKING:  # imported where used: every node builds the CLI's parser, which names us
+    from cryptography import x509
+    from cryptography.hazmat.primitives.asymmetric import ec
 
 # console: the operator console (`rths console`), allowed exactly arm / start / stop
 DEFAULT_NODES = ("master", "actuator", "table", "recorder", "console")
@@ -58,6 +58,7 @@ def _check_name(name: str) -> str:
 
 
 def _write_key(path: Path, key: ec.EllipticCurvePrivateKey) -> None:
+    from cryptography.hazmat.primitives import serialization  # noqa: PLC0415
     data = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
                              serialization.NoEncryption())
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
@@ -67,10 +68,12 @@ def _write_key(path: Path, key: ec.EllipticCurvePrivateKey) -> None:
 
 
 def _write_cert(path: Path, cert: x509.Certificate) -> None:
+    from cryptography.hazmat.primitives import serialization  # noqa: PLC0415
     path.write_bytes(cert.public_bytes(serialization.Encoding.PEM))
 
 
 def _san(hosts: list[str]) -> x509.SubjectAlternativeName:
+    from cryptography import x509  # noqa: PLC0415
     names: list[x509.GeneralName] = []
     for h in ["localhost", "127.0.0.1", *hosts]:
         try:
@@ -87,6 +90,10 @@ def _now() -> dt.datetime:
 
 
 def make_ca(directory: Path, name: str = "rths lab CA") -> None:
+    from cryptography import x509  # noqa: PLC0415
+    from cryptography.hazmat.primitives import hashes  # noqa: PLC0415
+    from cryptography.hazmat.primitives.asymmetric import ec  # noqa: PLC0415
+    from cryptography.x509.oid import NameOID  # noqa: PLC0415
     key = ec.generate_private_key(ec.SECP256R1())
     subject = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, name)])
     cert = (x509.CertificateBuilder().subject_name(subject).issuer_name(subject)
@@ -106,6 +113,9 @@ def make_ca(directory: Path, name: str = "rths lab CA") -> None:
 
 
 def _load_ca(directory: Path) -> tuple[x509.Certificate, ec.EllipticCurvePrivateKey]:
+    from cryptography import x509  # noqa: PLC0415
+    from cryptography.hazmat.primitives import serialization  # noqa: PLC0415
+    from cryptography.hazmat.primitives.asymmetric import ec  # noqa: PLC0415
     try:
         cert = x509.load_pem_x509_certificate((directory / "ca.pem").read_bytes())
         key = serialization.load_pem_private_key((directory / "ca.key").read_bytes(), None)
@@ -121,6 +131,10 @@ def _load_ca(directory: Path) -> tuple[x509.Certificate, ec.EllipticCurvePrivate
 
 def make_node_cert(directory: Path, name: str, hosts: list[str] | None = None) -> Path:
     """Sign ``<name>.pem`` / ``<name>.key`` with the CA in ``directory``; returns the cert path."""
+    from cryptography import x509  # noqa: PLC0415
+    from cryptography.hazmat.primitives import hashes  # noqa: PLC0415
+    from cryptography.hazmat.primitives.asymmetric import ec  # noqa: PLC0415
+    from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID  # noqa: PLC0415
     _check_name(name)
     ca_cert, ca_key = _load_ca(directory)
     key = ec.generate_private_key(ec.SECP256R1())
@@ -172,6 +186,8 @@ def init_lab(directory: Path, hosts: dict[str, list[str]] | None = None,
 
 
 def common_name(cert_path: Path) -> str:
+    from cryptography import x509  # noqa: PLC0415
+    from cryptography.x509.oid import NameOID  # noqa: PLC0415
     cert = x509.load_pem_x509_certificate(Path(cert_path).read_bytes())
     return str(cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value)
 

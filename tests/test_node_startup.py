@@ -1,8 +1,8 @@
-"""A node's start-up imports no scipy module it does not use: the CLI's parser (every
-subcommand registered), the node's modules and its configure-time objects (each site's servo
-loop, the master's ground motion) run in a fresh interpreter, which then lists the heavy
-modules it holds. scipy.signal and scipy.stats alone took ~1.5 s of CPU (seconds of wall time
-on a loaded machine) in every node process, and most process tests start four of them.
+"""A node's start-up imports no heavy module it does not use (scipy's signal processing,
+matplotlib, cryptography without TLS): ``bench/node_startup.py`` builds the CLI's parser, a
+node's modules and its configure-time objects in a fresh interpreter and lists what it loaded.
+scipy.signal and scipy.stats alone took ~1.5 s of CPU (seconds of wall time on a loaded
+machine) in every node process, and most process tests start four of them.
 """
 
 from __future__ import annotations
@@ -16,39 +16,14 @@ import pytest
 
 ROOT_DIR = Path(__file__).resolve().parent.parent
 HEAVY = ("scipy.signal", "scipy.stats", "scipy.integrate", "scipy.optimize", "scipy.interpolate",
-         "matplotlib")
-
-PROBE = """
-import json, sys
-from rths.cli import build_parser
-build_parser()
-from rths_core.config import load_config
-import rths.nodes, rths.daemon, rths.operator, protocol.zenoh_transport
-cfg = load_config("examples/paper/elcentro20_amd.toml")
-role = sys.argv[1]
-if role == "slave":
-    import rths_slave.runtime
-    from rths_slave.site_loops import make_loop
-    for s in cfg.site_names():
-        make_loop(cfg, s).step(0.001, 0.0, 0.0, 0.0)
-elif role == "master":
-    import rths_master.loop, rths_master.summary, rths.preflight
-    from rths_master.ground import prepare_ground
-    prepare_ground(cfg)
-else:
-    import recordings.recorder, recordings.meta, rths.preflight
-if len(sys.argv) > 2:  # the canary: a module that does use scipy.signal
-    import rths_core.metrics, numpy as np
-    rths_core.metrics.delay_xcorr(np.ones(8), np.ones(8), 0.01)
-print(json.dumps(sorted(m for m in sys.modules if m.startswith(("scipy", "matplotlib", "numpy")))))
-"""
+         "matplotlib", "cryptography")
 
 
 def _modules(role: str, *extra: str) -> set[str]:
-    r = subprocess.run([sys.executable, "-c", PROBE, role, *extra], cwd=ROOT_DIR,
+    r = subprocess.run([sys.executable, "-m", "bench.node_startup", role, *extra], cwd=ROOT_DIR,
                        capture_output=True, text=True, timeout=120, check=False)
     assert r.returncode == 0, r.stderr[-3000:]
-    return set(json.loads(r.stdout.splitlines()[-1]))
+    return set(json.loads(r.stdout.splitlines()[-1])["modules"])
 
 
 @pytest.mark.parametrize("role", ["slave", "master", "recorder"])
@@ -60,4 +35,4 @@ def test_node_startup_skips_heavy_modules(role: str) -> None:
 
 def test_probe_sees_scipy_signal_when_used() -> None:
     """The canary: the same probe reports scipy.signal once a function that needs it ran."""
-    assert "scipy.signal" in _modules("recorder", "canary")
+    assert "scipy.signal" in _modules("recorder", "--canary")
