@@ -47,6 +47,12 @@ class Publisher(Protocol):
 
 
 @runtime_checkable
+class Token(Protocol):
+    def undeclare(self) -> None:
+        """Withdraw the liveliness token now (its watchers see it go)."""
+
+
+@runtime_checkable
 class Channel(Protocol):
     def recv(self) -> Received:
         """The next sample, blocking; ``WAKE`` after ``wake()``; ``TransportClosed`` once
@@ -97,8 +103,9 @@ class Transport(Protocol):
               payload: bytes | None = None) -> list[tuple[str, bytes]]:
         """Every (key, payload) answered for ``selector`` within ``timeout_s``."""
 
-    def liveliness(self, key: str) -> object | None:
-        """Declare a liveliness token on ``key`` (withdrawn at ``close()``)."""
+    def liveliness(self, key: str) -> Token:
+        """Declare a liveliness token on ``key`` (withdrawn at ``close()``, or earlier by its
+        ``undeclare()``)."""
 
     def watch_liveliness(self, key_expr: str,
                          on_change: Callable[[str, bool], None]) -> None:
@@ -262,6 +269,16 @@ class _MemPublisher:
         return self.bus.matched(self.key)
 
 
+class _MemToken:
+    __slots__ = ("t", "key")
+
+    def __init__(self, t: MemoryTransport, key: str) -> None:
+        self.t, self.key = t, key
+
+    def undeclare(self) -> None:
+        self.t.withdraw(self.key)
+
+
 class MemoryTransport:
     """One node on a ``MemoryBus``; never ``secure``."""
 
@@ -325,9 +342,10 @@ class MemoryTransport:
         out = [(k, f(payload or b"") if req else f()) for k, f, req in servers]
         return out + [r for r in (f(selector) for f in patterns) if r is not None]
 
-    def liveliness(self, key: str) -> None:
+    def liveliness(self, key: str) -> _MemToken:
         self._tokens.append(key)
         self.bus.token(key, True)
+        return _MemToken(self, key)
 
     def watch_liveliness(self, key_expr: str, on_change: Callable[[str, bool], None]) -> None:
         with self.bus.lock:
@@ -335,6 +353,12 @@ class MemoryTransport:
             present = [k for k in self.bus.tokens if key_matches(key_expr, k)]
         for k in present:
             on_change(k, True)
+
+    def withdraw(self, key: str) -> None:
+        """Withdraw this transport's token ``key`` (``_MemToken.undeclare``); idempotent."""
+        if key in self._tokens:
+            self._tokens.remove(key)
+            self.bus.token(key, False)
 
     def close(self) -> None:
         for k in self._tokens:

@@ -14,6 +14,7 @@ access control always come from the rths config).
 from __future__ import annotations
 
 import json
+import logging
 import os
 import threading
 import time
@@ -103,6 +104,33 @@ def secure_config(node: str, nodes: list[str], listen: list[str], connect: list[
 
 TX_QUEUE_BATCHES = 16
 
+_log = logging.getLogger(__name__)
+
+
+def _undo(what: str, fn: Callable[..., object], *args: object, **kw: object) -> None:
+    """``fn(*args, **kw)`` for a step of a close (an undeclare, a session close, a local
+    wake): Zenoh's error (the session already closing) and zenoh-python's "Already borrowed"
+    (another thread holds the entity) are expected and logged at debug level;
+    anything else is logged as a warning with its traceback, never raised (a close goes on)."""
+    try:
+        fn(*args, **kw)
+    except (zenoh.ZError, RuntimeError) as exc:  # RuntimeError: "Already borrowed", the
+        _log.debug("%s: %s", what, exc)  # entity in use by another thread (blocked in recv)
+    except Exception:
+        _log.warning("%s failed", what, exc_info=True)
+
+
+def _answer(what: str, reply: Callable[[], None]) -> None:
+    """Run a queryable's or a watcher's callback on Zenoh's thread: the querier gone or the
+    session closing (Zenoh's error) logged at debug level; an error of the callback itself (a
+    bug) logged with its traceback. Never raised into Zenoh."""
+    try:
+        reply()
+    except zenoh.ZError as exc:
+        _log.debug("%s: %s", what, exc)
+    except Exception:
+        _log.exception("%s failed", what)
+
 
 _CLOSE_CHUNK = "_close_"
 _CLOSE_PAYLOAD = b"\xc1close"  # 0xc1 is never used by msgpack: cannot be a real message
@@ -158,19 +186,15 @@ class _ZChannel:
         if self.closed:
             return
         self.closed = True
-        try:
-            self.session.put(_concrete(self.key_expr), _CLOSE_PAYLOAD,
-                             allowed_destination=zenoh.Locality.SESSION_LOCAL)
-        except Exception:
-            pass
+        _undo(f"closing the channel of {self.key_expr}", self.session.put,
+              _concrete(self.key_expr), _CLOSE_PAYLOAD,
+              allowed_destination=zenoh.Locality.SESSION_LOCAL)
 
     def wake(self) -> None:
         """Make a blocked ``recv()`` return ``WAKE`` (a session-local put, nothing on the wire)."""
-        try:
-            self.session.put(_concrete(self.key_expr), _WAKE_PAYLOAD,
-                             allowed_destination=zenoh.Locality.SESSION_LOCAL)
-        except Exception:
-            pass
+        _undo(f"waking the channel of {self.key_expr}", self.session.put,
+              _concrete(self.key_expr), _WAKE_PAYLOAD,
+              allowed_destination=zenoh.Locality.SESSION_LOCAL)
 
 
 class _ZPublisher:
@@ -254,22 +278,19 @@ class ZenohTransport:
                       reply: Callable[[str], tuple[str, bytes] | None]) -> None:
         """A queryable on a key expression with wildcards: ``reply(query_key_expr)`` returns
         the (concrete key, payload) to answer with, or None to stay silent."""
+        def answer(query: zenoh.Query) -> None:
+            r = reply(str(query.key_expr))
+            if r is not None:
+                query.reply(r[0], r[1])
+
         def on_query(query: zenoh.Query) -> None:
-            try:
-                r = reply(str(query.key_expr))
-                if r is not None:
-                    query.reply(r[0], r[1])
-            except Exception:
-                pass
+            _answer(f"queryable {key_expr}", lambda: answer(query))
 
         self._entities.append(self.session.declare_queryable(key_expr, on_query))
 
     def serve(self, key: str, reply: Callable[[], bytes]) -> None:
         def on_query(query: zenoh.Query) -> None:
-            try:
-                query.reply(key, reply())
-            except Exception:
-                pass
+            _answer(f"queryable {key}", lambda: query.reply(key, reply()))
 
         self._entities.append(self.session.declare_queryable(key, on_query))
 
@@ -279,17 +300,15 @@ class ZenohTransport:
         it may block (e.g. until a file is closed) without stalling the session's callbacks
         (the samples it waits for arrive through them). ``on_replied()`` after the answer
         went out."""
+        def respond(query: zenoh.Query) -> None:
+            p = query.payload
+            query.reply(key, reply(p.to_bytes() if p is not None else b""))
+
         def answer(query: zenoh.Query) -> None:
             try:
-                p = query.payload
-                query.reply(key, reply(p.to_bytes() if p is not None else b""))
-            except Exception:
-                pass
+                _answer(f"request queryable {key}", lambda: respond(query))
             finally:
-                try:
-                    query.drop()
-                except Exception:
-                    pass
+                _undo(f"finishing a query of {key}", query.drop)
                 if on_replied is not None:
                     on_replied()
 
@@ -319,10 +338,8 @@ class ZenohTransport:
         (True; tokens already there included) or disappears (False: its session closed or its
         process died, noticed by Zenoh within milliseconds on a healthy link)."""
         def cb(s: zenoh.Sample) -> None:
-            try:
-                on_change(str(s.key_expr), s.kind == zenoh.SampleKind.PUT)
-            except Exception:
-                pass
+            _answer(f"liveliness watch {key_expr}",
+                    lambda: on_change(str(s.key_expr), s.kind == zenoh.SampleKind.PUT))
 
         self._entities.append(
             self.session.liveliness().declare_subscriber(key_expr, cb, history=True))
@@ -331,17 +348,11 @@ class ZenohTransport:
         for ch in self._channels:
             ch.close()
         for e in reversed(self._entities):
-            try:
-                e.undeclare()
-            except Exception:
-                pass
+            _undo("undeclaring an entity", e.undeclare)
         self._entities.clear()
         if not self._owns_session:
             return
-        try:
-            self.session.close()
-        except Exception:
-            pass
+        _undo("closing the session", self.session.close)
 
 
 def open_node(node: str, endpoints: dict[str, str],
@@ -409,7 +420,4 @@ class Router:
         return str(self.session.info.zid())
 
     def close(self) -> None:
-        try:
-            self.session.close()
-        except Exception:
-            pass
+        _undo("closing the router's session", self.session.close)

@@ -42,7 +42,8 @@ def _control(payload: bytes, encoding: str) -> tuple[str, str] | None:
             return d.get("command", ""), d.get("reason", "")
         obj = msgpack.unpackb(payload, raw=False)
         return obj[4], obj[5]
-    except Exception:
+    except (ValueError, TypeError, IndexError, KeyError, AttributeError,
+            msgpack.UnpackException):  # not a readable control: not one to describe
         return None
 
 

@@ -30,6 +30,7 @@ watching its liveliness, aborts the test): what was written before is salvaged b
 from __future__ import annotations
 
 import json
+import logging
 import os
 import platform
 import shutil
@@ -60,6 +61,8 @@ from protocol.messages import (
 from protocol.transport import WAKE, Transport, TransportClosed
 from protocol.zenoh_transport import zenoh_version
 from recordings.mcap_io import McapLogWriter
+
+_log = logging.getLogger(__name__)
 
 _NAMES = {m.TYPE_ID: m.__name__ for m in MESSAGE_TYPES}
 # index of (seq, time) in the decoded array for each type
@@ -328,11 +331,11 @@ class Recorder:
         """A recording that failed: the master notices at once (its liveliness watch) while the
         receipt queryable stays to tell it why."""
         tok, self._token = self._token, None
-        if tok is not None and hasattr(tok, "undeclare"):
+        if tok is not None:
             try:
                 tok.undeclare()
-            except Exception:
-                pass
+            except Exception as exc:  # the session already closing: its token goes with it
+                _log.warning("liveliness token not withdrawn: %s", exc)
 
     def _write_receipt(self) -> None:
         req = self._receipt

@@ -211,7 +211,17 @@ def _plausible_chunk(buf: mmap.mmap, pos: int, size: int) -> bool:
 
 
 def _parse_exact(opcode: int, body: bytes) -> object:
-    """Parse a non-chunk record body, requiring it to consume the body exactly."""
+    """Parse a non-chunk record body, requiring it to consume the body exactly; ``_Damage``
+    (with what the codec said) when it does not."""
+    try:
+        return _parse_record(opcode, body)
+    except _Damage:
+        raise
+    except Exception as e:  # anything damaged bytes make the mcap readers raise
+        raise _Damage(f"{type(e).__name__}: {e}") from e
+
+
+def _parse_record(opcode: int, body: bytes) -> object:
     stream = ReadDataStream(BytesIO(body))
     if opcode == Opcode.METADATA:
         record: object = Metadata.read(stream)
@@ -252,7 +262,7 @@ def _resync(buf: mmap.mmap, start: int, size: int) -> int | None:
                 _decode_chunk(buf[pos + 9 : pos + 9 + length])
                 return pos
             except _Damage:
-                pass
+                pass  # not a chunk after all: search on
         elif opcode == Opcode.METADATA and pos + 9 <= size:
             length = int.from_bytes(buf[pos + 1 : pos + 9], "little")
             end = pos + 9 + length
@@ -260,8 +270,8 @@ def _resync(buf: mmap.mmap, start: int, size: int) -> int | None:
                 try:
                     _parse_exact(opcode, buf[pos + 9 : end])
                     return pos
-                except Exception:
-                    pass
+                except _Damage:
+                    pass  # not a record after all: search on
 
 
 def recover(src: Path | str, dst: Path | str) -> RecoverReport:

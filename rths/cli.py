@@ -210,7 +210,8 @@ def cmd_node(args: argparse.Namespace) -> int:
     if refusal and not args.insecure:
         print(f"rths: refusing to start: {refusal}", file=sys.stderr)
         return 1
-    from rths_core.events import EventLog
+    from rths_core.events import EventLog, setup_node_logging
+    setup_node_logging(args.role, args.log_format)  # any module's warnings: this node's log
     events = EventLog(args.role, args.log_format)
     if args.role not in ("master", "recorder"):
         if args.role not in cfg.sites:

@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, field
 
 from protocol import udp_frame as uf
 from rths_core.config import Config
+from rths_core.events import node_logger
 from rths_slave import kinds
 from rths_slave.plant import Plant
 
@@ -82,8 +83,7 @@ class ControllerEmulator:
         self.cfg = cfg
         self.kind = uf.KINDS[cfg.sites[site].kind]
         self.faults = faults
-        self.log = log or (lambda m: print(f"[controller-{site}] {m}", file=sys.stderr,
-                                           flush=True))
+        self.log = log or node_logger(f"controller-{site}").info
         self.plant = make_plant(site, cfg)
         self.stats = ControllerStats()
         self.stop = threading.Event()

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -17,10 +16,6 @@ from pathlib import Path
 from rths_core.config import Config, config_hash
 from rths_core.events import EventLog
 from rths_core.process import run_with_signals
-
-
-def _log(node: str, msg: str) -> None:
-    print(f"[{node}] {msg}", file=sys.stderr, flush=True)
 
 
 def insecure_listen(cfg: Config, node: str) -> str | None:
@@ -223,8 +218,8 @@ class _RecorderSession:
                           lost=stats.lost, invalid=stats.invalid, end=stats.end,
                           error=stats.error)
         if stats.error:  # the session (and its liveliness) ends: the master aborts the test
-            _log("recorder", f"ERROR: {stats.error}; the recording stops here (rths recover "
-                 f"{self.out} OUT salvages what was written)")
+            self.events.event("write_error", f"ERROR: {stats.error}; the recording stops here "
+                              f"(rths recover {self.out} OUT salvages what was written)")
             return "write error"
         return stats.end
 

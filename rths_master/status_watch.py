@@ -9,7 +9,6 @@ hears the abort goes safe by its own watchdog anyway (``safety.watchdog_steps``)
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -18,6 +17,7 @@ from protocol import keys
 from protocol.codec import DecodeError, RejectCounter, decode, to_model
 from protocol.messages import Status
 from protocol.transport import WAKE, Transport, TransportClosed
+from rths_core.events import node_logger
 
 SAFE_STATES = ("safing", "safe")
 
@@ -35,7 +35,7 @@ class StatusWatch:
                  log: Callable[[str], None] | None = None) -> None:
         self.on_status = on_status  # called on the receiver thread with every Status
         self.rejects = RejectCounter()
-        self._log = log or (lambda m: print(f"[master] {m}", file=sys.stderr, flush=True))
+        self._log = log or node_logger("master").info
         self._logged: set[str] = set()
         self.chan = transport.subscribe(keys.status_all(run), capacity=4096)
         self.latest: dict[str, Status] = {}

@@ -56,9 +56,9 @@ from __future__ import annotations
 
 import gc
 import json
+import logging
 import os
 import socket
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -88,6 +88,7 @@ from protocol.pace import ARM_PACE_PREFIX
 from protocol.slave_out import FLAGS, TARGET_VALUES_PER_SITE
 from protocol.transport import WAKE, Received, Transport, TransportClosed
 from rths_core.config import LinkConfig, SafetyConfig
+from rths_core.events import node_logger
 from rths_core.process import apply_os_scheduling
 from rths_slave.distant import DistantServe, make_slave_link
 from rths_slave.lockstep import LockstepServe
@@ -115,6 +116,7 @@ class SlaveLoop(Protocol):
     def limits(self) -> dict: ...
 
 
+_log = logging.getLogger(__name__)
 _TID = Target.TYPE_ID
 _TSID = Targets.TYPE_ID
 _CID = Control.TYPE_ID
@@ -163,9 +165,10 @@ class SlaveRuntime:
         self.safety = safety or SafetyConfig()
         self.pace = pace
         self.afap_timeout_s = afap_timeout_s
-        self.log = log or (lambda m: print(f"[{node}] {m}", file=sys.stderr, flush=True))
+        self.log = log or node_logger(node).info
         self.state = "waiting"
         self.reason = ""
+        self._status_failed = False
         self.rejects = RejectCounter()
         self._init_counters()
         self.expected = 1
@@ -272,8 +275,10 @@ class SlaveRuntime:
     def publish_status(self) -> None:
         try:
             self.pub_status.put(encode_model(self.status()))
-        except Exception:  # a closing session must not take the supervisor down
-            pass
+        except Exception as exc:  # a closing session must not take the supervisor down
+            if not self._status_failed:  # once: it is published at 10 Hz
+                self._status_failed = True
+                _log.warning("%s: a Status was not published: %s", self.node, exc)
 
     def _set(self, state: str, reason: str | None = None) -> None:
         """Idempotent, logged transition; published at once."""

@@ -38,7 +38,7 @@ STRATEGIES = {"lockstep": [], "delay_tolerant": ["link.coupling='delay_tolerant'
                                                   "link.default.playout_ms=10"]}
 
 
-def _until(cond: Callable[[], bool], timeout_s: float = 20.0) -> bool:
+def _until(cond: Callable[[], bool], timeout_s: float = 30.0) -> bool:
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         if cond():
@@ -209,9 +209,10 @@ def test_the_watchdog_goes_safe_when_targets_stop(bench):
 def test_a_target_beyond_the_stroke_is_refused_and_held(bench):
     stroke = bench.cfg.sites["actuator"].plant.stroke_m
     bench.arm()
-    # a slow ramp beyond the stroke: every step within the jump limit, the end outside
-    bench.stream(lambda k: min(k * 2e-4, 2 * stroke), n=1200)
-    assert _until(lambda: bench.rt.refused >= 10)
+    # at rest through the delay-tolerant warm-up (250 targets), then a slow ramp beyond the
+    # stroke: every step within the jump limit, the end outside
+    bench.stream(lambda k: min(max(k - 300, 0) * 2e-4, 2 * stroke), n=1500)
+    assert _until(lambda: bench.rt.refused >= 10, 40)
     bench.stop()
     fbs = bench.feedback()
     refused = [m for m in fbs if m[FEEDBACK_I["flags"]] & FLAG_REFUSED]

@@ -17,6 +17,7 @@ from protocol.transport import (
     MemoryBus,
     MemoryTransport,
     Publisher,
+    Token,
     Transport,
     key_intersects,
 )
@@ -58,6 +59,17 @@ def test_a_transport_missing_a_member_is_not_one() -> None:
 
     assert isinstance(MemoryTransport(MemoryBus()), Transport)
     assert not isinstance(Partial(MemoryBus()), Transport)
+
+
+def test_a_withdrawn_token_is_seen_to_go(pair) -> None:
+    a, b = pair
+    seen: list[tuple[str, bool]] = []
+    b.watch_liveliness("t/*/alive", lambda k, alive: seen.append((k, alive)))
+    tok = a.liveliness("t/n1/alive")
+    assert isinstance(tok, Token)
+    assert _until(lambda: ("t/n1/alive", True) in seen)
+    tok.undeclare()
+    assert _until(lambda: ("t/n1/alive", False) in seen)
 
 
 @pytest.fixture(params=["memory", "zenoh"])
