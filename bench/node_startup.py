@@ -4,7 +4,8 @@ registered, as ``rths node`` builds it), the node's modules and its configure-ti
 
 Run as ``python -m bench.node_startup slave|master|recorder [--canary]`` from the repository;
 prints one JSON line: ``role``, ``cpu_s`` (user + sys of the process so far), ``wall_s`` (from
-the first import), ``modules`` (the scipy, matplotlib, numpy and cryptography packages loaded, to one dot).
+the first import), ``modules`` (the scipy, matplotlib, numpy and cryptography packages loaded,
+to one dot).
 ``--canary`` then runs a function that needs scipy.signal (``tests/test_node_startup.py``
 checks that the probe sees it). Timings on a loaded machine vary by the load; CPU less so.
 """
