@@ -30,6 +30,7 @@ watching its liveliness, aborts the test): what was written before is salvaged b
 from __future__ import annotations
 
 import json
+import logging
 import os
 import platform
 import shutil
@@ -60,6 +61,8 @@ from protocol.messages import (
 from protocol.transport import WAKE, Transport, TransportClosed
 from protocol.zenoh_transport import zenoh_version
 from recordings.mcap_io import McapLogWriter
+
+_log = logging.getLogger(__name__)
 
 _NAMES = {m.TYPE_ID: m.__name__ for m in MESSAGE_TYPES}
 # index of (seq, time) in the decoded array for each type
@@ -164,7 +167,7 @@ class Recorder:
         return encode_model(Hello(node="recorder", config_hash=self.config_hash,
                                   pid=os.getpid(), host=socket.gethostname(),
                                   info=json.dumps(info),
-                                  insecure=not getattr(self.t, "secure", False)))
+                                  insecure=not self.t.secure))
 
     def _log_bundle(self, obj: list, t_rx: int, payload: bytes, topic: str) -> None:
         """Unpack a master's Bundle: log each message on its own topic, wire bytes as sent."""
@@ -328,11 +331,11 @@ class Recorder:
         """A recording that failed: the master notices at once (its liveliness watch) while the
         receipt queryable stays to tell it why."""
         tok, self._token = self._token, None
-        if tok is not None and hasattr(tok, "undeclare"):
+        if tok is not None:
             try:
                 tok.undeclare()
-            except Exception:
-                pass
+            except Exception as exc:  # the session already closing: its token goes with it
+                _log.warning("liveliness token not withdrawn: %s", exc)
 
     def _write_receipt(self) -> None:
         req = self._receipt

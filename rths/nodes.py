@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -17,10 +16,6 @@ from pathlib import Path
 from rths_core.config import Config, config_hash
 from rths_core.events import EventLog
 from rths_core.process import run_with_signals
-
-
-def _log(node: str, msg: str) -> None:
-    print(f"[{node}] {msg}", file=sys.stderr, flush=True)
 
 
 def insecure_listen(cfg: Config, node: str) -> str | None:
@@ -182,7 +177,7 @@ class _RecorderSession:
         meta["host"] = {**host_metadata(), **meta["host"]}
         # `rths info` shows it; a TLS session cannot talk to a plain one, so the recorder's
         # own session tells for the whole test
-        meta["run"]["security"] = ("tls" if getattr(scope, "secure", False) else "insecure")
+        meta["run"]["security"] = "tls" if scope.secure else "insecure"
         key_expr = (f"rths/{run_id}/master/**" if cfg.recording.mode == "bundle" else None)
         rec = Recorder(scope, run_id, out, meta, config_hash(cfg), key_expr=key_expr,
                        attachments=run_attachments(cfg), serve_hello=False, claimed=claimed)
@@ -223,8 +218,8 @@ class _RecorderSession:
                           lost=stats.lost, invalid=stats.invalid, end=stats.end,
                           error=stats.error)
         if stats.error:  # the session (and its liveliness) ends: the master aborts the test
-            _log("recorder", f"ERROR: {stats.error}; the recording stops here (rths recover "
-                 f"{self.out} OUT salvages what was written)")
+            self.events.event("write_error", f"ERROR: {stats.error}; the recording stops here "
+                              f"(rths recover {self.out} OUT salvages what was written)")
             return "write error"
         return stats.end
 
