@@ -17,6 +17,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from protocol.udp_frame import parse_udp_address
+from rths_core.acceptance import AcceptanceConfig
 from rths_core.site_kinds import SPECS as SITE_KIND_SPECS
 from rths_core.site_kinds import spec as site_kind_spec
 
@@ -753,6 +754,9 @@ class Config(_Frozen):
     recording: RecordingConfig = RecordingConfig()
     safety: SafetyConfig = SafetyConfig()
     link: LinkConfig = LinkConfig()
+    acceptance: AcceptanceConfig = Field(
+        AcceptanceConfig(), description="the criteria the test is judged by, the Quality "
+        "channel's rate, the abort rules (rths_core.acceptance, docs/monitors.md)")
 
     @model_validator(mode="before")
     @classmethod

@@ -24,6 +24,7 @@ from rths_core.config import Config
 from rths_core.numerics.integrators import ChenRiclesMdof
 from rths_master.kinds import kind_of, limit_names
 from rths_master.model_build import build_model
+from rths_master.quality import QualityMonitors
 
 N_TV = len(TARGET_VALUES)
 N_FB = len(FEEDBACK_VALUES)
@@ -124,6 +125,9 @@ class StepCore:
         # one DOF: the step in Python floats (numpy's per-call cost on 1-element arrays was
         # most of the step); the same operations in the same order, so bit-identical
         self._scalar = _ScalarChenRicles.of(self)
+        # the integrity monitors (issue 21): they only read the step, after its record
+        acc = cfg.acceptance
+        self.monitors = QualityMonitors(self, acc) if acc.enabled else None
         self.reset()
 
     def reset(self) -> None:
@@ -135,6 +139,8 @@ class StepCore:
         for s in self.setups:
             s.reset()
         self.amd_limit_tripped_step = None
+        if getattr(self, "monitors", None) is not None:
+            self.monitors.reset()
 
     @property
     def x(self) -> np.ndarray:
@@ -227,6 +233,8 @@ class StepCore:
         self.rec.data[k] = row
         if self.flags:
             self.rec.held_all[k] = [c > 0 for c in self.consec]
+        if self.monitors is not None:
+            self.monitors.update()
 
     # -- the one safety policy --------------------------------------------------------------
     def check(self) -> str | None:
@@ -234,8 +242,9 @@ class StepCore:
         max_consecutive_misses`` in a row), a site that went safe on its own, any site's limit
         flag (``protocol.messages.FLAGS_LIMIT``: stroke, refused target, velocity, jump,
         acceleration, force), the AMD limit sensor / stopper (``amd_control.
-        abort_on_limit_sensor``), and a specimen deformation beyond what its actuator's stroke
-        allows (an unstable test)."""
+        abort_on_limit_sensor``), a specimen deformation beyond what its actuator's stroke
+        allows (an unstable test), and an integrity monitor past its fail threshold
+        (``acceptance.abort_on``, ``rths_master.quality``)."""
         seq = self.k
         mm = self.max_miss
         if self.flags & FLAG_HELD or mm <= 0:  # a site missed this step (else none counts)
@@ -249,6 +258,8 @@ class StepCore:
             why = sk.check(self, i, fl)  # the kind's own limits (rths_master.kinds)
             if why is not None:
                 return why
+        if self.monitors is not None:  # acceptance.abort_on: a monitor past its fail
+            return self.monitors.check()
         return None
 
     # -- the step as a State message --------------------------------------------------------

@@ -47,6 +47,8 @@ def run_local(cfg: Config, loops: list, *, pace: str, force_correction: bool = T
             status = "aborted"
             break
     wall = time.monotonic() - t0
+    if core.monitors is not None:  # the verdict (issue 21: rths_master.quality)
+        sections.setdefault("verdict", core.monitors.section(status))
     summary = build_summary(cfg, pace, status, reason, steps, core.rec, None, 0, wall,
                             core.stories, amd_limit_tripped_step=core.amd_limit_tripped_step,
                             **sections)

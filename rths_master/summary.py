@@ -95,7 +95,7 @@ def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None,
 
 # the summary's named optional sections: nested under their name, or (``TOP_LEVEL``) keys of
 # the summary itself
-SECTIONS = ("latency", "recording", "security", "master", "run", "link")
+SECTIONS = ("latency", "recording", "security", "master", "run", "link", "verdict")
 TOP_LEVEL = ("master", "run")
 
 
@@ -105,7 +105,8 @@ def with_sections(summary: dict, **sections: dict | None) -> dict:
     lost, the receipt), ``security``, ``master`` (the Zenoh master's own counts: late
     targets, rejected messages, abort acks, dead nodes) and ``run`` (run id, run dir, exit
     codes) as top-level keys, ``link`` (the delay-tolerant coupling's per-site figures; its
-    ``tracking`` replaces the sites' tracking, measured against each feedback's own seq).
+    ``tracking`` replaces the sites' tracking, measured against each feedback's own seq),
+    ``verdict`` (the integrity monitors judged by ``[acceptance]``: ``rths_master.quality``).
     None leaves a section as it is; an unknown name is an error."""
     for name, sec in sections.items():
         if name not in SECTIONS:

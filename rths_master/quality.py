@@ -1,0 +1,204 @@
+"""The master's integrity monitors over the step core (``rths_core.monitors``), judged by
+``[acceptance]`` (``rths_core.acceptance``). ``StepCore`` owns one (``core.monitors``) and
+calls ``update()`` at the end of every step's record and ``check()`` from its safety policy,
+so every driver (Zenoh master, in-process, simulate) gets the same monitors; they only read.
+
+Per site the tracked signal: a specimen's displacement (target delta_d vs measured), a
+table's acceleration (y''_d vs measured); the energy through the displacement of either
+(a table's AMD reaction q_m through the table's y). Run-wide: the model's input energy
+
+    E_in = sum_k (-M iota z''_k) . (v_k + v_k-1) / 2 dt
+
+the miss fractions (the core's counts) and the driver's timing (``timing.period``).
+"""
+
+from __future__ import annotations
+
+from protocol.messages import (
+    FEEDBACK_VALUES,
+    FLAG_ACCEL,
+    FLAG_FORCE,
+    FLAG_JUMP,
+    FLAG_LIMIT_SWITCH,
+    FLAG_REFUSED,
+    FLAG_SATURATED,
+    FLAG_STOPPER,
+    FLAG_STROKE,
+    FLAG_VEL_LIMIT,
+    FLAG_VELOCITY,
+)
+from rths_core.acceptance import CRITERIA, FAIL, AcceptanceConfig, judge, verdict
+from rths_core.monitors import RunTiming, SiteMonitor
+
+_FB = {n: i for i, n in enumerate(FEEDBACK_VALUES)}
+_D, _A, _F, _FL = _FB["disp_m"], _FB["accel_mps2"], _FB["force_n"], _FB["flags"]
+# the feedback value an event of each flag reports (index into the feedback row; -1: target)
+_EVENT_FIELD = {FLAG_SATURATED: _FB["cmd_m"], FLAG_VEL_LIMIT: _FB["amd_vel_mps"],
+                FLAG_LIMIT_SWITCH: _FB["amd_stroke_m"], FLAG_STOPPER: _FB["amd_stroke_m"],
+                FLAG_STROKE: _D, FLAG_FORCE: _F, FLAG_ACCEL: _A, FLAG_REFUSED: _D,
+                FLAG_VELOCITY: _FB["vel_mps"], FLAG_JUMP: _D}
+
+
+class _Row:
+    """The event value of a flag from a site's feedback row (bound once per site)."""
+
+    __slots__ = ("row",)
+
+    def __init__(self, row: list) -> None:
+        self.row = row
+
+    def __call__(self, bit: int) -> float:
+        return self.row[_EVENT_FIELD.get(bit, _D)]
+
+
+class QualityMonitors:
+    """Every site's ``SiteMonitor``, the run's ``RunTiming`` and input energy over ``core``
+    (a ``rths_master.core.StepCore``)."""
+
+    def __init__(self, core, acc: AcceptanceConfig) -> None:
+        self.core = core
+        self.acc = acc
+        cfg = core.cfg
+        dt = core.dt
+        self.dt = dt
+        w = max(2, int(round(acc.window_s / dt)))
+        self.window_steps = w
+        self.sites: list[SiteMonitor] = []
+        self.is_table: list[bool] = []
+        self.rows: list[_Row] = []
+        for i, name in enumerate(core.names):
+            site = cfg.sites[name]
+            table = core.kinds[i] == "table"
+            scale = (site.amd_force_scale if table else site.force_scale / site.disp_scale)
+            self.sites.append(SiteMonitor(name, dt, w, scale))
+            self.is_table.append(table)
+            self.rows.append(_Row(core.last[i]))
+        self.units = ["m/s^2" if t else "m" for t in self.is_table]
+        self.timing = RunTiming(dt)
+        self.realtime = cfg.run.pace == "realtime"
+        self.mmi = [float(v) for v in core.minus_m_iota]
+        self.v0 = [0.0] * core.n_dof
+        self.e_in = 0.0
+        self.e_in_max = 0.0
+        self.abort_codes = [0] * len(CRITERIA)
+        self.abort_reason: str | None = None
+        self.check_every = max(1, int(round(1.0 / (acc.sample_rate_hz * dt))))
+        self._plan = list(zip(self.sites, self.is_table, core.targets, core.last, self.rows,
+                              strict=True))
+
+    def reset(self) -> None:
+        for m in self.sites:
+            m.reset()
+        self.timing.reset()
+        self.v0[:] = [0.0] * len(self.v0)
+        self.e_in = self.e_in_max = 0.0
+        self.abort_reason = None
+
+    # -- per step (StepCore) -----------------------------------------------------------------
+    def update(self) -> None:
+        """Step ``core.k`` was recorded: every site's monitors and the input energy."""
+        core = self.core
+        k = core.k
+        ag = core.ag[k]
+        v = core.integ.v
+        v0 = self.v0
+        e = 0.0
+        h = 0.5 * self.dt * ag
+        for j, mm in enumerate(self.mmi):
+            vj = v.item(j)
+            e += mm * h * (vj + v0[j])
+            v0[j] = vj
+        ei = self.e_in + e
+        self.e_in = ei
+        if ei > self.e_in_max:
+            self.e_in_max = ei
+        elif -ei > self.e_in_max:
+            self.e_in_max = -ei
+        fcs = core.force_corr
+        for i, (mon, table, t, fb, row) in enumerate(self._plan):
+            if table:
+                mon.update(t[2], fb[_A], fb[_F], fcs[i], t[0], fb[_D], int(fb[_FL]), k, row)
+            else:
+                d = t[0]
+                mon.update(d, fb[_D], fb[_F], fcs[i], d, fb[_D], int(fb[_FL]), k, row)
+
+    def check(self) -> str | None:
+        """The abort rules (``acceptance.abort_on``), evaluated every ``1 / sample_rate_hz``
+        of simulated time: the first criterion that fails, named, or None."""
+        if not self.acc.abort_on or self.core.k % self.check_every:
+            return None
+        if self.abort_reason is None:
+            for r in self.results():
+                if r["code"] == FAIL and r["criterion"] in self.acc.abort_on:
+                    from rths_core.acceptance import describe
+                    self.abort_reason = (f"acceptance monitor {describe(r)} at step "
+                                         f"{self.core.k} (abort_on)")
+                    break
+        return self.abort_reason
+
+    # -- read-outs ---------------------------------------------------------------------------
+    def site_values(self, i: int) -> dict[str, float]:
+        """Site ``i``'s criterion figures now (and the growth's largest so far)."""
+        m = self.sites[i]
+        k = max(self.core.k, 1)
+        return {"delay": abs(m.delay_run_s), "j2": m.j2,
+                "energy_error": abs(m.energy_ratio(self.e_in_max)),
+                "tracking_indicator": max(m.ti_lag_s, 0.0),
+                "saturation": float(m.n_events),
+                "misses": self.core.misses[i] / k}
+
+    def run_values(self) -> dict[str, float]:
+        t = self.timing
+        k = max(self.core.k, 1)
+        return {"held": t.held / k, "stall": t.stall_max_ns * 1e-9,
+                "period_deviation": t.dev_max_ns * 1e-9}
+
+    def results(self) -> list[dict]:
+        """Every criterion's result now (``rths_core.acceptance.judge``)."""
+        acc = self.acc
+        out = []
+        for i, m in enumerate(self.sites):
+            vals = self.site_values(i)
+            for name, value in vals.items():
+                if name == "delay" and self.is_table[i]:
+                    continue  # a table's acceleration delay is not a specimen's delay
+                out.append(judge(acc, name, value, m.name))
+        for name, value in self.run_values().items():
+            if CRITERIA[name][2] == "realtime" and not self.realtime:
+                continue  # afap: the period is the exchange's, never a fault
+            out.append(judge(acc, name, value))
+        return out
+
+    def verdict(self) -> dict:
+        """The verdict now (``rths_core.acceptance.verdict``)."""
+        return verdict(self.results())
+
+    def section(self, status: str = "completed") -> dict:
+        """The summary's ``verdict`` section: the verdict, the deciding criteria, every
+        criterion's result, per site the monitors' final figures and saturation events, the
+        run's timing. A test that did not complete is judged on the steps it ran."""
+        v = self.verdict()
+        sites = {}
+        for i, m in enumerate(self.sites):
+            sites[m.name] = {
+                "signal": "accel" if self.is_table[i] else "disp",
+                "tracking_indicator": m.ti, "tracking_indicator_unit": f"{self.units[i]}^2",
+                "tracking_indicator_rate": m.ti_rate,
+                "tracking_indicator_lag_s": m.ti_lag_s, "energy_error_j": m.e_err,
+                "energy_error_ratio": m.energy_ratio(self.e_in_max),
+                "site_energy_j": m.e_site, "delay_s": m.delay_run_s,
+                "delay_window_s": m.delay_s, "j1": m.j1, "j2": m.j2, "j3": m.j3,
+                "saturations": m.n_events,
+                "saturation_events": [{"step": k, "t_s": k * self.dt, "flag": f, "value": x}
+                                      for k, f, x in m.events],
+                "misses_frac": self.core.misses[i] / max(self.core.k, 1)}
+        t = self.timing
+        v.update({
+            "judged_steps": int(self.core.k), "status": status,
+            "input_energy_j": self.e_in_max, "sites": sites,
+            "timing": {"pace": self.core.cfg.run.pace, "held": t.held,
+                       "held_frac": t.held / max(self.core.k, 1),
+                       "stall_max_s": t.stall_max_ns * 1e-9, "stall_step": t.stall_step,
+                       "period_dev_max_s": t.dev_max_ns * 1e-9,
+                       "feedback_age_max_s": t.age_max_ns * 1e-9, "skipped": t.skipped}})
+        return v
