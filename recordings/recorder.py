@@ -52,6 +52,7 @@ from protocol.messages import (
     Feedback,
     Hello,
     LinkStats,
+    Quality,
     State,
     Target,
     Targets,
@@ -70,6 +71,7 @@ _SEQ_T = {
     Control.TYPE_ID: (2, 3),
     Targets.TYPE_ID: (2, 3),
     LinkStats.TYPE_ID: (2, 3),
+    Quality.TYPE_ID: (2, 3),
 }
 _GAP_COUNTED = (Target.TYPE_ID, Feedback.TYPE_ID, State.TYPE_ID, Targets.TYPE_ID)
 INVALID_SCHEMA = {"type": "string", "description": "bytes that did not decode as a message, "

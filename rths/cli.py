@@ -18,7 +18,8 @@
     rths replay FILE (re-run the model, check bit for bit) | rths play FILE (republish on Zenoh)
     rths benchmark vrths [--data DIR] [--perturbed N] [--figures DIR]   (the vRTHS benchmark)
 
-Exit codes: see EXIT_CODES (0 completed, 1 bad input, 2 aborted, 3 check failed, 64 usage).
+Exit codes: see EXIT_CODES (0 completed, 1 bad input, 2 aborted, 3 check failed, 4 completed
+but invalid, 64 usage).
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ EXIT_CODES = """exit codes:
   1   bad input: config, --set value, record, or file (the message says which)
   2   aborted: the test stopped early (the summary says why), or interrupted
   3   check failed: replay differs from the recording, latency budget exceeded
+  4   completed but invalid: the test ran to its end and an [acceptance] criterion failed
+      (the summary's verdict says which; docs/monitors.md)
   64  usage: unknown command or option, missing argument"""
 
 
@@ -81,6 +84,9 @@ def _print_summary(s: dict) -> None:
               show_header=True)
     t.add_column("quantity")
     t.add_column("value", justify="right")
+    from rths.verdict import verdict_rows
+    for row in verdict_rows(s):  # issue 21: the verdict first
+        t.add_row(*row)
     t.add_row("steps", f"{s.get('steps', 0)} x {s.get('dt_s', 0) * 1e3:g} ms")
     if s.get("abort_reason"):
         t.add_row("abort reason" if s.get("status") == "aborted" else "reason",
@@ -181,7 +187,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     paths.summary.write_text(json.dumps(summary, indent=2))
     _print_summary(summary)
     print(f"summary: {paths.summary}", file=sys.stderr)
-    return 0 if summary["status"] == "completed" else 2
+    from rths.verdict import exit_code
+    return exit_code(summary)
 
 
 def cmd_config(args: argparse.Namespace) -> int:

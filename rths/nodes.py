@@ -309,7 +309,7 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
     from rths_master.core import StepCore
     from rths_master.ground import prepare_ground
     from rths_master.loop import HandshakeError, MasterLoop
-    from rths_master.summary import build_summary
+    from rths_master.summary import build_summary, with_sections
 
     events = events or EventLog("master")
     if summary_path:
@@ -389,6 +389,8 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                                 loop.rtt, sum(res.misses), res.wall_s, core.stories,
                                 amd_limit_tripped_step=res.amd_limit_tripped_step,
                                 **loop.summary_sections(res, run_id))
+        if core.monitors is not None:  # issue 21: the verdict (rths_master.quality)
+            with_sections(summary, verdict=core.monitors.section(res.status))
         rec_hello = hellos.get("recorder")
         if rec_hello:  # within the session: the receipt query needs it
             from rths_master.loop import hello_info
@@ -419,8 +421,13 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
     trips = "; ".join(t["text"] for t in summary.get("limit_trips") or [])
     events.event("test_end", f"{summary['status']}" + (
         f": {summary['abort_reason']}" if summary.get("abort_reason") else "")
-                 + (f" — {trips}" if trips else ""), status=summary["status"], steps=res.steps)
-    return (0 if summary["status"] == "completed" else 2), summary
+                 + (f" — {trips}" if trips else "")
+                 + (f"; verdict {verdict['verdict']}" + (f" ({verdict['reason']})" if verdict[
+                     "worst"] else "") if (verdict := summary.get("verdict")) else ""),
+                 status=summary["status"], steps=res.steps,
+                 verdict=(summary.get("verdict") or {}).get("verdict"))
+    from rths.verdict import exit_code
+    return exit_code(summary), summary
 
 
 DEAD_RECORDER_RECEIPT_S = 3.0  # master: how long to ask a recorder that went for its reason

@@ -444,8 +444,8 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
             "controller": _read_json(paths.run_dir / f"controller-{site}.json")}
             for site in udp_sites(cfg)}
         paths.summary.write_text(json.dumps(result, indent=2))
-    code = 0 if result.get("status") == "completed" else 2
-    return code, result
+    from rths.verdict import exit_code
+    return exit_code(result), result  # 4: completed but invalid (issue 21)
 
 
 def _drop_unstarted(mcap: Path) -> bool:

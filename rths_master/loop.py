@@ -575,6 +575,15 @@ class MasterLoop:
             self.dt_meas = np.zeros((ns, n + 1))  # measured deformation by feedback seq
             self.dt_got = np.zeros((ns, n + 1), dtype=bool)
             self.dt_ahead = [0] * ns  # answers of a seq before its target was sent
+        # issue 21: the integrity monitors over time on master/quality (QualitySampler)
+        self.quality = None
+        if core.monitors is not None:
+            from rths_master.quality_stats import QualitySampler
+            core.monitors.realtime = self.pace == "realtime"
+            self.quality = QualitySampler(
+                core.monitors, cfg.acceptance.sample_rate_hz,
+                put=transport.publisher(keys.quality(run), block=True).put,
+                held=lambda: sum(self.late_targets().values()))
 
     def _on_status(self, st) -> None:
         """A site's supervisor reports safing/safe for a reason of its own (watchdog, lost
@@ -742,6 +751,9 @@ class MasterLoop:
                 return abort
             t_m = mono()
             periods[seq] = t_m - t_prev
+            if self.quality is not None:  # issue 21: the period to the monitors, a sample
+                core.monitors.timing.period(t_m - t_prev, seq)
+                self.quality.step(seq, time.time_ns())
             t_prev = t_m
             if progress is not None and t_m >= next_prog:
                 next_prog = t_m + prog_every_ns
@@ -777,6 +789,8 @@ class MasterLoop:
             res.steps = seq
             abort = self.stop_reason or core.check() or cpl.check()
             self.link_stats.step(seq, time.time_ns(), self.status.latest)
+            if self.quality is not None:  # issue 21
+                self.quality.step(seq, time.time_ns())
             if abort is not None:
                 return abort
             if progress is not None and time.monotonic_ns() >= next_prog:
@@ -856,10 +870,14 @@ class MasterLoop:
                 and st[n].reason.startswith("end") for n in live), 1.0)
         if self.link_stats is not None:  # the last sample: the slaves' final counts
             self.link_stats.final(res.steps, time.time_ns(), self.status.latest)
+        if self.quality is not None:  # issue 21: the last sample, the slaves' final counts
+            self.quality.final(res.steps, time.time_ns())
         self.pub_state.put(encode_control(res.steps, time.time_ns(), cmd, reason, self.nonce))
         res.sent = self._sent_counts(ex.n_steps, ex.fb_sent, ex.late_sent, ex.ctl_sends)
         if self.link_stats is not None:
             res.sent["master/link"] = self.link_stats.sent
+        if self.quality is not None:
+            res.sent["master/quality"] = self.quality.sent
         if abort:
             res.status = "aborted"
             res.abort_reason = abort
