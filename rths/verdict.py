@@ -46,7 +46,7 @@ def verdict_rows(summary: dict) -> list[tuple[str, str]]:
     held = int(t.get("held") or 0)
     rows.append(("deadline misses / held", f"{misses / steps:.2%} ({misses:,}) / "
                                            f"{held / steps:.2%} ({held:,}) of steps"))
-    if t.get("pace") == "realtime" or t.get("stall_max_s"):
+    if t.get("realtime") or t.get("stall_max_s"):
         stall = fmt_value(t.get("stall_max_s", 0.0), "s")
         dev = fmt_value(t.get("period_dev_max_s", 0.0), "s")
         judged = "" if t.get("realtime") else " (afap: paced by the exchange, not judged)"

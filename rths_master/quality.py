@@ -196,7 +196,7 @@ class QualityMonitors:
         v.update({
             "judged_steps": int(self.core.k), "status": status,
             "input_energy_j": self.e_in_max, "sites": sites,
-            "timing": {"pace": self.core.cfg.run.pace, "realtime": self.realtime,
+            "timing": {"realtime": self.realtime,
                        "held": t.held,
                        "held_frac": t.held / max(self.core.k, 1),
                        "stall_max_s": t.stall_max_ns * 1e-9, "stall_step": t.stall_step,
