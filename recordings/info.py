@@ -76,10 +76,13 @@ def _link_rows(samples: dict[str, list[dict[str, Any]]]) -> dict[str, dict[str, 
     return rows
 
 
-def _scan(path: Path, encodings: dict[str, str]) -> tuple[dict, str, str, str, dict]:
+def _scan(path: Path, encodings: dict[str, str], quality: dict | None = None
+          ) -> tuple[dict, str, str, str, dict]:
     """Per (topic, type): count, first/last log time, step seqs; the master's last control
     (``end`` or ``abort`` with its reason); the run id of the first topic; per site its
-    ``LinkStats`` (delay-tolerant coupling)."""
+    ``LinkStats`` (delay-tolerant coupling); into ``quality`` per site its last ``Quality``
+    (the integrity monitors, issue 21)."""
+    quality = {} if quality is None else quality
     per: dict[tuple[str, str], dict[str, Any]] = {}
     links: dict[str, list[dict[str, Any]]] = {}
     last_control = reason = run_id = ""
@@ -96,10 +99,13 @@ def _scan(path: Path, encodings: dict[str, str]) -> tuple[dict, str, str, str, d
                 last_control, reason = "end", ""
             elif ctl and ctl[0] == "abort":
                 last_control, reason = "abort", ctl[1]
-        elif m.msg_type == "LinkStats":
+        elif m.msg_type in ("LinkStats", "Quality"):  # per site over time; Quality: the last
             d = _fields(m.payload, encodings.get(m.topic, "msgpack"))
             if d is not None and isinstance(d.get("site"), str):
-                links.setdefault(d["site"], []).append(d)
+                if m.msg_type == "Quality":
+                    quality[d["site"]] = d
+                else:
+                    links.setdefault(d["site"], []).append(d)
         run_id = run_id or stream_of(m.topic)[0]
     return per, last_control, reason, run_id, links
 
@@ -129,7 +135,8 @@ def run_info(path: Path | str) -> dict[str, Any]:
     run = meta.get("run", {})
     dt_s = float(run.get("dt_s") or cfg.get("run", {}).get("dt_s", 0.0) or 0.0)
     encodings = {t.topic: t.message_encoding for t in rec.topics.values()}
-    per, last_control, reason, first_run, links = _scan(path, encodings)
+    quality: dict[str, dict[str, Any]] = {}
+    per, last_control, reason, first_run, links = _scan(path, encodings, quality)
     run_id = run.get("run_id", "") or first_run
     wall_s = rec.duration_s
     channels = _channels(per, encodings, wall_s)
@@ -168,7 +175,26 @@ def run_info(path: Path | str) -> dict[str, Any]:
                         for a in read_attachments(path).values()],
         "receipt": receipt, "limit_trips": (summary or {}).get("limit_trips", []),
         "link": _link_rows(links),
+        "verdict": verdict_of(summary, quality),
     }
+
+
+def verdict_of(summary: dict | None, quality: dict[str, dict[str, Any]]) -> dict | None:
+    """The test's verdict from its recording: the summary's ``verdict`` section (stored with
+    the receipt), else the last ``Quality`` per site (an aborted or unconfirmed run's file),
+    else None (a recording from before the monitors)."""
+    v = (summary or {}).get("verdict")
+    if isinstance(v, dict) and "verdict" in v:
+        return {"verdict": v["verdict"], "reason": v.get("reason", ""),
+                "deciding": v.get("deciding", []), "source": "summary",
+                "judged_steps": v.get("judged_steps"), "criteria": v.get("criteria", [])}
+    if not quality:
+        return None
+    last = max(quality.values(), key=lambda q: q.get("seq", 0))
+    crossed = [c for c in str(last.get("crossed") or "").split(",") if c]
+    return {"verdict": last.get("verdict", ""), "reason": ", ".join(crossed) or
+            "every criterion passes", "deciding": crossed, "source": "quality",
+            "judged_steps": last.get("seq"), "criteria": []}
 
 
 def _json(text: str | None) -> Any:
@@ -222,6 +248,7 @@ def format_run_info(d: dict[str, Any]) -> str:
         ("Run", f"{d['run_id']} ({d['name']}, pace {d['pace'] or '?'}"
                 + (f", {d['security']}" if d.get("security") else "") + ")"),
         ("Status", status),
+        ("Verdict", _verdict_text(d.get("verdict"))),
         ("Steps", f"{d['steps']} x {d['dt_s'] * 1e3:g} ms"),
         ("Duration", f"{d['sim_duration_s']:.3f} s simulated, {d['wall_duration_s']:.3f} s "
                      f"wall"),
@@ -255,6 +282,14 @@ def format_run_info(d: dict[str, Any]) -> str:
                  for site, r in d["link"].items()]
         lines += _table(head, table, 1)
     return "\n".join(lines)
+
+
+def _verdict_text(v: dict | None) -> str:
+    if not v:
+        return "- (no integrity monitors in this recording)"
+    why = "" if v["verdict"] == "valid" else f" — {v['reason']}"
+    return f"{v['verdict'].upper()}{why}" + (" (from the last Quality samples)"
+                                             if v.get("source") == "quality" else "")
 
 
 def _unanswered_text(d: dict[str, Any]) -> str:

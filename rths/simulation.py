@@ -52,6 +52,10 @@ class _Recording:
         self.k_f = [keys.feedback(run_id, n) for n in names]
         self.k_s = keys.state(run_id)
         self.no_rtt = [0] * len(names)
+        self.k_q = keys.quality(run_id)
+        self.quality = None  # the monitors over time (issue 21), on the simulated clock
+        self.rate_hz = cfg.acceptance.sample_rate_hz
+        self._q = (0, 0)  # the sample's (seq, t_ns)
 
     def on_step(self, core: StepCore) -> None:
         seq, write, fb = core.k, self.writer.write, self.fb
@@ -66,6 +70,16 @@ class _Recording:
         write(self.k_s, "State",
               encode_fields(State.TYPE_ID, core.state_fields(t_ns, self.no_rtt, self.st)),
               t_ns, t_ns, seq)
+        if core.monitors is not None:
+            if self.quality is None:
+                from rths_master.quality_stats import QualitySampler
+                self.quality = QualitySampler(core.monitors, self.rate_hz, put=self._put_q)
+            self._q = (seq, t_ns)
+            self.quality.step(seq, t_ns)
+
+    def _put_q(self, payload: bytes) -> None:
+        seq, t_ns = self._q
+        self.writer.write(self.k_q, "Quality", payload, t_ns, t_ns, seq)
 
     def finish(self, summary: dict) -> None:
         """The run's end, as the master sends it (end, or abort + reason), the receipt and the
@@ -73,11 +87,16 @@ class _Recording:
         seq = summary["steps"]
         t_end = self.base + seq * self.dt_ns
         cmd = "end" if summary["status"] == "completed" else "abort"
+        if self.quality is not None:  # the last sample
+            self._q = (seq, t_end)
+            self.quality.final(seq, t_end)
         self.writer.write(self.k_s, "Control",
                           encode_control(seq, t_end, cmd, summary["abort_reason"] or ""),
                           t_end, t_end, seq)
         sent = {"master/state": seq + 1, **{f"{x}/target": seq for x in self.names},
                 **{f"{x}/feedback": seq for x in self.names}}
+        if self.quality is not None:
+            sent["master/quality"] = self.quality.sent
         self.writer.add_metadata("receipt", {"sent": json.dumps(sent, sort_keys=True),
                                              "written": json.dumps(sent, sort_keys=True),
                                              "missing": "{}", "lost": "0"})
