@@ -384,6 +384,9 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
     others = [load_signals(p) for p in (compare or [])]
     m = run_metrics(s)
     f = _Figures(out_dir, fmt, case_title(s))
+    from rths.report_verdict import quality_figure, verdict_html
+    if s.pace != "simulate":  # the first page: the verdict's monitors (ideal sites: none)
+        quality_figure(f, path, s.rec.dt_s)
     _response(f, s)
     if s.pace != "simulate":
         _tracking(f, s, m)
@@ -412,7 +415,8 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
         _overlay(f, [s, *rest, *(sims if s.pace == "simulate" else [])], "compare",
                  "Comparison of runs")
     rows = [m, *(run_metrics(o) for o in others)]
-    f.files.append(_index(out_dir, case_title(s), rows, f.files, [s, *others]))
+    f.files.append(_index(out_dir, case_title(s), rows, f.files, [s, *others],
+                          verdict_html(path)))
     for stale in out_dir.glob(f"*.{fmt}"):  # an earlier report's figure this one did not draw
         if stale not in f.files and (stale.stem in FIGURES
                                      or stale.stem.startswith(("amd_", "link_"))):
@@ -420,7 +424,7 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
     return f.files
 
 
-FIGURES = ("response", "tracking", "hysteresis", "amd", "latency", "fig9_numerical",
+FIGURES = ("quality", "response", "tracking", "hysteresis", "amd", "latency", "fig9_numerical",
            "fig10_control", "compare")
 
 
@@ -439,7 +443,7 @@ def _fmt(v: Any) -> str:
 
 
 def _index(out_dir: Path, title: str, rows: list[dict[str, Any]], figs: list[Path],
-           runs: list[RunSignals]) -> Path:
+           runs: list[RunSignals], verdict: str = "") -> Path:
     keys = list(dict.fromkeys(k for r in rows for k in r))
     head = "<th>metric</th>" + "".join(f"<th>{html.escape(run.rec.path.name)}</th>"
                                        for run in runs)
@@ -454,7 +458,7 @@ def _index(out_dir: Path, title: str, rows: list[dict[str, Any]], figs: list[Pat
     text = (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
             f"</title><style>body{{font-family:sans-serif}} table{{border-collapse:collapse}}"
             f" td,th{{border:1px solid #ccc;padding:2px 6px;font-size:12px}}</style></head>"
-            f"<body><h1>{html.escape(title)}</h1><h2>metrics</h2><table><tr>{head}</tr>"
+            f"<body><h1>{html.escape(title)}</h1>{verdict}<h2>metrics</h2><table><tr>{head}</tr>"
             f"{body}</table>{imgs}</body></html>")
     path = out_dir / "index.html"
     path.write_text(text)

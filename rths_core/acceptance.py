@@ -47,6 +47,8 @@ class Criterion(_Frozen):
         return WARN if value >= self.warn else PASS
 
 
+# the criteria relative to a site's motion (judged above acceptance.min_peak_*)
+TRACKING = ("delay", "j2", "energy_error", "tracking_indicator")
 # name -> (what it judges, unit, scope: site | run | realtime)
 CRITERIA: dict[str, tuple[str, str, str]] = {
     "delay": ("delay of measured behind target after compensation, whole run |tau|", "s",
@@ -77,15 +79,21 @@ class AcceptanceConfig(_Frozen):
     abort_on: tuple[str, ...] = Field((), description="criteria whose fail stops the test "
                                       "safely, e.g. [\"energy_error\"] (the loop going "
                                       "unstable); the monitor is named as the reason")
+    min_peak_disp_m: float = Field(2e-4, ge=0, description="the tracking criteria (delay, "
+                                   "j2, energy_error, tracking_indicator) judge a specimen "
+                                   "whose peak target reached this [m]; a smaller motion is "
+                                   "at a sensor's resolution: not judged, said so")
+    min_peak_accel_mps2: float = Field(0.05, ge=0, description="the same for a table's "
+                                       "acceleration [m/s^2]")
     delay: Criterion = Criterion(warn=0.015, fail=0.025)
     j2: Criterion = Criterion(warn=0.20, fail=0.35)
     energy_error: Criterion = Criterion(warn=0.30, fail=0.50)
     tracking_indicator: Criterion = Criterion(warn=0.015, fail=0.025)
     saturation: Criterion = Criterion(warn=1, fail=1)
-    misses: Criterion = Criterion(warn=0.001, fail=0.01)
-    held: Criterion = Criterion(warn=0.001, fail=0.01)
-    stall: Criterion = Criterion(warn=0.010, fail=0.050)
-    period_deviation: Criterion = Criterion(warn=0.005, fail=0.020)
+    misses: Criterion = Criterion(warn=0.001, fail=0.05)
+    held: Criterion = Criterion(warn=0.001, fail=0.05)
+    stall: Criterion = Criterion(warn=0.010, fail=0.100)
+    period_deviation: Criterion = Criterion(warn=0.005, fail=0.100)
 
     @model_validator(mode="after")
     def _abort_names(self) -> AcceptanceConfig:

@@ -580,6 +580,7 @@ class MasterLoop:
         if core.monitors is not None:
             from rths_master.quality_stats import QualitySampler
             core.monitors.realtime = self.pace == "realtime"
+            core.monitors.delay_tolerant = self.distant is not None
             self.quality = QualitySampler(
                 core.monitors, cfg.acceptance.sample_rate_hz,
                 put=transport.publisher(keys.quality(run), block=True).put,

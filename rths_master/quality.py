@@ -27,7 +27,7 @@ from protocol.messages import (
     FLAG_VEL_LIMIT,
     FLAG_VELOCITY,
 )
-from rths_core.acceptance import CRITERIA, FAIL, AcceptanceConfig, judge, verdict
+from rths_core.acceptance import CRITERIA, FAIL, TRACKING, AcceptanceConfig, judge, verdict
 from rths_core.monitors import RunTiming, SiteMonitor
 
 _FB = {n: i for i, n in enumerate(FEEDBACK_VALUES)}
@@ -76,6 +76,9 @@ class QualityMonitors:
         self.units = ["m/s^2" if t else "m" for t in self.is_table]
         self.timing = RunTiming(dt)
         self.realtime = cfg.run.pace == "realtime"
+        # the delay-tolerant coupling (set by its driver): each feedback is behind by design,
+        # its age compensated; the tracking criteria and held targets are the link's
+        self.delay_tolerant = False
         self.mmi = [float(v) for v in core.minus_m_iota]
         self.v0 = [0.0] * core.n_dof
         self.e_in = 0.0
@@ -147,6 +150,12 @@ class QualityMonitors:
                 "saturation": float(m.n_events),
                 "misses": self.core.misses[i] / k}
 
+    def judged(self, i: int) -> bool:
+        """Site ``i`` moved enough for the tracking criteria (``acceptance.min_peak_*``)."""
+        acc = self.acc
+        floor = acc.min_peak_accel_mps2 if self.is_table[i] else acc.min_peak_disp_m
+        return self.sites[i].c_peak >= floor
+
     def run_values(self) -> dict[str, float]:
         t = self.timing
         k = max(self.core.k, 1)
@@ -159,13 +168,18 @@ class QualityMonitors:
         out = []
         for i, m in enumerate(self.sites):
             vals = self.site_values(i)
+            small = not self.judged(i) or self.delay_tolerant
             for name, value in vals.items():
                 if name == "delay" and self.is_table[i]:
                     continue  # a table's acceleration delay is not a specimen's delay
+                if small and name in TRACKING:
+                    continue  # a motion at a sensor's resolution (section: not_judged)
                 out.append(judge(acc, name, value, m.name))
         for name, value in self.run_values().items():
             if CRITERIA[name][2] == "realtime" and not self.realtime:
                 continue  # afap: the period is the exchange's, never a fault
+            if name == "held" and self.delay_tolerant:
+                continue  # stale targets are the link's (its section: bridged, held, late)
             out.append(judge(acc, name, value))
         return out
 
@@ -192,6 +206,16 @@ class QualityMonitors:
                 "saturation_events": [{"step": k, "t_s": k * self.dt, "flag": f, "value": x}
                                       for k, f, x in m.events],
                 "misses_frac": self.core.misses[i] / max(self.core.k, 1)}
+            if self.delay_tolerant:
+                sites[m.name]["not_judged"] = (
+                    f"{', '.join(TRACKING)}, held: the delay-tolerant coupling's feedback is "
+                    "behind by design (its age compensated): see the link section")
+            elif not self.judged(i):
+                floor = (self.acc.min_peak_accel_mps2 if self.is_table[i]
+                         else self.acc.min_peak_disp_m)
+                sites[m.name]["not_judged"] = (
+                    f"{', '.join(TRACKING)}: peak target {m.c_peak:.3g} {self.units[i]} "
+                    f"below acceptance.min_peak ({floor:g} {self.units[i]})")
         t = self.timing
         v.update({
             "judged_steps": int(self.core.k), "status": status,

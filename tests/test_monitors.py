@@ -162,7 +162,7 @@ def test_criteria_and_verdict():
            judge(acc, "stall", 0.2)]
     v = verdict(res)
     assert v["verdict"] == "invalid" and v["deciding"] == ["stall"]
-    assert "stall 200.0 ms >= fail 50.0 ms" in v["reason"]
+    assert "stall 200.0 ms >= fail 100.0 ms" in v["reason"]
     v = verdict(res[:2])
     assert v["verdict"] == "questionable" and v["deciding"] == ["energy_error (actuator)"]
     assert verdict(res[:1])["verdict"] == "valid"

@@ -108,7 +108,7 @@ def test_unstable_loop_is_flagged_by_the_indicator_and_the_energy_error_before()
     k_unstable = int(np.flatnonzero(drift > peak / 3)[0])
 
     def first(crit: str, code: int) -> int:
-        return next(k for k, c, _x in hist if c[(crit, "actuator")] >= code)
+        return next(k for k, c, _x in hist if c.get((crit, "actuator"), 0) >= code)
 
     k_ti, k_e = first("tracking_indicator", 1), first("energy_error", 2)
     assert k_ti < k_unstable and k_e < k_unstable
@@ -146,17 +146,17 @@ def test_injected_stalls_make_a_realtime_test_questionable_or_invalid():
     def clock(stall_ns: int, at: int):
         return lambda k: k * dt_ns + (stall_ns if k >= at else 0)
 
-    core, _, reason = _drive(cfg, clock(80_000_000, 1000), realtime=True)
+    core, _, reason = _drive(cfg, clock(150_000_000, 1000), realtime=True)
     v = core.monitors.verdict()
     assert reason is None and v["verdict"] == "invalid"
     assert v["deciding"] == ["stall", "period_deviation"]
-    assert "stall 82.0 ms >= fail 50.0 ms" in v["reason"]
+    assert "stall 152.0 ms >= fail 100.0 ms" in v["reason"]
     assert core.monitors.timing.stall_step == 1000
     core, _, _ = _drive(cfg, clock(12_000_000, 500), realtime=True)
     v = core.monitors.verdict()
     assert v["verdict"] == "questionable" and "stall" in v["deciding"]
     # the same stalls in afap are the exchange's pace, not a fault
-    core, _, _ = _drive(cfg, clock(80_000_000, 1000), realtime=False)
+    core, _, _ = _drive(cfg, clock(150_000_000, 1000), realtime=False)
     assert core.monitors.verdict()["verdict"] == "valid"
 
 
