@@ -399,6 +399,10 @@ def evaluate(r: dict) -> list[dict]:
         distant = evaluate_distant(r["distant"])
     checks.append({"target": "codec < 10 us/message", "value": c, "bare": "", "ratio": c,
                    "limit": 10.0})
+    if "monitors" in r:  # the integrity monitors (bench/monitors_bench.py, issue 21)
+        mu = r["monitors"]["step_us_per_site"]
+        checks.append({"target": "monitors <= 5 us per site per step", "value": mu,
+                       "bare": "", "ratio": mu, "limit": 5.0})
     for ch in checks:
         lim = ch["limit"]
         if lim is None:
@@ -469,6 +473,9 @@ def print_table(r: dict) -> None:
             f"trips/s; codec target "
             f"{r['codec']['target_us']:.2f} us, feedback {r['codec']['feedback_us']:.2f} us; "
             f"numerics {r['numerics']['steps_per_s']:.0f} steps/s")
+    if "monitors" in r:
+        from bench.monitors_bench import line as monitors_line
+        c.print(monitors_line(r["monitors"]))
     ps = r.get("per_site", {})
     if ps:
         c.print("afap per site (N-story building, one actuator site per story): " + ", ".join(
@@ -577,6 +584,8 @@ def main(argv: list[str] | None = None) -> int:
     r["distant"] = distant_cost(args.quick, out_dir=out_dir)
     r["codec"] = codec_bench(10_000 if args.quick else 50_000)
     r["numerics"] = numerics_bench()
+    from bench.monitors_bench import monitors_bench
+    r["monitors"] = monitors_bench(5_000 if args.quick else 20_000)  # issue 21
     r["checks"] = evaluate(r)
     r["wall_s"] = time.monotonic() - t_start
     args.out.parent.mkdir(parents=True, exist_ok=True)
