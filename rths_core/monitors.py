@@ -44,29 +44,23 @@ from __future__ import annotations
 
 import math
 
-from protocol.messages import (
-    FLAG_ACCEL,
-    FLAG_FORCE,
-    FLAG_JUMP,
-    FLAG_LIMIT_SWITCH,
-    FLAG_REFUSED,
-    FLAG_SATURATED,
-    FLAG_STOPPER,
-    FLAG_STROKE,
-    FLAG_VEL_LIMIT,
-    FLAG_VELOCITY,
-)
+from protocol import messages as _m
 
 # every saturation / limit flag of a feedback, by name (an event on each rising edge)
-SATURATION_FLAGS: tuple[tuple[int, str], ...] = (
-    (FLAG_SATURATED, "command saturated"), (FLAG_VEL_LIMIT, "AMD velocity limit"),
-    (FLAG_LIMIT_SWITCH, "AMD limit sensor"), (FLAG_STOPPER, "AMD stopper"),
-    (FLAG_STROKE, "stroke"), (FLAG_FORCE, "force"), (FLAG_ACCEL, "table acceleration"),
-    (FLAG_REFUSED, "target refused"), (FLAG_VELOCITY, "target velocity"),
-    (FLAG_JUMP, "per-step jump"))
+# (bit, name, the Feedback value an event reports)
+SATURATION_FLAGS: tuple[tuple[int, str, str], ...] = (
+    (_m.FLAG_SATURATED, "command saturated", "cmd_m"),
+    (_m.FLAG_VEL_LIMIT, "AMD velocity limit", "amd_vel_mps"),
+    (_m.FLAG_LIMIT_SWITCH, "AMD limit sensor", "amd_stroke_m"),
+    (_m.FLAG_STOPPER, "AMD stopper", "amd_stroke_m"), (_m.FLAG_STROKE, "stroke", "disp_m"),
+    (_m.FLAG_FORCE, "force", "force_n"), (_m.FLAG_ACCEL, "table acceleration", "accel_mps2"),
+    (_m.FLAG_REFUSED, "target refused", "disp_m"), (_m.FLAG_VELOCITY, "target velocity", "vel_mps"),
+    (_m.FLAG_JUMP, "per-step jump", "disp_m"))
 SATURATION_MASK = 0
-for _bit, _name in SATURATION_FLAGS:
+for _bit, _name, _field in SATURATION_FLAGS:
     SATURATION_MASK |= _bit
+# bit -> index of its event's value in a feedback row (protocol.messages.FEEDBACK_VALUES)
+EVENT_VALUE = {bit: _m.FEEDBACK_VALUES.index(field) for bit, _n, field in SATURATION_FLAGS}
 MAX_EVENTS = 1000  # events kept per site (all are counted)
 _TINY = 1e-300
 
@@ -155,7 +149,7 @@ class SiteMonitor:
             self._events(rising, k, fb)
 
     def _events(self, rising: int, k: int, fb) -> None:
-        for bit, name in SATURATION_FLAGS:
+        for bit, name, _field in SATURATION_FLAGS:
             if rising & bit:
                 self.n_events += 1
                 if len(self.events) < MAX_EVENTS:

@@ -18,6 +18,7 @@ from collections.abc import Callable, Mapping
 
 from protocol.codec import encode_model
 from protocol.messages import LinkStats, Status
+from rths_master.sample_clock import SampleClock
 
 
 def forward_summary(st: Status | None) -> dict:
@@ -42,9 +43,8 @@ class LinkStatsSampler:
             raise ValueError(f"dt_s and rate_hz must be > 0, got {dt_s}, {rate_hz}")
         self.cpl = coupling
         self.dt_ns = int(round(dt_s * 1e9))
-        self.period_ns = int(round(1e9 / rate_hz))
+        self.clock = SampleClock(rate_hz)
         self.put = put
-        self.next_ns: int | None = None  # the first sample one period after the first step
         self.age_max = [0] * len(coupling.monitors)  # [steps] since the last sample
         self.sent = 0
 
@@ -55,14 +55,8 @@ class LinkStatsSampler:
         for i, mon in enumerate(self.cpl.monitors):
             if mon.age > amax[i]:
                 amax[i] = mon.age
-        if self.next_ns is None:
-            self.next_ns = t_ns + self.period_ns
+        if not self.clock.due(t_ns):
             return []
-        if t_ns < self.next_ns:
-            return []
-        self.next_ns += self.period_ns
-        if self.next_ns <= t_ns:  # behind by more than a period (a stall): no burst after it
-            self.next_ns = t_ns + self.period_ns
         return self.final(k, t_ns, statuses)
 
     def final(self, k: int, t_ns: int, statuses: Mapping[str, Status]) -> list[LinkStats]:

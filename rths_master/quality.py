@@ -14,29 +14,12 @@ the miss fractions (the core's counts) and the driver's timing (``timing.period`
 
 from __future__ import annotations
 
-from protocol.messages import (
-    FEEDBACK_VALUES,
-    FLAG_ACCEL,
-    FLAG_FORCE,
-    FLAG_JUMP,
-    FLAG_LIMIT_SWITCH,
-    FLAG_REFUSED,
-    FLAG_SATURATED,
-    FLAG_STOPPER,
-    FLAG_STROKE,
-    FLAG_VEL_LIMIT,
-    FLAG_VELOCITY,
-)
+from protocol.messages import FEEDBACK_VALUES
 from rths_core.acceptance import CRITERIA, FAIL, TRACKING, AcceptanceConfig, judge, verdict
-from rths_core.monitors import RunTiming, SiteMonitor
+from rths_core.monitors import EVENT_VALUE, RunTiming, SiteMonitor
 
 _FB = {n: i for i, n in enumerate(FEEDBACK_VALUES)}
 _D, _A, _F, _FL = _FB["disp_m"], _FB["accel_mps2"], _FB["force_n"], _FB["flags"]
-# the feedback value an event of each flag reports (index into the feedback row; -1: target)
-_EVENT_FIELD = {FLAG_SATURATED: _FB["cmd_m"], FLAG_VEL_LIMIT: _FB["amd_vel_mps"],
-                FLAG_LIMIT_SWITCH: _FB["amd_stroke_m"], FLAG_STOPPER: _FB["amd_stroke_m"],
-                FLAG_STROKE: _D, FLAG_FORCE: _F, FLAG_ACCEL: _A, FLAG_REFUSED: _D,
-                FLAG_VELOCITY: _FB["vel_mps"], FLAG_JUMP: _D}
 
 
 class _Row:
@@ -48,7 +31,7 @@ class _Row:
         self.row = row
 
     def __call__(self, bit: int) -> float:
-        return self.row[_EVENT_FIELD.get(bit, _D)]
+        return self.row[EVENT_VALUE[bit]]
 
 
 class QualityMonitors:

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from protocol.codec import encode_model
 from protocol.messages import Quality
 from rths_core.acceptance import label
+from rths_master.sample_clock import SampleClock
 
 
 class QualitySampler:
@@ -27,25 +28,16 @@ class QualitySampler:
 
     def __init__(self, monitors, rate_hz: float, *, put: Callable[[bytes], object] | None = None,
                  held: Callable[[], int] | None = None) -> None:
-        if rate_hz <= 0:
-            raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
         self.mon = monitors
-        self.period_ns = int(round(1e9 / rate_hz))
+        self.clock = SampleClock(rate_hz)
         self.put = put
         self.held = held
-        self.next_ns: int | None = None
         self.sent = 0
 
     def step(self, k: int, t_ns: int) -> list[Quality]:
         """Step ``k`` ended at ``t_ns``: the samples due ([] if none; put, with a ``put``)."""
-        if self.next_ns is None:
-            self.next_ns = t_ns + self.period_ns
+        if not self.clock.due(t_ns):
             return []
-        if t_ns < self.next_ns:
-            return []
-        self.next_ns += self.period_ns
-        if self.next_ns <= t_ns:  # behind by more than a period (a stall): no burst after it
-            self.next_ns = t_ns + self.period_ns
         return self.final(k, t_ns)
 
     def final(self, k: int, t_ns: int) -> list[Quality]:
