@@ -390,6 +390,12 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                                 amd_limit_tripped_step=res.amd_limit_tripped_step,
                                 **loop.summary_sections(res, run_id))
         if core.monitors is not None:  # issue 21: the verdict (rths_master.quality)
+            link_sites = (summary.get("link") or {}).get("sites") or {}
+            if link_sites:  # the delay-tolerant coupling: its feedback age, skipped steps
+                t = core.monitors.timing
+                t.age_max_ns = int(max(f.get("age_max_ms", 0) for f in link_sites.values())
+                                   * 1e6)
+                t.skipped = int(sum(f.get("skipped", 0) or 0 for f in link_sites.values()))
             with_sections(summary, verdict=core.monitors.section(res.status))
         rec_hello = hellos.get("recorder")
         if rec_hello:  # within the session: the receipt query needs it

@@ -52,6 +52,10 @@ def verdict_rows(summary: dict) -> list[tuple[str, str]]:
         judged = "" if t.get("realtime") else " (afap: paced by the exchange, not judged)"
         rows.append(("longest stall / period dev.",
                      f"{stall} (step {t.get('stall_step', 0)}) / {dev}{judged}"))
+    if t.get("feedback_age_max_s"):  # the delay-tolerant coupling
+        rows.append(("feedback age max / skipped",
+                     f"{fmt_value(t['feedback_age_max_s'], 's')} / {t.get('skipped', 0):,} "
+                     "steps"))
     for site, m in (v.get("sites") or {}).items():
         ev = m.get("saturation_events") or []
         if ev:
