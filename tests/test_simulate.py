@@ -48,9 +48,13 @@ def test_simulate_writes_the_same_messages(tmp_path):
     types = {}
     for m in read_messages(tmp_path / "s.mcap"):
         types[m.msg_type] = types.get(m.msg_type, 0) + 1
-    # per step a Target and a Feedback per site and a State; the run's end as a Control
-    assert types == {"Target": 2 * n, "Feedback": 2 * n, "State": n, "Control": 1}
-    assert summary["recording"]["messages"] == 5 * n + 1
+    # per step a Target and a Feedback per site and a State; the run's end as a Control; per
+    # site the monitors every 0.1 s of simulated time (50 steps, the first after step 1)
+    # and a final one (issue 21)
+    q = 2 * ((n - 1) // 50 + 1)
+    assert types == {"Target": 2 * n, "Feedback": 2 * n, "State": n, "Control": 1,
+                     "Quality": q}
+    assert summary["recording"]["messages"] == 5 * n + 1 + q
 
 
 def test_cli_simulate_and_unknown_record(tmp_path):
@@ -101,8 +105,11 @@ def test_amd_limit_trip_is_in_the_printed_summary(tmp_path):
                           str(PAPER / "elcentro80_amd.toml"), "--out", str(tmp_path / "a.mcap"),
                           "--summary", str(tmp_path / "a.json")], capture_output=True,
                          text=True, cwd=ROOT, env={**os.environ, "COLUMNS": "200"})
-    assert out.returncode == 0, out.stderr
+    # the AMD on its stoppers is a saturation: the test completed but is invalid (exit 4,
+    # issue 21), the verdict names it
+    assert out.returncode == 4, out.stderr
     s = json.loads((tmp_path / "a.json").read_text())
+    assert s["verdict"]["verdict"] == "invalid" and "saturation (table)" in s["verdict"]["deciding"]
     trip = s["limit_trips"][0]
     assert trip["site"] == "table" and trip["step"] == s["amd_limit_tripped_step"]
     assert trip["peak_stroke_m"] > 0.395
