@@ -10,7 +10,7 @@ from rths_cli_helpers import env, record, rths
 KEYS = {"file", "size_bytes", "native", "export", "run_id", "name", "pace", "security", "status",
         "abort_reason", "steps", "dt_s", "sim_duration_s", "wall_duration_s", "record", "scale",
         "amd_control", "sites", "messages", "lost", "channels", "config_hash", "versions",
-        "host", "attachments", "receipt", "limit_trips", "link"}
+        "host", "attachments", "receipt", "limit_trips", "link", "verdict"}
 
 
 @pytest.fixture(scope="module")
@@ -23,6 +23,7 @@ def test_info_json(rec):
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert set(d) == KEYS
+    assert d["verdict"]["verdict"] == "valid" and d["verdict"]["source"] == "summary"
     assert d["status"] == "completed" and d["abort_reason"] == "" and d["native"]
     assert d["steps"] == 3000 and d["dt_s"] == 0.002
     assert d["sim_duration_s"] == pytest.approx(6.0)
@@ -30,7 +31,11 @@ def test_info_json(rec):
     assert (d["record"], d["scale"], d["pace"]) == ("takatori", 0.1, "afap")
     assert d["security"] == "tls"  # rths run: mutual TLS by default
     assert d["sites"] == {"actuator": "actuator", "table": "table"}
-    assert d["lost"] == 0 and d["messages"] == 5 * 3000 + 2
+    # the monitors' samples (master/quality, at 10 Hz of the master's wall clock: their
+    # number varies) and a final one per site (issue 21)
+    q = sum(c["count"] for c in d["channels"] if c["type"] == "Quality")
+    assert q >= 2 and q % 2 == 0
+    assert d["lost"] == 0 and d["messages"] == 5 * 3000 + 2 + q
     assert d["link"] == {}  # lockstep: no LinkStats, no link row
     state = [c for c in d["channels"] if c["stream"] == "master/state" and c["type"] == "State"]
     assert state[0]["count"] == 3000 and state[0]["first_seq"] == 1 and state[0]["rate_hz"] > 0
