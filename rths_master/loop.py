@@ -728,6 +728,7 @@ class MasterLoop:
 
     def _steps(self, ex: _Exchange, pacer, res: RunResult, t_start: int) -> str | None:
         """Every step k -> k+1 until the last or a reason to stop (returned; None: the end)."""
+        core = self.core
         periods = self.period_ns
         mono = time.monotonic_ns
         progress = self.progress
