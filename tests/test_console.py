@@ -241,10 +241,11 @@ def test_a_live_console_never_subscribes_to_a_slave_hot_stream_and_puts_operator
             a.close()
 
 
-def _foxglove_client(port, want, timeout_s):
+def _foxglove_client(port, want, timeout_s, enough=None):
     """A minimal Foxglove WebSocket client (subprotocol foxglove.sdk.v1, formerly
     foxglove.websocket.v1): subscribe to every advertised channel whose topic ends with one of
-    ``want``; return (channels, messages)."""
+    ``want``; return (channels, messages) once it has ``enough`` messages (default: State and
+    Feedback, more than 50)."""
     import websockets
 
     async def run():
@@ -273,7 +274,10 @@ def _foxglove_client(port, want, timeout_s):
                 elif m[0] == 1:  # message data: op, subscription id u32, log time u64, payload
                     sid = int.from_bytes(m[1:5], "little")
                     msgs.append((chans[subs[sid]], json.loads(m[13:])))
-                    if {c["schemaName"] for c, _ in msgs} >= {"State", "Feedback"} and \
+                    if enough is not None:
+                        if len(msgs) >= enough:
+                            return chans, msgs
+                    elif {c["schemaName"] for c, _ in msgs} >= {"State", "Feedback"} and \
                             len(msgs) > 50:
                         return chans, msgs
         return chans, msgs

@@ -13,7 +13,10 @@ has one schema, so the lifecycle ``Control`` messages that share a key with a st
 
 It subscribes like the console (``rths.console.attach``): the master's ``master/**`` and the
 statuses, ring channels, never a live slave's hot streams; every message is forwarded (no
-decimation: Foxglove draws 500 Hz fine, and the bridge is a process of its own).
+decimation: Foxglove draws 500 Hz fine, and the bridge is a process of its own). The master's
+integrity monitors (``Quality`` on ``master/quality``, one per site at ~10 Hz: tracking
+indicator, energy error, delay, J1-J3, the state 0/1/2 and the verdict so far) are one channel,
+advertised from the start like the step streams; a Foxglove plot filters it by ``site``.
 """
 
 from __future__ import annotations
@@ -59,6 +62,7 @@ class FoxgloveBridge:
                                           name=f"foxglove-rx {c.key_expr}") for c in self._chans]
         self._lock = threading.Lock()
         for stream, msg_type in [("master/state", "State"), ("master/state/control", "Control"),
+                                 ("master/quality", "Quality"),
                                  *((f"{n}/{k}", t) for n in sites for k, t in (
                                      ("target", "Target"), ("target/control", "Control"),
                                      ("feedback", "Feedback"), ("status", "Status")))]:

@@ -32,6 +32,7 @@ from protocol.messages import (
     Feedback,
     Hello,
     Operator,
+    Quality,
     State,
     Status,
     Target,
@@ -46,6 +47,20 @@ FLAG_NAMES = {_m.FLAG_HELD: "held", _m.FLAG_STROKE: "stroke",
               _m.FLAG_LIMIT_SWITCH: "AMD limit sensor", _m.FLAG_STOPPER: "AMD stopper",
               _m.FLAG_SAFE: "safe", _m.FLAG_REFUSED: "refused", _m.FLAG_VELOCITY: "velocity",
               _m.FLAG_JUMP: "jump", _m.FLAG_ACCEL: "table acceleration", _m.FLAG_FORCE: "force"}
+
+
+QUALITY_STATES = ("pass", "warn", "fail")  # Quality.worst 0, 1, 2
+QUALITY_COLOURS = {"pass": "#2e7d32", "warn": "#f0a000", "fail": "#c62828"}  # green amber red
+VERDICT_STATE = {"valid": "pass", "questionable": "warn", "invalid": "fail"}
+QUALITY_FIELDS = ("seq", "t_ns", "tracking_indicator", "tracking_indicator_rate",
+                  "energy_error_j", "energy_error_ratio", "delay_s", "j1", "j2", "j3",
+                  "saturations", "misses_frac", "held_frac", "stall_max_ns",
+                  "period_dev_max_ns", "worst", "verdict", "crossed")
+
+
+def quality_state(worst: int) -> str:
+    """``Quality.worst`` (0 pass, 1 warn, 2 fail) as its name; an unknown code is ``fail``."""
+    return QUALITY_STATES[worst] if 0 <= worst < len(QUALITY_STATES) else "fail"
 
 
 def flag_names(flags: int) -> list[str]:
@@ -172,6 +187,8 @@ class ConsoleModel:
         self.preflight: dict[str, Any] = {}  # latency pre-flight, free disk
         self.ground: dict[str, list[float]] = {}
         self.operator_actions: list[dict[str, Any]] = []
+        self.quality: dict[str, dict[str, Any]] = {}  # site -> its last Quality (+ state)
+        self.verdict = ""  # the run's verdict so far (the last Quality's), "" before any
         ns = len(layout.sites)
         self._site_i = {s.name: i for i, s in enumerate(layout.sites)}
         self._tables = [i for i, s in enumerate(layout.sites) if KINDS[s.kind].has_amd]
@@ -233,6 +250,8 @@ class ConsoleModel:
             self._status(node, to_dict(m))
         elif tid == Hello.TYPE_ID:
             self._hello(node, to_dict(m))
+        elif tid == Quality.TYPE_ID:
+            self._quality(to_dict(m))
         elif tid == Operator.TYPE_ID:
             d = to_dict(m)
             self.operator_actions.append(d)
@@ -339,6 +358,40 @@ class ConsoleModel:
                         else f"test aborted: {d['reason']}")
             self.summary = self._summary()
 
+    def _quality(self, d: dict) -> None:
+        """One site's monitors (``Quality``, the master's ~10 Hz per site): the panel's row,
+        an event each time the site's state (pass/warn/fail) or the run's verdict turns."""
+        site = d["site"]
+        if site not in self._site_i:
+            self.rejected += 1  # a site this run does not have
+            return
+        old = self.quality.get(site)
+        if old is not None and d["seq"] < old["seq"]:
+            return  # an older sample arriving late: keep the newest
+        q = {k: d[k] for k in QUALITY_FIELDS}
+        q["state"] = quality_state(d["worst"])
+        q["colour"] = QUALITY_COLOURS[q["state"]]
+        q["crossed_list"] = [c for c in d["crossed"].split(",") if c]
+        self.quality[site] = q
+        if old is None or old["state"] != q["state"] or old["crossed"] != q["crossed"]:
+            if old is not None or q["state"] != "pass":
+                self._event("quality", site, f"{site}: {q['state']}" + (
+                    f" ({', '.join(q['crossed_list'])})" if q["crossed_list"] else "")
+                    + f" at step {d['seq']}", site=site, state=q["state"], step=d["seq"])
+        if d["verdict"] != self.verdict:
+            if self.verdict or d["verdict"] != "valid":
+                self._event("verdict", d["verdict"], f"verdict so far: {d['verdict']}",
+                            step=d["seq"])
+            self.verdict = d["verdict"]
+
+    def quality_view(self) -> dict[str, Any]:
+        """The live quality panel: per site its monitors, state and colour; the verdict so far
+        (``""`` before the first Quality) with its state and colour. Caller holds the lock."""
+        v = self.verdict
+        st = VERDICT_STATE.get(v, "")
+        return {"verdict": v, "state": st, "colour": QUALITY_COLOURS.get(st, ""),
+                "sites": {n: dict(q) for n, q in self.quality.items()}}
+
     def _status(self, node: str, d: dict) -> None:
         v = self.nodes.get(node)
         if v is None:
@@ -418,7 +471,8 @@ class ConsoleModel:
                     "limit_flags": {k: flag_names(v) for k, v in self.limit_flags.items()},
                     "summary": self.summary, "recording": dict(self.recording),
                     "preflight": dict(self.preflight),
-                    "operator_actions": list(self.operator_actions)}
+                    "operator_actions": list(self.operator_actions),
+                    "quality": self.quality_view()}
 
     def rows_since(self, cursor: int) -> tuple[int, list[list[float | None]]]:
         with self.lock:

@@ -230,6 +230,24 @@
       state.figuresShown = true;
     }
   }
+  // the live quality panel: per site the master's monitors (Quality), coloured by state
+  function renderQuality(snap) {
+    const q = snap.quality || { sites: {} };
+    const v = $("verdict");
+    v.textContent = q.verdict ? `verdict so far: ${q.verdict}` : "no monitors yet";
+    v.className = "verdict verdict-" + (q.state || "none");
+    if (q.colour) v.style.background = q.colour;
+    const rows = Object.entries(q.sites).map(([n, s]) =>
+      `<tr data-site="${esc(n)}" data-state="${esc(s.state)}" class="q-${esc(s.state)}">` +
+      `<td><b>${esc(n)}</b></td><td class="q-state" style="background:${esc(s.colour)}">${esc(s.state)}</td>` +
+      `<td>${esc(s.crossed_list.join(", ") || "—")}</td>` +
+      `<td class="mono">${s.tracking_indicator.toExponential(2)} (${s.tracking_indicator_rate.toExponential(1)}/s)</td>` +
+      `<td class="mono">${fmt(s.energy_error_j, 3)} J (${fmt(100 * s.energy_error_ratio, 1)} %)</td>` +
+      `<td class="mono">${fmt(s.delay_s * 1e3, 1)} ms</td><td class="mono">${fmt(100 * s.j2, 1)} %</td>` +
+      `<td>${s.saturations}</td><td class="mono">${fmt(100 * s.misses_frac, 2)} %</td>` +
+      `<td class="mono">${fmt(100 * s.held_frac, 2)} %</td><td class="mono">${fmt(s.stall_max_ns / 1e6, 1)} ms</td></tr>`);
+    $("quality-sites").querySelector("tbody").innerHTML = rows.join("");
+  }
   function renderSnapshot(snap) {
     state.snapshot = snap;
     const lay = snap.layout;
@@ -243,6 +261,7 @@
     $("rate").textContent = `(charts at ${fmt(snap.chart_hz, 0)} Hz: every ${snap.every}th step of ${fmt(1 / lay.dt_s, 0)} Hz)`;
     renderNodes(snap);
     renderPreflight(snap);
+    renderQuality(snap);
     const flags = Object.entries(snap.limit_flags || {});
     $("flags").hidden = !flags.length;
     $("flags").textContent = flags.map(([n, f]) => `LIMIT ${n}: ${f.join(", ")}`).join("   ·   ");
