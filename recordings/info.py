@@ -237,7 +237,9 @@ def format_run_info(d: dict[str, Any]) -> str:
     ]
     width = max(len(k) for k, _ in rows) + 2
     lines = [f"{k + ':':<{width}}{x}" for k, x in rows]
-    head = ("stream", "type", "count", "rate [Hz]", "seq", "lost")
+    # afap runs as fast as it can: a channel's rate is over the wall time, not the step rate
+    head = ("stream", "type", "count", "wall rate [Hz]" if d["pace"] == "afap" else "rate [Hz]",
+            "seq", "lost")
     table = [(c["stream"], c["type"], str(c["count"]), f"{c['rate_hz']:.1f}",
               f"{c['first_seq']}..{c['last_seq']}" if "last_seq" in c else "-",
               str(c.get("lost", "-"))) for c in d["channels"]]

@@ -82,17 +82,25 @@ def _print_summary(s: dict) -> None:
     t.add_column("quantity")
     t.add_column("value", justify="right")
     t.add_row("steps", f"{s.get('steps', 0)} x {s.get('dt_s', 0) * 1e3:g} ms")
+    if "simulated_s" in s:  # what the steps cover: the lead-in at rest, then the record
+        rest = s["simulated_s"] - s["lead_in_s"]
+        t.add_row("simulated", f"{s['simulated_s']:.2f} s: lead-in at rest {s['lead_in_s']:g} s"
+                  + (f", then {rest:.2f} s of the record" if rest > 0 else " (not finished)"))
     if s.get("abort_reason"):
         t.add_row("abort reason" if s.get("status") == "aborted" else "reason",
                   str(s["abort_reason"]))
     for tr in trips:
         t.add_row("limit tripped", tr["text"])
     if "peak_drift_m" in s:
-        t.add_row("peak drift", f"{s['peak_drift_m'] * 1e3:.2f} mm")
+        story = (f" (story {s['peak_drift_story']})" if len(s.get("per_story") or []) > 1
+                 else "")
+        t.add_row("peak drift" + story, f"{s['peak_drift_m'] * 1e3:.2f} mm")
         t.add_row("peak abs. floor accel.", f"{s['peak_abs_floor_accel_mps2']:.3f} m/s²")
         t.add_row("peak specimen force", f"{s.get('peak_specimen_force_n', 0) / 1e3:.1f} kN")
         t.add_row("peak AMD stroke", f"{s.get('peak_amd_stroke_m', 0) * 1e3:.1f} mm")
     for slave, tr in s.get("tracking", {}).items():
+        if not any(tr.get(k) for k in ("J1_mm", "J2", "J3", "delay_s")):
+            continue  # an ideal site (measured = target): no tracking to show
         t.add_row(f"{slave} J1 / J2 / J3",
                   f"{tr['J1_mm']:.4f} mm / {tr['J2']:.4f} / {tr['J3']:.5f}")
         t.add_row(f"{slave} delay", f"{tr['delay_s'] * 1e3:.1f} ms")
@@ -109,20 +117,33 @@ def _print_summary(s: dict) -> None:
     r = s.get("recording", {})
     if r and "messages" in r:
         una = sum((r.get("unanswered") or {}).values())
-        t.add_row("recording", f"{r.get('path')} ({r.get('messages')} msgs, "
-                               f"{r.get('lost')} lost"
-                               + (f"; {una} steps no slave answered" if una else "") + ")")
+        if r.get("messages") is None:  # no receipt, no statistics: nothing known of the file
+            counts = "counts unknown (no receipt from the recorder)"
+        else:
+            gaps = r.get("seq_gaps") or 0
+            counts = (f"{r['messages']:,} msgs, {r.get('lost'):,} lost"
+                      + (f" ({gaps:,} seq gaps in the file, {r['lost'] - gaps:,} missing of "
+                         "what the master sent)" if gaps else "")
+                      + (f"; {una} steps no slave answered" if una else "")
+                      + (f"; {r['counts_from']}" if r.get("counts_from") else ""))
+        t.add_row("recording", counts)
+        if r.get("unconfirmed"):
+            from rths_master.summary import missing_text
+            t.add_row("recording unconfirmed", missing_text(r["unconfirmed"]).replace(
+                " missing", " sent, unconfirmed"))
         if r.get("missing"):
             from rths_master.summary import missing_text
             t.add_row("recording incomplete", missing_text(r["missing"]))
         if r.get("error"):
             t.add_row("recording error", str(r["error"]))
     elif r:
-        t.add_row("recording", f"{r.get('path')} (on {r.get('host')})")
+        t.add_row("recording", f"on {r.get('host')} (path below)")
     if "wall_s" in s:
         t.add_row("wall time", f"{s['wall_s']:.1f} s ({s.get('realtime_factor', 0):.2f}x "
                                f"real time)")
     c.print(t)
+    if r.get("path"):  # under the table, whole (a table cell would cut it)
+        c.print(f"recording: {r['path']}", soft_wrap=True, highlight=False)
 
 
 def _link_rows(t, link: dict) -> None:

@@ -42,7 +42,7 @@ class _SlaveSession:
     supervisor on a scope of the daemon's session (``rths.daemon.RunSession``)."""
 
     def __init__(self, node: str, cfg: Config, run_id: str, scope, pace: str | None,
-                 events: EventLog, plant_stats: Path | None) -> None:
+                 events: EventLog, plant_stats: Path | None, once: bool = False) -> None:
         from rths_slave.runtime import SlaveRuntime
         from rths_slave.site_loops import make_loop
 
@@ -55,7 +55,7 @@ class _SlaveSession:
                                pace=pace or cfg.run.pace,
                                afap_timeout_s=cfg.timing.afap_timeout_s, log=events.log,
                                nice=cfg.timing.nice, cpus=cfg.timing.cpus, serve_hello=False,
-                               link=cfg.link)
+                               link=cfg.link, end_on_master_lost=once)
         from rths.operator import OperatorWatch
         # the operator's STOP (rths console) reaches this supervisor directly
         self.ops = OperatorWatch(scope, run_id, ("stop",), on_stop=self._operator_stop)
@@ -127,7 +127,7 @@ def run_slave(node: str, cfg: Config, run_id: str | None, plant_stats: Path | No
     with open_network(node, cfg.network) as t:
         lobby = RunLobby(t, node, config_hash(cfg), fixed_run=run_id)
         daemon = Daemon(lobby, lambda run: _SlaveSession(node, cfg, run, t.scope(), pace,
-                                                         events, plant_stats),
+                                                         events, plant_stats, once),
                         once=once, log=events.event)
 
         def stop(sig: str) -> None:
@@ -337,11 +337,22 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                 events.event("busy", f"{node} is busy with another test; waiting", node=node,
                              info=h["info"])
 
+        interrupted: list[str] = []  # a signal during the handshake: its reason
+
+        def stop_handshake(sig: str) -> None:
+            interrupted.append(_signal_reason(sig))
+
         try:
-            hellos = loop.handshake(need, on_event=on_hello)
+            # the handshake, too, answers Ctrl-C with a summary, not a traceback
+            hellos = run_with_signals(
+                lambda: loop.handshake(need, on_event=on_hello,
+                                       cancelled=lambda: interrupted[0] if interrupted else None),
+                stop_handshake)
         except HandshakeError as exc:
-            events.event("handshake_failed", f"handshake failed: {exc}")
-            summary = build_summary(cfg, pace, "aborted", f"handshake failed: {exc}", 0,
+            from rths_master.loop import HandshakeCancelled
+            why = str(exc) if isinstance(exc, HandshakeCancelled) else f"handshake failed: {exc}"
+            events.event("handshake_failed", why)
+            summary = build_summary(cfg, pace, "aborted", why, 0,
                                     core.rec, loop.rtt, 0, 0.0, core.stories,
                                     run={"run_id": run_id})
             _write(summary_path, summary)
@@ -352,8 +363,7 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                      steps=core.n_steps, pace=pace)
 
         def stop(sig: str) -> None:
-            loop.stop_reason = ("interrupted by the user (Ctrl-C, SIGINT)" if sig == "SIGINT"
-                                else f"stopped by {sig}")
+            loop.stop_reason = _signal_reason(sig)
 
         from rths.operator import OperatorWatch
 
@@ -421,6 +431,11 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
         f": {summary['abort_reason']}" if summary.get("abort_reason") else "")
                  + (f" — {trips}" if trips else ""), status=summary["status"], steps=res.steps)
     return (0 if summary["status"] == "completed" else 2), summary
+
+
+def _signal_reason(sig: str) -> str:
+    """The abort reason of a master stopped by signal ``sig``."""
+    return "interrupted by the user (Ctrl-C, SIGINT)" if sig == "SIGINT" else f"stopped by {sig}"
 
 
 DEAD_RECORDER_RECEIPT_S = 3.0  # master: how long to ask a recorder that went for its reason

@@ -464,11 +464,16 @@ def _drop_unstarted(mcap: Path) -> bool:
         return False
 
 
+MASTER_GONE_WAIT_S = 5.0  # rths run: the other nodes' time to end after the master died
+INTERRUPTED_WAIT_S = 2.0  # ... after the user's Ctrl-C ended the master
+
+
 def _follow(procs: dict[str, subprocess.Popen], others: list[str], n_steps: int, quiet: bool,
             node_timeout_s: float) -> None:
     """Show the master's progress until it exits, then give the others time to end."""
     prog = Progress(n_steps, quiet=quiet)
     master = procs["master"]
+    interrupted = False
     try:
         assert master.stdout is not None
         for line in master.stdout:
@@ -478,12 +483,26 @@ def _follow(procs: dict[str, subprocess.Popen], others: list[str], n_steps: int,
                 pass
         master.wait()
     except KeyboardInterrupt:  # Ctrl-C (the nodes are in their own process group): say so
+        interrupted = True
         master.send_signal(signal.SIGINT)
-        master.wait(10)
+        try:
+            master.wait(10)
+        except KeyboardInterrupt:  # a second Ctrl-C: no more waiting
+            master.kill()
+            master.wait()
     finally:
         prog.stop()
-    # the slaves and the recorder end on the master's end/abort; give them time, then stop
-    deadline = time.monotonic() + node_timeout_s
+    # the slaves and the recorder end on the master's end/abort (or, one-test nodes, on its
+    # lost liveliness: safe first); give them time, then stop. A master that died or was
+    # interrupted may leave a node waiting for a test: no more than MASTER_GONE_WAIT_S (the
+    # user's Ctrl-C: INTERRUPTED_WAIT_S), then SIGTERM (a slave ramps to safe on it; the
+    # recorder closes its file)
+    wait_s = node_timeout_s
+    if interrupted:
+        wait_s = min(wait_s, INTERRUPTED_WAIT_S)
+    elif (master.returncode or 0) < 0:
+        wait_s = min(wait_s, MASTER_GONE_WAIT_S)
+    deadline = time.monotonic() + wait_s
     for role in others:
         try:
             procs[role].wait(max(0.1, deadline - time.monotonic()))
@@ -500,9 +519,11 @@ def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str,
         summary = json.loads(paths.summary.read_text())
     except (OSError, json.JSONDecodeError):
         tail = _tail(paths.logs / "master.log")
-        summary = {"status": "aborted",
-                   "abort_reason": f"master exited with code {procs['master'].returncode} "
-                                   f"without a summary: {tail}", "steps": 0}
+        rc = procs["master"].returncode
+        how = (f"master killed by {signal.Signals(-rc).name}" if rc is not None and rc < 0
+               and -rc in signal.Signals._value2member_map_ else f"master exited with code {rc}")
+        summary = {"status": "aborted", "abort_reason": f"{how} without a summary: {tail}",
+                   "steps": 0}
     confirmed = summary.get("recording", {})  # the master's, from the recorder's receipt
     try:
         st = json.loads(paths.recorder_stats.read_text())
@@ -511,13 +532,22 @@ def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str,
                "out_of_window": st.get("out_of_window", 0)}
         if st.get("error"):
             rec["error"] = st["error"]
+        stats_known = True
     except (OSError, json.JSONDecodeError, KeyError):
-        rec = {"path": str(paths.mcap), "messages": 0, "lost": -1,
+        rec = {"path": str(paths.mcap), "messages": None, "lost": None,
                "error": "recorder wrote no statistics: " + _tail(paths.logs / "recorder.log")}
+        stats_known = False
     if "confirmed" in confirmed:  # sent vs written per topic: the receipt's lost wins
         err = rec.get("error")  # the recorder's own statistics say best why it failed
-        rec = {**rec, **{k: v for k, v in confirmed.items() if k != "path"},
-               "lost": max(confirmed.get("lost", 0), rec["lost"])}
+        own = {k: rec[k] for k in ("messages", "lost")}
+        rec = {**rec, **{k: v for k, v in confirmed.items() if k != "path"}}
+        if confirmed.get("written") is None:  # no receipt: the recorder's own counts, if any
+            rec.update(own)
+            if stats_known:
+                rec["counts_from"] = "the recorder's statistics (it gave no receipt)"
+        else:
+            rec["lost"] = max(confirmed.get("lost") or 0, own["lost"] or 0)
+            rec["seq_gaps"] = rec["lost"] - sum((confirmed.get("missing") or {}).values())
         if err:
             rec["error"] = err
             rec["confirmed"] = False

@@ -37,7 +37,10 @@ class RunConfig(_Frozen):
     )
     dt_s: float = Field(0.002, ge=1e-6, le=1.0,
                         description="integration and communication step [s], 1 us .. 1 s")
-    duration_s: NonNeg = Field(0.0, description="simulated duration [s]; 0 = whole record + tail")
+    duration_s: NonNeg = Field(0.0, description="simulated duration [s] from the start of the "
+                               "lead-in (ground_motion.pad_s at rest before the record: 20 s "
+                               "with the default 5 s lead-in is 15 s of the record); 0 = the "
+                               "whole record + tail")
     tail_s: NonNeg = Field(2.0, description="free vibration after the record ends [s]")
     seed: int = Field(0, description="seed for sensor noise")
     out_dir: str = Field("runs", description="folder for recordings and summaries")

@@ -72,6 +72,10 @@ class HandshakeError(RuntimeError):
     pass
 
 
+class HandshakeCancelled(HandshakeError):
+    """The handshake was given up on request (its message is the reason)."""
+
+
 DT_WARMUP_STEPS = 250  # the slaves' SlaveLink warm-up: no feedback is expected before
 SEQ_WINDOW = 10_000  # steps: a feedback older than this (or for a step not sent) is rejected
 
@@ -621,17 +625,21 @@ class MasterLoop:
     # -- handshake ---------------------------------------------------------------------------
     def handshake(self, need: tuple[str, ...] | None = None,
                   timeout_s: float | None = None,
-                  on_event: Callable[[str, str, dict], None] | None = None) -> dict[str, dict]:
+                  on_event: Callable[[str, str, dict], None] | None = None,
+                  cancelled: Callable[[], str | None] | None = None) -> dict[str, dict]:
         """Wait until every node in ``need`` answers its hello with our version and hash.
 
         ``on_event(event, node, hello)``: ``"answered"`` once per node when it first answers,
-        ``"busy"`` when a daemon is in another run's test (it is waited for)."""
+        ``"busy"`` when a daemon is in another run's test (it is waited for). ``cancelled()``:
+        a reason (e.g. the user's Ctrl-C) ends the wait with ``HandshakeCancelled``."""
         timeout_s = timeout_s or self.cfg.timing.handshake_timeout_s
         need = tuple(need) if need is not None else (*self.sites, "recorder")
         t_end = time.monotonic() + timeout_s
         seen: dict[str, dict] = {}
         busy: dict[str, str] = {}
         while True:
+            if cancelled is not None and (why := cancelled()):
+                raise HandshakeCancelled(why)
             for key, payload in self.t.query(keys.hello_all(self.run_id), timeout_s=1.0):
                 try:
                     h = to_model(decode(payload, expect=Hello.TYPE_ID))

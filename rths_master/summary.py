@@ -74,6 +74,13 @@ def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None,
         "force_correction": cfg.force_correction.kind,
         "sites": {name: cfg.sites[name].kind for name in rec.sites},
         "peak_drift_m": abs_peak(drift),
+        # the story of that peak (1 = the lowest), so a multi-story peak names its story
+        "peak_drift_story": (int(np.abs(drift).max(axis=0).argmax()) + 1 if drift.size
+                             else 1),
+        # the simulated time the steps cover: it starts with the lead-in at rest
+        # (ground_motion.pad_s), then the record (run.duration_s counts from the lead-in too)
+        "simulated_s": steps * dt,
+        "lead_in_s": cfg.ground_motion.pad_s,
         "peak_abs_floor_accel_mps2": abs_peak(a_abs),
         **{k.peak_key: max((abs_peak(rec.fb(x, k.peak_field)[:n]) for x in rec.sites
                             if kind_of(cfg.sites[x]) is k), default=0.0)
@@ -156,17 +163,28 @@ def recording_receipt(sent: dict[str, int], reply: dict | None, waited_s: float,
     """The summary's ``recording`` section from the recorder's receipt ``reply`` (None: no
     answer): ``sent``/``written``/``missing`` per topic, ``lost`` = messages sent but not
     written (plus gaps inside the file), ``confirmed`` (written == sent, file closed and
-    fsynced, no error) and ``error``."""
-    if reply is None:
-        return {"confirmed": False, "sent": sent, "written": {}, "missing": dict(sent),
-                "lost": sum(sent.values()), "messages": 0,
-                "error": f"the recorder did not confirm the recording within {timeout_s:g} s",
+    fsynced, no error) and ``error``. Without an answer nothing is known of the file:
+    ``written``, ``lost`` and ``messages`` are None, ``unconfirmed`` = what was sent."""
+    if reply is None:  # what the file holds is not known here: unknown, never 0 or "all lost"
+        ended = (f"no answer within {timeout_s:g} s" if waited_s >= timeout_s - 0.5 else
+                 f"no answer: the receipt query ended after {waited_s:.1f} s of the "
+                 f"{timeout_s:g} s allowed, no recorder serving it")
+        return {"confirmed": False, "sent": sent, "written": None, "missing": {},
+                "unconfirmed": dict(sent), "lost": None, "messages": None,
+                "error": f"the recorder did not confirm the recording ({ended}); what its "
+                         "file holds is unknown here (rths info FILE; rths recover FILE OUT "
+                         "if it was not closed)",
                 "confirm_wait_s": waited_s}
     written = {str(k): int(v) for k, v in (reply.get("written") or {}).items()}
     missing = {t: n - written.get(t, 0) for t, n in sent.items() if n > written.get(t, 0)}
     err = str(reply.get("error") or "")
+    # lost = missing (sent, not written) + seq_gaps (holes in a stream's seqs inside the
+    # file the master did not count as sent nor as unanswered): said apart, so "lost 1" beside
+    # "missing {}" reads as what it is, not as a contradiction
+    n_missing = sum(missing.values())
+    lost = max(int(reply.get("lost") or 0), n_missing)
     sec = {"confirmed": not missing and not err, "sent": sent, "written": written,
-           "missing": missing, "lost": max(int(reply.get("lost") or 0), sum(missing.values())),
+           "missing": missing, "lost": lost, "seq_gaps": lost - n_missing,
            "unanswered": dict(reply.get("unanswered") or {}),
            "messages": int(reply.get("messages") or 0),
            "invalid": int(reply.get("invalid") or 0),
@@ -200,6 +218,8 @@ def apply_recording(summary: dict, rec: dict, required: bool = True) -> None:
     parts = []
     if rec.get("missing"):
         parts.append(missing_text(rec["missing"]))
+    elif rec.get("unconfirmed"):
+        parts.append(missing_text(rec["unconfirmed"]).replace(" missing", " unconfirmed"))
     if rec.get("error"):
         parts.append(rec["error"])
     summary["status"] = "incomplete"

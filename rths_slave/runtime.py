@@ -150,8 +150,12 @@ class SlaveRuntime:
                  afap_timeout_s: float = 5.0, log: Callable[[str], None] | None = None,
                  nice: int | None = None, cpus: list[int] | None = None,
                  serve_hello: bool = True, insecure: bool | None = None,
-                 link: LinkConfig | None = None) -> None:
+                 link: LinkConfig | None = None, end_on_master_lost: bool = False) -> None:
+        """``end_on_master_lost``: a one-test node (``rths node --once``, as ``rths run``
+        starts it) ends once safe after its master is lost (before the arm: at once), since no
+        master of its test can come back; a daemon stays, safe, for the next test."""
         self.node = node
+        self.end_on_master_lost = end_on_master_lost
         # reported in every Status and Hello; default: whether the transport runs without TLS
         self.insecure = (not getattr(transport, "secure", False) if insecure is None
                          else insecure)
@@ -405,7 +409,12 @@ class SlaveRuntime:
             return True
         if self.master_lost_ns and self.state in _LIVE:
             self._safing("master lost: its liveliness token is gone (killed, or its link down "
-                         "beyond Zenoh's lease)")
+                         "beyond Zenoh's lease)", final=self.end_on_master_lost)
+            return True
+        if self.master_lost_ns and self.end_on_master_lost and self.state == "waiting":
+            self.end_reason = "master lost before the arm (its liveliness token is gone)"
+            self._set("safe", self.end_reason)  # never armed: nothing moved, nothing to ramp
+            self._done = True
             return True
         wd_ns = self._wd_ns
         if self.state == "running" and time.monotonic_ns() - self._last_valid >= wd_ns:

@@ -186,7 +186,9 @@ def test_recorder_held_near_the_end_loses_nothing(tmp_path, figure):
 def test_recorder_that_cannot_confirm_makes_the_test_incomplete(tmp_path, figure):
     """The recorder held from the start and SIGKILLed while the master waits for its receipt
     (after the end: not a dead node of the test): no confirmation, so the status is
-    ``incomplete``, the exit code 2 and the summary says what is missing."""
+    ``incomplete``, the exit code 2, and the summary says what is not known: every message
+    sent is unconfirmed, the file's counts unknown (never ``messages 0`` beside ``lost`` = all
+    sent, as it said before: a killed recorder leaves most of its file, for ``rths recover``)."""
     run = _start_run(tmp_path, "noconfirm", "recording.confirm_timeout_s=5")
     with _HeldRecorder(run, tmp_path, after_s=0.1) as rec:
         run.wait_log("waiting for the recorder")
@@ -196,10 +198,13 @@ def test_recorder_that_cannot_confirm_makes_the_test_incomplete(tmp_path, figure
     print(f"recorder killed before its receipt: {s['status']}: {s['abort_reason']}")
     assert code == 2 and s["status"] == "incomplete", s
     assert s["abort_reason"].startswith("recording incomplete: ")
-    assert not r["confirmed"] and r["missing"] and r["lost"] > 0
-    assert r["missing"]["master/state"] >= 1  # at least the end itself
-    figure("recorder SIGKILLed before its receipt", "messages reported missing", r["lost"],
-           "messages", worse="low")
+    assert not r["confirmed"] and r["unconfirmed"] == r["sent"] and r["missing"] == {}
+    assert r["unconfirmed"]["master/state"] >= s["steps"]  # every state, the end included
+    assert r["messages"] is None and r["lost"] is None and r["written"] is None
+    assert "what its file holds is unknown here" in r["error"], r["error"]
+    assert "unconfirmed" in s["abort_reason"], s["abort_reason"]
+    figure("recorder SIGKILLed before its receipt", "messages reported unconfirmed",
+           sum(r["unconfirmed"].values()), "messages", worse="low")
 
 
 def test_forged_end_on_the_state_key_closes_nothing(tmp_path, figure):

@@ -51,6 +51,7 @@ def test_info_text_and_pipe(rec):
     assert p.returncode == 0
     assert "Status:      completed" in p.stdout and "6.000 s simulated" in p.stdout
     assert "Link (" not in p.stdout
+    assert "wall rate [Hz]" in p.stdout  # afap: a channel's rate is over the wall time
     q = _pipe(f"info {rec} | head -1")
     assert q.returncode == 0 and q.stderr == "" and q.stdout.startswith("File:")
     big = _pipe(f"info {rec} --json | head -c 10")
