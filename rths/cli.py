@@ -171,7 +171,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     emus = {site: [] for site in (udp_sites(cfg) if args.controller_emulators else [])}
     code, summary = run_distributed(cfg, pace=args.pace, out=args.out, summary=args.summary,
                                     ports=args.ports, quiet=args.quiet,
-                                    controller_emulators=emus, insecure=args.insecure)
+                                    controller_emulators=emus, insecure=args.insecure,
+                                    console_port=args.console_port if args.console else None)
     _print_summary(summary)
     if not args.no_report and summary.get("steps", 0) > 10:
         from rths.report import make_report
@@ -437,6 +438,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--insecure", action="store_true",
                    help="no TLS between the nodes (default: mutual TLS with certificates made "
                         "for this run and deleted after it)")
+    p.add_argument("--console", action="store_true",
+                   help="also start `rths console` of this run (with the run's console "
+                        "certificate) and print its URL; it lasts as long as the run")
+    p.add_argument("--console-port", type=int, default=8080, metavar="P",
+                   help="--console: its loopback port (default 8080; 0: a free port)")
     p.set_defaults(fn=cmd_run)
 
     p = sub.add_parser("simulate", help="pure numerical simulation (ideal actuators)")

@@ -128,7 +128,9 @@ def with_run_certs(cfg: Config) -> tuple[Config, Path]:
     try:
         eps = cfg.network.endpoints
         hosts = {n: [h] for n, ep in eps.items() if (h := _endpoint_host(ep))}
-        init_lab(d, hosts, nodes=tuple(eps))
+        # and the operator console's (``rths run --console``; the nodes' access control
+        # allows it arm / start / stop only)
+        init_lab(d, hosts, nodes=(*eps, "console"))
         data = cfg.model_dump(mode="json")
         data["network"]["security"]["tls_dir"] = str(d)
         return validate_config(data, "<resolved>"), d
@@ -348,7 +350,7 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
                     node_timeout_s: float = 30.0,
                     controller_emulators: dict[str, list[str]] | None = None,
                     run_id: str | None = None, insecure: bool = False,
-                    ) -> tuple[int, dict]:
+                    console_port: int | None = None) -> tuple[int, dict]:
     """Run a test with one process per node; returns (exit code, summary dict).
 
     ``controller_emulators``: site -> extra arguments (faults) of an ``rths controller-
@@ -359,6 +361,11 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
     ``insecure``: plain TCP (every node with ``--insecure``); default: mutual TLS with the
     config's ``network.security.tls_dir``, or with certificates made for this run
     (``with_run_certs``, deleted afterwards; ``summary["security"]`` says which).
+
+    ``console_port``: also start ``rths console`` of this run on ``127.0.0.1:<port>`` (0: a
+    free port) with the run's ``console`` certificate (a secure run's certificates are in a
+    private folder: this is the operator's way in), for as long as the run lasts; its URL is
+    printed and in ``summary["console"]``.
     """
     emus = dict(controller_emulators or {})
     if ports == "auto":
@@ -419,6 +426,10 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
                     if site in udp_sites(cfg) else []))
         start("master", "--summary", str(paths.summary), "--progress", "jsonl",
               *slave_pace, progress=True)
+        if console_port is not None:
+            console_url = start_console(nodes, paths.config, run_id, console_port, insecure)
+            print(f"console: {console_url} (run {run_id}; open it in a browser on this "
+                  "machine)", file=sys.stderr, flush=True)
         _follow(nodes.procs, ["recorder", *cfg.site_names()], n_steps, quiet, node_timeout_s)
     except BaseException:
         _drop_unstarted(paths.mcap)
@@ -429,6 +440,8 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
             shutil.rmtree(run_certs, ignore_errors=True)
     result = _merge(paths, nodes.procs, run_id, cfg.recording.required)
     result["security"] = security
+    if console_port is not None:
+        result["console"] = {"url": console_url, "exit_code": nodes.procs["console"].returncode}
     if run_certs is not None:
         result["security_certs_s"] = certs_s  # time to make this run's CA and certificates
     if result.get("steps", 0) == 0 and result.get("status") != "completed":
@@ -446,6 +459,18 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
         paths.summary.write_text(json.dumps(result, indent=2))
     code = 0 if result.get("status") == "completed" else 2
     return code, result
+
+
+def start_console(nodes: NodeProcs, cfg_path: Path, run_id: str, port: int,
+                  insecure: bool = False) -> str:
+    """Start ``rths console`` of run ``run_id`` (config ``cfg_path``: its ``tls_dir`` holds the
+    run's ``console`` certificate) as the child ``console`` of ``nodes``, on loopback port
+    ``port`` (0: a free one); returns its URL."""
+    port = port or free_ports(1)[0]
+    nodes.start("console", [*RTHS_CLI, "console", str(cfg_path), "--run-id", run_id,
+                            "--bind", f"127.0.0.1:{port}",
+                            *(["--insecure"] if insecure else [])])
+    return f"http://127.0.0.1:{port}/"
 
 
 def _drop_unstarted(mcap: Path) -> bool:

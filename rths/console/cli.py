@@ -51,6 +51,9 @@ def _open(args: argparse.Namespace):
 def cmd_console(args: argparse.Namespace) -> int:
     from rths.console.app import Console, tls_context
     from rths.console.server import ConsoleSecurityError
+    from rths_core.process import die_with_parent
+
+    die_with_parent()  # started by `rths run --console`: it never outlives the run
 
     host, _, port = args.bind.rpartition(":")
     try:
