@@ -308,6 +308,34 @@ class ZenohTransport:
                 out.append((str(r.ok.key_expr), r.ok.payload.to_bytes()))
         return out
 
+    def query_from(self, selector: str, timeout_s: float
+                   ) -> list[tuple[str, bytes, str, int]]:
+        """As ``query``, each answer with the Zenoh id of the session that gave it (hex; ""
+        if Zenoh did not say; ``link_to`` then tells how it reached this session) and the
+        time it took to come [ns] (the query's round trip to that node, its handling
+        included)."""
+        out = []
+        t0 = time.monotonic_ns()
+        # no consolidation: each answer as it comes (timed), not all at the end
+        for r in self.session.get(selector, timeout=timeout_s,
+                                  consolidation=zenoh.ConsolidationMode.NONE):
+            if r.ok is not None:
+                rid = getattr(r, "replier_id", None)
+                out.append((str(r.ok.key_expr), r.ok.payload.to_bytes(),
+                            str(rid.zid) if rid is not None else "", time.monotonic_ns() - t0))
+        return out
+
+    def link_to(self, zid: str) -> dict | None:
+        """What this session's transport knows of its direct link to the session ``zid``:
+        ``{"locator": "tls/127.0.0.1:7447", "protocol": "tls", "auth": <the certificate's
+        identity, or "">}``; None when there is no direct link (through a router, or gone)."""
+        for link in self.session.info.links():
+            if str(link.zid) == zid:
+                loc = str(link.dst)
+                return {"locator": loc, "protocol": loc.partition("/")[0],
+                        "auth": str(link.auth_identifier or "")}
+        return None
+
     def liveliness(self, key: str):
         """Declare a liveliness token; returns it (``undeclare()`` withdraws it early)."""
         tok = self.session.liveliness().declare_token(key)

@@ -114,6 +114,9 @@ def _print_summary(s: dict) -> None:
     if late:
         t.add_row("late targets held", " / ".join(f"{k} {v}" for k, v in late.items()))
     _link_rows(t, s.get("link") or {})
+    for rep in (s.get("link_sizing") or {}).values():  # measured at the handshake
+        if rep.get("hint"):
+            t.add_row("link sizing (measured)", rep["hint"])
     r = s.get("recording", {})
     if r and "messages" in r:
         una = sum((r.get("unanswered") or {}).values())

@@ -319,6 +319,17 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
     core = StepCore(cfg, ag, zg)
     need = tuple(need) if need is not None else (*cfg.site_names(), "recorder")
     with open_network("master", cfg.network) as t:
+        other = other_master(t, run_id)
+        if other is not None:  # before our own hello and liveliness token exist
+            why = (f"refused: another master of run {run_id!r} is running (pid {other['pid']} "
+                   f"on {other['host']}); a second test under the same run id would take over "
+                   "its slaves. Give this test its own --run-id")
+            events.event("refused", why, pid=other["pid"], host=other["host"])
+            summary = build_summary(cfg, pace, "aborted", why, 0, core.rec, None, 0, 0.0,
+                                    core.stories, run={"run_id": run_id})
+            summary["refused"] = {"other_master": other}
+            _write(summary_path, summary)
+            return 2, summary
         loop = MasterLoop(cfg, core, t, run_id, config_hash(cfg), pace=pace, progress=progress)
         if cfg.link.coupling == "delay_tolerant" and pace != "realtime":
             events.event("coupling", "link.coupling = delay_tolerant needs a clock: this "
@@ -361,6 +372,16 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
         events.event("handshake_ok", f"handshake ok with {', '.join(sorted(hellos))}; running "
                      f"{core.n_steps} steps at dt = {cfg.run.dt_s * 1e3:g} ms, pace {pace}",
                      steps=core.n_steps, pace=pace)
+        link_sizing = None
+        if cfg.link.coupling == "delay_tolerant" and pace == "realtime":
+            # the link measured before the arm: a sizing shorter than it is said at once
+            from rths_master.link_probe import measure_rtt, sizing_report
+            link_sizing = sizing_report(cfg, measure_rtt(t, run_id, cfg.site_names()))
+            for site, rep in link_sizing.items():
+                events.event("link_sizing", rep.get("hint") or (
+                    f"{site}: the measured link (round trip {rep['rtt_min_ms']:.1f}–"
+                    f"{rep['rtt_max_ms']:.1f} ms) is within its sizing"), site=site,
+                    proposed=rep["proposed"], undersized="hint" in rep)
 
         def stop(sig: str) -> None:
             loop.stop_reason = _signal_reason(sig)
@@ -399,6 +420,8 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                                 loop.rtt, sum(res.misses), res.wall_s, core.stories,
                                 amd_limit_tripped_step=res.amd_limit_tripped_step,
                                 **loop.summary_sections(res, run_id))
+        if link_sizing is not None:
+            summary["link_sizing"] = link_sizing
         rec_hello = hellos.get("recorder")
         if rec_hello:  # within the session: the receipt query needs it
             from rths_master.loop import hello_info
@@ -431,6 +454,25 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
         f": {summary['abort_reason']}" if summary.get("abort_reason") else "")
                  + (f" — {trips}" if trips else ""), status=summary["status"], steps=res.steps)
     return (0 if summary["status"] == "completed" else 2), summary
+
+
+def other_master(t, run_id: str, timeout_s: float = 1.0, tries: int = 2) -> dict | None:
+    """The hello (pid, host, ...) of a master of ``run_id`` already answering on ``t``, or
+    None. Asked ``tries`` times (the session's links to its peers may still be opening)."""
+    from protocol import keys
+    from protocol.codec import DecodeError, decode, to_model
+    from protocol.messages import Hello
+    for i in range(tries):
+        for _key, payload in t.query(keys.hello(run_id, "master"), timeout_s=timeout_s):
+            try:
+                h = to_model(decode(payload, expect=Hello.TYPE_ID))
+            except DecodeError:
+                continue
+            if h.node == "master":
+                return h.model_dump()
+        if i + 1 < tries:
+            time.sleep(0.2)
+    return None
 
 
 def _signal_reason(sig: str) -> str:

@@ -813,7 +813,12 @@ class Config(_Frozen):
                                      f"{ls.playout_ms:g} ms, less than one step "
                                      f"({self.run.dt_s * 1e3:g} ms): the slave takes its "
                                      f"targets once per tick, so the playout must cover a tick "
-                                     f"plus the link's jitter (docs/distributed.md)")
+                                     f"plus the link's jitter (docs/distributed.md). Size "
+                                     f"it from the link: e.g. `--set link.default."
+                                     f"playout_ms={3 * self.run.dt_s * 1e3:g}` to start; the "
+                                     f"master measures the link at the handshake and proposes "
+                                     f"forward_ms and playout_ms (its log, the summary's "
+                                     f"link_sizing)")
                 if ls.max_age_steps(self.run.dt_s) < ls.ahead_steps(self.run.dt_s):
                     raise ValueError(f"link: max_age_ms of site {name!r} is shorter than its "
                                      f"forward_ms + playout_ms")

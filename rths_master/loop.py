@@ -54,6 +54,7 @@ from protocol.transport import WAKE, Transport, TransportClosed
 from rths_core.config import Config
 from rths_core.process import apply_os_scheduling
 from rths_master.core import StepCore
+from rths_master.link_security import hello_replies, link_security
 from rths_master.status_watch import StatusWatch, abort_until_acked
 
 _FB = Feedback.TYPE_ID
@@ -560,7 +561,8 @@ class MasterLoop:
         self.nonce = secrets.randbelow((1 << 63) - 1) + 1
         # hello answers refused because their node is not the one of their key (forged)
         self.hello_rejects = RejectCounter()
-        self.insecure_nodes: list[str] = []  # nodes whose hello says they run without TLS
+        self.insecure_nodes: list[str] = []  # nodes without TLS (their link, or their word)
+        self.link_security: dict[str, dict] = {}  # node -> rths_master.link_security
         # link.coupling = "delay_tolerant" (realtime): the master on its own clock, never
         # waiting, each site's newest feedback compensated for its age (docs/distributed.md)
         self.distant = None
@@ -640,7 +642,7 @@ class MasterLoop:
         while True:
             if cancelled is not None and (why := cancelled()):
                 raise HandshakeCancelled(why)
-            for key, payload in self.t.query(keys.hello_all(self.run_id), timeout_s=1.0):
+            for key, payload, zid in hello_replies(self.t, keys.hello_all(self.run_id), 1.0):
                 try:
                     h = to_model(decode(payload, expect=Hello.TYPE_ID))
                     key_node = keys.split(key)[1]
@@ -670,7 +672,9 @@ class MasterLoop:
                 if h.node not in seen and on_event is not None:
                     on_event("answered", h.node, h.model_dump())
                 seen[h.node] = h.model_dump()
-                if h.insecure and h.node not in self.insecure_nodes:
+                # insecure by the link the transport sees, never by the node's word alone
+                sec = self.link_security[h.node] = link_security(self.t, zid, h.insecure)
+                if sec["insecure"] and h.node not in self.insecure_nodes:
                     self.insecure_nodes.append(h.node)
             missing = [n for n in need if n not in seen]
             if not missing:
@@ -983,6 +987,7 @@ class MasterLoop:
             # a Status or hello answer whose node is not the one of its key (forged): refused
             "rejected_status": self.status.rejects.count,
             "rejected_hellos": self.hello_rejects.count,
+            "link_security": {n: d["how"] for n, d in sorted(self.link_security.items())},
             "insecure_nodes": sorted(set(self.insecure_nodes)
                                      | ({"master"} if not getattr(self.t, "secure", False)
                                         else set())),

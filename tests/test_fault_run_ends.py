@@ -19,10 +19,11 @@ from test_fault_recorder import node_pid
 pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
 
 
-def _start(tmp_path: Path, summary: Path) -> subprocess.Popen:
+def _start(tmp_path: Path, summary: Path, pace: str = "realtime") -> subprocess.Popen:
+    """A default (secure) ``rths run`` of 60 s in ``tmp_path``, its stderr piped."""
     return subprocess.Popen([sys.executable, "-m", "rths.cli", "run", "--quiet", "--no-report",
                              "--set", f"run.out_dir='{tmp_path}'", "--set", "run.duration_s=60",
-                             "--pace", "realtime", "--summary", str(summary)],
+                             "--pace", pace, "--summary", str(summary)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 

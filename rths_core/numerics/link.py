@@ -33,6 +33,7 @@ the force at the step being integrated (input u_next = the master's own target f
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 _BIG = 1 << 62
 
@@ -432,3 +433,22 @@ class LinkMonitor:
                 "return_lag_p999_ms": r.lag_quantile_ns(0.999) * 1e-6,
                 "return_jitter_ms": r.jitter_ns * 1e-6,
                 "return_loss": r.loss}
+
+
+def propose_sizing(rtt_s: Sequence[float], dt_s: float, quantile: float = 0.999,
+                   margin_steps: int = 2) -> dict[str, float]:
+    """A delay-tolerant sizing (``link.<site>``: ``forward_ms``, ``playout_ms``) from round
+    trips ``rtt_s`` [s] measured to a site (e.g. at the handshake), for steps of ``dt_s``.
+
+    forward = min(rtt) / 2 (a symmetric link's fastest one way); playout = q(rtt) - min(rtt)
+    (the round trip's jitter at ``quantile``, the nearest-rank quantile: an upper bound of one
+    way's) + ``margin_steps`` dt, at least one step (the slave takes its targets once per
+    tick). Both rounded up to 0.1 ms. Of a handful of samples the quantile is their maximum.
+    """
+    r = sorted(x for x in rtt_s if math.isfinite(x) and x >= 0)
+    if not r or dt_s <= 0 or margin_steps < 0 or not 0 < quantile <= 1:
+        raise ValueError("need round trips >= 0, dt_s > 0, margin_steps >= 0, 0 < quantile <= 1")
+    q = r[min(len(r) - 1, max(0, math.ceil(quantile * len(r)) - 1))]
+    fwd_ms = math.ceil(r[0] / 2 * 1e4 - 1e-6) / 10
+    play_ms = math.ceil(max(dt_s, q - r[0] + margin_steps * dt_s) * 1e4 - 1e-6) / 10
+    return {"forward_ms": fwd_ms, "playout_ms": play_ms}
