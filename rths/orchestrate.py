@@ -574,7 +574,11 @@ def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str,
             rec["lost"] = max(confirmed.get("lost") or 0, own["lost"] or 0)
             rec["seq_gaps"] = rec["lost"] - sum((confirmed.get("missing") or {}).values())
         if err:
-            rec["error"] = err
+            # the recorder's own statistics say best why it failed; with no receipt and no
+            # statistics either, both are said
+            rec["error"] = (f"{confirmed['error']}; {err}" if not stats_known
+                            and confirmed.get("written") is None and confirmed.get("error")
+                            else err)
             rec["confirmed"] = False
     summary["recording"] = rec
     err = summary["recording"].get("error")
