@@ -115,6 +115,11 @@ def test_a_quality_for_an_unknown_site_is_rejected_not_shown():
     snap = m.snapshot()
     assert list(snap["quality"]["sites"]) == ["actuator"] and snap["rejected"] == 1
     assert snap["quality"]["verdict"] == "valid"
+    # the end: the after-test summary carries the last verdict
+    from protocol.codec import encode_control
+    m.ingest("master/quality", _quality(9, "actuator", 1, "questionable", "energy_error"))
+    m.ingest("master/state", encode_control(10, 0, "end"))
+    assert m.snapshot()["summary"]["verdict"] == "questionable"
 
 
 def test_foxglove_bridge_forwards_quality_with_its_schema():

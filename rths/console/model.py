@@ -455,6 +455,7 @@ class ConsoleModel:
                 "peak_amd_stroke_m": {self.layout.sites[i].name: self._peak_stroke[i]
                                       for i in self._tables},
                 "latency": lat, "deadline_ms": self.layout.deadline_ms,
+                "verdict": self.verdict,  # the last Quality's ("" if the master sent none)
                 "limit_flags": {k: flag_names(v) for k, v in self.limit_flags.items()}}
 
     def snapshot(self) -> dict[str, Any]:

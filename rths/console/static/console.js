@@ -212,7 +212,9 @@
     if (!s.status) return;
     $("after").hidden = false;
     const rows = [["status", `<b class="${s.status === "completed" ? "ok" : "bad"}">${esc(s.status)}</b>`],
-      ["reason", esc(s.reason || "—")], ["steps", s.steps], ["simulated time", fmt(s.t_s, 2) + " s"],
+      ["reason", esc(s.reason || "—")],
+      ["verdict", s.verdict ? `<b class="verdict verdict-${({ valid: "pass", questionable: "warn", invalid: "fail" })[s.verdict] || "none"}">${esc(s.verdict)}</b>` : '<span class="muted">—</span>'],
+      ["steps", s.steps], ["simulated time", fmt(s.t_s, 2) + " s"],
       ["peak story drift", (s.peak_drift_m || []).map((v) => fmt(v * 1e3, 2)).join(", ") + " mm"],
       ["peak floor acceleration", (s.peak_abs_accel_mps2 || []).map((v) => fmt(v, 2)).join(", ") + " m/s²"]];
     for (const [n, v] of Object.entries(s.peak_amd_stroke_m || {})) rows.push([`peak AMD stroke ${esc(n)}`, fmt(v * 1e3, 1) + " mm"]);
@@ -236,7 +238,6 @@
     const v = $("verdict");
     v.textContent = q.verdict ? `verdict so far: ${q.verdict}` : "no monitors yet";
     v.className = "verdict verdict-" + (q.state || "none");
-    if (q.colour) v.style.background = q.colour;
     const rows = Object.entries(q.sites).map(([n, s]) =>
       `<tr data-site="${esc(n)}" data-state="${esc(s.state)}" class="q-${esc(s.state)}">` +
       `<td><b>${esc(n)}</b></td><td class="q-state" style="background:${esc(s.colour)}">${esc(s.state)}</td>` +
