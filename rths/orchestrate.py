@@ -518,19 +518,20 @@ def _follow(procs: dict[str, subprocess.Popen], others: list[str], n_steps: int,
     finally:
         prog.stop()
     # the slaves and the recorder end on the master's end/abort (or, one-test nodes, on its
-    # lost liveliness: safe first); give them time, then stop. A master that died or was
-    # interrupted may leave a node waiting for a test: no more than MASTER_GONE_WAIT_S (the
-    # user's Ctrl-C: INTERRUPTED_WAIT_S), then SIGTERM (a slave ramps to safe on it; the
-    # recorder closes its file)
-    wait_s = node_timeout_s
-    if interrupted:
-        wait_s = min(wait_s, INTERRUPTED_WAIT_S)
-    elif (master.returncode or 0) < 0:
-        wait_s = min(wait_s, MASTER_GONE_WAIT_S)
-    deadline = time.monotonic() + wait_s
+    # lost liveliness: the slaves once safe, the recorder once drained); give them time, then
+    # stop (SIGTERM: a slave ramps to safe on it, the recorder closes its file). A slave of a
+    # master that died gets MASTER_GONE_WAIT_S (the recorder, draining its queue, the full
+    # node timeout); after the user's Ctrl-C every node gets INTERRUPTED_WAIT_S
+    t0 = time.monotonic()
+    died = (master.returncode or 0) < 0
     for role in others:
+        wait_s = node_timeout_s
+        if interrupted:
+            wait_s = min(wait_s, INTERRUPTED_WAIT_S)
+        elif died and role != "recorder":
+            wait_s = min(wait_s, MASTER_GONE_WAIT_S)
         try:
-            procs[role].wait(max(0.1, deadline - time.monotonic()))
+            procs[role].wait(max(0.1, t0 + wait_s - time.monotonic()))
         except subprocess.TimeoutExpired:
             pass  # stopped by the caller (stop_children)
 

@@ -64,6 +64,8 @@ def test_rths_run_returns_soon_after_its_master_is_killed(tmp_path, figure):
         log = (logs / f"{site}.log").read_text()
         assert "-> safe: master lost" in log, log
         assert "SIGTERM" not in log, log
+    rec_log = (logs / "recorder.log").read_text()  # it closed its file on the master's end
+    assert "master gone" in rec_log and "SIGTERM" not in rec_log, rec_log
     s = json.loads(summary.read_text())
     assert s["status"] == "aborted"
     assert s["abort_reason"].startswith("master killed by SIGKILL without a summary"), s
