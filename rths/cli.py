@@ -88,17 +88,25 @@ def _print_summary(s: dict) -> None:
     for row in verdict_rows(s):  # issue 21: the verdict first
         t.add_row(*row)
     t.add_row("steps", f"{s.get('steps', 0)} x {s.get('dt_s', 0) * 1e3:g} ms")
+    if "simulated_s" in s:  # what the steps cover: the lead-in at rest, then the record
+        rest = s["simulated_s"] - s["lead_in_s"]
+        t.add_row("simulated", f"{s['simulated_s']:.2f} s: lead-in at rest {s['lead_in_s']:g} s"
+                  + (f", then {rest:.2f} s of the record" if rest > 0 else " (not finished)"))
     if s.get("abort_reason"):
         t.add_row("abort reason" if s.get("status") == "aborted" else "reason",
                   str(s["abort_reason"]))
     for tr in trips:
         t.add_row("limit tripped", tr["text"])
     if "peak_drift_m" in s:
-        t.add_row("peak drift", f"{s['peak_drift_m'] * 1e3:.2f} mm")
+        story = (f" (story {s['peak_drift_story']})" if len(s.get("per_story") or []) > 1
+                 else "")
+        t.add_row("peak drift" + story, f"{s['peak_drift_m'] * 1e3:.2f} mm")
         t.add_row("peak abs. floor accel.", f"{s['peak_abs_floor_accel_mps2']:.3f} m/s²")
         t.add_row("peak specimen force", f"{s.get('peak_specimen_force_n', 0) / 1e3:.1f} kN")
         t.add_row("peak AMD stroke", f"{s.get('peak_amd_stroke_m', 0) * 1e3:.1f} mm")
     for slave, tr in s.get("tracking", {}).items():
+        if not any(tr.get(k) for k in ("J1_mm", "J2", "J3", "delay_s")):
+            continue  # an ideal site (measured = target): no tracking to show
         t.add_row(f"{slave} J1 / J2 / J3",
                   f"{tr['J1_mm']:.4f} mm / {tr['J2']:.4f} / {tr['J3']:.5f}")
         t.add_row(f"{slave} delay", f"{tr['delay_s'] * 1e3:.1f} ms")
@@ -112,23 +120,39 @@ def _print_summary(s: dict) -> None:
     if late:
         t.add_row("late targets held", " / ".join(f"{k} {v}" for k, v in late.items()))
     _link_rows(t, s.get("link") or {})
+    for rep in (s.get("link_sizing") or {}).values():  # measured at the handshake
+        if rep.get("hint"):
+            t.add_row("link sizing (measured)", rep["hint"])
     r = s.get("recording", {})
     if r and "messages" in r:
         una = sum((r.get("unanswered") or {}).values())
-        t.add_row("recording", f"{r.get('path')} ({r.get('messages')} msgs, "
-                               f"{r.get('lost')} lost"
-                               + (f"; {una} steps no slave answered" if una else "") + ")")
+        if r.get("messages") is None:  # no receipt, no statistics: nothing known of the file
+            counts = "counts unknown (no receipt from the recorder)"
+        else:
+            gaps = r.get("seq_gaps") or 0
+            counts = (f"{r['messages']:,} msgs, {r.get('lost'):,} lost"
+                      + (f" ({gaps:,} seq gaps in the file, {r['lost'] - gaps:,} missing of "
+                         "what the master sent)" if gaps else "")
+                      + (f"; {una} steps no slave answered" if una else "")
+                      + (f"; {r['counts_from']}" if r.get("counts_from") else ""))
+        t.add_row("recording", counts)
+        if r.get("unconfirmed"):
+            from rths_master.summary import missing_text
+            t.add_row("recording unconfirmed", missing_text(r["unconfirmed"]).replace(
+                " missing", " sent, unconfirmed"))
         if r.get("missing"):
             from rths_master.summary import missing_text
             t.add_row("recording incomplete", missing_text(r["missing"]))
         if r.get("error"):
             t.add_row("recording error", str(r["error"]))
     elif r:
-        t.add_row("recording", f"{r.get('path')} (on {r.get('host')})")
+        t.add_row("recording", f"on {r.get('host')} (path below)")
     if "wall_s" in s:
         t.add_row("wall time", f"{s['wall_s']:.1f} s ({s.get('realtime_factor', 0):.2f}x "
                                f"real time)")
     c.print(t)
+    if r.get("path"):  # under the table, whole (a table cell would cut it)
+        c.print(f"recording: {r['path']}", soft_wrap=True, highlight=False)
 
 
 def _link_rows(t, link: dict) -> None:
@@ -156,7 +180,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     emus = {site: [] for site in (udp_sites(cfg) if args.controller_emulators else [])}
     code, summary = run_distributed(cfg, pace=args.pace, out=args.out, summary=args.summary,
                                     ports=args.ports, quiet=args.quiet,
-                                    controller_emulators=emus, insecure=args.insecure)
+                                    controller_emulators=emus, insecure=args.insecure,
+                                    console_port=args.console_port if args.console else None)
     _print_summary(summary)
     if not args.no_report and summary.get("steps", 0) > 10:
         from rths.report import make_report
@@ -424,6 +449,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--insecure", action="store_true",
                    help="no TLS between the nodes (default: mutual TLS with certificates made "
                         "for this run and deleted after it)")
+    p.add_argument("--console", action="store_true",
+                   help="also start `rths console` of this run (with the run's console "
+                        "certificate) and print its URL; it lasts as long as the run")
+    p.add_argument("--console-port", type=int, default=8080, metavar="P",
+                   help="--console: its loopback port (default 8080; 0: a free port)")
     p.set_defaults(fn=cmd_run)
 
     p = sub.add_parser("simulate", help="pure numerical simulation (ideal actuators)")

@@ -37,7 +37,7 @@ class _SlaveSession:
     supervisor on a scope of the daemon's session (``rths.daemon.RunSession``)."""
 
     def __init__(self, node: str, cfg: Config, run_id: str, scope, pace: str | None,
-                 events: EventLog, plant_stats: Path | None) -> None:
+                 events: EventLog, plant_stats: Path | None, once: bool = False) -> None:
         from rths_slave.runtime import SlaveRuntime
         from rths_slave.site_loops import make_loop
 
@@ -50,7 +50,7 @@ class _SlaveSession:
                                pace=pace or cfg.run.pace,
                                afap_timeout_s=cfg.timing.afap_timeout_s, log=events.log,
                                nice=cfg.timing.nice, cpus=cfg.timing.cpus, serve_hello=False,
-                               link=cfg.link)
+                               link=cfg.link, end_on_master_lost=once)
         from rths.operator import OperatorWatch
         # the operator's STOP (rths console) reaches this supervisor directly
         self.ops = OperatorWatch(scope, run_id, ("stop",), on_stop=self._operator_stop)
@@ -122,7 +122,7 @@ def run_slave(node: str, cfg: Config, run_id: str | None, plant_stats: Path | No
     with open_network(node, cfg.network) as t:
         lobby = RunLobby(t, node, config_hash(cfg), fixed_run=run_id)
         daemon = Daemon(lobby, lambda run: _SlaveSession(node, cfg, run, t.scope(), pace,
-                                                         events, plant_stats),
+                                                         events, plant_stats, once),
                         once=once, log=events.event)
 
         def stop(sig: str) -> None:
@@ -314,6 +314,17 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
     core = StepCore(cfg, ag, zg)
     need = tuple(need) if need is not None else (*cfg.site_names(), "recorder")
     with open_network("master", cfg.network) as t:
+        other = other_master(t, run_id)
+        if other is not None:  # before our own hello and liveliness token exist
+            why = (f"refused: another master of run {run_id!r} is running (pid {other['pid']} "
+                   f"on {other['host']}); a second test under the same run id would take over "
+                   "its slaves. Give this test its own --run-id")
+            events.event("refused", why, pid=other["pid"], host=other["host"])
+            summary = build_summary(cfg, pace, "aborted", why, 0, core.rec, None, 0, 0.0,
+                                    core.stories, run={"run_id": run_id})
+            summary["refused"] = {"other_master": other}
+            _write(summary_path, summary)
+            return 2, summary
         loop = MasterLoop(cfg, core, t, run_id, config_hash(cfg), pace=pace, progress=progress)
         if cfg.link.coupling == "delay_tolerant" and pace != "realtime":
             events.event("coupling", "link.coupling = delay_tolerant needs a clock: this "
@@ -332,11 +343,22 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                 events.event("busy", f"{node} is busy with another test; waiting", node=node,
                              info=h["info"])
 
+        interrupted: list[str] = []  # a signal during the handshake: its reason
+
+        def stop_handshake(sig: str) -> None:
+            interrupted.append(_signal_reason(sig))
+
         try:
-            hellos = loop.handshake(need, on_event=on_hello)
+            # the handshake, too, answers Ctrl-C with a summary, not a traceback
+            hellos = run_with_signals(
+                lambda: loop.handshake(need, on_event=on_hello,
+                                       cancelled=lambda: interrupted[0] if interrupted else None),
+                stop_handshake)
         except HandshakeError as exc:
-            events.event("handshake_failed", f"handshake failed: {exc}")
-            summary = build_summary(cfg, pace, "aborted", f"handshake failed: {exc}", 0,
+            from rths_master.loop import HandshakeCancelled
+            why = str(exc) if isinstance(exc, HandshakeCancelled) else f"handshake failed: {exc}"
+            events.event("handshake_failed", why)
+            summary = build_summary(cfg, pace, "aborted", why, 0,
                                     core.rec, loop.rtt, 0, 0.0, core.stories,
                                     run={"run_id": run_id})
             _write(summary_path, summary)
@@ -345,10 +367,19 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
         events.event("handshake_ok", f"handshake ok with {', '.join(sorted(hellos))}; running "
                      f"{core.n_steps} steps at dt = {cfg.run.dt_s * 1e3:g} ms, pace {pace}",
                      steps=core.n_steps, pace=pace)
+        link_sizing = None
+        if cfg.link.coupling == "delay_tolerant" and pace == "realtime":
+            # the link measured before the arm: a sizing shorter than it is said at once
+            from rths_master.link_probe import measure_rtt, sizing_report
+            link_sizing = sizing_report(cfg, measure_rtt(t, run_id, cfg.site_names()))
+            for site, rep in link_sizing.items():
+                events.event("link_sizing", rep.get("hint") or (
+                    f"{site}: the measured link (round trip {rep['rtt_min_ms']:.1f}–"
+                    f"{rep['rtt_max_ms']:.1f} ms) is within its sizing"), site=site,
+                    proposed=rep["proposed"], undersized="hint" in rep)
 
         def stop(sig: str) -> None:
-            loop.stop_reason = ("interrupted by the user (Ctrl-C, SIGINT)" if sig == "SIGINT"
-                                else f"stopped by {sig}")
+            loop.stop_reason = _signal_reason(sig)
 
         from rths.operator import OperatorWatch
 
@@ -392,6 +423,8 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                                    * 1e6)
                 t.skipped = int(sum(f.get("skipped", 0) or 0 for f in link_sites.values()))
             with_sections(summary, verdict=core.monitors.section(res.status))
+        if link_sizing is not None:
+            summary["link_sizing"] = link_sizing
         rec_hello = hellos.get("recorder")
         if rec_hello:  # within the session: the receipt query needs it
             from rths_master.loop import hello_info
@@ -429,6 +462,30 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                  verdict=(summary.get("verdict") or {}).get("verdict"))
     from rths.verdict import exit_code
     return exit_code(summary), summary
+
+
+def other_master(t, run_id: str, timeout_s: float = 1.0, tries: int = 2) -> dict | None:
+    """The hello (pid, host, ...) of a master of ``run_id`` already answering on ``t``, or
+    None. Asked ``tries`` times (the session's links to its peers may still be opening)."""
+    from protocol import keys
+    from protocol.codec import DecodeError, decode, to_model
+    from protocol.messages import Hello
+    for i in range(tries):
+        for _key, payload in t.query(keys.hello(run_id, "master"), timeout_s=timeout_s):
+            try:
+                h = to_model(decode(payload, expect=Hello.TYPE_ID))
+            except DecodeError:
+                continue
+            if h.node == "master":
+                return h.model_dump()
+        if i + 1 < tries:
+            time.sleep(0.2)
+    return None
+
+
+def _signal_reason(sig: str) -> str:
+    """The abort reason of a master stopped by signal ``sig``."""
+    return "interrupted by the user (Ctrl-C, SIGINT)" if sig == "SIGINT" else f"stopped by {sig}"
 
 
 DEAD_RECORDER_RECEIPT_S = 3.0  # master: how long to ask a recorder that went for its reason

@@ -128,7 +128,9 @@ def with_run_certs(cfg: Config) -> tuple[Config, Path]:
     try:
         eps = cfg.network.endpoints
         hosts = {n: [h] for n, ep in eps.items() if (h := _endpoint_host(ep))}
-        init_lab(d, hosts, nodes=tuple(eps))
+        # and the operator console's (``rths run --console``; the nodes' access control
+        # allows it arm / start / stop only)
+        init_lab(d, hosts, nodes=(*eps, "console"))
         data = cfg.model_dump(mode="json")
         data["network"]["security"]["tls_dir"] = str(d)
         return validate_config(data, "<resolved>"), d
@@ -348,7 +350,7 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
                     node_timeout_s: float = 30.0,
                     controller_emulators: dict[str, list[str]] | None = None,
                     run_id: str | None = None, insecure: bool = False,
-                    ) -> tuple[int, dict]:
+                    console_port: int | None = None) -> tuple[int, dict]:
     """Run a test with one process per node; returns (exit code, summary dict).
 
     ``controller_emulators``: site -> extra arguments (faults) of an ``rths controller-
@@ -359,6 +361,11 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
     ``insecure``: plain TCP (every node with ``--insecure``); default: mutual TLS with the
     config's ``network.security.tls_dir``, or with certificates made for this run
     (``with_run_certs``, deleted afterwards; ``summary["security"]`` says which).
+
+    ``console_port``: also start ``rths console`` of this run on ``127.0.0.1:<port>`` (0: a
+    free port) with the run's ``console`` certificate (a secure run's certificates are in a
+    private folder: this is the operator's way in), for as long as the run lasts; its URL is
+    printed and in ``summary["console"]``.
     """
     emus = dict(controller_emulators or {})
     if ports == "auto":
@@ -419,6 +426,10 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
                     if site in udp_sites(cfg) else []))
         start("master", "--summary", str(paths.summary), "--progress", "jsonl",
               *slave_pace, progress=True)
+        if console_port is not None:
+            console_url = start_console(nodes, paths.config, run_id, console_port, insecure)
+            print(f"console: {console_url} (run {run_id}; open it in a browser on this "
+                  "machine)", file=sys.stderr, flush=True)
         _follow(nodes.procs, ["recorder", *cfg.site_names()], n_steps, quiet, node_timeout_s)
     except BaseException:
         _drop_unstarted(paths.mcap)
@@ -429,6 +440,8 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
             shutil.rmtree(run_certs, ignore_errors=True)
     result = _merge(paths, nodes.procs, run_id, cfg.recording.required)
     result["security"] = security
+    if console_port is not None:
+        result["console"] = {"url": console_url, "exit_code": nodes.procs["console"].returncode}
     if run_certs is not None:
         result["security_certs_s"] = certs_s  # time to make this run's CA and certificates
     if result.get("steps", 0) == 0 and result.get("status") != "completed":
@@ -448,6 +461,18 @@ def run_distributed(cfg: Config, *, pace: str | None = None, out: Path | None = 
     return exit_code(result), result  # 4: completed but invalid (issue 21)
 
 
+def start_console(nodes: NodeProcs, cfg_path: Path, run_id: str, port: int,
+                  insecure: bool = False) -> str:
+    """Start ``rths console`` of run ``run_id`` (config ``cfg_path``: its ``tls_dir`` holds the
+    run's ``console`` certificate) as the child ``console`` of ``nodes``, on loopback port
+    ``port`` (0: a free one); returns its URL."""
+    port = port or free_ports(1)[0]
+    nodes.start("console", [*RTHS_CLI, "console", str(cfg_path), "--run-id", run_id,
+                            "--bind", f"127.0.0.1:{port}",
+                            *(["--insecure"] if insecure else [])])
+    return f"http://127.0.0.1:{port}/"
+
+
 def _drop_unstarted(mcap: Path) -> bool:
     """Remove a recording of a test that never started (empty, or no step in it)."""
     try:
@@ -464,11 +489,16 @@ def _drop_unstarted(mcap: Path) -> bool:
         return False
 
 
+MASTER_GONE_WAIT_S = 5.0  # rths run: the other nodes' time to end after the master died
+INTERRUPTED_WAIT_S = 2.0  # ... after the user's Ctrl-C ended the master
+
+
 def _follow(procs: dict[str, subprocess.Popen], others: list[str], n_steps: int, quiet: bool,
             node_timeout_s: float) -> None:
     """Show the master's progress until it exits, then give the others time to end."""
     prog = Progress(n_steps, quiet=quiet)
     master = procs["master"]
+    interrupted = False
     try:
         assert master.stdout is not None
         for line in master.stdout:
@@ -478,15 +508,30 @@ def _follow(procs: dict[str, subprocess.Popen], others: list[str], n_steps: int,
                 pass
         master.wait()
     except KeyboardInterrupt:  # Ctrl-C (the nodes are in their own process group): say so
+        interrupted = True
         master.send_signal(signal.SIGINT)
-        master.wait(10)
+        try:
+            master.wait(10)
+        except KeyboardInterrupt:  # a second Ctrl-C: no more waiting
+            master.kill()
+            master.wait()
     finally:
         prog.stop()
-    # the slaves and the recorder end on the master's end/abort; give them time, then stop
-    deadline = time.monotonic() + node_timeout_s
+    # the slaves and the recorder end on the master's end/abort (or, one-test nodes, on its
+    # lost liveliness: the slaves once safe, the recorder once drained); give them time, then
+    # stop (SIGTERM: a slave ramps to safe on it, the recorder closes its file). A slave of a
+    # master that died gets MASTER_GONE_WAIT_S (the recorder, draining its queue, the full
+    # node timeout); after the user's Ctrl-C every node gets INTERRUPTED_WAIT_S
+    t0 = time.monotonic()
+    died = (master.returncode or 0) < 0
     for role in others:
+        wait_s = node_timeout_s
+        if interrupted:
+            wait_s = min(wait_s, INTERRUPTED_WAIT_S)
+        elif died and role != "recorder":
+            wait_s = min(wait_s, MASTER_GONE_WAIT_S)
         try:
-            procs[role].wait(max(0.1, deadline - time.monotonic()))
+            procs[role].wait(max(0.1, t0 + wait_s - time.monotonic()))
         except subprocess.TimeoutExpired:
             pass  # stopped by the caller (stop_children)
 
@@ -500,9 +545,11 @@ def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str,
         summary = json.loads(paths.summary.read_text())
     except (OSError, json.JSONDecodeError):
         tail = _tail(paths.logs / "master.log")
-        summary = {"status": "aborted",
-                   "abort_reason": f"master exited with code {procs['master'].returncode} "
-                                   f"without a summary: {tail}", "steps": 0}
+        rc = procs["master"].returncode
+        how = (f"master killed by {signal.Signals(-rc).name}" if rc is not None and rc < 0
+               and -rc in signal.Signals._value2member_map_ else f"master exited with code {rc}")
+        summary = {"status": "aborted", "abort_reason": f"{how} without a summary: {tail}",
+                   "steps": 0}
     confirmed = summary.get("recording", {})  # the master's, from the recorder's receipt
     try:
         st = json.loads(paths.recorder_stats.read_text())
@@ -511,15 +558,28 @@ def _merge(paths: RunPaths, procs: dict[str, subprocess.Popen], run_id: str,
                "out_of_window": st.get("out_of_window", 0)}
         if st.get("error"):
             rec["error"] = st["error"]
+        stats_known = True
     except (OSError, json.JSONDecodeError, KeyError):
-        rec = {"path": str(paths.mcap), "messages": 0, "lost": -1,
+        rec = {"path": str(paths.mcap), "messages": None, "lost": None,
                "error": "recorder wrote no statistics: " + _tail(paths.logs / "recorder.log")}
+        stats_known = False
     if "confirmed" in confirmed:  # sent vs written per topic: the receipt's lost wins
         err = rec.get("error")  # the recorder's own statistics say best why it failed
-        rec = {**rec, **{k: v for k, v in confirmed.items() if k != "path"},
-               "lost": max(confirmed.get("lost", 0), rec["lost"])}
+        own = {k: rec[k] for k in ("messages", "lost")}
+        rec = {**rec, **{k: v for k, v in confirmed.items() if k != "path"}}
+        if confirmed.get("written") is None:  # no receipt: the recorder's own counts, if any
+            rec.update(own)
+            if stats_known:
+                rec["counts_from"] = "the recorder's statistics (it gave no receipt)"
+        else:
+            rec["lost"] = max(confirmed.get("lost") or 0, own["lost"] or 0)
+            rec["seq_gaps"] = rec["lost"] - sum((confirmed.get("missing") or {}).values())
         if err:
-            rec["error"] = err
+            # the recorder's own statistics say best why it failed; with no receipt and no
+            # statistics either, both are said
+            rec["error"] = (f"{confirmed['error']}; {err}" if not stats_known
+                            and confirmed.get("written") is None and confirmed.get("error")
+                            else err)
             rec["confirmed"] = False
     summary["recording"] = rec
     err = summary["recording"].get("error")

@@ -38,7 +38,10 @@ class RunConfig(_Frozen):
     )
     dt_s: float = Field(0.002, ge=1e-6, le=1.0,
                         description="integration and communication step [s], 1 us .. 1 s")
-    duration_s: NonNeg = Field(0.0, description="simulated duration [s]; 0 = whole record + tail")
+    duration_s: NonNeg = Field(0.0, description="simulated duration [s] from the start of the "
+                               "lead-in (ground_motion.pad_s at rest before the record: 20 s "
+                               "with the default 5 s lead-in is 15 s of the record); 0 = the "
+                               "whole record + tail")
     tail_s: NonNeg = Field(2.0, description="free vibration after the record ends [s]")
     seed: int = Field(0, description="seed for sensor noise")
     out_dir: str = Field("runs", description="folder for recordings and summaries")
@@ -846,7 +849,12 @@ class Config(_Frozen):
                                      f"{ls.playout_ms:g} ms, less than one step "
                                      f"({self.run.dt_s * 1e3:g} ms): the slave takes its "
                                      f"targets once per tick, so the playout must cover a tick "
-                                     f"plus the link's jitter (docs/distributed.md)")
+                                     f"plus the link's jitter (docs/distributed.md). Size "
+                                     f"it from the link: e.g. `--set link.default."
+                                     f"playout_ms={3 * self.run.dt_s * 1e3:g}` to start; the "
+                                     f"master measures the link at the handshake and proposes "
+                                     f"forward_ms and playout_ms (its log, the summary's "
+                                     f"link_sizing)")
                 if ls.max_age_steps(self.run.dt_s) < ls.ahead_steps(self.run.dt_s):
                     raise ValueError(f"link: max_age_ms of site {name!r} is shorter than its "
                                      f"forward_ms + playout_ms")
