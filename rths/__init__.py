@@ -11,6 +11,9 @@ The Python API (everything else in the project is internal and may move):
 - ``open_recording(path)`` -> ``NativeRecording``: a native recording as arrays per stream,
   ``rec.streams["master/state"].columns["disp_m[0]"]`` on ``.seq``, with ``.units`` from the
   protocol's models.
+- ``sweep(spec, scheduler=None, workers=None, out=None)`` -> ``SweepResult``: a parameter
+  study (a TOML spec, its dict or a ``SweepSpec``) on Dask, rows in a Parquet table
+  (``rths[sweep]``; docs/sweeps.md).
 
 The names load on first use, so that ``import rths`` (and the CLI's start) stays quick.
 """
@@ -26,6 +29,7 @@ _API = {  # name -> (module, attribute)
     "simulate": ("rths.simulation", "simulate"),
     "run": ("rths.orchestrate", "run_distributed"),
     "open_recording": ("recordings.streams", "load_recording"),
+    "sweep": ("rths.sweep_api", "sweep"),
 }
 
 __all__ = sorted(_API)

@@ -12,10 +12,10 @@ The data are the benchmark's own files, from ``--data DIR`` or ``$RTHS_VRTHS``.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +40,10 @@ def add_benchmark_parser(sub) -> None:
     p.add_argument("--perturbed", type=int, default=20, metavar="N",
                    help="perturbed plants per case beside the nominal one (the protocol: 20)")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbed plants and noise")
-    p.add_argument("--jobs", type=int, default=1, help="worker processes")
+    p.add_argument("--jobs", type=int, default=1, help="local worker processes (a Dask "
+                                                       "LocalCluster: every run is a sweep case)")
+    p.add_argument("--scheduler", metavar="ADDR", default="",
+                   help="run on a Dask scheduler instead, e.g. tcp://HOST:8786")
     p.add_argument("--json", metavar="F", help="write every run's criteria to F")
     p.add_argument("--figures", metavar="DIR", help="write the figures (PNG) to DIR")
     p.add_argument("--runtime", action="store_true",
@@ -114,40 +117,57 @@ def run_case_runtime(controller: str, case: int, directory: str, configs: str, *
                      n_perturbed: int = 20, seed: int = 0, model_coeffs: tuple = ()):
     """The case's config run in-process (step core + servo loop) with the nominal plant and
     ``n_perturbed`` perturbed ones (the same draws as ``rths_core.vrths.run_case``)."""
-    import os
-
-    from plant_emulators.vrths_plant import VrthsPlantParams, perturbed_plants
-    from rths.inprocess import run_inprocess
-    from rths_core.config import load_config
-
-    os.environ[vrths.DATA_ENV] = directory  # the example configs name ${RTHS_VRTHS}
-    plants = [VrthsPlantParams(), *perturbed_plants(n_perturbed, seed=seed + case)]
-    out = []
-    for i, p in enumerate(plants):
-        sets = [*controller_overrides(controller, model_coeffs), *plant_overrides(p),
-                f"run.seed={seed + 1000 * case + i}"]
-        cfg = load_config(Path(configs) / f"case{case}.toml", sets)
-        summary, rec = run_inprocess(cfg)
-        if summary["status"] != "completed":
-            raise RuntimeError(f"case {case}, {controller}, plant {i}: {summary['status']}: "
-                               f"{summary.get('reason')}")
-        out.append(runtime_criteria(cfg, rec, directory, case))
+    out = [run_plant(controller, case, i, directory, seed=seed, model_coeffs=model_coeffs,
+                     configs=configs) for i in range(1 + n_perturbed)]
     return vrths.CaseResult(controller, case, out[0], tuple(out[1:]))
 
 
-def _job(args: tuple) -> dict:
-    controller, case, n, seed, coeffs, directory, configs = args
-    t0 = time.monotonic()
+@functools.lru_cache(maxsize=8)
+def _case_inputs(case: int, directory: str):
+    """(M, C, K, ag, x_r) of a case, once per process (the reference run is a long loop)."""
+    M, C, K = vrths.load_case(case, directory)
+    dt_rec, accel = vrths.load_record(directory)
+    ag = vrths.ground_at(dt_rec, accel, vrths.DT_S)
+    return M, C, K, ag, vrths.reference_response(M, C, K, ag, vrths.DT_S)
+
+
+def run_plant(controller: str, case: int, plant: int, directory: str, *, seed: int = 0,
+              model_coeffs: tuple = (), configs: str = ""):
+    """One run of the table: ``controller`` on ``case`` with plant ``plant`` (0 the nominal,
+    i the i-th of ``perturbed_plants(.., seed=seed + case)``), seeded ``seed + 1000 case +
+    plant`` as ``rths_core.vrths.run_case`` (``configs``: through the runtime, as
+    ``run_case_runtime``); returns its Criteria. One case of the benchmark's sweep."""
+    from plant_emulators.vrths_plant import VrthsPlantParams, perturbed_plants
+
+    p = perturbed_plants(plant, seed=seed + case)[-1] if plant else VrthsPlantParams()
+    run_seed = seed + 1000 * case + plant
     if configs:
-        r = run_case_runtime(controller, case, directory, configs, n_perturbed=n, seed=seed,
-                             model_coeffs=coeffs)
-    else:
-        r = vrths.run_case(controller, case, directory, n_perturbed=n, seed=seed,
-                           model_coeffs=coeffs)
-    runs = [r.nominal, *r.perturbed]
-    return {"controller": controller, "case": case, "seconds": round(time.monotonic() - t0, 1),
-            "runs": [c.as_dict() for c in runs], "peak_force_n": [c.peak_force_n for c in runs],
-            "force_limit_hit": [c.force_limit_hit for c in runs]}
+        import os
+
+        from rths.inprocess import run_inprocess
+        from rths_core.config import load_config
+
+        os.environ[vrths.DATA_ENV] = directory  # the example configs name ${RTHS_VRTHS}
+        sets = [*controller_overrides(controller, model_coeffs), *plant_overrides(p),
+                f"run.seed={run_seed}"]
+        cfg = load_config(Path(configs) / f"case{case}.toml", sets)
+        summary, rec = run_inprocess(cfg)
+        if summary["status"] != "completed":
+            raise RuntimeError(f"case {case}, {controller}, plant {plant}: {summary['status']}"
+                               f": {summary.get('reason')}")
+        return runtime_criteria(cfg, rec, directory, case)
+    M, C, K, ag, x_r = _case_inputs(case, directory)
+    return vrths.run_loop(vrths.make_controller(controller, model_coeffs=model_coeffs),
+                          M, C, K, ag, plant=p, seed=run_seed, x_r=x_r).j
+
+
+def plant_row(payload: dict) -> dict:
+    """The sweep row of ``run_plant(**payload)``: J1..J9, peak force, force limit hit."""
+    j = run_plant(payload["controller"], payload["case"], payload["plant"], payload["data"],
+                  seed=payload["seed"], model_coeffs=tuple(payload["model_coeffs"]),
+                  configs=payload["configs"])
+    return {"status": "completed", **j.as_dict(), "peak_force_n": j.peak_force_n,
+            "force_limit_hit": bool(j.force_limit_hit)}
 
 
 def table(results: list[dict], case: int, how: str = "pure numerics, the benchmark's loop order"
@@ -225,34 +245,78 @@ def figures(results: list[dict], out_dir: Path, directory: str, coeffs) -> list[
     return paths
 
 
-def run(data: str | None, controllers: list[str], cases: list[int], n_perturbed: int,
-        seed: int = 0, jobs: int = 1, progress=print, configs: str = ""
-        ) -> tuple[list[dict], tuple[float, ...]]:
-    """All runs (``configs``: the runtime from those case configs, else pure numerics);
-    returns (results, the model feedforward's identified coefficients)."""
+def model_ff_coeffs(progress=None) -> tuple[float, ...]:
+    """The model feedforward's 1/G(s) identified from a 20 s noisy multisine record."""
     from rths_core.numerics.compensation import identify_all_pole
 
-    directory = str(vrths.data_dir(data))
-    coeffs: tuple[float, ...] = ()
-    if "model_ff" in controllers:
-        u, y = vrths.identification_record()
-        coeffs = identify_all_pole(u, y, vrths.DT_S, order=3)
+    u, y = vrths.identification_record()
+    coeffs = tuple(float(c) for c in identify_all_pole(u, y, vrths.DT_S, order=3))
+    if progress is not None:
         progress("model feedforward: identified from a 20 s noisy multisine record, 1/G(s) = "
                  + " + ".join(f"{c:.4g} s^{i}" for i, c in enumerate(coeffs)))
-    todo = [(c, k, n_perturbed, seed, coeffs, directory, configs) for c in controllers
-            for k in cases]
-    total = len(todo) * (1 + n_perturbed)
-    results: list[dict] = []
+    return coeffs
+
+
+def sweep_cases(controllers: list[str], cases: list[int], n_perturbed: int, seed: int,
+                coeffs: tuple[float, ...], directory: str, configs: str = "") -> list[dict]:
+    """The table as sweep cases: controller x case x plant (0 the nominal, 1..n perturbed),
+    each one ``plant_row`` (``rths.sweep_engine``), keyed by the hash of its payload."""
+    from rths.sweep_engine import case_hash
+
+    out = []
+    for c in controllers:
+        for k in cases:
+            for i in range(1 + n_perturbed):
+                payload = {"controller": c, "case": k, "plant": i, "seed": seed,
+                           "data": directory, "configs": configs,
+                           "model_coeffs": list(coeffs) if c == "model_ff" else []}
+                out.append({"index": len(out), "params": {"controller": c, "case": k,
+                                                          "plant": i},
+                            "payload": payload, "case_hash": case_hash("vrths", payload)})
+    return out
+
+
+def results_of(rows: list[dict]) -> list[dict]:
+    """The sweep's rows regrouped per (controller, case), plants in order: the table's input
+    (as ``_job`` returned it); a failed run stops with its error."""
+    bad = [r for r in rows if r["status"] == "error"]
+    if bad:
+        r = bad[0]
+        raise RuntimeError(f"case {r['case']}, {r['controller']}, plant {r['plant']}: "
+                           f"{r['error']}")
+    groups: dict[tuple, list[dict]] = {}
+    for r in sorted(rows, key=lambda r: r["index"]):
+        groups.setdefault((r["controller"], r["case"]), []).append(r)
+    return [{"controller": c, "case": k, "seconds": round(sum(r["wall_s"] for r in g), 1),
+             "runs": [{j: r[j] for j in CRITERIA} for r in g],
+             "peak_force_n": [r["peak_force_n"] for r in g],
+             "force_limit_hit": [r["force_limit_hit"] for r in g]} for (c, k), g in
+            groups.items()]
+
+
+def run(data: str | None, controllers: list[str], cases: list[int], n_perturbed: int,
+        seed: int = 0, jobs: int = 1, progress=print, configs: str = "", scheduler: str = ""
+        ) -> tuple[list[dict], tuple[float, ...]]:
+    """All runs as a sweep on Dask (``jobs`` local workers, or ``scheduler``; ``configs``:
+    the runtime from those case configs, else pure numerics); returns (results, the model
+    feedforward's identified coefficients)."""
+    from rths.sweep_engine import execute
+
+    directory = str(vrths.data_dir(data))
+    coeffs = model_ff_coeffs(progress) if "model_ff" in controllers else ()
+    todo = sweep_cases(controllers, cases, n_perturbed, seed, coeffs, directory, configs)
     t0 = time.monotonic()
-    with ProcessPoolExecutor(max_workers=max(1, jobs)) as ex:
-        for r in ex.map(_job, todo):
-            results.append(r)
-            done = len(results) * (1 + n_perturbed)
-            eta = (time.monotonic() - t0) / done * (total - done)
-            progress(f"[{done:4d}/{total} runs] {LABELS.get(r['controller'], r['controller'])}"
-                     f", case {r['case']}: nominal J2 {r['runs'][0]['J2']:.1f} %"
-                     f" ({r['seconds']:.0f} s; about {eta:.0f} s left)")
-    return results, coeffs
+
+    def on_row(r: dict, done: int, total: int) -> None:
+        eta = (time.monotonic() - t0) / done * (total - done)
+        j2 = f"J2 {r['J2']:.1f} %" if r["status"] != "error" else r["error"]
+        progress(f"[{done:4d}/{total} runs] {LABELS.get(r['controller'], r['controller'])}, "
+                 f"case {r['case']}, plant {r['plant']}: {j2} ({r['wall_s']:.0f} s; about "
+                 f"{eta:.0f} s left)")
+
+    ran = execute(todo, plant_row, scheduler=scheduler, workers=max(1, jobs), bar=False,
+                  on_row=on_row, log=progress)
+    return results_of(ran.rows), coeffs
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
@@ -270,7 +334,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         print(msg, file=sys.stderr, flush=True)
 
     results, coeffs = run(directory, controllers, cases, args.perturbed, args.seed, args.jobs,
-                          progress, configs=args.configs if args.runtime else "")
+                          progress, configs=args.configs if args.runtime else "",
+                          scheduler=args.scheduler)
     how = ("the runtime: step core + servo loop, the same step's force" if args.runtime else
            "pure numerics, the benchmark's loop order")
     for k in cases:

@@ -523,6 +523,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_controller_emulator_parser(sub)
     add_certs_parser(sub)
     add_benchmark_parser(sub)
+    from rths.sweep_cli import add_sweep_parser
+    add_sweep_parser(sub)
     from rths.console.cli import add_console_parser
     add_console_parser(sub)
 

@@ -1,0 +1,170 @@
+"""The sweep's engine: cases run on Dask distributed, rows back as they finish.
+
+By default a ``LocalCluster`` of worker processes on this machine (one thread each: the
+numerics are not thread-safe across models); ``scheduler="tcp://HOST:8786"`` uses a running
+Dask scheduler and its workers (a lab's machines, or a SLURM allocation through dask-jobqueue).
+Each case is pure (its row depends on its payload alone, seeded), so a case whose worker died
+is simply run again (``retries``) and gives the same row. A case that raises is a row with
+``status = "error"`` and its ``error``, never a lost sweep.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import logging
+import os
+import sys
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+Row = dict
+CaseFn = Callable[[dict], dict]  # payload -> the row's outputs (status first)
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a sweep: the rows so far are written; ``done`` of ``total`` ran."""
+
+    def __init__(self, done: int, total: int) -> None:
+        super().__init__(f"interrupted after {done} of {total} cases")
+        self.done, self.total = done, total
+
+
+def case_hash(runner: str, payload: dict) -> str:
+    """SHA-256 (16 hex) of what decides a case's row: its runner and payload."""
+    text = json.dumps({"runner": runner, "payload": payload}, sort_keys=True,
+                      separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def run_task(fn: CaseFn, case: dict) -> Row:
+    """One case on a worker: its row (``case_hash``, ``index``, the params, then ``fn``'s
+    outputs and ``wall_s``, the only column that differs between two runs of a case)."""
+    t0 = time.monotonic()
+    row: Row = {"case_hash": case["case_hash"], "index": case["index"], **case["params"]}
+    try:
+        out = fn(case["payload"])
+        row.update({"status": "completed", "error": "", **out})
+    except Exception as exc:  # the case's failure is its row
+        last = traceback.extract_tb(exc.__traceback__)[-1:]
+        where = f" ({last[0].filename.rsplit('/', 1)[-1]}:{last[0].lineno})" if last else ""
+        row.update({"status": "error", "error": f"{type(exc).__name__}: {exc}{where}"})
+    row["wall_s"] = round(time.monotonic() - t0, 4)
+    return row
+
+
+def error_row(case: dict, error: str) -> Row:
+    """The row of a case the engine itself lost (its workers died ``retries`` + 1 times)."""
+    return {"case_hash": case["case_hash"], "index": case["index"], **case["params"],
+            "status": "error", "error": error, "wall_s": 0.0}
+
+
+def has_dashboard() -> bool:
+    """Dask's dashboard needs bokeh (not a dependency of rths[sweep])."""
+    return importlib.util.find_spec("bokeh") is not None
+
+
+@dataclass
+class EngineRun:
+    rows: list[Row] = field(default_factory=list)
+    failed: int = 0
+    wall_s: float = 0.0
+    dashboard: str = ""
+    workers: int = 0
+
+
+def _client(scheduler: str, workers: int, log: Callable[[str], None]):
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        client = Client(scheduler, timeout="20s")
+        return client, None
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=":0" if has_dashboard() else None,
+                           silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def execute(cases: list[dict], fn: CaseFn, *, scheduler: str = "", workers: int = 0,
+            retries: int = 2, table=None, on_row: Callable[[Row, int, int], None] | None = None,
+            bar: bool = True, title: str = "sweep", log: Callable[[str], None] | None = None
+            ) -> EngineRun:
+    """Run every case (dicts with ``case_hash``, ``index``, ``params``, ``payload``) as
+    ``fn(payload)`` on Dask; each row goes to ``table.add`` (a ``ResultTable``) and
+    ``on_row(row, done, total)`` as it arrives. ``bar``: a progress bar (rich) with the
+    failures counted and the ETA. Ctrl-C cancels what is left and raises
+    ``SweepInterrupted`` once the rows so far are written."""
+    log = log or (lambda m: print(m, file=sys.stderr, flush=True))
+    run = EngineRun()
+    if not cases:
+        return run
+    t0 = time.monotonic()
+    client, cluster = _client(scheduler, workers, log)
+    futures = []
+    progress = None
+    try:
+        from dask.distributed import as_completed
+
+        run.workers = len(client.scheduler_info().get("workers", {}))
+        if has_dashboard():
+            run.dashboard = client.dashboard_link
+            log(f"dask dashboard: {run.dashboard}")
+        else:
+            log("dask dashboard: not available (it needs bokeh: pip install bokeh)")
+        by_key = {}
+        for c in cases:
+            f = client.submit(run_task, fn, c, key=f"rths-case-{c['case_hash']}",
+                              retries=retries, pure=False)
+            by_key[f.key] = c
+            futures.append(f)
+        if bar:
+            from rich.console import Console
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+
+            progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                                MofNCompleteColumn(), TextColumn("failed {task.fields[failed]}"),
+                                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+                                console=Console(stderr=True), transient=False)
+            progress.start()
+            task = progress.add_task(title, total=len(cases), failed=0)
+        for f in as_completed(futures):
+            case = by_key[f.key]
+            if f.status == "finished":
+                row = f.result()
+            else:  # the engine lost it: a worker died every try, or the task was cancelled
+                exc = f.exception() if f.status == "error" else None
+                row = error_row(case, f"{type(exc).__name__}: {exc}" if exc else f.status)
+            f.release()
+            if row["status"] == "error":
+                run.failed += 1
+            run.rows.append(row)
+            if table is not None:
+                table.add(row)
+            if progress is not None:
+                progress.update(task, advance=1, failed=run.failed)
+            if on_row is not None:
+                on_row(row, len(run.rows), len(cases))
+    except KeyboardInterrupt:
+        client.cancel(futures)
+        raise SweepInterrupted(len(run.rows), len(cases)) from None
+    finally:
+        if progress is not None:
+            progress.stop()
+        if table is not None:
+            table.flush()
+        run.wall_s = time.monotonic() - t0
+        client.close(timeout=10)
+        if cluster is not None:
+            cluster.close(timeout=10)
+    return run
