@@ -16,7 +16,10 @@
 5. codec encode+decode time per message; pure numerical steps per second (``rths.simulation``);
 6. the start-up cost of ``rths run``'s per-run certificates (``--startup-only`` runs just it);
 7. the delay-tolerant coupling against lockstep on loopback, realtime and afap, and the
-   per-step cost of each end (``bench.distant_bench``, alone: ``python -m bench.distant_bench``).
+   per-step cost of each end (``bench.distant_bench``, alone: ``python -m bench.distant_bench``);
+8. the sweep engine: cases/s on 1, 2 and 4 local Dask workers and its overhead per case
+   against a bare loop (target <= 5 %; ``bench.sweep_bench``, alone: ``python -m
+   bench.sweep_bench``).
 
 Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate (same
 criterion: RTT > deadline_fraction * dt, per exchange), p99 <= 1.5x, p50 <= 1.5x; afap >= 0.6x
@@ -575,6 +578,10 @@ def main(argv: list[str] | None = None) -> int:
           file=sys.stderr, flush=True)
     from bench.distant_bench import distant_cost
     r["distant"] = distant_cost(args.quick, out_dir=out_dir)
+    print("[bench] sweep engine: cases/s on 1, 2, 4 local Dask workers vs a bare loop",
+          file=sys.stderr, flush=True)
+    from bench.sweep_bench import sweep_cost
+    r["sweep"] = sweep_cost(8 if args.quick else 24, 1.0 if args.quick else 2.0)
     r["codec"] = codec_bench(10_000 if args.quick else 50_000)
     r["numerics"] = numerics_bench()
     r["checks"] = evaluate(r)
@@ -582,6 +589,8 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(_finite(r), indent=2))
     print_table(r)
+    from bench.sweep_bench import print_table as print_sweep
+    print_sweep(r["sweep"])
     print(f"[bench] {r['wall_s']:.0f} s; results -> {args.out}", file=sys.stderr)
     return 0
 

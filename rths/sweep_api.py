@@ -124,10 +124,12 @@ def case_fn(runner: str):
 def sweep(spec: SweepSpec | dict | str | Path, *, root: str | Path | None = None,
           scheduler: str | None = None, workers: int | None = None,
           out: str | Path | None = None, fresh: bool = False, figures: bool = True,
-          bar: bool = True, log: Callable[[str], None] | None = None) -> SweepResult:
+          bar: bool = True, log: Callable[[str], None] | None = None,
+          on_row: Callable[[dict, int, int], None] | None = None) -> SweepResult:
     """Run a sweep: ``spec`` a ``SweepSpec``, its dict or a TOML/JSON path (``root``: where
     its relative paths start; a path's folder by default). ``scheduler``/``workers``/``out``
-    override the spec's; ``fresh`` forgets earlier rows. Ctrl-C raises ``SweepInterrupted``
+    override the spec's; ``fresh`` forgets earlier rows; ``on_row(row, done, total)`` is
+    called as each row arrives. Ctrl-C raises ``SweepInterrupted``
     after writing the rows so far (rerun to finish)."""
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     if isinstance(spec, str | Path):
@@ -153,7 +155,8 @@ def sweep(spec: SweepSpec | dict | str | Path, *, root: str | Path | None = None
         f"{len(todo)} to run -> {folder}")
     run = execute(todo, case_fn(s.runner), scheduler=scheduler if scheduler is not None
                   else s.scheduler, workers=workers if workers is not None else s.workers,
-                  retries=s.retries, table=table, bar=bar, title=s.name, log=log)
+                  retries=s.retries, table=table, bar=bar, title=s.name, log=log,
+                  on_row=on_row)
     rows = table.compact()
     hashes = {c["case_hash"] for c in cases}
     failed = sum(h in hashes and s == "error" for h, s in zip(

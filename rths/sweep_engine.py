@@ -91,19 +91,21 @@ def _client(scheduler: str, workers: int, log: Callable[[str], None]):
 
 def execute(cases: list[dict], fn: CaseFn, *, scheduler: str = "", workers: int = 0,
             retries: int = 2, table=None, on_row: Callable[[Row, int, int], None] | None = None,
-            bar: bool = True, title: str = "sweep", log: Callable[[str], None] | None = None
-            ) -> EngineRun:
+            bar: bool = True, title: str = "sweep", log: Callable[[str], None] | None = None,
+            client=None) -> EngineRun:
     """Run every case (dicts with ``case_hash``, ``index``, ``params``, ``payload``) as
     ``fn(payload)`` on Dask; each row goes to ``table.add`` (a ``ResultTable``) and
     ``on_row(row, done, total)`` as it arrives. ``bar``: a progress bar (rich) with the
     failures counted and the ETA. Ctrl-C cancels what is left and raises
-    ``SweepInterrupted`` once the rows so far are written."""
+    ``SweepInterrupted`` once the rows so far are written. ``client``: a connected Dask
+    client to use (left open) instead of a new cluster."""
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     run = EngineRun()
     if not cases:
         return run
     t0 = time.monotonic()
-    client, cluster = _client(scheduler, workers, log)
+    own = client is None
+    client, cluster = _client(scheduler, workers, log) if own else (client, None)
     futures = []
     progress = None
     try:
@@ -138,13 +140,29 @@ def execute(cases: list[dict], fn: CaseFn, *, scheduler: str = "", workers: int 
                                 console=Console(stderr=True), transient=False)
             progress.start()
             task = progress.add_task(title, total=len(cases), failed=0)
-        for f in as_completed(futures):
+        lost: dict[str, int] = {}
+        ac = as_completed(futures)
+        for f in ac:
             case = by_key[f.key]
-            if f.status == "finished":
-                row = f.result()
-            else:  # the engine lost it: a worker died every try, or the task was cancelled
-                exc = f.exception() if f.status == "error" else None
-                row = error_row(case, f"{type(exc).__name__}: {exc}" if exc else f.status)
+            try:
+                if f.status == "finished":
+                    row = f.result(timeout=120)
+                else:  # the engine lost it: a worker died every try, or it was cancelled
+                    exc = f.exception() if f.status == "error" else None
+                    row = error_row(case, f"{type(exc).__name__}: {exc}" if exc else f.status)
+            except Exception as exc:  # its result died with its worker before it came back
+                k = case["case_hash"]
+                lost[k] = lost.get(k, 0) + 1
+                if lost[k] > retries:
+                    row = error_row(case, f"result lost {lost[k]} times: {exc}")
+                else:
+                    nf = client.submit(run_task, fn, case, key=f"rths-case-{k}-{lost[k]}",
+                                       retries=retries, pure=False)
+                    by_key[nf.key] = case
+                    futures.append(nf)
+                    ac.add(nf)
+                    f.release()
+                    continue
             f.release()
             if row["status"] == "error":
                 run.failed += 1
@@ -164,7 +182,8 @@ def execute(cases: list[dict], fn: CaseFn, *, scheduler: str = "", workers: int 
         if table is not None:
             table.flush()
         run.wall_s = time.monotonic() - t0
-        client.close(timeout=10)
+        if own:
+            client.close(timeout=10)
         if cluster is not None:
             cluster.close(timeout=10)
     return run

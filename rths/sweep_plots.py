@@ -48,7 +48,7 @@ def ida(c: dict[str, np.ndarray], path: Path, plt) -> Path | None:
     if "scale" not in c or "peak_drift_m" not in c or len(set(c["scale"])) < 2:
         return None
     scale, drift = _float(c["scale"]), _float(c["peak_drift_m"])
-    records = c.get("record", np.array(["record"] * len(scale), dtype=object))
+    records = np.array([str(r) for r in c.get("record", ["record"] * len(scale))], dtype=object)
     grid = np.unique(scale)
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
     curves = []

@@ -206,7 +206,8 @@ def load_spec(path: str | Path) -> tuple[SweepSpec, Path]:
     try:
         data = json.loads(raw) if p.suffix == ".json" else tomllib.loads(raw.decode())
     except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise SpecError(f"{p}: not valid {p.suffix.lstrip('.') or 'TOML'}: {exc}") from None
+        kind = 'JSON' if p.suffix == '.json' else 'TOML'
+        raise SpecError(f"{p}: not valid {kind}: {exc}") from None
     return parse_spec(data, str(p)), p.resolve().parent
 
 

@@ -1,0 +1,125 @@
+"""The sweep engine's throughput: cases per second on 1, 2 and 4 local Dask workers, and its
+overhead per case against a bare loop of the same cases in one process (target <= 5 %).
+
+    .venv/bin/python -m bench.sweep_bench [--cases 24] [--record-s 2] [--workers 1,2,4]
+
+Each case is a ``simulate`` run of the paper's model (``--record-s`` of El Centro after a
+0.2 s lead-in). The bare loop runs ``rths.sweep_case.config_row`` back to back after one
+warm-up case. Per worker count: a LocalCluster is started and warmed (one case per worker,
+the imports), then the timed sweep runs through ``rths.sweep_engine.execute`` on it; the
+cluster's start is reported apart. Overhead = (1-worker sweep time per case) / (bare time per
+case) - 1. ``make bench`` runs it (``bench.run_bench``); on a shared, loaded machine the
+figures move with the load (the load average is printed with them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BASE = str(ROOT / "examples" / "paper" / "elcentro20_amd.toml")
+
+
+def cases_for(n: int, record_s: float) -> list[dict]:
+    from rths.sweep_api import resolve
+    from rths.sweep_spec import parse_spec
+
+    scales = [round(0.05 + 0.35 * i / max(1, n - 1), 4) for i in range(n)]
+    spec = parse_spec({"sweep": {"base": BASE, "set": [f"run.duration_s={record_s + 0.2}",
+                                                       "ground_motion.pad_s=0.2"]},
+                       "axes": [{"key": "ground_motion.scale", "values": scales}]})
+    return resolve(spec, ROOT)
+
+
+def bare_loop(cases: list[dict]) -> float:
+    """Seconds per case, the cases back to back in this process (after one warm-up)."""
+    from rths.sweep_case import config_row
+
+    config_row(cases[0]["payload"])
+    t0 = time.perf_counter()
+    for c in cases:
+        config_row(c["payload"])
+    return (time.perf_counter() - t0) / len(cases)
+
+
+def engine(cases: list[dict], workers: int) -> dict:
+    import logging
+
+    from dask.distributed import Client, LocalCluster
+
+    from rths.sweep_case import config_row
+    from rths.sweep_engine import execute
+
+    t0 = time.perf_counter()
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    client = Client(cluster)
+    try:
+        start_s = time.perf_counter() - t0
+        # warm-up: one case per worker (imports, the record read)
+        warm = [dict(c, case_hash=f"warm{i}{c['case_hash']}") for i, c in
+                enumerate(cases[:workers])]
+        execute(warm, config_row, client=client, bar=False, log=lambda m: None)
+        t1 = time.perf_counter()
+        run = execute(cases, config_row, client=client, bar=False, log=lambda m: None)
+        dt = time.perf_counter() - t1
+        assert run.failed == 0 and len(run.rows) == len(cases)
+    finally:
+        client.close()
+        cluster.close()
+    return {"workers": workers, "cluster_start_s": round(start_s, 2), "sweep_s": round(dt, 3),
+            "cases_per_s": round(len(cases) / dt, 3), "s_per_case": round(dt / len(cases), 4)}
+
+
+def sweep_cost(n_cases: int = 24, record_s: float = 2.0, workers=(1, 2, 4)) -> dict:
+    cases = cases_for(n_cases, record_s)
+    load0 = os.getloadavg()
+    bare = bare_loop(cases)
+    runs = [engine(cases, w) for w in workers]
+    one = next((r for r in runs if r["workers"] == 1), None)
+    return {"cases": n_cases, "record_s": record_s, "cpus": os.cpu_count(),
+            "load_avg_1m": [round(load0[0], 1), round(os.getloadavg()[0], 1)],
+            "bare_s_per_case": round(bare, 4), "bare_cases_per_s": round(1 / bare, 3),
+            "engine": runs,
+            "overhead_pct_1_worker": (round(100 * (one["s_per_case"] / bare - 1), 1)
+                                      if one else None), "overhead_target_pct": 5.0}
+
+
+def print_table(r: dict) -> None:
+    print(f"sweep engine: {r['cases']} cases of {r['record_s']:g} s of record, "
+          f"{r['cpus']} CPUs, load average {r['load_avg_1m'][0]} -> {r['load_avg_1m'][1]} "
+          "(loaded: the figures move with it)")
+    print(f"  bare loop           {r['bare_cases_per_s']:7.2f} cases/s  "
+          f"({1e3 * r['bare_s_per_case']:.0f} ms per case)")
+    for e in r["engine"]:
+        print(f"  {e['workers']} worker(s)         {e['cases_per_s']:7.2f} cases/s  "
+              f"({1e3 * e['s_per_case']:.0f} ms per case; cluster start "
+              f"{e['cluster_start_s']:.1f} s)")
+    o = r["overhead_pct_1_worker"]
+    if o is not None:
+        ok = "ok" if o <= r["overhead_target_pct"] else "ABOVE TARGET"
+        print(f"  overhead per case, 1 worker vs bare: {o:+.1f} % (target <= "
+              f"{r['overhead_target_pct']:g} %: {ok})")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="bench.sweep_bench", description=__doc__.split("\n")[0])
+    ap.add_argument("--cases", type=int, default=24)
+    ap.add_argument("--record-s", type=float, default=2.0)
+    ap.add_argument("--workers", default="1,2,4")
+    ap.add_argument("--out", type=Path, help="write the figures as JSON")
+    args = ap.parse_args(argv)
+    r = sweep_cost(args.cases, args.record_s, [int(w) for w in args.workers.split(",")])
+    print_table(r)
+    if args.out:
+        args.out.write_text(json.dumps(r, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
