@@ -174,7 +174,10 @@ def execute(cases: list[dict], fn: CaseFn, *, scheduler: str = "", workers: int 
             if on_row is not None:
                 on_row(row, len(run.rows), len(cases))
     except KeyboardInterrupt:
-        client.cancel(futures)
+        try:
+            client.cancel(futures)
+        except Exception:  # the client or its workers may be going down with the Ctrl-C
+            pass
         raise SweepInterrupted(len(run.rows), len(cases)) from None
     finally:
         if progress is not None:

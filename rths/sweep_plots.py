@@ -48,25 +48,34 @@ def ida(c: dict[str, np.ndarray], path: Path, plt) -> Path | None:
     if "scale" not in c or "peak_drift_m" not in c or len(set(c["scale"])) < 2:
         return None
     scale, drift = _float(c["scale"]), _float(c["peak_drift_m"])
-    records = np.array([str(r) for r in c.get("record", ["record"] * len(scale))], dtype=object)
+    n = len(scale)
+    records = np.array([str(r) for r in c.get("record", ["record"] * n)], dtype=object)
+    aborted = np.array([s == "aborted" for s in c.get("status", [""] * n)])
+    tripped = np.array([bool(t) for t in c.get("limit_trips", [0] * n)]) & ~aborted
     grid = np.unique(scale)
-    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    fig, ax = plt.subplots(figsize=(6.8, 4.8))
     curves = []
-    for r in sorted(set(records)):
+    for i, r in enumerate(sorted(set(records))):
         sel = records == r
         y = np.array([np.median(drift[sel & (scale == s)]) if np.any(sel & (scale == s))
                       else np.nan for s in grid])
         curves.append(y)
-        ax.plot(1e3 * y, grid, "o-", lw=1, ms=3, color="0.6", alpha=0.8)
-        i = int(np.nanargmax(y)) if np.any(np.isfinite(y)) else 0
-        ax.annotate(str(r), (1e3 * y[i], grid[i]), fontsize=7, color="0.4",
-                    xytext=(3, 0), textcoords="offset points")
-    Y = np.array(curves)
+        ax.plot(1e3 * y, grid, "-", lw=1, color=f"C{i % 10}", alpha=0.9, label=r)
+    ax.plot(1e3 * drift[~aborted & ~tripped], scale[~aborted & ~tripped], "o", ms=3.5,
+            color="0.3", label="completed")
+    if tripped.any():
+        ax.plot(1e3 * drift[tripped], scale[tripped], "^", ms=6, mfc="none", color="C1",
+                label="completed, a limit tripped (e.g. the AMD's)")
+    if aborted.any():
+        ax.plot(1e3 * drift[aborted], scale[aborted], "x", ms=7, color="C3",
+                label="aborted (a site's limit)")
     if len(curves) > 1:
+        Y = np.array(curves)
         lo, med, hi = (np.nanpercentile(Y, q, axis=0) for q in (16, 50, 84))
-        ax.fill_betweenx(grid, 1e3 * lo, 1e3 * hi, color="C0", alpha=0.2, label="16-84 %")
-        ax.plot(1e3 * med, grid, "-", color="C0", lw=2.2, label="median")
-        ax.legend(fontsize=8, loc="lower right")
+        ax.fill_betweenx(grid, 1e3 * lo, 1e3 * hi, color="0.5", alpha=0.18,
+                         label="16-84 % over the records")
+        ax.plot(1e3 * med, grid, "-", color="k", lw=2.2, label="median")
+    ax.legend(fontsize=7, loc="lower right")
     ax.set(xlabel="peak story drift [mm]", ylabel="scale of the record [-]",
            title=f"IDA: {len(curves)} record(s), {len(grid)} scales")
     ax.grid(alpha=0.3)

@@ -94,7 +94,8 @@ class Axis(_Frozen):
         if self.values is not None:
             return list(self.values)
         f = np.geomspace if self.log else np.linspace
-        return [float(v) for v in f(self.start, self.stop, self.num)]
+        return [float(f"{v:.12g}") for v in f(self.start, self.stop, self.num)]  # 0.15, not
+        # 0.15000000000000002: the values are the row's columns and the case's hash
 
 
 class SampleSection(_Frozen):
