@@ -8,8 +8,9 @@ Each case is a ``simulate`` run of the paper's model (``--record-s`` of El Centr
 warm-up case. Per worker count: a LocalCluster is started and warmed (one case per worker,
 the imports), then the timed sweep runs through ``rths.sweep_engine.execute`` on it; the
 cluster's start is reported apart. Overhead = (1-worker sweep time per case) / (bare time per
-case) - 1. ``make bench`` runs it (``bench.run_bench``); on a shared, loaded machine the
-figures move with the load (the load average is printed with them).
+case) - 1; the dispatch overhead, which the load's drift touches less: workers x sweep
+time / the cases' own time on the workers - 1. ``make bench`` runs it (``bench.run_bench``);
+on a shared, loaded machine the figures move with the load (the load average is printed).
 """
 
 from __future__ import annotations
@@ -72,19 +73,25 @@ def engine(cases: list[dict], workers: int) -> dict:
     finally:
         client.close()
         cluster.close()
+    in_case = sum(r["wall_s"] for r in run.rows)  # the cases' own time on the workers
     return {"workers": workers, "cluster_start_s": round(start_s, 2), "sweep_s": round(dt, 3),
-            "cases_per_s": round(len(cases) / dt, 3), "s_per_case": round(dt / len(cases), 4)}
+            "cases_per_s": round(len(cases) / dt, 3), "s_per_case": round(dt / len(cases), 4),
+            "worker_s_per_case": round(in_case / len(cases), 4),
+            "dispatch_pct": round(100 * (workers * dt / in_case - 1), 1)}
 
 
 def sweep_cost(n_cases: int = 24, record_s: float = 2.0, workers=(1, 2, 4)) -> dict:
     cases = cases_for(n_cases, record_s)
     load0 = os.getloadavg()
-    bare = bare_loop(cases)
+    bare1 = bare_loop(cases)  # before and after the engine's runs: the load drifts
     runs = [engine(cases, w) for w in workers]
+    bare2 = bare_loop(cases)
+    bare = 0.5 * (bare1 + bare2)
     one = next((r for r in runs if r["workers"] == 1), None)
     return {"cases": n_cases, "record_s": record_s, "cpus": os.cpu_count(),
             "load_avg_1m": [round(load0[0], 1), round(os.getloadavg()[0], 1)],
             "bare_s_per_case": round(bare, 4), "bare_cases_per_s": round(1 / bare, 3),
+            "bare_s_per_case_before_after": [round(bare1, 4), round(bare2, 4)],
             "engine": runs,
             "overhead_pct_1_worker": (round(100 * (one["s_per_case"] / bare - 1), 1)
                                       if one else None), "overhead_target_pct": 5.0}
@@ -94,12 +101,15 @@ def print_table(r: dict) -> None:
     print(f"sweep engine: {r['cases']} cases of {r['record_s']:g} s of record, "
           f"{r['cpus']} CPUs, load average {r['load_avg_1m'][0]} -> {r['load_avg_1m'][1]} "
           "(loaded: the figures move with it)")
+    b1, b2 = r["bare_s_per_case_before_after"]
     print(f"  bare loop           {r['bare_cases_per_s']:7.2f} cases/s  "
-          f"({1e3 * r['bare_s_per_case']:.0f} ms per case)")
+          f"({1e3 * r['bare_s_per_case']:.0f} ms per case; {1e3 * b1:.0f} before, "
+          f"{1e3 * b2:.0f} after)")
     for e in r["engine"]:
         print(f"  {e['workers']} worker(s)         {e['cases_per_s']:7.2f} cases/s  "
-              f"({1e3 * e['s_per_case']:.0f} ms per case; cluster start "
-              f"{e['cluster_start_s']:.1f} s)")
+              f"({1e3 * e['s_per_case']:.0f} ms per case; a case's own time on its worker "
+              f"{1e3 * e['worker_s_per_case']:.0f} ms, dispatch {e['dispatch_pct']:+.1f} %; "
+              f"cluster start {e['cluster_start_s']:.1f} s)")
     o = r["overhead_pct_1_worker"]
     if o is not None:
         ok = "ok" if o <= r["overhead_target_pct"] else "ABOVE TARGET"

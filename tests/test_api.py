@@ -14,7 +14,8 @@ def test_import_is_lazy_and_names_are_the_documented_ones():
             "print(sorted(rths.__all__))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
-    assert out.strip() == str(["Config", "load_config", "open_recording", "run", "simulate"])
+    assert out.strip() == str(["Config", "load_config", "open_recording", "run", "simulate",
+                               "sweep"])
     for name in rths.__all__:
         assert name in rths.__doc__ or name == "Config"
 
