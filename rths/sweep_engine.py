@@ -84,7 +84,8 @@ def _client(scheduler: str, workers: int, log: Callable[[str], None]):
         return client, None
     n = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":0" if has_dashboard() else None,
+                           dashboard_address="127.0.0.1:0",  # a free port (the status
+                           # server runs without bokeh too), on loopback
                            silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
