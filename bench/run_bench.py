@@ -19,6 +19,9 @@
    per-step cost of each end (``bench.distant_bench``, alone: ``python -m bench.distant_bench``);
 8. with rths[opensees]: the OpenSees model's part of a step, p50/p99, and the largest frame
    that holds 500 Hz (``bench.opensees_bench``, alone: ``python -m bench.opensees_bench``).
+9. the sweep engine: cases/s on 1, 2 and 4 local Dask workers and its overhead per case
+   against a bare loop (target <= 5 %; ``bench.sweep_bench``, alone: ``python -m
+   bench.sweep_bench``).
 
 Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate (same
 criterion: RTT > deadline_fraction * dt, per exchange), p99 <= 1.5x, p50 <= 1.5x; afap >= 0.6x
@@ -587,6 +590,10 @@ def main(argv: list[str] | None = None) -> int:
           file=sys.stderr, flush=True)
     from bench.distant_bench import distant_cost
     r["distant"] = distant_cost(args.quick, out_dir=out_dir)
+    print("[bench] sweep engine: cases/s on 1, 2, 4 local Dask workers vs a bare loop",
+          file=sys.stderr, flush=True)
+    from bench.sweep_bench import sweep_cost
+    r["sweep"] = sweep_cost(8 if args.quick else 24, 1.0 if args.quick else 2.0)
     r["codec"] = codec_bench(10_000 if args.quick else 50_000)
     r["numerics"] = numerics_bench()
     from bench.monitors_bench import monitors_bench
@@ -602,6 +609,8 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(_finite(r), indent=2))
     print_table(r)
+    from bench.sweep_bench import print_table as print_sweep
+    print_sweep(r["sweep"])
     print(f"[bench] {r['wall_s']:.0f} s; results -> {args.out}", file=sys.stderr)
     return 0
 

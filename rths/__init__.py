@@ -15,6 +15,9 @@ and files only where asked for:
   ``.to_dataframe()`` (pandas) and ``.to_xarray()``.
 - ``example(name)``: a packaged example config (``"paper/elcentro20_amd.toml"``, the demo).
 - ``__version__``: the installed distribution's version.
+- ``sweep(spec, scheduler=None, workers=None, out=None)`` -> ``SweepResult``: a parameter
+  study (a TOML spec, its dict or a ``SweepSpec``) on Dask, rows in a Parquet table
+  (``rths[sweep]``; docs/sweeps.md).
 
 The names load on first use, so that ``import rths`` (and the CLI's start) stays quick.
 """
@@ -35,6 +38,7 @@ _API = {  # name -> (module, attribute)
     "Recording": ("rths.recording_api", "Recording"),
     "Stream": ("rths.recording_api", "Stream"),
     "example": ("rths.packaged", "example"),
+    "sweep": ("rths.sweep_api", "sweep"),
 }
 
 __all__ = sorted(_API)

@@ -15,7 +15,8 @@ def test_import_is_lazy_and_names_are_the_documented_ones():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == str(["Config", "Recording", "RunResult", "SimulationResult", "Stream",
-                               "example", "load_config", "open_recording", "run", "simulate"])
+                               "example", "load_config", "open_recording", "run", "simulate",
+                               "sweep"])
     for name in rths.__all__:
         assert name in rths.__doc__
 
