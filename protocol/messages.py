@@ -243,7 +243,8 @@ class Quality(_Msg):
     energy_error_ratio: float = Field(description="energy error / max(input energy, energy "
                                       "the site dissipated) [fraction]")
     delay_s: float = Field(description="on-line delay of measured behind target over the "
-                           "sliding window [s] (0 while the window is at rest; the codec refuses NaN)")
+                           "sliding window [s] (0 while the window is at rest: the codec "
+                           "refuses NaN)")
     j1: float = Field(description="tracking error J1 so far: peak |error| [m] or [m/s^2]")
     j2: float = Field(description="tracking error J2 so far: NRMS of the error [fraction]")
     j3: float = Field(description="tracking error J3 so far: peak error / peak target "
