@@ -2,7 +2,10 @@
 (PID + TSC against the emulated plant, or the ideal sites of ``rths simulate``) joined by an
 emulated link of ``delay_ms`` each way, +-``jitter`` (uniform, a fraction of the delay), and
 ``loss`` (a TCP segment lost: delivered one retransmission later, ``2 delay``, holding up the
-stream behind it). No network, no clock: a deterministic study of the numerics.
+stream behind it). No network, no clock: a deterministic study of the numerics, run by the
+production driver (``rths_master.driver.Driver``) over the emulated link's sites
+(``rths.emulated_link.EmulatedLinkSites``: the production slave end ``SlaveLink`` and the
+master's ``DistantCoupling``).
 
 Per step k (time k dt, the master's own clock, never waiting):
     slave:  executes seq s = k - p (p = the playout in steps) from its playout buffer, or
@@ -22,29 +25,23 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import random
 import sys
 import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from rths.ideal_sites import ideal_loop
+from rths.emulated_link import EmulatedLinkSites
+from rths.ideal_sites import ideal_loops
+from rths.inprocess import emulated_loops
 from rths_core.config import Config
 from rths_core.numerics.delay_margin import delay_margin_ms
-from rths_core.numerics.link import (
-    LinkDelayEstimator,
-    playout_steps,
-)
-from rths_master.core import FB_I, N_FB, N_TV, StepCore
-from rths_master.distant import DistantCoupling, site_input
+from rths_core.numerics.link import LinkDelayEstimator
+from rths_master.core import FB_I, StepCore
+from rths_master.driver import Driver, FreeRun
 from rths_master.ground import prepare_ground
 from rths_master.local import run_local
 from rths_master.summary import story_drifts, tracking
-from rths_slave.distant import SlaveLink, target_orders
-from rths_slave.playout import HAVE
-from rths_slave.site_loops import make_loop
 
 CASE = Path(__file__).resolve().parent.parent / "examples" / "paper" / "elcentro20_amd.toml"
 DELAYS_MS = (0.0, 5.0, 10.0, 25.0, 50.0)
@@ -58,28 +55,10 @@ def paper_case() -> Config:
 
 def _loops(cfg: Config, kind: str) -> list:
     if kind == "real":
-        return [make_loop(cfg, n) for n in cfg.site_names()]
+        return emulated_loops(cfg)
     if kind == "ideal":
-        return [ideal_loop(cfg.sites[n], cfg.run.dt_s) for n in cfg.site_names()]
+        return ideal_loops(cfg)
     raise ValueError(f"loops {kind!r}: real or ideal")
-
-
-def _arrivals(rng: random.Random, n: int, send_s: np.ndarray, delay_s: float, jitter: float,
-              loss: float) -> np.ndarray:
-    """Arrival times of n messages sent at ``send_s`` over one TCP stream (in order)."""
-    return np.maximum.accumulate(send_s + _delays(rng, n, delay_s, jitter, loss))
-
-
-def _delays(rng: random.Random, n: int, delay_s: float, jitter: float, loss: float
-            ) -> np.ndarray:
-    """n one-way delays: d (1 + U(-jitter, jitter)), plus 2 d for a lost (retransmitted) one."""
-    out = np.empty(n)
-    for i in range(n):
-        x = delay_s * (1.0 + rng.uniform(-jitter, jitter))
-        if loss and rng.random() < loss:
-            x += 2.0 * delay_s
-        out[i] = x
-    return out
 
 
 def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: float = 0.2,
@@ -88,19 +67,15 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
                 max_age_steps: int | None = None,
                 force_correction: bool | None = None, ahead: float = 1.0,
                 executed_input: bool = True, cut_s: tuple[float, float] | None = None) -> dict:
-    """One closed-loop test over the emulated link; returns its figures.
+    """One closed-loop test over the emulated link (``rths.emulated_link.EmulatedLinkSites``,
+    stepped by the production driver); returns its figures.
 
     ``compensation``: ``"none"``, ``"stiffness"``, ``"lead"`` (``order`` 1 or 2), or
-    ``"lockstep"`` (no delay at all, the step core's own in-process run). The playout p is
-    the slowest forward delay the jitter allows plus ``margin_steps``; the slave executes
-    ``h = round(ahead p)`` steps ahead of it, its targets extrapolated h steps (0: none).
-    ``max_age_steps`` (default: the slowest return, one retransmission and 20 steps) is the
-    feedback age beyond which the master aborts. ``executed_input``: the compensator's input
-    u_j is what the slave executed for step j (else the master's own target of j).
-    ``cut_s = (start, duration)``: every link is cut then (TCP holds what is sent and delivers
-    it when the link is back); the slaves keep ticking after the master's abort (which cannot
-    reach them) and go safe on their watchdog (``safety.watchdog_steps`` ticks without a
-    target of their own: ``safe_at_s``)."""
+    ``"lockstep"`` (no delay at all, the step core's own in-process run). The link's options
+    (``jitter``, ``loss``, ``seed``, ``margin_steps``, ``ahead``, ``max_extrapolate``,
+    ``max_age_steps``, ``executed_input``, ``cut_s``) are ``EmulatedLinkSites``'; with
+    ``cut_s`` the slaves keep ticking after the master's abort and go safe on their watchdog
+    (``safety.watchdog_steps`` ticks without a target of their own: ``safe_at_s``)."""
     dt = cfg.run.dt_s
     fc = (loops == "real") if force_correction is None else force_correction
     if compensation == "lockstep":
@@ -110,122 +85,28 @@ def run_delayed(cfg: Config, delay_ms: float, compensation: str, *, jitter: floa
     ag, zg = prepare_ground(cfg)
     core = StepCore(cfg, ag, zg, force_correction=fc)
     names, kinds = core.names, core.kinds
-    ns, n = core.n_sites, core.n_steps
-    lps = _loops(cfg, loops)
-    d = delay_ms * 1e-3
-    p = playout_steps(d * (1 - jitter), 2 * jitter * d, dt, margin_steps * dt)
-    h = int(round(ahead * p))
-    if max_age_steps is None:
-        # the slowest return, one retransmission (2 d) and 20 steps of margin
-        max_age_steps = p - h + math.ceil(d * (3 + jitter) / dt) + 20
-    rng = random.Random(seed)
-    send = np.arange(n + 1) * dt
-    send_ns = [int(round(x * 1e9)) for x in send]
-    fwd = [_arrivals(rng, n + 1, send, d, jitter, loss) for _ in range(ns)]
-    c0, c1 = (math.inf, math.inf) if cut_s is None else (cut_s[0], cut_s[0] + cut_s[1])
-    for fa in fwd:  # held by the cut, delivered when it ends
-        fa[(fa >= c0) & (fa < c1)] = c1
-    # each feedback's return delay (the stream keeps it in order: max with the one before)
-    ret_d = [_delays(rng, n + 1, d, jitter, loss) for _ in range(ns)]
-    # what the master sent (by seq) and what each slave measured (by seq)
-    sent = np.zeros((ns, n + 1, N_TV))
-    done = np.zeros((ns, n + 1, N_TV))  # what each slave executed (by seq)
-    meas = np.zeros((ns, n + 1, N_FB))
-    lk = cfg.link  # the slave's extrapolation and bounds as configured
-    mx = lk.max_extrapolate_steps if max_extrapolate is None else max_extrapolate
-    playout_ms = (2 * jitter * d + margin_steps * dt) * 1e3  # the lag above the fastest
-    links = [SlaveLink(dt, playout_ms, h, N_TV, capacity=max(lk.buffer_steps, p + 8),
-                       order=lk.extrapolation_order, max_extrapolate=mx, window=20000,
-                       orders=target_orders(lk.extrapolation_order))
-             for _ in range(ns)]
-    cmd = [[0.0] * N_TV for _ in range(ns)]
-    cpl = DistantCoupling(cfg, core, compensation=compensation, max_age_steps=max_age_steps,
-                          start_steps=links[0].warmup, window=20000, order=order)
-    mons, comps = cpl.monitors, cpl.comps
-    skew = [rng.randrange(-10**12, 10**12) for _ in range(ns)]  # slave clock offsets [ns]
-    pushed = [0] * ns  # targets handed to the slave so far (by arrival)
-    ran: list[list[tuple[float, int, int]]] = [[] for _ in range(ns)]  # (arrival, seq, t_tx)
-    head = [0] * ns    # the master's position in ``ran``
-    last_ret = [-math.inf] * ns
-    wd = cfg.safety.watchdog_steps
-    no_valid = [0] * ns   # slave ticks in a row without a target of its own (the watchdog)
-    safe_at: list[float | None] = [None] * ns
-    stale_executed = [0] * ns
-    sent_upto = [0]       # the master's last target (it stops at its abort)
-
-    def slaves(k: int) -> None:
-        """Targets arrived by now into the buffer; one tick of each slave's own clock."""
-        t = k * dt
-        t_ns = int(round(t * 1e9))
-        for i in range(ns):
-            if safe_at[i] is not None:
-                continue
-            lnk = links[i]
-            fa = fwd[i]
-            while pushed[i] < sent_upto[0] and fa[pushed[i] + 1] <= t:
-                s = pushed[i] + 1
-                pushed[i] = s
-                lnk.receive(s, send_ns[s], int(round(fa[s] * 1e9)) + skew[i], sent[i, s])
-            e = lnk.tick(t_ns + skew[i], cmd[i])
-            if e and lnk.last_code == HAVE:
-                no_valid[i] = 0
-                if fa[lnk.seq_base] > t:
-                    stale_executed[i] += 1  # (never: the buffer drops it)
-            elif lnk.offset_ns is not None:
-                no_valid[i] += 1
-                if no_valid[i] >= wd:
-                    safe_at[i] = t
-                    continue
-            if 1 <= e <= n:
-                c = cmd[i]
-                lps[i].step(c[0], c[1], c[2], c[3])
-                meas[i, e] = lps[i].out
-                done[i, e] = c
-                r = t + ret_d[i][e]
-                if c0 <= r < c1:
-                    r = c1
-                last_ret[i] = max(last_ret[i], r)
-                ran[i].append((last_ret[i], e, t_ns + skew[i]))
-
-    status, reason = "completed", None
-    for k in range(1, n + 1):
-        t = k * dt
-        slaves(k)
-        sent_upto[0] = k - 1
-        seq = core.predict()
-        for i in range(ns):
-            sent[i, seq] = core.targets[i]
-        # master: feedbacks arrived by now; compensate the age of the newest
-        for i in range(ns):
-            q = ran[i]
-            while head[i] < len(q) and q[head[i]][0] <= t:
-                t_arr, j, t_tx = q[head[i]]
-                head[i] += 1
-                u = done[i, j] if executed_input else sent[i, j]
-                cpl.feedback(i, j, meas[i, j], site_input(kinds[i], u), t_tx,
-                             int(round(t_arr * 1e9)))
-        core.correct(cpl.rows())
-        reason = core.check()
-        why = cpl.check()
-        reason = reason or why
-        sent_upto[0] = seq
-        if reason is not None:
-            status = "aborted"
-            break
+    sites = EmulatedLinkSites(cfg, core, _loops(cfg, loops), delay_ms, compensation,
+                              jitter=jitter, loss=loss, seed=seed, order=order,
+                              margin_steps=margin_steps, max_extrapolate=max_extrapolate,
+                              max_age_steps=max_age_steps, ahead=ahead,
+                              executed_input=executed_input, cut_s=cut_s)
+    reason = Driver(core).run(sites, FreeRun())
+    status = "completed" if reason is None else "aborted"
     k_abort = core.k
     if status == "aborted":  # the slaves go on, on their own, until safe
-        kk = core.k
-        while kk < core.k + int(3.0 / dt) and any(x is None for x in safe_at):
-            kk += 1
-            slaves(kk)
+        sites.drain()
+    cpl, links = sites.coupling, sites.links
+    mons, comps = cpl.monitors, cpl.comps
+    sent, done, meas = sites.sent, sites.done, sites.meas
     counts = {"stale": [lnk.buf.stale for lnk in links],
               "extrapolated": [lnk.buf.extrapolated for lnk in links],
               "missing": [lnk.buf.missing for lnk in links],
               "skipped": [lnk.skipped for lnk in links]}
-    extra = {"delay_ms": delay_ms, "compensation": compensation, "playout_steps": p,
-             "ahead_steps": h, "abort_t_s": k_abort * dt if status == "aborted" else None,
-             "safe_at_s": dict(zip(names, safe_at, strict=True)),
-             "stale_executed": dict(zip(names, stale_executed, strict=True)),
+    extra = {"delay_ms": delay_ms, "compensation": compensation,
+             "playout_steps": sites.playout, "ahead_steps": sites.ahead,
+             "abort_t_s": k_abort * dt if status == "aborted" else None,
+             "safe_at_s": dict(zip(names, sites.safe_at, strict=True)),
+             "stale_executed": dict(zip(names, sites.stale_executed, strict=True)),
              "age_steps_p50": {nm: mons[i].age_quantile_steps(0.5) for i, nm in enumerate(names)},
              "age_steps_max": {nm: mons[i].max_age_seen for i, nm in enumerate(names)},
              "forward_lag_ms": {nm: _lags(links[i].est) for i, nm in enumerate(names)},

@@ -352,17 +352,14 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                      steps=core.n_steps, pace=pace)
 
         def stop(sig: str) -> None:
-            loop.stop_reason = ("interrupted by the user (Ctrl-C, SIGINT)" if sig == "SIGINT"
-                                else f"stopped by {sig}")
+            loop.request_stop("interrupted by the user (Ctrl-C, SIGINT)" if sig == "SIGINT"
+                              else f"stopped by {sig}")
 
         from rths.operator import OperatorWatch
 
         def operator_stop(reason: str) -> None:
             events.event("operator_stop", reason)
-            if loop.stop_reason is None:
-                loop.stop_reason = reason
-            loop.collector.stopping = True
-            loop.fb_chan.wake()
+            loop.request_stop(reason)
 
         ops = OperatorWatch(t, run_id, ("arm", "start", "stop") if wait_for_operator
                             else ("stop",), on_stop=operator_stop)

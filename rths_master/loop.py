@@ -1,8 +1,9 @@
-"""The master's step loop: pacing, target/feedback exchange, deadline-miss policy, states.
+"""The Zenoh master: the sites over the network, pacing, the deadline-miss policy, states.
 
 The step itself (predict, every site's targets, correct, the safety policy, the record) is
-the step core's (``rths_master.core.StepCore``); this module only moves targets and feedback
-over the transport and keeps time. Per step k -> k+1:
+the step core's (``rths_master.core.StepCore``), stepped by the one driver
+(``rths_master.driver.Driver``); this module gives it the sites over Zenoh and the pacers.
+Per step k -> k+1 (lockstep, ``ZenohSites``):
   1. ``core.predict()``; 2. publish every site's targets (seq = k+1, master send time; one
      ``Targets`` put for all sites by default);
   3. wait for every site's feedback until the deadline (afap: ``afap_timeout_s``; realtime:
@@ -11,13 +12,16 @@ over the transport and keeps time. Per step k -> k+1:
      and state (``recording.mode = "all"``: the state on its own key instead);
   6. ``core.check()``; 7. realtime: sleep to the next tick t0 + (k+1) dt (sleep until
      ``spin_s`` before, then a short spin).
+The delay-tolerant coupling (``DistantSites``, paced by ``driver.Schedule``) never waits:
+each site's newest feedback, its force compensated for its age (``rths_master.distant``).
 
-``MasterLoop.run`` arms, runs ``_steps`` and ``_finish``es; the pace is a pacer (``PACERS``:
+``MasterLoop.run`` arms, runs the driver and ``_finish``es; the pace is a pacer (``PACERS``:
 ``_Afap``, ``_Realtime``: how to wait for the feedback, what a silent step means, the tick);
-``_Exchange`` moves one step's targets, feedback and state; ``_why_stop`` is the one place
-that decides why the run stops. realtime: feedback is received by one thread blocking on
-the feedback channel (``recv()`` releases the GIL); it hands each sample to the loop through
-per-slave slots and a ``threading.Event``; afap receives on the loop's own thread.
+``_Exchange`` moves one step's targets, feedback and state; ``request_stop`` is the one way
+to stop the run (the driver decides why it stops). realtime: feedback is received by one
+thread blocking on the feedback channel (``recv()`` releases the GIL); it hands each sample
+to the loop through per-slave slots and a ``threading.Event``; afap receives on the loop's
+own thread.
 Everything the loop stores goes into arrays preallocated in ``__init__``, including the four
 time stamps of every exchange (master send, slave receive / send, master receive):
 ``latency_section`` turns them into per-slave RTT, processing time, one-way estimates and the
@@ -54,6 +58,7 @@ from protocol.transport import WAKE, Transport, TransportClosed
 from rths_core.config import Config
 from rths_core.process import apply_os_scheduling
 from rths_master.core import StepCore
+from rths_master.driver import Driver, Schedule
 from rths_master.status_watch import StatusWatch, abort_until_acked
 
 _FB = Feedback.TYPE_ID
@@ -367,8 +372,8 @@ class _Afap:
         return (f"{' and '.join(silent)} silent for {self.timeout_s:.1f} s at step {seq} "
                 f"(node died or hung?)") if silent else None
 
-    def tick(self, t_m_ns: int, res: RunResult) -> None:
-        pass
+    def tick(self, seq: int, t_m_ns: int) -> bool:
+        return False
 
     def stop(self) -> None:
         self.stopped.set()
@@ -402,13 +407,13 @@ class _Realtime:
     def silent(self, got: list[bool], seq: int) -> str | None:
         return None  # a miss is held by the step core (timing.max_consecutive_misses)
 
-    def tick(self, t_m_ns: int, res: RunResult) -> None:
+    def tick(self, seq: int, t_m_ns: int) -> bool:
         dt_ns = self.dt_ns
         self.t_tick += dt_ns
-        if t_m_ns - self.t_tick > dt_ns:
+        overran = t_m_ns - self.t_tick > dt_ns
+        if overran:
             # more than a period behind: re-anchor the clock instead of running catch-up
             # steps back to back (each step keeps its full window)
-            res.overruns += 1
             self.t_tick = t_m_ns
         mono = time.monotonic_ns
         rem = self.t_tick - mono()
@@ -416,6 +421,7 @@ class _Realtime:
             time.sleep((rem - self.spin_ns) * 1e-9)
         while mono() < self.t_tick:
             pass
+        return overran
 
     def stop(self) -> None:
         pass
@@ -424,35 +430,77 @@ class _Realtime:
 PACERS = {"afap": _Afap, "realtime": _Realtime}  # one pacer per pace (config run.pace)
 
 
-class _Schedule:
-    """The delay-tolerant master's clock: step k at t0 + k dt. Targets carry their step's
-    scheduled time (their execution time is it plus the playout at each slave: a target sent
-    late behind a stall is stale there, never executed late); after a stall the master
-    catches up step by step rather than re-anchoring, so the slaves' schedules stay aligned."""
+class ZenohSites:
+    """The sites over Zenoh in lockstep (``rths_master.site.Sites``): step ``seq``'s targets
+    out (the collector armed for its answers), the feedback the pacer waited for in, the
+    step's state or recorder bundle out (``_Exchange``)."""
 
-    __slots__ = ("dt_ns", "spin_ns", "t0_wall", "t0_mono")
+    __slots__ = ("ex", "col", "t_send")
 
-    def __init__(self, dt_s: float, spin_s: float) -> None:
-        self.dt_ns = int(round(dt_s * 1e9))
-        self.spin_ns = int(spin_s * 1e9)
-        self.t0_wall = time.time_ns()
-        self.t0_mono = time.monotonic_ns()
+    def __init__(self, ex: _Exchange) -> None:
+        self.ex = ex
+        self.col = ex.col
+        self.t_send = 0
 
-    def stamp_ns(self, seq: int) -> int:
-        """Step ``seq``'s scheduled time (wall clock, ns)."""
-        return self.t0_wall + seq * self.dt_ns
+    def set_trial_response(self, seq: int, targets: list[list[float]]) -> int:
+        self.col.arm(seq)
+        self.t_send, t_mono = self.ex.send_targets(seq)
+        return t_mono
 
-    def wait(self, seq: int) -> bool:
-        """Until step ``seq + 1``'s time (sleep, then spin the last ``spin_s``); True when
-        already more than a step behind it."""
-        mono = time.monotonic_ns
-        t_tick = self.t0_mono + (seq + 1) * self.dt_ns
-        rem = t_tick - mono()
-        if rem > self.spin_ns:
-            time.sleep((rem - self.spin_ns) * 1e-9)
-        while mono() < t_tick:
-            pass
-        return rem < -self.dt_ns
+    def get_daq_response(self, seq: int) -> tuple[list, list[bool]]:
+        got = self.ex.take_feedback(seq, self.t_send)
+        return self.ex.fbs, got
+
+    def after_step(self, seq: int) -> None:
+        self.ex.publish_state(seq)
+
+    def check(self) -> str | None:
+        return None
+
+
+class DistantSites:
+    """The sites over the delay-tolerant link (``rths_master.site.Sites``): targets stamped
+    with their step's scheduled time (``driver.Schedule``), never waiting; every feedback
+    arrived since the last step to ``DistantCoupling`` (``_DistantIntake``: the newest per
+    site is used, its force predicted over its age) and to the recorder's bundle; the
+    coupling's abort beyond its sizing; the link's figures over time (``master/link``)."""
+
+    __slots__ = ("loop", "ex", "col", "cpl", "intake", "schedule", "t_send")
+
+    def __init__(self, loop: MasterLoop, ex: _Exchange, schedule: Schedule) -> None:
+        self.loop = loop
+        self.ex = ex
+        self.col = loop.collector
+        self.cpl = loop.distant
+        self.intake = _DistantIntake(loop, loop.distant)
+        self.schedule = schedule
+        self.t_send = 0
+        self.col.expected = -1  # every feedback is kept as it comes (col.late_items)
+
+    def set_trial_response(self, seq: int, targets: list[list[float]]) -> int:
+        self.t_send, t_mono = self.ex.send_targets(seq, self.schedule.stamp_ns(seq))
+        self.col.sent = seq
+        return t_mono
+
+    def get_daq_response(self, seq: int) -> tuple[list, None]:
+        col = self.col
+        with col.lock:
+            arrived = col.late_items
+            col.late_items = []
+        self.intake.take(arrived, seq)
+        if self.ex.put_log is not None:
+            self.ex.bundle_arrived(self.t_send, arrived)
+        self.loop.t_send[seq] = self.t_send
+        return self.cpl.rows(), None
+
+    def after_step(self, seq: int) -> None:
+        self.ex.publish_state(seq)
+
+    def check(self) -> str | None:
+        why = self.cpl.check()
+        loop = self.loop
+        loop.link_stats.step(loop.core.k, time.time_ns(), loop.status.latest)
+        return why
 
 
 class _DistantIntake:
@@ -535,7 +583,9 @@ class MasterLoop:
         transport.serve(keys.hello(run, "master"), self._hello)
         transport.liveliness(keys.alive(run, "master"))
         self._state = [0] * len(State.model_fields)
-        self.stop_reason: str | None = None  # set from another thread to stop the run
+        # the one driver of the step core; ``request_stop`` is the one way to stop the run
+        self.driver = Driver(core, progress=self._on_progress, progress_every_s=progress_every_s,
+                             period_ns=self.period_ns, wake=self._wake)
         # --wait-for-operator: called after the arm, returns once the operator's Start (or a
         # STOP: stop_reason set) came (rths.nodes with rths.operator.OperatorWatch)
         self.before_start: Callable[[], None] | None = None
@@ -576,6 +626,25 @@ class MasterLoop:
             self.dt_got = np.zeros((ns, n + 1), dtype=bool)
             self.dt_ahead = [0] * ns  # answers of a seq before its target was sent
 
+    def request_stop(self, reason: str) -> bool:
+        """Stop the run after the step in progress (or before its first) with ``reason``,
+        from any thread (a dead node, a slave gone safe, the operator's STOP, a signal); the
+        first reason wins (True: this one). afap: the feedback receive is woken."""
+        return self.driver.request_stop(reason)
+
+    @property
+    def stop_reason(self) -> str | None:
+        """Why the run was asked to stop (``request_stop``), or None."""
+        return self.driver.stop_reason
+
+    def _wake(self) -> None:
+        self.collector.stopping = True
+        self.fb_chan.wake()  # afap: do not wait for a silent node's answer
+
+    def _on_progress(self, seq: int) -> None:
+        if self.progress is not None:
+            self.progress(self._progress_dict(seq))
+
     def _on_status(self, st) -> None:
         """A site's supervisor reports safing/safe for a reason of its own (watchdog, lost
         master, a jump after late targets, plant fault, ...): the test cannot go on; stop with
@@ -583,10 +652,8 @@ class MasterLoop:
         if (self._running and st.node in self.sites and st.state in ("safing", "safe")
                 and not st.reason.startswith(("abort", "end")) and self.stop_reason is None):
             # an operator's STOP reached the slave first: the operator's reason, as is
-            self.stop_reason = (st.reason if st.reason.startswith("operator stop") else
-                                f"{st.node} went safe: {st.reason} (at step {self.core.k})")
-            self.collector.stopping = True
-            self.fb_chan.wake()
+            self.request_stop(st.reason if st.reason.startswith("operator stop") else
+                              f"{st.node} went safe: {st.reason} (at step {self.core.k})")
 
     def _liveliness(self, key: str, alive: bool) -> None:
         """A node's liveliness token came or went (Zenoh notices a dead process within ms): a
@@ -604,10 +671,7 @@ class MasterLoop:
             if node == "recorder" and not self.cfg.recording.required:
                 return
             what = "the recording stopped" if node == "recorder" else "its session is gone"
-            self.stop_reason = (f"{node} died (liveliness lost: {what}) at step "
-                                f"{self.core.k}")
-            self.collector.stopping = True
-            self.fb_chan.wake()  # afap: do not wait for the silent node's answer
+            self.request_stop(f"{node} died (liveliness lost: {what}) at step {self.core.k}")
 
     def _hello(self) -> bytes:
         import os
@@ -700,11 +764,13 @@ class MasterLoop:
         gc.freeze()
         gc.disable()
         t_start = time.monotonic_ns()
-        abort = self.stop_reason  # a STOP before the start: no step at all
+        abort = None
         try:
-            if abort is None:
-                steps = self._steps if self.distant is None else self._steps_distant
-                abort = steps(ex, pacer, res, t_start)
+            if self.distant is None:
+                abort = self.driver.run(ZenohSites(ex), pacer)
+            else:  # the master on its own clock (the pacer's receiver thread still runs)
+                schedule = Schedule(self.cfg.run.dt_s, self.cfg.timing.spin_s)
+                abort = self.driver.run(DistantSites(self, ex, schedule), schedule)
         except KeyboardInterrupt:
             abort = "interrupted by the user (Ctrl-C)"
         finally:
@@ -712,79 +778,12 @@ class MasterLoop:
             gc.enable()
             gc.unfreeze()
             res.wall_s = (time.monotonic_ns() - t_start) * 1e-9
+            res.steps = self.driver.steps
+            res.overruns = self.driver.overruns
             self._finish(ex, res, abort)
         if self.progress is not None:
             self.progress(self._progress_dict(res.steps) | {"done": True})
         return res
-
-    def _steps(self, ex: _Exchange, pacer, res: RunResult, t_start: int) -> str | None:
-        """Every step k -> k+1 until the last or a reason to stop (returned; None: the end)."""
-        core = self.core
-        col = self.collector
-        periods = self.period_ns
-        mono = time.monotonic_ns
-        progress = self.progress
-        prog_every_ns = int(self.progress_every_s * 1e9)
-        next_prog = t_start + prog_every_ns
-        t_prev = t_start
-        pacer.begin(t_start)
-        for _ in range(self.n):
-            seq = core.predict()
-            col.arm(seq)
-            t_send, t_sent_mono = ex.send_targets(seq)
-            ok = pacer.wait(t_sent_mono)
-            got = ex.take_feedback(seq, t_send)
-            core.correct(ex.fbs, got)
-            ex.publish_state(seq)
-            res.steps = seq
-            abort = self._why_stop(pacer, ok, got, seq)
-            if abort is not None:
-                return abort
-            t_m = mono()
-            periods[seq] = t_m - t_prev
-            t_prev = t_m
-            if progress is not None and t_m >= next_prog:
-                next_prog = t_m + prog_every_ns
-                progress(self._progress_dict(seq))
-            pacer.tick(t_m, res)
-        return None
-
-    def _steps_distant(self, ex: _Exchange, pacer, res: RunResult, t_start: int) -> str | None:
-        """The delay-tolerant coupling's steps: on the master's clock (``_Schedule``), never
-        waiting; every feedback arrived since the last step goes to ``DistantCoupling`` (the
-        newest per site is used, its force predicted over its age) and to the recorder's
-        bundle (``_DistantIntake``)."""
-        core, col, cpl = self.core, self.collector, self.distant
-        intake = _DistantIntake(self, cpl)
-        clock = _Schedule(self.cfg.run.dt_s, self.cfg.timing.spin_s)
-        col.expected = -1  # every feedback is kept as it comes (col.late_items)
-        progress = self.progress
-        prog_every_ns = int(self.progress_every_s * 1e9)
-        next_prog = t_start + prog_every_ns
-        for _ in range(self.n):
-            seq = core.predict()
-            t_send, _t_mono = ex.send_targets(seq, clock.stamp_ns(seq))
-            col.sent = seq
-            with col.lock:
-                arrived = col.late_items
-                col.late_items = []
-            intake.take(arrived, seq)
-            if ex.put_log is not None:
-                ex.bundle_arrived(t_send, arrived)
-            self.t_send[seq] = t_send
-            core.correct(cpl.rows())
-            ex.publish_state(seq)
-            res.steps = seq
-            abort = self.stop_reason or core.check() or cpl.check()
-            self.link_stats.step(seq, time.time_ns(), self.status.latest)
-            if abort is not None:
-                return abort
-            if progress is not None and time.monotonic_ns() >= next_prog:
-                next_prog = time.monotonic_ns() + prog_every_ns
-                progress(self._progress_dict(seq))
-            if clock.wait(seq):
-                res.overruns += 1  # behind its schedule: the next steps catch up
-        return None
 
     def link_section(self, steps: int) -> dict | None:
         """The summary's ``link`` section (delay-tolerant coupling; None in lockstep): per
@@ -828,16 +827,6 @@ class MasterLoop:
                     "so the slave runs ahead of the model; size forward_ms to the link's "
                     "fastest one-way delay (rths latency)")
         return hints
-
-    def _why_stop(self, pacer, ok: bool, got: list[bool], seq: int) -> str | None:
-        """The one place that decides why the run stops after step ``seq`` (None: go on): a
-        dead node or a slave that went safe (set from another thread: the truest reason),
-        afap a silent slave, else the step core's safety policy."""
-        if self.stop_reason is not None:
-            return self.stop_reason
-        reason = self.core.check()
-        silent = None if ok else pacer.silent(got, seq)
-        return self.stop_reason or silent or reason
 
     def _finish(self, ex: _Exchange, res: RunResult, abort: str | None) -> None:
         """End (or abort, repeated until every live slave acknowledges it) and fill ``res``."""
