@@ -16,6 +16,7 @@ Per step k (time k dt, the master's own clock, never waiting):
 
     python -m rths.distant_study [--json F] [--figure F.png] [--loops real|ideal]
     python -m rths.distant_study --margins docs/distributed_margins.png
+    python -m rths.distant_study --multihost     (the multi-host test's cases, in process)
 
 prints peak drift and the actuator's J2 for every compensation and one-way delay; with
 ``--margins`` the delay margins of the coupled loop (``rths_core.numerics.delay_margin``).
@@ -47,10 +48,35 @@ CASE = Path(__file__).resolve().parent.parent / "examples" / "paper" / "elcentro
 DELAYS_MS = (0.0, 5.0, 10.0, 25.0, 50.0)
 
 
-def paper_case() -> Config:
-    """El Centro 1940 NS x 0.2 with AMD control (the demo)."""
+def paper_case(duration_s: float | None = None, forgetting: float | None = None) -> Config:
+    """El Centro 1940 NS x 0.2 with AMD control (the demo); ``duration_s`` (default: the
+    whole record) and ``link.stiffness_forgetting`` as given."""
     with open(CASE, "rb") as f:
-        return Config.model_validate(tomllib.load(f))
+        data = tomllib.load(f)
+    if duration_s is not None:
+        data.setdefault("run", {})["duration_s"] = duration_s
+    if forgetting is not None:
+        data.setdefault("link", {})["stiffness_forgetting"] = forgetting
+    return Config.model_validate(data)
+
+
+# the multi-host test's cases (tests/test_multihost_distant.py): one way [ms], compensation
+MULTIHOST_CASES = ((5.0, "stiffness"), (10.0, "stiffness"), (25.0, "stiffness"),
+                   (25.0, "none"), (50.0, "stiffness"))
+
+
+def multihost_study(loops: str = "real", seed: int = 1) -> dict:
+    """The multi-host test's conditions over the emulated link: 15 s (the lead-in and the
+    strong motion), playout 0.4 d + 4 ms (``margin_steps`` 2), forgetting 0.99 (0.97 beyond
+    30 ms), the slave's extrapolation on when compensated; against lockstep over the same
+    15 s. Its figures are the multi-host test's counterparts (docs/distributed.md)."""
+    ref = run_delayed(paper_case(15.0), 0.0, "lockstep", loops=loops)
+    out = {"reference": ref, "runs": []}
+    for d, comp in MULTIHOST_CASES:
+        cfg = paper_case(15.0, 0.97 if d > 30 else 0.99)
+        out["runs"].append(run_delayed(cfg, d, comp, margin_steps=2, loops=loops, seed=seed,
+                                       ahead=1.0 if comp != "none" else 0.0))
+    return out
 
 
 def _loops(cfg: Config, kind: str) -> list:
@@ -291,6 +317,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, metavar="N",
                     help="instead: the chosen scheme at --delay-ms over N seeds of the link's "
                          "jitter and loss, peak drift against lockstep per seed")
+    ap.add_argument("--multihost", action="store_true",
+                    help="instead: the multi-host test's cases and conditions (15 s, its "
+                         "playout and forgetting) over the emulated link")
     ap.add_argument("--delay-ms", type=float, default=50.0)
     ap.add_argument("--loss", type=float, default=0.001)
     ap.add_argument("--forgetting", type=float, help="link.stiffness_forgetting")
@@ -299,6 +328,12 @@ def main(argv: list[str] | None = None) -> int:
     if a.seeds:
         print(seed_sweep(a.seeds, a.delay_ms, a.loss, a.forgetting, a.max_extrapolate,
                          loops=a.loops))
+        return 0
+    if a.multihost:
+        res = multihost_study(loops=a.loops, seed=a.seed)
+        print(table(res))
+        if a.json:
+            a.json.write_text(json.dumps(res, indent=1, default=float))
         return 0
     if a.margins:
         m = margins()

@@ -18,7 +18,7 @@ from protocol.codec import encode_control, encode_fields
 from protocol.messages import MESSAGE_TYPES, Feedback, State, Target, json_schema
 from recordings.mcap_io import McapLogWriter
 from recordings.meta import run_attachments, run_metadata
-from rths.ideal_sites import ideal_loop
+from rths.ideal_sites import ideal_loops
 from rths_core.config import Config
 from rths_master.core import N_FB, StepCore, StepRecord
 from rths_master.local import run_local
@@ -95,7 +95,7 @@ def simulate(cfg: Config, out: Path | None = None, run_id: str = "simulate",
              progress=None) -> tuple[dict, StepRecord]:
     """The test in this process with ideal sites, as fast as possible; ``out``: an MCAP."""
     names = cfg.site_names()
-    loops = [ideal_loop(cfg.sites[n], cfg.run.dt_s) for n in names]
+    loops = ideal_loops(cfg)  # stepped by the one driver as LocalSites (run_local)
     rec = _Recording(cfg, out, run_id, names) if out is not None else None
     try:
         summary, core = run_local(cfg, loops, pace="simulate", force_correction=False,

@@ -744,8 +744,9 @@ class MasterLoop:
 
     # -- run ---------------------------------------------------------------------------------
     def run(self, hellos: dict | None = None) -> RunResult:
-        """Arm the slaves, run every step (``_steps``) and finish (``_finish``: end or abort,
-        acknowledged); returns what happened."""
+        """Arm the slaves, run every step (the driver over ``ZenohSites``, or ``DistantSites``
+        on its ``Schedule``) and finish (``_finish``: end or abort, acknowledged); returns
+        what happened."""
         res = RunResult(hellos=hellos or {}, misses=self.core.misses)
         pacer = PACERS[self.pace](self)
         ex = _Exchange(self)
