@@ -271,24 +271,53 @@ class ClientCore(StepCore):
 
 
 class OpenFrescoLoop(MasterLoop):
-    """The master's loop, one step per client trial until the client's DIE."""
+    """The master's loop, one step per client trial until the client's DIE: the one driver
+    over the Zenoh sites, paced by the client (``_ClientPacer``)."""
 
-    def _steps(self, ex, pacer, res: RunResult, t_start: int) -> str | None:
-        core: ClientCore = self.core  # type: ignore[assignment]
-        pacer.begin(t_start)
-        for _ in range(self.n):
-            why = core.next_trial(lambda: self.stop_reason)
-            if why == END:
-                return None
-            if why is not None:
-                return why
-            self._progress_ns = time.monotonic_ns()
-            _, abort = self._step(ex, pacer, res)
-            if abort is not None:
-                return abort
-            core.link.answer(*core.measured())
-            pacer.tick(time.monotonic_ns(), res)
-        return f"the client went on beyond {self.n} steps (--max-steps)"
+    def _make_pacer(self):
+        return _ClientPacer(self, super()._make_pacer())
+
+
+class _ClientPacer:
+    """The run's own pacer, with the client's trials between steps: before the first step and
+    after each one (its answer sent to the client) the next trial is awaited; the client's DIE
+    completes the run (``Driver.finish``), its loss stops it (``request_stop``)."""
+
+    def __init__(self, loop: OpenFrescoLoop, base) -> None:
+        self.loop, self.base = loop, base
+        self.core: ClientCore = loop.core  # type: ignore[assignment]
+
+    def start(self) -> None:
+        self.base.start()
+
+    def stop(self) -> None:
+        self.base.stop()
+
+    def _next(self) -> None:
+        loop = self.loop
+        why = self.core.next_trial(lambda: loop.stop_reason)
+        if why == END:
+            loop.driver.finish()
+        elif why is not None:
+            loop.request_stop(why)
+        loop._progress_ns = time.monotonic_ns()
+
+    def begin(self, t_start_ns: int) -> None:
+        self.base.begin(t_start_ns)
+        self._next()
+
+    def wait(self, t_sent_mono_ns: int) -> bool:
+        return self.base.wait(t_sent_mono_ns)
+
+    def silent(self, got, seq: int):
+        return self.base.silent(got, seq)
+
+    def tick(self, seq: int, t_m_ns: int) -> bool:
+        self.core.link.answer(*self.core.measured())
+        over = self.base.tick(seq, t_m_ns)
+        if seq < self.core.n_steps:
+            self._next()
+        return over
 
 
 def bridge_config(cfg: Config, site: str) -> Config:
