@@ -32,7 +32,9 @@ from rths_core.config import Config, config_hash
 from rths_core.events import EventLog
 from rths_core.site_kinds import spec
 from rths_master.core import StepCore
-from rths_master.loop import MasterLoop, RunResult
+from rths_master.driver import Driver
+from rths_master.loop import MasterLoop
+from rths_master.site import LocalSites
 
 MAX_REJECTED_IN_A_ROW = 100
 QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux
@@ -272,51 +274,64 @@ class ClientCore(StepCore):
 
 class OpenFrescoLoop(MasterLoop):
     """The master's loop, one step per client trial until the client's DIE: the one driver
-    over the Zenoh sites, paced by the client (``_ClientPacer``)."""
+    over the Zenoh sites, paced by the client (``ClientPacer``)."""
 
     def _make_pacer(self):
-        return _ClientPacer(self, super()._make_pacer())
+        core: ClientCore = self.core  # type: ignore[assignment]
+        return ClientPacer(core, self.driver, super()._make_pacer(),
+                           stop=lambda: self.stop_reason, on_trial=self._on_trial)
+
+    def _on_trial(self) -> None:
+        self._progress_ns = time.monotonic_ns()  # afap: the client's pace, not a silence
 
 
-class _ClientPacer:
-    """The run's own pacer, with the client's trials between steps: before the first step and
+class ClientPacer:
+    """A run's pacer with the client's trials between its steps: before the first step and
     after each one (its answer sent to the client) the next trial is awaited; the client's DIE
-    completes the run (``Driver.finish``), its loss stops it (``request_stop``)."""
+    completes the run (``Driver.finish``), a lost client or ``stop()`` stops it
+    (``Driver.request_stop``). ``base``: the pace's own pacer (None: no clock, in-process)."""
 
-    def __init__(self, loop: OpenFrescoLoop, base) -> None:
-        self.loop, self.base = loop, base
-        self.core: ClientCore = loop.core  # type: ignore[assignment]
+    def __init__(self, core: ClientCore, driver: Driver, base=None, *,
+                 stop=lambda: None, on_trial=None) -> None:
+        self.core, self.driver, self.base = core, driver, base
+        self.stop_reason, self.on_trial = stop, on_trial
 
     def start(self) -> None:
-        self.base.start()
+        if self.base is not None:
+            self.base.start()
 
     def stop(self) -> None:
-        self.base.stop()
+        """The run's end (``MasterLoop.run``): the base pacer's stop."""
+        if self.base is not None:
+            self.base.stop()
 
     def _next(self) -> None:
-        loop = self.loop
-        why = self.core.next_trial(lambda: loop.stop_reason)
+        why = self.core.next_trial(self.stop_reason)
         if why == END:
-            loop.driver.finish()
+            self.driver.finish()
         elif why is not None:
-            loop.request_stop(why)
-        loop._progress_ns = time.monotonic_ns()
+            self.driver.request_stop(why)
+        if self.on_trial is not None:
+            self.on_trial()
 
     def begin(self, t_start_ns: int) -> None:
-        self.base.begin(t_start_ns)
+        if self.base is not None:
+            self.base.begin(t_start_ns)
         self._next()
 
     def wait(self, t_sent_mono_ns: int) -> bool:
-        return self.base.wait(t_sent_mono_ns)
+        return True if self.base is None else self.base.wait(t_sent_mono_ns)
 
     def silent(self, got, seq: int):
-        return self.base.silent(got, seq)
+        return None if self.base is None else self.base.silent(got, seq)
 
     def tick(self, seq: int, t_m_ns: int) -> bool:
         self.core.link.answer(*self.core.measured())
-        over = self.base.tick(seq, t_m_ns)
+        over = False if self.base is None else self.base.tick(seq, t_m_ns)
         if seq < self.core.n_steps:
             self._next()
+        elif self.core.link.trials.qsize():
+            self.driver.request_stop(f"the client went on beyond {self.core.n_steps} steps")
         return over
 
 
@@ -347,27 +362,14 @@ def bridge_config(cfg: Config, site: str) -> Config:
 
 def run_ideal(core: ClientCore) -> tuple[str, str | None, int]:
     """The dry run: every trial through the site's ideal loop in this process (the specimen
-    deformed exactly, as in ``rths simulate``); (status, abort reason, steps)."""
+    deformed exactly, as in ``rths simulate``), the one driver over ``LocalSites`` paced by
+    the client; (status, abort reason, steps)."""
     from rths_slave.kinds import ideal_loop
 
-    names = core.names
-    loops = [ideal_loop(core.cfg.sites[n], core.dt) for n in names]
-    while True:
-        why = core.next_trial(lambda: None)
-        if why == END:
-            return "completed", None, core.k
-        if why is not None:
-            return "aborted", why, core.k
-        if core.k >= core.n_steps:
-            return "aborted", f"the client went on beyond {core.n_steps} steps", core.k
-        core.predict()
-        for lp, tg in zip(loops, core.targets, strict=True):
-            lp.step(*tg)
-        core.correct([lp.out for lp in loops])
-        why = core.check()
-        if why is not None:
-            return "aborted", why, core.k
-        core.link.answer(*core.measured())
+    loops = [ideal_loop(core.cfg.sites[n], core.dt) for n in core.names]
+    driver = Driver(core)
+    why = driver.run(LocalSites(loops), ClientPacer(core, driver))
+    return ("completed" if why is None else "aborted"), why, driver.steps
 
 
 def _connect(link: ClientLink, timeout_s: float, events: EventLog,
