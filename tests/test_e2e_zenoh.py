@@ -141,8 +141,11 @@ def test_report_draws_the_figures(two_afap_runs, tmp_path):
     from rths.report import make_report
 
     files = make_report(two_afap_runs[0][2], tmp_path, numerical=False)
-    assert [f.name for f in files] == ["response.png", "tracking.png", "hysteresis.png",
-                                       "amd.png", "latency.png", "index.html"]
+    # the first page: the integrity monitors over time (issue 21)
+    assert [f.name for f in files] == ["quality.png", "response.png", "tracking.png",
+                                       "hysteresis.png", "amd.png", "latency.png",
+                                       "index.html"]
+    assert "verdict: VALID" in files[-1].read_text()
     for f in files[:-1]:
         assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     s = load_signals(two_afap_runs[0][2])
