@@ -11,8 +11,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 CASES = {"compensated (TSC + HPF correction)": (),
          "uncompensated (TSC and correction off)": ("sites.actuator.controller.tsc_order=0",
@@ -57,6 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     from rths_core.acceptance import AcceptanceConfig
 
     acc = AcceptanceConfig()
