@@ -3,7 +3,9 @@
 * ``csv``: one wide table on the step grid (:mod:`recordings.streams`): ``t_s [s]`` (simulated
   time seq·Δt) and ``seq`` first, then one column per stream and field,
   ``<stream>.<field> [unit]``; empty where a stream has no message at that step. Floats are
-  written with ``repr`` (they read back bit for bit).
+  written with ``repr`` (they read back bit for bit). With ``units`` (``--units lab``) the
+  columns are shown in those units, a converted column without the SI suffix of its name
+  (``master/state.disp[0] [mm]``).
 * ``mat``: MATLAB file (``scipy.io.savemat``): one struct per stream (``master_state``,
   ``actuator_feedback``, ...; fields = message fields plus ``t_s``, list fields as n×k
   matrices, ``units`` a struct of unit strings), ``config`` (struct) and ``config_json``,
@@ -17,6 +19,9 @@
 
 Parquet is not offered: it would add pyarrow (tens of MB) for tables of a few 10,000 rows that
 pandas, MATLAB and numpy already read from the CSV or the ``.mat``.
+
+``window`` (``--start S --end S --topics ...``, :class:`recordings.window.Window`): only the
+steps k with start <= k·Δt <= end, only the matching streams.
 
 Every export carries an ``rths_export`` marker (metadata record in MCAP, ``summary.export`` in
 ``.mat``); the output is written to a temporary file and renamed, so a failed export leaves
@@ -52,7 +57,9 @@ from recordings.mcap_io import (
     read_metadata,
     read_schemas,
 )
-from recordings.streams import load_recording
+from recordings.streams import load_recording, strip_unit_suffix
+from recordings.window import Window
+from rths_core.units import SI, Units, parse_units
 
 __all__ = ["FORMATS", "JSON_ENCODING", "ExportError", "default_decode", "export",
            "export_json", "foxglove_schema", "format_for"]
@@ -194,26 +201,36 @@ def _check_destination(src: Path, dst: Path, force: bool) -> None:
 
 
 def export(src: Path | str, dst: Path | str, fmt: str | None = None,
-           force: bool = False) -> tuple[str, int]:
+           force: bool = False, window: Window | None = None,
+           units: Units | str | None = None) -> tuple[str, int]:
     """Export the native recording ``src`` to ``dst``; returns (format, rows or messages).
 
-    Raises ``ExportError`` (destination refused, unknown format) or ``RecordingError`` (``src``
-    is not a complete native recording, e.g. an export).
+    ``window``: only its steps and topics (``--start/--end/--topics``); ``units``: the display
+    units of the csv and mat columns (``--units lab``; the recording itself stays SI).
+
+    Raises ``ExportError`` (destination refused, unknown format, units for foxglove),
+    ``WindowError`` (a window that selects nothing) or ``RecordingError`` (``src`` is not a
+    complete native recording, e.g. an export).
     """
 
     src, dst = Path(src), Path(dst)
     fmt = format_for(dst, fmt)
+    window = window or Window()
+    units = parse_units(units)
+    if fmt == "foxglove" and units is not SI and units.chosen:
+        raise ExportError("--units applies to csv and mat; a Foxglove MCAP stays in SI (its "
+                          "schemas name SI fields)")
     _check_destination(src, dst, force)
-    rec = load_recording(src, needed_for="export")
+    rec = window.apply(load_recording(src, needed_for="export"))
     dst.parent.mkdir(parents=True, exist_ok=True)
     tmp = dst.with_name(f".{dst.name}.part")
     try:
         if fmt == "csv":
-            n = _write_csv(rec, tmp)
+            n = _write_csv(rec, tmp, units)
         elif fmt == "mat":
-            n = _write_mat(rec, tmp)
+            n = _write_mat(rec, tmp, units, window)
         else:
-            n = _write_foxglove(rec, tmp)
+            n = _write_foxglove(rec, tmp, window)
         os.replace(tmp, dst)
     finally:
         tmp.unlink(missing_ok=True)
@@ -227,18 +244,29 @@ def _grid(rec) -> np.ndarray:
     return np.arange(min(int(s[0]) for s in seqs), max(int(s[-1]) for s in seqs) + 1)
 
 
-def _write_csv(rec, path: Path) -> int:
+def _shown(c: str, v: np.ndarray, si_unit: str, units: Units) -> tuple[str, np.ndarray, str]:
+    """(column name, values, unit) as ``units`` shows them: a converted column loses the SI
+    suffix of its name (``disp_m[0]`` in mm is ``disp[0] [mm]``); SI columns stay as recorded."""
+    k, unit = units.of_si(si_unit)
+    if unit == si_unit:
+        return c, v, unit
+    base, sep, idx = c.partition("[")
+    return strip_unit_suffix(base) + sep + idx, v * k, unit
+
+
+def _write_csv(rec, path: Path, units: Units = SI) -> int:
     grid = _grid(rec)
     lo = int(grid[0])
-    header = ["t_s [s]", "seq"]
+    kt, t_unit = units.factor("t"), units.unit("t")
+    header = ["t_s [s]" if t_unit == "s" else f"t [{t_unit}]", "seq"]
     cols: list[list[Any]] = []
     for sname, s in rec.streams.items():
         idx = s.seq - lo
         for c, v in s.columns.items():
             if c == "seq":
                 continue
-            unit = s.units[c]
-            header.append(f"{sname}.{c}" + (f" [{unit}]" if unit else ""))
+            name, v, unit = _shown(c, v, s.units[c], units)
+            header.append(f"{sname}.{name}" + (f" [{unit}]" if unit else ""))
             col: list[Any] = [""] * len(grid)
             for i, x in zip(idx.tolist(), v.tolist(), strict=True):
                 col[i] = x
@@ -247,7 +275,8 @@ def _write_csv(rec, path: Path) -> int:
         w = csv.writer(f)
         w.writerow(header)
         for r, seq in enumerate(grid.tolist()):
-            w.writerow([repr(seq * rec.dt_s), seq, *(c[r] for c in cols)])
+            t = seq * rec.dt_s
+            w.writerow([repr(t if kt == 1 else t * kt), seq, *(c[r] for c in cols)])
     return len(grid)
 
 
@@ -279,14 +308,15 @@ def _stored_summary(path: Path) -> dict | None:
     return d if isinstance(d, dict) else None
 
 
-def _write_mat(rec, path: Path) -> int:
+def _write_mat(rec, path: Path, units_of: Units = SI, window: Window | None = None) -> int:
     import scipy.io
 
-
     out: dict[str, Any] = {}
+    t_name = "t_s" if units_of.unit("t") == "s" else "t"
     for sname, s in rec.streams.items():
-        struct: dict[str, Any] = {"t_s": s.seq * rec.dt_s, "seq": s.seq.astype(np.float64)}
-        units: dict[str, str] = {"t_s": "s", "seq": ""}
+        struct: dict[str, Any] = {t_name: units_of.show(s.seq * rec.dt_s, "t"),
+                                  "seq": s.seq.astype(np.float64)}
+        units: dict[str, str] = {t_name: units_of.unit("t"), "seq": ""}
         lists: dict[str, list[str]] = {}
         for c in s.columns:
             if "[" in c:
@@ -297,15 +327,19 @@ def _write_mat(rec, path: Path) -> int:
                 continue
             if base in lists:
                 if c == lists[base][0]:
-                    struct[base] = np.column_stack([s.columns[k] for k in lists[base]])
-                    units[base] = s.units[c]
+                    name, _, unit = _shown(base, v, s.units[c], units_of)
+                    k = units_of.of_si(s.units[c])[0]
+                    struct[name] = np.column_stack([s.columns[x] for x in lists[base]]) * k
+                    units[name] = unit
                 continue
-            struct[c] = v.astype(np.float64)
-            units[c] = s.units[c]
+            name, v, unit = _shown(c, v, s.units[c], units_of)
+            struct[name] = v.astype(np.float64)
+            units[name] = unit
         struct["units"] = units
         out[_mat_name(sname)] = struct
     info = run_info(rec.path)
-    info["export"] = {"format": "mat", "source": str(rec.path)}
+    info["export"] = {"format": "mat", "source": str(rec.path), "units": units_of.describe(),
+                      "window": (window or Window()).describe()}
     # the test's results as the master summarized them (stored in the recording at its
     # receipt); a recording without one: what the file itself says (status, steps)
     summary = _stored_summary(rec.path) or {k: info[k] for k in (
@@ -332,8 +366,8 @@ def foxglove_schema(msg_type: str) -> dict[str, Any]:
     return schema
 
 
-def _write_foxglove(rec, path: Path) -> int:
-
+def _write_foxglove(rec, path: Path, window: Window | None = None) -> int:
+    window = window or Window()
     dt_ns = rec.dt_s * 1e9
     encode = json.JSONEncoder(ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode
     items = []
@@ -341,6 +375,8 @@ def _write_foxglove(rec, path: Path) -> int:
         model = BY_NAME.get(m.msg_type)
         if model is None or "seq" not in model.model_fields:
             continue  # Invalid bytes, Hello: nothing to plot
+        if not window.keeps(m, rec.dt_s):
+            continue
         try:
             d = to_dict(decode(m.payload))
         except DecodeError:
@@ -355,7 +391,8 @@ def _write_foxglove(rec, path: Path) -> int:
         for name, data in rec.metadata.items():
             w.add_metadata(name, data)
         w.add_metadata(EXPORT_METADATA, {"format": "foxglove", "source": str(rec.path),
-                                         "log_time": "simulated time seq*dt"})
+                                         "log_time": "simulated time seq*dt",
+                                         "window": window.describe()})
         for a in read_attachments(rec.path).values():
             w.add_attachment(a.name, a.media_type, a.data)
         for t_ns, _, m, obj in items:

@@ -31,6 +31,7 @@ from recordings.mcap_io import (
     read_metadata,
 )
 from recordings.streams import is_step_type, stream_of
+from rths_core.units import Units, parse_units
 
 __all__ = ["format_run_info", "run_info"]
 
@@ -168,7 +169,16 @@ def run_info(path: Path | str) -> dict[str, Any]:
                         for a in read_attachments(path).values()],
         "receipt": receipt, "limit_trips": (summary or {}).get("limit_trips", []),
         "link": _link_rows(links),
+        "slice": meta.get("slice"),  # a slice (rths slice): its source and window
+        "peaks": {k: summary[k] for k in PEAKS if isinstance(summary, dict) and k in summary},
     }
+
+
+# the test's peaks the master's summary stores (SI): key -> (label, rths_core.units quantity)
+PEAKS = {"peak_drift_m": ("drift", "disp"), "peak_abs_floor_accel_mps2": ("abs. floor accel.",
+                                                                          "accel"),
+         "peak_specimen_force_n": ("specimen force", "force"),
+         "peak_amd_stroke_m": ("AMD stroke", "disp")}
 
 
 def _json(text: str | None) -> Any:
@@ -209,8 +219,9 @@ def _status(receipt: dict | None, summary: dict | None, last_control: str,
     return (test or "incomplete"), why
 
 
-def format_run_info(d: dict[str, Any]) -> str:
-    """Human-readable text of :func:`run_info`."""
+def format_run_info(d: dict[str, Any], units: Units | str = "lab") -> str:
+    """Human-readable text of :func:`run_info`, quantities in ``units`` (default lab)."""
+    u = parse_units(units)
     status = d["status"] + (f" ({d['abort_reason']})" if d["abort_reason"] else "")
     if d.get("limit_trips"):
         status += " — " + "; ".join(t["text"] for t in d["limit_trips"])
@@ -222,15 +233,20 @@ def format_run_info(d: dict[str, Any]) -> str:
         ("Run", f"{d['run_id']} ({d['name']}, pace {d['pace'] or '?'}"
                 + (f", {d['security']}" if d.get("security") else "") + ")"),
         ("Status", status),
-        ("Steps", f"{d['steps']} x {d['dt_s'] * 1e3:g} ms"),
-        ("Duration", f"{d['sim_duration_s']:.3f} s simulated, {d['wall_duration_s']:.3f} s "
-                     f"wall"),
+        ("Steps", f"{d['steps']} x {u.fmt(d['dt_s'], 'time')}"),
+        ("Duration", f"{u.show(d['sim_duration_s'], 't'):.3f} {u.text('t')} simulated, "
+                     f"{u.show(d['wall_duration_s'], 't'):.3f} {u.text('t')} wall"),
+        *((("Peaks", ("of the whole test: " if d.get("slice") else "")
+             + ", ".join(f"{PEAKS[k][0]} {u.fmt(v, PEAKS[k][1])}"
+                         for k, v in d["peaks"].items())),) if d.get("peaks") else ()),
         ("Record", f"{d['record']} x {d['scale']:g}"
                    + ("" if d["amd_control"] is None else
                       f", AMD control {'on' if d['amd_control'] else 'off'}")),
         ("Sites", ", ".join(f"{n} ({k})" for n, k in d["sites"].items()) or "-"),
         ("Messages", f"{d['messages']} ({d['lost']} lost{_unanswered_text(d)})"),
-        ("Receipt", _receipt_text(d.get("receipt"))),
+        *((("Slice", slice_text(d["slice"])),) if d.get("slice") else ()),
+        ("Receipt", ("of the whole test: " if d.get("slice") else "")
+         + _receipt_text(d.get("receipt"))),
         ("Versions", ", ".join(f"{k} {x}" for k, x in v.items() if x) or "-"),
         ("Attachments", ", ".join(f"{a['name']} ({a['bytes']} B)" for a in d["attachments"])
          or "-"),
@@ -245,16 +261,27 @@ def format_run_info(d: dict[str, Any]) -> str:
     lines += _table(head, table, 2)
     if d.get("link"):
         lines.append("Link (delay-tolerant; lag above the fastest delay, at the end):")
-        head = ("site", "fwd lag p50/p99.9 [ms]", "ret lag p50/p99.9 [ms]", "loss fwd/ret",
-                "age max/assumed [ms]", "bridged/held/skipped/late")
-        table = [(site, f"{r['forward_lag_p50_ms']:.2f} / {r['forward_lag_p999_ms']:.2f}",
-                  f"{r['return_lag_p50_ms']:.2f} / {r['return_lag_p999_ms']:.2f}",
+        tu = u.text("time")
+
+        def ms(v: float) -> float:
+            return u.show(v, "time", "ms")
+        head = ("site", f"fwd lag p50/p99.9 [{tu}]", f"ret lag p50/p99.9 [{tu}]",
+                "loss fwd/ret", f"age max/assumed [{tu}]", "bridged/held/skipped/late")
+        table = [(site, f"{ms(r['forward_lag_p50_ms']):.4g} / {ms(r['forward_lag_p999_ms']):.4g}",
+                  f"{ms(r['return_lag_p50_ms']):.4g} / {ms(r['return_lag_p999_ms']):.4g}",
                   f"{r['forward_loss']:.2%} / {r['return_loss']:.2%}",
-                  f"{r['age_max_ms']:g} / {r['age_assumed_ms']:g}",
+                  f"{ms(r['age_max_ms']):g} / {ms(r['age_assumed_ms']):g}",
                   f"{r['bridged']}/{r['held']}/{r['skipped']}/{r['late']}")
                  for site, r in d["link"].items()]
         lines += _table(head, table, 1)
     return "\n".join(lines)
+
+
+def slice_text(d: dict[str, str]) -> str:
+    """The ``Slice`` row: which steps of which recording (the ``slice`` metadata record)."""
+    n = int(d.get("prefix_steps", "0"))
+    return (f"steps {d.get('first_seq')}..{d.get('last_seq')} ({d.get('window')}) of "
+            f"{d.get('source')}" + (f"; the {n} steps before it attached for replay" if n else ""))
 
 
 def _unanswered_text(d: dict[str, Any]) -> str:

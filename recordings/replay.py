@@ -8,7 +8,8 @@ The config is read from the recording's metadata and the ground input from its
 ones bit for bit (same code, same inputs, IEEE arithmetic). A mismatch means the recording
 and this code disagree (another version, a different config, a corrupted file).
 A ``simulate`` recording has no measurements to re-run against: ``verified`` is False and
-``note`` says "nothing to verify".
+``note`` says "nothing to verify". A slice (``rths slice``) first runs the steps before its
+window from its attached measured forces (``replay_prefix.npy``), then checks the window.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import numpy as np
 from protocol.codec import STATE_I, decode
 from recordings.mcap_io import RecordingError, read_messages, read_metadata, require_native
 from recordings.meta import attached_ground
+from recordings.slice import attached_prefix
 from rths_core.config import validate_config
 from rths_master.core import StepCore
 from rths_master.ground import prepare_ground
@@ -35,6 +37,7 @@ class ReplayReport:
     max_abs_diff_m: float
     verified: bool = True
     note: str = ""
+    first_step: int = 1  # a slice: its first step (the steps before it run from its prefix)
 
 
 def replay(path: Path, records_dir: str | None = None) -> ReplayReport:
@@ -59,6 +62,11 @@ def replay(path: Path, records_dir: str | None = None) -> ReplayReport:
     i_f = STATE_I["force_meas_n"]
     mismatches, first, worst, steps = 0, None, 0.0, 0
     integ = core.integ
+    prefix = _prefix(path)
+    for row in prefix:  # a slice: the steps before its window, from their measured forces
+        if core.predict() != int(row[0]):
+            raise RecordingError(path, f"replay prefix: step {int(row[0])} out of order")
+        core.correct_forces(row[1:].tolist())
     for m in read_messages(path):
         if m.msg_type != "State":
             continue
@@ -75,4 +83,13 @@ def replay(path: Path, records_dir: str | None = None) -> ReplayReport:
             mismatches += 1
             if first is None:
                 first = seq
-    return ReplayReport(steps, mismatches, first, worst)
+    if steps == 0:
+        return ReplayReport(0, 0, None, 0.0, verified=False,
+                            note="no master state in the recording (a slice without "
+                                 "master/state?): nothing to verify")
+    return ReplayReport(steps, mismatches, first, worst, first_step=len(prefix) + 1)
+
+
+def _prefix(path: Path) -> np.ndarray:
+    a = attached_prefix(path)
+    return np.zeros((0, 1)) if a is None else a

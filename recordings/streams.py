@@ -41,6 +41,14 @@ def unit_of(name: str, description: str | None = "") -> str:
     return m.group(1) if m else ""
 
 
+def strip_unit_suffix(name: str) -> str:
+    """``disp_m`` -> ``disp``: the name without its SI unit suffix (shown in another unit)."""
+    for suffix, _ in _UNIT_SUFFIXES:
+        if name.endswith(suffix) and len(name) > len(suffix):
+            return name[: -len(suffix)]
+    return name
+
+
 def _numeric(annotation: Any) -> bool:
     if annotation in (int, float):
         return True

@@ -181,10 +181,9 @@ def table(results: list[dict], case: int, how: str = "pure numerics, the benchma
 def figures(results: list[dict], out_dir: Path, directory: str, coeffs) -> list[Path]:
     """Per case: the tracking error of each controller (nominal, 1 s of the strong motion)
     and J2 over the perturbed plants; one PNG per case."""
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from rths import figure_style
+    plt = figure_style.pyplot()
 
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -194,7 +193,8 @@ def figures(results: list[dict], out_dir: Path, directory: str, coeffs) -> list[
         M, C, K = vrths.load_case(case, directory)
         x_r = vrths.reference_response(M, C, K, ag, vrths.DT_S)
         rs = [r for r in results if r["case"] == case]
-        fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2))
+        fig, (ax1, ax2) = figure_style.subplots(plt, 1, 2, figsize=(13, 4.6),
+                                                gridspec_kw={"width_ratios": [3, 2]})
         win = slice(int(7.0 / vrths.DT_S), int(8.0 / vrths.DT_S))
         t = np.arange(ag.size)[win] * vrths.DT_S
         for i, r in enumerate(rs):  # (re-runs the nominal runs, keeping their time series)
@@ -202,26 +202,24 @@ def figures(results: list[dict], out_dir: Path, directory: str, coeffs) -> list[
                                  M, C, K, ag, x_r=x_r, seed=1000 * case)
             if i == 0:
                 ax1.plot(t, 1e3 * res.y_n[win, 0], color="0.8", lw=3,
-                         label=f"target y_n1 ({LABELS.get(r['controller'], r['controller'])})")
+                         label=f"target $y_{{n1}}$ "
+                               f"({LABELS.get(r['controller'], r['controller'])})")
             ax1.plot(t, 1e3 * (res.x_m[win] - res.y_n[win, 0]), lw=1,
-                     label=f"x_m - y_n1, {LABELS.get(r['controller'], r['controller'])}: "
-                           f"J2 {res.j['J2']:.1f} %")
-        ax1.set(xlabel="t [s]", ylabel="[mm]",
+                     label=f"$x_m - y_{{n1}}$, {LABELS.get(r['controller'], r['controller'])}: "
+                           f"$J_2$ {res.j['J2']:.1f} %")
+        ax1.set(xlabel="simulated time $t$ [s]",
+                ylabel="target $y_{n1}$, tracking error $x_m - y_{n1}$ [mm]",
                 title=f"case {case}: tracking error (each run against its own target)")
-        ax1.legend(fontsize=8)
+        figure_style.legend(ax1, loc="upper left", bbox_to_anchor=(0.0, -0.2), ncols=2)
         names = [LABELS.get(r["controller"], r["controller"]) for r in rs]
         ax2.boxplot([[run["J2"] for run in r["runs"]] for r in rs], tick_labels=names)
         ax2.axhline(vrths.PUBLISHED_SAMPLE[case][1], color="grey", ls="--",
                     label="published sample, nominal")
-        ax2.set(ylabel="J2 [%]", title=f"case {case}: J2, nominal + {len(rs[0]['runs']) - 1} "
-                                         "perturbed plants")
+        ax2.set(ylabel="$J_2$ [%]", title=f"case {case}: $J_2$, nominal + "
+                                           f"{len(rs[0]['runs']) - 1} perturbed plants")
         ax2.tick_params(axis="x", labelsize=8)
-        ax2.legend(fontsize=8)
-        fig.tight_layout()
-        p = out_dir / f"vrths_case{case}.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
+        figure_style.legend(ax2, loc="upper left", bbox_to_anchor=(0.0, -0.2))
+        paths.append(figure_style.save(fig, out_dir / f"vrths_case{case}.png"))
     return paths
 
 

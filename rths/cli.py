@@ -14,7 +14,11 @@
     rths latency --serve --listen EP --name NODE | rths latency --connect EP ... [--rate HZ]
     rths controller-emulator SITE CONFIG --listen udp/HOST:PORT [--drop P ...]   (a lab)
     rths info FILE [--json] | rths recover IN OUT | rths export IN OUT [--format csv|mat|foxglove]
+        [--start S --end S --topics T ...]
+    rths slice IN OUT [--start S --end S --topics T ...] | rths merge IN ... --out OUT
+    rths diff A B [--figure FILE]   (per signal NRMS, peak difference and delay of B against A)
     rths report FILE [--compare OTHER ...] [--format png|pdf|svg] [--out DIR]
+    (--units si|lab|disp=mm,force=kN,...: what run, simulate, info, export, report, diff show)
     rths replay FILE (re-run the model, check bit for bit) | rths play FILE (republish on Zenoh)
     rths benchmark vrths [--data DIR] [--perturbed N] [--figures DIR]   (the vRTHS benchmark)
 
@@ -68,9 +72,12 @@ def _version() -> str:
     return f"rths {v} (protocol {PROTOCOL_VERSION})"
 
 
-def _print_summary(s: dict) -> None:
+def _print_summary(s: dict, units: str = "lab") -> None:
     from rich.console import Console
     from rich.table import Table
+
+    from rths_core.units import parse_units
+    u = parse_units(units)
 
     c = Console(stderr=True)
     trips = s.get("limit_trips") or []
@@ -81,21 +88,21 @@ def _print_summary(s: dict) -> None:
               show_header=True)
     t.add_column("quantity")
     t.add_column("value", justify="right")
-    t.add_row("steps", f"{s.get('steps', 0)} x {s.get('dt_s', 0) * 1e3:g} ms")
+    t.add_row("steps", f"{s.get('steps', 0)} x {u.fmt(s.get('dt_s', 0), 'time')}")
     if s.get("abort_reason"):
         t.add_row("abort reason" if s.get("status") == "aborted" else "reason",
                   str(s["abort_reason"]))
     for tr in trips:
         t.add_row("limit tripped", tr["text"])
     if "peak_drift_m" in s:
-        t.add_row("peak drift", f"{s['peak_drift_m'] * 1e3:.2f} mm")
-        t.add_row("peak abs. floor accel.", f"{s['peak_abs_floor_accel_mps2']:.3f} m/s²")
-        t.add_row("peak specimen force", f"{s.get('peak_specimen_force_n', 0) / 1e3:.1f} kN")
-        t.add_row("peak AMD stroke", f"{s.get('peak_amd_stroke_m', 0) * 1e3:.1f} mm")
+        t.add_row("peak drift", u.fmt(s["peak_drift_m"], "disp"))
+        t.add_row("peak abs. floor accel.", u.fmt(s["peak_abs_floor_accel_mps2"], "accel"))
+        t.add_row("peak specimen force", u.fmt(s.get("peak_specimen_force_n", 0), "force"))
+        t.add_row("peak AMD stroke", u.fmt(s.get("peak_amd_stroke_m", 0), "disp"))
     for slave, tr in s.get("tracking", {}).items():
         t.add_row(f"{slave} J1 / J2 / J3",
-                  f"{tr['J1_mm']:.4f} mm / {tr['J2']:.4f} / {tr['J3']:.5f}")
-        t.add_row(f"{slave} delay", f"{tr['delay_s'] * 1e3:.1f} ms")
+                  f"{u.fmt(tr['J1_mm'] * 1e-3, 'disp')} / {tr['J2']:.4f} / {tr['J3']:.5f}")
+        t.add_row(f"{slave} delay", u.fmt(tr["delay_s"], "time"))
     lat = s.get("latency", {})
     if lat and s.get("pace") != "simulate":
         t.add_row("RTT p50 / p99 / p99.9 / max",
@@ -151,12 +158,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     code, summary = run_distributed(cfg, pace=args.pace, out=args.out, summary=args.summary,
                                     ports=args.ports, quiet=args.quiet,
                                     controller_emulators=emus, insecure=args.insecure)
-    _print_summary(summary)
+    _print_summary(summary, args.units)
     if not args.no_report and summary.get("steps", 0) > 10:
         from rths.report import make_report
         try:
             # Fig. 9 (numerical twin) only on `rths report`: it re-runs the whole simulation
-            figs = make_report(Path(summary["recording"]["path"]), numerical=False)
+            figs = make_report(Path(summary["recording"]["path"]), numerical=False,
+                               units=args.units)
             print("figures: " + ", ".join(str(f) for f in figs), file=sys.stderr)
         except Exception as exc:  # a report must never hide the run's result
             print(f"rths: no figures: {exc}", file=sys.stderr)
@@ -179,7 +187,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary, _ = simulate(cfg, paths.mcap, run_id)
     paths.summary.parent.mkdir(parents=True, exist_ok=True)
     paths.summary.write_text(json.dumps(summary, indent=2))
-    _print_summary(summary)
+    _print_summary(summary, args.units)
     print(f"summary: {paths.summary}", file=sys.stderr)
     return 0 if summary["status"] == "completed" else 2
 
@@ -315,7 +323,7 @@ def cmd_status(args: argparse.Namespace) -> int:
 def cmd_info(args: argparse.Namespace) -> int:
     from recordings.info import format_run_info, run_info
     d = run_info(Path(args.file))
-    print(json.dumps(d, indent=2) if args.json else format_run_info(d))
+    print(json.dumps(d, indent=2) if args.json else format_run_info(d, args.units))
     return EXIT_OK
 
 
@@ -329,7 +337,9 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     from recordings.export import export
-    fmt, n = export(Path(args.src), Path(args.dst), args.format, force=args.force)
+    from rths.recording_tools import window_of
+    fmt, n = export(Path(args.src), Path(args.dst), args.format, force=args.force,
+                    window=window_of(args), units=args.units)
     what = "messages" if fmt == "foxglove" else "steps"
     print(f"exported {n} {what} as {fmt} -> {args.dst}")
     return EXIT_OK
@@ -339,7 +349,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     from rths.report import make_report
     for f in make_report(Path(args.file), Path(args.out) if args.out else None,
                          compare=[Path(c) for c in args.compare], fmt=args.format,
-                         numerical=not args.no_numerical):
+                         numerical=not args.no_numerical, units=args.units):
         print(f)
     return EXIT_OK
 
@@ -351,7 +361,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print(f"{args.file}: {rep.note}")
         return EXIT_OK
     ok = rep.mismatches == 0
-    print(f"replayed {rep.steps} steps: "
+    print(f"replayed {rep.steps} steps"
+          + (f" ({rep.first_step - 1} before the slice from its attached forces)"
+             if rep.first_step > 1 else "") + ": "
           + ("states identical to the recording (bit for bit)" if ok else
              f"{rep.mismatches} steps differ, first at step {rep.first_mismatch}, max |dx| "
              f"{rep.max_abs_diff_m:.3e} m"))
@@ -397,6 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="rths", description="Real-time hybrid simulation runtime",
                  epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--version", action="version", version=_version())
+    from rths.recording_tools import add_recording_tool_parsers, add_units_arg, add_window_args
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     p = sub.add_parser("run", help="run a test: recorder, master and each site's slave as "
@@ -416,6 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--insecure", action="store_true",
                    help="no TLS between the nodes (default: mutual TLS with certificates made "
                         "for this run and deleted after it)")
+    add_units_arg(p)
     p.set_defaults(fn=cmd_run)
 
     p = sub.add_parser("simulate", help="pure numerical simulation (ideal actuators)")
@@ -423,6 +437,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path)
     p.add_argument("--summary", type=Path)
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+    add_units_arg(p)
     p.set_defaults(fn=cmd_simulate)
 
     p = sub.add_parser("config", help="show the resolved config or the JSON schema")
@@ -529,7 +544,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("info", help="describe a recording: status, steps, durations, record, "
                                     "sites, channels, versions")
     p.add_argument("file")
-    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--json", action="store_true", help="machine-readable output (SI)")
+    add_units_arg(p)
     p.set_defaults(fn=cmd_info)
     p = sub.add_parser("recover", help="salvage a truncated or damaged recording")
     p.add_argument("src")
@@ -545,6 +561,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="folder for the figures (default: next to the recording)")
     p.add_argument("--no-numerical", action="store_true",
                    help="without --compare: do not run the numerical simulation for Fig. 9")
+    add_units_arg(p)
     p.set_defaults(fn=cmd_report)
     p = sub.add_parser("replay", help="verify: re-run the model on the recorded measurements "
                                       "and check the states bit for bit (no network)")
@@ -575,7 +592,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", choices=("csv", "mat", "foxglove"),
                    help="default: from the extension of DST (.csv, .mat, .mcap)")
     p.add_argument("--force", action="store_true", help="overwrite an existing DST")
+    add_window_args(p)
+    add_units_arg(p, "si")
     p.set_defaults(fn=cmd_export)
+    add_recording_tool_parsers(sub)
     return ap
 
 
@@ -610,9 +630,10 @@ def main(argv: list[str] | None = None) -> int:
         from protocol.access_control import SecurityError
         from recordings.export import ExportError
         from recordings.mcap_io import RecordingError
+        from rths.recording_tools import BAD_INPUT
         from rths_core.ground_motion import RecordError
-        if isinstance(exc, RecordError | RecordingError | ExportError | OSError | SecurityError
-                      | ConnectionError):
+        if isinstance(exc, (RecordError, RecordingError, ExportError, OSError, SecurityError,
+                            ConnectionError, *BAD_INPUT)):
             print(f"rths: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
         raise

@@ -150,26 +150,22 @@ def _print(rep: dict) -> None:
 
 def figure(rep: dict, hist: dict, path: str | Path) -> None:
     """Delay and amplitude ratio vs frequency, and 2 s of the random test."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from rths import figure_style
+    plt = figure_style.pyplot()
 
     f = [s["freq_hz"] for s in rep["sine"]]
-    fig, ax = plt.subplots(3, 1, figsize=(7, 9))
+    fig, ax = figure_style.subplots(plt, 3, 1, figsize=(8.5, 9))
     for key, lab, st in (("delay_uncompensated_s", "w/o, xcorr", "o-"),
                          ("delay_fd_uncompensated_s", "w/o, freq. index", "x--"),
                          ("delay_compensated_s", "with, xcorr", "s-"),
                          ("delay_fd_compensated_s", "with, freq. index", "+--")):
         ax[0].plot(f, [s[key] * 1e3 for s in rep["sine"]], st, label=lab)
     ax[0].set_ylabel("delay [ms]")
-    ax[0].legend()
-    ax[0].grid(True)
+    ax[0].set_xlabel("frequency [Hz]")
     ax[1].plot(f, [s["amp_ratio_uncompensated"] for s in rep["sine"]], "o-", label="w/o")
     ax[1].plot(f, [s["amp_ratio_compensated"] for s in rep["sine"]], "s-", label="with")
     ax[1].set_xlabel("frequency [Hz]")
     ax[1].set_ylabel("amplitude ratio [-]")
-    ax[1].legend()
-    ax[1].grid(True)
     dt = rep["dt_s"]
     i0 = int(round(10.0 / dt))
     sl = slice(i0, i0 + int(round(2.0 / dt)))
@@ -177,15 +173,12 @@ def figure(rep: dict, hist: dict, path: str | Path) -> None:
     ax[2].plot(t, hist["r"][sl] * 1e3, "k", label="command")
     ax[2].plot(t, hist["y_unc"][sl] * 1e3, label="measured w/o")
     ax[2].plot(t, hist["y_comp"][sl] * 1e3, label="measured with")
-    ax[2].set_xlabel("time [s]")
+    ax[2].set_xlabel("time $t$ [s]")
     ax[2].set_ylabel("displacement [mm]")
-    ax[2].legend()
-    ax[2].grid(True)
-    fig.suptitle(f"rths delay — {rep['slave']}: delay and amplitude ratio, without and with "
-                 f"compensation", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=200)
-    plt.close(fig)
+    for a in ax:
+        figure_style.legend(a)
+    figure_style.save(fig, Path(path), f"rths delay — {rep['slave']}: delay and amplitude "
+                                       f"ratio, without and with compensation")
 
 
 def tool_site(cfg: Config, slave: str | None) -> str:

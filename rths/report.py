@@ -6,13 +6,18 @@ each other's figures), plus ``index.html`` with the metrics table and the figure
 an earlier report in DIR that this one does not draw (e.g. ``amd`` of another model) is
 removed:
 
-* ``response``: drift x, absolute floor acceleration x''+z'' with z'', restoring force R, AMD
-  force on the model (desired u = -G x' and measured);
+Every figure is drawn in the style of :mod:`rths.figure_style` (mathtext symbols, a unit in
+every axis label, legends outside the axes) in the units asked for (``--units``, default lab:
+mm, kN, ms; :mod:`rths_core.units`):
+
+* ``response``: drift x (per story: between floors j-1 and j), absolute floor acceleration
+  ẍ+z̈ with z̈, restoring force R (per floor), AMD force on the model (desired u = -G ẋ and
+  measured);
 * ``tracking``: per site desired vs measured displacement and the error D_m - D_d, with
   J1/J2/J3 (Ou et al. 2015) — not for ``simulate`` recordings (ideal actuators);
 * ``hysteresis``: the paper's loops (Fig. 8 / 11): f_m vs x_m (true), f_m vs x_r
-  (uncorrected) and f~_m vs x_r (corrected), x_r = s_d·x, with loop areas; a ``simulate``
-  recording has the one true loop;
+  (uncorrected) and f̃_m vs x_r (corrected), x_r = s_d·x, with loop areas ∮ f dx and what
+  their sign means (:data:`LOOP_SIGN`); a ``simulate`` recording has the one true loop;
 * ``amd``: AMD stroke against the limit sensor and the stoppers, mass velocity and physical
   force against their limits (Table 1);
 * ``latency``: per site round trip vs time with the deadline misses marked, and its histogram
@@ -49,12 +54,13 @@ from recordings.signals import (
     deadline_s,
     load_signals,
 )
+from rths import figure_style
 from rths.simulation import simulate
 from rths_core.config import validate_config
 from rths_core.metrics import delay_xcorr, loop_area, tracking_errors
+from rths_core.units import LAB, Units, parse_units
 
-FORMATS = ("png", "pdf", "svg")
-DPI = 200
+FORMATS = figure_style.FORMATS
 
 
 def case_title(sig: RunSignals) -> str:
@@ -122,78 +128,86 @@ def run_metrics(sig: RunSignals) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- figures
 
+# the sign of a loop area ∮ f dx (rths_core.metrics.loop_area), in every hysteresis figure
+LOOP_SIGN = ("loop area ∮ f dx: > 0 clockwise, energy the specimen dissipates; < 0 "
+             "counter-clockwise, energy put into the model\n(a measured force late behind the "
+             "displacement, e.g. the actuator's delay against x_r, acts as negative damping)")
+
 
 class _Figures:
-    def __init__(self, out_dir: Path, fmt: str, header: str) -> None:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        self.plt = plt
+    def __init__(self, out_dir: Path, fmt: str, header: str, units: Units = LAB) -> None:
+        self.plt = figure_style.pyplot()
         self.out_dir = out_dir
         self.fmt = fmt
         self.header = header
+        self.u = units
         self.files: list[Path] = []
 
+    def lab(self, text: str, quantity: str) -> str:
+        """An axis label: ``text [unit]`` in the report's units (mathtext)."""
+        return figure_style.label(text, self.u.math(quantity))
+
     def save(self, fig: Any, name: str, what: str) -> None:
-        fig.suptitle(f"{what}\n{self.header}", fontsize=11)
-        fig.tight_layout()
         path = self.out_dir / f"{name}.{self.fmt}"
-        fig.savefig(path, dpi=DPI)
-        self.plt.close(fig)
+        figure_style.save(fig, path, f"{what}\n{self.header}")
         self.files.append(path)
 
 
+def _time_axis(f: _Figures, ax: Any) -> None:
+    ax.set_xlabel(f.lab("simulated time $t$", "t"))
+
+
 def _response(f: _Figures, s: RunSignals) -> None:
-    t = s.t_s
+    u = f.u
+    t = u.show(s.t_s, "t")
     n = max(1, s.n_dof)
-    fig, ax = f.plt.subplots(4, 1, figsize=(10, 9), sharex=True)
-    for j in range(1, n + 1):  # story j between floors j-1 and j (shear building)
-        tag = f"story {j}" if n > 1 else None
-        ax[0].plot(t, s.drift_m(j) * 1e3, lw=0.8, label=tag)
-        ax[1].plot(t, s.abs_accel_mps2(j - 1), lw=0.8,
-                   label=f"floor {j} (abs.) x''+z''" if n > 1 else "floor (abs.) x''+z''")
-        ax[2].plot(t, s.restoring_n(j - 1) / 1e3, lw=0.8, label=f"DOF {j}" if n > 1 else None)
-    ax[0].set_ylabel("story drift [mm]" if n > 1 else "drift x [mm]")
-    ax[1].plot(t, s.ground_accel_mps2(), lw=0.6, alpha=0.7, label="ground z''")
-    ax[1].set_ylabel("accel. [m/s²]")
-    ax[1].legend(loc="upper left", fontsize=8)
-    ax[2].set_ylabel("restoring R [kN]")
-    if n > 1:
-        ax[0].legend(loc="upper left", fontsize=8)
-        ax[2].legend(loc="upper left", fontsize=8)
-    ax[3].plot(t, s.amd_cmd_model_n() / 1e3, lw=0.8, label="desired u = -G x'")
-    ax[3].plot(t, s.amd_force_model_n() / 1e3, lw=0.6, label="measured (x s_amd)")
-    ax[3].set_ylabel("AMD force on model [kN]")
-    ax[3].set_xlabel("simulated time t [s]")
-    ax[3].legend(loc="upper left", fontsize=8)
+    fig, ax = figure_style.subplots(f.plt, 4, 1, figsize=(10, 9), sharex=True)
+    for j in range(1, n + 1):  # story j between floors j-1 and j (shear building); DOF j = floor j
+        ax[0].plot(t, u.show(s.drift_m(j), "disp"), label=f"story {j}" if n > 1 else None)
+        ax[1].plot(t, s.abs_accel_mps2(j - 1) * u.factor("accel"),
+                   label=f"floor {j}: $\\ddot x_{j} + \\ddot z$" if n > 1
+                   else r"floor: $\ddot x + \ddot z$")
+        ax[2].plot(t, u.show(s.restoring_n(j - 1), "force"),
+                   label=f"floor {j}" if n > 1 else None)
+    ax[0].set_ylabel(f.lab(r"story drift $x_j - x_{j-1}$", "disp") if n > 1
+                     else f.lab("drift $x$", "disp"))
+    ax[1].plot(t, s.ground_accel_mps2() * u.factor("accel"), lw=0.6, alpha=0.7,
+               label=r"ground $\ddot z$")
+    ax[1].set_ylabel(f.lab("absolute accel.", "accel"))
+    ax[2].set_ylabel(f.lab("restoring force $R$", "force"))
+    ax[3].plot(t, u.show(s.amd_cmd_model_n(), "force"), label=r"desired $u = -G\dot x$")
+    ax[3].plot(t, u.show(s.amd_force_model_n(), "force"), lw=0.6,
+               label=r"measured $s_{amd}\,q_m$")
+    ax[3].set_ylabel(f.lab("AMD force on the model", "force"))
+    _time_axis(f, ax[3])
     for a in ax:
-        a.grid(alpha=0.3)
-    f.save(fig, "response", "Response of the numerical model")
+        figure_style.legend(a)
+    f.save(fig, "response", "Response of the numerical model"
+           + (" (story j: between floors j−1 and j)" if n > 1 else ""))
 
 
 def _tracking(f: _Figures, s: RunSignals, m: dict[str, Any]) -> None:
-    t = s.t_s
+    u = f.u
+    t = u.show(s.t_s, "t")
     sites = s.sites
-    fig, ax = f.plt.subplots(2 * len(sites), 1, figsize=(10, 3.2 * len(sites) + 1.5),
-                             sharex=True, gridspec_kw={"height_ratios": [2, 1] * len(sites)})
+    fig, ax = figure_style.subplots(f.plt, 2 * len(sites), 1,
+                                    figsize=(10, 3.2 * len(sites) + 1.5), sharex=True,
+                                    gridspec_kw={"height_ratios": [2, 1] * len(sites)})
     for i, site in enumerate(sites):
-        d, mm = s.desired_disp_m(site) * 1e3, s.measured_disp_m(site) * 1e3
+        d, mm = u.show(s.desired_disp_m(site), "disp"), u.show(s.measured_disp_m(site), "disp")
         a, e = ax[2 * i], ax[2 * i + 1]
-        a.plot(t, d, lw=0.9, label="desired D_d")
-        a.plot(t, mm, lw=0.7, label="measured D_m")
-        a.set_ylabel(f"{site} [mm]")
-        a.legend(loc="upper left", fontsize=8)
-        js = (f"J1 {m[f'{site}_J1_mm']:.4f} mm, J2 {m[f'{site}_J2']:.4f}, "
-              f"J3 {m[f'{site}_J3']:.5f}, delay {m[f'{site}_delay_ms']:.1f} ms"
+        a.plot(t, d, lw=0.9, label="desired $D_d$")
+        a.plot(t, mm, lw=0.7, label="measured $D_m$")
+        a.set_ylabel(f.lab(f"{site}: disp.", "disp"))
+        figure_style.legend(a)
+        js = (f"$J_1$ = {u.fmt(m[f'{site}_J1_mm'] * 1e-3, 'disp')}, $J_2$ = "
+              f"{m[f'{site}_J2']:.4f}, $J_3$ = {m[f'{site}_J3']:.5f}, delay "
+              f"{u.fmt(m[f'{site}_delay_ms'] * 1e-3, 'time', 3)}"
               if f"{site}_J1_mm" in m else "no motion")
-        a.set_title(f"{site}: {js}", fontsize=9)
+        a.set_title(f"{site}: {js}")
         e.plot(t, mm - d, lw=0.6, color="C3")
-        e.set_ylabel("error D_m-D_d\n[mm]", fontsize=8)
-        for x in (a, e):
-            x.grid(alpha=0.3)
-    ax[-1].set_xlabel("simulated time t [s]")
+        e.set_ylabel(f.lab("error\n$D_m - D_d$", "disp"))
+    _time_axis(f, ax[-1])
     f.save(fig, "tracking", "Tracking: desired vs measured, and the error")
 
 
@@ -204,63 +218,70 @@ def _hysteresis(f: _Figures, s: RunSignals) -> None:
 
 
 def _hysteresis_of(f: _Figures, s: RunSignals, site: str, name: str) -> None:
+    u = f.u
     # x_r: the deformation the model asked for (the site's target, s_d times the story drift)
-    x_r = s.desired_disp_m(site) * 1e3
-    f_m = s.force_meas_n(site) / 1e3
+    x_r = s.desired_disp_m(site)
+    f_m = s.force_meas_n(site)
     if s.pace == "simulate":
-        loops = ((x_r, f_m, "f_m vs δ = s_d·x (ideal actuator)"),)
+        loops = ((x_r, f_m, r"$f_m$ vs $\delta = s_d\,x$ (ideal actuator)"),)
     else:
-        x_m = s.measured_disp_m(site) * 1e3
-        loops = ((x_m, f_m, "f_m vs x_m (true)"), (x_r, f_m, "f_m vs x_r (uncorrected)"),
-                 (x_r, s.force_corr_n(site) / 1e3, "f~_m vs x_r (corrected)"))
-    fig, ax = f.plt.subplots(1, len(loops), figsize=(4.4 * len(loops) + 0.6, 4.6),
-                             sharey=True, squeeze=False)
+        loops = ((s.measured_disp_m(site), f_m, "$f_m$ vs $x_m$ (true)"),
+                 (x_r, f_m, "$f_m$ vs $x_r$ (uncorrected)"),
+                 (x_r, s.force_corr_n(site), r"$\tilde f_m$ vs $x_r$ (corrected)"))
+    fig, ax = figure_style.subplots(f.plt, 1, len(loops), figsize=(4.4 * len(loops) + 0.6, 4.9),
+                                    sharey=True, squeeze=False)
     for a, (xx, ff, title) in zip(ax[0], loops, strict=True):
         ok = np.isfinite(xx) & np.isfinite(ff)
-        a.plot(xx[ok], ff[ok], lw=0.5)
-        area = loop_area(xx[ok] * 1e-3, ff[ok] * 1e3) if ok.sum() > 3 else 0.0
-        a.set_title(f"{title}\nloop area {area:+.1f} J", fontsize=9)
-        a.set_xlabel("specimen deformation [mm]")
-        a.grid(alpha=0.3)
-    ax[0][0].set_ylabel(f"{site}: specimen force [kN]")
+        a.plot(u.show(xx[ok], "disp"), u.show(ff[ok], "force"), lw=0.5)
+        area = loop_area(xx[ok], ff[ok]) if ok.sum() > 3 else 0.0
+        a.set_title(f"{title}\nloop area {area:+.2f} J")
+        a.set_xlabel(f.lab("specimen deformation", "disp"))
+    ax[0][0].set_ylabel(f.lab(f"{site}: specimen force", "force"))
+    fig.supxlabel(LOOP_SIGN, fontsize=7)  # the caption: what the sign of an area means
     f.save(fig, name, f"Specimen hysteresis loops of {site} (paper Fig. 8 / 11)")
 
 
 def _amd(f: _Figures, s: RunSignals, site: str) -> None:
-    t = s.t_s
+    u = f.u
+    t = u.show(s.t_s, "t")
     lim = amd_limits(s, site)
-    fig, ax = f.plt.subplots(3, 1, figsize=(10, 7.5), sharex=True)
-    series = ((s.amd_stroke_m(site) * 1e3, "stroke [mm]",
-               ((lim["limit_sensor_m"] * 1e3, "limit sensor"), (lim["stopper_m"] * 1e3,
-                                                                 "stopper"))),
-              (s.amd_vel_mps(site), "mass velocity [m/s]", ((lim["max_velocity_mps"], "max"),)),
-              (s.amd_reaction_n(site), "force [N]", ((lim["max_force_n"], "max"),)))
-    for a, (y, ylabel, limits) in zip(ax, series, strict=True):
-        a.plot(t, y, lw=0.7)
+    fig, ax = figure_style.subplots(f.plt, 3, 1, figsize=(10, 7.5), sharex=True)
+    series = ((s.amd_stroke_m(site), "stroke", "disp",
+               ((lim["limit_sensor_m"], "limit sensor"), (lim["stopper_m"], "stopper"))),
+              (s.amd_vel_mps(site), "mass velocity", "vel",
+               ((lim["max_velocity_mps"], "max. velocity"),)),
+              (s.amd_reaction_n(site), "physical force", "force",
+               ((lim["max_force_n"], "max. force"),)))
+    for a, (y, what, q, limits) in zip(ax, series, strict=True):
+        a.plot(t, u.show(y, q))
         peak = _peak(y)
         for (v, name), style in zip(limits, ("--", ":"), strict=False):
-            a.axhline(v, color="r", ls=style, lw=0.9, label=f"± {name} {v:g}")
-            a.axhline(-v, color="r", ls=style, lw=0.9)
-        a.set_ylabel(ylabel)
-        a.set_title(f"peak {peak:.3g} = {peak / limits[0][0] * 100:.0f} % of the "
-                    f"{limits[0][1]}", fontsize=9)
-        a.legend(loc="upper left", fontsize=8)
-        a.grid(alpha=0.3)
-    ax[-1].set_xlabel("simulated time t [s]")
-    f.save(fig, "amd",
-           f"AMD against its limits (physical device; s_amd = {amd_force_scale(s, site):g})")
+            a.axhline(u.show(v, q), color="r", ls=style, lw=0.9, label=f"± {name} {u.fmt(v, q)}")
+            a.axhline(-u.show(v, q), color="r", ls=style, lw=0.9)
+        a.set_ylabel(f.lab(what, q))
+        a.set_title(f"peak |{what}| {u.fmt(peak, q, 3)} = {peak / limits[0][0] * 100:.0f} % of "
+                    f"the {limits[0][1]} ({u.fmt(limits[0][0], q, 3)})")
+        figure_style.legend(a)
+    _time_axis(f, ax[-1])
+    f.save(fig, "amd", f"AMD against its limits (physical device; "
+                       f"$s_{{amd}}$ = {amd_force_scale(s, site):g})")
 
 
 def _latency(f: _Figures, s: RunSignals, m: dict[str, Any]) -> None:
-    t = s.t_s
-    dl_ms = deadline_s(s) * 1e3
-    dt_ms = s.rec.dt_s * 1e3
-    fig, ax = f.plt.subplots(2, 1, figsize=(10, 7.5))
+    u = f.u
+    t = u.show(s.t_s, "t")
+    k = u.factor("time", "ms")  # the metrics are in ms
+
+    def ms(v):
+        return v * k
+    dl = ms(deadline_s(s) * 1e3)
+    fig, ax = figure_style.subplots(f.plt, 2, 1, figsize=(10, 7.5))
     top = 0.0
+    tu = u.text("time")
     for i, site in enumerate(s.sites):
         r = s.rtt_ns(site)
         ok = np.isfinite(r) & (r >= 0)
-        rm = r[ok] * 1e-6
+        rm = ms(r[ok] * 1e-6)
         if not rm.size:
             continue
         top = max(top, float(rm.max()))
@@ -268,79 +289,82 @@ def _latency(f: _Figures, s: RunSignals, m: dict[str, Any]) -> None:
         ax[0].plot(t[ok], rm, ".", ms=1.5, color=c, label=site)
         miss = np.isfinite(r) & (r == -1)
         if miss.any():
-            ax[0].plot(t[miss], np.full(int(miss.sum()), dl_ms * (1.04 + 0.04 * i)), "x",
+            ax[0].plot(t[miss], np.full(int(miss.sum()), dl * (1.04 + 0.04 * i)), "x",
                        color=c, ms=5, label=f"{site} misses ({int(miss.sum())}), at the deadline")
         bins = np.linspace(0, rm.max() * 1.02 + 1e-9, 150)
         ax[1].hist(rm, bins=bins, histtype="step", color=c, log=True,
-                   label=f"{site}: p50 {m[f'{site}_rtt_p50_ms']:.3f}, p99 "
-                         f"{m[f'{site}_rtt_p99_ms']:.3f}, max {rm.max():.3f} ms, "
+                   label=f"{site}: p50 {ms(m[f'{site}_rtt_p50_ms']):.4g}, p99 "
+                         f"{ms(m[f'{site}_rtt_p99_ms']):.4g}, max {rm.max():.4g} {tu}, "
                          f"{m[f'{site}_misses']} misses")
         ax[1].axvline(rm.max(), color=c, ls=":", lw=1)
-        ax[1].annotate(f"max {rm.max():.2f} ms", (rm.max(), 1), xytext=(-3, 10 + 14 * i),
+        ax[1].annotate(f"max {rm.max():.3g} {tu}", (rm.max(), 1), xytext=(-3, 10 + 14 * i),
                        ha="right", textcoords="offset points", color=c, fontsize=8)
+    if s.pace == "realtime":
+        ax[0].axhline(dl, color="r", ls="--", lw=0.8, label=f"deadline {dl:.3g} {tu}")
+        ax[1].axvline(dl, color="r", ls="--", lw=0.8, label=f"deadline {dl:.3g} {tu}")
     for a in ax:
-        if s.pace == "realtime":
-            a.axhline(dl_ms, color="r", ls="--", lw=0.8) if a is ax[0] else a.axvline(
-                dl_ms, color="r", ls="--", lw=0.8, label=f"deadline {dl_ms:.2f} ms")
-        a.grid(alpha=0.3)
-        a.legend(loc="upper left" if a is ax[0] else "upper right", fontsize=8)
-    ax[0].set_ylabel("round trip [ms]")
-    ax[0].set_xlabel("simulated time t [s]")
-    ax[0].set_ylim(0, max(top, dl_ms) * 1.08)
-    ax[1].set_xlabel("round-trip time [ms]")
-    ax[1].set_ylabel("steps")
-    what = (f"Latency (step {dt_ms:g} ms; misses: no answer by the deadline)"
+        figure_style.legend(a)
+    ax[0].set_ylabel(f.lab("round trip", "time"))
+    _time_axis(f, ax[0])
+    ax[0].set_ylim(0, max(top, dl) * 1.08)
+    ax[1].set_xlabel(f.lab("round-trip time", "time"))
+    ax[1].set_ylabel(figure_style.label("steps", "count"))
+    what = (f"Latency (step {u.fmt(s.rec.dt_s, 'time')}; misses: no answer by the deadline)"
             if s.pace == "realtime" else f"Latency (pace {s.pace}: lockstep, no deadline)")
     f.save(fig, "latency", what)
 
 
 def _link(f: _Figures, s: RunSignals, site: str) -> None:
+    u = f.u
     d = s.link_stats(site)
-    t = d["t_s"]
-    fig, ax = f.plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    t = u.show(d["t_s"], "t")
+    fig, ax = figure_style.subplots(f.plt, 3, 1, figsize=(10, 8), sharex=True)
     for w, name, c in (("fwd", "forward (master → site)", "C0"),
                        ("ret", "return (site → master)", "C1")):
-        ax[0].plot(t, d[f"{w}_lag_p50_ns"] * 1e-6, "-", color=c, lw=1, label=f"{name} p50")
-        ax[0].plot(t, d[f"{w}_lag_p999_ns"] * 1e-6, "--", color=c, lw=1,
+        ax[0].plot(t, u.show(d[f"{w}_lag_p50_ns"], "time", "ns"), "-", color=c, lw=1,
+                   label=f"{name} p50")
+        ax[0].plot(t, u.show(d[f"{w}_lag_p999_ns"], "time", "ns"), "--", color=c, lw=1,
                    label=f"{name} p99.9")
         ax[2].plot(t, d[f"{w}_loss"] * 100, ".-", color=c, lw=0.8, ms=3, label=name)
-    ax[0].set_ylabel("lag above the\nfastest delay [ms]")
-    dt_ms = s.rec.dt_s * 1e3
-    for k, what in (("age_ns", "at the sample"), ("age_max_ns", "largest in the period")):
-        age = d[k] * 1e-6
+    ax[0].set_ylabel(f.lab("lag above the\nfastest delay", "time"))
+    dt = u.show(s.rec.dt_s, "time")
+    for key, what in (("age_ns", "at the sample"), ("age_max_ns", "largest in the period")):
+        age = u.show(d[key], "time", "ns")
         ax[1].plot(t, np.where(age > 0, age, np.nan), ".-", lw=0.8, ms=3,
-                   label=f"{what} (max {_peak(age):g} ms)")
-    assumed = float(d["age_assumed_ns"][-1]) * 1e-6
+                   label=f"{what} (max {_peak(age):g} {u.text('time')})")
+    assumed = float(u.show(d["age_assumed_ns"][-1], "time", "ns"))
     ax[1].axhline(assumed, color="r", ls="--", lw=0.9,
-                  label=f"assumed (max_age) {assumed:g} ms: beyond it the master aborts")
+                  label=f"assumed (max_age) {assumed:g} {u.text('time')}: beyond it the master "
+                        f"aborts")
     ax[1].set_yscale("log")  # a few steps against a sizing of hundreds of ms
-    ax[1].set_ylim(dt_ms * 0.5, assumed * 2)
-    ax[1].set_ylabel("feedback age [ms]")
-    ax[2].set_ylabel("loss (seq gaps) [%]")
-    ax[2].set_xlabel("simulated time t [s] (the step sampled)")
+    ax[1].set_ylim(dt * 0.5, assumed * 2)
+    ax[1].set_ylabel(f.lab("feedback age", "time"))
+    ax[2].set_ylabel(figure_style.label("loss (seq gaps)", "%"))
+    ax[2].set_xlabel(f.lab("simulated time $t$ (the step sampled)", "t"))
     for a in ax:
-        a.grid(alpha=0.3)
-        a.legend(loc="center left" if a is ax[1] else "upper left", fontsize=8)
+        figure_style.legend(a)
     last = {k: int(d[k][-1]) for k in ("bridged", "held", "skipped", "late")}
     ax[0].set_title(f"at the end: {last['bridged']} steps bridged, {last['held']} held, "
                     f"{last['skipped']} skipped, {last['late']} stale targets "
-                    f"({len(t)} samples)", fontsize=9)
+                    f"({len(t)} samples)")
     f.save(fig, f"link_{site}", f"The delay-tolerant link of {site} over time")
 
 
 def _overlay(f: _Figures, runs: list[RunSignals], name: str, what: str) -> None:
-    fig, ax = f.plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
+    u = f.u
+    fig, ax = figure_style.subplots(f.plt, 2, 1, figsize=(10, 6.5), sharex=True)
     for i, s in enumerate(runs):
         lw = 1.0 if i == 0 else 0.8
-        d, a = s.drift_m() * 1e3, s.abs_accel_mps2()
-        ax[0].plot(s.t_s, d, lw=lw, label=f"{label(s)}: peak {_peak(d):.2f} mm")
-        ax[1].plot(s.t_s, a, lw=lw, label=f"{label(s)}: peak {_peak(a):.3f} m/s²")
-    ax[0].set_ylabel("drift x [mm]")
-    ax[1].set_ylabel("abs. floor accel. [m/s²]")
-    ax[1].set_xlabel("simulated time t [s]")
+        d, a = s.drift_m(), s.abs_accel_mps2()
+        t = u.show(s.t_s, "t")
+        ax[0].plot(t, u.show(d, "disp"), lw=lw, label=f"{label(s)}: peak {u.fmt(_peak(d), 'disp')}")
+        ax[1].plot(t, u.show(a, "accel"), lw=lw,
+                   label=f"{label(s)}: peak {u.fmt(_peak(a), 'accel')}")
+    ax[0].set_ylabel(f.lab("drift $x$", "disp"))
+    ax[1].set_ylabel(f.lab(r"abs. floor accel. $\ddot x + \ddot z$", "accel"))
+    _time_axis(f, ax[1])
     for a in ax:
-        a.legend(loc="upper left", fontsize=8)
-        a.grid(alpha=0.3)
+        figure_style.legend(a)
     f.save(fig, name, what)
 
 
@@ -370,11 +394,13 @@ def numerical_twin(path: Path, out: Path) -> Path:
 
 def make_report(path: Path | str, out_dir: Path | str | None = None, *,
                 compare: list[Path] | None = None, fmt: str = "png",
-                numerical: bool = True) -> list[Path]:
+                numerical: bool = True, units: Units | str = "lab") -> list[Path]:
     """Write the figures and ``index.html``; returns the files written (index last).
 
-    ``numerical``: with no ``compare``, run the numerical simulation for Fig. 9.
+    ``numerical``: with no ``compare``, run the numerical simulation for Fig. 9. ``units``:
+    of the figures and the metrics table (``rths_core.units``; default lab: mm, kN, ms).
     """
+    units = parse_units(units)
     if fmt not in FORMATS:
         raise ValueError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     path = Path(path)
@@ -383,7 +409,7 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
     s = load_signals(path)
     others = [load_signals(p) for p in (compare or [])]
     m = run_metrics(s)
-    f = _Figures(out_dir, fmt, case_title(s))
+    f = _Figures(out_dir, fmt, case_title(s), units)
     _response(f, s)
     if s.pace != "simulate":
         _tracking(f, s, m)
@@ -412,7 +438,8 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
         _overlay(f, [s, *rest, *(sims if s.pace == "simulate" else [])], "compare",
                  "Comparison of runs")
     rows = [m, *(run_metrics(o) for o in others)]
-    f.files.append(_index(out_dir, case_title(s), rows, f.files, [s, *others]))
+    f.files.append(_index(out_dir, case_title(s), [shown_metrics(r, units) for r in rows],
+                          f.files, [s, *others]))
     for stale in out_dir.glob(f"*.{fmt}"):  # an earlier report's figure this one did not draw
         if stale not in f.files and (stale.stem in FIGURES
                                      or stale.stem.startswith(("amd_", "link_"))):
@@ -422,6 +449,27 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
 
 FIGURES = ("response", "tracking", "hysteresis", "amd", "latency", "fig9_numerical",
            "fig10_control", "compare")
+
+
+# metric key suffix -> (quantity, the unit the value is in)
+_METRIC_UNITS = (("_mm", "disp", "mm"), ("_kn", "force", "kN"), ("_mps2", "accel", "m/s^2"),
+                 ("_mps", "vel", "m/s"), ("_ms", "time", "ms"), ("_n", "force", "N"))
+
+
+def shown_metrics(row: dict[str, Any], units: Units) -> dict[str, Any]:
+    """A metrics row with its quantities in ``units``: a key keeps its name where its unit is
+    the one shown (``peak_drift_mm`` in lab units), else it names the unit shown
+    (``peak_drift [m]`` in SI)."""
+    out: dict[str, Any] = {}
+    for k, v in row.items():
+        for suffix, q, unit in _METRIC_UNITS:
+            if k.endswith(suffix) and isinstance(v, int | float) and not isinstance(v, bool):
+                key = k if units.unit(q) == unit else f"{k[: -len(suffix)]} [{units.text(q)}]"
+                out[key] = units.show(v, q, unit)
+                break
+        else:
+            out[k] = v
+    return out
 
 
 def figures_dir(path: Path | str) -> Path:

@@ -10,7 +10,7 @@ from rths_cli_helpers import env, record, rths
 KEYS = {"file", "size_bytes", "native", "export", "run_id", "name", "pace", "security", "status",
         "abort_reason", "steps", "dt_s", "sim_duration_s", "wall_duration_s", "record", "scale",
         "amd_control", "sites", "messages", "lost", "channels", "config_hash", "versions",
-        "host", "attachments", "receipt", "limit_trips", "link"}
+        "host", "attachments", "receipt", "limit_trips", "link", "slice", "peaks"}
 
 
 @pytest.fixture(scope="module")
