@@ -13,6 +13,10 @@ RECORDS = os.environ.get("RTHS_RECORDS", "/work/shared/ground_motions")
 PAPER = ROOT / "examples" / "paper"
 # 5 s of lead-in at rest + 1 s of record: 3000 steps, short but with motion
 SHORT = ("run.duration_s=6",)
+# a realtime run that a loaded 2-core machine's stalls of seconds do not abort (the misses are
+# held and counted, a real difference to the afap run): for tests of what reads recordings
+REALTIME = ("run.pace='realtime'", "timing.max_consecutive_misses=5000",
+            "safety.watchdog_steps=5000")
 
 
 def env(records: bool = True) -> dict[str, str]:
