@@ -100,3 +100,17 @@ def test_info_and_summary_units(rec):
     assert "Steps:       3000 x 2 ms" in lab.stdout and "x 0.002 s" in si.stdout
     p = rths("info", rec, "--units", "furlongs")
     assert p.returncode == 1 and "unknown system" in p.stderr
+
+
+def test_printed_summary_units(tmp_path):
+    from rths_cli_helpers import PAPER, SHORT
+    over = [a for s in SHORT for a in ("--set", s)]
+    out = {}
+    for units in ("lab", "si"):
+        p = rths("simulate", PAPER / "takatori10_amd.toml", *over, "--out",
+                 tmp_path / f"{units}.mcap", "--summary", tmp_path / f"{units}.json",
+                 "--units", units, cwd=tmp_path)
+        assert p.returncode == 0, p.stderr
+        out[units] = next(x for x in p.stderr.splitlines() if "peak drift" in x)
+    drift = json.loads((tmp_path / "si.json").read_text())["peak_drift_m"]
+    assert f"{drift * 1e3:.4g} mm" in out["lab"] and f"{drift:.4g} m " in out["si"]
