@@ -67,7 +67,9 @@ def quality_figure(f, path: Path, dt_s: float) -> None:
         return
     acc = AcceptanceConfig()  # the thresholds drawn (the defaults; the verdict has the run's)
     plt = f.plt
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+    from rths import figure_style
+
+    fig, axes = figure_style.subplots(plt, 3, 1, figsize=(9, 7.5), sharex=True)
     tables = set(sites_of_kind(path, "table"))
     ti_ax = {False: axes[0], True: axes[0].twinx() if tables else axes[0]}
     for j, (site, qs) in enumerate(samples.items()):
@@ -79,18 +81,18 @@ def quality_figure(f, path: Path, dt_s: float) -> None:
         axes[1].plot(t, [100 * q["energy_error_ratio"] for q in qs], color=colour, label=site)
         axes[2].plot(t, [1e3 * q["delay_s"] for q in qs], color=colour, label=site)
     if tables:
-        ti_ax[True].set_ylabel("table [(m/s²)²]")
-        ti_ax[True].legend(fontsize=8, loc="lower right")
+        ti_ax[True].set_ylabel(figure_style.label("table", "$(\\mathrm{m/s^2})^2$"))
+        figure_style.legend(ti_ax[True], bbox_to_anchor=(1.08, 0.0), loc="lower left")
     for ax, cr, scale in ((axes[1], acc.energy_error, 100), (axes[2], acc.delay, 1e3)):
         for lim, style in ((cr.warn, ":"), (cr.fail, "--")):
             ax.axhline(scale * lim, color="#cf222e", ls=style, lw=0.8)
             ax.axhline(-scale * lim, color="#cf222e", ls=style, lw=0.8)
-    axes[0].set_ylabel("tracking indicator\nactuators [mm²]")
-    axes[1].set_ylabel("energy error\n[% of input]")
-    axes[2].set_ylabel("delay (window)\n[ms]")
-    axes[2].set_xlabel("t [s]")
+    axes[0].set_ylabel(figure_style.label("tracking indicator $TI$, actuators", "mm$^2$"))
+    axes[1].set_ylabel(figure_style.label("energy error $E_{err}/E_{in}$", "%"))
+    axes[2].set_ylabel(figure_style.label("delay (window) $\\tau$", "ms"))
+    axes[2].set_xlabel(figure_style.label("simulated time $t$", "s"))
     for ax in axes:
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        figure_style.legend(ax, bbox_to_anchor=(1.08 if tables else 1.01, 1.0))
     f.save(fig, "quality", "Integrity monitors over time (> 0: lag, energy added; "
            "thresholds: warn dotted, fail dashed)")

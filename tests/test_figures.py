@@ -65,7 +65,8 @@ def test_every_report_figure_has_units_and_clear_legends(runs, tmp_path, drawn):
     files = make_report(runs["amd"], tmp_path / "fig",
                         compare=[runs["sim"], runs["off"], runs["rt"]])
     names = {f.stem for f in files if f.suffix == ".png"}
-    assert names == {"response", "tracking", "hysteresis", "amd", "latency", "fig9_numerical",
+    assert names == {"quality", "response", "tracking", "hysteresis", "amd", "latency",
+                     "fig9_numerical",
                      "fig10_control", "compare"}
     assert set(drawn) == names
     for name, fig in drawn.items():
