@@ -57,6 +57,9 @@ def _identity(path: Path) -> tuple[str, str]:
     return meta.get("run", {}).get("run_id", ""), meta.get("config", {}).get("hash", "")
 
 
+_MANY_PER_STEP = ("Hello", "Control", "Invalid", "Quality", "LinkStats")
+
+
 def merge_recordings(inputs: list[Path], out: Path, force: bool = False) -> MergeReport:
     """Merge ``inputs`` (recordings of one run) into ``out``; see the module docstring."""
     inputs = [Path(p) for p in inputs]
@@ -89,7 +92,8 @@ def merge_recordings(inputs: list[Path], out: Path, force: bool = False) -> Merg
                 dups += 1
                 continue
             step = (m.topic, m.msg_type, m.sequence)
-            if m.msg_type not in ("Hello", "Control", "Invalid") and step in by_step:
+            # one step may hold several Quality / LinkStats (one per site), Hellos, Controls
+            if m.msg_type not in _MANY_PER_STEP and step in by_step:
                 raise MergeError(f"{p}: {stream_of(m.topic)[1]} step {m.sequence} differs from "
                                  f"{inputs[seen[(*step, by_step[step])]]}'s: not recordings of "
                                  f"one run")

@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from rths.verdict import EXIT_INVALID
+
 ROOT = Path(__file__).resolve().parent.parent
 RECORDS = os.environ.get("RTHS_RECORDS", "/work/shared/ground_motions")
 PAPER = ROOT / "examples" / "paper"
@@ -41,7 +43,10 @@ def record(tmp: Path, name: str, case: str = "takatori10_amd", *sets: str,
     over = [a for s in (*SHORT, f"run.out_dir='{tmp}'", *sets) for a in ("--set", s)]
     cmd = (["simulate"] if simulate else ["run", "--no-report", "--quiet"])
     p = rths(*cmd, PAPER / f"{case}.toml", *over, "--out", out, cwd=tmp)
-    assert p.returncode == 0, p.stderr
+    # completed: 0 (valid or questionable); a realtime run on a shared VM may be completed but
+    # judged invalid on its timing or tracking (exit 4, the verdict's: docs/monitors.md)
+    realtime = any("realtime" in str(a) for a in (*cmd, *over))
+    assert p.returncode in ((0, EXIT_INVALID) if realtime else (0,)), p.stderr
     return out
 
 

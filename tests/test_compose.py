@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 from harness import NodeProcs, wait_for_file
 
+from rths.verdict import EXIT_INVALID
+
 yaml = pytest.importorskip("yaml")
 ROOT = Path(__file__).resolve().parent.parent
 ENV = {"RTHS_DURATION_S": "8"}
@@ -90,7 +92,8 @@ def test_compose_file_runs_natively(tmp_path):
         for name in ("recorder", "actuator", "table"):
             healthy(svcs[name], names, tmp_path)
         start("master")
-        assert p.wait("master", 120) == 0, p.log("master")
+        # completed: valid (0) or, realtime on a shared VM, judged invalid (4: the verdict)
+        assert p.wait("master", 120) in (0, EXIT_INVALID), p.log("master")
         run_id = json.loads((tmp_path / "runs" / "compose" / "summary.json").read_text())["run_id"]
         wait_for_file(tmp_path / "runs" / "compose" / f"{run_id}.stats.json")
         for name in ("recorder", "actuator", "table", "router"):

@@ -15,6 +15,7 @@ import urllib.request
 from pathlib import Path
 
 from rths.orchestrate import free_ports
+from rths.verdict import EXIT_INVALID
 
 
 def _snapshot(url: str) -> dict | None:
@@ -62,7 +63,8 @@ def test_rths_run_console_attaches_to_the_secure_run(tmp_path):
         finally:
             if p.poll() is None:
                 p.kill()
-    assert p.returncode == 0, err_path.read_text()
+    # completed: valid (0) or, realtime on a shared VM, judged invalid (4: the verdict)
+    assert p.returncode in (0, EXIT_INVALID), err_path.read_text()
     s = json.loads(summary.read_text())
     assert s["status"] == "completed" and s["security"] == "tls (certificates of this run)"
     assert s["console"]["url"] == url

@@ -10,7 +10,7 @@ from collections import Counter
 import pytest
 
 from protocol.codec import decode
-from protocol.messages import Bundle, State, Targets
+from protocol.messages import Bundle, Quality, State, Targets
 from protocol.transport import MemoryBus, MemoryTransport
 from rths_core.config import config_hash, load_config
 from rths_master.core import StepCore
@@ -87,7 +87,11 @@ def test_two_master_puts_per_step(sites):
     assert per_step[Targets.TYPE_ID] == STEPS
     assert per_step[Bundle.TYPE_ID] == STEPS
     assert per_step[State.TYPE_ID] == 0
-    controls = sum(mt.puts.values()) - 2 * STEPS
+    # the integrity monitors: one Quality per site at acceptance.sample_rate_hz, a last one
+    quality = sum(1 for _key, payload in mt.payloads if decode(payload)[0] == Quality.TYPE_ID)
+    due = int(STEPS * cfg.run.dt_s * cfg.acceptance.sample_rate_hz) + 2
+    assert n_sites <= quality <= n_sites * due
+    controls = sum(mt.puts.values()) - 2 * STEPS - quality
     assert controls <= 2 * (n_sites + 1)  # arm, start, end: not per step
     # each bundle carries every site's target and feedback and the state
     for _key, payload in mt.payloads:

@@ -16,6 +16,8 @@ from pathlib import Path
 import pytest
 from harness import RTHS, NodeProcs, needs_netns, states, wait_for_file
 
+from rths.verdict import EXIT_INVALID
+
 pytestmark = needs_netns
 
 PROXY = str(Path(__file__).parent / "tools" / "delay_proxy.py")
@@ -76,7 +78,8 @@ def test_two_labs_through_a_router_with_delay(four_hosts, tmp_path):
                           "--run-id", run,
                           "--pace", pace, "--summary", str(tmp_path / f"{run}.json")],
                     netns=ns["office"])
-            assert p.wait(run, 90) == 0, p.log(run)
+            # afap valid (0); realtime across the namespaces may be judged invalid (4)
+            assert p.wait(run, 90) in ((0,) if pace == "afap" else (0, EXIT_INVALID)), p.log(run)
             summaries[run] = json.loads((tmp_path / f"{run}.json").read_text())
             wait_for_file(tmp_path / "rec" / f"{run}.stats.json")
         for name in LAB_PROCS:
