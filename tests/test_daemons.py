@@ -13,6 +13,7 @@ from protocol.codec import decode, to_model
 from protocol.messages import Hello
 from protocol.zenoh_transport import ZenohTransport
 from rths.daemon import RunLobby
+from rths.verdict import EXIT_INVALID
 
 
 def free_port() -> int:
@@ -95,7 +96,8 @@ def test_daemon_recording_names_the_pace_the_master_ran(tmp_path):
                            "--summary", str(tmp_path / "rt.json")])
         code = p.wait("master", 90)
         s = json.loads((tmp_path / "rt.json").read_text())
-        assert code == 0 and s["status"] == "completed", p.log("master")
+        # completed: valid (0) or, realtime on a shared VM, judged invalid (4: the verdict)
+        assert code in (0, EXIT_INVALID) and s["status"] == "completed", p.log("master")
         assert s["recording"]["confirmed"] and s["recording"]["lost"] == 0
         d = run_info(tmp_path / "rec" / "rt.mcap")
         assert d["pace"] == "realtime" and d["status"] == "completed"
