@@ -104,7 +104,9 @@ def test_killed_controller_makes_the_slave_go_safe_and_the_master_abort(tmp_path
     assert s["status"] == "aborted" and "actuator" in s["abort_reason"], s["abort_reason"]
     assert s["steps"] < 15000
     alog = n.log("actuator")
-    assert "plant fault: lab controller at" in alog and "10 inner steps in a row" in alog
+    # the fault after at least the bound's 10 inner steps (the step that notices may be later)
+    m = re.search(r"plant fault: lab controller at \S+ (\d+) inner steps in a row", alog)
+    assert m and int(m.group(1)) >= 10, alog
     # wall times include the processes' exits (Zenoh session close, summary) on a loaded
     # machine; the exact bound is checked in steps below
     figure("lab controller (UDP) killed", "slave safe after", t_slave * 1e3)
