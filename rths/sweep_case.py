@@ -54,7 +54,9 @@ def summary_row(summary: dict) -> dict[str, Any]:
     row["limit_trips"] = len(trips)
     row["limit_trip"] = trips[0]["text"] if trips else ""
     if summary.get("verdict") is not None:  # the run's verdict and its criteria (issue 21)
-        flatten("verdict", summary["verdict"], row)
+        # without its timing (wall clock: a retried case must give the same row)
+        flatten("verdict", {k: v for k, v in summary["verdict"].items() if k != "timing"},
+                row)
     if row.get("abort_reason") is None:
         row["abort_reason"] = ""
     return row
