@@ -54,12 +54,26 @@ def summary_row(summary: dict) -> dict[str, Any]:
     row["limit_trips"] = len(trips)
     row["limit_trip"] = trips[0]["text"] if trips else ""
     if summary.get("verdict") is not None:  # the run's verdict and its criteria (issue 21)
-        # without its timing (wall clock: a retried case must give the same row)
-        flatten("verdict", {k: v for k, v in summary["verdict"].items() if k != "timing"},
-                row)
+        verdict_columns(summary["verdict"], row)
     if row.get("abort_reason") is None:
         row["abort_reason"] = ""
     return row
+
+
+def verdict_columns(v: dict, row: dict[str, Any]) -> None:
+    """The verdict as columns: ``verdict`` (valid / questionable / invalid), its reason, each
+    judged criterion's value and status per site (``verdict.j2.actuator.value``; ``run`` for a
+    run-wide one) and the per-site monitor figures (``verdict.sites.<site>.<figure>``). Not
+    the timing section (wall clock: a retried case must give the same row) nor each
+    criterion's thresholds (the config's). A criterion not judged (a site below
+    ``acceptance.min_peak_*``) has no column in its row: null in the table."""
+    row["verdict"] = v["verdict"]
+    row["verdict.reason"] = v.get("reason", "")
+    for r in v.get("criteria", []):
+        key = f"verdict.{r['criterion']}.{r.get('site') or 'run'}"
+        row[f"{key}.value"] = r["value"]
+        row[f"{key}.status"] = r["status"]
+    flatten("verdict.sites", v.get("sites", {}), row)
 
 
 _CASE_MAT = re.compile(r"Case_(\d)\.mat$")

@@ -20,6 +20,14 @@ TABLE = "table.parquet"
 CSV = "table.csv"
 
 
+def rows_table(rows: list[dict]) -> pa.Table:
+    """The rows as one table whose columns are the union of every row's keys (in order of
+    first appearance; a row without a key gets a null). ``pa.Table.from_pylist`` alone takes
+    its columns from the first row and silently drops the others' extra keys."""
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    return pa.table({k: [r.get(k) for r in rows] for k in keys})
+
+
 def _concat(tables: list[pa.Table]) -> pa.Table:
     return pa.concat_tables(tables, promote_options="permissive") if tables else pa.table({})
 
@@ -74,7 +82,7 @@ class ResultTable:
         self._n_parts += 1
         name = f"part-{time.time_ns()}-{os.getpid()}-{self._n_parts:05d}.parquet"
         tmp = self.parts / (name + ".tmp")
-        pq.write_table(pa.Table.from_pylist(self._buf), tmp)
+        pq.write_table(rows_table(self._buf), tmp)
         tmp.rename(self.parts / name)
         self._buf.clear()
 

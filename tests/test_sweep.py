@@ -107,7 +107,30 @@ def test_local_sweep_rows(local_rows):
     assert d[(0.1, 6e4, 0)] < d[(0.25, 6e4, 0)] < d[(0.4, 6e4, 0)]
     assert rows[0]["peak_drift_m.story1"] == rows[0]["peak_drift_m"] > 0
     assert local_rows.csv.is_file() and read_table(local_rows.csv).num_rows == 12
+    # the verdict per case; the tracking criteria only where the site moved enough to judge
+    # (scale 0.1 leaves the actuator below acceptance.min_peak_disp_m): null there, a value
+    # in the bigger cases, whichever case came first to the table
+    assert {r["verdict"] for r in rows} <= {"valid", "questionable", "invalid"}
+    assert all(r["verdict.misses.actuator.status"] == "pass" for r in rows)
+    j2 = {r["ground_motion.scale"]: r["verdict.j2.actuator.value"] for r in rows}
+    assert j2[0.1] is None and j2[0.4] is not None and j2[0.4] >= 0
     assert {p.name for p in local_rows.figures} >= {"ida.png", "exceedance.png"}
+
+
+def test_the_table_holds_every_rows_columns(tmp_path):
+    """Rows with different columns (a criterion judged in one case only): the table has the
+    union, nulls where a row has none, whichever row comes first."""
+    from rths.sweep_table import ResultTable
+
+    t = ResultTable(tmp_path)
+    t.add({"case_hash": "a", "index": 0, "x": 1.0})
+    t.add({"case_hash": "b", "index": 1, "x": 2.0, "only_b": "yes"})
+    t.flush()
+    t.add({"case_hash": "c", "index": 2, "only_c": 3})
+    rows = sorted(t.compact().to_pylist(), key=lambda r: r["index"])
+    assert rows == [{"case_hash": "a", "index": 0, "x": 1.0, "only_b": None, "only_c": None},
+                    {"case_hash": "b", "index": 1, "x": 2.0, "only_b": "yes", "only_c": None},
+                    {"case_hash": "c", "index": 2, "x": None, "only_b": None, "only_c": 3}]
 
 
 def _free_port() -> int:
