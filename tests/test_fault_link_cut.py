@@ -8,7 +8,10 @@ a veth pair; ``ip link set ... down`` for 1 s, then up), realtime:
 
 Namespace A (10.202.<n>.1) runs the master and the recorder, namespace B (10.202.<n>.2) the two
 slaves and an observer process (tests/netns_probe.py) that records their Status, the targets
-and the feedback as the slaves see them. Needs root and iproute2.
+and the feedback as the slaves see them. Needs root and iproute2. The nodes run at nice -10, as
+a lab runs its realtime nodes (``timing.nice``): the watchdog's bound is one step of the
+slave's own scheduling, and a clean clone's CI beside other work saw the wake 1.2 ms past it
+at nice 0 (53.2 ms after the last target against 50 + 2).
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ def test_cut_link_sends_the_slaves_safe_and_nothing_stale_runs(netns_hosts, tmp_
     ep_set = "{" + ", ".join(f'{k}="{v}"' for k, v in eps.items()) + "}"
     cfg = load_config(None, ["run.duration_s=60", f"network.endpoints={ep_set}",
                              f"run.out_dir='{tmp_path}'", *REALTIME_SETS,
-                             "timing.max_consecutive_misses=50"])
+                             "timing.max_consecutive_misses=50", "timing.nice=-10"])
     probe_out = tmp_path / "probe.json"
     n = Nodes(tmp_path, cfg, "linkcut", pace="realtime",
               netns={"recorder": ns_a, "master": ns_a, "actuator": ns_b, "table": ns_b})
