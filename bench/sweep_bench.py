@@ -7,9 +7,13 @@ Each case is a ``simulate`` run of the paper's model (``--record-s`` of El Centr
 0.2 s lead-in). The bare loop runs ``rths.sweep_case.config_row`` back to back after one
 warm-up case. Per worker count: a LocalCluster is started and warmed (one case per worker,
 the imports), then the timed sweep runs through ``rths.sweep_engine.execute`` on it; the
-cluster's start is reported apart. Overhead = (1-worker sweep time per case) / (bare time per
-case) - 1; the dispatch overhead, which the load's drift touches less: workers x sweep
-time / the cases' own time on the workers - 1. ``make bench`` runs it (``bench.run_bench``);
+cluster's start is reported apart. This VM's speed drifts by tens of per cent within a minute
+(the same bare loop: 240 to 314 ms a case), more than the target, so the overhead per case is
+measured interleaved: each case in turn bare in this process, then through the engine on one
+warm worker (the engine's task, ``run_task``, submitted alone: sent, run, the row back), A/B/A/B; overhead =
+the median of (engine time / bare time) - 1 over the cases. The sweeps' own figures
+(1-worker sweep time per case against the bare loop before and after; the dispatch overhead,
+workers x sweep time / the cases' own time on the workers - 1) are printed beside it. ``make bench`` runs it (``bench.run_bench``);
 on a shared, loaded machine the figures move with the load (the load average is printed).
 """
 
@@ -80,6 +84,48 @@ def engine(cases: list[dict], workers: int) -> dict:
             "dispatch_pct": round(100 * (workers * dt / in_case - 1), 1)}
 
 
+def interleaved_overhead(cases: list[dict], rounds: int = 1) -> dict:
+    """Per case, A/B in turn: bare in this process, then the engine's task on one warm worker
+    (submitted alone and waited for: no pipelining to hide the round trip). The median
+    ratio - 1."""
+    import logging
+    import statistics
+
+    from dask.distributed import Client, LocalCluster
+
+    from rths.sweep_case import config_row
+    from rths.sweep_engine import execute, run_task
+
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+    client = Client(cluster)
+    ratios, bare_s, eng_s = [], [], []
+    try:
+        warm = [dict(cases[0], case_hash="warm" + cases[0]["case_hash"])]
+        execute(warm, config_row, client=client, bar=False, log=lambda m: None)
+        config_row(cases[0]["payload"])
+        for k in range(rounds):
+            for i, c in enumerate(cases):
+                one = [dict(c, case_hash=f"ab{k}-{i}-{c['case_hash']}")]
+                t0 = time.perf_counter()
+                config_row(c["payload"])
+                t1 = time.perf_counter()
+                row = client.submit(run_task, config_row, one[0], pure=False).result()
+                t2 = time.perf_counter()
+                assert row["status"] == "completed", row
+                bare_s.append(t1 - t0)
+                eng_s.append(t2 - t1)
+                ratios.append((t2 - t1) / (t1 - t0))
+    finally:
+        client.close()
+        cluster.close()
+    return {"pairs": len(ratios), "bare_ms_median": round(1e3 * statistics.median(bare_s), 1),
+            "engine_ms_median": round(1e3 * statistics.median(eng_s), 1),
+            "overhead_pct_median": round(100 * (statistics.median(ratios) - 1), 1),
+            "overhead_pct_quartiles": [round(100 * (q - 1), 1) for q in
+                                       statistics.quantiles(ratios, n=4)[::2]]}
+
+
 def sweep_cost(n_cases: int = 24, record_s: float = 2.0, workers=(1, 2, 4)) -> dict:
     cases = cases_for(n_cases, record_s)
     load0 = os.getloadavg()
@@ -88,13 +134,15 @@ def sweep_cost(n_cases: int = 24, record_s: float = 2.0, workers=(1, 2, 4)) -> d
     bare2 = bare_loop(cases)
     bare = 0.5 * (bare1 + bare2)
     one = next((r for r in runs if r["workers"] == 1), None)
-    return {"cases": n_cases, "record_s": record_s, "cpus": os.cpu_count(),
+    ab = interleaved_overhead(cases)
+    return {"interleaved": ab, "cases": n_cases, "record_s": record_s, "cpus": os.cpu_count(),
             "load_avg_1m": [round(load0[0], 1), round(os.getloadavg()[0], 1)],
             "bare_s_per_case": round(bare, 4), "bare_cases_per_s": round(1 / bare, 3),
             "bare_s_per_case_before_after": [round(bare1, 4), round(bare2, 4)],
             "engine": runs,
             "overhead_pct_1_worker": (round(100 * (one["s_per_case"] / bare - 1), 1)
-                                      if one else None), "overhead_target_pct": 5.0}
+                                      if one else None),
+            "overhead_pct": ab["overhead_pct_median"], "overhead_target_pct": 5.0}
 
 
 def print_table(r: dict) -> None:
@@ -112,9 +160,15 @@ def print_table(r: dict) -> None:
               f"cluster start {e['cluster_start_s']:.1f} s)")
     o = r["overhead_pct_1_worker"]
     if o is not None:
-        ok = "ok" if o <= r["overhead_target_pct"] else "ABOVE TARGET"
-        print(f"  overhead per case, 1 worker vs bare: {o:+.1f} % (target <= "
-              f"{r['overhead_target_pct']:g} %: {ok})")
+        print(f"  1-worker sweep per case vs the bare loop around it: {o:+.1f} % (the VM's "
+              "drift in it)")
+    ab = r["interleaved"]
+    ok = "ok" if ab["overhead_pct_median"] <= r["overhead_target_pct"] else "ABOVE TARGET"
+    print(f"  overhead per case, interleaved A/B ({ab['pairs']} pairs: bare "
+          f"{ab['bare_ms_median']:.0f} ms, engine {ab['engine_ms_median']:.0f} ms, medians): "
+          f"{ab['overhead_pct_median']:+.1f} % (quartiles {ab['overhead_pct_quartiles'][0]:+.1f} "
+          f"/ {ab['overhead_pct_quartiles'][1]:+.1f} %; target <= "
+          f"{r['overhead_target_pct']:g} %: {ok})")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -368,3 +368,28 @@ def test_cumulative_trapezoid_bit_identical_to_scipy() -> None:
             ref = integrate.cumulative_trapezoid(y, dx=dx, initial=0.0)
             ours = cumulative_trapezoid(y, dx=dx, initial=0.0)
             assert ours.dtype == ref.dtype and np.array_equal(ours, ref)
+
+
+def test_a_record_is_read_once_per_process_and_again_when_its_file_changes(tmp_path):
+    """The per-process read cache (a sweep's cases): the same file gives the same frozen
+    object; a rewritten file (new content, new mtime) is read again; a broken file still
+    raises every time."""
+    import os
+
+    from rths_core.ground_motion import RecordError, read_record
+
+    f = tmp_path / "rec.csv"
+    f.write_text("time_s,accel_mps2\n0.0,0.0\n0.01,1.0\n0.02,-1.0\n")
+    a, b = read_record(f), read_record(f)
+    assert a is b and not a.accel_mps2.flags.writeable
+    f.write_text("time_s,accel_mps2\n0.0,0.0\n0.01,2.0\n0.02,-2.0\n0.03,0.5\n")
+    st = f.stat()
+    os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))
+    c = read_record(f)
+    assert c is not a and list(c.accel_mps2) == [0.0, 2.0, -2.0, 0.5]
+    assert list(read_record(f, units="mps2").accel_mps2) == [0.0, 2.0, -2.0, 0.5]
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time_s,accel_mps2\n0.0,0.0\n0.01,x\n")
+    for _ in range(2):
+        with pytest.raises(RecordError, match="bad.csv"):
+            read_record(bad)
