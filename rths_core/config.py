@@ -192,6 +192,11 @@ class ModelConfig(_FrozenFinite):
         (), description="shear_building: initial story stiffnesses, first story first [N/m]")
     damping: DampingConfig = DampingConfig()
     matrices_file: str = Field("", description="matrices: file with M, C, K (and iota)")
+    n_dof: int | None = Field(
+        None, ge=1, description="matrices: the DOF count of matrices_file, read from the file "
+        "by load_config (validation reads no file); a config built in code may give it, else "
+        "the site checks that need it wait for the model's build. Other kinds: their own "
+        "count (set, it must agree)")
     integrator: Literal["chen-ricles", "newmark-explicit", "newmark-implicit"] = "chen-ricles"
     story_springs: dict[str, SpringConfig] = Field(
         default_factory=dict, description="nonlinear springs of untested stories, keyed by the "
@@ -208,6 +213,19 @@ class ModelConfig(_FrozenFinite):
     def n_stories(self) -> int:
         """Stories of an sdof / shear building; 0 for general matrices and OpenSees."""
         return {"sdof": 1, "shear_building": len(self.masses_kg)}.get(self.kind, 0)
+
+    @property
+    def own_n_dof(self) -> int | None:
+        """The DOFs the model section itself says (sdof, shear building, OpenSees DOFs)."""
+        return {"sdof": 1, "shear_building": len(self.masses_kg),
+                "opensees": len(self.opensees.dofs)}.get(self.kind)
+
+    @property
+    def known_n_dof(self) -> int | None:
+        """The DOFs known without reading a file: its own, or ``n_dof`` (matrices, filled by
+        load_config); None for matrices whose file was not read."""
+        own = self.own_n_dof
+        return own if own is not None else self.n_dof
 
     @model_validator(mode="after")
     def _consistent(self) -> ModelConfig:
@@ -230,8 +248,10 @@ class ModelConfig(_FrozenFinite):
             raise ValueError("kind = 'matrices' needs matrices_file")
         if self.kind == "opensees":
             _check_opensees(self)
-        n_dof = {"sdof": 1, "shear_building": len(self.masses_kg),
-                 "opensees": len(self.opensees.dofs)}.get(self.kind)
+        own = self.own_n_dof
+        if own is not None and self.n_dof is not None and self.n_dof != own:
+            raise ValueError(f"n_dof = {self.n_dof}: this {self.kind} model has {own} DOF(s)")
+        n_dof = self.known_n_dof
         if n_dof is not None and self.ground_influence and len(self.ground_influence) != n_dof:
             raise ValueError(f"ground_influence: {len(self.ground_influence)} values for "
                              f"{n_dof} DOF(s)")
@@ -808,7 +828,10 @@ class Config(_Frozen):
                 raise ValueError(f"sites: {name!r} is not a usable site name (key-safe, not "
                                  f"{', '.join(RESERVED_NODE_NAMES)})")
             sk = site_kind_spec(site.kind)
-            most, what = sk.limit(self.n_stories, self.n_dof)
+            n_dof = self.model.known_n_dof
+            if n_dof is None and sk.location != "story":  # matrices, file not read: the
+                continue  # build checks it (StepCore), validation reads no file
+            most, what = sk.limit(self.n_stories, n_dof or 0)
             if name in self.model.partitions:  # it acts where its partition says
                 if sk.location != "story":  # a kind whose specimen is part of the model
                     raise ValueError(f"model.partitions.{name}: site {name!r} is a "
@@ -862,17 +885,14 @@ class Config(_Frozen):
 
     @property
     def n_dof(self) -> int:
-        """Model DOFs (floors): known from the model section without building it, except for
-        general matrices (then taken from the file)."""
-        m = self.model
-        if m.kind == "sdof":
-            return 1
-        if m.kind == "shear_building":
-            return len(m.masses_kg)
-        if m.kind == "opensees":
-            return len(m.opensees.dofs)
+        """Model DOFs (floors), from the model section (``model.n_dof`` for general matrices,
+        which load_config reads from the file); a matrices config built in code without it
+        reads the file here, at use, never during validation."""
+        n = self.model.known_n_dof
+        if n is not None:
+            return n
         from rths_core.numerics.structure import from_matrices
-        return from_matrices(m.matrices_file).n_dof
+        return from_matrices(self.model.matrices_file).n_dof
 
     @property
     def n_stories(self) -> int:
@@ -1012,7 +1032,24 @@ def load_config(path: str | Path | None, overrides: list[str] | None = None) -> 
                 o["script"] = str((p.parent / f).resolve())
     # sites explicit first, so that --set sites.<name>.... edits a default site
     data = apply_overrides(upgrade_legacy(data, endpoints=False), overrides or [], source)
+    _read_matrices_n_dof(data, source)
     return validate_config(data, source, overrides or [])
+
+
+def _read_matrices_n_dof(data: dict, source: str) -> None:
+    """``model.n_dof`` of a matrices model from its file, unless given (load_config is the
+    I/O edge: validation reads no file). A file that cannot be read is the config's error,
+    naming it."""
+    m = data.get("model")
+    if not (isinstance(m, dict) and m.get("kind") == "matrices" and m.get("n_dof") is None
+            and isinstance(m.get("matrices_file"), str) and m["matrices_file"]):
+        return
+    from rths_core.numerics.structure import from_matrices
+
+    try:
+        m["n_dof"] = from_matrices(m["matrices_file"]).n_dof
+    except (OSError, ValueError, KeyError) as exc:
+        raise ConfigError(f"{source}: model.matrices_file: {exc}") from exc
 
 
 def config_hash(cfg: Config) -> str:

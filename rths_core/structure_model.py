@@ -54,6 +54,9 @@ def build_structure(model: ModelConfig, base_dir: str | Path | None = None) -> S
         if base_dir is not None and not path.is_absolute():
             path = Path(base_dir) / path
         s = from_matrices(path)
+        if model.n_dof is not None and model.n_dof != s.n_dof:
+            raise StructureError(f"model.n_dof = {model.n_dof}, but {path} has {s.n_dof} DOFs "
+                                 "(a matrices_file changed after the config was loaded?)")
     if model.ground_influence:
         iota = np.asarray(model.ground_influence, dtype=float)
         if iota.shape != (s.n_dof,):

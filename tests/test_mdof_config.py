@@ -122,3 +122,41 @@ def test_cli_modal(tmp_path):
     assert "equal length" in bad.stderr and "Traceback" not in bad.stderr
     sdof_out = run_cli("modal")  # no config: the paper's SDOF
     assert sdof_out.returncode == 0 and "0.5027" in sdof_out.stdout
+
+
+def test_matrices_n_dof_is_read_by_load_config_never_by_validation(tmp_path):
+    """load_config (the I/O edge) reads a matrices model's DOF count into ``model.n_dof``
+    and checks the sites against it; validation alone reads no file (a missing one passes,
+    its floor checks wait for the build); a stale ``n_dof`` is named at the build."""
+    from rths_core.config import ConfigError, validate_config
+    from rths_master.model_build import build_model
+
+    M, K = np.diag([2.0e5, 1.0e5]), np.array([[3.0e7, -1.0e7], [-1.0e7, 1.0e7]])
+    np.savez(tmp_path / "mck.npz", M=M, C=0.01 * K, K=K)
+    f = tmp_path / "m.toml"
+    text = ('[model]\nkind = "matrices"\nmatrices_file = "mck.npz"\n'
+            '[sites.shake]\nkind = "table"\nfloor = {floor}\n')
+    f.write_text(text.format(floor=2))
+    cfg = load_config(f)
+    assert cfg.model.n_dof == 2 and cfg.n_dof == 2
+    assert build_model(cfg).n_dof == 2
+    f.write_text(text.format(floor=3))
+    with pytest.raises(ConfigError, match="floor = 3: the model has 2 floor"):
+        load_config(f)
+    (tmp_path / "broken.npz").write_bytes(b"not an npz")
+    f.write_text(text.format(floor=1).replace("mck.npz", "broken.npz"))
+    with pytest.raises(ConfigError, match="matrices_file"):
+        load_config(f)
+    # validation alone: no file read (this one does not exist), the floor checked at the build
+    data = {"model": {"kind": "matrices", "matrices_file": str(tmp_path / "none.npz")},
+            "sites": {"shake": {"kind": "table", "floor": 3}}}
+    assert validate_config(data, "<code>").model.n_dof is None
+    data["model"]["matrices_file"] = str(tmp_path / "mck.npz")
+    with pytest.raises(ValueError, match="floor = 3: the model has 2 floor"):
+        build_model(validate_config(data, "<code>"))
+    data["sites"]["shake"]["floor"] = 1
+    data["model"]["n_dof"] = 3  # stale: the file has 2
+    with pytest.raises(ValueError, match="model.n_dof = 3, but .*mck.npz has 2 DOFs"):
+        build_model(validate_config(data, "<code>"))
+    with pytest.raises(ValidationError, match="n_dof = 2: this sdof model has 1"):
+        ModelConfig(kind="sdof", n_dof=2)
