@@ -48,6 +48,14 @@ def _labels(description: str, sites: list[str], n: int) -> list[str]:
     return [str(i) for i in range(n)]
 
 
+def _lookup(items: dict, key: str, missing: str):
+    """``items[key]``, or a KeyError saying ``missing`` and what there is."""
+    try:
+        return items[key]
+    except KeyError:
+        raise KeyError(f"{missing} {key!r}; it has {', '.join(items)}") from None
+
+
 @dataclass(frozen=True, repr=False)
 class Stream:
     """One stream's messages, one row per step: ``stream["disp_m[floor1]"]`` at ``seq``.
@@ -79,11 +87,7 @@ class Stream:
     descriptions: dict[str, str]
 
     def __getitem__(self, column: str) -> np.ndarray:
-        try:
-            return self.columns[column]
-        except KeyError:
-            raise KeyError(f"{self.name} has no column {column!r}; it has "
-                           f"{', '.join(self.columns)}") from None
+        return _lookup(self.columns, column, f"{self.name} has no column")
 
     def __len__(self) -> int:
         return int(self.seq.size)
@@ -199,11 +203,7 @@ class Recording:
         return "unfinished"
 
     def __getitem__(self, stream: str) -> Stream:
-        try:
-            return self.streams[stream]
-        except KeyError:
-            raise KeyError(f"{self.path.name} has no stream {stream!r}; it has "
-                           f"{', '.join(self.streams)}") from None
+        return _lookup(self.streams, stream, f"{self.path.name} has no stream")
 
     def __repr__(self) -> str:
         sites = ", ".join(f"{n} ({k})" for n, k in self.sites.items())
