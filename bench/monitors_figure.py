@@ -13,7 +13,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = {"compensated (TSC + HPF correction)": (),
-         "uncompensated (TSC and correction off)": ("sites.actuator.controller.tsc_order=0",
+         "uncompensated (TSC and correction off)": ("sites.actuator.controller.compensator.order=0",
                                                     'force_correction.kind="none"')}
 
 

@@ -23,6 +23,11 @@ import numpy as np
 from rths.packaged import example
 from rths_core import vrths
 from rths_core.benchmark_criteria import CRITERIA
+from rths_core.compensator_config import (
+    AtsCompensator,
+    FilteredAtsCompensator,
+    ModelFfCompensator,
+)
 
 EXAMPLES = example("benchmarks/vrths")  # the cases' configs, installed with the package
 LABELS = {"sample": "sample (lead + PI)", "pid_tsc": "PID + TSC", "ats": "ATS",
@@ -71,20 +76,25 @@ def controller_overrides(controller: str, coeffs: tuple[float, ...] = ()) -> lis
     if controller == "sample":
         return []
     if controller == "pid_tsc":
-        return [f"{c}compensator=\"tsc\"", *(f"{c}{k}={v}" for k, v in vrths.PID_TSC.items())]
+        pid = vrths.PID_TSC
+        return [compensator_override(c, pid.compensator), f"{c}p_gain={pid.p_gain!r}",
+                f"{c}ti_s={pid.ti_s!r}"]
     if controller in ("ats", "ats_filtered"):
-        a = vrths.ATS
-        return [f"{c}compensator=\"{controller}\"", f"{c}enabled=false",
-                f"{c}ats_window_s={a['window_s']}", f"{c}ats_a0_bounds={list(a['a0_bounds'])}",
-                f"{c}ats_a1_bounds_s={list(a['a1_bounds_s'])}",
-                f"{c}ats_a2_bounds_s2={list(a['a2_bounds_s2'])}",
-                f"{c}ats_rate_per_s={list(a['rate_per_s'])}", f"{c}ats_min_rms_m={a['min_rms_m']}",
-                f"{c}tsc_tau_s={a['a1_init_s']}", f"{c}ats_filter_hz={vrths.ATS_CUTOFF_HZ}"]
+        comp = (AtsCompensator(**vrths.ATS) if controller == "ats" else
+                FilteredAtsCompensator(**vrths.ATS, filter_hz=vrths.ATS_CUTOFF_HZ))
+        return [compensator_override(c, comp), f"{c}enabled=false"]
     if controller == "model_ff":
         kp, ki = vrths.MODEL_FF_PI
-        return [f"{c}compensator=\"model_ff\"", f"{c}model_coeffs={list(coeffs)}",
+        return [compensator_override(c, ModelFfCompensator(coeffs=tuple(coeffs))),
                 f"{c}p_gain={kp}", f"{c}ti_s={kp / ki}"]
     raise ValueError(f"unknown controller {controller!r}")
+
+
+def compensator_override(controller_key: str, comp) -> str:
+    """One ``--set`` item that replaces a controller's whole compensator by ``comp`` (a TOML
+    inline table: a dotted key per field would merge into the example's own compensator)."""
+    fields = ", ".join(f"{k} = {json.dumps(v)}" for k, v in comp.model_dump(mode="json").items())
+    return f"{controller_key}compensator={{{fields}}}"
 
 
 def plant_overrides(p) -> list[str]:

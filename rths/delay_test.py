@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from protocol.slave_out import DISP
+from rths_core.compensator_config import TscCompensator
 from rths_core.config import Config, ConfigError, load_config
 from rths_core.metrics import delay_frequency_domain, delay_xcorr
 from rths_slave.site_loops import make_loop as site_loop
@@ -38,7 +39,8 @@ RANDOM_BAND_HZ = (0.1, 5.0)
 def uncompensated(cfg: Config, slave: str = "actuator") -> Config:
     """``cfg`` with the slave's command going straight to the plant (u = r)."""
     sc = cfg.sites[slave]
-    c = sc.controller.model_copy(update={"enabled": False, "compensator": "tsc", "tsc_order": 0})
+    c = sc.controller.model_copy(update={"enabled": False,
+                                         "compensator": TscCompensator(order=0)})
     return cfg.with_site(slave, sc.model_copy(update={"controller": c}))
 
 

@@ -20,7 +20,7 @@ TSC lead rule: tau = the delay that remains with the proposed PID alone, measure
 slave's own loop (the same code the daemon runs) with a 2 Hz sine (the structure's natural
 frequency) by cross-correlation. That lead would cancel the residual delay almost fully; the
 paper ran with less lead (residual about 0.014 s, corrected by the HPF), so the config's
-default ``tsc_tau_s`` is smaller on purpose. The residual with the proposed tau is reported.
+default TSC lead (``controller.compensator.tau_s``) is smaller on purpose. The residual with the proposed tau is reported.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rths_core.compensator_config import TscCompensator
 from rths_core.config import Config, load_config
 from rths_slave.kinds import emulated_plant
 
@@ -112,10 +113,10 @@ def identify(cfg: Config, slave: str = "actuator", sample_hz: float = 10_000.0) 
     ls = fit_least_squares(t, y, tan)
     pid = propose_pid(tan["L_s"], tan["T_s"], tan["gain"])
     pid_cfg = _with_controller(cfg, slave, enabled=True, p_gain=pid["P"], ti_s=pid["Ti_s"],
-                               td_s=0.0, compensator="tsc", tsc_order=0)
+                               td_s=0.0, compensator=TscCompensator(order=0))
     pid_only = sine_delay(pid_cfg, slave, 2.0)["delay_xcorr_s"]
     tau = max(pid_only, 0.0)
-    with_tau = _with_controller(pid_cfg, slave, tsc_order=1, tsc_tau_s=tau)
+    with_tau = _with_controller(pid_cfg, slave, compensator=TscCompensator(order=1, tau_s=tau))
     residual = sine_delay(with_tau, slave, 2.0)["delay_xcorr_s"]
     from rths.delay_test import CONVENTION
     return {"slave": slave, "convention": CONVENTION, "model_ff": model_feedforward(cfg, slave),
@@ -167,7 +168,7 @@ def _print(res: dict) -> None:
               "")
     mf = res.get("model_ff")
     if mf:
-        t.add_row("model_ff: model_coeffs (1/G = c0 + c1 s + ...)",
+        t.add_row("model_ff: compensator.coeffs (1/G = c0 + c1 s + ...)",
                   "[" + ", ".join(f"{c:.4g}" for c in mf["model_coeffs"]) + "]", "")
     Console().print(t)
 

@@ -18,6 +18,12 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from protocol.udp_frame import parse_udp_address
 from rths_core.acceptance import AcceptanceConfig
+from rths_core.compensator_config import (
+    Compensator,
+    TscCompensator,
+    check_no_legacy_keys,
+    upgrade_controller,
+)
 from rths_core.site_kinds import SPECS as SITE_KIND_SPECS
 from rths_core.site_kinds import spec as site_kind_spec
 
@@ -314,51 +320,17 @@ class PidConfig(_Frozen):
     td_s: NonNeg = Field(0.0, description="derivative time [s]")
     derivative_filter_s: NonNeg = Field(0.002, description="first-order filter on D [s]")
     output_limit_m: Positive = Field(0.05, description="anti-windup clamp on the command [m]")
-    tsc_order: Literal[0, 1, 2] = Field(1, description="time series compensator order")
-    tsc_tau_s: NonNeg = Field(0.007, description="TSC lead: r(t+tau) ~ r + r' tau [s]")
-    compensator: Literal["tsc", "ats", "ats_filtered", "lead_pi", "model_ff"] = Field(
-        "tsc", description="reference compensator: tsc = Taylor series (tsc_order, tsc_tau_s), "
-        "PID on TSC(r) - y_m; ats = adaptive time series (Chae et al. 2013), "
-        "u = a0 r + a1 r' + a2 r'' (+ PID on r - y_m if enabled); ats_filtered = ATS fitted "
-        "on low-passed command and measurement (ats_filter_hz), robust to sensor noise; "
-        "lead_pi = the vRTHS benchmark's sample controller u = PI(Gt r - y_m), Gt a phase "
-        "lead (lead_gain, lead_pole_rad_s), PI = p_gain (1 + 1 / (ti_s s)), Tustin; "
-        "model_ff = model-based feedforward u = sum c_i r^(i) (model_coeffs) + PI(r - y_m)")
-    lead_gain: float = Field(
-        50.8316, gt=1.0, description="lead_pi: Gt(s) = (lead_gain s + w) / (s + w), its "
-        "high-frequency gain [-] (DC gain 1)")
-    lead_pole_rad_s: Positive = Field(8570.397, description="lead_pi: the lead's pole w [rad/s]")
-    model_coeffs: tuple[float, ...] = Field(
-        (), description="model_ff: c0 [-], c1 [s], c2 [s^2], c3 [s^3] of the inverse plant model "
-        "1 / G(s) = c0 + c1 s + ... (`rths identify` proposes them)")
-    ats_filter_hz: Positive = Field(
-        20.0, description="ats_filtered: corner of the low-pass on both sides of the fit [Hz]")
-    ats_filter_order: int = Field(3, ge=1, le=8, description="ats_filtered: first-order "
-                                  "sections of that low-pass")
-    ats_window_s: Positive = Field(1.0, description="ATS least-squares moving window [s]")
-    ats_a0_bounds: tuple[float, float] = Field((0.5, 2.0), description="ATS a0 range [-]")
-    ats_a1_bounds_s: tuple[float, float] = Field((0.0, 0.1), description="ATS a1 range [s]")
-    ats_a2_bounds_s2: tuple[float, float] = Field(
-        (0.0, 0.002), description="ATS a2 range [s^2]")
-    ats_rate_per_s: tuple[float, float, float] = Field(
-        (0.5, 0.05, 0.002), description="ATS max |da0/dt| [1/s], |da1/dt| [-], |da2/dt| [s]")
-    ats_min_rms_m: NonNeg = Field(
-        1e-4, description="ATS: coefficients update only while RMS(x_m) over the window "
-        "exceeds this [m]")
+    compensator: Compensator = Field(
+        TscCompensator(), description="the reference compensator, by kind: tsc = PID on TSC(r) "
+        "- y_m; ats = u = ATS(r) (+ PID on r - y_m if enabled); ats_filtered = the ATS fitted on "
+        "low-passed signals; lead_pi = PI(Gt r - y_m), the vRTHS sample controller (PI = p_gain, "
+        "ti_s); model_ff = sum c_i r^(i) + PI(r - y_m) (rths_core.compensator_config)")
 
-    @model_validator(mode="after")
-    def _ats_ranges(self):
-        for name in ("ats_a0_bounds", "ats_a1_bounds_s", "ats_a2_bounds_s2"):
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise ValueError(f"{name}: lower bound {lo} exceeds upper bound {hi}")
-        if min(self.ats_rate_per_s) < 0:
-            raise ValueError("ats_rate_per_s: rates must be >= 0")
-        if self.compensator == "model_ff" and not 2 <= len(self.model_coeffs) <= 4:
-            raise ValueError(f"compensator = 'model_ff' needs model_coeffs: 2 to 4 coefficients "
-                             f"c0, c1 [s], ... of 1 / G(s) (got {len(self.model_coeffs)}; "
-                             f"`rths identify` proposes them)")
-        return self
+    @model_validator(mode="before")
+    @classmethod
+    def _no_flat_keys(cls, data: Any) -> Any:
+        check_no_legacy_keys(data)  # upgrade_legacy mapped those of the controller's kind
+        return data
 
 
 class VrthsPlantConfig(_Frozen):
@@ -534,7 +506,8 @@ class TableSite(_Frozen):
     amd_force_scale: Positive = Field(
         20.0, description="force on the model per newton of physical AMD reaction [-]")
     # P and tau from `rths delay --slave table`: about 11 ms left at 2 Hz, like the actuator
-    controller: PidConfig = PidConfig(p_gain=1.5, ti_s=0.05, tsc_tau_s=0.012, output_limit_m=0.15)
+    controller: PidConfig = PidConfig(p_gain=1.5, ti_s=0.05, output_limit_m=0.15,
+                                      compensator=TscCompensator(tau_s=0.012))
     plant: TablePlantConfig = TablePlantConfig()
     amd: AmdPlantConfig = AmdPlantConfig()
 
@@ -730,7 +703,9 @@ def upgrade_legacy(data: dict[str, Any], *, endpoints: bool = True) -> dict[str,
     """Map the one-story, one-actuator-one-table form (sections ``structure``, ``actuator``,
     ``table``, ``coupling``) onto ``model`` and ``sites``; the result has no legacy keys. A file
     may mix both forms: legacy sections merge into the sites of the same name (so
-    ``--set actuator.plant.stroke_m=...`` still works)."""
+    ``--set actuator.plant.stroke_m=...`` still works). A site's controller of the flat
+    compensator form (``compensator = "ats"``, ``tsc_tau_s``, ...) gets its compensator as a
+    table (``compensator_config.upgrade_controller``)."""
     if not isinstance(data, dict):
         return data
     legacy = {k: data[k] for k in ("actuator", "table", "coupling", "structure") if k in data}
@@ -761,6 +736,8 @@ def upgrade_legacy(data: dict[str, Any], *, endpoints: bool = True) -> dict[str,
     for name, s in sites.items():
         if isinstance(s, dict) and "kind" not in s and name in SITE_KINDS:
             s["kind"] = name  # a site called "actuator" or "table" is of that kind
+        if isinstance(s, dict) and "controller" in s:
+            s["controller"] = upgrade_controller(s["controller"])
     out["sites"] = sites
     net = out.get("network")
     if endpoints and (not isinstance(net, dict) or "endpoints" not in net):

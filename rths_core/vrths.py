@@ -36,6 +36,7 @@ from plant_emulators.vrths_plant import (
     perturbed_plants,
 )
 from rths_core.benchmark_criteria import Criteria, criteria
+from rths_core.compensator_config import TscCompensator
 from rths_core.config import PidConfig
 from rths_core.numerics.compensation import LeadPi, ModelFeedforward, multisine
 from rths_core.numerics.control import Ats, FilteredAts, Tracker
@@ -222,8 +223,9 @@ def run_loop(controller: Controller, M: np.ndarray, C: np.ndarray, K: np.ndarray
 
 CONTROLLERS = ("sample", "pid_tsc", "ats", "ats_filtered", "model_ff")
 # PID+TSC tuned on the nominal plant of case 1 (El Centro x 0.4, noise): P, Ti, TSC order 2
-PID_TSC = {"p_gain": 2.0, "ti_s": 0.02, "tsc_order": 2, "tsc_tau_s": 0.010}
-# ATS (today's and filtered): a1 starts at the plant's ~25 ms lag
+PID_TSC = PidConfig(p_gain=2.0, ti_s=0.02, compensator=TscCompensator(order=2, tau_s=0.010))
+# ATS (today's and filtered; the fields of compensator_config.AtsCompensator): a1 starts at
+# the plant's ~25 ms lag
 ATS = {"window_s": 1.0, "a0_bounds": (0.5, 2.0), "a1_bounds_s": (0.0, 0.1),
        "a2_bounds_s2": (0.0, 0.002), "rate_per_s": (0.5, 0.05, 0.002), "min_rms_m": 1e-4,
        "a1_init_s": 0.025}
@@ -249,7 +251,7 @@ def make_controller(name: str, dt_s: float = DT_S, model_coeffs: tuple[float, ..
     if name == "sample":
         return LeadPi(dt_s)
     if name == "pid_tsc":
-        return Tracker(PidConfig(**PID_TSC), dt_s)
+        return Tracker(PID_TSC, dt_s)
     if name == "ats":
         return _Feedforward(Ats(dt_s, **ATS))
     if name == "ats_filtered":

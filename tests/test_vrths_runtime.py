@@ -14,6 +14,11 @@ from rths.benchmark import runtime_criteria
 from rths.inprocess import run_inprocess
 from rths_core import vrths
 from rths_core.benchmark_criteria import CRITERIA
+from rths_core.compensator_config import (
+    FilteredAtsCompensator,
+    LeadPiCompensator,
+    ModelFfCompensator,
+)
 from rths_core.config import ConfigError, PidConfig, load_config, validate_config
 from rths_core.numerics.compensation import LeadPi, ModelFeedforward
 from rths_core.numerics.control import FilteredAts, Tracker
@@ -38,7 +43,7 @@ def data_env(monkeypatch):
 def test_example_cases_load(path, data_env):
     cfg = load_config(path)
     assert cfg.run.dt_s == DT and cfg.model.kind == "matrices"
-    assert cfg.sites["actuator"].controller.compensator == "lead_pi"
+    assert cfg.sites["actuator"].controller.compensator == LeadPiCompensator()
     assert cfg.sites["actuator"].plant.model == "vrths"
     part = cfg.model.partitions["actuator"]
     assert part.dofs == (1,) and part.stiffness_n_per_m == 1.19e6
@@ -71,7 +76,7 @@ def test_case1_runs_from_config_alone_with_the_published_tracking(data_env):
 
 def test_compensators_by_config_are_the_numerics_classes():
     dt = 1e-3
-    c = PidConfig(compensator="lead_pi", p_gain=2.0, ti_s=2.0 / 95.0)
+    c = PidConfig(compensator=LeadPiCompensator(), p_gain=2.0, ti_s=2.0 / 95.0)
     tr, ref = Tracker(c, dt), LeadPi(dt, 50.8316, 8570.397, 2.0, 95.0, c.output_limit_m)
     ys = 1e-4 * np.sin(np.arange(200) * 0.05)
     for k, y in enumerate(ys):
@@ -79,15 +84,16 @@ def test_compensators_by_config_are_the_numerics_classes():
         assert tr.step(r, y) == ref.step(r, y)  # bit for bit
     assert tr.ff == ref.ff and tr.p + tr.i == ref.fb and tr.d == 0.0
     coeffs = (1.0, 0.025, 1e-4, 3.6e-7)
-    tr = Tracker(PidConfig(compensator="model_ff", model_coeffs=coeffs, p_gain=0.5, ti_s=0.025),
-                 dt)
+    tr = Tracker(PidConfig(compensator=ModelFfCompensator(coeffs=coeffs), p_gain=0.5,
+                           ti_s=0.025), dt)
     ref = ModelFeedforward(coeffs, dt, 0.5, 20.0, 0.05)
     for k, y in enumerate(ys):
         r = 1e-3 * np.sin(k * 0.05 + 0.3)
         assert tr.step(r, y) == pytest.approx(ref.step(r, y), rel=1e-12, abs=1e-18)
-    assert isinstance(Tracker(PidConfig(compensator="ats_filtered"), dt).ats, FilteredAts)
-    with pytest.raises(ValueError, match="model_ff' needs model_coeffs"):
-        PidConfig(compensator="model_ff")
+    assert isinstance(Tracker(PidConfig(compensator=FilteredAtsCompensator()), dt).ats,
+                      FilteredAts)
+    with pytest.raises(ValueError, match="model_ff' needs coeffs"):
+        PidConfig(compensator={"kind": "model_ff"})
 
 
 def test_partitions_must_name_actuator_sites():

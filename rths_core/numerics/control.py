@@ -308,7 +308,8 @@ class Tracker:
     "model_ff":         u = sum c_i r^(i) + PI(r - y_m)
                         (:class:`~rths_core.numerics.compensation.ModelFeedforward`)
 
-    ``c`` is a ``rths_core.config.PidConfig``. After ``step`` the terms p, i, d (the feedback's,
+    ``c`` is a ``rths_core.config.PidConfig`` (its ``compensator`` one of
+    ``rths_core.compensator_config``). After ``step`` the terms p, i, d (the feedback's,
     already times P) and ff (the TSC reference, the ATS or model command, the led target) [m]
     are available for recording. ``pid.limit`` is the command's clamp for every compensator.
     """
@@ -319,34 +320,31 @@ class Tracker:
         self.pid = Pid(c.p_gain, c.ti_s, c.td_s, c.derivative_filter_s, dt_s, c.output_limit_m,
                        enabled=c.enabled)
         self.limit = c.output_limit_m
-        self.tsc = Tsc(c.tsc_order, c.tsc_tau_s, dt_s)
-        comp = getattr(c, "compensator", "tsc")
-        self._ats_on = comp in ("ats", "ats_filtered")
+        comp = c.compensator
+        kind = comp.kind
+        self.tsc = Tsc(comp.order, comp.tau_s, dt_s) if kind == "tsc" else None
+        self._ats_on = kind in ("ats", "ats_filtered")
         self.ats = None
         if self._ats_on:
-            args = (dt_s, c.ats_window_s, c.ats_a0_bounds, c.ats_a1_bounds_s,
-                    c.ats_a2_bounds_s2, c.ats_rate_per_s, c.ats_min_rms_m)
-            self.ats = (Ats(*args, a1_init_s=c.tsc_tau_s) if comp == "ats" else
-                        FilteredAts(*args, a1_init_s=c.tsc_tau_s, cutoff_hz=c.ats_filter_hz,
-                                    filter_order=c.ats_filter_order))
+            args = (dt_s, comp.window_s, comp.a0_bounds, comp.a1_bounds_s,
+                    comp.a2_bounds_s2, comp.rate_per_s, comp.min_rms_m)
+            self.ats = (Ats(*args, a1_init_s=comp.a1_init_s) if kind == "ats" else
+                        FilteredAts(*args, a1_init_s=comp.a1_init_s, cutoff_hz=comp.filter_hz,
+                                    filter_order=comp.filter_order))
         self._kp = c.p_gain if c.enabled else 0.0
         ki = self._kp / c.ti_s
         self.alt = None
-        if comp == "lead_pi":
-            self.alt = LeadPi(dt_s, c.lead_gain, c.lead_pole_rad_s, self._kp, ki,
-                              c.output_limit_m)
-        elif comp == "model_ff":
-            self.alt = ModelFeedforward(tuple(c.model_coeffs), dt_s, self._kp, ki,
-                                        c.output_limit_m)
+        if kind == "lead_pi":
+            self.alt = LeadPi(dt_s, comp.gain, comp.pole_rad_s, self._kp, ki, c.output_limit_m)
+        elif kind == "model_ff":
+            self.alt = ModelFeedforward(comp.coeffs, dt_s, self._kp, ki, c.output_limit_m)
         self.p = self.i = self.d = self.ff = 0.0
 
     def reset(self) -> None:
         self.pid.reset()
-        self.tsc.reset()
-        if self.ats is not None:
-            self.ats.reset()
-        if self.alt is not None:
-            self.alt.reset()
+        for part in (self.tsc, self.ats, self.alt):
+            if part is not None:
+                part.reset()
         self.p = self.i = self.d = self.ff = 0.0
 
     def step(self, r: float, y_m: float) -> float:
