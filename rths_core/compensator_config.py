@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 Positive = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
@@ -119,51 +119,48 @@ def upgrade_controller(c: Any) -> Any:
     """A controller section (dict) of the legacy flat form in the new shape; the new shape
     unchanged (idempotent, so it runs again after ``--set`` overrides).
 
-    ``compensator = "ats"`` (a kind's name) becomes ``compensator = {kind = "ats"}``; the flat
-    keys of that kind move into it under their new names (``tsc_tau_s`` -> ``tau_s``, or
-    ``a1_init_s`` for the ATS); flat keys of the other kinds are dropped, as that kind always
-    ignored them (a JSON dump of an old recording carries them all). Beside a compensator of
-    the new shape a flat key overrides the field it names (``--set ...controller.tsc_tau_s``);
-    one of another kind is left for ``PidConfig`` to reject. A compensator table without
+    ``compensator = "ats"`` (a kind's name) becomes ``compensator = {kind = "ats"}``, and the
+    flat keys of that kind move into it under their new names (``tsc_tau_s`` -> ``tau_s``, or
+    ``a1_init_s`` for the ATS); beside a compensator table a flat key of its kind overrides the
+    field it names (``--set ...controller.tsc_tau_s=0.02``). Flat keys of the other kinds stay
+    for ``PidConfig`` to check and drop (``legacy_keys_checked``). A compensator table without
     ``kind`` is the default kind, ``tsc``."""
     if not isinstance(c, dict):
         return c
     comp = c.get("compensator")
-    flat = {k: v for k, v in c.items() if k in LEGACY_KEYS}
     if isinstance(comp, dict):
-        new, legacy = dict(comp), False
-    elif comp is None or isinstance(comp, str):
-        if not flat and comp is None:
-            return c
-        new, legacy = {"kind": comp or "tsc"}, True
+        new = {"kind": "tsc", **comp}
+    elif isinstance(comp, str) or (comp is None and LEGACY_KEYS.intersection(c)):
+        new = {"kind": comp or "tsc"}
     else:
-        return c  # pydantic reports the type
-    new.setdefault("kind", "tsc")
-    cls = BY_KIND.get(new["kind"])
-    if cls is None:
-        return {**c, "compensator": new}  # pydantic names the kinds
-    out = {k: v for k, v in c.items() if k not in flat}
-    for k, v in flat.items():
-        if k in cls.LEGACY:
-            new[cls.LEGACY[k]] = v
-        elif not legacy:
-            out[k] = v
+        return c  # the new shape's default, or a type pydantic reports
+    own = BY_KIND[new["kind"]].LEGACY if new["kind"] in BY_KIND else {}
+    out = {k: v for k, v in c.items() if k not in own}
+    new.update({own[k]: v for k, v in c.items() if k in own})
     out["compensator"] = new
     return out
 
 
-def check_no_legacy_keys(data: Any) -> None:
-    """A flat compensator key left in a controller (one of another kind than its compensator,
-    or set in code) is an error that names where the value belongs."""
-    if not isinstance(data, dict):
-        return
-    for k in data:
-        if k in LEGACY_KEYS:
-            owners = [c for c in COMPENSATORS if k in c.LEGACY]
-            where = ", ".join(f"compensator.{c.LEGACY[k]} of kind {c.model_fields['kind'].default!r}"
-                              for c in owners)
-            comp = data.get("compensator")
-            kind = getattr(comp, "kind", None) or (comp.get("kind") if isinstance(comp, dict)
-                                                   else comp)
-            raise ValueError(f"{k} is the legacy flat form of {where}; this controller's "
-                             f"compensator is {kind or 'tsc'!r}: set compensator.<field>")
+def legacy_keys_checked(data: Any) -> Any:
+    """A controller's data without the flat keys of compensators other than its own: each is
+    checked as that kind's field (a bad value is an error naming the key), then dropped, as
+    that kind always ignored them (a JSON dump of an old recording carries them all). A flat
+    key of its own kind (``upgrade_controller`` moves those; left only in code) is an error
+    that names the field it belongs to."""
+    if not isinstance(data, dict) or not LEGACY_KEYS.intersection(data):
+        return data
+    comp = data.get("compensator", "tsc")
+    kind = comp.get("kind", "tsc") if isinstance(comp, dict) else getattr(comp, "kind", comp)
+    for k in LEGACY_KEYS.intersection(data):
+        owners = [c for c in COMPENSATORS if k in c.LEGACY]
+        mine = next((c for c in owners if c is BY_KIND.get(kind)), None)
+        if mine is not None:
+            raise ValueError(f"{k} is the legacy flat form of compensator.{mine.LEGACY[k]} "
+                             f"(kind {kind!r}): set that field")
+        field = owners[0].LEGACY[k]
+        try:
+            owners[0].model_validate({field: data[k]})
+        except ValidationError as exc:
+            msg = exc.errors()[0]["msg"].removeprefix("Value error, ").removeprefix(f"{field}: ")
+            raise ValueError(f"{k}: {msg} (got {data[k]!r})") from None
+    return {k: v for k, v in data.items() if k not in LEGACY_KEYS}

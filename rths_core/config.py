@@ -21,7 +21,7 @@ from rths_core.acceptance import AcceptanceConfig
 from rths_core.compensator_config import (
     Compensator,
     TscCompensator,
-    check_no_legacy_keys,
+    legacy_keys_checked,
     upgrade_controller,
 )
 from rths_core.site_kinds import SPECS as SITE_KIND_SPECS
@@ -328,9 +328,8 @@ class PidConfig(_Frozen):
 
     @model_validator(mode="before")
     @classmethod
-    def _no_flat_keys(cls, data: Any) -> Any:
-        check_no_legacy_keys(data)  # upgrade_legacy mapped those of the controller's kind
-        return data
+    def _flat_keys(cls, data: Any) -> Any:
+        return legacy_keys_checked(data)  # upgrade_legacy moved those of the controller's kind
 
 
 class VrthsPlantConfig(_Frozen):
