@@ -20,7 +20,8 @@ TSC lead rule: tau = the delay that remains with the proposed PID alone, measure
 slave's own loop (the same code the daemon runs) with a 2 Hz sine (the structure's natural
 frequency) by cross-correlation. That lead would cancel the residual delay almost fully; the
 paper ran with less lead (residual about 0.014 s, corrected by the HPF), so the config's
-default TSC lead (``controller.compensator.tau_s``) is smaller on purpose. The residual with the proposed tau is reported.
+default TSC lead (``controller.compensator.tau_s``) is smaller on purpose. The residual with
+the proposed tau is reported.
 """
 
 from __future__ import annotations
