@@ -151,7 +151,7 @@ def legacy_keys_checked(data: Any) -> Any:
         return data
     comp = data.get("compensator", "tsc")
     kind = comp.get("kind", "tsc") if isinstance(comp, dict) else getattr(comp, "kind", comp)
-    for k in LEGACY_KEYS.intersection(data):
+    for k in sorted(LEGACY_KEYS.intersection(data)):  # one order: the same first error
         owners = [c for c in COMPENSATORS if k in c.LEGACY]
         mine = next((c for c in owners if c is BY_KIND.get(kind)), None)
         if mine is not None:
