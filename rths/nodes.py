@@ -320,8 +320,9 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                    f"on {other['host']}); a second test under the same run id would take over "
                    "its slaves. Give this test its own --run-id")
             events.event("refused", why, pid=other["pid"], host=other["host"])
-            summary = build_summary(cfg, pace, "aborted", why, 0, core.rec, None, 0, 0.0,
-                                    core.stories, run={"run_id": run_id})
+            summary = build_summary(cfg, core.rec, pace=pace, status="aborted",
+                                    abort_reason=why, steps=0, stories=core.stories,
+                                    run={"run_id": run_id})
             summary["refused"] = {"other_master": other}
             _write(summary_path, summary)
             return 2, summary
@@ -358,9 +359,9 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
             from rths_master.loop import HandshakeCancelled
             why = str(exc) if isinstance(exc, HandshakeCancelled) else f"handshake failed: {exc}"
             events.event("handshake_failed", why)
-            summary = build_summary(cfg, pace, "aborted", why, 0,
-                                    core.rec, loop.rtt, 0, 0.0, core.stories,
-                                    run={"run_id": run_id})
+            summary = build_summary(cfg, core.rec, pace=pace, status="aborted",
+                                    abort_reason=why, steps=0, rtt_ns=loop.rtt,
+                                    stories=core.stories, run={"run_id": run_id})
             _write(summary_path, summary)
             loop.close()
             return 2, summary
@@ -408,8 +409,10 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
             res = run_with_signals(run, stop)
         finally:
             ops.close()
-        summary = build_summary(cfg, pace, res.status, res.abort_reason, res.steps, core.rec,
-                                loop.rtt, sum(res.misses), res.wall_s, core.stories,
+        summary = build_summary(cfg, core.rec, pace=pace, status=res.status,
+                                abort_reason=res.abort_reason, steps=res.steps,
+                                rtt_ns=loop.rtt, misses=sum(res.misses), wall_s=res.wall_s,
+                                stories=core.stories,
                                 amd_limit_tripped_step=res.amd_limit_tripped_step,
                                 **loop.summary_sections(res, run_id))
         if core.monitors is not None:  # issue 21: the verdict (rths_master.quality)

@@ -453,9 +453,11 @@ def run_openfresco_site(site: str, cfg: Config, listen: str, run_id: str,
                 loop.stop_reason = f"stopped by {sig}"
 
             res = run_with_signals(loop.run, stop)
-            summary = build_summary(bcfg, pace, res.status, res.abort_reason, res.steps,
-                                    core.rec, loop.rtt, sum(res.misses), res.wall_s,
-                                    core.stories, **loop.summary_sections(res, run_id))
+            summary = build_summary(bcfg, core.rec, pace=pace, status=res.status,
+                                    abort_reason=res.abort_reason, steps=res.steps,
+                                    rtt_ns=loop.rtt, misses=sum(res.misses),
+                                    wall_s=res.wall_s, stories=core.stories,
+                                    **loop.summary_sections(res, run_id))
             summary["openfresco"] = {  # this node's own section
                 "messages": dict(link.counts), "rejected": link.rejects.count,
                 "rejected_first": list(link.rejects.first), "client_sizes": list(setup.sizes)}

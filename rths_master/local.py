@@ -36,7 +36,7 @@ def run_local(cfg: Config, loops: list[SiteLoop], *, pace: str, force_correction
     status = "completed" if reason is None else "aborted"
     if core.monitors is not None:  # the verdict (issue 21: rths_master.quality)
         sections.setdefault("verdict", core.monitors.section(status))
-    summary = build_summary(cfg, pace, status, reason, driver.steps, core.rec, None, 0, wall,
-                            core.stories, amd_limit_tripped_step=core.amd_limit_tripped_step,
-                            **sections)
+    summary = build_summary(cfg, core.rec, pace=pace, status=status, abort_reason=reason,
+                            steps=driver.steps, wall_s=wall, stories=core.stories,
+                            amd_limit_tripped_step=core.amd_limit_tripped_step, **sections)
     return summary, core

@@ -8,6 +8,7 @@ from rths_core.config import Config
 from rths_core.metrics import delay_xcorr, tracking_errors
 from rths_master.core import StepRecord
 from rths_master.kinds import ABORT_FLAGS, KINDS, abs_peak, kind_of, limit_names
+from rths_master.summary_model import checked
 
 
 def budget_ms(cfg: Config) -> float:
@@ -46,15 +47,19 @@ def story_drifts(x: np.ndarray, stories: list[tuple[int, int]]) -> np.ndarray:
     return d
 
 
-def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None, steps: int,
-                  rec: StepRecord, rtt_ns: np.ndarray | None, misses: int, wall_s: float,
-                  stories: list[tuple[int, int]] | None = None, *,
+def build_summary(cfg: Config, rec: StepRecord, *, pace: str, status: str, steps: int,
+                  abort_reason: str | None = None, rtt_ns: np.ndarray | None = None,
+                  misses: int = 0, wall_s: float = 0.0,
+                  stories: list[tuple[int, int]] | None = None,
                   amd_limit_tripped_step: int | None = None, **sections) -> dict:
-    """The summary of a run from its ``StepRecord`` (rows 0..steps), the one builder every
-    driver uses (in-process, ``rths simulate``, ``rths master``, ``rths run``). Keys of the
+    """The summary of a run from its ``StepRecord`` (rows 0..``steps``), the one builder every
+    driver uses (in-process, ``rths simulate``, ``rths master``, ``rths run``): the JSON keys
+    of ``rths_master.summary_model.RunSummary``, validated by it (a key it does not know in
+    a closed row, a missing or mistyped one raise ``pydantic.ValidationError``). Keys of the
     one-story paper case stay as they were; ``per_story`` and ``tracking.<site>`` cover any
-    model. ``rtt_ns`` (sites x steps, -1 = miss) gives the ``latency`` section; the named
-    optional ``sections`` are added by ``with_sections``."""
+    model. ``rtt_ns`` (sites x steps, -1 = miss) gives the ``latency`` section, ``misses``
+    its deadline misses; ``wall_s`` [s] the realtime factor; the named optional ``sections``
+    are added by ``with_sections``."""
     n = steps + 1
     dt = cfg.run.dt_s
     x = rec.x[:n]
@@ -97,7 +102,7 @@ def build_summary(cfg: Config, pace: str, status: str, abort_reason: str | None,
     s["amd_limit_tripped_step"] = amd_limit_tripped_step
     if rtt_ns is not None:
         s["latency"] = latency(rtt_ns[:, 1:n], misses, budget_ms(cfg))
-    return with_sections(s, **sections)
+    return checked(with_sections(s, **sections))
 
 
 # the summary's named optional sections: nested under their name, or (``TOP_LEVEL``) keys of

@@ -91,8 +91,9 @@ def test_late_slave_is_counted_then_aborts(pace):
     else:
         assert res.abort_reason.startswith("actuator silent for 0.2 s at step 1")
     assert (loop.rtt[0, 1:n_abort + 1] == -1).all()  # held values, no RTT
-    s = build_summary(cfg, pace, res.status, res.abort_reason, res.steps, loop.rec, loop.rtt,
-                      sum(res.misses), res.wall_s)
+    s = build_summary(cfg, loop.rec, pace=pace, status=res.status,
+                      abort_reason=res.abort_reason, steps=res.steps, rtt_ns=loop.rtt,
+                      misses=sum(res.misses), wall_s=res.wall_s)
     assert s["status"] == "aborted" and "actuator" in s["abort_reason"]
     assert s["latency"]["deadline_misses"] == n_abort + res.misses[1]
     # both slaves got the abort and ramped to their safe state
