@@ -16,6 +16,7 @@ from rths_core.config import Config
 if TYPE_CHECKING:
     from rths.recording_api import Recording
     from rths_master.core import StepRecord
+    from rths_master.summary_model import RunSummary
 
 Pace = Literal["afap", "realtime"]
 
@@ -38,6 +39,8 @@ class SimulationResult(_SimulationFields):
         ``feedback[site]``...), row = step index.
     recording
         The MCAP written (``out=``), or None.
+
+    ``typed_summary()`` gives the summary as a typed ``RunSummary``.
     """
 
     recording: Path | None
@@ -51,6 +54,11 @@ class SimulationResult(_SimulationFields):
     def open(self) -> Recording:
         """The recording as arrays (:func:`open_recording`); needs ``out=``."""
         return _open_written(self.recording)
+
+    def typed_summary(self) -> RunSummary:
+        """The summary as a typed ``rths_master.summary_model.RunSummary`` (its sections as
+        attributes, e.g. ``.latency.rtt_p99_ms``); ``summary`` is its JSON."""
+        return _typed(self.summary)
 
 
 class _RunFields(NamedTuple):
@@ -72,6 +80,8 @@ class RunResult(_RunFields):
     run_dir
         The run's folder (config, node logs, recorder statistics): ``run_dir=`` if given, a
         failed run's kept temporary folder (to read its logs), else None (removed).
+
+    ``typed_summary()`` gives the summary as a typed ``RunSummary``.
     """
 
     recording: Path | None
@@ -91,6 +101,16 @@ class RunResult(_RunFields):
     def open(self) -> Recording:
         """The recording as arrays (:func:`open_recording`); needs ``out=``."""
         return _open_written(self.recording)
+
+    def typed_summary(self) -> RunSummary:
+        """The summary as a typed ``rths_master.summary_model.RunSummary`` (its sections as
+        attributes, e.g. ``.latency.rtt_p99_ms``); ``summary`` is its JSON."""
+        return _typed(self.summary)
+
+
+def _typed(summary: dict[str, Any]) -> RunSummary:
+    from rths_master.summary_model import parse
+    return parse(summary)
 
 
 def _open_written(path: Path | None) -> Recording:

@@ -582,6 +582,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_sweep_parser(sub)
     from rths.console.cli import add_console_parser
     add_console_parser(sub)
+    from rths.summary_cli import add_summary_parser
+    add_summary_parser(sub)
 
     p = sub.add_parser("info", help="describe a recording: status, steps, durations, record, "
                                     "sites, channels, versions")

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 
 class _Row(BaseModel):
@@ -329,10 +329,32 @@ def dump(summary: RunSummary) -> dict:
     return summary.model_dump(mode="json", exclude_unset=True)
 
 
+class SummaryError(ValueError):
+    """A dict that is not a run summary: the message names each missing or mistyped key."""
+
+
+def parse(summary: object) -> RunSummary:
+    """``summary`` (a JSON object) as a ``RunSummary``; ``SummaryError`` names what is wrong,
+    e.g. ``missing key 'steps'; latency.budget_ms: Input should be a valid number``."""
+    try:
+        return RunSummary.model_validate(summary)
+    except ValidationError as exc:
+        raise SummaryError("; ".join(_problem(e) for e in exc.errors())) from None
+
+
+def _problem(e: dict) -> str:
+    where = ".".join(str(k) for k in e["loc"])
+    if e["type"] == "missing":
+        return f"missing key {where!r}"
+    if e["type"] == "extra_forbidden":
+        return f"unknown key {where!r}"
+    return f"{where or 'the summary'}: {e['msg']} (got {e['input']!r:.60})"
+
+
 def checked(summary: dict) -> dict:
-    """``summary`` validated and dumped (``dump``); a missing or mistyped key raises
-    ``pydantic.ValidationError`` naming it."""
-    return dump(RunSummary.model_validate(summary))
+    """``summary`` validated and dumped (``dump``); ``SummaryError`` names a missing or
+    mistyped key."""
+    return dump(parse(summary))
 
 
 def schema() -> dict:
