@@ -122,3 +122,21 @@ def test_the_api_results_give_the_typed_summary():
     s = res.typed_summary()
     assert isinstance(s, RunSummary) and s.steps == 250 and dump(s) == res.summary
     assert s.tracking["actuator"].J1_mm == res.summary["tracking"]["actuator"]["J1_mm"]
+
+
+def test_a_test_refused_before_its_first_step_builds_a_valid_summary():
+    # the shape `rths master` writes when another master holds the run or the handshake
+    # fails: no step, no latency section, the run id; then a node's own section
+    from rths_master.core import StepCore
+    from rths_master.ground import prepare_ground
+    from rths_master.summary import build_summary
+
+    cfg = api.load_config(None, ["run.duration_s=0.5", "ground_motion.pad_s=0.1"])
+    core = StepCore(cfg, *prepare_ground(cfg))
+    s = build_summary(cfg, core.rec, pace="afap", status="aborted", abort_reason="refused: x",
+                      steps=0, stories=core.stories, run={"run_id": "r1"})
+    assert s["steps"] == 0 and s["run_id"] == "r1" and "latency" not in s
+    assert s["abort_reason"] == "refused: x" and s["amd_limit_tripped_step"] is None
+    assert checked({**s, "refused": {"other_master": {"pid": 1}}})["refused"]
+    with pytest.raises(TypeError):  # the old positional call: refused, not misread
+        build_summary(cfg, "afap", "aborted", None, 0, core.rec)
