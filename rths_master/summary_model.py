@@ -14,7 +14,7 @@ master, the recording from the master's receipt and the recorder's own statistic
 per monitor, the link per compensation): a key one of them gains later must not make an older
 reader refuse the file, so only the keys named here are typed and the rest pass through.
 The top level is open for the same reason: nodes add their own sections after the master's
-build (``openfresco``, ``console``, ``export``).
+build (``openfresco``, ``console``, ``udp_plants``: typed here, a future node's: kept).
 """
 
 from __future__ import annotations
@@ -207,6 +207,7 @@ class Recording(_Open):
     counts_from: str | None = _opt("where the counts come from, if not the receipt")
     error: str | None = _opt("why the recording is not confirmed")
     incomplete: str | None = _opt("an aborted test's unconfirmed recording: why")
+    removed: str | None = _opt("why the file was removed (the test never started)")
 
 
 class LinkSite(_Open):
@@ -260,6 +261,22 @@ class LinkSizing(_Row):
 class Console(_Open):
     url: str = _f("the run's console URL")
     exit_code: int | None = _f("the console's exit code (null: still running)")
+
+
+class UdpPlant(_Open):
+    """A UDP plant's link statistics (``rths run`` with ``plant.kind = "udp"``)."""
+
+    slave: dict[str, Any] | None = _f("the slave's side (null: no statistics written)")
+    controller: dict[str, Any] | None = _f("the controller emulator's side (null: none)")
+
+
+class OpenFresco(_Open):
+    """``rths openfresco-site``: the OpenSees client's link."""
+
+    messages: dict[str, int] = _f("per message kind: messages the client sent")
+    rejected: int = _f("messages refused", ge=0)
+    rejected_first: list[str] = _f("the first refused messages' reasons")
+    client_sizes: list[int] = _f("the client's setup sizes")
 
 
 class RunSummary(_Open):
@@ -322,6 +339,8 @@ class RunSummary(_Open):
     console: Console | None = _opt("the run's console (rths run --console)")
     security_certs_s: float | None = _opt("time to make this run's CA and certificates [s]")
     refused: dict[str, Any] | None = _opt("a refused run: what refused it (other_master)")
+    udp_plants: dict[str, UdpPlant] | None = _opt("per UDP site: its plant link's statistics")
+    openfresco: OpenFresco | None = _opt("the OpenFresco site's own section")
 
 
 def dump(summary: RunSummary) -> dict:

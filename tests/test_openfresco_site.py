@@ -24,6 +24,7 @@ from protocol import openfresco_frame as off  # noqa: E402
 from rths.orchestrate import RTHS_CLI, NodeProcs, free_ports, new_run_id  # noqa: E402
 from rths_core.config import load_config  # noqa: E402
 from rths_core.ground_motion import elcentro  # noqa: E402
+from rths_master.summary_model import parse  # noqa: E402
 
 EX = Path(__file__).resolve().parents[1] / "examples" / "opensees"
 SITE_CFG = EX / "frame3_site.toml"
@@ -174,6 +175,8 @@ def test_generic_client_drives_the_slave_over_zenoh(tmp_path):
     s = json.loads((tmp_path / "s.json").read_text())
     assert s["status"] == "completed"
     assert s["recording"]["confirmed"] and s["recording"]["lost"] == 0
+    typed = parse(s)  # a run summary (rths_master.summary_model), every key typed
+    assert not typed.model_extra and typed.openfresco.rejected == 0
     assert s["recording"]["written"]["column/target"] == s["steps"] > len(ref)
     j2 = s["tracking"]["column"]["J2"]
     err = float(np.sqrt(np.mean((x[:, 0] - ref[:, 0]) ** 2)) / np.sqrt(np.mean(ref[:, 0] ** 2)))

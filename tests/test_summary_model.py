@@ -88,14 +88,14 @@ def test_open_sections_keep_keys_the_model_does_not_name():
     # not know in its open sections: both validate and keep what they hold
     old = {k: v for k, v in summary.items() if k not in ("latency", "verdict", "recording")}
     assert checked(old) == old
-    new = {**summary, "openfresco": {"rejected": 0},
+    new = {**summary, "future_node": {"rejected": 0},
            "latency": {**summary["latency"], "new_figure_ms": 1.5},
            "recording": {**summary["recording"], "new_count": 3}}
     assert checked(new) == new
     s = parse(new)
     assert s.latency.model_extra == {"new_figure_ms": 1.5}
     assert s.recording.model_extra == {"new_count": 3} and s.recording.lost == 0
-    assert s.model_extra == {"openfresco": {"rejected": 0}}
+    assert s.model_extra == {"future_node": {"rejected": 0}}
 
 
 def test_the_model_has_a_peak_field_per_site_kind():
