@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from rths_core.config import Config
 from rths_core.metrics import delay_xcorr, tracking_errors
 from rths_master.core import StepRecord
 from rths_master.kinds import ABORT_FLAGS, KINDS, abs_peak, kind_of, limit_names
-from rths_master.summary_model import checked
+from rths_master.summary_model import SummaryError, checked
+
+_log = logging.getLogger(__name__)
 
 
 def budget_ms(cfg: Config) -> float:
@@ -55,7 +59,8 @@ def build_summary(cfg: Config, rec: StepRecord, *, pace: str, status: str, steps
     """The summary of a run from its ``StepRecord`` (rows 0..``steps``), the one builder every
     driver uses (in-process, ``rths simulate``, ``rths master``, ``rths run``): the JSON keys
     of ``rths_master.summary_model.RunSummary``, validated by it (a key it does not know in
-    a closed row, a missing or mistyped one raise ``pydantic.ValidationError``). Keys of the
+    a closed row, a missing or mistyped one: a bug, logged and named in the returned dict's
+    ``summary_schema_error``, the summary kept untyped rather than lost at the end of a test). Keys of the
     one-story paper case stay as they were; ``per_story`` and ``tracking.<site>`` cover any
     model. ``rtt_ns`` (sites x steps, -1 = miss) gives the ``latency`` section, ``misses``
     its deadline misses; ``wall_s`` [s] the realtime factor; the named optional ``sections``
@@ -102,7 +107,13 @@ def build_summary(cfg: Config, rec: StepRecord, *, pace: str, status: str, steps
     s["amd_limit_tripped_step"] = amd_limit_tripped_step
     if rtt_ns is not None:
         s["latency"] = latency(rtt_ns[:, 1:n], misses, budget_ms(cfg))
-    return checked(with_sections(s, **sections))
+    s = with_sections(s, **sections)
+    try:
+        return checked(s)
+    except SummaryError as exc:  # a builder/model mismatch (a bug): never lose a finished
+        # test's summary for it; the untyped dict, the problem named in it and in the log
+        _log.error("the run summary does not match its schema (%s): written untyped", exc)
+        return {**s, "summary_schema_error": str(exc)}
 
 
 # the summary's named optional sections: nested under their name, or (``TOP_LEVEL``) keys of

@@ -140,3 +140,26 @@ def test_a_test_refused_before_its_first_step_builds_a_valid_summary():
     assert checked({**s, "refused": {"other_master": {"pid": 1}}})["refused"]
     with pytest.raises(TypeError):  # the old positional call: refused, not misread
         build_summary(cfg, "afap", "aborted", None, 0, core.rec)
+
+
+def test_a_summary_that_does_not_match_its_schema_is_kept_untyped_not_lost(caplog):
+    """A builder/model mismatch (a bug) at the end of a test: the summary is returned
+    whole, untyped, the problem named in it and logged; never raised (the test's summary
+    would be lost)."""
+    import logging
+
+    from rths_master.core import StepCore
+    from rths_master.ground import prepare_ground
+    from rths_master.summary import build_summary
+
+    cfg = api.load_config(None, ["run.duration_s=0.5", "ground_motion.pad_s=0.1"])
+    core = StepCore(cfg, *prepare_ground(cfg))
+    good = build_summary(cfg, core.rec, pace="afap", status="completed", steps=10,
+                         stories=core.stories)
+    assert "summary_schema_error" not in good  # the canary: a real one validates
+    with caplog.at_level(logging.ERROR, logger="rths_master.summary"):
+        s = build_summary(cfg, core.rec, pace="afap", status="completed", steps=10,
+                          stories=core.stories, latency={"budget_ms": "not a number"})
+    assert s["steps"] == 10 and s["peak_drift_m"] == good["peak_drift_m"]
+    assert "latency.budget_ms" in s["summary_schema_error"]
+    assert "does not match its schema" in caplog.text
