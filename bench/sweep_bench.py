@@ -5,16 +5,17 @@ overhead per case against a bare loop of the same cases in one process (target <
 
 Each case is a ``simulate`` run of the paper's model (``--record-s`` of El Centro after a
 0.2 s lead-in). The bare loop runs ``rths.sweep_case.config_row`` back to back after one
-warm-up case. Per worker count: a LocalCluster is started and warmed (one case per worker,
-the imports), then the timed sweep runs through ``rths.sweep_engine.execute`` on it; the
-cluster's start is reported apart. This VM's speed drifts by tens of per cent within a minute
-(the same bare loop: 240 to 314 ms a case), more than the target, so the overhead per case is
-measured interleaved: each case in turn bare in this process, then through the engine on one
-warm worker (the engine's task, ``run_task``, submitted alone: sent, run, the row back), A/B/A/B; overhead =
-the median of (engine time / bare time) - 1 over the cases. The sweeps' own figures
-(1-worker sweep time per case against the bare loop before and after; the dispatch overhead,
-workers x sweep time / the cases' own time on the workers - 1) are printed beside it. ``make bench`` runs it (``bench.run_bench``);
-on a shared, loaded machine the figures move with the load (the load average is printed).
+warm-up case. Per worker count: the engine's own cluster (``rths.sweep_engine.local_cluster``)
+is started and warmed (one case per worker, the imports), then the timed sweep runs through
+``rths.sweep_engine.execute`` on it; the cluster's start is reported apart.
+
+This VM's speed drifts by tens of per cent within a minute (the same bare loop: 240 to 314 ms
+a case), more than the target, so the overhead per case is measured interleaved: each case in
+turn bare in this process, then the engine's task (``run_task``) on one warm worker, submitted
+alone (sent, run, the row back); overhead = the median of (engine time / bare time) - 1 over
+the cases. Beside it: the 1-worker sweep time per case against the bare loop run before and
+after, and the dispatch overhead (workers x sweep time / the cases' own time on the workers
+- 1). ``make bench`` runs it (``bench.run_bench``); the load average is printed.
 """
 
 from __future__ import annotations
@@ -53,16 +54,14 @@ def bare_loop(cases: list[dict]) -> float:
 
 
 def engine(cases: list[dict], workers: int) -> dict:
-    import logging
 
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
 
     from rths.sweep_case import config_row
-    from rths.sweep_engine import execute
+    from rths.sweep_engine import execute, local_cluster
 
     t0 = time.perf_counter()
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+    cluster = local_cluster(workers)  # the engine's own (its workers' environment)
     client = Client(cluster)
     try:
         start_s = time.perf_counter() - t0
@@ -88,16 +87,14 @@ def interleaved_overhead(cases: list[dict], rounds: int = 1) -> dict:
     """Per case, A/B in turn: bare in this process, then the engine's task on one warm worker
     (submitted alone and waited for: no pipelining to hide the round trip). The median
     ratio - 1."""
-    import logging
     import statistics
 
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
 
     from rths.sweep_case import config_row
-    from rths.sweep_engine import execute, run_task
+    from rths.sweep_engine import execute, local_cluster, run_task
 
-    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+    cluster = local_cluster(1)
     client = Client(cluster)
     ratios, bare_s, eng_s = [], [], []
     try:

@@ -77,17 +77,45 @@ class EngineRun:
 
 
 def _client(scheduler: str, workers: int, log: Callable[[str], None]):
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
 
     if scheduler:
         client = Client(scheduler, timeout="20s")
         return client, None
-    n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address="127.0.0.1:0",  # a free port (the status
-                           # server runs without bokeh too), on loopback
-                           silence_logs=logging.ERROR)
+    cluster = local_cluster(workers or os.cpu_count() or 1)
     return Client(cluster), cluster
+
+
+def local_cluster(workers: int):
+    """The local engine: a Dask ``LocalCluster`` of ``workers`` processes of one thread each
+    (the numerics are not thread-safe across models), spawned with ``worker_environ()``,
+    its dashboard on a free loopback port (the status server runs without bokeh too)."""
+    import dask
+    from dask.distributed import LocalCluster
+
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ()}):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+
+
+# glibc's allocator in a sweep worker: keep up to 256 MiB freed at the top of the heap and
+# serve blocks below 64 MiB from it (Dask's default MALLOC_TRIM_THRESHOLD_ = 64 KiB gives the
+# memory back after every case, and a case's arrays, allocated again by the next, are
+# page-faulted in again: 3,150 minor faults and 13 ms of system time per 2 s case, its CPU
+# +18 to +30 % against the same case in one process; with these, 490 to 600 faults and the
+# worker's CPU per case within 3 % of the bare loop's: the case's thread CPU time and minor
+# faults (getrusage) on the worker against the same case in one process, alternated)
+MALLOC_ENV = {"MALLOC_TRIM_THRESHOLD_": 256 * 2**20, "MALLOC_MMAP_THRESHOLD_": 64 * 2**20}
+
+
+def worker_environ() -> dict:
+    """The environment Dask sets before it spawns a local worker process (its
+    ``distributed.nanny.pre-spawn-environ``: one-thread BLAS kept) with ``MALLOC_ENV``."""
+    import dask
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+    env.update(MALLOC_ENV)
+    return env
 
 
 def execute(cases: list[dict], fn: CaseFn, *, scheduler: str = "", workers: int = 0,
