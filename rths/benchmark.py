@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from rths import vrths_model as vrths
+from rths.benchmark_criteria import CRITERIA
 from rths.packaged import example
-from rths_core import vrths
-from rths_core.benchmark_criteria import CRITERIA
 from rths_core.compensator_config import (
     AtsCompensator,
     FilteredAtsCompensator,
@@ -111,7 +111,7 @@ def runtime_criteria(cfg, rec, directory: str, case: int):
     """J1..J9 of an in-process run's record: y_n the model's DOFs, x_m the site's measured
     displacement read one sample later (the runtime's feedback of step k follows the command
     of step k; the benchmark's x_m(t_k) precedes u_k), x_r the reference structure alone."""
-    from rths_core.benchmark_criteria import criteria
+    from rths.benchmark_criteria import criteria
     from rths_master.ground import prepare_ground
 
     ag, _ = prepare_ground(cfg)

@@ -66,10 +66,10 @@ def _config_payloads(spec: SweepSpec, root: Path, cases: list[dict]) -> None:
 
 
 def _vrths_payloads(spec: SweepSpec, cases: list[dict], log) -> None:
-    from rths_core import vrths
+    from rths import vrths_model
 
     try:
-        data = str(vrths.data_dir(spec.vrths.data or None))
+        data = str(vrths_model.data_dir(spec.vrths.data or None))
     except (ValueError, FileNotFoundError) as exc:
         raise SpecError(f"[vrths] data: {exc}") from None
     configs = ""
@@ -80,9 +80,9 @@ def _vrths_payloads(spec: SweepSpec, cases: list[dict], log) -> None:
     for c in cases:
         p = c["params"]
         ctrl, case = p.get("controller", "sample"), p.get("case", 1)
-        if ctrl not in vrths.CONTROLLERS or case not in vrths.CASES:
-            raise _fail(c, ValueError(f"controller one of {vrths.CONTROLLERS}, case one of "
-                                      f"{vrths.CASES}"))
+        if ctrl not in vrths_model.CONTROLLERS or case not in vrths_model.CASES:
+            raise _fail(c, ValueError(f"controller one of {vrths_model.CONTROLLERS}, case one of "
+                                      f"{vrths_model.CASES}"))
         if ctrl == "model_ff" and not coeffs:
             from rths.benchmark import model_ff_coeffs
 

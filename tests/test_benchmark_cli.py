@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from rths import vrths_model
 from rths.cli import main
-from rths_core import vrths
 
-DATA = Path(os.environ.get(vrths.DATA_ENV, "/work/shared/benchmarks/vrths"))
+DATA = Path(os.environ.get(vrths_model.DATA_ENV, "/work/shared/benchmarks/vrths"))
 
 
 @pytest.mark.skipif(not (DATA / "Case_1.mat").is_file(), reason=f"no benchmark files in {DATA}")
@@ -21,7 +21,7 @@ def test_benchmark_prints_the_published_row_beside_the_runs(capsys, tmp_path):
     assert rc == 0
     lines = out.splitlines()
     pub = next(line for line in lines if line.startswith("published sample"))
-    assert pub.split()[2:] == [f"{v:.1f}" for v in vrths.PUBLISHED_SAMPLE[2]]
+    assert pub.split()[2:] == [f"{v:.1f}" for v in vrths_model.PUBLISHED_SAMPLE[2]]
     row = next(line for line in lines if line.startswith("sample (lead + PI), nominal"))
     j = [float(v) for v in row.split(",", 1)[1].split()[1:10]]
     assert j[0] == pytest.approx(4.6, abs=0.05) and j[1] == pytest.approx(9.8, rel=0.05)
@@ -31,9 +31,9 @@ def test_benchmark_prints_the_published_row_beside_the_runs(capsys, tmp_path):
 
 
 def test_benchmark_input_errors(capsys, tmp_path, monkeypatch):
-    monkeypatch.delenv(vrths.DATA_ENV, raising=False)
+    monkeypatch.delenv(vrths_model.DATA_ENV, raising=False)
     assert main(["benchmark", "vrths"]) == 1
-    assert f"set {vrths.DATA_ENV}" in capsys.readouterr().err
+    assert f"set {vrths_model.DATA_ENV}" in capsys.readouterr().err
     assert main(["benchmark", "vrths", "--data", str(tmp_path / "nope")]) == 1
     assert "is not a folder" in capsys.readouterr().err
     assert main(["benchmark", "vrths", "--data", str(tmp_path), "--controllers", "magic"]) == 1

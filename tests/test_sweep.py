@@ -279,11 +279,11 @@ DATA = Path(os.environ.get("RTHS_VRTHS", "/work/shared/benchmarks/vrths"))
 @pytest.mark.skipif(not (DATA / "Case_1.mat").is_file(), reason=f"no benchmark files in {DATA}")
 def test_benchmark_case_as_a_sweep_case_gives_todays_numbers():
     """One case of the table (sample controller, case 2, nominal + 1 perturbed plant): the
-    sweep's per-plant runs equal ``rths_core.vrths.run_case`` (today's table) exactly."""
+    sweep's per-plant runs equal ``rths.vrths_model.run_case`` (today's table) exactly."""
+    from rths import vrths_model
     from rths.benchmark import plant_row, sweep_cases
-    from rths_core import vrths
 
-    ref = vrths.run_case("sample", 2, DATA, n_perturbed=1, seed=0)
+    ref = vrths_model.run_case("sample", 2, DATA, n_perturbed=1, seed=0)
     cases = sweep_cases(["sample"], [2], 1, 0, (), str(DATA))
     rows = [plant_row(c["payload"]) for c in cases]
     for row, j in zip(rows, [ref.nominal, *ref.perturbed], strict=True):

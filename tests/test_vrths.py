@@ -13,20 +13,20 @@ import numpy as np
 import pytest
 
 from plant_emulators.vrths_plant import VRTHS_SIGMAS, VrthsPlant, VrthsPlantParams, perturbed_plants
-from rths_core import vrths
-from rths_core.benchmark_criteria import CRITERIA, criteria, tracking_delay_s
+from rths import vrths_model
+from rths.benchmark_criteria import CRITERIA, criteria, tracking_delay_s
 from rths_core.config import ConfigError, load_config
 from rths_core.ground_motion import read_record
 from rths_core.numerics.compensation import LeadPi, Tustin1
 from rths_core.numerics.structure import from_matrices
 
-DATA = Path(os.environ.get(vrths.DATA_ENV, "/work/shared/benchmarks/vrths"))
-DT = vrths.DT_S
+DATA = Path(os.environ.get(vrths_model.DATA_ENV, "/work/shared/benchmarks/vrths"))
+DT = vrths_model.DT_S
 ROOT = Path(__file__).resolve().parent.parent
 
 needs_data = pytest.mark.skipif(not (DATA / "Case_1.mat").is_file(),
                                 reason=f"the benchmark's files are not in {DATA} "
-                                       f"(set {vrths.DATA_ENV})")
+                                       f"(set {vrths_model.DATA_ENV})")
 
 
 def test_plant_discretisation_matches_the_transfer_function():
@@ -121,7 +121,7 @@ def test_benchmark_files_are_read_as_model_and_record(tmp_path, monkeypatch):
 
 
 @needs_data
-@pytest.mark.parametrize("case", vrths.CASES)
+@pytest.mark.parametrize("case", vrths_model.CASES)
 def test_sample_controller_reproduces_the_published_row(case):
     """The sample controller (phase lead + PI, Tustin) around the benchmark plant and the
     partitioned case, the benchmark's noise, A/D and loop order (the previous sample's force),
@@ -129,16 +129,16 @@ def test_sample_controller_reproduces_the_published_row(case):
     samples, 4.64 ms, against the published 4.6). With the same step's force instead (a
     runtime's order, one sample less) the global criteria J4..J9 come out 9..16 % lower: the
     loop order, not the controller, is the difference."""
-    M, C, K = vrths.load_case(case, DATA)
-    dt_rec, accel = vrths.load_record(DATA)
-    ag = vrths.ground_at(dt_rec, accel, DT)
-    x_r = vrths.reference_response(M, C, K, ag, DT)
-    res = vrths.run_loop(LeadPi(DT), M, C, K, ag, x_r=x_r)
-    pub = dict(zip(CRITERIA, vrths.PUBLISHED_SAMPLE[case], strict=True))
+    M, C, K = vrths_model.load_case(case, DATA)
+    dt_rec, accel = vrths_model.load_record(DATA)
+    ag = vrths_model.ground_at(dt_rec, accel, DT)
+    x_r = vrths_model.reference_response(M, C, K, ag, DT)
+    res = vrths_model.run_loop(LeadPi(DT), M, C, K, ag, x_r=x_r)
+    pub = dict(zip(CRITERIA, vrths_model.PUBLISHED_SAMPLE[case], strict=True))
     for name in CRITERIA:
         assert res.j[name] == pytest.approx(pub[name], rel=0.05), (name, res.j[name], pub[name])
     assert not res.j.force_limit_hit and 3000 < res.j.peak_force_n < 8900
-    same_step = vrths.run_loop(LeadPi(DT), M, C, K, ag, x_r=x_r, force_delay_samples=0)
+    same_step = vrths_model.run_loop(LeadPi(DT), M, C, K, ag, x_r=x_r, force_delay_samples=0)
     assert same_step.j["J2"] == pytest.approx(pub["J2"], rel=0.05)  # the tracking is the same
     for name in CRITERIA[3:]:
         assert 0.80 * pub[name] < same_step.j[name] < 0.93 * pub[name], name
@@ -153,7 +153,7 @@ def test_benchmark_plant_and_compensators_do_not_allocate_per_step():
 
     pl = VrthsPlant(VrthsPlantParams(), DT, seed=1)
     ctrls = [LeadPi(DT), ModelFeedforward((1.0, 0.025, 1e-4, 3.6e-7), DT, kp=0.5, ki_per_s=20),
-             FilteredAts(DT, **vrths.ATS)]
+             FilteredAts(DT, **vrths_model.ATS)]
     ym = [0.0] * len(ctrls)
 
     def step(i):

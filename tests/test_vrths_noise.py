@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from plant_emulators.vrths_plant import VrthsPlantParams
-from rths_core import vrths
+from rths import vrths_model
 from rths_core.numerics.compensation import fit_all_pole, identify_all_pole
 
-DATA = Path(os.environ.get(vrths.DATA_ENV, "/work/shared/benchmarks/vrths"))
-DT = vrths.DT_S
+DATA = Path(os.environ.get(vrths_model.DATA_ENV, "/work/shared/benchmarks/vrths"))
+DT = vrths_model.DT_S
 
 pytestmark = pytest.mark.skipif(not (DATA / "Case_1.mat").is_file(),
                                 reason=f"the benchmark's files are not in {DATA}")
@@ -23,17 +23,17 @@ pytestmark = pytest.mark.skipif(not (DATA / "Case_1.mat").is_file(),
 
 @pytest.fixture(scope="module")
 def case1():
-    M, C, K = vrths.load_case(1, DATA)
-    dt_rec, accel = vrths.load_record(DATA)
-    ag = vrths.ground_at(dt_rec, accel, DT)[: int(15.0 / DT)]
-    return M, C, K, ag, vrths.reference_response(M, C, K, ag, DT)
+    M, C, K = vrths_model.load_case(1, DATA)
+    dt_rec, accel = vrths_model.load_record(DATA)
+    ag = vrths_model.ground_at(dt_rec, accel, DT)[: int(15.0 / DT)]
+    return M, C, K, ag, vrths_model.reference_response(M, C, K, ag, DT)
 
 
 class _Probe:
     """The ATS as a controller, keeping a1 [s] (the lead coefficient) at every step."""
 
     def __init__(self, name: str) -> None:
-        self.c = vrths.make_controller(name)
+        self.c = vrths_model.make_controller(name)
         self.a1: list[float] = []
 
     def step(self, r: float, y_m: float) -> float:
@@ -44,7 +44,7 @@ class _Probe:
 
 def _run(case1, controller, noise: bool):
     M, C, K, ag, x_r = case1
-    return vrths.run_loop(controller, M, C, K, ag, noise=noise, quantize=noise, x_r=x_r)
+    return vrths_model.run_loop(controller, M, C, K, ag, noise=noise, quantize=noise, x_r=x_r)
 
 
 def test_filtered_ats_keeps_its_lead_coefficient_where_ats_collapses(case1):
@@ -78,11 +78,11 @@ def test_model_feedforward_identified_from_a_noisy_record(case1):
     p = VrthsPlantParams()
     f = np.linspace(0.1, 20.0, 200)
     exact = fit_all_pole(f, p.frequency_response(f), order=3)
-    u, y = vrths.identification_record(p)
+    u, y = vrths_model.identification_record(p)
     ident = identify_all_pole(u, y, DT, order=3)
     assert ident[0] == pytest.approx(exact[0], rel=0.02)  # static gain
     assert ident[1] == pytest.approx(exact[1], rel=0.05)  # the lag ~ 25 ms
     assert ident[2] == pytest.approx(exact[2], rel=0.1)
-    res = _run(case1, vrths.make_controller("model_ff", model_coeffs=ident), noise=True)
+    res = _run(case1, vrths_model.make_controller("model_ff", model_coeffs=ident), noise=True)
     assert res.j["J1"] <= 1.0 and res.j["J2"] <= 3.0
     assert not res.j.force_limit_hit

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rths import vrths_model
 from rths.benchmark import runtime_criteria
+from rths.benchmark_criteria import CRITERIA
 from rths.inprocess import run_inprocess
-from rths_core import vrths
-from rths_core.benchmark_criteria import CRITERIA
 from rths_core.compensator_config import (
     FilteredAtsCompensator,
     LeadPiCompensator,
@@ -25,9 +25,9 @@ from rths_core.numerics.control import FilteredAts, Tracker
 from rths_master.ground import prepare_ground
 
 ROOT = Path(__file__).resolve().parent.parent
-DATA = Path(os.environ.get(vrths.DATA_ENV, "/work/shared/benchmarks/vrths"))
-CASES = [ROOT / "examples" / "benchmarks" / "vrths" / f"case{k}.toml" for k in vrths.CASES]
-DT = vrths.DT_S
+DATA = Path(os.environ.get(vrths_model.DATA_ENV, "/work/shared/benchmarks/vrths"))
+CASES = [ROOT / "examples" / "benchmarks" / "vrths" / f"case{k}.toml" for k in vrths_model.CASES]
+DT = vrths_model.DT_S
 
 needs_data = pytest.mark.skipif(not (DATA / "Case_1.mat").is_file(),
                                 reason=f"no benchmark files in {DATA}")
@@ -35,7 +35,7 @@ needs_data = pytest.mark.skipif(not (DATA / "Case_1.mat").is_file(),
 
 @pytest.fixture
 def data_env(monkeypatch):
-    monkeypatch.setenv(vrths.DATA_ENV, str(DATA))
+    monkeypatch.setenv(vrths_model.DATA_ENV, str(DATA))
 
 
 @needs_data
@@ -62,13 +62,13 @@ def test_case1_runs_from_config_alone_with_the_published_tracking(data_env):
     assert summary["status"] == "completed"
     np.testing.assert_array_equal(rec.tgt("actuator", "disp_m"), np.asarray(rec.x)[:, 0])
     j = runtime_criteria(cfg, rec, str(DATA), 1)
-    pub = dict(zip(CRITERIA, vrths.PUBLISHED_SAMPLE[1], strict=True))
+    pub = dict(zip(CRITERIA, vrths_model.PUBLISHED_SAMPLE[1], strict=True))
     for name in ("J1", "J2", "J3"):
         assert j[name] == pytest.approx(pub[name], rel=0.05), name
     assert not j.force_limit_hit
     ag, _ = prepare_ground(cfg)
-    M, C, K = vrths.load_case(1, DATA)
-    same_step = vrths.run_loop(LeadPi(DT), M, C, K, ag, force_delay_samples=0)
+    M, C, K = vrths_model.load_case(1, DATA)
+    same_step = vrths_model.run_loop(LeadPi(DT), M, C, K, ag, force_delay_samples=0)
     for name in CRITERIA[3:]:
         assert j[name] == pytest.approx(same_step.j[name], rel=0.05), name
         assert 0.8 * pub[name] < j[name] < 0.91 * pub[name], name

@@ -35,7 +35,7 @@ from plant_emulators.vrths_plant import (
     VrthsPlantParams,
     perturbed_plants,
 )
-from rths_core.benchmark_criteria import Criteria, criteria
+from rths.benchmark_criteria import Criteria, criteria
 from rths_core.compensator_config import TscCompensator
 from rths_core.config import PidConfig
 from rths_core.numerics.compensation import LeadPi, ModelFeedforward, multisine
