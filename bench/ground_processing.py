@@ -20,7 +20,7 @@ import numpy as np
 from rths.inprocess import run_inprocess
 from rths.simulation import simulate
 from rths_core.config import load_config
-from rths_core.ground_motion import load_record
+from rths_core.ground.named import load_record
 from rths_master.ground import prepare_ground_motion
 
 CASES = [("elcentro", 0.2), ("kobe", 0.07), ("takatori", 0.1)]

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from rths_core.ground_motion import elcentro
+from rths_core.ground.named import elcentro
 from rths_core.numerics.linear_response import exact_response, integrate_response
 from rths_core.numerics.structure import RayleighDamping, shear_building
 

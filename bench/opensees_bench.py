@@ -65,7 +65,7 @@ def frame_example(seconds: float) -> dict:
     """The example's nonlinear frame through the step core: OpenSees's part and the step."""
     from rths.ideal_sites import ideal_loop
     from rths_core.config import load_config
-    from rths_core.ground_motion import elcentro
+    from rths_core.ground.named import elcentro
     from rths_master.core import StepCore
 
     cfg = load_config(ROOT / "examples" / "opensees" / "frame3_nonlinear.toml")

@@ -675,7 +675,7 @@ def main(argv: list[str] | None = None) -> int:
         from recordings.export import ExportError
         from recordings.mcap_io import RecordingError
         from rths.recording_tools import BAD_INPUT
-        from rths_core.ground_motion import RecordError
+        from rths_core.ground.record import RecordError
         if isinstance(exc, (RecordError, RecordingError, ExportError, OSError, SecurityError,
                             ConnectionError, *BAD_INPUT)):
             print(f"rths: {exc}", file=sys.stderr)

@@ -12,7 +12,7 @@ import tempfile
 from pathlib import Path
 
 from rths_core.config import Config, ConfigError, check_amd_substep
-from rths_core.ground_motion import load_record
+from rths_core.ground.named import load_record
 from rths_master.ground import records_dir
 
 # float64 arrays per step held by the master (records, time stamps) and by the ground-motion

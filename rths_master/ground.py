@@ -8,7 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from rths_core.config import Config
-from rths_core.ground_motion import check_processed, ground_kinematics, load_record
+from rths_core.ground.checks import check_processed
+from rths_core.ground.named import load_record
+from rths_core.ground.processing import ground_kinematics
 
 
 def records_dir(cfg: Config) -> Path | None:

@@ -6,13 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rths_core.ground_motion import (
-    GroundCheckError,
-    GroundMotion,
-    baseline_kinematics,
-    check_processed,
-    ground_kinematics,
-)
+from rths_core.ground.checks import GroundCheckError, check_processed
+from rths_core.ground.processing import baseline_kinematics, ground_kinematics
+from rths_core.ground.record import GroundMotion
 
 DT = 0.002
 T = np.arange(5001) * DT

@@ -1,4 +1,5 @@
-"""Tests for rths_core.ground_motion: readers on the shared records, errors, kinematics."""
+"""Tests for rths_core.ground (record, readers, named, processing): readers on the shared
+records, errors, kinematics."""
 
 from __future__ import annotations
 
@@ -7,21 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rths_core.ground_motion import (
-    G_MPS2,
-    GAL_MPS2,
-    PROCESSINGS,
-    GroundMotion,
-    RecordError,
-    RecordNotFoundError,
-    elcentro,
-    ground_kinematics,
-    load_record,
-    read_jma_text,
-    read_peer_at2,
-    read_record,
-    read_two_column,
-)
+from rths_core.ground.named import elcentro, load_record
+from rths_core.ground.processing import PROCESSINGS, ground_kinematics
+from rths_core.ground.readers import read_jma_text, read_peer_at2, read_record, read_two_column
+from rths_core.ground.record import G_MPS2, GAL_MPS2, GroundMotion, RecordError, RecordNotFoundError
 
 SHARED = Path("/work/shared/ground_motions")
 
@@ -360,7 +350,7 @@ def test_cumulative_trapezoid_bit_identical_to_scipy() -> None:
     bit for bit, on a real record and on short edge cases."""
     from scipy import integrate
 
-    from rths_core.ground_motion import cumulative_trapezoid
+    from rths_core.ground.kinematics import cumulative_trapezoid
 
     rng = np.random.default_rng(3)
     for y in (rng.standard_normal(20_001), np.array([1.5]), np.array([0.25, -3.0])):
@@ -376,7 +366,8 @@ def test_a_record_is_read_once_per_process_and_again_when_its_file_changes(tmp_p
     raises every time."""
     import os
 
-    from rths_core.ground_motion import RecordError, read_record
+    from rths_core.ground.readers import read_record
+    from rths_core.ground.record import RecordError
 
     f = tmp_path / "rec.csv"
     f.write_text("time_s,accel_mps2\n0.0,0.0\n0.01,1.0\n0.02,-1.0\n")

@@ -14,13 +14,9 @@ import numpy as np
 import pytest
 
 from rths_core.config import ConfigError, load_config
-from rths_core.ground_motion import (
-    GroundMotion,
-    baseline_kinematics,
-    ground_kinematics,
-    legacy_kinematics,
-    load_record,
-)
+from rths_core.ground.named import load_record
+from rths_core.ground.processing import baseline_kinematics, ground_kinematics, legacy_kinematics
+from rths_core.ground.record import GroundMotion
 from rths_master.ground import prepare_ground, prepare_ground_motion
 
 RECORDS = Path("/work/shared/ground_motions")

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rths_core.ground_motion import elcentro
+from rths_core.ground.named import elcentro
 from rths_core.numerics.hysteresis import Bilinear, BoucWen
 from rths_core.numerics.linear_response import integrate_response
 from rths_core.numerics.restoring import NumericalRestoring, energy_balance

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from test_allocation import growth as memory_growth  # tests/ is on the path (rootdir)
 
-from rths_core.ground_motion import elcentro
+from rths_core.ground.named import elcentro
 from rths_core.numerics.integrators import (
     ChenRiclesMdof,
     NewmarkExplicit,

@@ -23,7 +23,7 @@ pytest.importorskip("openseespy.opensees", reason="needs rths[opensees] and libb
 from protocol import openfresco_frame as off  # noqa: E402
 from rths.orchestrate import RTHS_CLI, NodeProcs, free_ports, new_run_id  # noqa: E402
 from rths_core.config import load_config  # noqa: E402
-from rths_core.ground_motion import elcentro  # noqa: E402
+from rths_core.ground.named import elcentro  # noqa: E402
 from rths_master.summary_model import parse  # noqa: E402
 
 EX = Path(__file__).resolve().parents[1] / "examples" / "opensees"

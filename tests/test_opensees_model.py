@@ -16,7 +16,7 @@ pytest.importorskip("openseespy.opensees", reason="needs rths[opensees] and libb
 
 from rths.ideal_sites import ideal_loop  # noqa: E402
 from rths_core.config import ConfigError, load_config  # noqa: E402
-from rths_core.ground_motion import elcentro  # noqa: E402
+from rths_core.ground.named import elcentro  # noqa: E402
 from rths_core.numerics.structure import modal  # noqa: E402
 from rths_core.opensees_model import OpenSeesError, load_opensees  # noqa: E402
 from rths_core.opensees_reference import column_specimen, transient  # noqa: E402

@@ -16,7 +16,7 @@ from plant_emulators.vrths_plant import VRTHS_SIGMAS, VrthsPlant, VrthsPlantPara
 from rths import vrths_model
 from rths.benchmark_criteria import CRITERIA, criteria, tracking_delay_s
 from rths_core.config import ConfigError, load_config
-from rths_core.ground_motion import read_record
+from rths_core.ground.readers import read_record
 from rths_core.numerics.compensation import LeadPi, Tustin1
 from rths_core.numerics.structure import from_matrices
 
