@@ -216,7 +216,7 @@ def recorded_timing(mcap: Path, dt: float) -> dict:
 
     from protocol.clock import exchange_stats
     from protocol.codec import STATE_I
-    from recordings.mcap_io import read_messages
+    from recordings.mcap_reader import read_messages
     _ST_T, _ST_RTT, _ST_MISS = STATE_I["t_ns"], STATE_I["rtt_ns"], STATE_I["misses"]
     slaves = ("actuator", "table")
     t_state: list[int] = []

@@ -48,15 +48,9 @@ import numpy as np
 from protocol.codec import DecodeError, decode, to_dict
 from protocol.messages import BY_NAME, json_schema
 from recordings.info import run_info
-from recordings.mcap_io import (
-    EXPORT_METADATA,
-    McapLogWriter,
-    RecordingError,
-    read_attachments,
-    read_messages,
-    read_metadata,
-    read_schemas,
-)
+from recordings.mcap_format import EXPORT_METADATA, RecordingError
+from recordings.mcap_reader import read_attachments, read_messages, read_metadata, read_schemas
+from recordings.mcap_writer import McapLogWriter
 from recordings.streams import load_recording, strip_unit_suffix
 from recordings.window import Window
 from rths_core.units import SI, Units, parse_units

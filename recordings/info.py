@@ -23,13 +23,9 @@ from typing import Any
 import msgpack
 
 from protocol.codec import DecodeError, decode, to_dict
-from recordings.mcap_io import (
-    EXPORT_METADATA,
-    info,
-    read_attachments,
-    read_messages,
-    read_metadata,
-)
+from recordings.mcap_format import EXPORT_METADATA
+from recordings.mcap_reader import read_attachments, read_messages, read_metadata
+from recordings.mcap_summary import info
 from recordings.streams import is_step_type, stream_of
 from rths_core.units import Units, parse_units
 

@@ -23,14 +23,14 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from recordings.mcap_io import (
+from recordings.mcap_reader import (
     LoggedMessage,
     read_attachments,
     read_messages,
     read_metadata,
     read_schemas,
-    require_native,
 )
+from recordings.native import require_native
 from recordings.rewrite import write_recording
 from recordings.slice import PREFIX_ATTACHMENT, SLICE_METADATA
 from recordings.streams import stream_of

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from protocol import PROTOCOL_VERSION
-from recordings.mcap_io import read_attachments
+from recordings.mcap_reader import read_attachments
 from rths_core.config import config_hash
 from rths_core.ground.named import find_record_file
 from rths_master.ground import prepare_ground, records_dir

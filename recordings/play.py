@@ -22,7 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from recordings.mcap_io import read_messages, read_metadata, require_native
+from recordings.mcap_reader import read_messages, read_metadata
+from recordings.native import require_native
 from recordings.streams import stream_of
 
 

@@ -61,7 +61,7 @@ from protocol.messages import (
 )
 from protocol.transport import WAKE, Transport, TransportClosed
 from protocol.zenoh_transport import zenoh_version
-from recordings.mcap_io import McapLogWriter
+from recordings.mcap_writer import McapLogWriter
 
 _log = logging.getLogger(__name__)
 

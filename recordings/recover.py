@@ -34,7 +34,7 @@ from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, 
 from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, Writer
 
-from recordings.mcap_io import LIBRARY, MCAP_MAGIC, RecordingError
+from recordings.mcap_format import LIBRARY, MCAP_MAGIC, RecordingError
 
 __all__ = ["RecoverReport", "recover"]
 

@@ -21,8 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from protocol.codec import STATE_I, decode
-from recordings.mcap_io import RecordingError, read_messages, read_metadata, require_native
+from recordings.mcap_format import RecordingError
+from recordings.mcap_reader import read_messages, read_metadata
 from recordings.meta import attached_ground
+from recordings.native import require_native
 from recordings.slice import attached_prefix
 from rths_core.config import validate_config
 from rths_master.core import StepCore

@@ -8,7 +8,8 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
-from recordings.mcap_io import Attachment, LoggedMessage, McapLogWriter
+from recordings.mcap_reader import Attachment, LoggedMessage
+from recordings.mcap_writer import McapLogWriter
 
 __all__ = ["write_recording"]
 

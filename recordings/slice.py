@@ -28,17 +28,17 @@ from pathlib import Path
 import numpy as np
 
 from protocol.codec import STATE_I, decode
-from recordings.mcap_io import (
+from recordings.mcap_format import RecordingError
+from recordings.mcap_reader import (
     Attachment,
-    RecordingError,
-    info,
     read_attachments,
     read_messages,
     read_metadata,
     read_schemas,
-    require_native,
 )
+from recordings.mcap_summary import info
 from recordings.meta import NPY_MEDIA_TYPE, npy_bytes
+from recordings.native import require_native
 from recordings.rewrite import write_recording
 from recordings.window import Window, WindowError
 

@@ -24,7 +24,8 @@ import numpy as np
 
 from protocol.codec import DecodeError, decode, to_dict
 from protocol.messages import BY_NAME
-from recordings.mcap_io import read_messages, read_metadata, require_native
+from recordings.mcap_reader import read_messages, read_metadata
+from recordings.native import require_native
 
 _UNIT_SUFFIXES = (("_mps2", "m/s^2"), ("_mps", "m/s"), ("_ns", "ns"), ("_hz", "Hz"),
                   ("_kg", "kg"), ("_n", "N"), ("_m", "m"), ("_s", "s"))

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from protocol.messages import BY_NAME
-from recordings.mcap_io import LoggedMessage
+from recordings.mcap_reader import LoggedMessage
 from recordings.streams import NativeRecording, stream_of
 
 __all__ = ["LIFECYCLE", "Window", "WindowError", "topic_wanted"]

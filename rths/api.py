@@ -221,7 +221,7 @@ def open_recording(path: str | Path) -> Recording:
 
     Raises
     ------
-    recordings.mcap_io.RecordingError
+    recordings.mcap_format.RecordingError
         The file is not a native rths recording (an export, a foreign MCAP) or unreadable.
     """
     from rths.recording_api import Recording

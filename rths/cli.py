@@ -673,7 +673,7 @@ def main(argv: list[str] | None = None) -> int:
             raise
         from protocol.access_control import SecurityError
         from recordings.export import ExportError
-        from recordings.mcap_io import RecordingError
+        from recordings.mcap_format import RecordingError
         from rths.recording_tools import BAD_INPUT
         from rths_core.ground.record import RecordError
         if isinstance(exc, (RecordError, RecordingError, ExportError, OSError, SecurityError,

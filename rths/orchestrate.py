@@ -477,7 +477,8 @@ def _drop_unstarted(mcap: Path) -> bool:
     """Remove a recording of a test that never started (empty, or no step in it)."""
     try:
         if mcap.stat().st_size:
-            from recordings.mcap_io import RecordingError, read_messages
+            from recordings.mcap_format import RecordingError
+            from recordings.mcap_reader import read_messages
             try:
                 if any(m.msg_type == "State" for m in read_messages(mcap)):
                     return False

@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from recordings.mcap_io import RecordingError
+from recordings.mcap_format import RecordingError
 from recordings.meta import attached_ground, attached_record_file
 from recordings.signals import (
     RunSignals,

@@ -14,7 +14,7 @@ import msgpack
 
 from protocol.messages import Quality
 from recordings.info import run_info
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from rths_core.acceptance import AcceptanceConfig, describe
 
 COLOURS = {"valid": "#1a7f37", "questionable": "#9a6700", "invalid": "#cf222e"}

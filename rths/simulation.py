@@ -16,7 +16,7 @@ from pathlib import Path
 from protocol import keys
 from protocol.codec import encode_control, encode_fields
 from protocol.messages import MESSAGE_TYPES, Feedback, State, Target, json_schema
-from recordings.mcap_io import McapLogWriter
+from recordings.mcap_writer import McapLogWriter
 from recordings.meta import run_attachments, run_metadata
 from rths.ideal_sites import ideal_loops
 from rths_core.config import Config

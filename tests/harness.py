@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 
 from protocol.codec import decode, to_dict
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from rths.orchestrate import (
     RTHS_CLI,
     NodeProcs,

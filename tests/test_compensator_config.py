@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from recordings.mcap_io import read_metadata
+from recordings.mcap_reader import read_metadata
 from rths_core.compensator_config import (
     AtsCompensator,
     FilteredAtsCompensator,

@@ -22,7 +22,7 @@ from protocol import keys
 from protocol.codec import decode, encode_model
 from protocol.messages import FLAG_LIMIT_SWITCH, Feedback, Operator
 from protocol.zenoh_transport import ZenohTransport
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from recordings.streams import load_recording
 from rths.console.app import Console, load_source
 from rths.console.attach import Attachment
@@ -320,7 +320,7 @@ def test_foxglove_bridge_state_and_feedback_decode_with_the_advertised_schemas(r
         assert set(schema["x-rths-wire"]["fields"]) <= set(obj)
     # an exported file has the same channels and schemas
     from recordings.export import export
-    from recordings.mcap_io import read_schemas
+    from recordings.mcap_reader import read_schemas
     out = rec.with_name("fox.mcap")
     export(rec, out, "foxglove", force=True)
     exported = json.loads(read_schemas(out)["Feedback"])

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from rths_cli_helpers import ROOT, env, record
 
-from recordings.mcap_io import read_metadata
+from recordings.mcap_reader import read_metadata
 from recordings.streams import load_recording
 from rths.orchestrate import free_ports
 

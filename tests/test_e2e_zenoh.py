@@ -9,7 +9,7 @@ import pytest
 from harness import Nodes, direct_states, states
 from mcap.reader import make_reader
 
-from recordings.mcap_io import read_messages, read_metadata
+from recordings.mcap_reader import read_messages, read_metadata
 from rths.orchestrate import run_distributed, with_loopback_ports
 from rths_core.config import load_config
 
@@ -116,7 +116,8 @@ def test_replay_detects_a_different_model(two_afap_runs, tmp_path):
     """Replaying with another damping must not reproduce the states (the check can fail)."""
     import json as _json
 
-    from recordings.mcap_io import McapLogWriter, read_messages, read_metadata, read_schemas
+    from recordings.mcap_reader import read_messages, read_metadata, read_schemas
+    from recordings.mcap_writer import McapLogWriter
     from recordings.replay import replay
 
     src = two_afap_runs[0][2]

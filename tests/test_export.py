@@ -12,7 +12,8 @@ from rths_cli_helpers import record, rths, sha256
 
 from protocol.codec import decode, to_dict
 from recordings.export import ExportError, export
-from recordings.mcap_io import RecordingError, read_messages
+from recordings.mcap_format import RecordingError
+from recordings.mcap_reader import read_messages
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +80,7 @@ def test_mat_matches_the_recording(rec, tmp_path):
     assert json.loads(m["config_json"])["ground_motion"]["scale"] == 0.1
     assert m["summary"].status == "completed" and m["summary"].steps == seqs[-1]
     # the summary is the test's results as stored in the recording, not the info metadata
-    from recordings.mcap_io import read_metadata
+    from recordings.mcap_reader import read_metadata
     stored = json.loads(read_metadata(rec)["summary"]["json"])
     assert m["summary"].peak_drift_m == stored["peak_drift_m"] > 0
     assert m["summary"].tracking.actuator.J1_mm == stored["tracking"]["actuator"]["J1_mm"]

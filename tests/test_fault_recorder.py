@@ -19,7 +19,7 @@ import pytest
 from harness import BackgroundRun
 
 from protocol.codec import decode
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from recordings.recover import recover
 from rths.orchestrate import run_distributed
 from rths_core.config import load_config

@@ -15,7 +15,7 @@ import pytest
 from test_fault_recorder import node_pid
 from test_fault_run_ends import _master_log, _start, _wait_for
 
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from rths.orchestrate import free_ports
 
 pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from protocol.codec import decode, to_dict
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from recordings.replay import replay
 
 GOLDEN = Path(__file__).parent / "data" / "golden_states.mcap"

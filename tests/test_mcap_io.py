@@ -1,4 +1,5 @@
-"""Tests of recordings.mcap_io, recordings.recover and recordings.export on real files."""
+"""Tests of recordings.mcap_writer, mcap_reader, mcap_summary, native, recordings.recover and
+recordings.export on real files."""
 
 from __future__ import annotations
 
@@ -13,16 +14,10 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 
 from recordings.export import export_json
-from recordings.mcap_io import (
-    LoggedMessage,
-    McapLogWriter,
-    RecordingError,
-    format_info,
-    info,
-    read_messages,
-    read_metadata,
-    read_schemas,
-)
+from recordings.mcap_format import RecordingError
+from recordings.mcap_reader import LoggedMessage, read_messages, read_metadata, read_schemas
+from recordings.mcap_summary import format_info, info
+from recordings.mcap_writer import McapLogWriter
 from recordings.recover import recover
 
 SCHEMAS = {
@@ -513,7 +508,7 @@ def test_sigkilled_recorder_process(tmp_path):
     script = f"""
 import os, signal, msgpack
 from pathlib import Path
-from recordings.mcap_io import McapLogWriter
+from recordings.mcap_writer import McapLogWriter
 w = McapLogWriter(Path({str(path)!r}))
 w.add_schema("Target", "{{}}")
 w.add_metadata("config", {{"dt": "0.002"}})

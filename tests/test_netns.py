@@ -9,7 +9,7 @@ import json
 
 from harness import Nodes, needs_netns
 
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from rths_core.config import load_config
 
 pytestmark = needs_netns

@@ -11,7 +11,7 @@ from rths_cli_helpers import env, record
 
 from protocol.transport import MemoryBus, MemoryTransport, TransportClosed
 from protocol.zenoh_transport import ZenohTransport
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from recordings.play import Player, PlayOptions, schedule
 from rths.orchestrate import free_ports
 

@@ -16,7 +16,7 @@ import pytest
 
 from protocol.messages import Quality
 from recordings.info import run_info
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from recordings.signals import load_signals
 from rths.orchestrate import run_distributed
 from rths_core.config import load_config

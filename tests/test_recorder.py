@@ -8,7 +8,7 @@ import threading
 from protocol import keys
 from protocol.codec import encode_control, encode_target
 from protocol.transport import MemoryBus, MemoryTransport
-from recordings.mcap_io import read_messages, read_metadata
+from recordings.mcap_reader import read_messages, read_metadata
 from recordings.recorder import Recorder
 
 RUN = "r1"

@@ -13,7 +13,7 @@ from rths_cli_helpers import REALTIME, record, rths
 from protocol.codec import decode, to_dict
 from recordings.diff import diff_runs
 from recordings.info import run_info
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from recordings.merge import MergeError, merge_recordings
 from recordings.replay import replay
 from recordings.signals import load_signals
@@ -77,7 +77,8 @@ def test_a_slice_of_a_slice_extends_the_prefix(runs, tmp_path):
 def test_a_tampered_slice_fails_replay(runs, tmp_path):
     """The replay of a slice checks something: a slice whose prefix forces are altered
     replays to other states (exit 3)."""
-    from recordings.mcap_io import McapLogWriter, read_attachments, read_metadata, read_schemas
+    from recordings.mcap_reader import read_attachments, read_metadata, read_schemas
+    from recordings.mcap_writer import McapLogWriter
     from recordings.meta import npy_bytes
     out = tmp_path / "cut.mcap"
     slice_recording(runs["afap"], out, Window(5.5, 5.6))

@@ -28,7 +28,7 @@ from protocol.messages import Feedback, Hello, Status, Targets
 from protocol.pace import arm_reason
 from protocol.zenoh_transport import ZenohTransport, open_node, secure_config, zenoh_config
 from recordings.info import run_info
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from rths.certs import init_lab, make_node_cert
 from rths.orchestrate import free_ports, run_distributed, with_loopback_ports
 from rths_core.config import config_hash, load_config

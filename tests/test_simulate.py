@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from rths.simulation import simulate
 from rths_core.config import load_config
 

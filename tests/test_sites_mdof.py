@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from protocol.codec import decode, to_dict
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from recordings.replay import replay
 from rths.inprocess import run_inprocess
 from rths.orchestrate import run_distributed

@@ -68,7 +68,7 @@ def test_killed_master_sends_the_slaves_safe_within_the_liveliness_bound(tmp_pat
         # the recorder closes a readable file once the master is gone
         assert n.p["recorder"].wait(30) == 0
         assert "master gone" in n.log("recorder")
-        from recordings.mcap_io import read_messages
+        from recordings.mcap_reader import read_messages
         assert sum(1 for m in read_messages(tmp_path / "r.mcap") if m.msg_type == "State") > 400
     finally:
         n.close()

@@ -9,7 +9,7 @@ import scipy.io
 from rths_cli_helpers import record, rths
 
 from protocol.codec import decode, to_dict
-from recordings.mcap_io import read_messages
+from recordings.mcap_reader import read_messages
 from rths_core.units import LAB, SI, UnitError, parse_units, quantity_of
 
 

@@ -44,8 +44,9 @@ def load_source(path: Path | str, run_id: str | None = None,
     if path.suffix.lower() == ".mcap":
         import numpy as np
 
-        from recordings.mcap_io import read_metadata, require_native
+        from recordings.mcap_reader import read_metadata
         from recordings.meta import attached_ground
+        from recordings.native import require_native
 
         require_native(path, "watching its playback")
         meta = read_metadata(path)
@@ -66,7 +67,7 @@ def load_source(path: Path | str, run_id: str | None = None,
 def stored_summary(path: Path) -> dict | None:
     """The test's summary the recorder stored at the receipt (``summary`` metadata), or None
     (no such record yet: the recorder has not closed the file)."""
-    from recordings.mcap_io import read_metadata
+    from recordings.mcap_reader import read_metadata
 
     try:
         d = json.loads(read_metadata(path).get("summary", {}).get("json", "null"))

@@ -1,0 +1,62 @@
+"""The rths recording's MCAP format: magic, encodings (msgpack messages, jsonschema schemas),
+chunking defaults, profile and library strings, the footer's size, the name of the metadata
+record every export carries, and ``RecordingError``, what every reader raises.
+
+Every message of a test run is msgpack bytes on the wire. The recorder logs those
+bytes unchanged:
+
+* message encoding ``msgpack``, one schema per message type, schema encoding
+  ``jsonschema`` (the JSON schema text comes from the caller);
+* ``log_time`` = receive time, ``publish_time`` = the sender's send time, both int ns;
+* ``sequence`` = step index (uint32);
+* run config, versions and host info as MCAP metadata records.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mcap.writer import LIBRARY_IDENTIFIER
+
+__all__ = [
+    "DEFAULT_CHUNK_SIZE",
+    "DEFAULT_PROFILE",
+    "EXPORT_METADATA",
+    "LIBRARY",
+    "MCAP_MAGIC",
+    "MESSAGE_ENCODING",
+    "SCHEMA_ENCODING",
+    "RecordingError",
+]
+
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+MESSAGE_ENCODING = "msgpack"
+SCHEMA_ENCODING = "jsonschema"
+DEFAULT_CHUNK_SIZE = 64 * 1024
+DEFAULT_PROFILE = "rths"
+LIBRARY = f"rths-recordings; {LIBRARY_IDENTIFIER}"
+
+_U32_MASK = 0xFFFF_FFFF
+_U64_MAX = 0xFFFF_FFFF_FFFF_FFFF
+# Footer record (opcode + length + 3 fields) followed by the closing magic.
+_FOOTER_RECORD_SIZE = 1 + 8 + 8 + 8 + 4
+_TAIL_SIZE = _FOOTER_RECORD_SIZE + len(MCAP_MAGIC)
+EXPORT_METADATA = "rths_export"  # metadata record every export carries (format, source)
+
+
+class RecordingError(Exception):
+    """A recording file cannot be read as a complete MCAP.
+
+    Parameters
+    ----------
+    path : Path
+        The file concerned.
+    reason : str
+        What is wrong with it, and what to do about it.
+    """
+
+    def __init__(self, path: Path | str, reason: str) -> None:
+        super().__init__(f"{path}: {reason}")
+        self.path = Path(path)
+        self.reason = reason
