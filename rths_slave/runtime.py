@@ -55,90 +55,49 @@ runtime connects it to a transport:
 from __future__ import annotations
 
 import gc
-import json
-import logging
-import os
-import socket
 import threading
 import time
 from collections.abc import Callable
-from typing import Protocol
 
-from protocol import PROTOCOL_VERSION, keys
-from protocol.codec import (
-    CONTROL_I,
-    TARGET_I,
-    TARGETS_I,
-    DecodeError,
-    RejectCounter,
-    decode,
-    encode_fields,
-    encode_model,
-)
-from protocol.messages import (
-    FLAG_JUMP,
-    Control,
-    Feedback,
-    Hello,
-    Status,
-    Target,
-    Targets,
-)
+from protocol import keys
+from protocol.codec import DecodeError, RejectCounter, decode, encode_fields
+from protocol.messages import FLAG_JUMP, Feedback, Status
 from protocol.pace import ARM_PACE_PREFIX
-from protocol.slave_out import FLAGS, TARGET_VALUES_PER_SITE
+from protocol.slave_out import FLAGS
 from protocol.transport import WAKE, Received, Transport, TransportClosed
 from rths_core.config import LinkConfig, SafetyConfig
 from rths_core.events import node_logger
 from rths_core.process import apply_os_scheduling
 from rths_slave.distant import DistantServe, make_slave_link
 from rths_slave.lockstep import LockstepServe
+from rths_slave.slave_loop import SlaveLoop
+from rths_slave.slave_status import StatusPublisher, hello_payload, link_status
+from rths_slave.slave_wiring import declare_slave
 from rths_slave.supervisor import END, GO, SKIP, OnTarget
+from rths_slave.wire_fields import (
+    CID,
+    FB,
+    FB_EXEC_D,
+    FB_EXEC_F,
+    FB_RX,
+    FB_SEQ,
+    FB_TX,
+    FB_VALUES,
+    FB_VALUES_END,
+    I_CMD,
+    I_CNONCE,
+    I_CSEQ,
+    I_D,
+    I_NONCE,
+    I_REASON,
+    I_SEQ,
+    I_TS_NONCE,
+    I_VALUES,
+    PER_SITE,
+    TID,
+    TSID,
+)
 
-
-class SlaveLoop(Protocol):
-    """Pure step code of a slave: no network, no clock."""
-
-    dt: float  # step [s]
-    out: list  # Feedback fields from disp_m on (see protocol.messages.Feedback), preallocated
-
-    def step(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> None:
-        """Advance the plant exactly one dt towards the target; fill ``out``."""
-
-    def refuse(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> int:
-        """0 if the target is within the slave's limits, else FLAG_REFUSED | limit flags."""
-
-    def hold(self, flags: int) -> None:
-        """One dt holding the previous target; ``flags`` reported in ``out``."""
-
-    def safe_step(self) -> bool:
-        """One step of the ramp to the safe state; True once safe."""
-
-    def limits(self) -> dict: ...
-
-
-_log = logging.getLogger(__name__)
-_TID = Target.TYPE_ID
-_TSID = Targets.TYPE_ID
-_CID = Control.TYPE_ID
-_FB = Feedback.TYPE_ID
-_I_SEQ = TARGET_I["seq"]
-_I_D = TARGET_I["disp_m"]  # then vel_mps, accel_mps2, force_n, in that order
-_I_VALUES = TARGETS_I["values"]
-_I_NONCE = TARGET_I["nonce"]  # a Target's nonce
-_I_TS_NONCE = TARGETS_I["nonce"]  # a Targets' nonce
-_I_CNONCE = CONTROL_I["nonce"]
-_I_CMD = CONTROL_I["command"]
-_I_REASON = CONTROL_I["reason"]
-_I_CSEQ = CONTROL_I["seq"]
-_FB_FIELD = {name: i for i, name in enumerate(Feedback.model_fields)}  # in an encoded list
-_FB_SEQ = _FB_FIELD["seq"]
-_FB_RX = _FB_FIELD["t_rx_ns"]
-_FB_TX = _FB_FIELD["t_tx_ns"]
-_FB_VALUES = _FB_FIELD["disp_m"]  # then the loop's out, in order, to flags
-_FB_VALUES_END = _FB_FIELD["flags"] + 1
-_FB_EXEC_D = _FB_FIELD["exec_disp_m"]
-_FB_EXEC_F = _FB_FIELD["exec_force_n"]
-_PER_SITE = TARGET_VALUES_PER_SITE
 _MAX_SAFE_STEPS = 100_000
 # what a step of target handling says: go on with the target, skip it, the serve loop ends
 _LIVE = ("armed", "running")
@@ -172,7 +131,6 @@ class SlaveRuntime:
         self.log = log or node_logger(node).info
         self.state = "waiting"
         self.reason = ""
-        self._status_failed = False
         self.rejects = RejectCounter()
         self._init_counters()
         self.expected = 1
@@ -185,13 +143,13 @@ class SlaveRuntime:
         dt_ns = int(round(loop.dt * 1e9))
         self.dt_ns = dt_ns
         self.fresh_ns = int(self.safety.fresh_steps * dt_ns)
-        # a Targets message holds _PER_SITE values per site in the config's site order; the
+        # a Targets message holds PER_SITE values per site in the config's site order; the
         # slave's position there comes from the config (rths_slave.kinds.site_index), never
         # from its name. None: no position, the slave takes its own target stream only
         if site_index is not None and site_index < 0:
             raise ValueError(f"site_index {site_index} of {node!r}: must be >= 0")
         self.site_index = site_index
-        self._slot = -1 if site_index is None else _PER_SITE * site_index
+        self._slot = -1 if site_index is None else PER_SITE * site_index
         self._has_fault = hasattr(loop, "fault")
         self._wd_ns = self.watchdog_ns()
         self._realtime = self.pace == "realtime"
@@ -225,16 +183,11 @@ class SlaveRuntime:
         self.t_safing_ns = 0  # time.time_ns() when safing began (measurements, tests)
 
     def _declare(self, transport: Transport, run: str, node: str, serve_hello: bool) -> None:
-        """Declared once: its own target stream (targets, controls) and the combined targets
-        of all slaves, the feedback and status publishers, hello and liveliness."""
-        self.own_key = keys.target(run, node)
-        self.shared_key = keys.targets(run)
-        self.chan = transport.subscribe(f"{keys.ROOT}/{run}/*/target", capacity=4096)
-        self.pub = transport.publisher(keys.feedback(run, node), block=True)
-        self.pub_status = transport.publisher(keys.status(run, node), realtime=False)
-        if serve_hello:  # a daemon's hello is served by its rths.daemon.RunLobby instead
-            transport.serve(keys.hello(run, node), self._hello)
-        transport.liveliness(keys.alive(run, node))
+        """Declared once (``rths_slave.slave_wiring.declare_slave``); then the watch of the
+        master's liveliness, which may wake the channel."""
+        d = declare_slave(transport, run, node, hello=self._hello if serve_hello else None)
+        self.own_key, self.shared_key, self.chan, self.pub = d.own_key, d.shared_key, d.chan, d.pub
+        self.status_pub = StatusPublisher(node, d.pub_status)
         transport.watch_liveliness(keys.alive(run, "master"), self._master_liveliness)
 
     def _master_liveliness(self, key: str, alive: bool) -> None:
@@ -249,40 +202,18 @@ class SlaveRuntime:
 
     # -- status ------------------------------------------------------------------------------
     def _hello(self) -> bytes:
-        return encode_model(Hello(
-            node=self.node, protocol_version=PROTOCOL_VERSION, config_hash=self.config_hash,
-            pid=os.getpid(), host=socket.gethostname(),
-            info=json.dumps({"state": self.state, "limits": self.loop.limits()}),
-            insecure=self.insecure,
-        ))
+        return hello_payload(self.node, self.config_hash, self.state, self.loop.limits(),
+                             self.insecure)
 
     def status(self) -> Status:
         return Status(seq=self.last_seq, t_ns=time.time_ns(), node=self.node, state=self.state,
                       reason=self.reason, executed=self.steps, dropped=self.dropped,
                       refused=self.refused, flags=int(self.loop.out[FLAGS]),
                       insecure=self.insecure, dropped_nonce=self.dropped_nonce, late=self.late,
-                      **self._link_status())
-
-    def _link_status(self) -> dict:
-        """The forward path's figures of a delay-tolerant link for the Status (none in
-        lockstep)."""
-        link = self.link
-        if link is None:
-            return {}
-        e, b = link.est, link.buf
-        return {"link_lag_p50_ns": int(e.lag_quantile_ns(0.5)),
-                "link_lag_p999_ns": int(e.lag_quantile_ns(0.999)),
-                "link_jitter_ns": int(e.jitter_ns), "link_loss": float(e.loss),
-                "link_bridged": b.extrapolated, "link_held": b.missing,
-                "link_skipped": link.skipped}
+                      **link_status(self.link))
 
     def publish_status(self) -> None:
-        try:
-            self.pub_status.put(encode_model(self.status()))
-        except Exception as exc:  # a closing session must not take the supervisor down
-            if not self._status_failed:  # once: it is published at 10 Hz
-                self._status_failed = True
-                _log.warning("%s: a Status was not published: %s", self.node, exc)
+        self.status_pub.put(self.status())
 
     def _set(self, state: str, reason: str | None = None) -> None:
         """Idempotent, logged transition; published at once."""
@@ -391,9 +322,9 @@ class SlaveRuntime:
             self.rejects.add(str(exc))
             return False
         tid = m[0]
-        if tid == _TID or tid == _TSID:
+        if tid == TID or tid == TSID:
             return on_target(m, tid, t_rx)
-        if tid == _CID:
+        if tid == CID:
             return self._control(m)
         self.rejects.add(f"unexpected message type {tid} on the target stream")
         return False
@@ -449,7 +380,7 @@ class SlaveRuntime:
             self.dropped += 1
             self.dropped_idle += 1
             return SKIP
-        if m[_I_NONCE if tid == _TID else _I_TS_NONCE] != self.nonce:
+        if m[I_NONCE if tid == TID else I_TS_NONCE] != self.nonce:
             # another test's target (a replay under the same run id): never executed, and no
             # reason to leave this test either
             self.dropped += 1
@@ -457,7 +388,7 @@ class SlaveRuntime:
             if self.dropped_nonce == 1:
                 self.publish_status()
             return SKIP
-        seq = m[_I_SEQ]
+        seq = m[I_SEQ]
         if gaps:
             if seq < self.expected:  # a duplicate or older one: never executed
                 self.dropped += 1
@@ -476,10 +407,10 @@ class SlaveRuntime:
         """Where this site's four target values (disp_m, vel_mps, accel_mps2, force_n) start
         in ``m``: its own Target, or its slot of a Targets; None (rejected, counted) when a
         Targets has no slot for this site."""
-        if tid == _TID:
-            return m, _I_D
-        v, o = m[_I_VALUES], self._slot
-        if o < 0 or len(v) < o + _PER_SITE:
+        if tid == TID:
+            return m, I_D
+        v, o = m[I_VALUES], self._slot
+        if o < 0 or len(v) < o + PER_SITE:
             self.rejects.add(self._no_slot(len(v)))
             return None
         return v, o
@@ -557,18 +488,18 @@ class SlaveRuntime:
         (``exec_disp_m``, ``exec_force_n``: held over a refusal or a late target) and the
         receive / send times."""
         fb = self._fb
-        fb[_FB_SEQ] = seq
-        fb[_FB_RX] = t_rx
-        fb[_FB_VALUES:_FB_VALUES_END] = self.loop.out
-        fb[_FB_EXEC_D] = self.exec_disp_m
-        fb[_FB_EXEC_F] = self.exec_force_n
-        fb[_FB_TX] = time.time_ns()
-        self.pub.put(encode_fields(_FB, fb))
+        fb[FB_SEQ] = seq
+        fb[FB_RX] = t_rx
+        fb[FB_VALUES:FB_VALUES_END] = self.loop.out
+        fb[FB_EXEC_D] = self.exec_disp_m
+        fb[FB_EXEC_F] = self.exec_force_n
+        fb[FB_TX] = time.time_ns()
+        self.pub.put(encode_fields(FB, fb))
 
     def _control(self, m: list) -> bool:
         """Handle a Control; True when it ended the serve loop."""
-        cmd = m[_I_CMD]
-        reason = m[_I_REASON]
+        cmd = m[I_CMD]
+        reason = m[I_REASON]
         if cmd in ("end", "abort"):
             text = f"{cmd}: {reason}" if reason else cmd
             if self.state in _LIVE:
@@ -589,8 +520,8 @@ class SlaveRuntime:
                 if reset is not None:
                     reset()
                 self._set("waiting", "re-armed after the safe state")
-            self.expected = m[_I_CSEQ] + 1
-            self.nonce = m[_I_CNONCE]
+            self.expected = m[I_CSEQ] + 1
+            self.nonce = m[I_CNONCE]
             self.floor_ns = 1 << 62
             self._late_run = 0
             self._last_valid = time.monotonic_ns()
@@ -650,10 +581,10 @@ class SlaveRuntime:
             except DecodeError as exc:
                 self.rejects.add(str(exc))
                 continue
-            if m[0] == _TID or m[0] == _TSID:
+            if m[0] == TID or m[0] == TSID:
                 self.dropped += 1
                 self.dropped_idle += 1
-            elif m[0] == _CID and m[_I_CMD] in ("end", "abort"):
-                r = m[_I_REASON]
-                self._set(self.state, f"{m[_I_CMD]}: {r}" if r else m[_I_CMD])  # the ack
+            elif m[0] == CID and m[I_CMD] in ("end", "abort"):
+                r = m[I_REASON]
+                self._set(self.state, f"{m[I_CMD]}: {r}" if r else m[I_CMD])  # the ack
                 ended = True

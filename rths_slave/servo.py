@@ -51,7 +51,7 @@ _INF = float("inf")
 
 
 class ServoLoop:
-    """Implements ``rths_slave.runtime.SlaveLoop`` for a site config of any registered kind;
+    """Implements ``rths_slave.slave_loop.SlaveLoop`` for a site config of any registered kind;
     ``seed``: the emulated plant's noise seed (``rths_slave.kinds.site_seed``)."""
 
     def __init__(self, site, dt_s: float, seed: int = 0) -> None:
