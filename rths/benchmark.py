@@ -2,7 +2,7 @@
 nominal plant and N perturbed ones (noise and A/D on), J1..J9 printed the benchmark's way
 beside the published sample-controller row, and figures.
 
-The runs are in-process: in pure numerics (``rths_core.vrths.run_loop``: the controller, the
+The runs are in-process: in pure numerics (``rths.vrths_model.run_loop``: the controller, the
 benchmark plant and the partitioned numerical substructure, in the benchmark's loop order), or
 with ``--runtime`` from the cases' configs (``examples/benchmarks/vrths/caseN.toml``) through
 the step core and the real servo loop (``rths.inprocess``; the runtime's loop order).
@@ -71,7 +71,7 @@ def _parse_list(text: str, allowed, what: str, conv=str) -> list:
 
 def controller_overrides(controller: str, coeffs: tuple[float, ...] = ()) -> list[str]:
     """``--set`` items that make the example's site use ``controller`` (as in
-    ``rths_core.vrths.make_controller``)."""
+    ``rths.vrths_model.make_controller``)."""
     c = "sites.actuator.controller."
     if controller == "sample":
         return []
@@ -127,7 +127,7 @@ def runtime_criteria(cfg, rec, directory: str, case: int):
 def run_case_runtime(controller: str, case: int, directory: str, configs: str, *,
                      n_perturbed: int = 20, seed: int = 0, model_coeffs: tuple = ()):
     """The case's config run in-process (step core + servo loop) with the nominal plant and
-    ``n_perturbed`` perturbed ones (the same draws as ``rths_core.vrths.run_case``)."""
+    ``n_perturbed`` perturbed ones (the same draws as ``rths.vrths_model.run_case``)."""
     out = [run_plant(controller, case, i, directory, seed=seed, model_coeffs=model_coeffs,
                      configs=configs) for i in range(1 + n_perturbed)]
     return vrths.CaseResult(controller, case, out[0], tuple(out[1:]))
@@ -146,7 +146,7 @@ def run_plant(controller: str, case: int, plant: int, directory: str, *, seed: i
               model_coeffs: tuple = (), configs: str = ""):
     """One run of the table: ``controller`` on ``case`` with plant ``plant`` (0 the nominal,
     i the i-th of ``perturbed_plants(.., seed=seed + case)``), seeded ``seed + 1000 case +
-    plant`` as ``rths_core.vrths.run_case`` (``configs``: through the runtime, as
+    plant`` as ``rths.vrths_model.run_case`` (``configs``: through the runtime, as
     ``run_case_runtime``); returns its Criteria. One case of the benchmark's sweep."""
     from plant_emulators.vrths_plant import VrthsPlantParams, perturbed_plants
 
