@@ -174,12 +174,11 @@ def load_recording(path: Path | str, needed_for: str = "reading it") -> NativeRe
         per_seq = rows[name]
         seqs = np.array(sorted(per_seq), dtype=np.int64)
         model = BY_NAME[types_[name]]
+        keys = set().union(*per_seq.values())  # every row's columns, found in one pass
         cols: list[str] = []
         for f in model.model_fields:
-            width = max((1 for r in per_seq.values() if f in r), default=0)
-            listed = sorted({k for r in per_seq.values() for k in r if k.startswith(f + "[")},
-                            key=lambda k: int(k[len(f) + 1:-1]))
-            cols.extend([f] if width else listed)
+            cols.extend([f] if f in keys else sorted(
+                (k for k in keys if k.startswith(f + "[")), key=lambda k: int(k[len(f) + 1:-1])))
         columns = {}
         for c in cols:
             vals = [per_seq[int(s)].get(c) for s in seqs]
