@@ -54,6 +54,7 @@ from recordings.signals import (
     deadline_s,
     load_signals,
 )
+from recordings.streams import NativeRecording
 from rths import figure_style
 from rths.simulation import simulate
 from rths_core.config import validate_config
@@ -372,8 +373,13 @@ def numerical_twin(path: Path, out: Path) -> Path:
     """Run ``rths simulate`` of the recording's config into ``out`` (an MCAP), from the record
     file attached to the recording (no records folder needed); checks that the simulation's
     ground input equals the recorded one."""
+    _twin(path, load_signals(path).rec, out)
+    return out
 
-    rec = load_signals(path).rec
+
+def _twin(path: Path, rec: NativeRecording, out: Path) -> RunSignals:
+    """``numerical_twin`` of the recording ``path`` already read (``rec``); the twin's
+    signals, read once (for the ground check and the figures)."""
     data = json.loads(json.dumps(rec.config))
     with tempfile.TemporaryDirectory() as tmp:
         rec_file = attached_record_file(path, Path(tmp))
@@ -382,14 +388,15 @@ def numerical_twin(path: Path, out: Path) -> Path:
             data["ground_motion"]["records_dir"] = ""
         cfg = validate_config(data, f"{path} (metadata)")
         simulate(cfg, out, f"{rec.run_id or 'run'}-numerical")
+    twin = load_signals(out)
     ground = attached_ground(path)
     if ground is not None:
-        twin = load_signals(out).ground_accel_mps2()
-        n = min(len(twin), len(ground[0]))
-        if not np.array_equal(twin[1:n], ground[0][1:n]):
+        ag = twin.ground_accel_mps2()
+        n = min(len(ag), len(ground[0]))
+        if not np.array_equal(ag[1:n], ground[0][1:n]):
             raise RecordingError(out, "the numerical simulation's ground input differs from "
                                       "the recording's; Fig. 9 would compare different inputs")
-    return out
+    return twin
 
 
 def make_report(path: Path | str, out_dir: Path | str | None = None, *,
@@ -410,9 +417,11 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
     others = [load_signals(p) for p in (compare or [])]
     m = run_metrics(s)
     f = _Figures(out_dir, fmt, case_title(s), units)
+    from recordings.info import run_info
     from rths.report_verdict import quality_figure, verdict_html
+    info = run_info(path)  # its sites and verdict (one scan of the file)
     if s.pace != "simulate":  # the first page: the verdict's monitors (ideal sites: none)
-        quality_figure(f, path, s.rec.dt_s)
+        quality_figure(f, path, s.rec.dt_s, info)
     _response(f, s)
     if s.pace != "simulate":
         _tracking(f, s, m)
@@ -427,7 +436,7 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
     if not others and numerical and s.pace != "simulate":
         twin = out_dir / "numerical.mcap"
         twin.unlink(missing_ok=True)  # derived from this recording: made again
-        others = [load_signals(numerical_twin(path, twin))]
+        others = [_twin(path, s.rec, twin)]
     sims = [o for o in others if o.pace == "simulate"]
     ctrl = [o for o in others if o.pace != "simulate" and amd_control_on(o) != amd_control_on(s)]
     rest = [o for o in others if o not in sims and o not in ctrl]
@@ -442,7 +451,7 @@ def make_report(path: Path | str, out_dir: Path | str | None = None, *,
                  "Comparison of runs")
     rows = [m, *(run_metrics(o) for o in others)]
     f.files.append(_index(out_dir, case_title(s), [shown_metrics(r, units) for r in rows],
-                          f.files, [s, *others], verdict_html(path)))
+                          f.files, [s, *others], verdict_html(info)))
     for stale in out_dir.glob(f"*.{fmt}"):  # an earlier report's figure this one did not draw
         if stale not in f.files and (stale.stem in FIGURES
                                      or stale.stem.startswith(("amd_", "link_"))):

@@ -13,7 +13,6 @@ from typing import Any
 import msgpack
 
 from protocol.messages import Quality
-from recordings.info import run_info
 from recordings.mcap_io import read_messages
 from rths_core.acceptance import AcceptanceConfig, describe
 
@@ -35,14 +34,15 @@ def quality_samples(path: Path) -> dict[str, list[dict[str, Any]]]:
     return out
 
 
-def sites_of_kind(path: Path, kind: str) -> list[str]:
-    """The recording's sites of ``kind`` (its ``rths info`` sites)."""
-    return [n for n, k in run_info(path)["sites"].items() if k == kind]
+def sites_of_kind(info: dict[str, Any], kind: str) -> list[str]:
+    """The recording's sites of ``kind`` (``info``: its ``recordings.info.run_info``)."""
+    return [n for n, k in info["sites"].items() if k == kind]
 
 
-def verdict_html(path: Path) -> str:
-    """The verdict block at the top of ``index.html`` ("" for a recording without one)."""
-    v = run_info(path).get("verdict")
+def verdict_html(info: dict[str, Any]) -> str:
+    """The verdict block at the top of ``index.html`` ("" for a recording without one;
+    ``info``: its ``recordings.info.run_info``)."""
+    v = info.get("verdict")
     if not v:
         return ""
     name = v["verdict"]
@@ -59,9 +59,10 @@ def verdict_html(path: Path) -> str:
             f"(docs/monitors.md)</p>{table}")
 
 
-def quality_figure(f, path: Path, dt_s: float) -> None:
+def quality_figure(f, path: Path, dt_s: float, info: dict[str, Any]) -> None:
     """The monitors over time (``quality``), drawn first; nothing without Quality samples.
-    ``f``: the report's figure writer (``rths.report._Figures``)."""
+    ``f``: the report's figure writer (``rths.report._Figures``); ``info``: the recording's
+    ``recordings.info.run_info``."""
     samples = quality_samples(path)
     if not samples:
         return
@@ -70,7 +71,7 @@ def quality_figure(f, path: Path, dt_s: float) -> None:
     from rths import figure_style
 
     fig, axes = figure_style.subplots(plt, 3, 1, figsize=(9, 7.5), sharex=True)
-    tables = set(sites_of_kind(path, "table"))
+    tables = set(sites_of_kind(info, "table"))
     ti_ax = {False: axes[0], True: axes[0].twinx() if tables else axes[0]}
     for j, (site, qs) in enumerate(samples.items()):
         t = [q["seq"] * dt_s for q in qs]
