@@ -1,4 +1,5 @@
-"""Shared fixtures. ``figure``: a fault-matrix test reports what it measured (``make faults``);
+"""Shared fixtures. ``recorded``: the CLI tests' short recordings, one run per session;
+``figure``: a fault-matrix test reports what it measured (``make faults``);
 ``netns_hosts``: hosts as network namespaces (``harness.NetnsHosts``), deleted after the test."""
 
 from __future__ import annotations
@@ -32,6 +33,15 @@ def figure(request):
         return value
 
     return report
+
+
+@pytest.fixture(scope="session")
+def recorded(tmp_path_factory):
+    """``recorded(tmp, name, case, *sets, simulate=False)``: ``rths_cli_helpers.record``'s
+    recording, made once per session and copied to ``tmp/<name>.mcap`` for each caller."""
+    from rths_cli_helpers import RecordingCache
+
+    return RecordingCache(tmp_path_factory.mktemp("recordings"))
 
 
 @pytest.fixture

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -48,6 +49,29 @@ def record(tmp: Path, name: str, case: str = "takatori10_amd", *sets: str,
     realtime = any("realtime" in str(a) for a in (*cmd, *over))
     assert p.returncode in ((0, EXIT_INVALID) if realtime else (0,)), p.stderr
     return out
+
+
+class RecordingCache:
+    """``record`` once per session: the first call with a case, its sets and ``simulate``
+    makes the recording in ``folder``; every call (the first too) gets its own copy at
+    ``tmp/<name>.mcap``, so a module's tests see the same file as from its own run (an afap
+    run is lockstep: the same config gives the same physics) while writing beside it only in
+    their own folder. Saves a run of four node processes per module that asks again."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = Path(folder)
+        self.made: dict[tuple, Path] = {}
+
+    def __call__(self, tmp: Path, name: str, case: str = "takatori10_amd", *sets: str,
+                 simulate: bool = False) -> Path:
+        key = (case, sets, simulate)
+        if key not in self.made:
+            own = self.folder / f"r{len(self.made)}"
+            own.mkdir()
+            self.made[key] = record(own, name, case, *sets, simulate=simulate)
+        out = Path(tmp) / f"{name}.mcap"
+        shutil.copyfile(self.made[key], out)
+        return out
 
 
 def sha256(path: Path) -> str:

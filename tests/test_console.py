@@ -16,7 +16,7 @@ import urllib.request
 
 import numpy as np
 import pytest
-from rths_cli_helpers import env, record
+from rths_cli_helpers import env
 
 from protocol import keys
 from protocol.codec import decode, encode_model
@@ -32,8 +32,8 @@ from rths.orchestrate import free_ports
 
 
 @pytest.fixture(scope="module")
-def rec(tmp_path_factory):
-    return record(tmp_path_factory.mktemp("console"), "run", "elcentro20_amd")
+def rec(tmp_path_factory, recorded):
+    return recorded(tmp_path_factory.mktemp("console"), "run", "elcentro20_amd")
 
 
 def _wait(cond, timeout_s, what):

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rths_cli_helpers import ROOT, env, record
+from rths_cli_helpers import ROOT, env
 
 from recordings.mcap_io import read_metadata
 from recordings.streams import load_recording
@@ -35,8 +35,8 @@ def artefacts() -> Path:
 
 
 @pytest.fixture(scope="module")
-def rec(tmp_path_factory):
-    return record(tmp_path_factory.mktemp("console-browser"), "run", "elcentro20_amd",
+def rec(tmp_path_factory, recorded):
+    return recorded(tmp_path_factory.mktemp("console-browser"), "run", "elcentro20_amd",
                   "run.duration_s=8")
 
 

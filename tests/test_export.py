@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.io
 from mcap.reader import make_reader
-from rths_cli_helpers import record, rths, sha256
+from rths_cli_helpers import rths, sha256
 
 from protocol.codec import decode, to_dict
 from recordings.export import ExportError, export
@@ -16,8 +16,8 @@ from recordings.mcap_io import RecordingError, read_messages
 
 
 @pytest.fixture(scope="module")
-def rec(tmp_path_factory):
-    return record(tmp_path_factory.mktemp("export"), "run")
+def rec(tmp_path_factory, recorded):
+    return recorded(tmp_path_factory.mktemp("export"), "run")
 
 
 def native(path):

@@ -5,7 +5,7 @@ pseudo-math), no legend lies on an axes' data area, and vector output is vector.
 import re
 
 import pytest
-from rths_cli_helpers import REALTIME, record
+from rths_cli_helpers import REALTIME
 
 from recordings.diff import diff_runs
 from rths import figure_style
@@ -18,11 +18,11 @@ PSEUDO_MATH = ("''", "f~", "x'", "-G x'")
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def runs(tmp_path_factory, recorded):
     tmp = tmp_path_factory.mktemp("figures")
-    return {"amd": record(tmp, "amd"), "off": record(tmp, "off", "takatori10_nocontrol"),
-            "sim": record(tmp, "sim", simulate=True),
-            "rt": record(tmp, "rt", "takatori10_amd", *REALTIME)}
+    return {"amd": recorded(tmp, "amd"), "off": recorded(tmp, "off", "takatori10_nocontrol"),
+            "sim": recorded(tmp, "sim", simulate=True),
+            "rt": recorded(tmp, "rt", "takatori10_amd", *REALTIME)}
 
 
 @pytest.fixture

@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 import pytest
-from rths_cli_helpers import env, record, rths
+from rths_cli_helpers import env, rths
 
 KEYS = {"file", "size_bytes", "native", "export", "run_id", "name", "pace", "security", "status",
         "abort_reason", "steps", "dt_s", "sim_duration_s", "wall_duration_s", "record", "scale",
@@ -14,8 +14,8 @@ KEYS = {"file", "size_bytes", "native", "export", "run_id", "name", "pace", "sec
 
 
 @pytest.fixture(scope="module")
-def rec(tmp_path_factory):
-    return record(tmp_path_factory.mktemp("info"), "run")
+def rec(tmp_path_factory, recorded):
+    return recorded(tmp_path_factory.mktemp("info"), "run")
 
 
 def test_info_json(rec):

@@ -7,7 +7,7 @@ import threading
 import time
 
 import pytest
-from rths_cli_helpers import env, record
+from rths_cli_helpers import env
 
 from protocol.transport import MemoryBus, MemoryTransport, TransportClosed
 from protocol.zenoh_transport import ZenohTransport
@@ -17,8 +17,8 @@ from rths.orchestrate import free_ports
 
 
 @pytest.fixture(scope="module")
-def rec(tmp_path_factory):
-    return record(tmp_path_factory.mktemp("play"), "run")
+def rec(tmp_path_factory, recorded):
+    return recorded(tmp_path_factory.mktemp("play"), "run")
 
 
 def _drain(chan, got):

@@ -8,7 +8,7 @@ import json
 
 import numpy as np
 import pytest
-from rths_cli_helpers import REALTIME, record, rths
+from rths_cli_helpers import REALTIME, rths
 
 from protocol.codec import decode, to_dict
 from recordings.diff import diff_runs
@@ -25,10 +25,10 @@ DT = 0.002
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def runs(tmp_path_factory, recorded):
     tmp = tmp_path_factory.mktemp("tools")
-    return {"afap": record(tmp, "afap"),
-            "rt": record(tmp, "rt", "takatori10_amd", *REALTIME)}
+    return {"afap": recorded(tmp, "afap"),
+            "rt": recorded(tmp, "rt", "takatori10_amd", *REALTIME)}
 
 
 def _messages(path):

@@ -4,7 +4,7 @@ numerical twin for Fig. 9 from the recording alone, and the figures a simulate r
 import shutil
 
 import pytest
-from rths_cli_helpers import record, rths
+from rths_cli_helpers import rths
 
 from recordings.info import run_info
 from recordings.signals import load_signals
@@ -12,10 +12,10 @@ from rths.report import case_title
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def runs(tmp_path_factory, recorded):
     tmp = tmp_path_factory.mktemp("report")
-    return {"amd": record(tmp, "amd"), "off": record(tmp, "off", "takatori10_nocontrol"),
-            "sim": record(tmp, "sim", simulate=True)}
+    return {"amd": recorded(tmp, "amd"), "off": recorded(tmp, "off", "takatori10_nocontrol"),
+            "sim": recorded(tmp, "sim", simulate=True)}
 
 
 def test_compare_as_pdf(runs, tmp_path):

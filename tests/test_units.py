@@ -6,7 +6,7 @@ import json
 
 import pytest
 import scipy.io
-from rths_cli_helpers import record, rths
+from rths_cli_helpers import rths
 
 from protocol.codec import decode, to_dict
 from recordings.mcap_io import read_messages
@@ -47,8 +47,8 @@ def test_bad_units_say_what_is_known(bad, words):
 
 
 @pytest.fixture(scope="module")
-def rec(tmp_path_factory):
-    return record(tmp_path_factory.mktemp("units"), "run")
+def rec(tmp_path_factory, recorded):
+    return recorded(tmp_path_factory.mktemp("units"), "run")
 
 
 def test_export_in_lab_units(rec, tmp_path):
