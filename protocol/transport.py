@@ -2,7 +2,8 @@
 
 A node only ever: declares publishers once and ``put``s bytes; subscribes to a key expression
 and blocks on ``recv()`` of a bounded FIFO channel (or, an observer, a ring channel that drops
-its oldest sample: ``subscribe_latest``); answers queryables (one key, ``serve`` /
+its oldest sample: ``subscribe_latest``; or, the realtime master's feedback, a callback on the
+transport's receive thread: ``subscribe_callback``); answers queryables (one key, ``serve`` /
 ``serve_request``, or a key expression, ``serve_pattern``) and queries the others'; declares
 and watches liveliness tokens; opens a ``scope`` for one test's entities. ``Transport`` is the
 whole contract (``typing.runtime_checkable``; ``tests/test_transport_contract.py`` checks that
@@ -13,6 +14,7 @@ cannot tell the two apart.
 
 from __future__ import annotations
 
+import logging
 import queue
 import threading
 import time
@@ -85,6 +87,12 @@ class Transport(Protocol):
     def subscribe_latest(self, key_expr: str, capacity: int = 4096) -> Channel:
         """A ring channel: when full it drops its oldest sample instead of pushing back on
         the publishers (an observer that falls behind loses samples, never slows a test)."""
+
+    def subscribe_callback(self, key_expr: str, on_sample: Callable[[Received], None]) -> None:
+        """``on_sample(received)`` called on the transport's own receive thread for every
+        sample matching ``key_expr``, with its receive time: no queue and no thread of ours
+        in between (the realtime master's feedback). ``on_sample`` must be short and must not
+        raise (an error is logged, the sample lost); undeclared at ``close()``."""
 
     def serve(self, key: str, reply: Callable[[], bytes]) -> None:
         """A queryable on ``key`` answering ``reply()``."""
@@ -223,6 +231,26 @@ class _MemChannel:
             return  # a full channel wakes its receiver anyway
 
 
+class _MemCallback:
+    """A callback subscriber on the bus: ``offer`` calls it on the publisher's thread (the
+    bus's receive thread)."""
+
+    __slots__ = ("fn", "closed")
+
+    def __init__(self, fn: Callable[[Received], None]) -> None:
+        self.fn = fn
+        self.closed = False
+
+    def offer(self, item: Received, block: bool) -> None:
+        try:
+            self.fn(item)
+        except Exception:  # as Zenoh's: the error logged, the sample lost, the bus goes on
+            logging.getLogger(__name__).exception("subscriber callback failed")
+
+    def close(self) -> None:
+        self.closed = True
+
+
 class MemoryBus:
     """A process-local bus shared by several ``MemoryTransport``s (one per node)."""
 
@@ -299,7 +327,10 @@ class MemoryTransport:
     def subscribe_latest(self, key_expr: str, capacity: int = 4096) -> _MemChannel:
         return self._channel(key_expr, _MemChannel(capacity, latest=True))
 
-    def _channel(self, key_expr: str, ch: _MemChannel) -> _MemChannel:
+    def subscribe_callback(self, key_expr: str, on_sample: Callable[[Received], None]) -> None:
+        self._channel(key_expr, _MemCallback(on_sample))
+
+    def _channel(self, key_expr: str, ch):
         with self.bus.lock:
             self.bus.subs.append((key_expr, ch))
         self._mine.append(ch)

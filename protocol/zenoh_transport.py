@@ -263,6 +263,21 @@ class ZenohTransport:
         self._channels.append(ch)
         return ch
 
+    def subscribe_callback(self, key_expr: str, on_sample: Callable[[Received], None]) -> None:
+        """``on_sample(Received)`` on Zenoh's receive thread (a Zenoh callback subscriber: no
+        FIFO, no thread of ours between the socket and the handler); an error of the handler
+        is logged, never raised into Zenoh."""
+        now = time.time_ns
+
+        def cb(s: zenoh.Sample) -> None:
+            t = now()
+            try:
+                on_sample(Received(str(s.key_expr), s.payload.to_bytes(), t))
+            except Exception:  # a bug of the handler: logged, never raised into Zenoh
+                _log.exception("subscriber %s: callback failed", key_expr)
+
+        self._entities.append(self.session.declare_subscriber(key_expr, cb))
+
     def scope(self) -> ZenohTransport:
         """A transport on the same session whose ``close()`` undeclares only what was declared
         through it (a daemon's per-run entities); the session stays open."""

@@ -18,10 +18,10 @@ each site's newest feedback, its force compensated for its age (``rths_master.di
 ``MasterLoop.run`` arms, runs the driver and ``_finish``es; the pace is a pacer (``PACERS``:
 ``_Afap``, ``_Realtime``: how to wait for the feedback, what a silent step means, the tick);
 ``_Exchange`` moves one step's targets, feedback and state; ``request_stop`` is the one way
-to stop the run (the driver decides why it stops). realtime: feedback is received by one
-thread blocking on the feedback channel (``recv()`` releases the GIL); it hands each sample
-to the loop through per-slave slots and a ``threading.Event``; afap receives on the loop's
-own thread.
+to stop the run (the driver decides why it stops). realtime: feedback comes by the
+transport's callback (``Transport.subscribe_callback``) on its receive thread, which puts each
+sample in per-slave slots and sets a ``threading.Event`` the loop waits on (one thread
+hand-off from the socket to the loop); afap receives from a FIFO on the loop's own thread.
 Everything the loop stores goes into arrays preallocated in ``__init__``, including the four
 time stamps of every exchange (master send, slave receive / send, master receive):
 ``latency_section`` turns them into per-slave RTT, processing time, one-way estimates and the
@@ -89,9 +89,16 @@ SEQ_WINDOW = 10_000  # steps: a feedback older than this (or for a step not sent
 class FeedbackCollector:
     """Decodes feedback and keeps, per site, the one that answers the expected seq. A feedback
     whose seq is for a step not sent yet, or more than ``SEQ_WINDOW`` steps old, is no slave's
-    answer (forged or corrupt): rejected and counted, neither late nor recorded."""
+    answer (forged or corrupt): rejected and counted, neither late nor recorded.
 
-    def __init__(self, channel, run: str, sites: list[str]) -> None:
+    afap: ``collect`` receives from ``channel`` on the loop's thread. realtime: ``on_sample``
+    is the transport's callback (``Transport.subscribe_callback``), run on its receive thread,
+    which sets ``event`` once every site answered: one thread hand-off from the socket to the
+    loop. Late (or, delay-tolerant, every) feedback is kept in ``late_items`` (stream, t_rx,
+    the wire bytes: the recorder's bundle) with its decoded message in ``late_msgs`` (the
+    delay-tolerant intake: decoded once) when ``keep_late``; else counted only."""
+
+    def __init__(self, channel, run: str, sites: list[str], keep_late: bool = True) -> None:
         self.ch = channel
         n = len(sites)
         self.n = n
@@ -110,12 +117,10 @@ class FeedbackCollector:
         self.streams = tuple(f"{s}/feedback" for s in sites)
         # feedback that came too late (or twice): still forwarded to the recorder
         self.late_items: list[list] = []
+        self.late_msgs: list[list] = []
+        self.keep_late = keep_late
         self.rejects = RejectCounter()
         self.stopping = False  # set (with a wake) when the run must stop: collect returns
-        self.thread = threading.Thread(target=self._run, name="feedback-rx", daemon=True)
-
-    def start(self) -> None:
-        self.thread.start()
 
     def arm(self, seq: int) -> None:
         with self.lock:
@@ -145,7 +150,9 @@ class FeedbackCollector:
                                  f"[{self.sent - SEQ_WINDOW}, {self.sent + self.ahead}]")
                 return
             self.late[i] += 1
-            self.late_items.append([self.streams[i], t, rx.payload])
+            if self.keep_late:
+                self.late_items.append([self.streams[i], t, rx.payload])
+                self.late_msgs.append(m)
             return
         self.slot[i] = m
         self.raw[i] = rx.payload
@@ -155,18 +162,11 @@ class FeedbackCollector:
         if self.n_got == self.n:
             self.event.set()
 
-    def _run(self) -> None:
-        """Receiver thread (realtime pacing): hands the feedback to the loop via the slots."""
-        now = time.time_ns
-        lock = self.lock
-        while True:
-            try:
-                rx = self.ch.recv()
-            except TransportClosed:
-                return
-            t = now()
-            with lock:
-                self._take(rx, t)
+    def on_sample(self, rx) -> None:
+        """realtime: one feedback sample, on the transport's receive thread (its receive time
+        stamped there)."""
+        with self.lock:
+            self._take(rx, rx.t_rx_ns)
 
     def collect(self, timeout_s: float) -> bool:
         """afap pacing: receive on the calling thread (no hand-off between threads) until every
@@ -322,6 +322,7 @@ class _Exchange:
                 self.late_sent[it[0]] = self.late_sent.get(it[0], 0) + 1
             items.extend(col.late_items)
             col.late_items = []
+            col.late_msgs = []
         self.items = items
 
     def bundle_arrived(self, t_send: int, arrived: list) -> None:
@@ -398,7 +399,7 @@ class _Realtime:
         self.t_tick = 0
 
     def start(self) -> None:
-        self.col.start()
+        pass  # the feedback comes by the transport's callback (FeedbackCollector.on_sample)
 
     def begin(self, t_start_ns: int) -> None:
         self.t_tick = t_start_ns
@@ -490,9 +491,9 @@ class DistantSites:
     def get_daq_response(self, seq: int) -> tuple[list, None]:
         col = self.col
         with col.lock:
-            arrived = col.late_items
-            col.late_items = []
-        self.intake.take(arrived, seq)
+            arrived, msgs = col.late_items, col.late_msgs
+            col.late_items, col.late_msgs = [], []
+        self.intake.take(arrived, msgs, seq)
         if self.ex.put_log is not None:
             self.ex.bundle_arrived(self.t_send, arrived)
         self.loop.t_send[seq] = self.t_send
@@ -528,15 +529,12 @@ class _DistantIntake:
         self.n = loop.n
         self.early = loop.dt_ahead
 
-    def take(self, arrived: list, seq: int) -> None:
-        """The feedbacks ``arrived`` while step ``seq`` is being integrated."""
+    def take(self, arrived: list, msgs: list, seq: int) -> None:
+        """The feedbacks ``arrived`` while step ``seq`` is being integrated, ``msgs`` their
+        messages as the collector decoded them."""
         top = min(seq + self.ahead, self.n)
-        for it in arrived:
+        for it, m in zip(arrived, msgs, strict=True):
             i = self.idx[it[0]]
-            try:
-                m = decode(it[2], expect=_FB)
-            except DecodeError:
-                continue
             j = m[_SEQ]
             if not 1 <= j <= top:
                 continue
@@ -578,13 +576,26 @@ class MasterLoop:
         self.combined = cfg.timing.combined_targets
         self.pub_all = (transport.publisher(keys.targets(run), block=True) if self.combined
                         else None)
-        self.pub_state = transport.publisher(keys.state(run), block=True)
+        # the record's lane: the state, the bundle, the link figures and the quality samples
+        # go on the data priority, not express (batched), lossless (BLOCK), so that they
+        # never queue ahead of the targets and feedbacks on the real-time lane
+        self.pub_state = transport.publisher(keys.state(run), realtime=False, block=True)
         # recording.mode = "bundle": the exchange's wire bytes go to the recorder in one message
         self.bundle = cfg.recording.mode == "bundle"
-        self.pub_log = (transport.publisher(keys.key(run, "master", "log"), block=True)
+        self.pub_log = (transport.publisher(keys.key(run, "master", "log"), realtime=False,
+                                            block=True)
                         if self.bundle else None)
-        self.fb_chan = transport.subscribe(f"rths/{run}/*/feedback", capacity=4096)
-        self.collector = FeedbackCollector(self.fb_chan, run, self.sites)
+        # feedback: afap receives on the loop's thread from a FIFO; realtime by the transport's
+        # callback (no receiver thread of ours between the socket and the loop). Late ones are
+        # kept for the recorder's bundle and the delay-tolerant intake only.
+        fb_key = f"rths/{run}/*/feedback"
+        keep_late = self.bundle or (cfg.link.coupling == "delay_tolerant"
+                                    and self.pace == "realtime")
+        self.fb_chan = (transport.subscribe(fb_key, capacity=4096) if self.pace != "realtime"
+                        else None)
+        self.collector = FeedbackCollector(self.fb_chan, run, self.sites, keep_late)
+        if self.fb_chan is None:
+            transport.subscribe_callback(fb_key, self.collector.on_sample)
         transport.serve(keys.hello(run, "master"), self._hello)
         transport.liveliness(keys.alive(run, "master"))
         self._state = [0] * len(State.model_fields)
@@ -622,7 +633,7 @@ class MasterLoop:
             self.distant = DistantCoupling(cfg, core, start_steps=DT_WARMUP_STEPS)
             self.link_stats = LinkStatsSampler(
                 self.distant, cfg.run.dt_s, cfg.link.stats_rate_hz,
-                put=transport.publisher(keys.link(run), block=True).put)
+                put=transport.publisher(keys.link(run), realtime=False, block=True).put)
             # a slave answers the seq it ran, its target extrapolated ahead: on a link faster
             # than its sizing that answer can come before the master sent that seq's target
             self.collector.ahead = max(cfg.link.site(s).ahead_steps(cfg.run.dt_s)
@@ -638,7 +649,7 @@ class MasterLoop:
             core.monitors.delay_tolerant = self.distant is not None
             self.quality = QualitySampler(
                 core.monitors, cfg.acceptance.sample_rate_hz,
-                put=transport.publisher(keys.quality(run), block=True).put,
+                put=transport.publisher(keys.quality(run), realtime=False, block=True).put,
                 held=lambda: sum(self.late_targets().values()))
             self.driver.on_step = self._on_step_quality
 
@@ -667,7 +678,8 @@ class MasterLoop:
 
     def _wake(self) -> None:
         self.collector.stopping = True
-        self.fb_chan.wake()  # afap: do not wait for a silent node's answer
+        if self.fb_chan is not None:
+            self.fb_chan.wake()  # afap: do not wait for a silent node's answer
 
     def _on_progress(self, seq: int) -> None:
         if self.progress is not None:
@@ -1019,7 +1031,8 @@ class MasterLoop:
                 if n in self.status.latest}
 
     def close(self) -> None:
-        self.fb_chan.close()
+        if self.fb_chan is not None:
+            self.fb_chan.close()
         self.status.close()
 
 

@@ -144,3 +144,39 @@ def test_pattern_queryable_and_scope(pair) -> None:
 ])
 def test_key_intersects(x: str, y: str, meet: bool) -> None:
     assert key_intersects(x, y) is meet and key_intersects(y, x) is meet
+
+
+def test_callback_subscriber_sees_every_sample_on_the_receive_thread(pair) -> None:
+    """``subscribe_callback``: each matching sample reaches the handler with its key and a
+    receive time, on a thread that is not the test's; a handler that raises loses that sample
+    only (the next ones still come); closing undeclares it (a later put reaches the FIFO
+    canary, not the handler)."""
+    import threading
+
+    a, b = pair
+    got: list[tuple[str, bytes, int, str]] = []
+
+    def on_sample(r) -> None:
+        if r.payload == b"boom":
+            raise RuntimeError("a handler's bug")
+        got.append((r.key, r.payload, r.t_rx_ns, threading.current_thread().name))
+
+    sc = b.scope()
+    sc.subscribe_callback("t/cb/*", on_sample)
+    fifo = b.subscribe("t/cb/*", capacity=64)  # the canary: every sample was sent
+    pub = a.publisher("t/cb/x", block=True)
+    assert _until(lambda: pub.matching())
+    t0 = time.time_ns()
+    for p in (b"1", b"boom", b"2"):
+        pub.put(p)
+    assert [fifo.recv().payload for _ in range(3)] == [b"1", b"boom", b"2"]
+    assert _until(lambda: len(got) == 2)
+    assert [(k, p) for k, p, _, _ in got] == [("t/cb/x", b"1"), ("t/cb/x", b"2")]
+    assert all(t >= t0 for _, _, t, _ in got)
+    if isinstance(a, ZenohTransport):  # Zenoh's own thread; the bus calls on the put's
+        assert all(name != threading.current_thread().name for *_, name in got)
+    sc.close()
+    pub.put(b"3")
+    assert fifo.recv().payload == b"3"
+    time.sleep(0.2)
+    assert len(got) == 2
