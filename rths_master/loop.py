@@ -108,6 +108,9 @@ class FeedbackCollector:
         self.expected = -1
         self.sent = 0  # the seq of the latest target (the window's upper end, with ahead)
         self.ahead = 0  # delay-tolerant: a slave runs up to this many steps ahead of its targets
+        # delay-tolerant: and further behind a stall of the master's (the slave keeps its
+        # schedule): answers up to this many steps beyond ``ahead`` are kept for later
+        self.stall_slack = 0
         self.got = [False] * n
         self.n_got = 0
         self.slot: list[list | None] = [None] * n
@@ -145,9 +148,10 @@ class FeedbackCollector:
             return
         seq = m[_SEQ]
         if seq != self.expected or self.got[i]:
-            if type(seq) is not int or not self.sent - SEQ_WINDOW <= seq <= self.sent + self.ahead:
+            top = self.sent + self.ahead + self.stall_slack
+            if type(seq) is not int or not self.sent - SEQ_WINDOW <= seq <= top:
                 self.rejects.add(f"{rx.key}: seq {seq} outside the window "
-                                 f"[{self.sent - SEQ_WINDOW}, {self.sent + self.ahead}]")
+                                 f"[{self.sent - SEQ_WINDOW}, {top}]")
                 return
             self.late[i] += 1
             if self.keep_late:
@@ -516,7 +520,7 @@ class _DistantIntake:
     record by seq (the tracking); undecodable ones and seqs out of the window are skipped (the
     collector counted them)."""
 
-    __slots__ = ("cpl", "idx", "u_at", "meas", "got", "ahead", "n", "early")
+    __slots__ = ("cpl", "idx", "u_at", "meas", "got", "ahead", "n", "early", "pending")
 
     def __init__(self, loop: MasterLoop, cpl) -> None:
         from rths_master.distant import executed_input_index
@@ -528,18 +532,38 @@ class _DistantIntake:
         self.ahead = loop.collector.ahead
         self.n = loop.n
         self.early = loop.dt_ahead
+        # answers beyond ``ahead`` (the master stalled, its slaves kept their schedule): taken
+        # when the master reaches them
+        self.pending: list[tuple[list, list]] = []
 
     def take(self, arrived: list, msgs: list, seq: int) -> None:
         """The feedbacks ``arrived`` while step ``seq`` is being integrated, ``msgs`` their
-        messages as the collector decoded them."""
+        messages as the collector decoded them; one beyond ``seq + ahead`` (the master fell
+        behind its schedule, its slave kept it) waits in ``pending`` until the master gets
+        there, then counts as any other (before, a stall's answers were dropped: the master
+        saw them as unanswered seqs the slave had run)."""
         top = min(seq + self.ahead, self.n)
-        for it, m in zip(arrived, msgs, strict=True):
+        if self.pending:  # those due now first (older seqs), the others kept
+            due = [p for p in self.pending if p[1][_SEQ] <= top]
+            if due:
+                self.pending = [p for p in self.pending if p[1][_SEQ] > top]
+                self._take(due, seq, top, counted=True)
+        self._take(zip(arrived, msgs, strict=True), seq, top)
+
+    def _take(self, items, seq: int, top: int, counted: bool = False) -> None:
+        """``counted``: the items came back from ``pending`` (already counted early)."""
+        for it, m in items:
             i = self.idx[it[0]]
             j = m[_SEQ]
-            if not 1 <= j <= top:
+            if j > top:  # the master stalled behind its schedule, its slave did not
+                if j <= self.n:
+                    self.pending.append((it, m))
+                    self.early[i] += 1
                 continue
-            if j > seq:  # answered before the master got there: a link faster than its sizing
-                self.early[i] += 1
+            if j < 1:
+                continue
+            if j > seq and not counted:  # answered before the master got there: a link
+                self.early[i] += 1  # faster than its sizing
             vals = m[_FB_BASE:_FB_END]
             self.cpl.feedback(i, j, vals, m[self.u_at[i]], m[_TTX], it[1])
             self.meas[i, j] = vals[0]
@@ -638,6 +662,11 @@ class MasterLoop:
             # than its sizing that answer can come before the master sent that seq's target
             self.collector.ahead = max(cfg.link.site(s).ahead_steps(cfg.run.dt_s)
                                        for s in self.sites)
+            # behind a stall of the master the slaves keep their schedule and answer seqs it
+            # has not sent yet: kept (the intake's ``pending``) up to the feedback age the
+            # compensation is sized for, beyond which the run aborts anyway
+            self.collector.stall_slack = max(cfg.link.site(s).max_age_steps(cfg.run.dt_s)
+                                             for s in self.sites)
             self.dt_meas = np.zeros((ns, n + 1))  # measured deformation by feedback seq
             self.dt_got = np.zeros((ns, n + 1), dtype=bool)
             self.dt_ahead = [0] * ns  # answers of a seq before its target was sent
