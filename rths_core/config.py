@@ -805,17 +805,16 @@ class Config(_Frozen):
                                  f"{', '.join(RESERVED_NODE_NAMES)})")
             sk = site_kind_spec(site.kind)
             n_dof = self.model.known_n_dof
-            if n_dof is None and sk.location != "story":  # matrices, file not read: the
-                continue  # build checks it (StepCore), validation reads no file
-            most, what = sk.limit(self.n_stories, n_dof or 0)
             if name in self.model.partitions:  # it acts where its partition says
                 if sk.location != "story":  # a kind whose specimen is part of the model
                     raise ValueError(f"model.partitions.{name}: site {name!r} is a "
                                      f"{site.kind}; a partition stands for a specimen "
                                      f"(an actuator site)")
-            elif sk.where(site) > most:
-                raise ValueError(f"sites.{name}.{sk.location} = {sk.where(site)}: the model "
-                                 f"has {what}")
+            elif n_dof is not None or sk.location == "story":  # else matrices whose file
+                # was not read: the build checks it (build_model), validation reads no file
+                bad = sk.beyond(name, site, self.n_stories, n_dof or 0)
+                if bad:
+                    raise ValueError(bad)
         unknown = sorted(set(self.model.partitions) - set(self.sites))
         if unknown:
             raise ValueError(f"model.partitions: {', '.join(unknown)} not among the sites "

@@ -41,6 +41,12 @@ class SiteKindSpec:
             return n_stories, f"{n_stories} stor{'y' if n_stories == 1 else 'ies'}"
         return n_dof, f"{n_dof} floor(s)"
 
+    def beyond(self, name: str, site, n_stories: int, n_dof: int) -> str | None:
+        """The error of site ``name`` placed beyond the model's locations, else None."""
+        most, what = self.limit(n_stories, n_dof)
+        w = self.where(site)
+        return f"sites.{name}.{self.location} = {w}: the model has {what}" if w > most else None
+
 
 SPECS: dict[str, SiteKindSpec] = {
     "actuator": SiteKindSpec("actuator", "story", exclusive=True),

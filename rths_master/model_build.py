@@ -49,11 +49,10 @@ def build_model(cfg: Config) -> NumericalModel:
         return _build_opensees(cfg)
     s = build_numerical_structure(cfg.model)  # less the partitions, the ground on the full M
     for name, site in cfg.sites.items():  # a matrices config validated without its file
-        sk = spec(site.kind)
-        if sk.location != "story" and name not in cfg.model.partitions \
-                and sk.where(site) > s.n_dof:
-            raise ValueError(f"sites.{name}.{sk.location} = {sk.where(site)}: the model has "
-                             f"{s.n_dof} floor(s)")
+        bad = None if name in cfg.model.partitions else \
+            spec(site.kind).beyond(name, site, cfg.model.n_stories, s.n_dof)
+        if bad:
+            raise ValueError(bad)
     tested = {spec(site.kind).tested_story(site) for name, site in cfg.sites.items()
               if name not in cfg.model.partitions} - {None}
     springs = build_springs(cfg.model, s)

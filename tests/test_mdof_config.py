@@ -151,6 +151,10 @@ def test_matrices_n_dof_is_read_by_load_config_never_by_validation(tmp_path):
     data = {"model": {"kind": "matrices", "matrices_file": str(tmp_path / "none.npz")},
             "sites": {"shake": {"kind": "table", "floor": 3}}}
     assert validate_config(data, "<code>").model.n_dof is None
+    # the checks that need no DOF count still run: a table site cannot be a partition
+    part = {**data, "model": {**data["model"], "partitions": {"shake": {"dofs": [1]}}}}
+    with pytest.raises(ValueError, match="a partition stands for a specimen"):
+        validate_config(part, "<code>")
     data["model"]["matrices_file"] = str(tmp_path / "mck.npz")
     with pytest.raises(ValueError, match="floor = 3: the model has 2 floor"):
         build_model(validate_config(data, "<code>"))
