@@ -73,9 +73,14 @@ def test_cli_simulate_and_unknown_record(tmp_path):
 
 
 @pytest.mark.fault
-def test_a_failed_simulation_leaves_nothing_that_blocks_a_retry(tmp_path):
+def test_a_failed_simulation_leaves_nothing_that_blocks_a_retry(tmp_path, monkeypatch):
     """A simulation that fails half-way (here: its progress callback raises at step 500)
     removes its partial recording; the retry into the same file works."""
+    # progress every step, not every 0.25 s of wall time: a fast machine runs the 2,000 steps
+    # in less than 0.25 s and never calls it (CI did: "DID NOT RAISE")
+    import functools
+    import rths_master.local as local
+    monkeypatch.setattr(local, "Driver", functools.partial(local.Driver, progress_every_s=0.0))
     out = tmp_path / "retry.mcap"
     cfg = load_config(PAPER / "elcentro20_amd.toml",
                       [f"ground_motion.records_dir='{RECORDS}'", "run.duration_s=4"])
