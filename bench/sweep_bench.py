@@ -123,6 +123,48 @@ def interleaved_overhead(cases: list[dict], rounds: int = 1) -> dict:
                                        statistics.quantiles(ratios, n=4)[::2]]}
 
 
+def blocked_overhead(cases: list[dict], rounds: int = 4) -> dict:
+    """The sweep's own overhead per case as a user meets it: the cases as a sweep (pipelined,
+    ``execute`` on one warm worker) against the same cases back to back in this process,
+    block by block in turn (bare block, engine block, ``rounds`` times; the VM's drift is
+    slower than a block). The median of (engine block / bare block) - 1."""
+    import statistics
+
+    from dask.distributed import Client
+
+    from rths.sweep_case import config_row
+    from rths.sweep_engine import execute, local_cluster
+
+    cluster = local_cluster(1)
+    client = Client(cluster)
+    ratios, bare_s, eng_s = [], [], []
+    try:
+        warm = [dict(cases[0], case_hash="warm" + cases[0]["case_hash"])]
+        execute(warm, config_row, client=client, bar=False, log=lambda m: None)
+        config_row(cases[0]["payload"])
+        for k in range(rounds):
+            t0 = time.perf_counter()
+            for c in cases:
+                config_row(c["payload"])
+            t1 = time.perf_counter()
+            block = [dict(c, case_hash=f"blk{k}-{c['case_hash']}") for c in cases]
+            run = execute(block, config_row, client=client, bar=False, log=lambda m: None)
+            t2 = time.perf_counter()
+            assert run.failed == 0 and len(run.rows) == len(cases)
+            bare_s.append((t1 - t0) / len(cases))
+            eng_s.append((t2 - t1) / len(cases))
+            ratios.append((t2 - t1) / (t1 - t0))
+    finally:
+        client.close()
+        cluster.close()
+    return {"rounds": rounds, "cases_per_block": len(cases),
+            "bare_ms_median": round(1e3 * statistics.median(bare_s), 1),
+            "engine_ms_median": round(1e3 * statistics.median(eng_s), 1),
+            "overhead_pct_median": round(100 * (statistics.median(ratios) - 1), 1),
+            "overhead_pct_range": [round(100 * (min(ratios) - 1), 1),
+                                   round(100 * (max(ratios) - 1), 1)]}
+
+
 def sweep_cost(n_cases: int = 24, record_s: float = 2.0, workers=(1, 2, 4)) -> dict:
     cases = cases_for(n_cases, record_s)
     load0 = os.getloadavg()
@@ -132,14 +174,15 @@ def sweep_cost(n_cases: int = 24, record_s: float = 2.0, workers=(1, 2, 4)) -> d
     bare = 0.5 * (bare1 + bare2)
     one = next((r for r in runs if r["workers"] == 1), None)
     ab = interleaved_overhead(cases)
-    return {"interleaved": ab, "cases": n_cases, "record_s": record_s, "cpus": os.cpu_count(),
+    blk = blocked_overhead(cases)
+    return {"interleaved": ab, "blocked": blk, "cases": n_cases, "record_s": record_s, "cpus": os.cpu_count(),
             "load_avg_1m": [round(load0[0], 1), round(os.getloadavg()[0], 1)],
             "bare_s_per_case": round(bare, 4), "bare_cases_per_s": round(1 / bare, 3),
             "bare_s_per_case_before_after": [round(bare1, 4), round(bare2, 4)],
             "engine": runs,
             "overhead_pct_1_worker": (round(100 * (one["s_per_case"] / bare - 1), 1)
                                       if one else None),
-            "overhead_pct": ab["overhead_pct_median"], "overhead_target_pct": 5.0}
+            "overhead_pct": blk["overhead_pct_median"], "overhead_target_pct": 5.0}
 
 
 def print_table(r: dict) -> None:
@@ -160,12 +203,19 @@ def print_table(r: dict) -> None:
         print(f"  1-worker sweep per case vs the bare loop around it: {o:+.1f} % (the VM's "
               "drift in it)")
     ab = r["interleaved"]
-    ok = "ok" if ab["overhead_pct_median"] <= r["overhead_target_pct"] else "ABOVE TARGET"
-    print(f"  overhead per case, interleaved A/B ({ab['pairs']} pairs: bare "
+    print(f"  one case submitted alone, interleaved A/B ({ab['pairs']} pairs: bare "
           f"{ab['bare_ms_median']:.0f} ms, engine {ab['engine_ms_median']:.0f} ms, medians): "
           f"{ab['overhead_pct_median']:+.1f} % (quartiles {ab['overhead_pct_quartiles'][0]:+.1f} "
-          f"/ {ab['overhead_pct_quartiles'][1]:+.1f} %; target <= "
-          f"{r['overhead_target_pct']:g} %: {ok})")
+          f"/ {ab['overhead_pct_quartiles'][1]:+.1f} %: the round trip, not pipelined)")
+    b = r.get("blocked")
+    if b:
+        ok = "ok" if b["overhead_pct_median"] <= r["overhead_target_pct"] else "ABOVE TARGET"
+        print(f"  overhead per case, the sweep (1 worker) against the bare loop, block by block "
+              f"({b['rounds']} x {b['cases_per_block']} cases: bare {b['bare_ms_median']:.0f} "
+              f"ms, engine {b['engine_ms_median']:.0f} ms, medians): "
+              f"{b['overhead_pct_median']:+.1f} % (range {b['overhead_pct_range'][0]:+.1f} / "
+              f"{b['overhead_pct_range'][1]:+.1f} %; target <= {r['overhead_target_pct']:g} %: "
+              f"{ok})")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -205,8 +205,8 @@ def execute(cases: list[dict], fn: CaseFn, *, scheduler: str = "", workers: int 
     except KeyboardInterrupt:
         try:
             client.cancel(futures)
-        except Exception:  # the client or its workers may be going down with the Ctrl-C
-            pass
+        except Exception as exc:  # the client or its workers may be going down with the Ctrl-C
+            logging.getLogger(__name__).debug("cancelling the sweep's futures: %s", exc)
         raise SweepInterrupted(len(run.rows), len(cases)) from None
     finally:
         if progress is not None:
