@@ -17,7 +17,7 @@ NonNeg = Annotated[float, Field(ge=0)]
 
 
 class _Compensator(BaseModel):
-    # frozen and finite like every config model (rths_core.config._Frozen)
+    # frozen and finite like every config model (rths_core.config.base._Frozen)
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
     LEGACY: ClassVar[dict[str, str]] = {}  # flat key of the legacy controller -> this field
 
