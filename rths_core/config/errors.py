@@ -22,7 +22,7 @@ def _got(e: Any) -> str:
     return f" (got {text if len(text) <= 80 else text[:77] + '...'})"
 
 
-def _format_errors(err: ValidationError, source: str, overrides: list[str] = ()) -> str:
+def format_errors(err: ValidationError, source: str, overrides: list[str] = ()) -> str:
     """One line per error; an error in a value an override set names that ``--set``."""
     sets = {item.split("=", 1)[0].strip(): item for item in overrides}
     lines = [f"{source}: invalid configuration"]

@@ -11,7 +11,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from rths_core.config.errors import ConfigError, _format_errors
+from rths_core.config.errors import ConfigError, format_errors
 from rths_core.config.legacy import upgrade_legacy
 from rths_core.config.root import Config
 
@@ -61,7 +61,7 @@ def validate_config(data: dict[str, Any], source: str = "<config>",
     try:
         return Config.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(_format_errors(exc, source, overrides)) from None
+        raise ConfigError(format_errors(exc, source, overrides)) from None
 
 
 PATH_KEYS = (("model", "matrices_file"), ("ground_motion", "record"),
