@@ -175,7 +175,8 @@ def sweep_cost(n_cases: int = 24, record_s: float = 2.0, workers=(1, 2, 4)) -> d
     one = next((r for r in runs if r["workers"] == 1), None)
     ab = interleaved_overhead(cases)
     blk = blocked_overhead(cases)
-    return {"interleaved": ab, "blocked": blk, "cases": n_cases, "record_s": record_s, "cpus": os.cpu_count(),
+    return {"interleaved": ab, "blocked": blk, "cases": n_cases, "record_s": record_s,
+            "cpus": os.cpu_count(),
             "load_avg_1m": [round(load0[0], 1), round(os.getloadavg()[0], 1)],
             "bare_s_per_case": round(bare, 4), "bare_cases_per_s": round(1 / bare, 3),
             "bare_s_per_case_before_after": [round(bare1, 4), round(bare2, 4)],

@@ -60,9 +60,9 @@ def build_summary(cfg: Config, rec: StepRecord, *, pace: str, status: str, steps
     driver uses (in-process, ``rths simulate``, ``rths master``, ``rths run``): the JSON keys
     of ``rths_master.summary_model.RunSummary``, validated by it (a key it does not know in
     a closed row, a missing or mistyped one: a bug, logged and named in the returned dict's
-    ``summary_schema_error``, the summary kept untyped rather than lost at the end of a test). Keys of the
-    one-story paper case stay as they were; ``per_story`` and ``tracking.<site>`` cover any
-    model. ``rtt_ns`` (sites x steps, -1 = miss) gives the ``latency`` section, ``misses``
+    ``summary_schema_error``, the summary kept untyped rather than lost at the end of a test).
+    Keys of the one-story paper case stay as they were; ``per_story`` and ``tracking.<site>``
+    cover any model. ``rtt_ns`` (sites x steps, -1 = miss) gives the ``latency`` section, ``misses``
     its deadline misses; ``wall_s`` [s] the realtime factor; the named optional ``sections``
     are added by ``with_sections``."""
     n = steps + 1

@@ -79,6 +79,7 @@ def test_a_failed_simulation_leaves_nothing_that_blocks_a_retry(tmp_path, monkey
     # progress every step, not every 0.25 s of wall time: a fast machine runs the 2,000 steps
     # in less than 0.25 s and never calls it (CI did: "DID NOT RAISE")
     import functools
+
     import rths_master.local as local
     monkeypatch.setattr(local, "Driver", functools.partial(local.Driver, progress_every_s=0.0))
     out = tmp_path / "retry.mcap"
