@@ -32,7 +32,7 @@ def query_status(cfg: Config, node: str, *, run_id: str | None = None,
     from protocol.codec import DecodeError, decode, to_model
     from protocol.messages import Hello
     from protocol.zenoh_transport import ZenohTransport, secure_config
-    from rths_master.loop import hello_info
+    from rths_master.handshake import hello_info
 
     eps = status_connect(cfg, node, list(connect or []))
     sec = cfg.network.security

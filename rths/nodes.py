@@ -282,11 +282,15 @@ def run_master(cfg: Config, run_id: str, summary_path: Path | None, pace: str | 
                events: EventLog | None = None, wait_for_operator: bool = False) -> int:
     """``rths node master``: one test; progress as JSON lines on stdout (``rths run`` reads
     them) or none."""
-    from rths_master.loop import dump_progress_jsonl
     code, _ = run_master_test(cfg, run_id, summary_path, pace=pace, need=need,
                               progress=dump_progress_jsonl if progress == "jsonl" else None,
                               events=events, wait_for_operator=wait_for_operator)
     return code
+
+
+def dump_progress_jsonl(d: dict) -> None:
+    """One progress dict as a JSON line on stdout (``rths run`` reads them)."""
+    print(json.dumps(d), flush=True)
 
 
 def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
@@ -303,7 +307,8 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
     from rths.preflight import check_writable
     from rths_master.core import StepCore
     from rths_master.ground import prepare_ground
-    from rths_master.loop import HandshakeError, MasterLoop
+    from rths_master.handshake import HandshakeError
+    from rths_master.loop import MasterLoop
     from rths_master.summary import build_summary, with_sections
 
     events = events or EventLog("master")
@@ -356,7 +361,7 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                                        cancelled=lambda: interrupted[0] if interrupted else None),
                 stop_handshake)
         except HandshakeError as exc:
-            from rths_master.loop import HandshakeCancelled
+            from rths_master.handshake import HandshakeCancelled
             why = str(exc) if isinstance(exc, HandshakeCancelled) else f"handshake failed: {exc}"
             events.event("handshake_failed", why)
             summary = build_summary(cfg, core.rec, pace=pace, status="aborted",
@@ -427,7 +432,7 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
             summary["link_sizing"] = link_sizing
         rec_hello = hellos.get("recorder")
         if rec_hello:  # within the session: the receipt query needs it
-            from rths_master.loop import hello_info
+            from rths_master.handshake import hello_info
             from rths_master.summary import apply_recording, missing_text
             summary["recording"] = {"path": hello_info(rec_hello["info"]).get("path"),
                                     "host": rec_hello["host"]}

@@ -282,7 +282,7 @@ class OpenFrescoLoop(MasterLoop):
                            stop=lambda: self.stop_reason, on_trial=self._on_trial)
 
     def _on_trial(self) -> None:
-        self._progress_ns = time.monotonic_ns()  # afap: the client's pace, not a silence
+        self.progress_ns = time.monotonic_ns()  # afap: the client's pace, not a silence
 
 
 class ClientPacer:
@@ -419,7 +419,7 @@ def run_openfresco_site(site: str, cfg: Config, listen: str, run_id: str,
     1 (aborted), 2 (no handshake / no client)."""
     from protocol.zenoh_transport import open_network
     from rths_core.process import run_with_signals
-    from rths_master.loop import HandshakeError
+    from rths_master.handshake import HandshakeError
     from rths_master.summary import build_summary
 
     events = events or EventLog("openfresco-site")

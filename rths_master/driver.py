@@ -15,7 +15,7 @@ benchmark. Per step k -> k+1 = seq:
 The coupling is the sites' (lockstep: each row answers seq; delay-tolerant: the newest answer
 compensated for its age) and the pace the pacer's: ``FreeRun`` (no clock: in-process,
 simulate, studies), ``Schedule`` (the delay-tolerant master's clock), the Zenoh master's
-``_Afap`` / ``_Realtime`` (``rths_master.loop``: they wait on its feedback receiver).
+``_Afap`` / ``_Realtime`` (``rths_master.pacers``: they wait on its feedback receiver).
 ``Driver.request_stop(reason)`` is the one way to stop a run (any thread; the first reason
 wins); the run ends after the step in progress with that reason. Nothing is allocated per
 step here: the step's lists are the core's and the sites'.

@@ -1,9 +1,12 @@
-"""The Zenoh master: the sites over the network, pacing, the deadline-miss policy, states.
+"""The Zenoh master (``MasterLoop``): its keys on the transport, the handshake, the run (arm,
+the one driver, end or abort), the deadline-miss policy, the nodes' states and liveliness,
+and the summary sections only it knows.
 
 The step itself (predict, every site's targets, correct, the safety policy, the record) is
 the step core's (``rths_master.core.StepCore``), stepped by the one driver
-(``rths_master.driver.Driver``); this module gives it the sites over Zenoh and the pacers.
-Per step k -> k+1 (lockstep, ``ZenohSites``):
+(``rths_master.driver.Driver``); this module gives it the sites over Zenoh
+(``rths_master.zenoh_sites``) and a pacer (``rths_master.pacers``). Per step k -> k+1
+(lockstep, ``ZenohSites``):
   1. ``core.predict()``; 2. publish every site's targets (seq = k+1, master send time; one
      ``Targets`` put for all sites by default);
   3. wait for every site's feedback until the deadline (afap: ``afap_timeout_s``; realtime:
@@ -16,18 +19,20 @@ The delay-tolerant coupling (``DistantSites``, paced by ``driver.Schedule``) nev
 each site's newest feedback, its force compensated for its age (``rths_master.distant``).
 
 ``MasterLoop.run`` arms, runs the driver and ``_finish``es; the pace is a pacer (``PACERS``:
-``_Afap``, ``_Realtime``: how to wait for the feedback, what a silent step means, the tick);
-``_Exchange`` moves one step's targets, feedback and state; ``request_stop`` is the one way
-to stop the run (the driver decides why it stops). realtime: feedback comes by the
-transport's callback (``Transport.subscribe_callback``) on its receive thread, which puts each
-sample in per-slave slots and sets a ``threading.Event`` the loop waits on (one thread
-hand-off from the socket to the loop); afap receives from a FIFO on the loop's own thread.
-Everything the loop stores goes into arrays preallocated in ``__init__``, including the four
-time stamps of every exchange (master send, slave receive / send, master receive):
-``latency_section`` turns them into per-slave RTT, processing time, one-way estimates and the
-NTP-style clock offset (``protocol.clock``) for the summary. ``timing.nice`` / ``timing.cpus``
-(optional; or env ``RTHS_NICE`` / ``RTHS_CPUS``) are applied to every thread at run start and
-reported in ``RunResult.os_scheduling``.
+how to wait for the feedback, what a silent step means, the tick); ``Exchange``
+(``rths_master.exchange``) moves one step's targets, feedback and state; ``request_stop`` is
+the one way to stop the run (the driver decides why it stops). realtime: feedback comes by
+the transport's callback (``Transport.subscribe_callback``) on its receive thread, which puts
+each sample in per-slave slots and sets a ``threading.Event`` the loop waits on (one thread
+hand-off from the socket to the loop); afap receives from a FIFO on the loop's own thread
+(``rths_master.feedback_collector.FeedbackCollector``). The handshake (version and config
+hash) is ``rths_master.handshake``'s. Everything the loop stores goes into arrays
+preallocated in ``__init__``, including the four time stamps of every exchange (master send,
+slave receive / send, master receive): ``latency_section`` turns them into per-slave RTT,
+processing time, one-way estimates and the NTP-style clock offset (``protocol.clock``) for
+the summary. ``timing.nice`` / ``timing.cpus`` (optional; or env ``RTHS_NICE`` /
+``RTHS_CPUS``) are applied to every thread at run start and reported in
+``RunResult.os_scheduling``.
 """
 
 from __future__ import annotations
@@ -35,163 +40,27 @@ from __future__ import annotations
 import gc
 import json
 import secrets
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from protocol import PROTOCOL_VERSION, keys
-from protocol.codec import (
-    FEEDBACK_I,
-    DecodeError,
-    RejectCounter,
-    decode,
-    encode_control,
-    encode_fields,
-    to_model,
-)
-from protocol.messages import Bundle, Feedback, Hello, State, Target, Targets
-from protocol.pace import arm_reason
-from protocol.transport import WAKE, Transport, TransportClosed
+from protocol import keys
+from protocol.codec import encode_control
+from protocol.transport import Transport
 from rths_core.config import Config
 from rths_core.process import apply_os_scheduling
 from rths_master.core import StepCore
 from rths_master.driver import Driver, Schedule
-from rths_master.link_security import hello_replies, link_security
+from rths_master.exchange import Exchange
+from rths_master.feedback_collector import FeedbackCollector
+from rths_master.handshake import Handshake
+from rths_master.pacers import PACERS
 from rths_master.status_watch import StatusWatch, abort_until_acked
-
-_FB = Feedback.TYPE_ID
-_ST = State.TYPE_ID
-_TG = Target.TYPE_ID
-_BUNDLE = Bundle.TYPE_ID
-_TARGETS = Targets.TYPE_ID
-_SEQ = FEEDBACK_I["seq"]
-_FB_BASE = FEEDBACK_I["disp_m"]
-_FB_END = FEEDBACK_I["flags"] + 1  # the values: disp_m .. flags (FEEDBACK_VALUES)
-_TRX = FEEDBACK_I["t_rx_ns"]
-_TTX = FEEDBACK_I["t_tx_ns"]
-
-
-class HandshakeError(RuntimeError):
-    pass
-
-
-class HandshakeCancelled(HandshakeError):
-    """The handshake was given up on request (its message is the reason)."""
-
+from rths_master.zenoh_sites import DistantSites, ZenohSites
 
 DT_WARMUP_STEPS = 250  # the slaves' SlaveLink warm-up: no feedback is expected before
-SEQ_WINDOW = 10_000  # steps: a feedback older than this (or for a step not sent) is rejected
-
-
-class FeedbackCollector:
-    """Decodes feedback and keeps, per site, the one that answers the expected seq. A feedback
-    whose seq is for a step not sent yet, or more than ``SEQ_WINDOW`` steps old, is no slave's
-    answer (forged or corrupt): rejected and counted, neither late nor recorded.
-
-    afap: ``collect`` receives from ``channel`` on the loop's thread. realtime: ``on_sample``
-    is the transport's callback (``Transport.subscribe_callback``), run on its receive thread,
-    which sets ``event`` once every site answered: one thread hand-off from the socket to the
-    loop. Late (or, delay-tolerant, every) feedback is kept in ``late_items`` (stream, t_rx,
-    the wire bytes: the recorder's bundle) with its decoded message in ``late_msgs`` (the
-    delay-tolerant intake: decoded once) when ``keep_late``; else counted only."""
-
-    def __init__(self, channel, run: str, sites: list[str], keep_late: bool = True) -> None:
-        self.ch = channel
-        n = len(sites)
-        self.n = n
-        self.index = {keys.feedback(run, s): i for i, s in enumerate(sites)}
-        self.lock = threading.Lock()
-        self.event = threading.Event()
-        self.expected = -1
-        self.sent = 0  # the seq of the latest target (the window's upper end, with ahead)
-        self.ahead = 0  # delay-tolerant: a slave runs up to this many steps ahead of its targets
-        # delay-tolerant: and further behind a stall of the master's (the slave keeps its
-        # schedule): answers up to this many steps beyond ``ahead`` are kept for later
-        self.stall_slack = 0
-        self.got = [False] * n
-        self.n_got = 0
-        self.slot: list[list | None] = [None] * n
-        self.raw: list[bytes] = [b""] * n
-        self.t_rx = [0] * n
-        self.late = [0] * n
-        self.streams = tuple(f"{s}/feedback" for s in sites)
-        # feedback that came too late (or twice): still forwarded to the recorder
-        self.late_items: list[list] = []
-        self.late_msgs: list[list] = []
-        self.keep_late = keep_late
-        self.rejects = RejectCounter()
-        self.stopping = False  # set (with a wake) when the run must stop: collect returns
-
-    def arm(self, seq: int) -> None:
-        with self.lock:
-            self.expected = seq
-            self.sent = seq
-            got = self.got
-            for i in range(self.n):
-                got[i] = False
-            self.n_got = 0
-            self.event.clear()
-
-    def _take(self, rx, t: int) -> None:
-        """Decode one sample and keep it if it answers the expected seq (caller holds the lock
-        where another thread reads the slots)."""
-        i = self.index.get(rx.key)
-        if i is None:
-            return
-        try:
-            m = decode(rx.payload, expect=_FB)
-        except DecodeError as exc:
-            self.rejects.add(f"{rx.key}: {exc}")
-            return
-        seq = m[_SEQ]
-        if seq != self.expected or self.got[i]:
-            top = self.sent + self.ahead + self.stall_slack
-            if type(seq) is not int or not self.sent - SEQ_WINDOW <= seq <= top:
-                self.rejects.add(f"{rx.key}: seq {seq} outside the window "
-                                 f"[{self.sent - SEQ_WINDOW}, {top}]")
-                return
-            self.late[i] += 1
-            if self.keep_late:
-                self.late_items.append([self.streams[i], t, rx.payload])
-                self.late_msgs.append(m)
-            return
-        self.slot[i] = m
-        self.raw[i] = rx.payload
-        self.t_rx[i] = t
-        self.got[i] = True
-        self.n_got += 1
-        if self.n_got == self.n:
-            self.event.set()
-
-    def on_sample(self, rx) -> None:
-        """realtime: one feedback sample, on the transport's receive thread (its receive time
-        stamped there)."""
-        with self.lock:
-            self._take(rx, rx.t_rx_ns)
-
-    def collect(self, timeout_s: float) -> bool:
-        """afap pacing: receive on the calling thread (no hand-off between threads) until every
-        site's feedback of the expected seq is in; False after ``timeout_s`` without them (a
-        watchdog ``wake()``s the channel so a silent slave cannot block this forever)."""
-        now = time.time_ns
-        mono = time.monotonic
-        t_end = mono() + timeout_s
-        recv = self.ch.recv
-        n = self.n
-        while self.n_got < n:
-            try:
-                rx = recv()
-            except TransportClosed:
-                return False
-            if rx is WAKE:
-                if self.stopping or mono() >= t_end:
-                    return False
-                continue
-            self._take(rx, now())
-        return True
 
 
 @dataclass
@@ -209,365 +78,6 @@ class RunResult:
     os_scheduling: dict = field(default_factory=dict)  # what apply_os_scheduling set
     # what the recorder should have logged, per topic under rths/<run>/ (through the end/abort)
     sent: dict = field(default_factory=dict)
-
-
-class _Exchange:
-    """One run's transport: every site's targets out, its feedback in (into the loop's
-    arrays), the step's state or recorder bundle out; counts what the recorder should log.
-    Lists are built once and reused every step; a target's bytes are encoded once."""
-
-    def __init__(self, loop: MasterLoop) -> None:
-        self.loop = loop
-        self.core = loop.core
-        self.col = loop.collector
-        names = loop.sites
-        ns = len(names)
-        self.ns = ns
-        self.nonce = loop.nonce
-        self.rtt = [loop.rtt[i] for i in range(ns)]
-        self.srx = [loop.t_slave_rx[i] for i in range(ns)]
-        self.stx = [loop.t_slave_tx[i] for i in range(ns)]
-        self.puts = [p.put for p in loop.pub_t]
-        self.put_all = loop.pub_all.put if loop.pub_all is not None else None
-        self.put_state = loop.pub_state.put
-        self.put_log = loop.pub_log.put if loop.pub_log is not None else None
-        self.k_target = [f"{s}/target" for s in names]
-        self.k_feedback = [f"{s}/feedback" for s in names]
-        self.got = [False] * ns
-        self.fbs: list[list] = [[] for _ in range(ns)]
-        self.rtt_step = [-1] * ns
-        self.enc_t: list[bytes] = [b""] * ns  # the step's Target bytes per site (bundle)
-        self.items: list[list] = []  # the step's bundle items
-        self.t_send = 0
-        # what the recorder should log (bundle mode: the bundles' items and master/state's
-        # controls; "all": every put of the master); compared on the receipt
-        self.n_steps = 0
-        self.fb_sent = [0] * ns
-        self.late_sent: dict[str, int] = {}
-        self.ctl_sends = 0
-
-    def send_control(self, seq: int, cmd: str, reason: str) -> None:
-        """A control (arm, end, abort) on every site's target key."""
-        self.ctl_sends += 1
-        t = time.time_ns()
-        for put in self.puts:
-            put(encode_control(seq, t, cmd, reason, self.nonce))
-
-    def arm(self, start: bool = True) -> None:
-        """Arm every site (the arm's reason tells its supervisor the pace), start the state
-        (``start=False``: later, ``start()``, on the operator's Start)."""
-        self.send_control(0, "arm", arm_reason(self.loop.pace))
-        if start:
-            self.start()
-
-    def start(self) -> None:
-        """The start Control on the state stream (the recorder's and the console's)."""
-        self.put_state(encode_control(0, time.time_ns(), "start", "", self.nonce))
-
-    def send_targets(self, seq: int, t_stamp: int | None = None) -> tuple[int, int]:
-        """Publish step ``seq``'s targets (one ``Targets`` put, or one ``Target`` per site)
-        stamped with the send time, or ``t_stamp`` (the delay-tolerant coupling: the step's
-        scheduled time); returns (that stamp [ns, wall clock], send time [ns, monotonic])."""
-        t_send = time.time_ns() if t_stamp is None else t_stamp
-        t_mono = time.monotonic_ns()
-        self.t_send = t_send
-        core = self.core
-        nonce = self.nonce
-        if self.put_all is not None:
-            self.put_all(encode_fields(_TARGETS, (seq, t_send, core.flat, nonce)))
-            if self.put_log is not None:
-                for i, t in enumerate(core.targets):
-                    self.enc_t[i] = encode_fields(_TG, (seq, t_send, t[0], t[1], t[2], t[3],
-                                                        nonce))
-            return t_send, t_mono
-        enc = self.enc_t
-        for i, t in enumerate(core.targets):
-            b = encode_fields(_TG, (seq, t_send, t[0], t[1], t[2], t[3], nonce))
-            enc[i] = b
-            self.puts[i](b)
-        return t_send, t_mono
-
-    def take_feedback(self, seq: int, t_send: int) -> list[bool]:
-        """Step ``seq``'s feedback from the collector into the loop's arrays (RTT, the slaves'
-        time stamps; bundle mode: the items, late feedback included); returns got per site."""
-        col = self.col
-        got = self.got
-        with col.lock:
-            col.expected = -1  # anything arriving from now on is late
-            got[:] = col.got
-            slots, t_rx, fbs, rtt_step = col.slot, col.t_rx, self.fbs, self.rtt_step
-            for i in range(self.ns):
-                if got[i]:
-                    m = slots[i]
-                    fbs[i] = m[_FB_BASE:_FB_END]
-                    r = t_rx[i] - t_send
-                    self.rtt[i][seq] = r
-                    rtt_step[i] = r
-                    self.srx[i][seq] = m[_TRX]
-                    self.stx[i][seq] = m[_TTX]
-                else:
-                    rtt_step[i] = -1
-            if self.put_log is not None:
-                self._bundle_items(got, t_send, t_rx, col.raw)
-        self.loop.t_send[seq] = t_send
-        return got
-
-    def _bundle_items(self, got: list[bool], t_send: int, t_rx: list[int],
-                      raws: list[bytes]) -> None:
-        k_t = self.k_target
-        items = [[k_t[i], t_send, self.enc_t[i]] for i in range(self.ns)]
-        for i in range(self.ns):
-            if got[i]:
-                items.append([self.k_feedback[i], t_rx[i], raws[i]])
-                self.fb_sent[i] += 1
-        col = self.col
-        if col.late_items:
-            for it in col.late_items:
-                self.late_sent[it[0]] = self.late_sent.get(it[0], 0) + 1
-            items.extend(col.late_items)
-            col.late_items = []
-            col.late_msgs = []
-        self.items = items
-
-    def bundle_arrived(self, t_send: int, arrived: list) -> None:
-        """Bundle mode, delay-tolerant: this step's targets and the feedbacks ``arrived``
-        since the last (counted per stream for the recorder's receipt)."""
-        items = [[self.k_target[i], t_send, self.enc_t[i]] for i in range(self.ns)]
-        for it in arrived:
-            self.late_sent[it[0]] = self.late_sent.get(it[0], 0) + 1
-        items.extend(arrived)
-        self.items = items
-
-    def publish_state(self, seq: int) -> None:
-        """The corrected step's State (bundle mode: in the bundle with the exchange). Put after
-        the exchange: a put while the slaves answer competes with them for the cores
-        (measured: deferring it into the next step's wait made afap 0-25 % slower)."""
-        t_st = time.time_ns()
-        b_state = encode_fields(_ST, self.core.state_fields(t_st, self.rtt_step,
-                                                            self.loop._state))
-        if self.put_log is not None:
-            self.items.append(["master/state", t_st, b_state])
-            self.put_log(encode_fields(_BUNDLE, (seq, time.time_ns(), self.items)))
-        else:
-            self.put_state(b_state)
-        self.n_steps += 1
-
-
-class _Afap:
-    """afap pacing: the next step as soon as every feedback is in, received on the loop's
-    thread; a watchdog wakes the receive when no step completed for ``afap_timeout_s``."""
-
-    def __init__(self, loop: MasterLoop) -> None:
-        self.loop = loop
-        self.timeout_s = loop.cfg.timing.afap_timeout_s
-        self.stopped = threading.Event()
-
-    def start(self) -> None:
-        self.loop._progress_ns = time.monotonic_ns()
-        threading.Thread(target=self.loop._afap_watchdog, args=(self.stopped,), daemon=True,
-                         name="afap-watchdog").start()
-
-    def begin(self, t_start_ns: int) -> None:
-        pass
-
-    def wait(self, t_sent_mono_ns: int) -> bool:
-        ok = self.loop.collector.collect(self.timeout_s)
-        self.loop._progress_ns = time.monotonic_ns()
-        return ok
-
-    def silent(self, got: list[bool], seq: int) -> str | None:
-        """Why a step without every feedback stops the run (afap: a silent node)."""
-        names = self.loop.sites
-        silent = [names[i] for i in range(len(names)) if not got[i]]
-        return (f"{' and '.join(silent)} silent for {self.timeout_s:.1f} s at step {seq} "
-                f"(node died or hung?)") if silent else None
-
-    def tick(self, seq: int, t_m_ns: int) -> bool:
-        return False
-
-    def stop(self) -> None:
-        self.stopped.set()
-
-
-class _Realtime:
-    """realtime pacing: each feedback window is ``deadline_fraction * dt`` after the send (a
-    receiver thread hands the feedback over); the next step at t0 + (k+1) dt (sleep until
-    ``spin_s`` before, then spin); more than a period behind re-anchors the clock."""
-
-    def __init__(self, loop: MasterLoop) -> None:
-        self.col = loop.collector
-        t = loop.cfg.timing
-        self.dt_ns = int(round(loop.cfg.run.dt_s * 1e9))
-        self.deadline_ns = int(t.deadline_fraction * self.dt_ns)
-        self.spin_ns = int(t.spin_s * 1e9)
-        self.t_tick = 0
-
-    def start(self) -> None:
-        pass  # the feedback comes by the transport's callback (FeedbackCollector.on_sample)
-
-    def begin(self, t_start_ns: int) -> None:
-        self.t_tick = t_start_ns
-
-    def wait(self, t_sent_mono_ns: int) -> bool:
-        # the window is measured from the send, so a step that starts late (the master was
-        # descheduled) still gives the slaves their window
-        rem = (t_sent_mono_ns + self.deadline_ns - time.monotonic_ns()) * 1e-9
-        return self.col.event.wait(rem) if rem > 0 else self.col.event.is_set()
-
-    def silent(self, got: list[bool], seq: int) -> str | None:
-        return None  # a miss is held by the step core (timing.max_consecutive_misses)
-
-    def tick(self, seq: int, t_m_ns: int) -> bool:
-        dt_ns = self.dt_ns
-        self.t_tick += dt_ns
-        overran = t_m_ns - self.t_tick > dt_ns
-        if overran:
-            # more than a period behind: re-anchor the clock instead of running catch-up
-            # steps back to back (each step keeps its full window)
-            self.t_tick = t_m_ns
-        mono = time.monotonic_ns
-        rem = self.t_tick - mono()
-        if rem > self.spin_ns:
-            time.sleep((rem - self.spin_ns) * 1e-9)
-        while mono() < self.t_tick:
-            pass
-        return overran
-
-    def stop(self) -> None:
-        pass
-
-
-PACERS = {"afap": _Afap, "realtime": _Realtime}  # one pacer per pace (config run.pace)
-
-
-class ZenohSites:
-    """The sites over Zenoh in lockstep (``rths_master.site.Sites``): step ``seq``'s targets
-    out (the collector armed for its answers), the feedback the pacer waited for in, the
-    step's state or recorder bundle out (``_Exchange``)."""
-
-    __slots__ = ("ex", "col", "t_send")
-
-    def __init__(self, ex: _Exchange) -> None:
-        self.ex = ex
-        self.col = ex.col
-        self.t_send = 0
-
-    def set_trial_response(self, seq: int, targets: list[list[float]]) -> int:
-        self.col.arm(seq)
-        self.t_send, t_mono = self.ex.send_targets(seq)
-        return t_mono
-
-    def get_daq_response(self, seq: int) -> tuple[list, list[bool]]:
-        got = self.ex.take_feedback(seq, self.t_send)
-        return self.ex.fbs, got
-
-    def after_step(self, seq: int) -> None:
-        self.ex.publish_state(seq)
-
-    def check(self) -> str | None:
-        return None
-
-
-class DistantSites:
-    """The sites over the delay-tolerant link (``rths_master.site.Sites``): targets stamped
-    with their step's scheduled time (``driver.Schedule``), never waiting; every feedback
-    arrived since the last step to ``DistantCoupling`` (``_DistantIntake``: the newest per
-    site is used, its force predicted over its age) and to the recorder's bundle; the
-    coupling's abort beyond its sizing; the link's figures over time (``master/link``)."""
-
-    __slots__ = ("loop", "ex", "col", "cpl", "intake", "schedule", "t_send")
-
-    def __init__(self, loop: MasterLoop, ex: _Exchange, schedule: Schedule) -> None:
-        self.loop = loop
-        self.ex = ex
-        self.col = loop.collector
-        self.cpl = loop.distant
-        self.intake = _DistantIntake(loop, loop.distant)
-        self.schedule = schedule
-        self.t_send = 0
-        self.col.expected = -1  # every feedback is kept as it comes (col.late_items)
-
-    def set_trial_response(self, seq: int, targets: list[list[float]]) -> int:
-        self.t_send, t_mono = self.ex.send_targets(seq, self.schedule.stamp_ns(seq))
-        self.col.sent = seq
-        return t_mono
-
-    def get_daq_response(self, seq: int) -> tuple[list, None]:
-        col = self.col
-        with col.lock:
-            arrived, msgs = col.late_items, col.late_msgs
-            col.late_items, col.late_msgs = [], []
-        self.intake.take(arrived, msgs, seq)
-        if self.ex.put_log is not None:
-            self.ex.bundle_arrived(self.t_send, arrived)
-        self.loop.t_send[seq] = self.t_send
-        return self.cpl.rows(), None
-
-    def after_step(self, seq: int) -> None:
-        self.ex.publish_state(seq)
-
-    def check(self) -> str | None:
-        why = self.cpl.check()
-        loop = self.loop
-        loop.link_stats.step(loop.core.k, time.time_ns(), loop.status.latest)
-        return why
-
-
-class _DistantIntake:
-    """The delay-tolerant master's feedback intake: each arrived feedback (a collector late
-    item: stream, t_rx_ns, payload) to ``DistantCoupling`` with what its slave executed for
-    its seq (``exec_disp_m`` / ``exec_force_n``), and its measured deformation into the
-    record by seq (the tracking); undecodable ones and seqs out of the window are skipped (the
-    collector counted them)."""
-
-    __slots__ = ("cpl", "idx", "u_at", "meas", "got", "ahead", "n", "early", "pending")
-
-    def __init__(self, loop: MasterLoop, cpl) -> None:
-        from rths_master.distant import executed_input_index
-
-        self.cpl = cpl
-        self.idx = {st: i for i, st in enumerate(loop.collector.streams)}
-        self.u_at = [executed_input_index(kind) for kind in loop.core.kinds]  # in a Feedback
-        self.meas, self.got = loop.dt_meas, loop.dt_got
-        self.ahead = loop.collector.ahead
-        self.n = loop.n
-        self.early = loop.dt_ahead
-        # answers beyond ``ahead`` (the master stalled, its slaves kept their schedule): taken
-        # when the master reaches them
-        self.pending: list[tuple[list, list]] = []
-
-    def take(self, arrived: list, msgs: list, seq: int) -> None:
-        """The feedbacks ``arrived`` while step ``seq`` is being integrated, ``msgs`` their
-        messages as the collector decoded them; one beyond ``seq + ahead`` (the master fell
-        behind its schedule, its slave kept it) waits in ``pending`` until the master gets
-        there, then counts as any other (before, a stall's answers were dropped: the master
-        saw them as unanswered seqs the slave had run)."""
-        top = min(seq + self.ahead, self.n)
-        if self.pending:  # those due now first (older seqs), the others kept
-            due = [p for p in self.pending if p[1][_SEQ] <= top]
-            if due:
-                self.pending = [p for p in self.pending if p[1][_SEQ] > top]
-                self._take(due, seq, top, counted=True)
-        self._take(zip(arrived, msgs, strict=True), seq, top)
-
-    def _take(self, items, seq: int, top: int, counted: bool = False) -> None:
-        """``counted``: the items came back from ``pending`` (already counted early)."""
-        for it, m in items:
-            i = self.idx[it[0]]
-            j = m[_SEQ]
-            if j > top:  # the master stalled behind its schedule, its slave did not
-                if j <= self.n:
-                    self.pending.append((it, m))
-                    self.early[i] += 1
-                continue
-            if j < 1:
-                continue
-            if j > seq and not counted:  # answered before the master got there: a link
-                self.early[i] += 1  # faster than its sizing
-            vals = m[_FB_BASE:_FB_END]
-            self.cpl.feedback(i, j, vals, m[self.u_at[i]], m[_TTX], it[1])
-            self.meas[i, j] = vals[0]
-            self.got[i, j] = True
 
 
 class MasterLoop:
@@ -620,9 +130,9 @@ class MasterLoop:
         self.collector = FeedbackCollector(self.fb_chan, run, self.sites, keep_late)
         if self.fb_chan is None:
             transport.subscribe_callback(fb_key, self.collector.on_sample)
-        transport.serve(keys.hello(run, "master"), self._hello)
+        self._handshake = Handshake(transport, run, config_hash, cfg.network)
+        transport.serve(keys.hello(run, "master"), self._handshake.hello)
         transport.liveliness(keys.alive(run, "master"))
-        self._state = [0] * len(State.model_fields)
         # the one driver of the step core; ``request_stop`` is the one way to stop the run
         self.driver = Driver(core, progress=self._on_progress, progress_every_s=progress_every_s,
                              period_ns=self.period_ns, wake=self._wake)
@@ -639,14 +149,13 @@ class MasterLoop:
         self._ending = False  # end/abort sent: slaves leaving now are not dead nodes
         self._watched = (*self.sites, "recorder")
         transport.watch_liveliness(f"{keys.ROOT}/{run}/*/alive", self._liveliness)
-        self._progress_ns = 0  # afap: monotonic time of the last completed step (watchdog)
+        self.progress_ns = 0  # afap: monotonic time of the last completed step (watchdog)
         # this test's nonce, sent in the arm and carried by every target (random, never 0):
         # a slave executes only targets of the arm it is armed for
         self.nonce = secrets.randbelow((1 << 63) - 1) + 1
-        # hello answers refused because their node is not the one of their key (forged)
-        self.hello_rejects = RejectCounter()
-        self.insecure_nodes: list[str] = []  # nodes without TLS (their link, or their word)
-        self.link_security: dict[str, dict] = {}  # node -> rths_master.link_security
+        self.hello_rejects = self._handshake.rejects  # forged hello answers refused
+        self.insecure_nodes = self._handshake.insecure_nodes  # without TLS (link, or word)
+        self.link_security = self._handshake.link_security  # node -> rths_master.link_security
         # link.coupling = "delay_tolerant" (realtime): the master on its own clock, never
         # waiting, each site's newest feedback compensated for its age (docs/distributed.md)
         self.distant = None
@@ -742,80 +251,18 @@ class MasterLoop:
             what = "the recording stopped" if node == "recorder" else "its session is gone"
             self.request_stop(f"{node} died (liveliness lost: {what}) at step {self.core.k}")
 
-    def _hello(self) -> bytes:
-        import os
-        import socket
-
-        from protocol.codec import encode_model
-        return encode_model(Hello(node="master", config_hash=self.config_hash, pid=os.getpid(),
-                                  host=socket.gethostname(), info="{}",
-                                  insecure=not self.t.secure))
 
     # -- handshake ---------------------------------------------------------------------------
     def handshake(self, need: tuple[str, ...] | None = None,
                   timeout_s: float | None = None,
                   on_event: Callable[[str, str, dict], None] | None = None,
                   cancelled: Callable[[], str | None] | None = None) -> dict[str, dict]:
-        """Wait until every node in ``need`` answers its hello with our version and hash.
-
-        ``on_event(event, node, hello)``: ``"answered"`` once per node when it first answers,
-        ``"busy"`` when a daemon is in another run's test (it is waited for). ``cancelled()``:
-        a reason (e.g. the user's Ctrl-C) ends the wait with ``HandshakeCancelled``."""
+        """Wait until every node in ``need`` (default: every site and the recorder) answers its
+        hello with our version and hash within ``timeout_s`` (default
+        ``timing.handshake_timeout_s``); ``rths_master.handshake.Handshake.wait``."""
         timeout_s = timeout_s or self.cfg.timing.handshake_timeout_s
         need = tuple(need) if need is not None else (*self.sites, "recorder")
-        t_end = time.monotonic() + timeout_s
-        seen: dict[str, dict] = {}
-        busy: dict[str, str] = {}
-        while True:
-            if cancelled is not None and (why := cancelled()):
-                raise HandshakeCancelled(why)
-            for key, payload, zid in hello_replies(self.t, keys.hello_all(self.run_id), 1.0):
-                try:
-                    h = to_model(decode(payload, expect=Hello.TYPE_ID))
-                    key_node = keys.split(key)[1]
-                except (DecodeError, ValueError):
-                    continue
-                if h.node != key_node:
-                    # a node is the key its certificate may write, never a payload's claim
-                    self.hello_rejects.add(f"{key}: hello names node {h.node!r}")
-                    continue
-                if h.node == "master":
-                    continue
-                if h.protocol_version != PROTOCOL_VERSION:
-                    raise HandshakeError(
-                        f"{h.node} (pid {h.pid} on {h.host}) speaks protocol "
-                        f"v{h.protocol_version}, the master v{PROTOCOL_VERSION}: refusing to start")
-                if h.config_hash != self.config_hash:
-                    raise HandshakeError(
-                        f"{h.node} (pid {h.pid} on {h.host}) runs config {h.config_hash}, the "
-                        f"master {self.config_hash}: the nodes were given different configs; "
-                        f"refusing to start")
-                info = hello_info(h.info)
-                if info.get("state") == "busy":  # a daemon in another run's test
-                    if busy.get(h.node) != info.get("run") and on_event is not None:
-                        on_event("busy", h.node, h.model_dump())
-                    busy[h.node] = str(info.get("run"))
-                    continue
-                if h.node not in seen and on_event is not None:
-                    on_event("answered", h.node, h.model_dump())
-                seen[h.node] = h.model_dump()
-                # insecure by the link the transport sees, never by the node's word alone
-                sec = self.link_security[h.node] = link_security(self.t, zid, h.insecure)
-                if sec["insecure"] and h.node not in self.insecure_nodes:
-                    self.insecure_nodes.append(h.node)
-            missing = [n for n in need if n not in seen]
-            if not missing:
-                return seen
-            if time.monotonic() > t_end:
-                if busy and all(n in busy for n in missing):
-                    raise HandshakeError(
-                        f"{', '.join(f'{n} (in run {busy[n]!r})' for n in missing)} still busy "
-                        f"with another test after {timeout_s:.0f} s")
-                raise HandshakeError(
-                    f"no answer from {', '.join(missing)} within {timeout_s:.0f} s "
-                    f"(run {self.run_id!r}); check that they run with the same run id and that "
-                    f"{_reach(self.cfg)} are reachable")
-            time.sleep(0.05)
+        return self._handshake.wait(need, timeout_s, on_event, cancelled)
 
     # -- run ---------------------------------------------------------------------------------
     def run(self, hellos: dict | None = None) -> RunResult:
@@ -824,7 +271,7 @@ class MasterLoop:
         what happened."""
         res = RunResult(hellos=hellos or {}, misses=self.core.misses)
         pacer = self._make_pacer()
-        ex = _Exchange(self)
+        ex = Exchange(self)
         if self.before_start is not None:  # --wait-for-operator: arm, then the operator's
             ex.arm(start=False)              # Start (or a STOP: stop_reason set)
             self._running = True  # a slave that goes safe meanwhile stops the test
@@ -904,7 +351,7 @@ class MasterLoop:
                     "fastest one-way delay (rths latency)")
         return hints
 
-    def _finish(self, ex: _Exchange, res: RunResult, abort: str | None) -> None:
+    def _finish(self, ex: Exchange, res: RunResult, abort: str | None) -> None:
         """End (or abort, repeated until every live slave acknowledges it) and fill ``res``."""
         self._running = False
         self._ending = True
@@ -1010,16 +457,6 @@ class MasterLoop:
                                         if p.size else 0.0)}
         return {"per_slave": per, **jitter}
 
-    def _afap_watchdog(self, stop: threading.Event) -> None:
-        """afap: wake the blocked feedback receive once no step has completed for
-        ``afap_timeout_s``, so a dead or hung slave is noticed (``collect`` then times out)."""
-        timeout_ns = int(self.cfg.timing.afap_timeout_s * 1e9)
-        period = min(0.05, self.cfg.timing.afap_timeout_s / 5)
-        while not stop.wait(period):
-            if time.monotonic_ns() - self._progress_ns > timeout_ns:
-                self.fb_chan.wake()
-                self._progress_ns = time.monotonic_ns()
-
     def _progress_dict(self, seq: int) -> dict:
         dt = self.cfg.run.dt_s
         r = self.rtt[:, seq]
@@ -1064,21 +501,3 @@ class MasterLoop:
             self.fb_chan.close()
         self.status.close()
 
-
-def _reach(cfg: Config) -> str:
-    net = cfg.network
-    if net.mode == "client":
-        return f"the routers {net.connect}"
-    return f"the endpoints {net.endpoints}"
-
-
-def hello_info(text: str) -> dict:
-    try:
-        d = json.loads(text)
-    except (json.JSONDecodeError, TypeError):
-        return {}
-    return d if isinstance(d, dict) else {}
-
-
-def dump_progress_jsonl(d: dict) -> None:
-    print(json.dumps(d), flush=True)

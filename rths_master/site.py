@@ -19,12 +19,12 @@ the deadline, the core holds the last); in the delay-tolerant coupling it is the
 newest answer, of an older seq, its force compensated for that age
 (``rths_master.distant.DistantCoupling``). Time stamps (send, the slave's receive / send,
 the master's receive; int ns) and flags travel in the Feedback and are kept by the remote
-implementations (``rths_master.loop``).
+implementations (``rths_master.zenoh_sites``).
 
 Implementations: ``LocalSites`` here (any in-process loop with the ``SlaveLoop`` interface:
 ``step(disp, vel, accel, force)`` fills ``out``; the ideal sites of ``rths.ideal_sites`` and
-the real slave loops of ``rths.inprocess``), ``rths_master.loop.ZenohSites`` (lockstep over
-Zenoh), ``rths_master.loop.DistantSites`` (the delay-tolerant link over Zenoh) and
+the real slave loops of ``rths.inprocess``), ``rths_master.zenoh_sites.ZenohSites`` (lockstep
+over Zenoh), ``rths_master.zenoh_sites.DistantSites`` (the delay-tolerant link over Zenoh) and
 ``rths.emulated_link.EmulatedLinkSites`` (the delay-tolerant coupling over an emulated link,
 for studies). No clock and no network here: those are the implementations' and the pacer's.
 """

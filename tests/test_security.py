@@ -34,7 +34,8 @@ from rths.orchestrate import free_ports, run_distributed, with_loopback_ports
 from rths_core.config import config_hash, load_config
 from rths_master.core import StepCore
 from rths_master.ground import prepare_ground
-from rths_master.loop import HandshakeError, MasterLoop
+from rths_master.handshake import HandshakeError
+from rths_master.loop import MasterLoop
 from rths_master.status_watch import StatusWatch
 from rths_slave.runtime import SlaveRuntime
 from rths_slave.servo import ServoLoop
