@@ -79,7 +79,9 @@ test: venv sysdeps
 docs: venv
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
+# py-spy (the profiles of bench/cpu_bench.py) is the bench's own need, not the package's
 bench: venv
+	@[ -x $(BIN)/py-spy ] || $(BIN)/pip install --quiet py-spy || echo "no py-spy: no profiles"
 	$(BIN)/python -m bench.run_bench
 
 # the delay-tolerant coupling's acceptance runs, all of them, with their figures printed:

@@ -22,6 +22,10 @@
 9. the sweep engine: cases/s on 1, 2 and 4 local Dask workers and its overhead per case
    against a bare loop (target <= 5 %; ``bench.sweep_bench``, alone: ``python -m
    bench.sweep_bench``).
+10. CPU per step of every node process (user + sys, marginal between two afap runs of
+   different length) against the bare fan-out's CPU per round trip measured the same way
+   (target <= 1.5x, issue 22), and a py-spy profile of each node (``bench.cpu_bench``,
+   alone: ``python -m bench.cpu_bench``; ``bench/profile_<node>.txt``).
 
 Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate (same
 criterion: RTT > deadline_fraction * dt, per exchange), p99 <= 1.5x, p50 <= 1.5x; afap >= 0.6x
@@ -404,6 +408,9 @@ def evaluate(r: dict) -> list[dict]:
         distant = evaluate_distant(r["distant"])
     checks.append({"target": "codec < 10 us/message", "value": c, "bare": "", "ratio": c,
                    "limit": 10.0})
+    if "cpu" in r:  # CPU per step of all node processes (bench/cpu_bench.py, issue 22)
+        from bench.cpu_bench import evaluate as evaluate_cpu
+        checks += evaluate_cpu(r["cpu"])
     if "monitors" in r:  # the integrity monitors (bench/monitors_bench.py, issue 21)
         mu = r["monitors"]["step_us_per_site"]
         checks.append({"target": "monitors <= 5 us per site per step", "value": mu,
@@ -508,6 +515,9 @@ def print_table(r: dict) -> None:
     if "distant" in r:
         from bench.distant_bench import print_table as print_distant
         print_distant(r["distant"], c)
+    if "cpu" in r:
+        from bench.cpu_bench import print_table as print_cpu
+        print_cpu(r["cpu"], c)
     if "opensees" in r:
         from bench.opensees_bench import print_table as print_opensees
         print_opensees(r["opensees"], c)
@@ -577,6 +587,10 @@ def main(argv: list[str] | None = None) -> int:
     r["afap"] = afap(out_dir, 4.0 if args.quick else None)
     print("[bench] afap per site: 1, 2, 4 actuator sites", file=sys.stderr, flush=True)
     r["per_site"] = per_site_cost(out_dir, 4.0 if args.quick else 10.0)
+    print("[bench] CPU per step of every node process vs the bare fan-out; py-spy profiles",
+          file=sys.stderr, flush=True)
+    from bench.cpu_bench import cpu_cost
+    r["cpu"] = cpu_cost(args.quick, out_dir)
     print("[bench] security: bare ping-pong over TLS + access control vs TCP", file=sys.stderr,
           flush=True)
     r["tls"] = tls_vs_tcp(500.0, 4.0 if args.quick else 16.0)

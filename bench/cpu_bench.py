@@ -1,0 +1,304 @@
+"""CPU per step of every node process against the bare zenoh-python fan-out (issue 22).
+
+    .venv/bin/python -m bench.cpu_bench [--quick] [--out FILE] [--no-profile]
+
+1. The paper's test (master, both emulated slaves and the recorder as four processes,
+   ``rths.orchestrate.run_distributed``, afap, Zenoh on loopback with the run's TLS as
+   ``rths run`` and ``bench.run_bench``'s afap section) for two lengths of record
+   (``run.duration_s`` = ``SHORT_S`` and ``LONG_S``: 3,000 and 8,000 steps), and the same
+   ``--insecure`` (plain TCP, as the bare fan-out: the cost of TLS). Each node runs
+   under ``bench.node_cpu``, which reads its user + sys CPU with ``os.wait4``. Marginal CPU
+   per step, per process and in total (start-up and shut-down cancel)::
+
+       c = (cpu_long - cpu_short) / (steps_long - steps_short)   [us / step]
+
+2. The bare fan-out (``bench.pingpong``: one pinger, two pongers, back to back) for two
+   lengths, the same way: its three processes' CPU per round trip.
+3. The target: the nodes' total <= ``TARGET`` x the fan-out's total.
+4. Profiles (``--no-profile``: none): one more afap run of ``PROFILE_S`` of record with
+   ``py-spy record --gil`` attached to every node (it can attach here: root, ptrace
+   allowed): samples of the thread holding the GIL, the Python interpreter's time
+   (``--active-profile``: another run sampling every thread py-spy deems not idle); the top
+   ``TOP_N`` functions by self-time of each node (the start-up's imports left out) written to
+   ``bench/profile_<node>.txt``. py-spy sees Python frames only: the CPU of Zenoh's own
+   (Rust) threads is in the per-thread split of each process instead. py-spy is not a
+   dependency of the package: ``.venv/bin/pip install py-spy`` (``make bench`` does);
+   without it the profiles are skipped, said so.
+
+The machine is shared: the load average before and after is in the results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+from collections import Counter
+from contextlib import contextmanager
+from pathlib import Path
+
+from bench.node_cpu import PYSPY_RATE_HZ
+
+ROOT = Path(__file__).resolve().parent.parent
+PY = sys.executable
+SHORT_S, LONG_S = 6.0, 16.0  # run.duration_s of the two node runs [s] (3,000 / 8,000 steps)
+BARE_S = (2.0, 5.0)  # the two bare fan-out runs [s]
+PROFILE_S = 10.0  # run.duration_s of the profiled run [s]
+TARGET = 1.5  # nodes' CPU per step <= TARGET x the fan-out's CPU per round trip
+TOP_N = 15
+
+
+def _wrap(d: Path, profile: str = "") -> list[str]:
+    """The ``bench.node_cpu`` prefix into ``d``; ``profile``: "active" or "gil" (py-spy)."""
+    spy = ["--profile", *(["--gil"] if profile == "gil" else [])] if profile else []
+    return [PY, "-m", "bench.node_cpu", str(d), *spy, "--"]
+
+
+@contextmanager
+def nodes_wrapped(prefix: list[str]):
+    """``rths.orchestrate.run_distributed`` starts every node as ``prefix + rths node ...``
+    (it builds the command from ``RTHS_CLI``, swapped here for the block)."""
+    import rths.orchestrate as orch
+    saved = orch.RTHS_CLI
+    orch.RTHS_CLI = [*prefix, *saved]
+    try:
+        yield
+    finally:
+        orch.RTHS_CLI = saved
+
+
+ORDER = ("master", "actuator", "table", "recorder", "ping", "pong-actuator", "pong-table")
+
+
+def read_cpu(d: Path) -> dict[str, dict]:
+    """label -> the record of ``bench.node_cpu`` of each process that ran in ``d`` (in
+    ``ORDER``, then by name)."""
+    out = {}
+    for f in d.glob("*.json"):
+        rec = json.loads(f.read_text())
+        if rec["label"] in out:
+            raise RuntimeError(f"two processes named {rec['label']} in {d}")
+        out[rec["label"]] = rec
+    rank = {n: i for i, n in enumerate(ORDER)}
+    return dict(sorted(out.items(), key=lambda kv: (rank.get(kv[0], len(ORDER)), kv[0])))
+
+
+def node_run(duration_s: float, out_dir: Path, profile: str = "",
+             keep: Path | None = None, insecure: bool = False) -> dict:
+    """One afap run of the paper's test with ``duration_s`` of record, every node wrapped
+    (``profile``: py-spy on each, see ``_wrap``; its raw files and logs are left in ``keep``;
+    ``insecure``: plain TCP instead of the run's TLS)."""
+    from bench.run_bench import _cfg
+    from rths.orchestrate import run_distributed
+    cfg = _cfg([f"run.out_dir={json.dumps(str(out_dir))}", "run.name=benchcpu",
+                f"run.duration_s={duration_s}"])
+    with tempfile.TemporaryDirectory() as tmp:
+        d = keep or Path(tmp)
+        with nodes_wrapped(_wrap(d, profile)):
+            _, s = run_distributed(cfg, pace="afap", quiet=True, insecure=insecure)
+        if s.get("status") != "completed":
+            raise RuntimeError(f"cpu bench run of {duration_s} s: {s.get('status')} "
+                               f"({s.get('abort_reason')})")
+        return {"steps": int(s["steps"]), "wall_s": s.get("wall_s", 0.0), "procs": read_cpu(d)}
+
+
+def bare_run(duration_s: float) -> dict:
+    """The bare fan-out (one pinger, two pongers) back to back for ``duration_s``."""
+    from bench.run_bench import bare
+    with tempfile.TemporaryDirectory() as tmp:
+        res = bare(0, duration_s, f"cpu{int(duration_s * 10)}", prefix=_wrap(Path(tmp)),
+                   responders=2)
+        return {"steps": int(res["rounds"]), "wall_s": res["wall_s"], "procs": read_cpu(Path(tmp))}
+
+
+def marginal(short: dict, long: dict) -> dict:
+    """CPU per step [us] of each process and in total between two runs, and per kind of
+    thread (the last is from 0.25 s samples: indicative)."""
+    n = long["steps"] - short["steps"]
+    if n <= 0:
+        raise RuntimeError(f"the long run has no more steps than the short: {long['steps']} "
+                           f"vs {short['steps']}")
+    per = {}
+    for name, lp in long["procs"].items():
+        sp = short["procs"][name]
+        kinds = set(lp["threads"]) | set(sp["threads"])
+        per[name] = {
+            "us_per_step": 1e6 * (lp["cpu_s"] - sp["cpu_s"]) / n,
+            "user_us_per_step": 1e6 * (lp["user_s"] - sp["user_s"]) / n,
+            "sys_us_per_step": 1e6 * (lp["sys_s"] - sp["sys_s"]) / n,
+            "threads_us_per_step": dict(sorted(
+                ((k, 1e6 * (lp["threads"].get(k, 0.0) - sp["threads"].get(k, 0.0)) / n)
+                 for k in kinds), key=lambda kv: -kv[1])),
+            "cpu_s": [sp["cpu_s"], lp["cpu_s"]]}
+    return {"steps": [short["steps"], long["steps"]], "wall_s": [short["wall_s"], long["wall_s"]],
+            "per_process": per, "total_us_per_step": sum(p["us_per_step"] for p in per.values())}
+
+
+STARTUP_FRAME = "importlib._bootstrap"  # a sample under an import: the node's start-up
+
+
+def top_self(raw: Path, n: int = TOP_N) -> dict:
+    """The ``n`` functions with the most self-time (leaf samples) in a py-spy raw file (lines
+    ``frame;frame;...;leaf count``), with their inclusive share, samples under an import (the
+    start-up) left out and counted apart."""
+    own: Counter[str] = Counter()
+    incl: Counter[str] = Counter()
+    total = startup = 0
+    for line in raw.read_text().splitlines():
+        stack, _, count = line.rpartition(" ")
+        if not stack or not count.isdigit():
+            continue
+        c = int(count)
+        if STARTUP_FRAME in stack:
+            startup += c
+            continue
+        frames = stack.split(";")
+        own[frames[-1]] += c
+        for f in set(frames):
+            incl[f] += c
+        total += c
+    top = [{"function": f, "self_pct": 100 * c / total, "inclusive_pct": 100 * incl[f] / total}
+           for f, c in own.most_common(n)] if total else []
+    return {"samples": total, "startup_samples": startup, "top": top}
+
+
+PROFILE_KINDS = {"active": "every thread not idle (on a CPU or runnable: on a loaded machine "
+                           "it includes waiting for a core, and for the GIL after a recv)",
+                 "gil": "only the thread holding the GIL: where the Python interpreter's time "
+                        "goes"}
+
+
+def profile_nodes(out_dir: Path, duration_s: float, dest: Path,
+                  kinds: tuple[str, ...] = ("gil",)) -> dict:
+    """py-spy on every node, one afap run per kind (of ``PROFILE_KINDS``); the top functions
+    of each node into ``dest/profile_<node>.txt`` (its raw files in ``out_dir``). "gil" by
+    default: in "active" profiles of this VM the top were waits (``_ZChannel.recv`` 60-67 %
+    of a node's samples, ``Condition.wait``, ``Thread.run``), runnable or GIL-waiting
+    threads that py-spy counts as busy."""
+    if not (shutil.which("py-spy") or Path(PY).with_name("py-spy").exists()):
+        return {"skipped": "py-spy is not installed (.venv/bin/pip install py-spy)"}
+    out: dict = {"rate_hz": PYSPY_RATE_HZ, "duration_s": duration_s, "nodes": {}}
+    for kind in kinds:
+        keep = out_dir / f"profile-{kind}"
+        keep.mkdir(parents=True, exist_ok=True)
+        run = node_run(duration_s, out_dir, profile=kind, keep=keep)
+        out[f"steps_{kind}"] = run["steps"]
+        for name in run["procs"]:
+            raw = keep / f"{name}.raw"
+            node = out["nodes"].setdefault(name, {})
+            if not raw.exists():
+                log = keep / f"{name}.pyspy.log"
+                node[kind] = {"error": log.read_text()[-500:] if log.exists() else
+                              "py-spy wrote nothing"}
+            else:
+                node[kind] = top_self(raw) | {"raw": str(raw)}
+    for name, node in out["nodes"].items():
+        f = dest / f"profile_{name}.txt"
+        lines = [f"py-spy record, attached, {PYSPY_RATE_HZ} Hz, to node {name} of afap runs of "
+                 f"{duration_s:g} s of record; top {TOP_N} functions by self-time, samples "
+                 "under an import (start-up) left out"]
+        for kind, p in node.items():
+            lines += ["", f"[{kind}] {PROFILE_KINDS[kind]}"]
+            if "error" in p:
+                lines.append(f"py-spy failed: {p['error']}")
+                continue
+            lines += [f"{p['samples']} samples (+{p['startup_samples']} in start-up); raw: "
+                      f"{p['raw']}", f"{'self %':>7} {'incl %':>7}  function"]
+            lines += [f"{t['self_pct']:7.1f} {t['inclusive_pct']:7.1f}  {t['function']}"
+                      for t in p["top"]]
+        f.write_text("\n".join(lines) + "\n")
+        node["file"] = str(f)
+    return out
+
+
+def cpu_cost(quick: bool = False, out_dir: Path | None = None,
+             profile: tuple[str, ...] = ("gil",)) -> dict:
+    """Sections 1-4 of the module's docstring; ``quick``: shorter runs (indicative);
+    ``profile``: the kinds of py-spy profile (none: no profile)."""
+    out_dir = out_dir or Path("/tmp") / f"rths-cpu-bench-{os.getpid()}"
+    short_s, long_s = (3.0, 8.0) if quick else (SHORT_S, LONG_S)
+    load0 = os.getloadavg()[0]
+    nodes = marginal(node_run(short_s, out_dir), node_run(long_s, out_dir))
+    plain = marginal(*(node_run(d, out_dir, insecure=True) for d in (short_s, long_s)))
+    bare = marginal(*(bare_run(s / (2 if quick else 1)) for s in BARE_S))
+    ratio = nodes["total_us_per_step"] / bare["total_us_per_step"]
+    r = {"nodes": nodes, "nodes_insecure": plain, "fanout": bare, "ratio": ratio,
+         "ratio_insecure": plain["total_us_per_step"] / bare["total_us_per_step"],
+         "target": TARGET,
+         "duration_s": [short_s, long_s], "security": "tls (certificates of the run)",
+         "load_avg_1m": [round(load0, 2)]}
+    if profile:
+        r["profile"] = profile_nodes(out_dir, 4.0 if quick else PROFILE_S, ROOT / "bench",
+                                     profile)
+    r["load_avg_1m"].append(round(os.getloadavg()[0], 2))
+    return r
+
+
+def evaluate(r: dict) -> list[dict]:
+    """The issue's check, in ``bench.run_bench``'s form."""
+    n, b = r["nodes"]["total_us_per_step"], r["fanout"]["total_us_per_step"]
+    return [{"target": f"node CPU per step <= {r['target']:g}x fan-out CPU per round trip",
+             "value": n, "bare": b, "ratio": r["ratio"], "limit": r["target"],
+             "pass": bool(r["ratio"] <= r["target"])}]
+
+
+def print_table(r: dict, console=None) -> None:
+    from rich.console import Console
+    from rich.table import Table
+    c = console or Console(width=150)
+    nd, fo = r["nodes"], r["fanout"]
+    t = Table(title=f"CPU per step, marginal (afap runs of {nd['steps'][0]} and {nd['steps'][1]} "
+                    f"steps; fan-out {fo['steps'][0]} and {fo['steps'][1]} round trips; "
+                    f"load {r['load_avg_1m'][0]} -> {r['load_avg_1m'][-1]})")
+    for col in ("process", "us/step", "user", "sys", "by thread [us/step], sampled: +-"):
+        t.add_column(col, justify="left" if col.startswith(("process", "by")) else "right")
+    for label, sec in (("", nd), ("--insecure ", r["nodes_insecure"]), ("fan-out ", fo)):
+        for name, p in sec["per_process"].items():
+            th = ", ".join(f"{k} {v:.0f}" for k, v in p["threads_us_per_step"].items()
+                           if abs(v) >= 0.5)
+            t.add_row(f"{label}{name}", f"{p['us_per_step']:.1f}",
+                      f"{p['user_us_per_step']:.1f}", f"{p['sys_us_per_step']:.1f}", th)
+        t.add_row(f"{label}total", f"{sec['total_us_per_step']:.1f}", "", "", "")
+    c.print(t)
+    ok = "PASS" if r["ratio"] <= r["target"] else "FAIL"
+    c.print(f"nodes {nd['total_us_per_step']:.0f} us/step vs bare fan-out "
+            f"{fo['total_us_per_step']:.0f} us/round trip: {r['ratio']:.2f}x (target <= "
+            f"{r['target']:g}x: {ok}); --insecure (plain TCP, as the fan-out) "
+            f"{r['nodes_insecure']['total_us_per_step']:.0f} us/step: "
+            f"{r['ratio_insecure']:.2f}x")
+    prof = r.get("profile", {})
+    if "skipped" in prof:
+        c.print(f"profiles: skipped, {prof['skipped']}")
+    for name, node in prof.get("nodes", {}).items():
+        for kind, p in node.items():
+            if not isinstance(p, dict):
+                continue
+            if "error" in p:
+                c.print(f"profile {name} [{kind}]: py-spy failed: {p['error']}")
+                continue
+            hot = "; ".join(f"{t['function']} {t['self_pct']:.0f}%" for t in p["top"][:5])
+            c.print(f"profile {name} [{kind}] ({p['samples']} samples): {hot}")
+        c.print(f"  -> {node['file']}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="bench.cpu_bench", description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="shorter runs (indicative figures)")
+    ap.add_argument("--no-profile", action="store_true", help="skip the py-spy profiles")
+    ap.add_argument("--active-profile", action="store_true",
+                    help="also a py-spy profile of every thread not idle (not only the GIL's)")
+    ap.add_argument("--out", type=Path, help="write the figures as JSON")
+    args = ap.parse_args(argv)
+    os.chdir(ROOT)
+    kinds = () if args.no_profile else ("gil", "active") if args.active_profile else ("gil",)
+    r = cpu_cost(args.quick, profile=kinds)
+    print_table(r)
+    if args.out:
+        args.out.write_text(json.dumps(r, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
