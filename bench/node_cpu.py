@@ -5,13 +5,16 @@
 Writes ``DIR/<child pid>.json``: the command, its label (``label``: the node's role for
 ``rths node ROLE``, ``ping`` / ``pong-<name>`` for ``bench.pingpong``), its exit code, its
 user and sys CPU [s] from ``os.wait4`` (exact: every thread of it, and any child it waited
-for), and a split by thread (``threads``: main, other Python threads, Zenoh's runtime threads
-by name) from ``/proc/<pid>/task/*/stat`` sampled every ``SAMPLE_S`` (the last sample: the
+for), and a split by thread (``threads``: main, unnamed ones, Zenoh's runtime threads by
+name, ``by_kind``) from ``/proc/<pid>/task/*/stat`` sampled every ``SAMPLE_S`` (the last sample: the
 CPU of the last fraction of a second is missing there, not in the totals). ``--profile``:
-``py-spy record`` attached to the child (``--format raw``, idle threads left out; ``--gil``:
-only samples of the thread holding the GIL) into ``DIR/<label>.raw``. The child's
-``RTHS_PARENT_PID`` is this process (``rths_core.process.die_with_parent``), SIGTERM / SIGINT
-are passed on, and this process exits with the child's code.
+``py-spy record`` attached to the child once its Zenoh session runs (its first ``rx-`` thread:
+the imports of the start-up, slowed down several-fold under py-spy, are not sampled; a node
+importing later has those samples counted apart by ``bench.cpu_bench``), ``--format raw``,
+idle threads left out (``--gil``: only samples of the thread holding the GIL), into
+``DIR/<label>.raw``. The child's ``RTHS_PARENT_PID`` is this process
+(``rths_core.process.die_with_parent``), SIGTERM / SIGINT are passed on, and this process
+exits with the child's code.
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ from rths_core.process import PARENT_ENV, die_with_parent
 
 SAMPLE_S = 0.25  # period of the per-thread samples [s]
 PYSPY_RATE_HZ = 500  # py-spy's samples per second
+ATTACH_POLL_S = 0.05  # --profile: how often to look for the child's first Zenoh thread [s]
+ZENOH_UP = "rx-"  # a Zenoh session's receive thread: the node's imports are done
 
 
 def label(cmd: list[str]) -> str:
@@ -86,21 +91,25 @@ def main(argv: list[str] | None = None) -> int:
     child = subprocess.Popen(cmd, env=dict(os.environ, **{PARENT_ENV: str(os.getpid())}))
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda s, _f: child.send_signal(s))
-    spy = None
-    if profile:
+    spy: list[subprocess.Popen] = []
+    log = open(out_dir / f"{name}.pyspy.log", "w") if profile else None  # noqa: SIM115
+
+    def attach() -> None:
         exe = shutil.which("py-spy") or str(Path(sys.executable).with_name("py-spy"))
-        log = open(out_dir / f"{name}.pyspy.log", "w")  # noqa: SIM115 - closed at the end
-        spy = subprocess.Popen([exe, "record", "--pid", str(child.pid), "--format", "raw",
-                                "--nolineno", "--rate", str(PYSPY_RATE_HZ),
-                                *(["--gil"] if gil else []),
-                                "-o", str(out_dir / f"{name}.raw")],
-                               stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        spy.append(subprocess.Popen(
+            [exe, "record", "--pid", str(child.pid), "--format", "raw", "--nolineno",
+             "--rate", str(PYSPY_RATE_HZ), *(["--gil"] if gil else []),
+             "-o", str(out_dir / f"{name}.raw")],
+            stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL))
+
     last: dict[int, tuple[str, int]] = {}
     done = threading.Event()
 
     def sample() -> None:
-        while not done.wait(SAMPLE_S):
+        while not done.wait(ATTACH_POLL_S if profile and not spy else SAMPLE_S):
             last.update(thread_ticks(child.pid))
+            if profile and not spy and any(n.startswith(ZENOH_UP) for n, _ in last.values()):
+                attach()
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
@@ -108,11 +117,12 @@ def main(argv: list[str] | None = None) -> int:
     done.set()
     sampler.join()
     child.returncode = os.waitstatus_to_exitcode(status)  # reaped here, not by Popen
-    if spy is not None:
+    for p in spy:
         try:
-            spy.wait(30)
+            p.wait(30)
         except subprocess.TimeoutExpired:
-            spy.kill()
+            p.kill()
+    if log is not None:
         log.close()
     (out_dir / f"{child.pid}.json").write_text(json.dumps({
         "label": name, "cmd": cmd, "pid": child.pid, "exit_code": child.returncode,
