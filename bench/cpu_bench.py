@@ -13,7 +13,10 @@
        c = (cpu_long - cpu_short) / (steps_long - steps_short)   [us / step]
 
 2. The bare fan-out (``bench.pingpong``: one pinger, two pongers, back to back) for two
-   lengths, the same way: its three processes' CPU per round trip.
+   lengths, the same way: its three processes' CPU per round trip. 1 and 2 in turn,
+   ``--reps`` times (the figures move with the VM's load: 959 to 1,893 us per step of the
+   nodes within 10 minutes at a load average of 8 to 15): the measurement of the median
+   ratio is shown.
 3. The target: the nodes' total <= ``TARGET`` x the fan-out's total.
 4. Profiles (``--no-profile``: none): one more afap run of ``PROFILE_S`` of record with
    ``py-spy record --gil`` attached to every node (it can attach here: root, ptrace
@@ -214,22 +217,40 @@ def profile_nodes(out_dir: Path, duration_s: float, dest: Path,
     return out
 
 
-def cpu_cost(quick: bool = False, out_dir: Path | None = None,
-             profile: tuple[str, ...] = ("gil",)) -> dict:
-    """Sections 1-4 of the module's docstring; ``quick``: shorter runs (indicative);
-    ``profile``: the kinds of py-spy profile (none: no profile)."""
-    out_dir = out_dir or Path("/tmp") / f"rths-cpu-bench-{os.getpid()}"
-    short_s, long_s = (3.0, 8.0) if quick else (SHORT_S, LONG_S)
-    load0 = os.getloadavg()[0]
+def one_rep(short_s: float, long_s: float, bare_s: tuple[float, float], out_dir: Path) -> dict:
+    """One measurement: the fan-out, the nodes with TLS, the nodes --insecure (each a pair of
+    runs, in turn, so a drift of the VM's load hits them alike); totals and ratios."""
+    bare = marginal(*(bare_run(s) for s in bare_s))
     nodes = marginal(node_run(short_s, out_dir), node_run(long_s, out_dir))
     plain = marginal(*(node_run(d, out_dir, insecure=True) for d in (short_s, long_s)))
-    bare = marginal(*(bare_run(s / (2 if quick else 1)) for s in BARE_S))
-    ratio = nodes["total_us_per_step"] / bare["total_us_per_step"]
-    r = {"nodes": nodes, "nodes_insecure": plain, "fanout": bare, "ratio": ratio,
-         "ratio_insecure": plain["total_us_per_step"] / bare["total_us_per_step"],
-         "target": TARGET,
-         "duration_s": [short_s, long_s], "security": "tls (certificates of the run)",
-         "load_avg_1m": [round(load0, 2)]}
+    b = bare["total_us_per_step"]
+    return {"nodes": nodes, "nodes_insecure": plain, "fanout": bare,
+            "ratio": nodes["total_us_per_step"] / b,
+            "ratio_insecure": plain["total_us_per_step"] / b,
+            "load_avg_1m": round(os.getloadavg()[0], 2)}
+
+
+def cpu_cost(quick: bool = False, out_dir: Path | None = None,
+             profile: tuple[str, ...] = ("gil",), reps: int = 1) -> dict:
+    """Sections 1-4 of the module's docstring; ``quick``: shorter runs (indicative);
+    ``profile``: the kinds of py-spy profile (none: no profile); ``reps``: measurements, the
+    one of the median ratio shown (every one's totals in ``reps``)."""
+    if reps < 1:
+        raise ValueError(f"reps must be >= 1, got {reps}")
+    out_dir = out_dir or Path("/tmp") / f"rths-cpu-bench-{os.getpid()}"
+    short_s, long_s = (3.0, 8.0) if quick else (SHORT_S, LONG_S)
+    bare_s = tuple(s / 2 for s in BARE_S) if quick else BARE_S
+    load0 = round(os.getloadavg()[0], 2)
+    runs = [one_rep(short_s, long_s, bare_s, out_dir) for _ in range(reps)]
+    mid = sorted(runs, key=lambda x: x["ratio"])[(reps - 1) // 2]
+    r = {**mid, "target": TARGET, "duration_s": [short_s, long_s],
+         "security": "tls (certificates of the run)",
+         "reps": [{"nodes_us": x["nodes"]["total_us_per_step"],
+                   "insecure_us": x["nodes_insecure"]["total_us_per_step"],
+                   "fanout_us": x["fanout"]["total_us_per_step"], "ratio": x["ratio"],
+                   "ratio_insecure": x["ratio_insecure"], "load_avg_1m": x["load_avg_1m"]}
+                  for x in runs],
+         "load_avg_1m": [load0]}
     if profile:
         r["profile"] = profile_nodes(out_dir, 4.0 if quick else PROFILE_S, ROOT / "bench",
                                      profile)
@@ -253,7 +274,7 @@ def print_table(r: dict, console=None) -> None:
     t = Table(title=f"CPU per step, marginal (afap runs of {nd['steps'][0]} and {nd['steps'][1]} "
                     f"steps; fan-out {fo['steps'][0]} and {fo['steps'][1]} round trips; "
                     f"load {r['load_avg_1m'][0]} -> {r['load_avg_1m'][-1]})")
-    for col in ("process", "us/step", "user", "sys", "by thread [us/step], sampled: +-"):
+    for col in ("process", "us/step", "user", "sys", "by thread [us/step] (sampled: +-)"):
         t.add_column(col, justify="left" if col.startswith(("process", "by")) else "right")
     for label, sec in (("", nd), ("--insecure ", r["nodes_insecure"]), ("fan-out ", fo)):
         for name, p in sec["per_process"].items():
@@ -269,6 +290,10 @@ def print_table(r: dict, console=None) -> None:
             f"{r['target']:g}x: {ok}); --insecure (plain TCP, as the fan-out) "
             f"{r['nodes_insecure']['total_us_per_step']:.0f} us/step: "
             f"{r['ratio_insecure']:.2f}x")
+    if len(r["reps"]) > 1:
+        c.print("every measurement (nodes / --insecure / fan-out us, ratio, load): " + "; ".join(
+            f"{x['nodes_us']:.0f} / {x['insecure_us']:.0f} / {x['fanout_us']:.0f}, "
+            f"{x['ratio']:.2f}x, {x['load_avg_1m']}" for x in r["reps"]))
     prof = r.get("profile", {})
     if "skipped" in prof:
         c.print(f"profiles: skipped, {prof['skipped']}")
@@ -277,10 +302,10 @@ def print_table(r: dict, console=None) -> None:
             if not isinstance(p, dict):
                 continue
             if "error" in p:
-                c.print(f"profile {name} [{kind}]: py-spy failed: {p['error']}")
+                c.print(f"profile {name} [{kind}]: py-spy failed: {p['error']}", markup=False)
                 continue
             hot = "; ".join(f"{t['function']} {t['self_pct']:.0f}%" for t in p["top"][:5])
-            c.print(f"profile {name} [{kind}] ({p['samples']} samples): {hot}")
+            c.print(f"profile {name} [{kind}] ({p['samples']} samples): {hot}", markup=False)
         c.print(f"  -> {node['file']}")
 
 
@@ -290,11 +315,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--no-profile", action="store_true", help="skip the py-spy profiles")
     ap.add_argument("--active-profile", action="store_true",
                     help="also a py-spy profile of every thread not idle (not only the GIL's)")
+    ap.add_argument("--reps", type=int, default=1,
+                    help="measurements (each: fan-out, nodes, nodes --insecure); the median's "
+                         "table is shown")
     ap.add_argument("--out", type=Path, help="write the figures as JSON")
     args = ap.parse_args(argv)
     os.chdir(ROOT)
     kinds = () if args.no_profile else ("gil", "active") if args.active_profile else ("gil",)
-    r = cpu_cost(args.quick, profile=kinds)
+    r = cpu_cost(args.quick, profile=kinds, reps=args.reps)
     print_table(r)
     if args.out:
         args.out.write_text(json.dumps(r, indent=2) + "\n")
