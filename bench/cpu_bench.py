@@ -124,6 +124,9 @@ def marginal(short: dict, long: dict) -> dict:
     if n <= 0:
         raise RuntimeError(f"the long run has no more steps than the short: {long['steps']} "
                            f"vs {short['steps']}")
+    if set(long["procs"]) != set(short["procs"]):
+        raise RuntimeError(f"not the same processes in both runs: {sorted(short['procs'])} vs "
+                           f"{sorted(long['procs'])}")
     per = {}
     for name, lp in long["procs"].items():
         sp = short["procs"][name]
