@@ -20,8 +20,9 @@
 3. The target: the nodes' total <= ``TARGET`` x the fan-out's total.
 4. Profiles (``--no-profile``: none): one more afap run of ``PROFILE_S`` of record with
    ``py-spy record --gil`` attached to every node (it can attach here: root, ptrace
-   allowed): samples of the thread holding the GIL, the Python interpreter's time
-   (``--active-profile``: another run sampling every thread py-spy deems not idle); the top
+   allowed): the thread holding the GIL, the Python interpreter's time; ``--active-profile``:
+   another run sampling every thread py-spy deems not idle, waits left out, which shows the
+   native calls made from Python (Zenoh puts) too (``PROFILE_KINDS``, ``WAITS``); the top
    ``TOP_N`` functions by self-time of each node (the start-up's imports left out) written to
    ``bench/profile_<node>.txt``. py-spy sees Python frames only: the CPU of Zenoh's own
    (Rust) threads is in the per-thread split of each process instead. py-spy is not a
@@ -144,46 +145,54 @@ def marginal(short: dict, long: dict) -> dict:
 
 
 STARTUP_FRAME = "importlib._bootstrap"  # a sample under an import: the node's start-up
+# leaves of an "active" sample that are waits (a blocked recv, a condition, a thread's join,
+# a native thread target): py-spy counts them busy when the thread is runnable (this VM)
+WAITS = ("_ZChannel.recv ", "Condition.wait ", "Thread.run ", "Thread._wait_for_tstate_lock ")
 
 
-def top_self(raw: Path, n: int = TOP_N) -> dict:
+def top_self(raw: Path, n: int = TOP_N, waits: tuple[str, ...] = ()) -> dict:
     """The ``n`` functions with the most self-time (leaf samples) in a py-spy raw file (lines
-    ``frame;frame;...;leaf count``), with their inclusive share, samples under an import (the
-    start-up) left out and counted apart."""
+    ``frame;frame;...;leaf count``), with their inclusive share; samples under an import (the
+    start-up) and those whose leaf starts with one of ``waits`` left out, counted apart."""
     own: Counter[str] = Counter()
     incl: Counter[str] = Counter()
-    total = startup = 0
+    total = startup = waiting = 0
     for line in raw.read_text().splitlines():
         stack, _, count = line.rpartition(" ")
         if not stack or not count.isdigit():
             continue
         c = int(count)
+        frames = stack.split(";")
         if STARTUP_FRAME in stack:
             startup += c
             continue
-        frames = stack.split(";")
+        if frames[-1].startswith(waits):
+            waiting += c
+            continue
         own[frames[-1]] += c
         for f in set(frames):
             incl[f] += c
         total += c
     top = [{"function": f, "self_pct": 100 * c / total, "inclusive_pct": 100 * incl[f] / total}
            for f, c in own.most_common(n)] if total else []
-    return {"samples": total, "startup_samples": startup, "top": top}
+    return {"samples": total, "startup_samples": startup, "wait_samples": waiting, "top": top}
 
 
-PROFILE_KINDS = {"active": "every thread not idle (on a CPU or runnable: on a loaded machine "
-                           "it includes waiting for a core, and for the GIL after a recv)",
-                 "gil": "only the thread holding the GIL: where the Python interpreter's time "
-                        "goes"}
+PROFILE_KINDS = {"gil": "only the thread holding the GIL: where the Python interpreter's time "
+                        "goes (a native call that releases the GIL, e.g. a Zenoh put, is not "
+                        "in it)",
+                 "active": "every thread py-spy deems not idle, waits left out (leaves "
+                           f"{', '.join(w.strip() for w in WAITS)}): with the native calls "
+                           "made from Python (Zenoh puts) but also threads waiting for a core"}
 
 
 def profile_nodes(out_dir: Path, duration_s: float, dest: Path,
                   kinds: tuple[str, ...] = ("gil",)) -> dict:
     """py-spy on every node, one afap run per kind (of ``PROFILE_KINDS``); the top functions
-    of each node into ``dest/profile_<node>.txt`` (its raw files in ``out_dir``). "gil" by
-    default: in "active" profiles of this VM the top were waits (``_ZChannel.recv`` 60-67 %
-    of a node's samples, ``Condition.wait``, ``Thread.run``), runnable or GIL-waiting
-    threads that py-spy counts as busy."""
+    of each node into ``dest/profile_<node>.txt`` (its raw files in ``out_dir``). On a loaded
+    VM py-spy falls behind (said in the file and the table: fewer samples). In the
+    "active" ones of this VM 90 % and more of a node's samples were waits
+    (``_ZChannel.recv`` 60-68 %, ``Condition.wait``, ``Thread.run``): left out."""
     if not (shutil.which("py-spy") or Path(PY).with_name("py-spy").exists()):
         return {"skipped": "py-spy is not installed (.venv/bin/pip install py-spy)"}
     out: dict = {"rate_hz": PYSPY_RATE_HZ, "duration_s": duration_s, "nodes": {}}
@@ -200,7 +209,13 @@ def profile_nodes(out_dir: Path, duration_s: float, dest: Path,
                 node[kind] = {"error": log.read_text()[-500:] if log.exists() else
                               "py-spy wrote nothing"}
             else:
-                node[kind] = top_self(raw) | {"raw": str(raw)}
+                node[kind] = top_self(raw, waits=WAITS if kind == "active" else ()) | {
+                    "raw": str(raw)}
+                log = keep / f"{name}.pyspy.log"
+                behind = [ln.strip() for ln in log.read_text().splitlines()
+                          if "behind in sampling" in ln] if log.exists() else []
+                if behind:  # the samples are fewer than the rate says: said with them
+                    node[kind]["warning"] = behind[-1]
     for name, node in out["nodes"].items():
         f = dest / f"profile_{name}.txt"
         lines = [f"py-spy record, attached, {PYSPY_RATE_HZ} Hz, to node {name} of afap runs of "
@@ -211,8 +226,10 @@ def profile_nodes(out_dir: Path, duration_s: float, dest: Path,
             if "error" in p:
                 lines.append(f"py-spy failed: {p['error']}")
                 continue
-            lines += [f"{p['samples']} samples (+{p['startup_samples']} in start-up); raw: "
-                      f"{p['raw']}", f"{'self %':>7} {'incl %':>7}  function"]
+            lines += [f"{p['samples']} samples (+{p['startup_samples']} in start-up, "
+                      f"+{p['wait_samples']} waits); raw: {p['raw']}",
+                      *([p["warning"]] if "warning" in p else []),
+                      f"{'self %':>7} {'incl %':>7}  function"]
             lines += [f"{t['self_pct']:7.1f} {t['inclusive_pct']:7.1f}  {t['function']}"
                       for t in p["top"]]
         f.write_text("\n".join(lines) + "\n")
@@ -308,7 +325,9 @@ def print_table(r: dict, console=None) -> None:
                 c.print(f"profile {name} [{kind}]: py-spy failed: {p['error']}", markup=False)
                 continue
             hot = "; ".join(f"{t['function']} {t['self_pct']:.0f}%" for t in p["top"][:5])
-            c.print(f"profile {name} [{kind}] ({p['samples']} samples): {hot}", markup=False)
+            warn = f" ({p['warning']})" if "warning" in p else ""
+            c.print(f"profile {name} [{kind}] ({p['samples']} samples{warn}): {hot}",
+                    markup=False)
         c.print(f"  -> {node['file']}")
 
 
@@ -317,7 +336,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--quick", action="store_true", help="shorter runs (indicative figures)")
     ap.add_argument("--no-profile", action="store_true", help="skip the py-spy profiles")
     ap.add_argument("--active-profile", action="store_true",
-                    help="also a py-spy profile of every thread not idle (not only the GIL's)")
+                    help="also the profile of every thread not idle (one more run, ~1 min)")
     ap.add_argument("--reps", type=int, default=1,
                     help="measurements (each: fan-out, nodes, nodes --insecure); the median's "
                          "table is shown")

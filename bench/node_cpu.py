@@ -32,7 +32,7 @@ from pathlib import Path
 from rths_core.process import PARENT_ENV, die_with_parent
 
 SAMPLE_S = 0.25  # period of the per-thread samples [s]
-PYSPY_RATE_HZ = 500  # py-spy's samples per second
+PYSPY_RATE_HZ = 200  # py-spy's samples per second (at 500 Hz four of them fell 12 s behind)
 ATTACH_POLL_S = 0.05  # --profile: how often to look for the child's first Zenoh thread [s]
 ZENOH_UP = "rx-"  # a Zenoh session's receive thread: the node's imports are done
 
