@@ -56,6 +56,57 @@ def run_task(fn: CaseFn, case: dict) -> Row:
     return row
 
 
+# a Dask task costs this VM 10 to 20 ms beyond its case (the scheduler's and the worker's
+# hand-offs: a 75 ms case took 98 ms through the engine, 27 % over the 5 % target), so short
+# cases go several to a task: as many as fill TARGET_TASK_S by the cases seen so far (the
+# first ones go alone, to be seen), never more than MAX_BATCH nor an even share of what is
+# left; each worker keeps IN_FLIGHT_PER_WORKER tasks queued (the next one ready when its
+# case ends) and a worker lost costs one batch
+TARGET_TASK_S = 1.0
+MAX_BATCH = 16
+IN_FLIGHT_PER_WORKER = 3
+
+
+class Batcher:
+    """Hands out the cases in order, a batch at a time (pure: no Dask, no clock).
+    ``batch`` > 0: that many to a batch; else one until a case's time is known, then
+    ``target_s`` / the mean case time, within 1 .. ``max_batch`` and at most an even share of
+    the cases left among ``workers``."""
+
+    def __init__(self, cases: list[dict], *, batch: int = 0, target_s: float = TARGET_TASK_S,
+                 max_batch: int = MAX_BATCH) -> None:
+        self.left = list(reversed(cases))
+        self.batch, self.target_s, self.max_batch = batch, target_s, max_batch
+        self.seen_s, self.seen_n = 0.0, 0
+
+    def saw(self, rows: list[Row]) -> None:
+        """The rows of a finished batch (their ``wall_s`` [s]; an engine's error row has 0)."""
+        for r in rows:
+            if r.get("wall_s", 0.0) > 0.0:
+                self.seen_s += r["wall_s"]
+                self.seen_n += 1
+
+    def size(self, workers: int) -> int:
+        if self.batch > 0:
+            return self.batch
+        if self.seen_n == 0:
+            return 1
+        by_time = int(self.target_s * self.seen_n / max(self.seen_s, 1e-6))
+        share = -(-len(self.left) // max(1, workers))
+        return max(1, min(self.max_batch, by_time, share))
+
+    def take(self, workers: int) -> list[dict]:
+        """The next batch (empty when every case is out)."""
+        n = min(self.size(workers), len(self.left))
+        return [self.left.pop() for _ in range(n)]
+
+
+def run_batch(fn: CaseFn, cases: list[dict]) -> list[Row]:
+    """Several cases in one task, back to back: their rows (each case its own ``run_task``:
+    a failed case is its row, the others run)."""
+    return [run_task(fn, c) for c in cases]
+
+
 def error_row(case: dict, error: str) -> Row:
     """The row of a case the engine itself lost (its workers died ``retries`` + 1 times)."""
     return {"case_hash": case["case_hash"], "index": case["index"], **case["params"],
@@ -119,15 +170,17 @@ def worker_environ() -> dict:
 
 
 def execute(cases: list[dict], fn: CaseFn, *, scheduler: str = "", workers: int = 0,
-            retries: int = 2, table=None, on_row: Callable[[Row, int, int], None] | None = None,
-            bar: bool = True, title: str = "sweep", log: Callable[[str], None] | None = None,
+            retries: int = 2, batch: int = 0, table=None,
+            on_row: Callable[[Row, int, int], None] | None = None, bar: bool = True,
+            title: str = "sweep", log: Callable[[str], None] | None = None,
             client=None) -> EngineRun:
     """Run every case (dicts with ``case_hash``, ``index``, ``params``, ``payload``) as
     ``fn(payload)`` on Dask; each row goes to ``table.add`` (a ``ResultTable``) and
     ``on_row(row, done, total)`` as it arrives. ``bar``: a progress bar (rich) with the
     failures counted and the ETA. Ctrl-C cancels what is left and raises
     ``SweepInterrupted`` once the rows so far are written. ``client``: a connected Dask
-    client to use (left open) instead of a new cluster."""
+    client to use (left open) instead of a new cluster. ``batch``: cases per Dask task (0:
+    ``Batcher``'s choice by the cases' time); the rows are the same whatever the batching."""
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     run = EngineRun()
     if not cases:
@@ -146,12 +199,26 @@ def execute(cases: list[dict], fn: CaseFn, *, scheduler: str = "", workers: int 
             log(f"dask dashboard: {run.dashboard}")
         else:
             log("dask dashboard: not available (it needs bokeh: pip install bokeh)")
-        by_key = {}
-        for c in cases:
-            f = client.submit(run_task, fn, c, key=f"rths-case-{c['case_hash']}",
-                              retries=retries, pure=False)
-            by_key[f.key] = c
+        by_key: dict[str, list[dict]] = {}
+        batcher = Batcher(cases, batch=batch)
+        workers_seen = [max(1, run.workers), time.monotonic()]
+        ac = as_completed()
+
+        def submit(group: list[dict], tag: str = "") -> None:
+            f = client.submit(run_batch, fn, group, retries=retries, pure=False,
+                              key=f"rths-cases-{group[0]['case_hash']}-{len(group)}{tag}")
+            by_key[f.key] = group
             futures.append(f)
+            ac.add(f)
+
+        def refill() -> None:
+            if time.monotonic() - workers_seen[1] > 2.0:  # a lab's cluster may grow
+                workers_seen[:] = [max(1, len(client.scheduler_info().get("workers", {}))),
+                                   time.monotonic()]
+            while batcher.left and ac.count() < IN_FLIGHT_PER_WORKER * workers_seen[0]:
+                submit(batcher.take(workers_seen[0]))
+
+        refill()
         if bar:
             from rich.console import Console
             from rich.progress import (
@@ -170,38 +237,37 @@ def execute(cases: list[dict], fn: CaseFn, *, scheduler: str = "", workers: int 
             progress.start()
             task = progress.add_task(title, total=len(cases), failed=0)
         lost: dict[str, int] = {}
-        ac = as_completed(futures)
         for f in ac:
-            case = by_key[f.key]
+            group = by_key[f.key]
             try:
                 if f.status == "finished":
-                    row = f.result(timeout=120)
+                    rows = f.result(timeout=120)
                 else:  # the engine lost it: a worker died every try, or it was cancelled
                     exc = f.exception() if f.status == "error" else None
-                    row = error_row(case, f"{type(exc).__name__}: {exc}" if exc else f.status)
+                    rows = [error_row(c, f"{type(exc).__name__}: {exc}" if exc else f.status)
+                            for c in group]
             except Exception as exc:  # its result died with its worker before it came back
-                k = case["case_hash"]
+                k = group[0]["case_hash"]
                 lost[k] = lost.get(k, 0) + 1
                 if lost[k] > retries:
-                    row = error_row(case, f"result lost {lost[k]} times: {exc}")
+                    rows = [error_row(c, f"result lost {lost[k]} times: {exc}") for c in group]
                 else:
-                    nf = client.submit(run_task, fn, case, key=f"rths-case-{k}-{lost[k]}",
-                                       retries=retries, pure=False)
-                    by_key[nf.key] = case
-                    futures.append(nf)
-                    ac.add(nf)
+                    submit(group, f"-{lost[k]}")
                     f.release()
                     continue
             f.release()
-            if row["status"] == "error":
-                run.failed += 1
-            run.rows.append(row)
-            if table is not None:
-                table.add(row)
-            if progress is not None:
-                progress.update(task, advance=1, failed=run.failed)
-            if on_row is not None:
-                on_row(row, len(run.rows), len(cases))
+            batcher.saw(rows)
+            refill()
+            for row in rows:
+                if row["status"] == "error":
+                    run.failed += 1
+                run.rows.append(row)
+                if table is not None:
+                    table.add(row)
+                if progress is not None:
+                    progress.update(task, advance=1, failed=run.failed)
+                if on_row is not None:
+                    on_row(row, len(run.rows), len(cases))
     except KeyboardInterrupt:
         try:
             client.cancel(futures)

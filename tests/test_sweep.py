@@ -292,3 +292,31 @@ def test_benchmark_case_as_a_sweep_case_gives_todays_numbers():
     assert rows[0]["J2"] != rows[1]["J2"]  # the perturbed plant is another plant
     assert len({c["case_hash"] for c in cases}) == 2
 
+
+
+def test_the_batcher_sizes_tasks_by_the_cases_time():
+    """Short cases go several to a task (a Dask task's own cost spread over them); the first go
+    alone to be timed; never more than an even share of what is left; a fixed batch is kept."""
+    from rths.sweep_engine import MAX_BATCH, Batcher
+
+    cases = [{"case_hash": f"c{i}"} for i in range(100)]
+    b = Batcher(cases, target_s=1.0)
+    assert [len(b.take(2)) for _ in range(3)] == [1, 1, 1]  # nothing timed yet
+    b.saw([{"wall_s": 0.1}, {"wall_s": 0.1}, {"wall_s": 0.0}])  # 0: an engine's error row
+    assert b.size(2) == 10  # 1 s of 0.1 s cases
+    got = b.take(2)
+    assert [c["case_hash"] for c in got] == [f"c{i}" for i in range(3, 13)]  # in order
+    b.saw([{"wall_s": 0.001}] * 100)
+    assert b.size(2) == MAX_BATCH  # very short cases: capped
+    b.left = b.left[-6:]
+    assert b.size(2) == 3  # the tail shared out between the 2 workers
+    b.saw([{"wall_s": 50.0}] * 10)
+    assert b.size(1) == 1  # long cases: one to a task
+    fixed = Batcher(cases, batch=4)
+    assert len(fixed.take(8)) == 4
+    seen = []
+    rest = Batcher(cases, target_s=1.0)
+    while rest.left:
+        seen += rest.take(3)
+        rest.saw([{"wall_s": 0.05}])
+    assert seen == cases  # every case once, in order
