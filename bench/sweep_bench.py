@@ -123,7 +123,7 @@ def interleaved_overhead(cases: list[dict], rounds: int = 1) -> dict:
                                        statistics.quantiles(ratios, n=4)[::2]]}
 
 
-def blocked_overhead(cases: list[dict], rounds: int = 4) -> dict:
+def blocked_overhead(cases: list[dict], rounds: int = 5) -> dict:
     """The sweep's own overhead per case as a user meets it: the cases as a sweep (pipelined,
     ``execute`` on one warm worker) against the same cases back to back in this process,
     block by block in turn (bare block, engine block, ``rounds`` times; the VM's drift is
@@ -174,7 +174,8 @@ def sweep_cost(n_cases: int = 24, record_s: float = 2.0, workers=(1, 2, 4)) -> d
     bare = 0.5 * (bare1 + bare2)
     one = next((r for r in runs if r["workers"] == 1), None)
     ab = interleaved_overhead(cases)
-    blk = blocked_overhead(cases)
+    blk = blocked_overhead(cases_for(2 * n_cases, record_s))  # a sweep's start and end
+    # (its first case's hand-out and its last row's return, ~50 ms) spread over 48 cases
     return {"interleaved": ab, "blocked": blk, "cases": n_cases, "record_s": record_s,
             "cpus": os.cpu_count(),
             "load_avg_1m": [round(load0[0], 1), round(os.getloadavg()[0], 1)],
