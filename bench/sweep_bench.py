@@ -10,12 +10,14 @@ is started and warmed (one case per worker, the imports), then the timed sweep r
 ``rths.sweep_engine.execute`` on it; the cluster's start is reported apart.
 
 This VM's speed drifts by tens of per cent within a minute (the same bare loop: 240 to 314 ms
-a case), more than the target, so the overhead per case is measured interleaved: each case in
-turn bare in this process, then the engine's task (``run_task``) on one warm worker, submitted
-alone (sent, run, the row back); overhead = the median of (engine time / bare time) - 1 over
-the cases. Beside it: the 1-worker sweep time per case against the bare loop run before and
-after, and the dispatch overhead (workers x sweep time / the cases' own time on the workers
-- 1). ``make bench`` runs it (``bench.run_bench``); the load average is printed.
+a case), more than the target, so the overhead per case is measured block by block
+(``blocked_overhead``): 48 cases as a sweep (``execute`` on one warm worker, batched and
+pipelined as every sweep is) against the same 48 back to back in this process, in turn, five
+times; overhead = the median of (sweep / bare) - 1. Beside it: each case submitted alone
+through the engine against the same case bare, interleaved (``interleaved_overhead``: the
+round trip a sweep overlaps), the 1-worker sweep time per case against the bare loop run
+before and after, and the dispatch overhead (workers x sweep time / the cases' own time on
+the workers - 1). ``make bench`` runs it (``bench.run_bench``); the load average is printed.
 """
 
 from __future__ import annotations
