@@ -91,7 +91,7 @@ distant: venv sysdeps
 	RTHS_RECORDS=$(RECORDS) $(BIN)/pytest -q -s -m "" tests/test_multihost_distant.py \
 		tests/test_distant_zenoh.py tests/test_distant_stop.py
 
-# the vRTHS benchmark's table: 5 controllers x 4 cases x 21 plants (about 30 min on 2 cores)
+# the vRTHS benchmark's table: 5 controllers x 4 cases x 21 plants (12.5 min on 2 cores at rest)
 
 bench-vrths: venv
 	RTHS_VRTHS=$(VRTHS) $(BIN)/python -m bench.vrths
