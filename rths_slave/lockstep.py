@@ -14,8 +14,8 @@ import time
 
 from protocol.codec import TARGET_I
 from protocol.messages import FLAG_HELD
-from protocol.transport import TransportClosed
-from rths_slave.supervisor import END, GO, SKIP, Supervisor
+from protocol.transport import WAKE, TransportClosed
+from rths_slave.supervisor import END, GO, SKIP, WATCHDOG_EARLY_NS, Supervisor
 
 _I_SEQ, _I_TNS = TARGET_I["seq"], TARGET_I["t_ns"]
 
@@ -40,6 +40,31 @@ class LockstepServe:
                 return
             if take(rx, now(), on_target):
                 return
+            if rx is WAKE and self.realtime and self.poll_to_watchdog():
+                return
+
+    def poll_to_watchdog(self) -> bool:
+        """Woken ahead of the watchdog's bound (``WATCHDOG_EARLY_NS``): poll the channel up
+        to it, taking what comes, and go safing at the bound itself. Back to blocking as
+        soon as a valid target moved the bound away. True when the loop ends."""
+        rt = self.rt
+        try_recv, mono, on_target = rt.chan.try_recv, time.monotonic_ns, self.on_target
+        while True:
+            left = rt.watchdog_left_ns(mono())
+            if left is None or left > WATCHDOG_EARLY_NS:
+                return False
+            if left <= 0:
+                return rt.check_wake()
+            try:
+                rx = try_recv()
+            except TransportClosed:
+                rt.closed()
+                return True
+            if rx is not None:
+                if rt.take(rx, time.time_ns(), on_target):
+                    return True
+                continue
+            time.sleep(min(left, 100_000) * 1e-9)
 
     def on_target(self, m: list, tid: int, t_rx: int) -> bool:
         """One Target / Targets received at ``t_rx`` [ns]: dropped, held (late), refused or

@@ -73,7 +73,7 @@ from rths_slave.lockstep import LockstepServe
 from rths_slave.slave_loop import SlaveLoop
 from rths_slave.slave_status import StatusPublisher, hello_payload, link_status
 from rths_slave.slave_wiring import declare_slave
-from rths_slave.supervisor import END, GO, SKIP, OnTarget
+from rths_slave.supervisor import END, GO, SKIP, WATCHDOG_EARLY_NS, OnTarget
 from rths_slave.wire_fields import (
     CID,
     FB,
@@ -219,10 +219,11 @@ class SlaveRuntime:
         """Idempotent, logged transition; published at once."""
         if reason is not None:
             self.reason = reason
-        if state != self.state:
-            self.log(f"{self.state} -> {state}" + (f": {self.reason}" if self.reason else ""))
-            self.state = state
-        self.publish_status()
+        before = self.state
+        self.state = state
+        self.publish_status()  # the Status first, the log line after it
+        if state != before:
+            self.log(f"{before} -> {state}" + (f": {self.reason}" if self.reason else ""))
 
     def watchdog_ns(self) -> int:
         if self.pace == "realtime":
@@ -236,15 +237,20 @@ class SlaveRuntime:
         next_status = mono()
         while not self._stop.is_set():
             now = mono()
-            if now >= next_status:
-                self.publish_status()
-                next_status = now + period_ns
-            wait_ns = next_status - now
-            if self.state == "running":
-                rem = self._last_valid + self.watchdog_ns() - now
+            rem = None
+            if self.state == "running":  # the watchdog first: a Status put cannot delay it
+                # realtime: woken WATCHDOG_EARLY_NS ahead, the lockstep loop polls up to the
+                # bound itself (no second wake-up between the bound and its safing)
+                rem = self._last_valid + self.watchdog_ns() - now - (
+                    WATCHDOG_EARLY_NS if self._realtime else 0)
                 if rem <= 0:
                     self.chan.wake()  # the loop re-checks and goes safing
                     rem = self.dt_ns
+            if now >= next_status:
+                self.publish_status()
+                next_status = now + period_ns
+            wait_ns = next_status - mono()
+            if rem is not None:
                 wait_ns = min(wait_ns, rem)
             self._stop.wait(max(wait_ns, 100_000) * 1e-9)
 
@@ -359,6 +365,12 @@ class SlaveRuntime:
         """The watchdog's rule: running with no valid target for ``watchdog_ns()`` (late,
         bridged and held ones are not valid)."""
         return self.state == "running" and t_mono_ns - self._last_valid >= self._wd_ns
+
+    def watchdog_left_ns(self, t_mono_ns: int) -> int | None:
+        """[ns] until the watchdog's bound (<= 0: expired); None when not running."""
+        if self.state != "running":
+            return None
+        return self._last_valid + self._wd_ns - t_mono_ns
 
     def _watchdog_why(self) -> str:
         """What a watchdog trip says beyond its bound: a delay-tolerant slave (realtime) what

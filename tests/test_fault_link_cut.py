@@ -10,8 +10,10 @@ Namespace A (10.202.<n>.1) runs the master and the recorder, namespace B (10.202
 slaves and an observer process (tests/netns_probe.py) that records their Status, the targets
 and the feedback as the slaves see them. Needs root and iproute2. The nodes run at nice -10, as
 a lab runs its realtime nodes (``timing.nice``): the watchdog's bound is one step of the
-slave's own scheduling, and a clean clone's CI beside other work saw the wake 1.2 ms past it
-at nice 0 (53.2 ms after the last target against 50 + 2).
+slave's own scheduling. CI once saw the safing 53.2 ms after the last target (50 + 2 allowed)
+and a clean clone 54.3 ms: the supervisor thread's wake-up of the serve loop at the bound had
+a tail of 1 to 4 ms. The lockstep loop is now woken 1 ms ahead and polls up to the bound
+itself (``rths_slave.supervisor.WATCHDOG_EARLY_NS``): 50.1 to 50.7 ms in 6 runs at rest.
 """
 
 from __future__ import annotations

@@ -251,14 +251,16 @@ def test_a_status_naming_another_node_is_rejected_by_its_key(lab):
         own = table.publisher(keys.status(RUN, "table"), realtime=False)
         other = table.publisher(keys.status(RUN, "actuator"), realtime=False)
         try:
-            def round_() -> bool:
-                own.put(forged_status("actuator"))  # on its own key, naming the actuator
-                other.put(forged_status("actuator"))  # on the actuator's key: denied
-                own.put(forged_status("table", "waiting"))  # the canary: its own, truly
+            def route_up() -> bool:  # the table's own Status until one arrives: a new
+                # publisher's first puts can go before the master's subscription reaches it
+                own.put(forged_status("table", "waiting"))
                 return watch.wait_for(lambda latest: "table" in latest, 0.2)
-            assert _until(round_, 20, 0)
+            assert _until(route_up, 20, 0)
+            own.put(forged_status("actuator"))  # on its own key, naming the actuator
+            other.put(forged_status("actuator"))  # on the actuator's key: denied
+            own.put(forged_status("table", "armed"))  # the canary, after them on its key
+            assert watch.wait_for(lambda latest: latest["table"].state == "armed", 20)
             assert "actuator" not in watch.latest  # nobody blames the actuator
-            assert watch.latest["table"].state == "waiting"
             assert watch.rejects.count >= 1
             assert all("names node 'actuator'" in r for r in watch.rejects.first)
             assert len(logged) == 1 and keys.status(RUN, "table") in logged[0]
