@@ -239,14 +239,17 @@ def test_out_of_order_target_is_dropped(bench):
                          indirect=True)  # the bound under test: explicit (0.2 s)
 def test_watchdog_in_steps_of_dt(bench):
     bench.arm()
-    for _ in range(3):
+    for _ in range(2):
         bench.target()
-    t_last = time.time_ns()
+    t_before = time.time_ns()  # the last target reaches the slave after this...
+    bench.target()
+    t_last = time.time_ns()  # ...and may reach it before this (a local put is that fast)
     assert bench.watch.wait_for(
         lambda s: "actuator" in s and s["actuator"].state in ("safing", "safe"), 5)
-    ms = (bench.rt.t_safing_ns - t_last) * 1e-6
     wd = bench.cfg.safety.watchdog_steps * bench.cfg.run.dt_s * 1e3
-    assert wd <= ms <= wd + bench.cfg.run.dt_s * 1e3 + 5, ms  # + one step (+ 5 ms scheduling)
+    ms_lo, ms = ((bench.rt.t_safing_ns - t) * 1e-6 for t in (t_before, t_last))
+    assert wd <= ms_lo, ms_lo  # never before the bound after its last target
+    assert ms <= wd + bench.cfg.run.dt_s * 1e3 + 5, ms  # + one step (+ 5 ms scheduling)
     assert "watchdog" in bench.watch.latest["actuator"].reason
 
 

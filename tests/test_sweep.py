@@ -175,8 +175,9 @@ def test_scheduler_rows_equal_the_local_engines(local_rows, dask_cluster, tmp_pa
 
 
 def test_a_worker_killed_mid_sweep(local_rows, dask_cluster, tmp_path):
-    """SIGKILL worker w0 while it holds a case, after it was given two others: the scheduler gives
-    its cases to w1 and the sweep ends with every row, each equal to the local engine's."""
+    """SIGKILL worker w0 while it holds a task of cases, after it ran another: the scheduler
+    gives its cases to w1 and the sweep ends with every row, each equal to the local engine's
+    (short cases go several to a task: the tasks are counted, not the cases)."""
     addr, procs, workers = dask_cluster
     from dask.distributed import Client
 
@@ -184,11 +185,12 @@ def test_a_worker_killed_mid_sweep(local_rows, dask_cluster, tmp_path):
     stop = threading.Event()
     with Client(addr, timeout="30s") as c:
         def killer() -> None:
-            seen: set = set()  # the cases w0 was given so far
+            seen: set = set()  # the tasks w0 was given so far
             while not stop.is_set():
-                busy = c.processing().get(workers["w0"], ())
+                busy = set(c.processing().get(workers["w0"], ()))
+                ran = seen - busy  # given to w0 earlier, no longer there: done
                 seen.update(busy)
-                if busy and len(seen) >= 3:  # mid-sweep: w0 ran a case and holds another
+                if busy and ran:  # mid-sweep: w0 ran a task and holds another
                     killed["held"] = list(busy)
                     procs[1].send_signal(signal.SIGKILL)
                     procs[1].wait(timeout=20)
