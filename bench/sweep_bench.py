@@ -23,6 +23,7 @@ the workers - 1). ``make bench`` runs it (``bench.run_bench``); the load average
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -85,24 +86,38 @@ def engine(cases: list[dict], workers: int) -> dict:
             "dispatch_pct": round(100 * (workers * dt / in_case - 1), 1)}
 
 
+@contextlib.contextmanager
+def warm_worker(case: dict):
+    """A client of the engine's own 1-worker cluster, the worker and this process both warmed
+    by ``case`` (imports, the record read); closed on exit."""
+    from dask.distributed import Client
+
+    from rths.sweep_case import config_row
+    from rths.sweep_engine import execute, local_cluster
+
+    cluster = local_cluster(1)
+    client = Client(cluster)
+    try:
+        warm = [dict(case, case_hash="warm" + case["case_hash"])]
+        execute(warm, config_row, client=client, bar=False, log=lambda m: None)
+        config_row(case["payload"])
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
 def interleaved_overhead(cases: list[dict], rounds: int = 1) -> dict:
     """Per case, A/B in turn: bare in this process, then the engine's task on one warm worker
     (submitted alone and waited for: no pipelining to hide the round trip). The median
     ratio - 1."""
     import statistics
 
-    from dask.distributed import Client
-
     from rths.sweep_case import config_row
-    from rths.sweep_engine import execute, local_cluster, run_task
+    from rths.sweep_engine import run_task
 
-    cluster = local_cluster(1)
-    client = Client(cluster)
     ratios, bare_s, eng_s = [], [], []
-    try:
-        warm = [dict(cases[0], case_hash="warm" + cases[0]["case_hash"])]
-        execute(warm, config_row, client=client, bar=False, log=lambda m: None)
-        config_row(cases[0]["payload"])
+    with warm_worker(cases[0]) as client:
         for k in range(rounds):
             for i, c in enumerate(cases):
                 one = [dict(c, case_hash=f"ab{k}-{i}-{c['case_hash']}")]
@@ -115,9 +130,6 @@ def interleaved_overhead(cases: list[dict], rounds: int = 1) -> dict:
                 bare_s.append(t1 - t0)
                 eng_s.append(t2 - t1)
                 ratios.append((t2 - t1) / (t1 - t0))
-    finally:
-        client.close()
-        cluster.close()
     return {"pairs": len(ratios), "bare_ms_median": round(1e3 * statistics.median(bare_s), 1),
             "engine_ms_median": round(1e3 * statistics.median(eng_s), 1),
             "overhead_pct_median": round(100 * (statistics.median(ratios) - 1), 1),
@@ -132,18 +144,11 @@ def blocked_overhead(cases: list[dict], rounds: int = 5) -> dict:
     slower than a block). The median of (engine block / bare block) - 1."""
     import statistics
 
-    from dask.distributed import Client
-
     from rths.sweep_case import config_row
-    from rths.sweep_engine import execute, local_cluster
+    from rths.sweep_engine import execute
 
-    cluster = local_cluster(1)
-    client = Client(cluster)
     ratios, bare_s, eng_s = [], [], []
-    try:
-        warm = [dict(cases[0], case_hash="warm" + cases[0]["case_hash"])]
-        execute(warm, config_row, client=client, bar=False, log=lambda m: None)
-        config_row(cases[0]["payload"])
+    with warm_worker(cases[0]) as client:
         for k in range(rounds):
             t0 = time.perf_counter()
             for c in cases:
@@ -156,9 +161,6 @@ def blocked_overhead(cases: list[dict], rounds: int = 5) -> dict:
             bare_s.append((t1 - t0) / len(cases))
             eng_s.append((t2 - t1) / len(cases))
             ratios.append((t2 - t1) / (t1 - t0))
-    finally:
-        client.close()
-        cluster.close()
     return {"rounds": rounds, "cases_per_block": len(cases),
             "bare_ms_median": round(1e3 * statistics.median(bare_s), 1),
             "engine_ms_median": round(1e3 * statistics.median(eng_s), 1),
