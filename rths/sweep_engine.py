@@ -132,19 +132,40 @@ def _client(scheduler: str, workers: int, log: Callable[[str], None]):
 
     if scheduler:
         client = Client(scheduler, timeout="20s")
+        quiet_profiler(client)
         return client, None
     cluster = local_cluster(workers or os.cpu_count() or 1)
     return Client(cluster), cluster
 
 
+# Dask's statistical profiler walks the stack of a worker's running task every 10 ms
+# (distributed.worker.profile, for the dashboard's Profile page) on the worker's event loop,
+# holding the GIL while it does: a sweep's case of 2 s of record ran 6 to 7 % slower on a warm
+# worker than the same case back to back in one process, and 1 to 2 % slower with it off
+# (bench.sweep_bench.blocked_overhead, 4 blocks of 48, A/B twice). A sweep's row carries each
+# case's own wall time, so the profile is not needed to see where a sweep's time goes.
+NO_PROFILER = {"distributed.worker.profile.enabled": False}
+
+
+def quiet_profiler(client) -> None:
+    """Stop the statistical profiler on every worker of ``client``'s cluster and on any that
+    joins (a lab's own cluster, where the workers' config is not this process's):
+    ``rths.sweep_worker.QuietProfiler``."""
+    from rths.sweep_worker import QuietProfiler
+
+    client.register_plugin(QuietProfiler())
+
+
 def local_cluster(workers: int):
     """The local engine: a Dask ``LocalCluster`` of ``workers`` processes of one thread each
-    (the numerics are not thread-safe across models), spawned with ``worker_environ()``,
-    its dashboard on a free loopback port (the status server runs without bokeh too)."""
+    (the numerics are not thread-safe across models), spawned with ``worker_environ()``
+    and without the statistical profiler (``NO_PROFILER``), its dashboard on a free
+    loopback port (the status server runs without bokeh too)."""
     import dask
     from dask.distributed import LocalCluster
 
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ()}):
+    env = {"distributed.nanny.pre-spawn-environ": worker_environ(), **NO_PROFILER}
+    with dask.config.set(env):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                             dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
 

@@ -167,11 +167,42 @@ def dask_cluster():
             p.wait(timeout=20)
 
 
+def _profilers(client) -> dict:
+    """Per worker name, which of the statistical profiler's periodic callbacks it runs."""
+    def which(dask_worker):
+        return sorted(k for k in dask_worker.periodic_callbacks if k.startswith("profile"))
+
+    info = client.scheduler_info()["workers"]
+    return {info[a]["name"]: v for a, v in client.run(which).items()}
+
+
 def test_scheduler_rows_equal_the_local_engines(local_rows, dask_cluster, tmp_path):
+    """The rows equal the local engine's; the lab's workers' profiler is stopped by the sweep
+    (they ran it before: `dask worker`'s default)."""
     addr, _, _ = dask_cluster
-    res = sweep(SPEC, scheduler=addr, out=tmp_path, bar=False, log=quiet)
+    from dask.distributed import Client
+
+    with Client(addr, timeout="30s") as c:
+        assert _profilers(c) == {"w0": ["profile", "profile-cycle"],
+                                 "w1": ["profile", "profile-cycle"]}
+        res = sweep(SPEC, scheduler=addr, out=tmp_path, bar=False, log=quiet)
+        assert _profilers(c) == {"w0": [], "w1": []}
     assert res.ran == 12 and res.failed == 0
     assert rows_of(res.rows) == rows_of(local_rows.rows)
+
+
+def test_the_local_engines_workers_run_no_profiler():
+    """``local_cluster``'s workers start without the statistical profiler (a LocalCluster
+    made without ``NO_PROFILER`` runs it: the canary)."""
+    from dask.distributed import Client, LocalCluster
+
+    from rths.sweep_engine import local_cluster
+
+    for cluster, want in ((local_cluster(1), []),
+                          (LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                        dashboard_address=None), ["profile", "profile-cycle"])):
+        with cluster, Client(cluster) as c:
+            assert list(_profilers(c).values()) == [want]
 
 
 def test_a_worker_killed_mid_sweep(local_rows, dask_cluster, tmp_path):
