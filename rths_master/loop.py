@@ -178,6 +178,11 @@ class MasterLoop:
                                              for s in self.sites)
             self.dt_meas = np.zeros((ns, n + 1))  # measured deformation by feedback seq
             self.dt_got = np.zeros((ns, n + 1), dtype=bool)
+            # every seq answered that reached the master (and so the recording), those beyond
+            # the run's end or still waiting in the intake's ``pending`` at its end included:
+            # the span ``unanswered`` counts the slaves' skipped seqs over
+            self.dt_seen = np.zeros((ns, n + 2 + self.collector.ahead
+                                     + self.collector.stall_slack), dtype=bool)
             self.dt_ahead = [0] * ns  # answers of a seq before its target was sent
         # issue 21: the integrity monitors over time on master/quality (QualitySampler)
         self.quality = None
@@ -404,15 +409,16 @@ class MasterLoop:
         return sent
 
     def unanswered(self) -> dict[str, int]:
-        """Per feedback topic, the seqs between a site's first and last answer that it never
-        answered: in the delay-tolerant coupling a slave runs the newest due seq behind a
+        """Per feedback topic, the seqs between a site's first and last answer (every answer
+        that reached the master, the recording's span) that it never answered: in the
+        delay-tolerant coupling a slave runs the newest due seq behind a
         stall and skips the others (none in lockstep, where every step waits for its
         answer)."""
         if self.distant is None:
             return {}
         out = {}
         for i, s in enumerate(self.sites):
-            got = np.flatnonzero(self.dt_got[i])
+            got = np.flatnonzero(self.dt_seen[i])
             if got.size:
                 n = int(got[-1] - got[0] + 1 - got.size)
                 if n:

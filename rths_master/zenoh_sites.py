@@ -100,7 +100,8 @@ class _DistantIntake:
     record by seq (the tracking); undecodable ones and seqs out of the window are skipped (the
     collector counted them)."""
 
-    __slots__ = ("cpl", "idx", "u_at", "meas", "got", "ahead", "n", "early", "pending")
+    __slots__ = ("cpl", "idx", "u_at", "meas", "got", "seen", "ahead", "n", "early",
+                 "pending")
 
     def __init__(self, loop, cpl) -> None:
         from rths_master.distant import executed_input_index
@@ -108,7 +109,7 @@ class _DistantIntake:
         self.cpl = cpl
         self.idx = {st: i for i, st in enumerate(loop.collector.streams)}
         self.u_at = [executed_input_index(kind) for kind in loop.core.kinds]  # in a Feedback
-        self.meas, self.got = loop.dt_meas, loop.dt_got
+        self.meas, self.got, self.seen = loop.dt_meas, loop.dt_got, loop.dt_seen
         self.ahead = loop.collector.ahead
         self.n = loop.n
         self.early = loop.dt_ahead
@@ -132,9 +133,12 @@ class _DistantIntake:
 
     def _take(self, items, seq: int, top: int, counted: bool = False) -> None:
         """``counted``: the items came back from ``pending`` (already counted early)."""
+        seen = self.seen
         for it, m in items:
             i = self.idx[it[0]]
             j = m[FB_SEQ]
+            if 0 < j < seen.shape[1]:  # it reached the recording (the collector's window)
+                seen[i, j] = True
             if j > top:  # the master stalled behind its schedule, its slave did not
                 if j <= self.n:
                     self.pending.append((it, m))
