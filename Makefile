@@ -71,7 +71,13 @@ console-js:
 		echo "uPlot $(UPLOT_VERSION) (npm: uplot), MIT; refreshed by \`make console-js\`" \
 			> $(VENDOR)/README && rm -rf $$t && echo "uPlot $(UPLOT_VERSION) -> $(VENDOR)"
 
+# the project's own packages compiled to bytecode first: the tests start some hundreds of node
+# processes, and where PYTHONDONTWRITEBYTECODE is set (as on CI's machine) each of them would
+# compile every module of ours again from source (about 0.15 s of each process's start)
+PKGS := rths rths_core rths_master rths_slave rths_slave_actuator rths_slave_table protocol \
+	plant_emulators recordings
 test: venv sysdeps
+	$(BIN)/python -m compileall -q -j 0 $(PKGS) >/dev/null
 	RTHS_RECORDS=$(RECORDS) RTHS_VRTHS=$(VRTHS) $(BIN)/pytest -q -m "not distant"
 
 # the documentation site (mkdocs Material, the API reference from the docstrings) into

@@ -438,10 +438,61 @@ def _log_format(p: argparse.ArgumentParser) -> None:
                    help="stderr: one line per event, text or JSON (ts, node, event, fields)")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _top_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="rths", description="Real-time hybrid simulation runtime",
                  epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--version", action="version", version=_version())
+    return ap
+
+
+def node_parser() -> argparse.ArgumentParser:
+    """The parser of ``rths node`` alone: a node's start-up imports none of the other
+    commands' modules (recordings' readers, the benchmark, the tools), which the whole
+    ``build_parser`` does (0.3 to 0.5 s of every node process's start)."""
+    ap = _top_parser()
+    _add_node_parser(ap.add_subparsers(dest="cmd", required=True))
+    return ap
+
+
+def _add_node_parser(sub) -> None:
+    """``rths node``'s parser (a node daemon: the command ``rths run`` and the daemons start)."""
+    p = sub.add_parser("node", help="run one node of a test (for separate machines)")
+    p.add_argument("role", metavar="NODE",
+                   help="master, recorder, or a site name of the config (actuator, table, ...)")
+    _common(p)
+    p.add_argument("--run-id", help="slaves, recorder: serve this run only (default: any "
+                   "master's run); master: the run's id (default: a new one)")
+    p.add_argument("--once", action="store_true",
+                   help="slaves, recorder: end after one test (default: stay up and serve the "
+                        "next master)")
+    p.add_argument("--endpoint", action="append", default=[], metavar="NODE=ENDPOINT",
+                   help="override one node's endpoint, e.g. actuator=tcp/10.0.0.2:7448")
+    p.add_argument("--pace", choices=("afap", "realtime"))
+    p.add_argument("--summary", help="master: summary JSON path")
+    p.add_argument("--progress", choices=("jsonl", "none", "bar"), default="none",
+                   help="master: JSON lines on stdout, none, or the bar + table of rths run")
+    p.add_argument("--no-report", action="store_true", help="master with --progress bar: no "
+                   "figures")
+    p.add_argument("--without", action="append", default=[], choices=("recorder",),
+                   help="master: do not wait for this node")
+    p.add_argument("--wait-for-operator", action="store_true",
+                   help="master: arm and start only on the operator's Arm and Start "
+                        "(rths console); default: at once after the handshake")
+    p.add_argument("--out", help="recorder: one test into this MCAP (implies --once)")
+    p.add_argument("--out-dir", help="recorder daemon: one <run id>.mcap per test here "
+                   "(default: run.out_dir)")
+    p.add_argument("--stats", help="recorder: statistics JSON path")
+    p.add_argument("--claimed", action="store_true", help=argparse.SUPPRESS)  # rths run's
+    p.add_argument("--plant-stats", help="slave with plant.kind = udp: link statistics JSON path")
+    p.add_argument("--insecure", action="store_true",
+                   help="run without TLS (isolated networks only; the node says so in its "
+                        "Hello and Status)")
+    _log_format(p)
+    p.set_defaults(fn=cmd_node)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _top_parser()
     from rths.recording_tools import add_recording_tool_parsers, add_units_arg, add_window_args
     sub = ap.add_subparsers(dest="cmd", required=True)
 
@@ -483,39 +534,7 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.set_defaults(fn=cmd_config)
 
-    p = sub.add_parser("node", help="run one node of a test (for separate machines)")
-    p.add_argument("role", metavar="NODE",
-                   help="master, recorder, or a site name of the config (actuator, table, ...)")
-    _common(p)
-    p.add_argument("--run-id", help="slaves, recorder: serve this run only (default: any "
-                   "master's run); master: the run's id (default: a new one)")
-    p.add_argument("--once", action="store_true",
-                   help="slaves, recorder: end after one test (default: stay up and serve the "
-                        "next master)")
-    p.add_argument("--endpoint", action="append", default=[], metavar="NODE=ENDPOINT",
-                   help="override one node's endpoint, e.g. actuator=tcp/10.0.0.2:7448")
-    p.add_argument("--pace", choices=("afap", "realtime"))
-    p.add_argument("--summary", help="master: summary JSON path")
-    p.add_argument("--progress", choices=("jsonl", "none", "bar"), default="none",
-                   help="master: JSON lines on stdout, none, or the bar + table of rths run")
-    p.add_argument("--no-report", action="store_true", help="master with --progress bar: no "
-                   "figures")
-    p.add_argument("--without", action="append", default=[], choices=("recorder",),
-                   help="master: do not wait for this node")
-    p.add_argument("--wait-for-operator", action="store_true",
-                   help="master: arm and start only on the operator's Arm and Start "
-                        "(rths console); default: at once after the handshake")
-    p.add_argument("--out", help="recorder: one test into this MCAP (implies --once)")
-    p.add_argument("--out-dir", help="recorder daemon: one <run id>.mcap per test here "
-                   "(default: run.out_dir)")
-    p.add_argument("--stats", help="recorder: statistics JSON path")
-    p.add_argument("--claimed", action="store_true", help=argparse.SUPPRESS)  # rths run's
-    p.add_argument("--plant-stats", help="slave with plant.kind = udp: link statistics JSON path")
-    p.add_argument("--insecure", action="store_true",
-                   help="run without TLS (isolated networks only; the node says so in its "
-                        "Hello and Status)")
-    _log_format(p)
-    p.set_defaults(fn=cmd_node)
+    _add_node_parser(sub)
 
     p = sub.add_parser("master", help="run one test against waiting node daemons: progress, "
                                       "summary table and figures as rths run")
@@ -649,7 +668,8 @@ _SESSION_CMDS = ("node", "latency", "router")
 
 def main(argv: list[str] | None = None) -> int:
     global _HARD_EXIT
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = (node_parser() if argv[:1] == ["node"] else build_parser()).parse_args(argv)
     _HARD_EXIT = args.cmd in _SESSION_CMDS
     try:
         return args.fn(args)
