@@ -270,7 +270,7 @@ def cmd_latency(args: argparse.Namespace) -> int:
         return 1
     r = ping(args.connect, args.listen, rate_hz=args.rate, duration_s=args.duration,
              budget_ms=args.budget_ms, expect=args.expect or len(args.connect),
-             max_miss_rate=args.max_miss_rate)
+             max_miss_rate=args.max_miss_rate, wait_s=args.wait)
     if args.json:
         print(json.dumps({"rate_hz": r.rate_hz, "sent": r.sent, "budget_ms": r.budget_ms,
                           "send_jitter_ms": r.send_jitter_ms, "ok": r.ok, "reason": r.reason,
@@ -300,6 +300,9 @@ def add_latency_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
     p.add_argument("--max-miss-rate", type=float, default=0.005,
                    help="largest acceptable fraction of pings missing their budget")
     p.add_argument("--expect", type=int, help="responders to wait for (default: --connect count)")
+    p.add_argument("--wait", type=float, default=10.0, metavar="S",
+                   help="give up if the responders have not all answered within S seconds "
+                        "(default 10)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(fn=cmd_latency)
     return p

@@ -19,10 +19,13 @@ from test_fault_recorder import node_pid
 pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
 
 
-def _start(tmp_path: Path, summary: Path, pace: str = "realtime") -> subprocess.Popen:
-    """A default (secure) ``rths run`` of 60 s in ``tmp_path``, its stderr piped."""
+def _start(tmp_path: Path, summary: Path, pace: str = "realtime",
+           duration_s: float = 60) -> subprocess.Popen:
+    """A default (secure) ``rths run`` of ``duration_s`` of record in ``tmp_path``, its stderr
+    piped."""
     return subprocess.Popen([sys.executable, "-m", "rths.cli", "run", "--quiet", "--no-report",
-                             "--set", f"run.out_dir='{tmp_path}'", "--set", "run.duration_s=60",
+                             "--set", f"run.out_dir='{tmp_path}'",
+                             "--set", f"run.duration_s={duration_s:g}",
                              "--pace", pace, "--summary", str(summary)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 

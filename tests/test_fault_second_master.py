@@ -23,7 +23,8 @@ pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
 
 def test_a_second_master_of_the_same_run_is_refused_and_changes_nothing(tmp_path):
     summary = tmp_path / "s.json"
-    p = _start(tmp_path, summary, pace="afap")
+    # 30 s of record, afap: about 15 s of test here; the second master was refused in 1.6 s
+    p = _start(tmp_path, summary, pace="afap", duration_s=30)
     try:
         _wait_for(lambda: "handshake ok" in _master_log(tmp_path), 240, "the first test")
         log = next(tmp_path.glob("*/logs/master.log"))

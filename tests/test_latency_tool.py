@@ -61,5 +61,6 @@ def test_an_impossible_budget_fails_with_exit_code_3(responders):
 
 def test_no_responder_is_an_error(responders):
     _, free = responders
-    out = ping([f"tcp/127.0.0.1:{free}"], "--duration", "0.5")
+    out = ping([f"tcp/127.0.0.1:{free}"], "--duration", "0.5", "--wait", "2")
     assert out.returncode == 1
+    assert json.loads(out.stdout)["reason"].startswith("0 of 1 responders answered within 2 s")
