@@ -313,49 +313,6 @@ class MasterLoop:
             self.progress(self._progress_dict(res.steps) | {"done": True})
         return res
 
-    def link_section(self, steps: int) -> dict | None:
-        """The summary's ``link`` section (delay-tolerant coupling; None in lockstep): per
-        site the age of the feedback against its sizing, the return path's lag, jitter and
-        loss, the compensation; the actuators' tracking by feedback seq."""
-        if self.distant is None:
-            if self.cfg.link.coupling == "delay_tolerant":  # afap: no clock to run on
-                return {"coupling": "lockstep", "configured": "delay_tolerant",
-                        "why": f"the delay-tolerant coupling runs in realtime; {self.pace} "
-                               "is lockstep"}
-            return None
-        from rths_master.summary import tracking
-        out = {"coupling": "delay_tolerant", "sites": self.distant.summary(self.status.latest),
-               "tracking": {}}
-        n = steps + 1
-        out["sizing"] = self._sizing_hints(out["sites"])
-        for i, s in enumerate(self.sites):
-            if self.core.kinds[i] != "actuator":
-                continue
-            ok = self.dt_got[i, 1:n]
-            d = self.core.rec.tgt(s, "disp_m")[1:n][ok]
-            out["tracking"][s] = tracking(d, self.dt_meas[i, 1:n][ok], self.cfg.run.dt_s)
-        return out
-
-    def _sizing_hints(self, sites: dict) -> list[str]:
-        """Per site ``answered_ahead`` (into ``sites``) and a hint where the link's sizing does
-        not fit the link: more than a tenth of a site's answers came before the master sent
-        their target (its slave runs ahead of the model: forward_ms + playout_ms exceeds the
-        link's delay)."""
-        hints = []
-        dt = self.cfg.run.dt_s
-        for i, s in enumerate(self.sites):
-            early, answered = self.dt_ahead[i], int(self.dt_got[i].sum())
-            sites[s]["answered_ahead"] = early
-            if answered and early > 0.1 * answered:
-                ls = self.cfg.link.site(s)
-                hints.append(
-                    f"{s}: {early:,} of {answered:,} answers came before the master sent their "
-                    f"target: the link is faster than its sizing (forward_ms + playout_ms = "
-                    f"{ls.forward_ms + ls.playout_ms:g} ms, {ls.ahead_steps(dt)} steps ahead), "
-                    "so the slave runs ahead of the model; size forward_ms to the link's "
-                    "fastest one-way delay (rths latency)")
-        return hints
-
     def _finish(self, ex: Exchange, res: RunResult, abort: str | None) -> None:
         """End (or abort, repeated until every live slave acknowledges it) and fill ``res``."""
         self._running = False
@@ -408,30 +365,14 @@ class MasterLoop:
             sent["slaves/target"] = steps
         return sent
 
-    def unanswered(self) -> dict[str, int]:
-        """Per feedback topic, the seqs between a site's first and last answer (every answer
-        that reached the master, the recording's span) that it never answered: in the
-        delay-tolerant coupling a slave runs the newest due seq behind a
-        stall and skips the others (none in lockstep, where every step waits for its
-        answer)."""
-        if self.distant is None:
-            return {}
-        out = {}
-        for i, s in enumerate(self.sites):
-            got = np.flatnonzero(self.dt_seen[i])
-            if got.size:
-                n = int(got[-1] - got[0] + 1 - got.size)
-                if n:
-                    out[f"{s}/feedback"] = n
-        return out
-
     def confirm_recording(self, sent: dict[str, int], summary: dict, timeout_s: float) -> dict:
         """Ask the recorder (``keys.receipt``) to drain, close and fsync its file and say what
         it wrote; returns the ``summary["recording"]`` section: sent, written, missing per
         topic, lost, error. No answer within ``timeout_s``: ``error`` says so."""
+        from rths_master.master_sections import unanswered
         from rths_master.summary import recording_receipt
         req = json.dumps({"sent": sent, "pace": self.pace, "summary": summary,
-                          "unanswered": self.unanswered()}, default=str).encode()
+                          "unanswered": unanswered(self)}, default=str).encode()
         t0 = time.monotonic()
         replies = self.t.query(keys.receipt(self.run_id), timeout_s=timeout_s, payload=req)
         reply = None
@@ -445,24 +386,6 @@ class MasterLoop:
             reply = None
         return recording_receipt(sent, reply, time.monotonic() - t0, timeout_s)
 
-    def latency_section(self, steps: int) -> dict:
-        """Per-slave RTT, processing time, one-way estimates and clock offset (protocol.clock)
-        over steps 1..``steps``; the summary's ``latency.per_slave``."""
-        from protocol.clock import exchange_stats
-        per = {}
-        for i, name in enumerate(self.sites):
-            r = self.rtt[i, 1:steps + 1]
-            ok = r >= 0
-            t1 = self.t_send[1:steps + 1][ok]
-            per[name] = exchange_stats(t1, self.t_slave_rx[i, 1:steps + 1][ok],
-                                       self.t_slave_tx[i, 1:steps + 1][ok], t1 + r[ok])
-        p = self.period_ns[1:steps + 1]
-        p = p[p > 0] * 1e-6
-        jitter = {"period_jitter_ms": float(np.std(p)) if p.size else 0.0,
-                  "period_max_dev_ms": (float(np.abs(p - self.cfg.run.dt_s * 1e3).max())
-                                        if p.size else 0.0)}
-        return {"per_slave": per, **jitter}
-
     def _progress_dict(self, seq: int) -> dict:
         dt = self.cfg.run.dt_s
         r = self.rtt[:, seq]
@@ -474,27 +397,10 @@ class MasterLoop:
         }
 
     def summary_sections(self, res: RunResult, run_id: str) -> dict[str, dict]:
-        """The summary sections only the Zenoh master knows (``build_summary(**...)``): the
-        latency section's per-slave figures and counts, the master's own counts (late
-        targets, rejected messages, abort acks, insecure and dead nodes) and the run id."""
-        lat = self.latency_section(res.steps)
-        lat.update(os_scheduling=res.os_scheduling, late_feedback=int(sum(res.late)),
-                   overruns=res.overruns)
-        master = {
-            "late_targets": self.late_targets(),  # per site: dropped by its slave and held
-            "rejected_messages": res.rejected,
-            "abort_acks": self.abort_acks,
-            # a Status or hello answer whose node is not the one of its key (forged): refused
-            "rejected_status": self.status.rejects.count,
-            "rejected_hellos": self.hello_rejects.count,
-            "link_security": {n: d["how"] for n, d in sorted(self.link_security.items())},
-            "insecure_nodes": sorted(set(self.insecure_nodes)
-                                     | (set() if self.t.secure else {"master"})),
-            "dead_nodes": sorted(self.dead),
-            "dead_nodes_t_ns": dict(self.dead),  # when the master noticed (time.time_ns())
-        }
-        return {"latency": lat, "master": master, "run": {"run_id": run_id},
-                "link": self.link_section(res.steps)}
+        """The summary sections only the Zenoh master knows (``build_summary(**...)``):
+        ``rths_master.master_sections.master_sections``."""
+        from rths_master.master_sections import master_sections
+        return master_sections(self, res, run_id)
 
     def late_targets(self) -> dict[str, int]:
         """Per site: late targets its supervisor dropped and held (Status ``late``, the latest
