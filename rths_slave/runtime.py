@@ -237,12 +237,12 @@ class SlaveRuntime:
         next_status = mono()
         while not self._stop.is_set():
             now = mono()
-            rem = None
-            if self.state == "running":  # the watchdog first: a Status put cannot delay it
-                # realtime: woken WATCHDOG_EARLY_NS ahead, the lockstep loop polls up to the
-                # bound itself (no second wake-up between the bound and its safing)
-                rem = self._last_valid + self.watchdog_ns() - now - (
-                    WATCHDOG_EARLY_NS if self._realtime else 0)
+            # the watchdog first: a Status put cannot delay it; realtime: woken
+            # WATCHDOG_EARLY_NS ahead, the lockstep loop polls up to the bound itself (no
+            # second wake-up between the bound and its safing)
+            rem = self.watchdog_left_ns(now)
+            if rem is not None:
+                rem -= WATCHDOG_EARLY_NS if self._realtime else 0
                 if rem <= 0:
                     self.chan.wake()  # the loop re-checks and goes safing
                     rem = self.dt_ns
@@ -364,7 +364,8 @@ class SlaveRuntime:
     def watchdog_expired(self, t_mono_ns: int) -> bool:
         """The watchdog's rule: running with no valid target for ``watchdog_ns()`` (late,
         bridged and held ones are not valid)."""
-        return self.state == "running" and t_mono_ns - self._last_valid >= self._wd_ns
+        left = self.watchdog_left_ns(t_mono_ns)
+        return left is not None and left <= 0
 
     def watchdog_left_ns(self, t_mono_ns: int) -> int | None:
         """[ns] until the watchdog's bound (<= 0: expired); None when not running."""
