@@ -200,9 +200,14 @@ def test_diff_against_the_realtime_run_is_the_reports_difference(runs, tmp_path)
     accel = row["abs. accel., floor 1"]
     assert accel.peak_diff == pytest.approx(mb["peak_abs_accel_mps2"] - ma["peak_abs_accel_mps2"],
                                             rel=1e-9, abs=1e-15)
-    misses = sum(v for k, v in mb.items() if k.endswith("_misses"))
-    if misses:  # a held measurement changes the model's states: a real, measured difference
-        assert drift.nrms_pct > 0 and drift.max_abs_diff > 0
+    # the model's states change where its inputs did: a held measurement that differs from
+    # the one it replaced (a miss at rest holds the same value and changes nothing)
+    sa, sb = load_signals(a), load_signals(b)
+    inputs_differ = not all(np.array_equal(f(sa), f(sb), equal_nan=True)
+                            for f in (lambda s: s.force_corr_n(), lambda s: s.amd_force_model_n()))
+    assert (drift.max_abs_diff > 0) == inputs_differ, (drift.max_abs_diff, inputs_differ)
+    if inputs_differ:
+        assert drift.nrms_pct > 0
     # the CLI prints it in lab units (mm) and as JSON (SI)
     p = rths("diff", a, b, "--json", "--no-figure")
     assert p.returncode == 0, p.stderr
