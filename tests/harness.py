@@ -250,6 +250,30 @@ def direct_states(cfg: Config) -> list[tuple]:
     return out
 
 
+# what this shared VM's stalls can make a realtime run fail: its deadlines, and a site's limits
+# when its slave, behind a stall, skipped to the newest due seq (the target jumps)
+STALL_CRITERIA = {"misses", "held", "stall", "period_deviation"}
+
+
+def stall_failures(code: int, s: dict) -> list[tuple[str, str | None]]:
+    """A completed run's failed criteria, ``[]`` if valid (exit 0); judged invalid (exit 4)
+    it must be by the machine's stalls only (every failed criterion a timing one, or a
+    site's saturation where its slave skipped seqs), else this asserts."""
+    from rths.verdict import EXIT_INVALID
+
+    assert s["status"] == "completed", s.get("abort_reason")
+    if code == 0:
+        return []
+    assert code == EXIT_INVALID, code
+    failed = [(r["criterion"], r.get("site")) for r in s["verdict"]["criteria"]
+              if r["status"] == "fail"]
+    skipped = {site: f["skipped"] for site, f in s["link"]["sites"].items()}
+    assert failed and all(c in STALL_CRITERIA or (c == "saturation" and skipped.get(site, 0) > 0)
+                          for c, site in failed), (failed, skipped)
+    print(f"judged invalid by the machine's stalls: {failed}; skipped {skipped}")
+    return failed
+
+
 def wait_for_file(path: Path, timeout_s: float = 10.0) -> Path:
     """``path`` once it exists (a recorder writes its statistics after closing the MCAP)."""
     t_end = time.monotonic() + timeout_s

@@ -10,12 +10,12 @@ import math
 
 import numpy as np
 import pytest
+from harness import stall_failures
 from rths_cli_helpers import rths
 
 from recordings.info import run_info
 from recordings.signals import load_signals
 from rths.orchestrate import run_distributed
-from rths.verdict import EXIT_INVALID
 from rths_core.config import load_config
 
 pytestmark = pytest.mark.timing  # realtime
@@ -37,29 +37,9 @@ def dt_run(tmp_path_factory):
     return code, s, tmp / "dt.mcap"
 
 
-# what this shared VM's stalls can make a run fail: its deadlines, and a site's limits when
-# its slave, behind a stall, skipped to the newest due seq (the target jumps)
-STALL_CRITERIA = {"misses", "held", "stall", "period_deviation"}
-
-
-def _completed(code: int, s: dict) -> None:
-    """The run completed: valid (0), or judged invalid (4) by the VM's stalls only: every
-    failed criterion a timing one, or a site's saturation where its slave skipped seqs."""
-    assert s["status"] == "completed", s.get("abort_reason")
-    if code == 0:
-        return
-    assert code == EXIT_INVALID, code
-    failed = [(r["criterion"], r.get("site")) for r in s["verdict"]["criteria"]
-              if r["status"] == "fail"]
-    skipped = {site: f["skipped"] for site, f in s["link"]["sites"].items()}
-    assert failed and all(c in STALL_CRITERIA or (c == "saturation" and skipped.get(site, 0) > 0)
-                          for c, site in failed), (failed, skipped)
-    print(f"judged invalid by the VM's stalls: {failed}; skipped {skipped}")
-
-
 def test_delay_tolerant_realtime_run_completes_with_its_link_figures(dt_run):
     code, s, _ = dt_run
-    _completed(code, s)
+    stall_failures(code, s)
     assert s["steps"] == 4000
     link = s["link"]
     assert link["coupling"] == "delay_tolerant"
@@ -104,7 +84,7 @@ def test_delay_tolerant_realtime_run_completes_with_its_link_figures(dt_run):
 
 def test_the_recording_holds_each_sites_link_figures_at_the_rate(dt_run):
     code, s, path = dt_run
-    _completed(code, s)
+    stall_failures(code, s)
     sig = load_signals(path)
     assert sig.link_sites() == list(SITES)
     n_total = 0
@@ -144,7 +124,7 @@ def test_the_recording_holds_each_sites_link_figures_at_the_rate(dt_run):
 
 def test_rths_info_and_report_show_the_link(dt_run, tmp_path):
     code, s, path = dt_run
-    _completed(code, s)
+    stall_failures(code, s)
     d = run_info(path)
     assert d["status"] == "completed" and set(d["link"]) == set(SITES)
     for site in SITES:

@@ -8,7 +8,7 @@ import json
 import subprocess
 
 import pytest
-from harness import RTHS, NodeProcs, needs_netns, wait_for_file
+from harness import RTHS, NodeProcs, needs_netns, stall_failures, wait_for_file
 from test_multihost import LAB_PROCS, client, four_hosts, start_labs  # noqa: F401  (fixture)
 
 from rths.verdict import EXIT_INVALID
@@ -57,29 +57,46 @@ CASES = [(5.0, "stiffness", 0.05),
          pytest.param(50.0, "stiffness", 0.05, marks=pytest.mark.distant)]
 
 
+def _delay_tolerant_run(ns: dict, ip: dict, tmp, delay_ms: float,
+                        compensation: str) -> tuple[int, dict, str]:
+    """One realtime run across the four hosts: (exit code, its summary, the actuator proxy's
+    last line)."""
+    link_sets = link(delay_ms, compensation)
+    tmp.mkdir()
+    p = NodeProcs(tmp)
+    try:
+        router = start_labs(p, ns, ip, tmp / "rec",
+                            ["--delay-ms", str(delay_ms), "--jitter-frac", str(FRAC), "--loss",
+                             str(LOSS), "--seed", "1"], [*BASE, *link_sets])
+        p.start("dt", [*RTHS, "node", "master", *BASE, *link_sets, *client(router),
+                       "--insecure", "--run-id", "dt", "--pace", "realtime", "--summary",
+                       str(tmp / "dt.json")], netns=ns["office"])
+        # completed: valid (0) or judged invalid on this shared VM's timing (4: the verdict)
+        code = p.wait("dt", 240)
+        assert code in (0, EXIT_INVALID), p.log("dt")
+        wait_for_file(tmp / "rec" / "dt.stats.json")
+        for name in LAB_PROCS:
+            p.terminate(name, 15)
+        proxy = p.log("proxy-actuator").strip().splitlines()[-1]
+    finally:
+        p.close()
+    return code, json.loads((tmp / "dt.json").read_text()), proxy
+
+
 @pytest.mark.parametrize("delay_ms, compensation, drift_bound", CASES)
 def test_delay_tolerant_coupling_across_slow_links(four_hosts, reference, tmp_path,  # noqa: F811
                                                    delay_ms, compensation, drift_bound):
     ns, ip = four_hosts
     DELAY_MS = delay_ms
-    LINK = link(delay_ms, compensation)
     r = reference
-    p = NodeProcs(tmp_path)
-    try:
-        router = start_labs(p, ns, ip, tmp_path / "rec",
-                            ["--delay-ms", str(DELAY_MS), "--jitter-frac", str(FRAC), "--loss",
-                             str(LOSS), "--seed", "1"], [*BASE, *LINK])
-        p.start("dt", [*RTHS, "node", "master", *BASE, *LINK, *client(router), "--insecure",
-                       "--run-id", "dt", "--pace", "realtime", "--summary",
-                       str(tmp_path / "dt.json")], netns=ns["office"])
-        # completed: valid (0) or judged invalid on this shared VM's timing (4: the verdict)
-        assert p.wait("dt", 240) in (0, EXIT_INVALID), p.log("dt")
-        wait_for_file(tmp_path / "rec" / "dt.stats.json")
-        for name in LAB_PROCS:
-            p.terminate(name, 15)
-    finally:
-        p.close()
-    s = json.loads((tmp_path / "dt.json").read_text())
+    # a run this machine's stalls made invalid (the verdict's timing criteria, its slaves
+    # skipping seqs behind them: CI once skipped 1780 of 7500) is not the coupling's result:
+    # rerun once, as a lab reruns an invalid test; the claim is made of the last run
+    for attempt in (1, 2):
+        code, s, proxy = _delay_tolerant_run(ns, ip, tmp_path / f"a{attempt}", delay_ms,
+                                             compensation)
+        if compensation == "none" or not stall_failures(code, s):
+            break
     report = {"ref_peak_drift_mm": r["peak_drift_m"] * 1e3,
               "peak_drift_mm": s["peak_drift_m"] * 1e3,
               "drift_vs_ref": s["peak_drift_m"] / r["peak_drift_m"] - 1,
@@ -87,7 +104,7 @@ def test_delay_tolerant_coupling_across_slow_links(four_hosts, reference, tmp_pa
               "late_targets": s.get("late_targets"),
               "link": s["link"]["sites"]}
     print(f"multihost delay-tolerant {delay_ms:g} ms {compensation}", json.dumps(report))
-    print(p.log("proxy-actuator").strip().splitlines()[-1])
+    print(proxy)
     if compensation == "none":  # the canary: the same link uncompensated goes far off or stops
         assert (s["status"] == "aborted"
                 or abs(s["peak_drift_m"] / r["peak_drift_m"] - 1) > 0.2), report
