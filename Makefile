@@ -76,9 +76,19 @@ console-js:
 # compile every module of ours again from source (about 0.15 s of each process's start)
 PKGS := rths rths_core rths_master rths_slave rths_slave_actuator rths_slave_table protocol \
 	plant_emulators recordings
+# Two phases: the tests that do not depend on real time on two workers (pytest-xdist, a
+# module's tests on one worker), then the `serial` ones (tests/conftest.py SERIAL: realtime
+# runs, watchdogs, latency bounds, the browser, the namespaces) alone; both always run, and
+# either failing fails `make test`. TEST_WORKERS=0: all in one process.
+TEST_WORKERS ?= 2
+TEST_ENV = RTHS_RECORDS=$(RECORDS) RTHS_VRTHS=$(VRTHS)
 test: venv sysdeps
 	$(BIN)/python -m compileall -q -j 0 $(PKGS) >/dev/null
-	RTHS_RECORDS=$(RECORDS) RTHS_VRTHS=$(VRTHS) $(BIN)/pytest -q -m "not distant"
+	@$(TEST_ENV) $(BIN)/pytest -q -m "not distant and not serial" -n $(TEST_WORKERS) \
+		--dist loadfile; a=$$?; \
+	$(TEST_ENV) $(BIN)/pytest -q -m "not distant and serial"; b=$$?; \
+	echo "make test: parallel phase exit $$a, serial phase exit $$b"; \
+	[ $$a -eq 0 ] && [ $$b -eq 0 ]
 
 # the documentation site (mkdocs Material, the API reference from the docstrings) into
 # build/site; --strict: a broken link or an unresolved reference fails (tests/test_docs.py too)

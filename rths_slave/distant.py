@@ -248,5 +248,8 @@ class DistantServe:
         rem = self.t_next - mono()
         if rem > 0:
             time.sleep(rem * 1e-9)
+            t = mono()
+            self.rt.note_oversleep(t - self.t_next, t)
         elif rem < -self.dt_ns:
-            self.t_next = mono()
+            t = self.t_next = mono()
+            self.rt.note_oversleep(-rem, t)  # the last tick ran this late

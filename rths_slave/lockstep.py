@@ -64,7 +64,11 @@ class LockstepServe:
                 if rt.take(rx, time.time_ns(), on_target):
                     return True
                 continue
-            time.sleep(min(left, 100_000) * 1e-9)
+            nap = min(left, 100_000)
+            t0 = mono()
+            time.sleep(nap * 1e-9)
+            t = mono()
+            rt.note_oversleep(t - t0 - nap, t)
 
     def on_target(self, m: list, tid: int, t_rx: int) -> bool:
         """One Target / Targets received at ``t_rx`` [ns]: dropped, held (late), refused or

@@ -73,7 +73,7 @@ from rths_slave.lockstep import LockstepServe
 from rths_slave.slave_loop import SlaveLoop
 from rths_slave.slave_status import StatusPublisher, hello_payload, link_status
 from rths_slave.slave_wiring import declare_slave
-from rths_slave.supervisor import END, GO, SKIP, WATCHDOG_EARLY_NS, OnTarget
+from rths_slave.supervisor import END, GO, SKIP, WATCHDOG_EARLY_NS, WATCHDOG_LATE_NS, OnTarget
 from rths_slave.wire_fields import (
     CID,
     FB,
@@ -136,6 +136,11 @@ class SlaveRuntime:
         self.expected = 1
         self.floor_ns = 1 << 62
         self._last_valid = time.monotonic_ns()
+        # the longest oversleep of this process's timed waits (the supervisor's wake-up, the
+        # lockstep loop's polls up to the watchdog's bound) and when [ns, monotonic]: a
+        # watchdog that acts late says how long the OS did not run it
+        self._overslept_ns = 0
+        self._overslept_at_ns = 0
         self._stop = threading.Event()
         self._stop_reason = ""
         self._operator_stop = ""  # an operator's STOP (rths console), from another thread
@@ -252,7 +257,11 @@ class SlaveRuntime:
             wait_ns = next_status - mono()
             if rem is not None:
                 wait_ns = min(wait_ns, rem)
-            self._stop.wait(max(wait_ns, 100_000) * 1e-9)
+            wait_ns = max(wait_ns, 100_000)
+            due = mono() + wait_ns
+            if not self._stop.wait(wait_ns * 1e-9):
+                t = mono()
+                self.note_oversleep(t - due, t)
 
     def operator_stop(self, reason: str) -> None:
         """From another thread: an operator's STOP (``rths.operator.OperatorWatch``, the
@@ -355,11 +364,27 @@ class SlaveRuntime:
             self._set("safe", self.end_reason)  # never armed: nothing moved, nothing to ramp
             self._done = True
             return True
-        if self.watchdog_expired(time.monotonic_ns()):
+        left = self.watchdog_left_ns(time.monotonic_ns())
+        if left is not None and left <= 0:
             self.go_safe(f"watchdog: no valid target for {self._wd_ns * 1e-6:.0f} ms "
-                         f"({self._watchdog_why()})")
+                         f"({self._watchdog_why()}){self._late_note(-left)}")
             return True
         return False
+
+    def note_oversleep(self, over_ns: int, t_mono_ns: int) -> None:
+        """A timed wait of this process returned ``over_ns`` after its due time (the OS did
+        not run it): kept if it is the longest since the last valid target."""
+        if over_ns > self._overslept_ns or self._overslept_at_ns < self._last_valid:
+            self._overslept_ns, self._overslept_at_ns = over_ns, t_mono_ns
+
+    def _late_note(self, late_ns: int) -> str:
+        """A watchdog acting more than ``WATCHDOG_LATE_NS`` past its bound says by how much,
+        and by how much this process's waits overslept meanwhile."""
+        if late_ns <= WATCHDOG_LATE_NS:
+            return ""
+        over = self._overslept_ns if self._overslept_at_ns >= self._last_valid else 0
+        return (f"; {late_ns * 1e-6:.1f} ms past its bound, its waits overslept by up to "
+                f"{over * 1e-6:.1f} ms (the OS did not run this process)")
 
     def watchdog_expired(self, t_mono_ns: int) -> bool:
         """The watchdog's rule: running with no valid target for ``watchdog_ns()`` (late,

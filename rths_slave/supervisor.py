@@ -6,6 +6,7 @@ so both strategies apply it alike:
     take(rx, t_rx, on_target)   one item of the target stream: wake, target, control
     check_wake()                operator STOP, lost master, watchdog -> safing
     watchdog_expired(t)         running without a valid target for the watchdog's bound
+    note_oversleep(over, t)     a timed wait returned late: a late watchdog says by how much
     admit(m, tid, gaps=)        idle, another test's nonce -> dropped; order -> safing (or,
                                 with gaps, an old seq dropped)
     values(m, tid)              this site's four values of a Target / Targets
@@ -38,6 +39,10 @@ OnTarget = Callable[[list, int, int], bool]
 # bound, and the lockstep loop polls its channel up to the bound itself: the safing then
 # waits on no second thread's wake-up (this VM's tail of those: 1 to 4 ms past the bound)
 WATCHDOG_EARLY_NS = 1_000_000
+# a watchdog acting this long past its bound says so in its reason, with how long the OS did
+# not run the process meanwhile (its timed waits' longest oversleep): at rest it acts within
+# ~0.2 ms of the bound
+WATCHDOG_LATE_NS = 1_000_000
 
 
 @runtime_checkable
@@ -66,6 +71,7 @@ class Supervisor(Protocol):
     def watchdog_expired(self, t_mono_ns: int) -> bool: ...
     def watchdog_left_ns(self, t_mono_ns: int) -> int | None: ...
     def watchdog_ns(self) -> int: ...
+    def note_oversleep(self, over_ns: int, t_mono_ns: int) -> None: ...
     def admit(self, m: list, tid: int, *, gaps: bool = False) -> int: ...
     def values(self, m: list, tid: int) -> tuple[list, int] | None: ...
     def begin(self, reason: str) -> None: ...

@@ -12,6 +12,7 @@ held, flagged, never executed.
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 from collections.abc import Callable
@@ -29,7 +30,7 @@ from rths_slave.distant import DistantServe
 from rths_slave.lockstep import LockstepServe
 from rths_slave.runtime import SlaveRuntime
 from rths_slave.servo import ServoLoop
-from rths_slave.supervisor import Supervisor
+from rths_slave.supervisor import WATCHDOG_LATE_NS, Supervisor
 
 RUN = "strat"
 NONCE = 4242
@@ -204,6 +205,41 @@ def test_the_watchdog_goes_safe_when_targets_stop(bench):
     assert bench.watch.wait_for(lambda s: s["actuator"].state == "safe", 20)
     st = bench.watch.latest["actuator"]
     assert "watchdog" in st.reason and st.executed >= 20, (st.reason, st.executed)
+
+
+def _hold_the_gil(s: float) -> None:
+    """Hold this process's GIL for about ``s`` seconds in one C call (no thread of the
+    process runs Python meanwhile: as if the OS did not run it)."""
+    n = 4_000_000
+    t0 = time.perf_counter()
+    sum(range(n))
+    per = max(time.perf_counter() - t0, 1e-9) / n
+    sum(range(n, n + int(s / per)))
+
+
+def test_a_late_watchdog_says_how_long_the_process_did_not_run(bench):
+    """When the process was not run past the watchdog's bound (here: its GIL held for 0.4 s
+    beyond it), the safing reason says how late the watchdog acted and by how much the
+    process's waits overslept; within ``WATCHDOG_LATE_NS`` of the bound it says nothing more
+    (the canary)."""
+    wd_s = bench.cfg.safety.watchdog_steps * float(DT)
+    bench.arm()
+    bench.stream(n=400)
+    bench.streamer.join(30)
+    t_last = time.monotonic()
+    _hold_the_gil(wd_s + 0.4)
+    held_s = time.monotonic() - t_last
+    assert held_s > wd_s + 0.15, held_s
+    assert bench.watch.wait_for(lambda s: s["actuator"].state == "safe", 20)
+    reason = bench.watch.first("actuator", "safing")[1].reason
+    m = re.search(r"; ([0-9.]+) ms past its bound, its waits overslept by up to ([0-9.]+) ms",
+                  reason)
+    assert m, reason
+    late_ms, over_ms = map(float, m.groups())
+    assert late_ms > 100 and over_ms > 100, (reason, held_s)
+    # the canary: within WATCHDOG_LATE_NS of its bound a watchdog's reason says nothing more
+    assert bench.rt._late_note(WATCHDOG_LATE_NS) == ""
+    assert "past its bound" in bench.rt._late_note(WATCHDOG_LATE_NS + 1)
 
 
 def test_a_target_beyond_the_stroke_is_refused_and_held(bench):
