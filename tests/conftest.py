@@ -17,14 +17,14 @@ FIGURES_ENV = "RTHS_FAULT_FIGURES"  # a JSON-lines file that `make faults` (benc
 # has run on two workers (pytest-xdist), so no other test's CPU shifts their clock.
 SERIAL = {
     "test_compose", "test_console", "test_console_browser", "test_console_live",
-    "test_console_quality", "test_console_run", "test_daemons", "test_deadline_policy",
+    "test_console_run", "test_daemons", "test_deadline_policy",
     "test_delay_proxy", "test_distant_stop", "test_distant_zenoh", "test_e2e_zenoh",
     "test_fault_dead_node", "test_fault_link_cut", "test_fault_recorder",
-    "test_fault_rogue_payload", "test_fault_run_ends", "test_fault_second_master",
+    "test_fault_rogue_payload", "test_fault_run_ends",
     "test_figures", "test_late_target", "test_latency_tool", "test_link_sizing",
-    "test_multihost", "test_multihost_distant", "test_netns", "test_node_status",
-    "test_openfresco_site", "test_orphans", "test_play", "test_recording_tools",
-    "test_router_tls", "test_security", "test_supervisor", "test_supervisor_strategies",
+    "test_multihost", "test_multihost_distant", "test_netns",
+    "test_orphans", "test_play", "test_recording_tools",
+    "test_supervisor", "test_supervisor_strategies",
     "test_supervisor_zenoh", "test_udp_e2e", "test_udp_plant", "test_verdict",
 }
 
