@@ -364,27 +364,31 @@ class SlaveRuntime:
             self._set("safe", self.end_reason)  # never armed: nothing moved, nothing to ramp
             self._done = True
             return True
-        left = self.watchdog_left_ns(time.monotonic_ns())
-        if left is not None and left <= 0:
+        now = time.monotonic_ns()
+        if self.watchdog_expired(now):
             self.go_safe(f"watchdog: no valid target for {self._wd_ns * 1e-6:.0f} ms "
-                         f"({self._watchdog_why()}){self._late_note(-left)}")
+                         f"({self._watchdog_why()}){self._late_note(-self.watchdog_left_ns(now))}")
             return True
         return False
 
     def note_oversleep(self, over_ns: int, t_mono_ns: int) -> None:
         """A timed wait of this process returned ``over_ns`` after its due time (the OS did
         not run it): kept if it is the longest since the last valid target."""
-        if over_ns > self._overslept_ns or self._overslept_at_ns < self._last_valid:
+        if over_ns > self._overslept_since_valid_ns():
             self._overslept_ns, self._overslept_at_ns = over_ns, t_mono_ns
+
+    def _overslept_since_valid_ns(self) -> int:
+        """The longest oversleep noted since the last valid target [ns] (0: none)."""
+        return self._overslept_ns if self._overslept_at_ns >= self._last_valid else 0
 
     def _late_note(self, late_ns: int) -> str:
         """A watchdog acting more than ``WATCHDOG_LATE_NS`` past its bound says by how much,
         and by how much this process's waits overslept meanwhile."""
         if late_ns <= WATCHDOG_LATE_NS:
             return ""
-        over = self._overslept_ns if self._overslept_at_ns >= self._last_valid else 0
         return (f"; {late_ns * 1e-6:.1f} ms past its bound, its waits overslept by up to "
-                f"{over * 1e-6:.1f} ms (the OS did not run this process)")
+                f"{self._overslept_since_valid_ns() * 1e-6:.1f} ms (the OS did not run this "
+                "process)")
 
     def watchdog_expired(self, t_mono_ns: int) -> bool:
         """The watchdog's rule: running with no valid target for ``watchdog_ns()`` (late,

@@ -34,6 +34,7 @@ from rths.orchestrate import (
     new_run_id,
     run_distributed,
 )
+from rths.verdict import EXIT_INVALID
 from rths_core.config import Config, validate_config
 
 RTHS = RTHS_CLI
@@ -259,8 +260,6 @@ def stall_failures(code: int, s: dict) -> list[tuple[str, str | None]]:
     """A completed run's failed criteria, ``[]`` if valid (exit 0); judged invalid (exit 4)
     it must be by the machine's stalls only (every failed criterion a timing one, or a
     site's saturation where its slave skipped seqs), else this asserts."""
-    from rths.verdict import EXIT_INVALID
-
     assert s["status"] == "completed", s.get("abort_reason")
     if code == 0:
         return []

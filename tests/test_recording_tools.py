@@ -189,7 +189,8 @@ def test_diff_of_a_run_against_itself_is_zero(runs, tmp_path):
 def test_diff_against_the_realtime_run_is_the_reports_difference(runs, tmp_path):
     a, b = runs["afap"], runs["rt"]
     d = diff_runs(a, b)
-    ma, mb = run_metrics(load_signals(a)), run_metrics(load_signals(b))
+    sa, sb = load_signals(a), load_signals(b)
+    ma, mb = run_metrics(sa), run_metrics(sb)
     row = {r.signal: r for r in d.rows}
     drift = row["drift, story 1"]
     # the same peaks as the two reports, and their difference
@@ -202,9 +203,8 @@ def test_diff_against_the_realtime_run_is_the_reports_difference(runs, tmp_path)
                                             rel=1e-9, abs=1e-15)
     # the model's states change where its inputs did: a held measurement that differs from
     # the one it replaced (a miss at rest holds the same value and changes nothing)
-    sa, sb = load_signals(a), load_signals(b)
-    inputs_differ = not all(np.array_equal(f(sa), f(sb), equal_nan=True)
-                            for f in (lambda s: s.force_corr_n(), lambda s: s.amd_force_model_n()))
+    inputs_differ = not all(np.array_equal(getattr(sa, f)(), getattr(sb, f)(), equal_nan=True)
+                            for f in ("force_corr_n", "amd_force_model_n"))
     assert (drift.max_abs_diff > 0) == inputs_differ, (drift.max_abs_diff, inputs_differ)
     if inputs_differ:
         assert drift.nrms_pct > 0
