@@ -49,7 +49,8 @@ class Criterion(_Frozen):
 
 # the criteria relative to a site's motion (judged above acceptance.min_peak_*)
 TRACKING = ("delay", "j2", "energy_error", "tracking_indicator")
-# name -> (what it judges, unit, scope: site | run | realtime)
+# name -> (what it judges, unit, scope: site | run | realtime | link: the delay-tolerant
+# coupling's, per site)
 CRITERIA: dict[str, tuple[str, str, str]] = {
     "delay": ("delay of measured behind target after compensation, whole run |tau|", "s",
               "site"),
@@ -61,6 +62,8 @@ CRITERIA: dict[str, tuple[str, str, str]] = {
     "saturation": ("saturation and limit events (command, force, stroke, AMD velocity, "
                    "limit sensor, stopper, table acceleration)", "events", "site"),
     "misses": ("deadline misses / steps (feedback held)", "-", "site"),
+    "skipped": ("due steps the site's slave skipped behind a stall of its own / steps "
+                "(the delay-tolerant coupling: its target jumped)", "-", "link"),
     "held": ("late targets held by the slaves / steps", "-", "run"),
     "stall": ("longest stall: the largest period between two steps' ends", "s", "realtime"),
     "period_deviation": ("largest deviation of the period from dt", "s", "realtime"),
@@ -91,6 +94,7 @@ class AcceptanceConfig(_Frozen):
     tracking_indicator: Criterion = Criterion(warn=0.015, fail=0.025)
     saturation: Criterion = Criterion(warn=1, fail=1)
     misses: Criterion = Criterion(warn=0.001, fail=0.05)
+    skipped: Criterion = Criterion(warn=0.01, fail=0.05)
     held: Criterion = Criterion(warn=0.001, fail=0.05)
     stall: Criterion = Criterion(warn=0.010, fail=0.100)
     period_deviation: Criterion = Criterion(warn=0.005, fail=0.100)

@@ -193,7 +193,10 @@ class MasterLoop:
             self.quality = QualitySampler(
                 core.monitors, cfg.acceptance.sample_rate_hz,
                 put=transport.publisher(keys.quality(run), realtime=False, block=True).put,
-                held=lambda: sum(self.late_targets().values()))
+                held=lambda: sum(self.late_targets().values()),
+                skipped=(None if self.distant is None else
+                         lambda: {n: int(st.link_skipped)
+                                  for n, st in self.status.latest.items()}))
             self.driver.on_step = self._on_step_quality
 
     def _on_step_quality(self, seq: int, period_ns: int) -> None:

@@ -62,6 +62,9 @@ class QualityMonitors:
         # the delay-tolerant coupling (set by its driver): each feedback is behind by design,
         # its age compensated; the tracking criteria and held targets are the link's
         self.delay_tolerant = False
+        # per site the due steps its slave skipped behind a stall of its own (the
+        # delay-tolerant coupling; set by its driver from the slaves' Status)
+        self.skipped = [0] * len(self.sites)
         self.mmi = [float(v) for v in core.minus_m_iota]
         self.v0 = [0.0] * core.n_dof
         self.e_in = 0.0
@@ -72,9 +75,17 @@ class QualityMonitors:
         self._plan = list(zip(self.sites, self.is_table, core.targets, core.last, self.rows,
                               strict=True))
 
+    def set_skipped(self, by_site: dict[str, int]) -> None:
+        """The slaves' skipped due steps so far, by site name (sites not named: unchanged)."""
+        for i, m in enumerate(self.sites):
+            n = by_site.get(m.name)
+            if n is not None:
+                self.skipped[i] = int(n)
+
     def reset(self) -> None:
         for m in self.sites:
             m.reset()
+        self.skipped[:] = [0] * len(self.skipped)
         self.timing.reset()
         self.v0[:] = [0.0] * len(self.v0)
         self.e_in = self.e_in_max = 0.0
@@ -127,11 +138,14 @@ class QualityMonitors:
         """Site ``i``'s criterion figures now (and the growth's largest so far)."""
         m = self.sites[i]
         k = max(self.core.k, 1)
-        return {"delay": abs(m.delay_run_s), "j2": m.j2,
-                "energy_error": abs(m.energy_ratio(self.e_in_max)),
-                "tracking_indicator": max(m.ti_lag_s, 0.0),
-                "saturation": float(m.n_events),
-                "misses": self.core.misses[i] / k}
+        out = {"delay": abs(m.delay_run_s), "j2": m.j2,
+               "energy_error": abs(m.energy_ratio(self.e_in_max)),
+               "tracking_indicator": max(m.ti_lag_s, 0.0),
+               "saturation": float(m.n_events),
+               "misses": self.core.misses[i] / k}
+        if self.delay_tolerant:
+            out["skipped"] = self.skipped[i] / k
+        return out
 
     def judged(self, i: int) -> bool:
         """Site ``i`` moved enough for the tracking criteria (``acceptance.min_peak_*``)."""
@@ -189,6 +203,9 @@ class QualityMonitors:
                 "saturation_events": [{"step": k, "t_s": k * self.dt, "flag": f, "value": x}
                                       for k, f, x in m.events],
                 "misses_frac": self.core.misses[i] / max(self.core.k, 1)}
+            if self.delay_tolerant:
+                sites[m.name]["skipped"] = self.skipped[i]
+                sites[m.name]["skipped_frac"] = self.skipped[i] / max(self.core.k, 1)
             if self.delay_tolerant:
                 sites[m.name]["not_judged"] = (
                     f"{', '.join(TRACKING)}, held: the delay-tolerant coupling's feedback is "

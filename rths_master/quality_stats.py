@@ -24,14 +24,17 @@ from rths_master.sample_clock import SampleClock
 class QualitySampler:
     """Every ``1/rate_hz`` of the caller's time one ``Quality`` per site of ``monitors`` (a
     ``rths_master.quality.QualityMonitors``); ``held()``: the slaves' late targets held so
-    far (the Zenoh master's Status counts; None: none known)."""
+    far (the Zenoh master's Status counts; None: none known); ``skipped()``: per site the
+    due steps its slave skipped so far (the delay-tolerant coupling's Status counts)."""
 
     def __init__(self, monitors, rate_hz: float, *, put: Callable[[bytes], object] | None = None,
-                 held: Callable[[], int] | None = None) -> None:
+                 held: Callable[[], int] | None = None,
+                 skipped: Callable[[], dict[str, int]] | None = None) -> None:
         self.mon = monitors
         self.clock = SampleClock(rate_hz)
         self.put = put
         self.held = held
+        self.skipped = skipped
         self.sent = 0
 
     def step(self, k: int, t_ns: int) -> list[Quality]:
@@ -45,6 +48,8 @@ class QualitySampler:
         mon = self.mon
         if self.held is not None:
             mon.timing.held = int(self.held())
+        if self.skipped is not None:
+            mon.set_skipped(self.skipped())
         res = mon.results()
         worst_all = max((r["code"] for r in res), default=0)
         crossed = ",".join(label(r) for r in res if r["code"] > 0)

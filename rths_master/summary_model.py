@@ -156,6 +156,9 @@ class VerdictSite(_Open):
     saturations: int = _f("saturation events", ge=0)
     saturation_events: list[SaturationEvent] = _f("the first saturation events")
     misses_frac: float = _f("steps whose feedback missed its deadline / steps [-]")
+    skipped: int | None = _opt("due steps its slave skipped behind a stall of its own "
+                               "(delay-tolerant)")
+    skipped_frac: float | None = _opt("skipped / steps [-] (delay-tolerant)")
     not_judged: str | None = _opt("criteria not judged for this site, and why")
 
 

@@ -251,9 +251,10 @@ def direct_states(cfg: Config) -> list[tuple]:
     return out
 
 
-# what this shared VM's stalls can make a realtime run fail: its deadlines, and a site's limits
-# when its slave, behind a stall, skipped to the newest due seq (the target jumps)
-STALL_CRITERIA = {"misses", "held", "stall", "period_deviation"}
+# what this shared VM's stalls can make a realtime run fail: its deadlines, the due steps a
+# delay-tolerant slave skipped behind them, and a site's limits when its slave, behind a
+# stall, skipped to the newest due seq (the target jumps)
+STALL_CRITERIA = {"misses", "held", "stall", "period_deviation", "skipped"}
 
 
 def stall_failures(code: int, s: dict) -> list[tuple[str, str | None]]:

@@ -217,3 +217,43 @@ def test_a_held_slave_in_realtime_is_named_by_the_verdict():
     assert v["verdict"] == "invalid"
     assert "misses (actuator)" in v["deciding"]
     assert res.sent["master/quality"] >= 2  # samples and the final one, counted
+
+
+def test_a_delay_tolerant_slave_that_skipped_its_due_steps_is_judged():
+    """The delay-tolerant coupling: a slave behind a stall of its own runs the newest due
+    seq and skips the others (its target jumps). The share of the steps it skipped is a
+    criterion of its site (``skipped``: warn 1 %, fail 5 %), live and at the end; in
+    lockstep there is no such count, and it is not judged."""
+    from rths_master.quality_stats import QualitySampler
+
+    core, _, reason = _drive(_cfg("run.duration_s=4"))
+    mon = core.monitors
+    k = core.k
+    assert reason is None and mon.verdict()["verdict"] == "valid"
+    # lockstep: the count is not the coupling's, not judged (the canary below is)
+    mon.set_skipped({"actuator": k})
+    assert mon.verdict()["verdict"] == "valid"
+    assert all(r["criterion"] != "skipped" for r in mon.results())
+    mon.delay_tolerant = True
+    mon.set_skipped({"actuator": 0, "table": 0})
+    assert _codes(mon.verdict())[("skipped", "actuator")] == "pass"
+    assert mon.verdict()["verdict"] == "valid"  # a run that skipped nothing stays valid
+    mon.set_skipped({"actuator": int(0.02 * k)})
+    v = mon.verdict()
+    assert v["verdict"] == "questionable" and v["deciding"] == ["skipped (actuator)"]
+    assert "skipped (actuator) 2.00 % >= warn 1.00 %" in v["reason"]
+    mon.set_skipped({"actuator": int(0.10 * k) + 1})  # the table's count stays as it was
+    v = mon.verdict()
+    assert v["verdict"] == "invalid" and v["deciding"] == ["skipped (actuator)"]
+    sec = mon.section()
+    assert sec["sites"]["actuator"]["skipped"] == int(0.10 * k) + 1
+    assert sec["sites"]["table"]["skipped"] == 0
+    # live: the Quality samples read the slaves' counts through their Status
+    counts = {"actuator": 0, "table": 0}
+    q = QualitySampler(mon, 10.0, skipped=lambda: dict(counts))
+    first = {m.site: m for m in q.final(k, 0)}
+    assert first["actuator"].verdict == "valid" and first["actuator"].worst == 0
+    counts["table"] = int(0.06 * k)
+    last = {m.site: m for m in q.final(k, 1)}
+    assert last["table"].worst == 2 and last["actuator"].worst == 0
+    assert last["table"].verdict == "invalid" and "skipped (table)" in last["table"].crossed
