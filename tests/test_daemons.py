@@ -82,10 +82,14 @@ def test_daemon_recording_names_the_pace_the_master_ran(tmp_path):
 
     port = free_port()
     router = f"tcp/127.0.0.1:{port}"
+    # the pace's name is this test's subject, not the abort rules: a run of 1000 steps that
+    # a stall phase of this VM held for 100 ms (a clean clone's master aborted on 50
+    # consecutive misses, 69.8 % missed) is still a realtime recording, so neither the
+    # master's miss streak nor the slaves' watchdog stops it short of half a second
     sets = ["--set", "run.duration_s=2", "--set", 'network.mode="client"',
             "--set", f'network.connect=["{router}"]',
-            "--set", "timing.max_consecutive_misses=50", "--set", "safety.watchdog_steps=50",
-            "--set", "safety.fresh_steps=50", "--insecure"]
+            "--set", "timing.max_consecutive_misses=1000", "--set", "safety.watchdog_steps=250",
+            "--set", "safety.fresh_steps=250", "--insecure"]
     p = NodeProcs(tmp_path)
     try:
         p.start("router", [*RTHS, "router", "--listen", router, "--insecure"])
