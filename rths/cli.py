@@ -399,7 +399,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
              if rep.first_step > 1 else "") + ": "
           + ("states identical to the recording (bit for bit)" if ok else
              f"{rep.mismatches} steps differ, first at step {rep.first_mismatch}, max |dx| "
-             f"{rep.max_abs_diff_m:.3e} m"))
+             f"{rep.max_abs_diff_m:.3e} m") + (f"; {rep.note}" if rep.note else ""))
     return EXIT_OK if ok else EXIT_CHECK_FAILED
 
 

@@ -28,3 +28,17 @@ def test_golden_recording_replays_bit_for_bit():
 def test_golden_recording_is_a_real_response():
     x = np.array([to_dict(decode(m.payload))["disp_m"] for m in read_messages(GOLDEN)])
     assert np.abs(x).max() > 1e-4  # the structure moved: the check is not vacuous
+
+
+def test_a_replay_that_stops_where_the_recording_goes_on_is_a_mismatch(monkeypatch):
+    """Replay is a driver's run over the recording's sites: if this code's safety policy
+    stops the model where the recorded run went on, the replay says so and fails (the
+    unpatched replay above is the canary)."""
+    from rths_master.core import StepCore
+
+    check = StepCore.check
+    monkeypatch.setattr(StepCore, "check",
+                        lambda self: "a limit" if self.k == 400 else check(self))
+    rep = replay(GOLDEN)
+    assert rep.steps == 400 and rep.mismatches == 1 and rep.first_mismatch == 401
+    assert "stopped after step 400 (a limit)" in rep.note and rep.verified

@@ -1,8 +1,8 @@
 """One driver steps the step core: in the product code only ``rths_master/driver.py`` calls
-``StepCore.predict`` / ``StepCore.correct`` (the canary: the scan finds the driver's own
-calls, so a scan that matched nothing cannot pass). Replay is not a driver of sites: it
-re-runs the model on a recording's forces (``correct_forces``) and is named as the one
-exception for ``predict``. And the driver itself: a stop requested from another thread ends
+``StepCore.predict`` / ``StepCore.correct`` / ``StepCore.correct_forces`` (the canary: the
+scan finds the driver's own calls, so a scan that matched nothing cannot pass); replay too is
+a driver's run, over the recording's sites (``recordings.replay.RecordedSites``), no
+exception. And the driver itself: a stop requested from another thread ends
 the run after the step in progress with that reason, the first reason wins."""
 
 from __future__ import annotations
@@ -21,8 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PRODUCT = ("protocol", "plant_emulators", "rths_core", "rths_slave", "rths_slave_actuator",
            "rths_slave_table", "rths_master", "recordings", "rths")
 DRIVER = "rths_master/driver.py"
-REPLAY_PREDICT = "recordings/replay.py"  # predict + correct_forces on recorded forces
-STEP_CALLS = ("predict", "correct")
+STEP_CALLS = ("predict", "correct", "correct_forces")
 
 
 def _core_names(tree: ast.AST) -> set[str]:
@@ -63,8 +62,7 @@ def test_only_the_driver_steps_the_core():
     # the canary: the scan sees the driver's own predict and correct
     found = " ".join(calls.get(DRIVER, []))
     assert ".predict()" in found and ".correct(" in found, calls.get(DRIVER)
-    others = [c for f, cs in calls.items() if f != DRIVER for c in cs
-              if not (f == REPLAY_PREDICT and ".predict()" in c)]
+    others = [c for f, cs in calls.items() if f != DRIVER for c in cs]
     assert others == [], "the step core is stepped outside the driver:\n" + "\n".join(others)
 
 
