@@ -445,13 +445,34 @@ def _top_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def node_parser() -> argparse.ArgumentParser:
-    """The parser of ``rths node`` alone: a node's start-up imports none of the other
-    commands' modules (recordings' readers, the benchmark, the tools), which the whole
-    ``build_parser`` does (0.3 to 0.5 s of every node process's start)."""
+def light_parser(cmd: str) -> argparse.ArgumentParser | None:
+    """The parser of one of the long-running processes alone (``rths node``, ``rths
+    router``; None for another command): their start-up imports none of the other commands'
+    modules (recordings' readers, the benchmark, the tools), which the whole ``build_parser``
+    does (0.25 to 0.5 s of every such process's start)."""
+    add = _LIGHT.get(cmd)
+    if add is None:
+        return None
     ap = _top_parser()
-    _add_node_parser(ap.add_subparsers(dest="cmd", required=True))
+    add(ap.add_subparsers(dest="cmd", required=True))
     return ap
+
+
+def _add_router_parser(sub) -> None:
+    """``rths router``'s parser (a Zenoh router between labs)."""
+    p = sub.add_parser("router", help="a Zenoh router between labs (nodes in client mode)")
+    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="e.g. tcp/0.0.0.0:7447 (repeatable)")
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="another router to link with (repeatable)")
+    p.add_argument("--insecure", action="store_true",
+                   help="run without TLS (isolated networks only; loopback too)")
+    p.add_argument("--tls-dir", default="", help="mutual TLS with DIR/router.pem (rths certs "
+                   "add DIR router) and the access control of --nodes on the router")
+    p.add_argument("--nodes", default="", help="the nodes the router admits, comma-separated "
+                   "(default master,actuator,table,recorder)")
+    _log_format(p)
+    p.set_defaults(fn=cmd_router)
 
 
 def _add_node_parser(sub) -> None:
@@ -489,6 +510,9 @@ def _add_node_parser(sub) -> None:
                         "Hello and Status)")
     _log_format(p)
     p.set_defaults(fn=cmd_node)
+
+
+_LIGHT = {"node": _add_node_parser, "router": _add_router_parser}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -553,19 +577,7 @@ def build_parser() -> argparse.ArgumentParser:
     _log_format(p)
     p.set_defaults(fn=cmd_master)
 
-    p = sub.add_parser("router", help="a Zenoh router between labs (nodes in client mode)")
-    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                   help="e.g. tcp/0.0.0.0:7447 (repeatable)")
-    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="another router to link with (repeatable)")
-    p.add_argument("--insecure", action="store_true",
-                   help="run without TLS (isolated networks only; loopback too)")
-    p.add_argument("--tls-dir", default="", help="mutual TLS with DIR/router.pem (rths certs "
-                   "add DIR router) and the access control of --nodes on the router")
-    p.add_argument("--nodes", default="", help="the nodes the router admits, comma-separated "
-                   "(default master,actuator,table,recorder)")
-    _log_format(p)
-    p.set_defaults(fn=cmd_router)
+    _add_router_parser(sub)
 
     p = sub.add_parser("status", help="a node's state (waiting, armed, running, safe, busy); "
                                       "exit 0 if it answers (container healthchecks)")
@@ -669,7 +681,7 @@ _SESSION_CMDS = ("node", "latency", "router")
 def main(argv: list[str] | None = None) -> int:
     global _HARD_EXIT
     argv = sys.argv[1:] if argv is None else list(argv)
-    args = (node_parser() if argv[:1] == ["node"] else build_parser()).parse_args(argv)
+    args = ((argv and light_parser(argv[0])) or build_parser()).parse_args(argv)
     _HARD_EXIT = args.cmd in _SESSION_CMDS
     try:
         return args.fn(args)
