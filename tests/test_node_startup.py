@@ -36,3 +36,24 @@ def test_node_startup_skips_heavy_modules(role: str) -> None:
 def test_probe_sees_scipy_signal_when_used() -> None:
     """The canary: the same probe reports scipy.signal once a function that needs it ran."""
     assert "scipy.signal" in _modules("recorder", "--canary")
+
+
+@pytest.mark.parametrize("cmd", ["node", "router"])
+def test_long_running_commands_build_their_own_parser_alone(cmd: str) -> None:
+    """``rths node`` and ``rths router`` parse with their own subcommand only: none of the
+    other commands' modules (recordings' window, the benchmark) is imported for them; the
+    whole parser (``rths --help``, any other command) is the canary that does import them."""
+    probe = f"""
+import sys
+from rths.cli import build_parser, light_parser
+OTHERS = ("recordings.window", "rths.benchmark")
+light = light_parser({cmd!r})
+print(light._subparsers._group_actions[0].choices.keys() == {{{cmd!r}}},
+      light_parser("info") is None, [m for m in OTHERS if m in sys.modules])
+build_parser()
+print([m for m in OTHERS if m in sys.modules])
+"""
+    r = subprocess.run([sys.executable, "-c", probe], cwd=ROOT_DIR, capture_output=True,
+                       text=True, timeout=120, check=False)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.splitlines() == ["True True []", "['recordings.window', 'rths.benchmark']"]
