@@ -1,0 +1,49 @@
+"""The realtime tests' rerun rule (``tests/harness.py``, ``stall_failures``): a run judged
+invalid by this machine's stalls alone (its timing criteria, the due steps a delay-tolerant
+slave skipped, a site's saturation where its slave skipped seqs) is rerun once; any other
+failed criterion fails the test at once. Checked on verdicts built by the product's own
+``rths_core.acceptance``."""
+
+from __future__ import annotations
+
+import pytest
+from harness import stall_failures
+
+from rths.verdict import EXIT_INVALID, exit_code
+from rths_core.acceptance import AcceptanceConfig, judge, verdict
+
+ACC = AcceptanceConfig()
+
+
+def _summary(*figures: tuple[str, str | None, float], skipped: dict[str, int]) -> dict:
+    v = verdict([judge(ACC, name, value, site) for name, site, value in figures])
+    return {"status": "completed", "verdict": v,
+            "link": {"sites": {site: {"skipped": n} for site, n in skipped.items()}}}
+
+
+def test_a_run_invalid_by_its_stalls_alone_is_rerun():
+    s = _summary(("skipped", "actuator", 0.10), ("misses", "table", 0.0),
+                 ("stall", None, 0.25), skipped={"actuator": 400, "table": 0})
+    code = exit_code(s)
+    assert code == EXIT_INVALID  # the product's word on it: invalid
+    assert stall_failures(code, s) == [("skipped", "actuator"), ("stall", None)]
+    # a saturation where the site's slave skipped seqs (its target jumped) is a stall's too
+    s = _summary(("saturation", "actuator", 1), skipped={"actuator": 3, "table": 0})
+    assert stall_failures(exit_code(s), s) == [("saturation", "actuator")]
+
+
+def test_a_valid_run_is_not_rerun():
+    s = _summary(("skipped", "actuator", 0.0), ("stall", None, 0.002),
+                 skipped={"actuator": 0, "table": 0})
+    assert exit_code(s) == 0 and stall_failures(0, s) == []
+
+
+@pytest.mark.parametrize("figures, skipped", [
+    ((("energy_error", "actuator", 0.9),), {"actuator": 0}),
+    ((("saturation", "table", 2),), {"table": 0}),  # a limit without a skip: the test's
+    ((("stall", None, 0.3), ("j2", "actuator", 0.5)), {"actuator": 50}),
+])
+def test_any_other_failed_criterion_fails_at_once(figures, skipped):
+    s = _summary(*figures, skipped=skipped)
+    with pytest.raises(AssertionError):
+        stall_failures(exit_code(s), s)
