@@ -678,8 +678,20 @@ _HARD_EXIT = False  # set for the commands that hold a Zenoh session: see the en
 _SESSION_CMDS = ("node", "latency", "router")
 
 
+def take_sigint() -> None:
+    """SIGINT is the user's stop, always: a shell without job control (a script's ``cmd &``,
+    a CI job's background step) starts a command with SIGINT ignored, and Python then
+    installs no handler of its own, so ``rths run`` would run its test to the end through
+    every Ctrl-C and ``kill -INT``. Called from the main thread of the CLI only."""
+    import signal
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def main(argv: list[str] | None = None) -> int:
     global _HARD_EXIT
+    if argv is None:  # the command line's process (the tests' in-process calls keep theirs)
+        take_sigint()
     argv = sys.argv[1:] if argv is None else list(argv)
     args = ((argv and light_parser(argv[0])) or build_parser()).parse_args(argv)
     _HARD_EXIT = args.cmd in _SESSION_CMDS

@@ -82,14 +82,23 @@ def test_killed_rths_run_takes_its_nodes_with_it(tmp_path):
             os.kill(pid, signal.SIGKILL)
 
 
-def test_ctrl_c_is_recorded_as_ctrl_c(tmp_path):
+def _sigint_ignored() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("inherited", ["default", "ignored"])
+def test_ctrl_c_is_recorded_as_ctrl_c(tmp_path, inherited):
     """Ctrl-C reaches ``rths run`` only (its nodes are in their own process group): the master
-    is told SIGINT, and the summary says the user interrupted the test (not SIGTERM)."""
+    is told SIGINT, and the summary says the user interrupted the test (not SIGTERM). Also
+    when ``rths run`` was started with SIGINT ignored, as a shell without job control starts
+    a background command (a script's ``rths run ... &``, a CI step): before, Python then
+    installed no handler, and the 60 s test ran to its end through the SIGINT."""
     summary = tmp_path / "s.json"
     p = subprocess.Popen([sys.executable, "-m", "rths.cli", "run", "--quiet", "--no-report",
                           "--set", f"run.out_dir='{tmp_path}'", "--set", "run.duration_s=60",
                           "--pace", "realtime", "--summary", str(summary)],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=_sigint_ignored if inherited == "ignored" else None)
     try:
         t_end = time.monotonic() + 60
         while len(nodes_of(str(tmp_path))) < 4 and time.monotonic() < t_end:
