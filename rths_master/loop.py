@@ -194,9 +194,7 @@ class MasterLoop:
                 core.monitors, cfg.acceptance.sample_rate_hz,
                 put=transport.publisher(keys.quality(run), realtime=False, block=True).put,
                 held=lambda: sum(self.late_targets().values()),
-                skipped=(None if self.distant is None else
-                         lambda: {n: int(st.link_skipped)
-                                  for n, st in self.status.latest.items()}))
+                skipped=None if self.distant is None else self.skipped_steps)
             self.driver.on_step = self._on_step_quality
 
     def _on_step_quality(self, seq: int, period_ns: int) -> None:
@@ -404,6 +402,12 @@ class MasterLoop:
         ``rths_master.master_sections.master_sections``."""
         from rths_master.master_sections import master_sections
         return master_sections(self, res, run_id)
+
+    def skipped_steps(self) -> dict[str, int]:
+        """Per site: due steps its delay-tolerant slave skipped behind a stall of its own
+        (Status ``link_skipped``, the latest seen)."""
+        return {n: int(self.status.latest[n].link_skipped) for n in self.sites
+                if n in self.status.latest}
 
     def late_targets(self) -> dict[str, int]:
         """Per site: late targets its supervisor dropped and held (Status ``late``, the latest

@@ -21,6 +21,7 @@ from rths_core.config import load_config
 pytestmark = pytest.mark.timing  # realtime
 
 SITES = ("actuator", "table")
+END_SKIPS = 5  # skips of a stall in the last steps, after the last answer the master takes
 DURATION_S, RATE_HZ = 8.0, 2.0  # link.stats_rate_hz: its default
 
 
@@ -79,11 +80,14 @@ def test_delay_tolerant_realtime_run_completes_with_its_link_figures(dt_run):
     # every step after the warm-up (250) answered but those the slave itself skipped behind a
     # stall of its own (the master's gaps in its answers are the slave's skipped count); a
     # slave ahead of its targets answers a seq before the master sent it on a link faster
-    # than its sizing, and the master takes it
+    # than its sizing, and the master takes it. A stall in the run's last steps skips seqs
+    # whose next answer comes after the master's last step (a clean clone: 210 skipped, 209
+    # gaps): those few the master cannot see as gaps (END_SKIPS, as the -5 below)
     rec = s["recording"]
     for site in SITES:
         unanswered = rec["unanswered"].get(f"{site}/feedback", 0)
-        assert unanswered == link["sites"][site]["skipped"], (site, rec, link["sites"][site])
+        skipped = link["sites"][site]["skipped"]
+        assert 0 <= skipped - unanswered <= END_SKIPS, (site, rec, link["sites"][site])
         assert rec["sent"][f"{site}/feedback"] + unanswered >= 4000 - 250 - 5, (site, rec)
         assert unanswered < 0.1 * 4000, (site, rec)  # a slave that mostly keeps up
     # a seq a slave skipped is unanswered, not lost by the recording
