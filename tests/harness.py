@@ -274,6 +274,29 @@ def stall_failures(code: int, s: dict) -> list[tuple[str, str | None]]:
     return failed
 
 
+ATTEMPTS = 3  # a realtime run behind this VM's stalls is rerun until one is not, at most
+
+
+def stalled(code: int, s: dict) -> str | None:
+    """Why this machine's stalls, not the code, made a run fail its test, or None (a valid
+    run, or a failure the test's own asserts judge): judged invalid by the stalls alone
+    (``stall_failures``), or stopped by them: a streak of deadline misses, or a site at its
+    limits whose slave skipped seqs behind them (its target jumped)."""
+    if s.get("status") == "completed":
+        if code == 0:
+            return None
+        failed = stall_failures(code, s)
+        return f"invalid by the stalls: {failed}"
+    why = s.get("abort_reason") or ""
+    if "consecutive deadline misses" in why:
+        return why
+    skipped = {site: f.get("skipped", 0) for site, f in
+               ((s.get("link") or {}).get("sites") or {}).items()}
+    if any(f"{site} at its limits" in why and n > 0 for site, n in skipped.items()):
+        return f"{why}; skipped {skipped}"
+    return None
+
+
 def wait_for_file(path: Path, timeout_s: float = 10.0) -> Path:
     """``path`` once it exists (a recorder writes its statistics after closing the MCAP)."""
     t_end = time.monotonic() + timeout_s

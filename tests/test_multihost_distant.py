@@ -8,7 +8,7 @@ import json
 import subprocess
 
 import pytest
-from harness import RTHS, NodeProcs, needs_netns, stall_failures, wait_for_file
+from harness import ATTEMPTS, RTHS, NodeProcs, needs_netns, stalled, wait_for_file
 from test_multihost import LAB_PROCS, client, four_hosts, start_labs  # noqa: F401  (fixture)
 
 from rths.verdict import EXIT_INVALID
@@ -71,9 +71,11 @@ def _delay_tolerant_run(ns: dict, ip: dict, tmp, delay_ms: float,
         p.start("dt", [*RTHS, "node", "master", *BASE, *link_sets, *client(router),
                        "--insecure", "--run-id", "dt", "--pace", "realtime", "--summary",
                        str(tmp / "dt.json")], netns=ns["office"])
-        # completed: valid (0) or judged invalid on this shared VM's timing (4: the verdict)
+        # completed: valid (0) or judged invalid on this shared VM's timing (4: the verdict);
+        # aborted (2) only by its stalls (the caller reruns it), else this fails
         code = p.wait("dt", 240)
-        assert code in (0, EXIT_INVALID), p.log("dt")
+        assert code in (0, EXIT_INVALID) or (
+            code == 2 and stalled(code, json.loads((tmp / "dt.json").read_text()))), p.log("dt")
         wait_for_file(tmp / "rec" / "dt.stats.json")
         for name in LAB_PROCS:
             p.terminate(name, 15)
@@ -90,13 +92,19 @@ def test_delay_tolerant_coupling_across_slow_links(four_hosts, reference, tmp_pa
     DELAY_MS = delay_ms
     r = reference
     # a run this machine's stalls made invalid (the verdict's timing criteria, its slaves
-    # skipping seqs behind them: CI once skipped 1780 of 7500) is not the coupling's result:
-    # rerun once, as a lab reruns an invalid test; the claim is made of the last run
-    for attempt in (1, 2):
+    # skipping seqs behind them: CI once skipped 1780 of 7500) or stopped (a site at its
+    # limits behind its skips) is not the coupling's result: rerun, as a lab reruns an
+    # invalid test (a clean clone's stall phase made two attempts in a row invalid, 12 % and
+    # 23 % skipped); the claim is made of the last run
+    for attempt in range(1, ATTEMPTS + 1):
         code, s, proxy = _delay_tolerant_run(ns, ip, tmp_path / f"a{attempt}", delay_ms,
                                              compensation)
-        if compensation == "none" or not stall_failures(code, s):
+        if compensation == "none":
             break
+        why = stalled(code, s)
+        if why is None:
+            break
+        print(f"attempt {attempt}: {why}")
     report = {"ref_peak_drift_mm": r["peak_drift_m"] * 1e3,
               "peak_drift_mm": s["peak_drift_m"] * 1e3,
               "drift_vs_ref": s["peak_drift_m"] / r["peak_drift_m"] - 1,
