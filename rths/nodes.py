@@ -426,7 +426,6 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                 t = core.monitors.timing
                 t.age_max_ns = int(max(f.get("age_max_ms", 0) for f in link_sites.values())
                                    * 1e6)
-                t.skipped = int(sum(f.get("skipped", 0) or 0 for f in link_sites.values()))
                 core.monitors.set_skipped({n: int(f.get("skipped", 0) or 0)
                                            for n, f in link_sites.items()})
             with_sections(summary, verdict=core.monitors.section(res.status))

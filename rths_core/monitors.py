@@ -197,10 +197,10 @@ class SiteMonitor:
 class RunTiming:
     """The run's timing: per step the driver's period (``period(ns)``) gives the longest
     stall (the largest period) and the largest deviation from dt; the held (late) targets
-    and the delay-tolerant coupling's feedback age and skipped steps are set by the driver."""
+    and the delay-tolerant coupling's feedback age are set by the driver."""
 
     __slots__ = ("dt_ns", "stall_max_ns", "dev_max_ns", "stall_step", "periods", "held",
-                 "age_max_ns", "skipped")
+                 "age_max_ns")
 
     def __init__(self, dt_s: float) -> None:
         self.dt_ns = int(round(dt_s * 1e9))
@@ -208,7 +208,7 @@ class RunTiming:
 
     def reset(self) -> None:
         self.stall_max_ns = self.dev_max_ns = self.stall_step = self.periods = 0
-        self.held = self.skipped = self.age_max_ns = 0
+        self.held = self.age_max_ns = 0
 
     def period(self, period_ns: int, k: int) -> None:
         """Step ``k`` ended ``period_ns`` after the previous one."""

@@ -225,5 +225,5 @@ class QualityMonitors:
                        "held_frac": t.held / max(self.core.k, 1),
                        "stall_max_s": t.stall_max_ns * 1e-9, "stall_step": t.stall_step,
                        "period_dev_max_s": t.dev_max_ns * 1e-9,
-                       "feedback_age_max_s": t.age_max_ns * 1e-9, "skipped": t.skipped}})
+                       "feedback_age_max_s": t.age_max_ns * 1e-9, "skipped": sum(self.skipped)}})
         return v

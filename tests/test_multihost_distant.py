@@ -74,15 +74,15 @@ def _delay_tolerant_run(ns: dict, ip: dict, tmp, delay_ms: float,
         # completed: valid (0) or judged invalid on this shared VM's timing (4: the verdict);
         # aborted (2) only by its stalls (the caller reruns it), else this fails
         code = p.wait("dt", 240)
-        assert code in (0, EXIT_INVALID) or (
-            code == 2 and stalled(code, json.loads((tmp / "dt.json").read_text()))), p.log("dt")
+        s = json.loads((tmp / "dt.json").read_text())
+        assert code in (0, EXIT_INVALID) or (code == 2 and stalled(code, s)), p.log("dt")
         wait_for_file(tmp / "rec" / "dt.stats.json")
         for name in LAB_PROCS:
             p.terminate(name, 15)
         proxy = p.log("proxy-actuator").strip().splitlines()[-1]
     finally:
         p.close()
-    return code, json.loads((tmp / "dt.json").read_text()), proxy
+    return code, s, proxy
 
 
 @pytest.mark.parametrize("delay_ms, compensation, drift_bound", CASES)
