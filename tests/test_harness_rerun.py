@@ -1,7 +1,8 @@
-"""The realtime tests' rerun rule (``tests/harness.py``, ``stall_failures``): a run judged
-invalid by this machine's stalls alone (its timing criteria, the due steps a delay-tolerant
-slave skipped, a site's saturation where its slave skipped seqs) is rerun once; any other
-failed criterion fails the test at once. Checked on verdicts built by the product's own
+"""The realtime tests' rerun rule (``tests/harness.py``: ``stall_failures``, ``stalled``): a
+run judged invalid by this machine's stalls alone (its timing criteria, the due steps a
+delay-tolerant slave skipped, a site's saturation where its slave skipped seqs), or stopped
+by them (a miss streak, a site at its limits whose slave skipped), is rerun; any other failed
+criterion fails the test at once. Checked on verdicts built by the product's own
 ``rths_core.acceptance``."""
 
 from __future__ import annotations
@@ -47,3 +48,26 @@ def test_any_other_failed_criterion_fails_at_once(figures, skipped):
     s = _summary(*figures, skipped=skipped)
     with pytest.raises(AssertionError):
         stall_failures(exit_code(s), s)
+
+
+def _aborted(why: str, skipped: dict[str, int]) -> dict:
+    return {"status": "aborted", "abort_reason": why,
+            "link": {"sites": {site: {"skipped": n} for site, n in skipped.items()}}}
+
+
+def test_a_run_the_stalls_stopped_is_rerun_and_no_other_abort_is():
+    from harness import stalled
+
+    streak = "250 consecutive deadline misses of actuator at step 1184"
+    assert stalled(2, _aborted(streak, {})) == streak
+    jump = "table at its limits (target refused, per-step jump) at step 3694"
+    assert stalled(2, _aborted(jump, {"actuator": 0, "table": 670})).startswith(jump)
+    # a limit where the site's slave skipped nothing is the test's, as any other abort
+    assert stalled(2, _aborted(jump, {"actuator": 40, "table": 0})) is None
+    assert stalled(2, _aborted("acceptance monitor energy_error (actuator) 90.00 % >= fail "
+                               "50.00 % at step 900 (abort_on)", {"actuator": 9})) is None
+    # completed: valid is not rerun; invalid by the stalls alone is
+    ok = _summary(("stall", None, 0.002), skipped={"actuator": 0})
+    assert stalled(0, ok) is None
+    bad = _summary(("stall", None, 0.3), skipped={"actuator": 0})
+    assert "('stall', None)" in stalled(exit_code(bad), bad)
