@@ -15,7 +15,7 @@ import time
 from protocol.codec import TARGET_I
 from protocol.messages import FLAG_HELD
 from protocol.transport import WAKE, TransportClosed
-from rths_slave.supervisor import END, GO, SKIP, WATCHDOG_EARLY_NS, Supervisor
+from rths_slave.supervisor import END, GO, SKIP, Supervisor
 
 _I_SEQ, _I_TNS = TARGET_I["seq"], TARGET_I["t_ns"]
 
@@ -44,14 +44,14 @@ class LockstepServe:
                 return
 
     def poll_to_watchdog(self) -> bool:
-        """Woken ahead of the watchdog's bound (``WATCHDOG_EARLY_NS``): poll the channel up
+        """Woken ahead of the watchdog's bound (``rt.early_ns``): poll the channel up
         to it, taking what comes, and go safing at the bound itself. Back to blocking as
         soon as a valid target moved the bound away. True when the loop ends."""
         rt = self.rt
         try_recv, mono, on_target = rt.chan.try_recv, time.monotonic_ns, self.on_target
         while True:
             left = rt.watchdog_left_ns(mono())
-            if left is None or left > WATCHDOG_EARLY_NS:
+            if left is None or left > rt.early_ns:
                 return False
             if left <= 0:
                 return rt.check_wake()

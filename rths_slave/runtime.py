@@ -158,6 +158,7 @@ class SlaveRuntime:
         self._has_fault = hasattr(loop, "fault")
         self._wd_ns = self.watchdog_ns()
         self._realtime = self.pace == "realtime"
+        self.early_ns = self._early_ns()
         self._fb = [0] * (len(Feedback.model_fields))
         self._sched = (nice, cpus)
         self.os_scheduling: dict = {}
@@ -235,6 +236,11 @@ class SlaveRuntime:
             return self.safety.watchdog_steps * self.dt_ns
         return int(self.afap_timeout_s * 1e9)
 
+    def _early_ns(self) -> int:
+        """Realtime: how long before the watchdog's bound the loop is woken to poll up to it
+        (``WATCHDOG_EARLY_NS``, at most a quarter of the bound); afap: 0 (not woken early)."""
+        return min(WATCHDOG_EARLY_NS, self._wd_ns // 4) if self._realtime else 0
+
     def _supervise(self) -> None:
         """Status at ~status_rate_hz; wake the loop when the watchdog expires."""
         period_ns = int(1e9 / self.safety.status_rate_hz)
@@ -243,11 +249,11 @@ class SlaveRuntime:
         while not self._stop.is_set():
             now = mono()
             # the watchdog first: a Status put cannot delay it; realtime: woken
-            # WATCHDOG_EARLY_NS ahead, the lockstep loop polls up to the bound itself (no
+            # early_ns ahead, the lockstep loop polls up to the bound itself (no
             # second wake-up between the bound and its safing)
             rem = self.watchdog_left_ns(now)
             if rem is not None:
-                rem -= WATCHDOG_EARLY_NS if self._realtime else 0
+                rem -= self.early_ns
                 if rem <= 0:
                     self.chan.wake()  # the loop re-checks and goes safing
                     rem = self.dt_ns
@@ -315,6 +321,7 @@ class SlaveRuntime:
         else lockstep (``rths_slave.lockstep.LockstepServe``)."""
         self._wd_ns = self.watchdog_ns()
         self._realtime = self.pace == "realtime"
+        self.early_ns = self._early_ns()
         if self.link is not None and self._realtime and self.state in _LIVE:
             DistantServe(self).run()
         else:

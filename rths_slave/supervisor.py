@@ -37,8 +37,11 @@ OnTarget = Callable[[list, int, int], bool]
 
 # realtime: the supervisor's thread wakes the serve loop this long before the watchdog's
 # bound, and the lockstep loop polls its channel up to the bound itself: the safing then
-# waits on no second thread's wake-up (this VM's tail of those: 1 to 4 ms past the bound)
-WATCHDOG_EARLY_NS = 1_000_000
+# waits on no second thread's wake-up. That wake-up (a session-local put the loop receives)
+# has a tail of 1 to 4 ms on this VM under load (a clean clone: safing 3.6 ms past the bound
+# when woken 1 ms ahead, its timed waits late by 0.4 ms), so it comes 5 ms ahead: the poll's
+# naps (0.1 ms) then last 5 ms of a watchdog that expires, nothing on a run that goes on
+WATCHDOG_EARLY_NS = 5_000_000
 # a watchdog acting this long past its bound says so in its reason, with how long the OS did
 # not run the process meanwhile (its timed waits' longest oversleep): at rest it acts within
 # ~0.2 ms of the bound
@@ -59,6 +62,7 @@ class Supervisor(Protocol):
     floor_ns: int
     fresh_ns: int
     dt_ns: int
+    early_ns: int  # realtime: the loop is woken this long before the watchdog's bound
     dropped: int
     dropped_stale: int
     late: int

@@ -14,16 +14,20 @@ FIGURES_ENV = "RTHS_FAULT_FIGURES"  # a JSON-lines file that `make faults` (benc
 # Modules whose tests measure or depend on real time: a realtime run (its deadlines, the
 # verdict's timing criteria), a watchdog or a latency bound, a paced playback, a browser, the
 # network namespaces. They are marked ``serial``: `make test` runs them alone, after the rest
-# has run on two workers (pytest-xdist), so no other test's CPU shifts their clock.
+# has run on two workers (pytest-xdist), so no other test's CPU shifts their clock. A module
+# whose tests mostly read recordings marks its realtime ones ``@pytest.mark.serial`` itself
+# (test_e2e_zenoh); one whose realtime recording tolerates a loaded machine (``REALTIME``:
+# misses held and counted) and only reads it runs on the workers (test_figures,
+# test_recording_tools).
 SERIAL = {
     "test_compose", "test_console", "test_console_browser", "test_console_live",
     "test_console_run", "test_daemons", "test_deadline_policy",
-    "test_delay_proxy", "test_distant_stop", "test_distant_zenoh", "test_e2e_zenoh",
+    "test_delay_proxy", "test_distant_stop", "test_distant_zenoh",
     "test_fault_dead_node", "test_fault_link_cut", "test_fault_recorder",
     "test_fault_rogue_payload", "test_fault_run_ends",
-    "test_figures", "test_late_target", "test_latency_tool", "test_link_sizing",
+    "test_late_target", "test_latency_tool", "test_link_sizing",
     "test_multihost", "test_multihost_distant", "test_netns",
-    "test_orphans", "test_play", "test_recording_tools",
+    "test_orphans", "test_play",
     "test_supervisor", "test_supervisor_strategies",
     "test_supervisor_zenoh", "test_udp_e2e", "test_udp_plant", "test_verdict",
 }

@@ -16,10 +16,12 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -280,8 +282,9 @@ ATTEMPTS = 3  # a realtime run behind this VM's stalls is rerun until one is not
 def stalled(code: int, s: dict) -> str | None:
     """Why this machine's stalls, not the code, made a run fail its test, or None (a valid
     run, or a failure the test's own asserts judge): judged invalid by the stalls alone
-    (``stall_failures``), or stopped by them: a streak of deadline misses, or a site at its
-    limits whose slave skipped seqs behind them (its target jumped)."""
+    (``stall_failures``), or stopped by them: a streak of deadline misses, a site at its
+    limits whose slave skipped seqs behind them (its target jumped), or a slave's watchdog
+    on targets that came stale."""
     if s.get("status") == "completed":
         if code == 0:
             return None
@@ -294,7 +297,28 @@ def stalled(code: int, s: dict) -> str | None:
                ((s.get("link") or {}).get("sites") or {}).items()}
     if any(f"{site} at its limits" in why and n > 0 for site, n in skipped.items()):
         return f"{why}; skipped {skipped}"
+    # a slave's watchdog on targets that came, but past their time (stale): a stall of the
+    # master's or of the delivery on this machine (a clean clone: 271 stale of a 500 ms
+    # watchdog on loopback, the master's own timing valid); a cut link or a lost master
+    # sends no target at all, and that abort is the test's
+    stale = re.search(r"went safe: watchdog: no valid target .*?(\d+) stale", why)
+    if stale and int(stale.group(1)) > 0:
+        return why
     return None
+
+
+def rerun_while_stalled(attempt: Callable[[int], tuple], attempts: int = ATTEMPTS) -> tuple:
+    """``attempt(i)`` (i = 1, 2, ...) returns ``(code, summary, ...)``; rerun while ``stalled``
+    says this machine's stalls stopped it or made it invalid, at most ``attempts`` runs, as a
+    lab reruns an invalid test. Returns the last attempt's tuple: the test judges that one."""
+    for i in range(1, attempts + 1):
+        result = attempt(i)
+        why = stalled(result[0], result[1])
+        if why is None:
+            break
+        print(f"attempt {i} of {attempts}: this machine's stalls ({why})"
+              + ("; rerun" if i < attempts else ""))
+    return result
 
 
 def wait_for_file(path: Path, timeout_s: float = 10.0) -> Path:

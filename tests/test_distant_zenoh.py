@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from harness import stall_failures
+from harness import rerun_while_stalled, stall_failures
 from rths_cli_helpers import rths
 
 from recordings.info import run_info
@@ -28,10 +28,9 @@ DURATION_S, RATE_HZ = 8.0, 2.0  # link.stats_rate_hz: its default
 @pytest.fixture(scope="module")
 def dt_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("dt")
-    # a run this machine's stalls made invalid (a clean clone's actuator once skipped 998 of
-    # 4000 seqs behind them) is rerun once, as a lab reruns an invalid test
-    for attempt in (1, 2):
-        out = tmp / f"a{attempt}"
+
+    def attempt(i: int) -> tuple[int, dict, object]:
+        out = tmp / f"a{i}"
         out.mkdir()
         sets = [f"run.duration_s={DURATION_S}", f"run.out_dir='{out}'", "run.name='dt'"]
         # sized for a 20 ms link (on a loopback of ~0.2 ms: the summary must say it does not
@@ -41,9 +40,11 @@ def dt_run(tmp_path_factory):
         assert cfg.link.stats_rate_hz == RATE_HZ
         code, s = run_distributed(cfg, pace="realtime", out=out / "dt.mcap",
                                   summary=out / "dt.json", quiet=True, insecure=True)
-        if not stall_failures(code, s):
-            break
-    return code, s, out / "dt.mcap"
+        return code, s, out / "dt.mcap"
+
+    # a run this machine's stalls made invalid (a clean clone's actuator once skipped 998 of
+    # 4000 seqs behind them) or stopped is rerun, as a lab reruns an invalid test
+    return rerun_while_stalled(attempt)
 
 
 def test_delay_tolerant_realtime_run_completes_with_its_link_figures(dt_run):

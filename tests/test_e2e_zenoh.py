@@ -78,6 +78,7 @@ def test_afap_runs_are_deterministic(two_afap_runs):
     assert max(abs(r[1][0]) for r in a) > 1e-5  # the structure moved
 
 
+@pytest.mark.serial  # realtime (tests/conftest.py SERIAL): alone, after the afap ones
 def test_killed_slave_aborts_safely_and_leaves_a_readable_recording(tmp_path):
     """A node that dies mid-test: the master notices, aborts, the recording stays readable."""
     cfg = with_loopback_ports(load_config(None, ["run.duration_s=30", f"run.out_dir='{tmp_path}'",

@@ -13,7 +13,9 @@ a lab runs its realtime nodes (``timing.nice``): the watchdog's bound is one ste
 slave's own scheduling. CI once saw the safing 53.2 ms after the last target (50 + 2 allowed)
 and a clean clone 54.3 ms: the supervisor thread's wake-up of the serve loop at the bound had
 a tail of 1 to 4 ms. The lockstep loop is now woken 1 ms ahead and polls up to the bound
-itself (``rths_slave.supervisor.WATCHDOG_EARLY_NS``): 50.1 to 50.7 ms in 6 runs at rest.
+itself (``rths_slave.supervisor.WATCHDOG_EARLY_NS``): 50.1 to 50.7 ms in 6 runs at rest; a
+clean clone then saw 53.8 ms (3.6 ms past the bound, the wake-up itself late), and the wake-up
+now comes 5 ms ahead.
 """
 
 from __future__ import annotations

@@ -50,9 +50,12 @@ def test_any_other_failed_criterion_fails_at_once(figures, skipped):
         stall_failures(exit_code(s), s)
 
 
-def _aborted(why: str, skipped: dict[str, int]) -> dict:
-    return {"status": "aborted", "abort_reason": why,
-            "link": {"sites": {site: {"skipped": n} for site, n in skipped.items()}}}
+def _aborted(why: str, skipped: dict[str, int], *figures: tuple[str, str | None, float]) -> dict:
+    s = {"status": "aborted", "abort_reason": why,
+         "link": {"sites": {site: {"skipped": n} for site, n in skipped.items()}}}
+    if figures:
+        s["verdict"] = verdict([judge(ACC, name, value, site) for name, site, value in figures])
+    return s
 
 
 def test_a_run_the_stalls_stopped_is_rerun_and_no_other_abort_is():
@@ -71,3 +74,42 @@ def test_a_run_the_stalls_stopped_is_rerun_and_no_other_abort_is():
     assert stalled(0, ok) is None
     bad = _summary(("stall", None, 0.3), skipped={"actuator": 0})
     assert "('stall', None)" in stalled(exit_code(bad), bad)
+
+
+WATCHDOG = ("table went safe: watchdog: no valid target for 500 ms (link cut or master lost; "
+            "22 bridged, 241 held, {} stale); 1.0 ms past its bound (at step 762)")
+
+
+def test_a_watchdog_on_stale_targets_is_rerun_and_one_that_got_none_is_not():
+    from harness import stalled
+
+    # targets came, past their time: a stall of the master's or of the delivery
+    why = WATCHDOG.format(261)
+    assert stalled(2, _aborted(why, {})) == why
+    # none came stale (a cut link, a lost master): the test's
+    assert stalled(2, _aborted(WATCHDOG.format(0), {})) is None
+    assert stalled(2, _aborted("table went safe: watchdog: no valid target for 500 ms (link "
+                               "cut or master lost; 0 bridged, 250 held)", {})) is None
+
+
+def test_rerun_while_stalled_stops_at_the_first_run_the_stalls_left_alone():
+    from harness import rerun_while_stalled
+
+    stopped = _aborted("250 consecutive deadline misses of actuator at step 1184", {})
+    ok = _summary(("stall", None, 0.002), skipped={"actuator": 0})
+    runs = []
+
+    def attempt(i):
+        runs.append(i)
+        return (2, stopped, i) if i < 2 else (0, ok, i)
+
+    assert rerun_while_stalled(attempt) == (0, ok, 2) and runs == [1, 2]
+    # every attempt stalled: the last one's result, for the test's own asserts to judge
+    runs.clear()
+    assert rerun_while_stalled(lambda i: runs.append(i) or (2, stopped, i), 3)[2] == 3
+    assert runs == [1, 2, 3]
+    # a failure that is not the stalls' is not rerun (its asserts fail it at once)
+    runs.clear()
+    other = _aborted("acceptance monitor energy_error (actuator) at step 9 (abort_on)", {})
+    assert rerun_while_stalled(lambda i: runs.append(i) or (2, other))[1] is other
+    assert runs == [1]

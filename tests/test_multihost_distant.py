@@ -8,7 +8,14 @@ import json
 import subprocess
 
 import pytest
-from harness import ATTEMPTS, RTHS, NodeProcs, needs_netns, stalled, wait_for_file
+from harness import (
+    RTHS,
+    NodeProcs,
+    needs_netns,
+    rerun_while_stalled,
+    stalled,
+    wait_for_file,
+)
 from test_multihost import LAB_PROCS, client, four_hosts, start_labs  # noqa: F401  (fixture)
 
 from rths.verdict import EXIT_INVALID
@@ -96,15 +103,11 @@ def test_delay_tolerant_coupling_across_slow_links(four_hosts, reference, tmp_pa
     # limits behind its skips) is not the coupling's result: rerun, as a lab reruns an
     # invalid test (a clean clone's stall phase made two attempts in a row invalid, 12 % and
     # 23 % skipped); the claim is made of the last run
-    for attempt in range(1, ATTEMPTS + 1):
-        code, s, proxy = _delay_tolerant_run(ns, ip, tmp_path / f"a{attempt}", delay_ms,
-                                             compensation)
-        if compensation == "none":
-            break
-        why = stalled(code, s)
-        if why is None:
-            break
-        print(f"attempt {attempt}: {why}")
+    def attempt(i: int) -> tuple[int, dict, str]:
+        return _delay_tolerant_run(ns, ip, tmp_path / f"a{i}", delay_ms, compensation)
+
+    # the canary (no compensation) is judged on its one run: it is meant to go off
+    code, s, proxy = attempt(1) if compensation == "none" else rerun_while_stalled(attempt)
     report = {"ref_peak_drift_mm": r["peak_drift_m"] * 1e3,
               "peak_drift_mm": s["peak_drift_m"] * 1e3,
               "drift_vs_ref": s["peak_drift_m"] / r["peak_drift_m"] - 1,
