@@ -81,22 +81,35 @@ class Schedule:
     Targets carry their step's scheduled time (their execution time is it plus the playout at
     each slave: a target sent late behind a stall is stale there, never executed late); after
     a stall the master catches up step by step rather than re-anchoring, so the slaves'
-    schedules stay aligned. t0 is taken at ``begin``."""
+    schedules stay aligned. t0 is anchored at the run's first step (``stamp_ns`` or ``tick``
+    of the first seq after ``begin``): that step's time is when it is sent. (Anchored at
+    ``begin`` with the first seq's time one dt later, the first target was stamped a step
+    ahead of its send: its lag of -dt set each slave's schedule offset, the least lag of its
+    warm-up, and took a step off the playout of every target after it.)"""
 
-    __slots__ = ("dt_ns", "spin_ns", "t0_wall", "t0_mono")
+    __slots__ = ("dt_ns", "spin_ns", "t0_wall", "t0_mono", "seq0")
 
     def __init__(self, dt_s: float, spin_s: float) -> None:
         self.dt_ns = int(round(dt_s * 1e9))
         self.spin_ns = int(spin_s * 1e9)
         self.t0_wall = time.time_ns()
         self.t0_mono = time.monotonic_ns()
+        self.seq0 = -1  # the first seq, once anchored
 
     def begin(self, t_start_ns: int) -> None:
-        self.t0_wall = time.time_ns()
-        self.t0_mono = time.monotonic_ns()
+        self.seq0 = -1
+
+    def _anchor(self, seq: int) -> None:
+        """Step ``seq`` (the run's first) is now: t0 = now - seq dt, on both clocks."""
+        back = seq * self.dt_ns
+        self.t0_wall = time.time_ns() - back
+        self.t0_mono = time.monotonic_ns() - back
+        self.seq0 = seq
 
     def stamp_ns(self, seq: int) -> int:
         """Step ``seq``'s scheduled time (wall clock, ns)."""
+        if self.seq0 < 0:
+            self._anchor(seq)
         return self.t0_wall + seq * self.dt_ns
 
     def wait(self, t_sent_mono_ns: int) -> bool:
@@ -108,6 +121,8 @@ class Schedule:
     def tick(self, seq: int, t_m_ns: int) -> bool:
         """Until step ``seq + 1``'s time (sleep, then spin the last ``spin_s``); True when
         already more than a step behind it."""
+        if self.seq0 < 0:
+            self._anchor(seq)
         mono = time.monotonic_ns
         t_tick = self.t0_mono + (seq + 1) * self.dt_ns
         rem = t_tick - mono()

@@ -118,3 +118,32 @@ def test_a_stop_before_the_start_runs_no_step():
     loops = [_Spring(1e5) for _ in range(core.n_sites)]
     assert driver.run(LocalSites(loops), FreeRun()) == "stopped before the start"
     assert driver.steps == core.k == 0 and all(lp.n == 0 for lp in loops)
+
+
+def test_the_delay_tolerant_schedule_stamps_each_step_with_its_send_time():
+    """``Schedule``: the run's first step is stamped with the time it is sent (not a step
+    ahead: a slave takes the least lag of its warm-up as its schedule's offset, so a first
+    target stamped dt ahead took a step off every later target's playout), and each later
+    step one dt after the one before, on the wall clock and the monotonic one alike."""
+    import time
+
+    from rths_master.driver import Schedule
+
+    dt_ns = 2_000_000
+    for first in (1, 100):  # a run from step 0, or from a later one: no sleep to catch up
+        sch = Schedule(dt_ns * 1e-9, 0.0005)
+        sch.begin(time.monotonic_ns())
+        time.sleep(0.01)  # the first send comes a while after the start (the handshake's end)
+        t_send = time.time_ns()
+        stamp = sch.stamp_ns(first)
+        assert abs(stamp - t_send) < 1_000_000, (first, (stamp - t_send) * 1e-6)
+        t0 = time.monotonic_ns()
+        for seq in range(first, first + 5):
+            assert sch.stamp_ns(seq) == stamp + (seq - first) * dt_ns
+            sch.tick(seq, time.monotonic_ns())
+        # five ticks: to the next step's time each, 5 dt after the first send (not 6)
+        took_ms = (time.monotonic_ns() - t0) * 1e-6
+        assert 4 * dt_ns * 1e-6 < took_ms < 5 * dt_ns * 1e-6 + 1.0, (first, took_ms)
+    # begin anchors anew: a second run's first step is stamped now too
+    sch.begin(time.monotonic_ns())
+    assert abs(sch.stamp_ns(7) - time.time_ns()) < 1_000_000
