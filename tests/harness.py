@@ -284,7 +284,7 @@ def stalled(code: int, s: dict) -> str | None:
     run, or a failure the test's own asserts judge): judged invalid by the stalls alone
     (``stall_failures``), or stopped by them: a streak of deadline misses, a site at its
     limits whose slave skipped seqs behind them (its target jumped), or a slave's watchdog
-    on targets that came stale."""
+    on stale targets while the master's own timing failed."""
     if s.get("status") == "completed":
         if code == 0:
             return None
@@ -297,13 +297,16 @@ def stalled(code: int, s: dict) -> str | None:
                ((s.get("link") or {}).get("sites") or {}).items()}
     if any(f"{site} at its limits" in why and n > 0 for site, n in skipped.items()):
         return f"{why}; skipped {skipped}"
-    # a slave's watchdog on targets that came, but past their time (stale): a stall of the
-    # master's or of the delivery on this machine (a clean clone: 271 stale of a 500 ms
-    # watchdog on loopback, the master's own timing valid); a cut link or a lost master
-    # sends no target at all, and that abort is the test's
+    # a slave's watchdog on targets that came, but past their time (stale), while the master's
+    # own timing failed: the master stalled. Not with the master's timing valid: a clean
+    # clone's 271 stale targets of a 500 ms watchdog on loopback, the master valid, were the
+    # code's (its Schedule stamped the first target a step early), and a cut link or a lost
+    # master sends no target at all: those aborts are the test's
     stale = re.search(r"went safe: watchdog: no valid target .*?(\d+) stale", why)
-    if stale and int(stale.group(1)) > 0:
-        return why
+    timing = [r["criterion"] for r in (s.get("verdict") or {}).get("criteria", ())
+              if r["status"] == "fail" and r["criterion"] in STALL_CRITERIA]
+    if stale and int(stale.group(1)) > 0 and timing:
+        return f"{why}; the master's timing failed: {timing}"
     return None
 
 

@@ -67,8 +67,8 @@ def _stop_run(tmp, i: int) -> tuple[int, dict, dict]:
 
 
 def test_operator_stop_takes_every_delay_tolerant_slave_safe(tmp_path):
-    # a run this machine's stalls stopped before the STOP (a clean clone's: the table's
-    # watchdog on 271 stale targets at step 661) is rerun
+    # a run this machine's stalls stopped before the STOP (a miss streak; a watchdog on stale
+    # targets behind the master's own stall: tests/harness.py stalled) is rerun
     code, s, stop_ms = rerun_while_stalled(lambda i: _stop_run(tmp_path, i))
     assert stop_ms, f"the run did not get to the STOP: {s.get('abort_reason')}"
     for site, ms in stop_ms.items():

@@ -80,16 +80,20 @@ WATCHDOG = ("table went safe: watchdog: no valid target for 500 ms (link cut or 
             "22 bridged, 241 held, {} stale); 1.0 ms past its bound (at step 762)")
 
 
-def test_a_watchdog_on_stale_targets_is_rerun_and_one_that_got_none_is_not():
+def test_a_watchdog_behind_the_masters_stall_is_rerun_and_no_other_watchdog_is():
     from harness import stalled
 
-    # targets came, past their time: a stall of the master's or of the delivery
+    # stale targets came, and the master's own timing failed: the master stalled
     why = WATCHDOG.format(261)
-    assert stalled(2, _aborted(why, {})) == why
-    # none came stale (a cut link, a lost master): the test's
-    assert stalled(2, _aborted(WATCHDOG.format(0), {})) is None
+    assert "['stall']" in stalled(2, _aborted(why, {}, ("stall", None, 0.6)))
+    # the master's timing valid: the code's (a clean clone's, its Schedule's first stamp)
+    assert stalled(2, _aborted(why, {}, ("stall", None, 0.003))) is None
+    assert stalled(2, _aborted(why, {})) is None
+    # no stale target (a cut link, a lost master): the test's, whatever the master's timing
+    assert stalled(2, _aborted(WATCHDOG.format(0), {}, ("stall", None, 0.6))) is None
     assert stalled(2, _aborted("table went safe: watchdog: no valid target for 500 ms (link "
-                               "cut or master lost; 0 bridged, 250 held)", {})) is None
+                               "cut or master lost; 0 bridged, 250 held)", {},
+                               ("stall", None, 0.6))) is None
 
 
 def test_rerun_while_stalled_stops_at_the_first_run_the_stalls_left_alone():
