@@ -92,8 +92,7 @@ class Schedule:
     def __init__(self, dt_s: float, spin_s: float) -> None:
         self.dt_ns = int(round(dt_s * 1e9))
         self.spin_ns = int(spin_s * 1e9)
-        self.t0_wall = time.time_ns()
-        self.t0_mono = time.monotonic_ns()
+        self.t0_wall = self.t0_mono = 0  # anchored at the first step (``_anchor``)
         self.seq0 = -1  # the first seq, once anchored
 
     def begin(self, t_start_ns: int) -> None:

@@ -156,9 +156,7 @@ class SlaveRuntime:
         self.site_index = site_index
         self._slot = -1 if site_index is None else PER_SITE * site_index
         self._has_fault = hasattr(loop, "fault")
-        self._wd_ns = self.watchdog_ns()
-        self._realtime = self.pace == "realtime"
-        self.early_ns = self._early_ns()
+        self._timing()
         self._fb = [0] * (len(Feedback.model_fields))
         self._sched = (nice, cpus)
         self.os_scheduling: dict = {}
@@ -236,10 +234,12 @@ class SlaveRuntime:
             return self.safety.watchdog_steps * self.dt_ns
         return int(self.afap_timeout_s * 1e9)
 
-    def _early_ns(self) -> int:
-        """Realtime: how long before the watchdog's bound the loop is woken to poll up to it
-        (``WATCHDOG_EARLY_NS``, at most a quarter of the bound); afap: 0 (not woken early)."""
-        return min(WATCHDOG_EARLY_NS, self._wd_ns // 4) if self._realtime else 0
+    def _timing(self) -> None:
+        """The pace's watchdog bound, and (realtime) how long before it the loop is woken to
+        poll up to it: ``WATCHDOG_EARLY_NS``, at most a quarter of the bound; afap: 0."""
+        self._wd_ns = self.watchdog_ns()
+        self._realtime = self.pace == "realtime"
+        self.early_ns = min(WATCHDOG_EARLY_NS, self._wd_ns // 4) if self._realtime else 0
 
     def _supervise(self) -> None:
         """Status at ~status_rate_hz; wake the loop when the watchdog expires."""
@@ -319,9 +319,7 @@ class SlaveRuntime:
         re-arms it (pace and watchdog are re-read by the next call): the delay-tolerant one
         (``rths_slave.distant.DistantServe``) for an armed slave of such a link in realtime,
         else lockstep (``rths_slave.lockstep.LockstepServe``)."""
-        self._wd_ns = self.watchdog_ns()
-        self._realtime = self.pace == "realtime"
-        self.early_ns = self._early_ns()
+        self._timing()
         if self.link is not None and self._realtime and self.state in _LIVE:
             DistantServe(self).run()
         else:

@@ -310,13 +310,15 @@ def stalled(code: int, s: dict) -> str | None:
     return None
 
 
-def rerun_while_stalled(attempt: Callable[[int], tuple], attempts: int = ATTEMPTS) -> tuple:
-    """``attempt(i)`` (i = 1, 2, ...) returns ``(code, summary, ...)``; rerun while ``stalled``
-    says this machine's stalls stopped it or made it invalid, at most ``attempts`` runs, as a
-    lab reruns an invalid test. Returns the last attempt's tuple: the test judges that one."""
+def rerun_while_stalled(attempt: Callable[[int], tuple], attempts: int = ATTEMPTS,
+                        judge: Callable[[int, dict], str | None] = stalled) -> tuple:
+    """``attempt(i)`` (i = 1, 2, ...) returns ``(code, summary, ...)``; rerun while ``judge``
+    (``stalled``: this machine's stalls stopped it or made it invalid) names why, at most
+    ``attempts`` runs, as a lab reruns an invalid test. Returns the last attempt's tuple: the
+    test judges that one."""
     for i in range(1, attempts + 1):
         result = attempt(i)
-        why = stalled(result[0], result[1])
+        why = judge(result[0], result[1])
         if why is None:
             break
         print(f"attempt {i} of {attempts}: this machine's stalls ({why})"

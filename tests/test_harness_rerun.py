@@ -117,3 +117,15 @@ def test_rerun_while_stalled_stops_at_the_first_run_the_stalls_left_alone():
     other = _aborted("acceptance monitor energy_error (actuator) at step 9 (abort_on)", {})
     assert rerun_while_stalled(lambda i: runs.append(i) or (2, other))[1] is other
     assert runs == [1]
+
+
+def test_rerun_while_stalled_takes_the_tests_own_rule():
+    """``judge``: a test that accepts a completed invalid run as it is reruns only aborts."""
+    from harness import rerun_while_stalled, stalled
+
+    invalid = _summary(("stall", None, 0.3), skipped={"actuator": 0})
+    runs = []
+    only_aborts = lambda code, s: stalled(code, s) if code == 2 else None  # noqa: E731
+    assert rerun_while_stalled(lambda i: runs.append(i) or (4, invalid), judge=only_aborts)
+    assert runs == [1]  # the canary: the default rule reruns it
+    assert rerun_while_stalled(lambda i: runs.append(i) or (4, invalid), 2) and runs == [1, 1, 2]

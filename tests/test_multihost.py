@@ -14,7 +14,15 @@ import sys
 from pathlib import Path
 
 import pytest
-from harness import ATTEMPTS, RTHS, NodeProcs, needs_netns, stalled, states, wait_for_file
+from harness import (
+    RTHS,
+    NodeProcs,
+    needs_netns,
+    rerun_while_stalled,
+    stalled,
+    states,
+    wait_for_file,
+)
 
 from rths.verdict import EXIT_INVALID
 
@@ -73,27 +81,34 @@ def test_two_labs_through_a_router_with_delay(four_hosts, tmp_path):
         router = start_labs(p, ns, ip, tmp_path / "rec",
                             ["--delay-ms", str(DELAY_MS), "--jitter-ms", str(JITTER_MS)], BASE)
         summaries = {}
-        # the realtime run behind this VM's stalls (a clean clone's: 250 consecutive misses,
-        # 75 % missed) is rerun, under the same daemons, as a lab reruns an invalid test
-        plan = [("mh-afap", "afap")] + [(f"mh-rt{'' if i == 1 else i}", "realtime")
-                                        for i in range(1, ATTEMPTS + 1)]
-        for run, pace in plan:
+
+        def master_run(run: str, pace: str, ok) -> tuple[int, dict]:
+            """The master of ``run``; ``ok(code, summary)`` before the recorder's stats."""
             p.start(run, [*RTHS, "node", "master", *BASE, *client(router), "--insecure",
                           "--run-id", run,
                           "--pace", pace, "--summary", str(tmp_path / f"{run}.json")],
                     netns=ns["office"])
-            # afap valid (0); realtime across the namespaces may be judged invalid (4), or be
-            # stopped by the stalls (2, rerun)
             code = p.wait(run, 90)
-            sm = json.loads((tmp_path / f"{run}.json").read_text())
-            why = stalled(code, sm) if pace == "realtime" and code == 2 else None
-            assert code in ((0,) if pace == "afap" else (0, EXIT_INVALID)) or why, p.log(run)
-            summaries["mh-rt" if pace == "realtime" else run] = sm
+            path = tmp_path / f"{run}.json"  # a master that died wrote none: its log says why
+            sm = json.loads(path.read_text()) if path.exists() else {}
+            assert ok(code, sm), p.log(run)
             wait_for_file(tmp_path / "rec" / f"{run}.stats.json")
-            if pace == "realtime" and why is None:
-                break
-            if why is not None:
-                print(f"{run}: stopped by the stalls ({why}); rerun")
+            return code, sm
+
+        # afap valid (0)
+        _, summaries["mh-afap"] = master_run("mh-afap", "afap", lambda code, sm: code == 0)
+
+        def realtime(i: int) -> tuple[int, dict]:
+            # across the namespaces it may be judged invalid (4), or be stopped by the
+            # stalls (2, rerun)
+            return master_run("mh-rt" if i == 1 else f"mh-rt{i}", "realtime", lambda code, sm:
+                              code in (0, EXIT_INVALID) or (code == 2 and stalled(code, sm)))
+
+        # the realtime run behind this VM's stalls (a clean clone's: 250 consecutive misses,
+        # 75 % missed) is rerun, under the same daemons, as a lab reruns an invalid test; a
+        # completed one is judged as it is
+        _, summaries["mh-rt"] = rerun_while_stalled(
+            realtime, judge=lambda code, sm: stalled(code, sm) if code == 2 else None)
         for name in LAB_PROCS:
             assert p.terminate(name, 15) == 0, p.log(name)
     finally:

@@ -83,7 +83,8 @@ def _delay_tolerant_run(ns: dict, ip: dict, tmp, delay_ms: float,
         # completed: valid (0) or judged invalid on this shared VM's timing (4: the verdict);
         # aborted (2) only by its stalls (the caller reruns it), else this fails
         code = p.wait("dt", 240)
-        s = json.loads((tmp / "dt.json").read_text())
+        path = tmp / "dt.json"  # a master that died wrote none: its log says why
+        s = json.loads(path.read_text()) if path.exists() else {}
         assert code in (0, EXIT_INVALID) or (code == 2 and stalled(code, s)), p.log("dt")
         wait_for_file(tmp / "rec" / "dt.stats.json")
         for name in LAB_PROCS:
