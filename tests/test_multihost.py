@@ -5,7 +5,8 @@ Four network namespaces on a bridge (in the router's namespace): the router, the
 in client mode; each lab reaches the router through ``tests/tools/delay_proxy.py`` in its own
 namespace, which adds 0.25 ms +- 0.05 ms one way (this kernel has no netem). Two tests against
 the same daemons: an afap run whose states are bit-identical to a loopback ``rths run``, and
-a 10 s realtime run whose latency report shows the injected delay. Needs root and iproute2.
+a 10 s realtime run whose latency report shows the injected delay, both at a 4 ms step (see
+``DT_S``). Needs root and iproute2.
 """
 
 import json
@@ -29,11 +30,16 @@ from rths.verdict import EXIT_INVALID
 pytestmark = needs_netns
 
 PROXY = str(Path(__file__).parent / "tools" / "delay_proxy.py")
-# one way per lab link. Measured here at 0.5 +- 0.1 ms: the round trip through the router and
-# two proxy hops is ~2.0 ms, beyond the 1.7 ms deadline of the 2 ms step (the realtime run
-# aborts on consecutive misses): a campus link of ~0.25 ms fits, 0.5 ms needs a longer dt
+# one way per lab link (a campus link)
 DELAY_MS, JITTER_MS = 0.25, 0.05
-BASE = ["--set", "run.duration_s=10"]  # the default safety settings
+# the step: 4 ms, the budget 3.4 ms. Through the router and the proxies the round trip is
+# ~1.6-1.7 ms p50 here (1.73 ms with the proxy's old 0.34 ms overshoot per hop): at the paper's
+# 2 ms its 1.7 ms budget was missed by 89 % of the steps in a run that completed (invalid),
+# and a CI run's three attempts all aborted on 250 consecutive misses. Such a path needs a
+# longer step, as docs/architecture.md ("Routers") says; the afap identity holds at any step
+DT_S = 0.004
+STEPS = round(10 / DT_S)
+BASE = ["--set", "run.duration_s=10", "--set", f"run.dt_s={DT_S}"]  # default safety settings
 
 
 @pytest.fixture
@@ -115,11 +121,11 @@ def test_two_labs_through_a_router_with_delay(four_hosts, tmp_path):
         p.close()
     # afap across the "labs": bit-identical to loopback
     ref_states = states(tmp_path / "ref.mcap")
-    assert len(ref_states) == 5000
+    assert len(ref_states) == STEPS
     assert states(tmp_path / "rec" / "mh-afap.mcap") == ref_states
     # realtime: completes, and the one-way estimates carry the proxies' delay
     s = summaries["mh-rt"]
-    assert s["status"] == "completed" and s["steps"] == 5000, s.get("abort_reason")
+    assert s["status"] == "completed" and s["steps"] == STEPS, s.get("abort_reason")
     direct = json.loads((tmp_path / "ref.json").read_text())["latency"]["per_slave"]
     report = {"loopback_afap": {k: {m: round(direct[k][m], 3) for m in (
         "rtt_p50_ms", "one_way_up_p50_ms")} for k in direct}}

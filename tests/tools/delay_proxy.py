@@ -1,10 +1,13 @@
 """A userspace TCP proxy that delays every byte by a one-way delay with jitter (this kernel
 has no netem): a lab's link to the router in the multi-host test.
 
-Each direction of each connection is a reader thread that stamps every chunk it receives
-with a due time ``t_rx + delay + U(-jitter, +jitter)`` (never earlier than the chunk before:
-a TCP stream is not reordered) and a writer thread that sends it when due (a sleep; no spin,
-two shared cores). TCP_NODELAY on both sides, so Zenoh's small frames are not coalesced.
+Each connection is one thread: a ``select`` on both of its sockets, which stamps every chunk
+received with a due time ``t_rx + delay + U(-jitter, +jitter)`` (never earlier than the chunk
+before: a TCP stream is not reordered) and sends it when due, the next due time being the
+select's timeout (no spin, two shared cores; the thread's timer slack at 1 ns). TCP_NODELAY
+on both sides, so Zenoh's small frames are not coalesced. (A reader and a writer thread per
+direction, woken by a condition and sleeping to the due time, overshot 0.25 ms by 0.3 ms on
+average here: a thread hop and a sleep's slack per chunk.)
 
 Jitter is ``--jitter-ms`` or ``--jitter-frac`` of the delay (0.2: +-20 %). ``--loss P`` loses
 a chunk with probability P the way TCP sees it: the segment is retransmitted, so the chunk
@@ -25,7 +28,9 @@ from __future__ import annotations
 
 import argparse
 import collections
+import ctypes
 import random
+import select
 import signal
 import socket
 import sys
@@ -33,8 +38,21 @@ import threading
 import time
 
 
+def _fine_timer_slack() -> None:
+    """This thread's timer slack to 1 ns (Linux; 50 us by default), so its timed waits wake
+    when due rather than up to 50 us later. Best effort: elsewhere a no-op."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_TIMERSLACK, 1, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
+_PR_SET_TIMERSLACK = 29
+
+
 class _Pipe:
-    """One direction: src -> dst, each chunk delayed."""
+    """One direction, src -> dst: each chunk received is queued with its due time and sent
+    when due (by its connection's thread, ``_Connection``)."""
 
     def __init__(self, src: socket.socket, dst: socket.socket, delay_s: float, jitter_s: float,
                  rng: random.Random, stats: list, loss: float = 0.0, penalty_s: float = 0.0,
@@ -47,60 +65,78 @@ class _Pipe:
         self.losses = losses if losses is not None else []  # t_rx of each lost chunk
         self.planned: list[float] = []  # per chunk, the delay drawn (jitter + any loss) [s]
         self.cut = cut if cut is not None else [0.0]  # [monotonic time the link is back]
-        self.q: collections.deque = collections.deque()
-        self.cond = threading.Condition()
+        self.q: collections.deque = collections.deque()  # (due, t_rx, data)
+        self.last_due = 0.0
         self.eof = False
 
+    def take(self, data: bytes, t: float) -> None:
+        """Queue ``data`` received at ``t`` (monotonic, s): due ``t + delay + U(-jitter,
+        +jitter)`` (+ the penalty of a loss), never before the chunk ahead of it."""
+        d = self.delay_s + self.rng.uniform(-self.jitter_s, self.jitter_s)
+        if self.loss and self.rng.random() < self.loss:
+            d += self.penalty_s  # retransmitted; the stream behind it waits
+            self.losses.append(t)
+        self.planned.append(d)
+        self.last_due = due = max(t + d, self.last_due)
+        self.q.append((due, t, data))
+
+    def next_due(self) -> float | None:
+        """When the head chunk may go (monotonic, s): its due time, or the cut's end."""
+        return max(self.q[0][0], self.cut[0]) if self.q else None
+
+    def send_due(self) -> None:
+        """Send every chunk due by now (OSError when dst is gone)."""
+        q, mono = self.q, time.monotonic
+        while q and max(q[0][0], self.cut[0]) <= mono():
+            _, t_rx, data = q.popleft()
+            self.dst.sendall(data)
+            self.stats.append(mono() - t_rx)
+
+
+class _Connection:
+    """Both directions of one proxied connection in one thread: a ``select`` on both sockets
+    with the next due chunk as its timeout (microseconds; no second thread to wake, no sleep
+    granularity of its own). Ends when a side closes and what it sent has been delivered."""
+
+    def __init__(self, up: _Pipe, down: _Pipe) -> None:
+        self.pipes = (up, down)
+
     def start(self) -> None:
-        threading.Thread(target=self._read, daemon=True).start()
-        threading.Thread(target=self._write, daemon=True).start()
+        threading.Thread(target=self._run, daemon=True).start()
 
-    def _read(self) -> None:
-        last_due = 0.0
-        while True:
-            try:
-                data = self.src.recv(65536)
-            except OSError:
-                data = b""
-            t = time.monotonic()
-            with self.cond:
-                if not data:
-                    self.eof = True
-                    self.cond.notify()
-                    return
-                d = self.delay_s + self.rng.uniform(-self.jitter_s, self.jitter_s)
-                if self.loss and self.rng.random() < self.loss:
-                    d += self.penalty_s  # retransmitted; the stream behind it waits
-                    self.losses.append(t)
-                self.planned.append(d)
-                due = max(t + d, last_due)
-                last_due = due
-                self.q.append((due, t, data))
-                self.cond.notify()
-
-    def _write(self) -> None:
-        while True:
-            with self.cond:
-                while not self.q and not self.eof:
-                    self.cond.wait()
-                if not self.q:
-                    break
-                due, t_rx, data = self.q.popleft()
-            rem = due - time.monotonic()
-            if rem > 0:
-                time.sleep(rem)
-            while (rem := self.cut[0] - time.monotonic()) > 0:  # cut: held until it is back
-                time.sleep(rem)
-            try:
-                self.dst.sendall(data)
-            except OSError:
-                break
-            self.stats.append(time.monotonic() - t_rx)
-        for s in (self.dst, self.src):
-            try:
-                s.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
+    def _run(self) -> None:
+        _fine_timer_slack()
+        pipes, mono = self.pipes, time.monotonic
+        by_src = {p.src: p for p in pipes}
+        try:
+            while True:
+                open_src = [p.src for p in pipes if not p.eof]
+                dues = [d for p in pipes if (d := p.next_due()) is not None]
+                if not dues and len(open_src) < 2:
+                    return  # a side closed and everything it sent is delivered
+                timeout = max(0.0, min(dues) - mono()) if dues else None
+                ready = select.select(open_src, [], [], timeout)[0] if open_src else (
+                    time.sleep(timeout) or [])
+                for src in ready:
+                    pipe = by_src[src]
+                    try:
+                        data = src.recv(65536)
+                    except OSError:
+                        data = b""
+                    if data:
+                        pipe.take(data, mono())
+                    else:
+                        pipe.eof = True
+                for p in pipes:
+                    p.send_due()
+        except OSError:
+            pass
+        finally:
+            for s in by_src:
+                try:
+                    s.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass
 
 
 class DelayProxy:
@@ -144,12 +180,13 @@ class DelayProxy:
                 s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             n = self.connections
             self.connections += 1
+            pair = []
             for direction, (a, b) in enumerate(((client, upstream), (upstream, client))):
                 rng = random.Random(f"{self.seed}:{n}:{direction}")
-                pipe = _Pipe(a, b, self.delay_s, self.jitter_s, rng, self.delays, self.loss,
-                             self.penalty_s, self.losses, self.cut_until)
-                self.pipes.append(pipe)
-                pipe.start()
+                pair.append(_Pipe(a, b, self.delay_s, self.jitter_s, rng, self.delays,
+                                  self.loss, self.penalty_s, self.losses, self.cut_until))
+            self.pipes.extend(pair)
+            _Connection(*pair).start()
 
     def cut(self, duration_s: float) -> None:
         """Cut the link for ``duration_s``: nothing goes through (TCP keeps it, delivered when
