@@ -50,7 +50,9 @@ ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
 SHORT_S, LONG_S = 6.0, 16.0  # run.duration_s of the two node runs [s] (3,000 / 8,000 steps)
 BARE_S = (2.0, 5.0)  # the two bare fan-out runs [s]
-PROFILE_S = 10.0  # run.duration_s of the profiled run [s]
+# run.duration_s of the profiled run [s]: 60 s of record, ~20-30 s afap here. 10 s gave each
+# slave 70-140 samples of its GIL (it holds it ~15 % of an afap run), too few to rank functions
+PROFILE_S = 60.0
 TARGET = 1.5  # nodes' CPU per step <= TARGET x the fan-out's CPU per round trip
 TOP_N = 15
 
