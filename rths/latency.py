@@ -19,7 +19,9 @@ answered within the budget (default: the feedback window, ``deadline_fraction`` 
 Publishers are express / real-time priority; both sides receive from FIFO channels with a
 blocking ``recv()``; the master's sends are paced on absolute ticks like the step loop.
 Exit code 0 if every responder answered and its miss rate is within ``--max-miss-rate``, 3 if
-the budget fails, 1 on errors (no responder answered).
+the budget fails, 1 on errors (no responder answered). It also says the shortest step the
+round trips measured would fit (``step_fit_ms``: the budget's fraction of that step covers all
+but ``--max-miss-rate`` of them), so a failed check says what step the link needs.
 """
 
 from __future__ import annotations
@@ -92,6 +94,27 @@ class PingResult:
     send_jitter_ms: float
     ok: bool
     reason: str
+    # the shortest step [ms] whose budget (the same fraction of it as this run's) the round
+    # trips measured would have met within the miss rate allowed (``step_fit_ms``): worst
+    # responder; inf when more pings went unanswered than that
+    step_fit_ms: float = float("nan")
+
+
+def step_fit_ms(rtt_ms: np.ndarray, n: int, budget_fraction: float,
+                max_miss_rate: float) -> float:
+    """The shortest step Δt [ms] whose budget ``budget_fraction`` Δt covers all but
+    ``max_miss_rate`` of ``n`` pings, from the round trips of those answered (``rtt_ms``; the
+    unanswered count as misses at any step): the ``1 - max_miss_rate`` quantile of the round
+    trips over the fraction, rounded up to 0.1 ms; inf when the unanswered alone exceed it."""
+    allowed = int(np.floor(max_miss_rate * n + 1e-9))
+    lost = n - rtt_ms.size
+    if n <= 0 or lost > allowed:
+        return float("inf")
+    r = np.sort(rtt_ms)
+    # the largest round trip that must fit: the misses allowed beyond the lost ones are the
+    # slowest answers
+    q = float(r[r.size - 1 - (allowed - lost)]) if allowed - lost < r.size else 0.0
+    return float(np.ceil(q / budget_fraction * 10 - 1e-9) / 10)
 
 
 class _Pongs:
@@ -187,15 +210,24 @@ def _result(pongs: _Pongs, t_tx: np.ndarray, rate_hz: float, dt_ns: int, budget_
         s = exchange_stats(t_tx[got], pongs.t_sl[0, i][got], pongs.t_sl[1, i][got], t_rx[got])
         s |= {"lost": int((~got).sum()), "misses": miss, "miss_rate": miss / n,
               "rtt_jitter_ms": float(np.std(rtt[got])) if got.any() else 0.0}
+        s["step_fit_ms"] = step_fit_ms(rtt[got], n, budget_ms / (dt_ns * 1e-6), max_miss_rate)
         per[name] = s
         worst = max(worst, miss / n)
     send_jitter = float(np.std(np.diff(t_tx) * 1e-6 - dt_ns * 1e-6)) if n > 2 else 0.0
     ok = worst <= max_miss_rate
+    fit = max((s["step_fit_ms"] for s in per.values()), default=float("nan"))
     reason = (f"worst miss rate {worst * 100:.3f} % {'<=' if ok else '>'} "
               f"{max_miss_rate * 100:.3f} % allowed (budget {budget_ms:.3f} ms)")
+    if not ok and np.isfinite(fit):
+        reason += (f"; these round trips fit a step of {fit:.1f} ms or longer (its budget "
+                   f"{budget_ms / (dt_ns * 1e-6):.2f} x dt; measure again at that rate, which "
+                   "loads the link less), or a delay-tolerant coupling (docs/distributed.md)")
+    elif not ok:
+        reason += ("; more pings went unanswered than allowed: no step fits this link as it "
+                   "was (a lossy or cut link: check it, or use a delay-tolerant coupling)")
     if pongs.extra:
         reason += f"; ignored unexpected responders {', '.join(pongs.extra)}"
-    return PingResult(rate_hz, n, budget_ms, per, send_jitter, ok, reason)
+    return PingResult(rate_hz, n, budget_ms, per, send_jitter, ok, reason, fit)
 
 
 def ping(connect: list[str], listen: list[str], *, rate_hz: float = 500.0,
@@ -248,6 +280,10 @@ def format_result(r: PingResult) -> str:
             f"{s['one_way_up_p50_ms']:8.3f}{s['one_way_down_p50_ms']:9.3f}"
             f"{s['clock_offset_ms']:10.3f}{s['misses']:>7} {s['miss_rate'] * 100:5.2f}%")
     lines.append("(all times in ms; offset = responder clock minus master clock)")
+    if r.per_responder:
+        fit = r.step_fit_ms
+        lines.append(f"shortest step these round trips fit: {fit:.1f} ms" if np.isfinite(fit)
+                     else "shortest step these round trips fit: none (too many unanswered)")
     lines.append(("PASS: " if r.ok else "FAIL: ") + r.reason)
     return "\n".join(lines)
 
@@ -272,9 +308,13 @@ def cmd_latency(args: argparse.Namespace) -> int:
              budget_ms=args.budget_ms, expect=args.expect or len(args.connect),
              max_miss_rate=args.max_miss_rate, wait_s=args.wait)
     if args.json:
+        fit = r.step_fit_ms if np.isfinite(r.step_fit_ms) else None  # JSON has no inf
         print(json.dumps({"rate_hz": r.rate_hz, "sent": r.sent, "budget_ms": r.budget_ms,
                           "send_jitter_ms": r.send_jitter_ms, "ok": r.ok, "reason": r.reason,
-                          "per_responder": r.per_responder}, indent=2))
+                          "step_fit_ms": fit,
+                          "per_responder": {k: v | {"step_fit_ms": v["step_fit_ms"] if
+                                                    np.isfinite(v["step_fit_ms"]) else None}
+                                            for k, v in r.per_responder.items()}}, indent=2))
     else:
         print(format_result(r))
     if not r.per_responder:
