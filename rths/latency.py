@@ -200,6 +200,7 @@ def _result(pongs: _Pongs, t_tx: np.ndarray, rate_hz: float, dt_ns: int, budget_
     from protocol.clock import exchange_stats
 
     n = t_tx.size
+    fraction = budget_ms / (dt_ns * 1e-6)  # the budget as a fraction of the step
     per: dict[str, dict] = {}
     worst = 0.0
     for name, i in sorted(pongs.names.items(), key=lambda kv: kv[1]):
@@ -210,7 +211,7 @@ def _result(pongs: _Pongs, t_tx: np.ndarray, rate_hz: float, dt_ns: int, budget_
         s = exchange_stats(t_tx[got], pongs.t_sl[0, i][got], pongs.t_sl[1, i][got], t_rx[got])
         s |= {"lost": int((~got).sum()), "misses": miss, "miss_rate": miss / n,
               "rtt_jitter_ms": float(np.std(rtt[got])) if got.any() else 0.0}
-        s["step_fit_ms"] = step_fit_ms(rtt[got], n, budget_ms / (dt_ns * 1e-6), max_miss_rate)
+        s["step_fit_ms"] = step_fit_ms(rtt[got], n, fraction, max_miss_rate)
         per[name] = s
         worst = max(worst, miss / n)
     send_jitter = float(np.std(np.diff(t_tx) * 1e-6 - dt_ns * 1e-6)) if n > 2 else 0.0
@@ -220,7 +221,7 @@ def _result(pongs: _Pongs, t_tx: np.ndarray, rate_hz: float, dt_ns: int, budget_
               f"{max_miss_rate * 100:.3f} % allowed (budget {budget_ms:.3f} ms)")
     if not ok and np.isfinite(fit):
         reason += (f"; these round trips fit a step of {fit:.1f} ms or longer (its budget "
-                   f"{budget_ms / (dt_ns * 1e-6):.2f} x dt; measure again at that rate, which "
+                   f"{fraction:.2f} x dt; measure again at that rate, which "
                    "loads the link less), or a delay-tolerant coupling (docs/distributed.md)")
     elif not ok:
         reason += ("; more pings went unanswered than allowed: no step fits this link as it "
@@ -308,12 +309,13 @@ def cmd_latency(args: argparse.Namespace) -> int:
              budget_ms=args.budget_ms, expect=args.expect or len(args.connect),
              max_miss_rate=args.max_miss_rate, wait_s=args.wait)
     if args.json:
-        fit = r.step_fit_ms if np.isfinite(r.step_fit_ms) else None  # JSON has no inf
+        def fit(ms: float) -> float | None:
+            return ms if np.isfinite(ms) else None  # JSON has no inf: no step fits
+
         print(json.dumps({"rate_hz": r.rate_hz, "sent": r.sent, "budget_ms": r.budget_ms,
                           "send_jitter_ms": r.send_jitter_ms, "ok": r.ok, "reason": r.reason,
-                          "step_fit_ms": fit,
-                          "per_responder": {k: v | {"step_fit_ms": v["step_fit_ms"] if
-                                                    np.isfinite(v["step_fit_ms"]) else None}
+                          "step_fit_ms": fit(r.step_fit_ms),
+                          "per_responder": {k: v | {"step_fit_ms": fit(v["step_fit_ms"])}
                                             for k, v in r.per_responder.items()}}, indent=2))
     else:
         print(format_result(r))

@@ -37,6 +37,8 @@ import sys
 import threading
 import time
 
+_PR_SET_TIMERSLACK = 29  # linux/prctl.h
+
 
 def _fine_timer_slack() -> None:
     """This thread's timer slack to 1 ns (Linux; 50 us by default), so its timed waits wake
@@ -45,9 +47,6 @@ def _fine_timer_slack() -> None:
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_TIMERSLACK, 1, 0, 0, 0)
     except (OSError, AttributeError):
         pass
-
-
-_PR_SET_TIMERSLACK = 29
 
 
 class _Pipe:
@@ -87,7 +86,7 @@ class _Pipe:
     def send_due(self) -> None:
         """Send every chunk due by now (OSError when dst is gone)."""
         q, mono = self.q, time.monotonic
-        while q and max(q[0][0], self.cut[0]) <= mono():
+        while (due := self.next_due()) is not None and due <= mono():
             _, t_rx, data = q.popleft()
             self.dst.sendall(data)
             self.stats.append(mono() - t_rx)
