@@ -33,7 +33,7 @@ PROXY = str(Path(__file__).parent / "tools" / "delay_proxy.py")
 # one way per lab link (a campus link)
 DELAY_MS, JITTER_MS = 0.25, 0.05
 # the step: 4 ms, the budget 3.4 ms. Through the router and the proxies the round trip is
-# ~1.6-1.7 ms p50 here (1.73 ms with the proxy's old 0.34 ms overshoot per hop): at the paper's
+# p50 1.8-2.0 ms here (1.73 ms in a run at 2 ms with the proxy's old overshoot): at the paper's
 # 2 ms its 1.7 ms budget was missed by 89 % of the steps in a run that completed (invalid),
 # and a CI run's three attempts all aborted on 250 consecutive misses. Such a path needs a
 # longer step, as docs/architecture.md ("Routers") says; the afap identity holds at any step

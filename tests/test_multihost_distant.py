@@ -56,7 +56,7 @@ def reference(tmp_path_factory) -> dict:
 
 # (delay one way, compensation, peak drift bound against the reference): the 5 % at
 # every delay (50 ms with lambda 0.97: +2.4 and +2.7 % measured here; with 0.99 it had been
-# -9.3 and +3.5 %; with 0.1 % loss 4 of 10 runs missed it, -9.0 to -18.8 %, a retransmission
+# -9.3 and +3.5 %; with 0.1 % loss 5 of 13 runs missed it, -9.0 to -18.8 %, a retransmission
 # in the strong motion: docs/distributed.md, a bound still to meet there, kept as it is).
 # 10 and 50 ms run in `make distant` (make test's time), 5, 25, its canary and the cut in
 # make test.
