@@ -11,6 +11,8 @@ import ast
 import threading
 from pathlib import Path
 
+import pytest
+
 from rths_core.config import load_config
 from rths_master.core import N_FB, StepCore
 from rths_master.driver import Driver, FreeRun
@@ -120,6 +122,7 @@ def test_a_stop_before_the_start_runs_no_step():
     assert driver.steps == core.k == 0 and all(lp.n == 0 for lp in loops)
 
 
+@pytest.mark.serial  # five ticks timed to 1 ms: real time, with no other test's CPU beside it
 def test_the_delay_tolerant_schedule_stamps_each_step_with_its_send_time():
     """``Schedule``: the run's first step is stamped with the time it is sent (not a step
     ahead: a slave takes the least lag of its warm-up as its schedule's offset, so a first
