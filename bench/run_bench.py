@@ -26,6 +26,9 @@
    different length) against the bare fan-out's CPU per round trip measured the same way
    (target <= 1.5x, issue 22), and a py-spy profile of each node (``bench.cpu_bench``,
    alone: ``python -m bench.cpu_bench``; ``bench/profile_<node>.txt``).
+11. the per-step Python path of each node back to back and after a step's sleep, in process
+   (no target: why the realtime round trip stays above the bare fan-out's on a shared VM;
+   ``bench.cold_path``, alone: ``python -m bench.cold_path``).
 
 Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate (same
 criterion: RTT > deadline_fraction * dt, per exchange), p99 <= 1.5x, p50 <= 1.5x; afap >= 0.6x
@@ -488,6 +491,10 @@ def print_table(r: dict) -> None:
     if "monitors" in r:
         from bench.monitors_bench import line as monitors_line
         c.print(monitors_line(r["monitors"]))
+    if "cold" in r:  # the per-step Python back to back and after a step's sleep
+        from bench.cold_path import lines as cold_lines
+        for ln in cold_lines(r["cold"]):
+            c.print(ln)
     ps = r.get("per_site", {})
     if ps:
         c.print("afap per site (N-story building, one actuator site per story): " + ", ".join(
@@ -612,6 +619,8 @@ def main(argv: list[str] | None = None) -> int:
     r["numerics"] = numerics_bench()
     from bench.monitors_bench import monitors_bench
     r["monitors"] = monitors_bench(5_000 if args.quick else 20_000)  # issue 21
+    from bench.cold_path import cold_path
+    r["cold"] = cold_path(2_000 if args.quick else 20_000, 300 if args.quick else 2_000)
     import importlib.util
     if importlib.util.find_spec("openseespy") is not None:  # rths[opensees]
         print("[bench] OpenSees model: the step cost of its part, by frame size",

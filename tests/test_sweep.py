@@ -237,7 +237,7 @@ def test_a_worker_killed_mid_sweep(local_rows, dask_cluster, tmp_path):
             th.join(timeout=10)
         assert killed.get("held"), "w0 was never killed while it held a case"
         assert list(c.scheduler_info()["workers"]) == [workers["w1"]]
-    assert res.ran == 12 and res.failed == 0
+    assert res.ran == 12 and res.failed == 0, [r for r in res.rows if r["status"] == "error"]
     assert rows_of(res.rows) == rows_of(local_rows.rows)
 
 
