@@ -76,36 +76,17 @@ console-js:
 # compile every module of ours again from source (about 0.15 s of each process's start)
 PKGS := rths rths_core rths_master rths_slave rths_slave_actuator rths_slave_table protocol \
 	plant_emulators recordings
-# Two phases at once: the tests that do not depend on real time on two workers
-# (pytest-xdist, a module's tests on one worker) at the scheduler's idle priority (SCHED_IDLE:
-# they run on the CPU the others leave, and a waking realtime thread preempts them at once),
-# their output in build/test-parallel.log, printed at the end; beside them, at normal priority,
-# the `serial` ones (tests/conftest.py SERIAL: realtime runs, watchdogs, latency bounds, the
-# browser, the namespaces) one after another. Both always run, and either failing fails
-# `make test`. TEST_OVERLAP=0: the phases one after the other (the serial one alone on the
-# machine); TEST_WORKERS=0: the first phase in one process.
+# Two phases: the tests that do not depend on real time on two workers (pytest-xdist, a
+# module's tests on one worker), then the `serial` ones (tests/conftest.py SERIAL: realtime
+# runs, watchdogs, latency bounds, the browser, the namespaces) alone; both always run, and
+# either failing fails `make test`. TEST_WORKERS=0: all in one process.
 TEST_WORKERS ?= 2
-TEST_OVERLAP ?= 1
 TEST_ENV = RTHS_RECORDS=$(RECORDS) RTHS_VRTHS=$(VRTHS)
-PARALLEL = -q -m "not distant and not serial" -n $(TEST_WORKERS) --dist loadfile
-SERIAL = -q -m "not distant and serial"
-IDLE_PRIO := $(if $(shell command -v chrt),chrt --idle 0,nice -n 19)
-PARALLEL_LOG := build/test-parallel.log
 test: venv sysdeps
 	$(BIN)/python -m compileall -q -j 0 $(PKGS) >/dev/null
-	@if [ "$(TEST_OVERLAP)" = 1 ]; then \
-		mkdir -p build; \
-		echo "make test: the parallel phase at idle priority ($(IDLE_PRIO)) beside the" \
-			"serial phase below; its output: $(PARALLEL_LOG), printed at the end"; \
-		$(TEST_ENV) $(IDLE_PRIO) $(BIN)/pytest $(PARALLEL) -o cache_dir=.pytest_cache/parallel \
-			> $(PARALLEL_LOG) 2>&1 & pid=$$!; trap 'kill $$pid 2>/dev/null' INT TERM EXIT; \
-		$(TEST_ENV) $(BIN)/pytest $(SERIAL); b=$$?; \
-		echo "make test: serial phase exit $$b; waiting for the parallel phase"; \
-		wait $$pid; a=$$?; trap - INT TERM EXIT; \
-		echo "--- the parallel phase ($(PARALLEL_LOG)):"; cat $(PARALLEL_LOG); \
-	else \
-		$(TEST_ENV) $(BIN)/pytest $(PARALLEL); a=$$?; $(TEST_ENV) $(BIN)/pytest $(SERIAL); b=$$?; \
-	fi; \
+	@$(TEST_ENV) $(BIN)/pytest -q -m "not distant and not serial" -n $(TEST_WORKERS) \
+		--dist loadfile; a=$$?; \
+	$(TEST_ENV) $(BIN)/pytest -q -m "not distant and serial"; b=$$?; \
 	echo "make test: parallel phase exit $$a, serial phase exit $$b"; \
 	[ $$a -eq 0 ] && [ $$b -eq 0 ]
 

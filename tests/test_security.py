@@ -492,18 +492,12 @@ def _completed(code, s):
     assert s["recording"]["out_of_window"] == 0
 
 
-# the four-process runs: their rogues' rounds are timed against the run's steps (no gap
-# over the pause + 0.5 s, _during_run), so the rogues must get the CPU when they ask; make
-# test's parallel phase runs at idle priority, paused while the serial phase takes both cores
-# (a 10 MB round once took 1.3 s there): these run in the serial phase
-@pytest.mark.serial
 def test_secure_run_completes(runs):
     code, s, states, _ = runs["secure"]
     _completed(code, s)
     assert len(states) == 1000
 
 
-@pytest.mark.serial
 def test_rogues_change_nothing_states_bit_identical(runs, figure):
     code, s, states, rogues = runs["secure_rogues"]
     _completed(code, s)
@@ -523,7 +517,6 @@ def test_rogues_change_nothing_states_bit_identical(runs, figure):
         assert "0 rejected messages" in log, log
 
 
-@pytest.mark.serial
 def test_rogues_do_not_make_the_master_blame_a_slave(runs, figure):
     code, s, states, rogues = runs["secure_rogues"]
     assert code == 0 and s["status"] == "completed", s.get("abort_reason")
@@ -537,7 +530,6 @@ def test_rogues_do_not_make_the_master_blame_a_slave(runs, figure):
         f"{s['run_dir']}/logs/master.log").read()
 
 
-@pytest.mark.serial
 def test_default_run_is_tls_with_its_own_certificates(runs, figure):
     code, s, states, rogues = runs["default"]
     _completed(code, s)
@@ -559,7 +551,6 @@ def test_default_run_is_tls_with_its_own_certificates(runs, figure):
     assert run_info(s["recording"]["path"])["security"] == "tls"
 
 
-@pytest.mark.serial
 def test_10_mb_puts_on_a_target_key_change_nothing(runs):
     code, s, states, rogues = runs["tcp_10mb"]
     _completed(code, s)
