@@ -95,13 +95,10 @@ def _slave_parts(cfg, site: str) -> tuple[Part, Part]:
 
 
 def _core_part(cfg) -> Part:
-    from rths_master.core import StepCore
+    from bench.sine_core import sine_core
 
     n = 1 << 16
-    t = np.arange(n + 1) * cfg.run.dt_s
-    ag = 0.5 * np.sin(2 * math.pi * 2 * t)
-    core = StepCore(cfg, ag, -ag / (2 * math.pi * 2) ** 2)
-    fbs = [[0.0] * 13 for _ in range(core.n_sites)]
+    core, fbs = sine_core(cfg, n + 1)
 
     def step(k: int) -> None:
         if core.k >= n - 1:

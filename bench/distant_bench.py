@@ -140,8 +140,9 @@ def per_step_cost_us(n: int = 20_000, reps: int = 3) -> dict:
     ``DistantCoupling`` feedback (two sites) + rows + check, and the step core's own predict +
     correct + check; ``perf_counter_ns`` around each part, the mean over ``n`` steps, the best
     of ``reps`` runs (the least disturbed by the machine's other load)."""
+    from bench.sine_core import sine_core
     from rths_core.config import Config
-    from rths_master.core import N_FB, StepCore
+    from rths_master.core import N_FB
     from rths_master.distant import DistantCoupling
     from rths_slave.distant import SlaveLink
     if n < 100 or reps < 1:
@@ -149,13 +150,11 @@ def per_step_cost_us(n: int = 20_000, reps: int = 3) -> dict:
     cfg = Config()
     dt_ns = int(round(cfg.run.dt_s * 1e9))
     ms = 1_000_000
-    t = np.arange(n + 10) * cfg.run.dt_s
-    ag = 0.5 * np.sin(2 * math.pi * 2 * t)
     pc = time.perf_counter_ns
     best = {"slave_link_us": math.inf, "master_coupling_us": math.inf, "step_core_us": math.inf}
     answered = 0
     for _ in range(reps):
-        core = StepCore(cfg, ag, -ag / (2 * math.pi * 2) ** 2, force_correction=False)
+        core, _ = sine_core(cfg, n + 10, force_correction=False)
         cpl = DistantCoupling(cfg, core, compensation="stiffness", max_age_steps=100)
         link = SlaveLink(cfg.run.dt_s, PLAYOUT_MS, 5, 4, warmup=10)
         out = [0.0] * 4

@@ -37,15 +37,12 @@ def _update_us(n: int) -> float:
 
 
 def _step_us(enabled: bool, n: int) -> tuple[float, int]:
+    from bench.sine_core import sine_core
     from rths_core.config import load_config
-    from rths_master.core import StepCore
 
     cfg = load_config(None, [f"acceptance.enabled={str(enabled).lower()}"])
-    t = np.arange(n + 1) * cfg.run.dt_s
-    ag = 0.5 * np.sin(2 * math.pi * 2 * t)
-    core = StepCore(cfg, ag, -ag / (2 * math.pi * 2) ** 2)
     # fixed feedbacks with a lagging displacement: the monitors' arithmetic, not a plant's
-    fbs = [[0.0] * 13 for _ in range(core.n_sites)]
+    core, fbs = sine_core(cfg, n + 1)
     best = float("inf")
     for _ in range(5):
         core.reset()
