@@ -323,9 +323,12 @@ def test_a_target_of_another_test_is_never_executed(figure):
         fch = master_t.subscribe(keys.feedback(RUN, "actuator"))
         # a hello answer means the slave's subscriptions are declared (as in the handshake)
         hello: list = []
-        assert _until(lambda: bool(hello.extend(master_t.query(keys.hello(RUN, "actuator"), 0.5))
-                                   or hello))
-        h = to_dict(decode(hello[0][1]))  # the answer itself (asking again may time out)
+
+        def answered() -> bool:  # keeps the answer: asking again may time out
+            hello[:] = master_t.query(keys.hello(RUN, "actuator"), 0.5)
+            return bool(hello)
+        assert _until(answered)
+        h = to_dict(decode(hello[0][1]))
         assert h["insecure"] is True
         own = master_t.publisher(keys.target(RUN, "actuator"), block=True)
         shared = master_t.publisher(keys.targets(RUN), block=True)
