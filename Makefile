@@ -13,16 +13,21 @@ VRTHS ?= $(abspath $(firstword $(wildcard ../shared/benchmarks/vrths /work/share
 .PHONY: venv sysdeps demo demo-realtime test bench bench-vrths distant faults lint clean console-js \
 	docs
 
+# Installs go through uv (from PyPI, into the venv) where it installs: the same packages as
+# pip resolves, in about 10 s instead of about 70 s (measured on a fresh venv here: core
+# 28 s + tests 38 s with pip; 6 s with uv); pip when uv cannot be had.
+INSTALL = { $(BIN)/pip install --quiet uv >/dev/null 2>&1 && \
+	$(BIN)/uv pip install --quiet --python $(BIN)/python $(1); } || $(BIN)/pip install --quiet $(1)
+
 # what the demo needs: the package and its core dependencies, no extras
 $(CORE): pyproject.toml setup.py
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e .
+	$(call INSTALL,-e .)
 	touch $(CORE)
 
 # the tests' (pytest, the notebooks' kernel, pandas, mkdocs for the site...): the [test] extra
 $(STAMP): $(CORE)
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(call INSTALL,-e '.[test]')
 	touch $(STAMP)
 
 venv: $(STAMP)
