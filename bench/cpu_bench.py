@@ -54,6 +54,9 @@ BARE_S = (2.0, 5.0)  # the two bare fan-out runs [s]
 # slave 70-140 samples of its GIL (it holds it ~15 % of an afap run), too few to rank functions
 PROFILE_S = 60.0
 TARGET = 1.5  # nodes' CPU per step <= TARGET x the fan-out's CPU per round trip
+# the kinds of thread (``bench.node_cpu.by_kind``) that run Python: the rest are Zenoh's own
+# runtime threads (rx, tx, net, acc, app), whose CPU no change to rths's Python can remove
+PYTHON_THREADS = ("main", "unnamed")
 TOP_N = 15
 
 
@@ -134,16 +137,19 @@ def marginal(short: dict, long: dict) -> dict:
     for name, lp in long["procs"].items():
         sp = short["procs"][name]
         kinds = set(lp["threads"]) | set(sp["threads"])
+        threads = dict(sorted(
+            ((k, 1e6 * (lp["threads"].get(k, 0.0) - sp["threads"].get(k, 0.0)) / n)
+             for k in kinds), key=lambda kv: -kv[1]))
         per[name] = {
             "us_per_step": 1e6 * (lp["cpu_s"] - sp["cpu_s"]) / n,
             "user_us_per_step": 1e6 * (lp["user_s"] - sp["user_s"]) / n,
             "sys_us_per_step": 1e6 * (lp["sys_s"] - sp["sys_s"]) / n,
-            "threads_us_per_step": dict(sorted(
-                ((k, 1e6 * (lp["threads"].get(k, 0.0) - sp["threads"].get(k, 0.0)) / n)
-                 for k in kinds), key=lambda kv: -kv[1])),
+            "threads_us_per_step": threads,
+            "zenoh_us_per_step": sum(v for k, v in threads.items() if k not in PYTHON_THREADS),
             "cpu_s": [sp["cpu_s"], lp["cpu_s"]]}
     return {"steps": [short["steps"], long["steps"]], "wall_s": [short["wall_s"], long["wall_s"]],
-            "per_process": per, "total_us_per_step": sum(p["us_per_step"] for p in per.values())}
+            "per_process": per, "total_us_per_step": sum(p["us_per_step"] for p in per.values()),
+            "zenoh_us_per_step": sum(p["zenoh_us_per_step"] for p in per.values())}
 
 
 STARTUP_FRAME = "importlib._bootstrap"  # a sample under an import: the node's start-up
@@ -312,6 +318,13 @@ def print_table(r: dict, console=None) -> None:
             f"{r['target']:g}x: {ok}); --insecure (plain TCP, as the fan-out) "
             f"{r['nodes_insecure']['total_us_per_step']:.0f} us/step: "
             f"{r['ratio_insecure']:.2f}x")
+    b = fo["total_us_per_step"]
+    if b > 0:
+        zi = r["nodes_insecure"]["zenoh_us_per_step"]
+        c.print(f"Zenoh's own threads (rx, tx, net, acc, app; sampled) in the nodes: "
+                f"{nd['zenoh_us_per_step']:.0f} us/step = {nd['zenoh_us_per_step'] / b:.2f}x "
+                f"the fan-out's whole CPU, the ratio with no Python at all (--insecure "
+                f"{zi:.0f} us, {zi / b:.2f}x); in the fan-out {fo['zenoh_us_per_step']:.0f} us")
     if len(r["reps"]) > 1:
         c.print("every measurement (nodes / --insecure / fan-out us, ratio, load): " + "; ".join(
             f"{x['nodes_us']:.0f} / {x['insecure_us']:.0f} / {x['fanout_us']:.0f}, "

@@ -51,7 +51,7 @@ def _conf(listen: list[str], connect: list[str], tls_dir: str = "",
         for k, v in tls_files(tls_dir, node).items():
             conf.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
         conf.insert_json5("transport/link/tls/enable_mtls", "true")
-        conf.insert_json5("access_control", json.dumps(acl_config(["master", "actuator"])))
+        conf.insert_json5("access_control", json.dumps(acl_config(["master", "actuator", "table"])))
     conf.insert_json5("listen/endpoints", json.dumps(listen))
     conf.insert_json5("connect/endpoints", json.dumps(connect))
     conf.insert_json5("scouting/multicast/enabled", "false")

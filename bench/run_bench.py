@@ -5,7 +5,9 @@
 1. bare zenoh-python ping-pong (``bench.pingpong``: two processes, Target/Feedback-sized
    payloads, blocking ``recv()``, sleep-then-short-spin pacing) at each rate; half of it runs
    just before and half just after the step loop at that rate, pooled, so slow drifts of this
-   noisy VM's load hit both alike;
+   noisy VM's load hit both alike; the same with two pongers (the *fan-out*, the floor of the
+   master + two slaves topology, issue 22's), over plain TCP and over mutual TLS with access
+   control (the loop runs with the run's TLS, ``rths run``'s default: the like-for-like floor);
 2. the real step loop (``rths.orchestrate.run_distributed``: master, both emulated slaves and the
    recorder as four processes) in realtime for ``--loop-s`` (30 s) per rate: RTT p50/p99/p99.9/
    max (the step's slower exchange), per-slave RTT / processing / one-way estimates, step-period
@@ -32,7 +34,9 @@
 
 Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate (same
 criterion: RTT > deadline_fraction * dt, per exchange), p99 <= 1.5x, p50 <= 1.5x; afap >= 0.6x
-bare round trips per second; codec < 10 us per message; the delay-tolerant section's own
+bare round trips per second; issue 22's: p50 <= 1.3x, p99 <= 1.5x the fan-out, misses <= 2x
+its late rate, afap >= 0.6x its round trips, each against the TCP and the TLS fan-out;
+codec < 10 us per message; the delay-tolerant section's own
 (``bench.distant_bench.evaluate``). Writes ``bench/results.json`` and prints
 a table. ``--quick``: a one-minute smoke version (short runs; the figures are indicative only).
 """
@@ -45,6 +49,7 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -372,6 +377,19 @@ def evaluate(r: dict) -> list[dict]:
              "bare": f["deadline_frac"], "ratio": _ratio(loop["miss_rate"], fan_late),
              "limit": 2.0},
         ]
+        ft = r.get("fanout_tls", {}).get(key)
+        if ft is not None:  # like for like: the loop runs over the run's TLS
+            ft_late = max(ft["deadline_frac"], 1.0 / ft["rounds"])
+            p50, p99 = loop.get("rtt_p50_ms", 0.0), loop.get("rtt_p99_ms", 0.0)
+            checks += [
+                {"target": f"{key} p50 <= 1.3x fan-out over TLS", "value": p50,
+                 "bare": ft["rtt_p50_ms"], "ratio": _ratio(p50, ft["rtt_p50_ms"]), "limit": 1.3},
+                {"target": f"{key} p99 <= 1.5x fan-out over TLS", "value": p99,
+                 "bare": ft["rtt_p99_ms"], "ratio": _ratio(p99, ft["rtt_p99_ms"]), "limit": 1.5},
+                {"target": f"{key} misses <= 2x fan-out over TLS late", "value": loop["miss_rate"],
+                 "bare": ft["deadline_frac"], "ratio": _ratio(loop["miss_rate"], ft_late),
+                 "limit": 2.0},
+            ]
         b = r["bare"][key]
         n = b["rounds"]
         bare_late = max(b["deadline_frac"], 1.0 / n)  # at least one in the run: no 0/0
@@ -396,6 +414,11 @@ def evaluate(r: dict) -> list[dict]:
     checks.append({"target": "afap >= 0.6x fan-out round trips/s", "value": a["steps_per_s"],
                    "bare": fa["round_trips_per_s"],
                    "ratio": _ratio(a["steps_per_s"], fa["round_trips_per_s"]), "limit": 0.6})
+    if "afap" in r.get("fanout_tls", {}):
+        ta = r["fanout_tls"]["afap"]
+        checks.append({"target": "afap >= 0.6x fan-out over TLS round trips/s",
+                       "value": a["steps_per_s"], "bare": ta["round_trips_per_s"],
+                       "ratio": _ratio(a["steps_per_s"], ta["round_trips_per_s"]), "limit": 0.6})
     checks.append({"target": "afap >= 0.6x bare round trips/s", "value": a["steps_per_s"],
                    "bare": ba["round_trips_per_s"],
                    "ratio": _ratio(a["steps_per_s"], ba["round_trips_per_s"]), "limit": 0.6})
@@ -447,21 +470,26 @@ def print_table(r: dict) -> None:
     c = Console(width=150)
     t = Table(title="rths bench: step loop vs bare zenoh ping-pong (same run)")
     for col in ("", "bare p50/p99/p99.9/max ms", "fan-out p50/p99/p99.9/max ms",
-                "loop p50/p99/p99.9/max ms", "bare / fan-out late",
+                "fan-out TLS p50/p99/p99.9/max ms",
+                "loop p50/p99/p99.9/max ms", "bare / fan-out / TLS late",
                 "loop misses", "jitter ms (bare/loop)", "overruns (b/l)"):
         t.add_column(col, justify="right")
     for key, lp in r["loop"].items():
         b = r["bare"][key]
         f = r["fanout"][key]
+        ft = r.get("fanout_tls", {}).get(key)
         t.add_row(
             key,
             f"{b['rtt_p50_ms']:.3f}/{b['rtt_p99_ms']:.3f}/{b['rtt_p999_ms']:.2f}/"
             f"{b['rtt_max_ms']:.1f}",
             f"{f['rtt_p50_ms']:.3f}/{f['rtt_p99_ms']:.3f}/{f['rtt_p999_ms']:.2f}/"
             f"{f['rtt_max_ms']:.1f}",
+            f"{ft['rtt_p50_ms']:.3f}/{ft['rtt_p99_ms']:.3f}/{ft['rtt_p999_ms']:.2f}/"
+            f"{ft['rtt_max_ms']:.1f}" if ft else "-",
             f"{lp.get('rtt_p50_ms', 0):.3f}/{lp.get('rtt_p99_ms', 0):.3f}/"
             f"{lp.get('rtt_p999_ms', 0):.2f}/{lp.get('rtt_max_ms', 0):.1f}",
-            f"{b['deadline_frac'] * 100:.2f}% / {f['deadline_frac'] * 100:.2f}%",
+            f"{b['deadline_frac'] * 100:.2f}% / {f['deadline_frac'] * 100:.2f}% / "
+            + (f"{ft['deadline_frac'] * 100:.2f}%" if ft else "-"),
             f"{lp['miss_rate'] * 100:.2f}% ({lp.get('deadline_misses', 0)}/{2 * lp['steps']})",
             f"{b['period_jitter_ms']:.3f}/{lp.get('period_jitter_ms', 0):.3f}",
             f"{b['overruns']}/{lp.get('overruns', 0)}",
@@ -569,7 +597,12 @@ def main(argv: list[str] | None = None) -> int:
                "settings": {"loop_s": loop_s, "bare_s": bare_s, "max_miss": args.max_miss,
                             "nice": os.environ.get("RTHS_NICE", ""),
                             "cpus": os.environ.get("RTHS_CPUS", "")},
-               "bare": {}, "fanout": {}, "loop": {}}
+               "bare": {}, "fanout": {}, "fanout_tls": {}, "loop": {}}
+    # the fan-out over mutual TLS with access control too: the loop runs with the run's TLS
+    # (``rths run``'s default), so this is its like-for-like floor; the plain TCP one is kept
+    tls_dir = tempfile.TemporaryDirectory()
+    from rths.certs import init_lab
+    init_lab(Path(tls_dir.name))
     for rate in rates:
         key = f"{int(rate)}Hz"
         print(f"[bench] {key}: bare ping-pong {bare_s / 2:.0f} s", file=sys.stderr, flush=True)
@@ -577,6 +610,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[bench] {key}: fan-out ping-pong (2 responders) {bare_s / 2:.0f} s",
               file=sys.stderr, flush=True)
         f1 = bare(rate, bare_s / 2, f"f{int(rate)}a", responders=2)
+        print(f"[bench] {key}: fan-out ping-pong over TLS {bare_s / 2:.0f} s", file=sys.stderr,
+              flush=True)
+        t1 = bare(rate, bare_s / 2, f"t{int(rate)}a", responders=2, tls_dir=tls_dir.name)
         print(f"[bench] {key}: step loop {loop_s:.0f} s (4 processes)", file=sys.stderr,
               flush=True)
         r["loop"][key] = step_loop(rate, loop_s, out_dir, args.max_miss)
@@ -585,12 +621,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[bench] {key}: fan-out ping-pong (2 responders) {bare_s / 2:.0f} s",
               file=sys.stderr, flush=True)
         f2 = bare(rate, bare_s / 2, f"f{int(rate)}b", responders=2)
+        print(f"[bench] {key}: fan-out ping-pong over TLS {bare_s / 2:.0f} s", file=sys.stderr,
+              flush=True)
+        t2 = bare(rate, bare_s / 2, f"t{int(rate)}b", responders=2, tls_dir=tls_dir.name)
         r["bare"][key] = pool_bare(b1, b2)
         r["fanout"][key] = pool_bare(f1, f2)
+        r["fanout_tls"][key] = pool_bare(t1, t2)
     print("[bench] afap: El Centro run and bare back-to-back round trips", file=sys.stderr,
           flush=True)
     r["bare"]["afap"] = bare(0, 2.0 if args.quick else 5.0, "bafap")
     r["fanout"]["afap"] = bare(0, 2.0 if args.quick else 5.0, "fafap", responders=2)
+    r["fanout_tls"]["afap"] = bare(0, 2.0 if args.quick else 5.0, "tafap", responders=2,
+                                   tls_dir=tls_dir.name)
+    tls_dir.cleanup()
     r["afap"] = afap(out_dir, 4.0 if args.quick else None)
     print("[bench] afap per site: 1, 2, 4 actuator sites", file=sys.stderr, flush=True)
     r["per_site"] = per_site_cost(out_dir, 4.0 if args.quick else 10.0)
