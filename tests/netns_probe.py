@@ -60,7 +60,10 @@ def main(listen: str, run: str, out: str, connect: list[str]) -> None:
         for th in ths:
             th.start()
         ok = watch.wait_for(lambda st: "actuator" in st and "table" in st, 30)
-        print("probe ready" if ok else "probe sees no slave", flush=True)
+        # not ready: what it sees, so that a failure says whether the links or the Status failed
+        print("probe ready" if ok else
+              f"probe sees no slave: {len(z.session.info.peers_zid())} of {len(connect)} peers "
+              f"connected, a Status from {sorted(watch.latest)}", flush=True)
         while not stop.wait(0.05):
             pass
         time.sleep(0.1)
