@@ -14,10 +14,13 @@ VRTHS ?= $(abspath $(firstword $(wildcard ../shared/benchmarks/vrths /work/share
 	docs
 
 # Installs go through uv (from PyPI, into the venv) where it installs: the same packages as
-# pip resolves, in about 10 s instead of about 70 s (measured on a fresh venv here: core
-# 28 s + tests 38 s with pip; 6 s with uv); pip when uv cannot be had.
+# pip resolves, in 30 s instead of 82 s (`make venv` on a fresh clone here); pip when uv
+# cannot be had. --compile-bytecode: compiled at install, as pip does. Without it, where
+# PYTHONDONTWRITEBYTECODE is set (as on CI's machine), every process the tests start would
+# compile numpy, scipy, pydantic... from source again (measured: the parallel phase 8 min 17 s
+# instead of 5-6.5 min).
 INSTALL = { $(BIN)/pip install --quiet uv >/dev/null 2>&1 && \
-	$(BIN)/uv pip install --quiet --python $(BIN)/python $(1); } || $(BIN)/pip install --quiet $(1)
+	$(BIN)/uv pip install --quiet --compile-bytecode --python $(BIN)/python $(1); } || $(BIN)/pip install --quiet $(1)
 
 # what the demo needs: the package and its core dependencies, no extras
 $(CORE): pyproject.toml setup.py
