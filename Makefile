@@ -17,8 +17,8 @@ VRTHS ?= $(abspath $(firstword $(wildcard ../shared/benchmarks/vrths /work/share
 # pip resolves, in 30 s instead of 82 s (`make venv` on a fresh clone here); pip when uv
 # cannot be had. --compile-bytecode: compiled at install, as pip does. Without it, where
 # PYTHONDONTWRITEBYTECODE is set (as on CI's machine), every process the tests start would
-# compile numpy, scipy, pydantic... from source again (measured: the parallel phase 8 min 17 s
-# instead of 5-6.5 min).
+# compile numpy, scipy, pydantic... from source again (measured: importing scipy.linalg,
+# pydantic, zenoh and numpy 1.15 s instead of 0.50 s, median of 8).
 INSTALL = { $(BIN)/pip install --quiet uv >/dev/null 2>&1 && \
 	$(BIN)/uv pip install --quiet --compile-bytecode --python $(BIN)/python $(1); } || $(BIN)/pip install --quiet $(1)
 
