@@ -36,9 +36,12 @@ Targets (issue 3), as ratios to the bare run: miss rate <= 2x the bare late rate
 criterion: RTT > deadline_fraction * dt, per exchange), p99 <= 1.5x, p50 <= 1.5x; afap >= 0.6x
 bare round trips per second; issue 22's: p50 <= 1.3x, p99 <= 1.5x the fan-out, misses <= 2x
 its late rate, afap >= 0.6x its round trips, each against the TCP and the TLS fan-out;
-codec < 10 us per message; the delay-tolerant section's own
-(``bench.distant_bench.evaluate``). Writes ``bench/results.json`` and prints
-a table. ``--quick``: a one-minute smoke version (short runs; the figures are indicative only).
+a check against a floor whose two halves disagree (``floor_moved``: p50 by > 1.5x, p99 by
+> 2x, a late rate over 1 % by > 5x) is not passed ("FLOOR MOVED": a slow phase of the VM in
+one half; a stalled floor must not make the loop look good); codec < 10 us per message; the
+delay-tolerant section's own (``bench.distant_bench.evaluate``). Writes ``bench/results.json``
+and prints a table. ``--quick``: a one-minute smoke version (short runs; the figures are
+indicative only).
 """
 
 from __future__ import annotations
@@ -359,14 +362,49 @@ def _ratio(a: float, b: float) -> float:
     return a / b if b > 0 else float("inf") if a > 0 else 0.0
 
 
+# a floor whose two halves (before and after the loop) differ by more than this moved while
+# the loop ran (a slow phase of the VM in one half): a check against it is not judged
+FLOOR_MOVED = {"rtt_p50_ms": 1.5, "rtt_p99_ms": 2.0, "deadline_frac": 5.0}
+FLOOR_LATE_MIN = 0.01  # a late rate below this in both halves is steady whatever its ratio
+
+
+def floor_moved(f: dict) -> str | None:
+    """Why a pooled floor (``pool_bare``) is not one floor, or None: its halves' p50, p99 or
+    late rate differ by more than ``FLOOR_MOVED`` (the late rate only where one half is late
+    more than ``FLOOR_LATE_MIN``)."""
+    halves = f.get("halves")
+    if not halves or len(halves) != 2:
+        return None
+    for k, lim in FLOOR_MOVED.items():
+        a, b = halves[0][k], halves[1][k]
+        lo, hi = min(a, b), max(a, b)
+        if k == "deadline_frac":
+            if hi <= FLOOR_LATE_MIN:
+                continue
+            lo = max(lo, 1.0 / max(1, int(halves[0]["rounds"])))
+        if lo > 0 and hi / lo > lim:
+            return f"{k} {a:.4g} before the loop, {b:.4g} after"
+    return None
+
+
+def _against(checks: list[dict], floor: dict, name: str) -> list[dict]:
+    """``checks`` against ``floor`` (``name``: which one, e.g. "500Hz fan-out"), each told
+    whether that floor moved (``floor_moved``: the floor and why, or None)."""
+    why = floor_moved(floor)
+    for ch in checks:
+        ch["floor_moved"] = f"{name}: {why}" if why else None
+    return checks
+
+
 def evaluate(r: dict) -> list[dict]:
-    """The issue's targets, PASS/FAIL each."""
+    """The issue's targets, PASS/FAIL each; a check against a floor that moved while the loop
+    ran (``floor_moved``) is not passed, whatever its ratio."""
     checks = []
     for key, loop in r["loop"].items():
         f = r["fanout"][key]
         nf = f["rounds"]
         fan_late = max(f["deadline_frac"], 1.0 / nf)
-        checks += [
+        checks += _against([
             {"target": f"{key} p50 <= 1.3x fan-out", "value": loop.get("rtt_p50_ms", 0.0),
              "bare": f["rtt_p50_ms"], "ratio": _ratio(loop.get("rtt_p50_ms", 0), f["rtt_p50_ms"]),
              "limit": 1.3},
@@ -376,12 +414,12 @@ def evaluate(r: dict) -> list[dict]:
             {"target": f"{key} misses <= 2x fan-out late", "value": loop["miss_rate"],
              "bare": f["deadline_frac"], "ratio": _ratio(loop["miss_rate"], fan_late),
              "limit": 2.0},
-        ]
+        ], f, f"{key} fan-out")
         ft = r.get("fanout_tls", {}).get(key)
         if ft is not None:  # like for like: the loop runs over the run's TLS
             ft_late = max(ft["deadline_frac"], 1.0 / ft["rounds"])
             p50, p99 = loop.get("rtt_p50_ms", 0.0), loop.get("rtt_p99_ms", 0.0)
-            checks += [
+            checks += _against([
                 {"target": f"{key} p50 <= 1.3x fan-out over TLS", "value": p50,
                  "bare": ft["rtt_p50_ms"], "ratio": _ratio(p50, ft["rtt_p50_ms"]), "limit": 1.3},
                 {"target": f"{key} p99 <= 1.5x fan-out over TLS", "value": p99,
@@ -389,13 +427,13 @@ def evaluate(r: dict) -> list[dict]:
                 {"target": f"{key} misses <= 2x fan-out over TLS late", "value": loop["miss_rate"],
                  "bare": ft["deadline_frac"], "ratio": _ratio(loop["miss_rate"], ft_late),
                  "limit": 2.0},
-            ]
+            ], ft, f"{key} fan-out over TLS")
         b = r["bare"][key]
         n = b["rounds"]
         bare_late = max(b["deadline_frac"], 1.0 / n)  # at least one in the run: no 0/0
         p99m = loop.get("rtt_with_misses", {}).get("rtt_p99_ms")
         p99m = float("inf") if p99m is None else p99m
-        checks += [
+        checks += _against([
             {"target": f"{key} miss rate <= 2x bare late", "value": loop["miss_rate"],
              "bare": b["deadline_frac"], "ratio": _ratio(loop["miss_rate"], bare_late),
              "limit": 2.0},
@@ -407,6 +445,8 @@ def evaluate(r: dict) -> list[dict]:
             {"target": f"{key} p50 <= 1.5x bare", "value": loop.get("rtt_p50_ms", 0.0),
              "bare": b["rtt_p50_ms"], "ratio": _ratio(loop.get("rtt_p50_ms", 0), b["rtt_p50_ms"]),
              "limit": 1.5},
+        ], b, f"{key} bare ping-pong")
+        checks += [
             {"target": f"{key} run completed", "value": loop["status"], "bare": "",
              "ratio": float(loop["status"] == "completed"), "limit": None},
         ]
@@ -449,7 +489,7 @@ def evaluate(r: dict) -> list[dict]:
             ok = ch["ratio"] >= lim
         else:
             ok = ch["ratio"] <= lim
-        ch["pass"] = bool(ok)
+        ch["pass"] = bool(ok) and not ch.get("floor_moved")
     return checks + distant
 
 
@@ -564,8 +604,11 @@ def print_table(r: dict) -> None:
 
     for ch in r["checks"]:
         t2.add_row(ch["target"], fmt(ch["value"]), fmt(ch["bare"]), fmt(ch["ratio"]),
-                   fmt(ch["limit"]), "PASS" if ch["pass"] else "FAIL")
+                   fmt(ch["limit"]), "PASS" if ch["pass"] else
+                   "FLOOR MOVED" if ch.get("floor_moved") else "FAIL")
     c.print(t2)
+    for why in dict.fromkeys(ch["floor_moved"] for ch in r["checks"] if ch.get("floor_moved")):
+        c.print(f"  FLOOR MOVED, {why}: its checks not judged (the loop ran between the halves)")
 
 
 def main(argv: list[str] | None = None) -> int:
