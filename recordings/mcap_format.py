@@ -14,11 +14,18 @@ bytes unchanged:
 
 from __future__ import annotations
 
+import zlib
 from pathlib import Path
 
+import lz4.frame
+import zstandard
+from mcap.records import Chunk
 from mcap.writer import LIBRARY_IDENTIFIER
 
 __all__ = [
+    "MAX_CHUNK_BYTES",
+    "ChunkDamaged",
+    "chunk_records",
     "DEFAULT_CHUNK_SIZE",
     "DEFAULT_PROFILE",
     "EXPORT_METADATA",
@@ -43,6 +50,35 @@ _U64_MAX = 0xFFFF_FFFF_FFFF_FFFF
 _FOOTER_RECORD_SIZE = 1 + 8 + 8 + 8 + 4
 _TAIL_SIZE = _FOOTER_RECORD_SIZE + len(MCAP_MAGIC)
 EXPORT_METADATA = "rths_export"  # metadata record every export carries (format, source)
+# Refuse to decompress a chunk that claims more than this (a corrupt size field).
+MAX_CHUNK_BYTES = 1 << 30
+
+
+class ChunkDamaged(ValueError):
+    """A chunk that cannot be a writer's: what is wrong with it."""
+
+
+def chunk_records(chunk: Chunk) -> bytes:
+    """A chunk's records, decompressed (bounded by its stated size, at most
+    ``MAX_CHUNK_BYTES``), their size and CRC (where it has one) checked; ``ChunkDamaged``
+    says what is wrong (the reader and ``rths recover`` both read chunks through it)."""
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+        raise ChunkDamaged(f"chunk claims {chunk.uncompressed_size} bytes")
+    if chunk.compression == "zstd":
+        data = zstandard.ZstdDecompressor().decompress(
+            chunk.data, max_output_size=chunk.uncompressed_size
+        )
+    elif chunk.compression == "":
+        data = chunk.data
+    elif chunk.compression == "lz4":
+        data = lz4.frame.decompress(chunk.data)
+    else:
+        raise ChunkDamaged(f"unknown chunk compression {chunk.compression!r}")
+    if len(data) != chunk.uncompressed_size:
+        raise ChunkDamaged("chunk size mismatch")
+    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise ChunkDamaged("chunk CRC mismatch")
+    return data
 
 
 class RecordingError(Exception):

@@ -15,7 +15,6 @@ from __future__ import annotations
 import heapq
 import os
 import struct
-import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +27,7 @@ from mcap.reader import SeekingReader
 from mcap.records import Chunk
 from mcap.summary import Summary
 
-from recordings.mcap_format import _TAIL_SIZE, MCAP_MAGIC, RecordingError
+from recordings.mcap_format import _TAIL_SIZE, MCAP_MAGIC, RecordingError, chunk_records
 
 __all__ = [
     "Attachment",
@@ -135,39 +134,19 @@ def read_messages(
     """
     path, f = _open(path)
     try:
-        reader, _ = _open_summary(path, f)
+        reader, summary = _open_summary(path, f)
     except BaseException:
         f.close()
         raise
     topic_filter = None if topics is None else list(topics)
-    summary = reader.get_summary()
     if summary is not None and summary.chunk_indexes:
         return _iter_chunks(path, f, summary, topic_filter, start_ns, end_ns)
     return _iter_messages(path, f, reader, topic_filter, start_ns, end_ns)
 
 
-_RECORD = struct.Struct("<BQ").unpack_from  # a record's opcode and length
-_MESSAGE = struct.Struct("<HIQQ").unpack_from  # channel id, sequence, log time, publish time
-_MESSAGE_HEAD = 22  # bytes of those before the message's data
+_RECORD_HEAD = struct.Struct("<BQ")  # a record's opcode and length
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _OP_MESSAGE = 0x05
-
-
-def _chunk_records(chunk: Chunk) -> bytes:
-    """A chunk's records, decompressed; its CRC checked (where it has one)."""
-    if chunk.compression == "zstd":
-        data = zstandard.decompress(chunk.data, chunk.uncompressed_size)
-    elif chunk.compression == "lz4":
-        import lz4.frame  # mcap's own optional dependency for lz4 chunks
-
-        data = lz4.frame.decompress(chunk.data)
-    elif chunk.compression == "":
-        data = chunk.data
-    else:
-        raise ValueError(f"unknown chunk compression {chunk.compression!r}")
-    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise ValueError(f"chunk CRC {zlib.crc32(data)} is not the recorded "
-                         f"{chunk.uncompressed_crc}")
-    return data
 
 
 def _iter_chunks(
@@ -183,6 +162,8 @@ def _iter_chunks(
     place in the chunk), so a chunk is read only when its first message is due."""
     want = None if topics is None else set(topics)
     push, pop = heapq.heappush, heapq.heappop
+    unpack_record, unpack_message = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
+    n_record, n_message = _RECORD_HEAD.size, _MESSAGE_HEAD.size
     with f:
         try:
             names = {cid: (c.topic, summary.schemas[c.schema_id].name if c.schema_id else "")
@@ -204,20 +185,20 @@ def _iter_chunks(
                     yield message
                     continue
                 f.seek(offset + 1 + 8)  # past the chunk record's opcode and length
-                data = _chunk_records(Chunk.read(ReadDataStream(f)))
+                data = chunk_records(Chunk.read(ReadDataStream(f)))
                 pos, end, i = 0, len(data), 0
                 while pos < end:
-                    op, length = _RECORD(data, pos)
-                    pos += 9
+                    op, length = unpack_record(data, pos)
+                    pos += n_record
                     if op == _OP_MESSAGE:
-                        cid, seq, t_log, t_pub = _MESSAGE(data, pos)
+                        cid, seq, t_log, t_pub = unpack_message(data, pos)
                         topic, msg_type = names[cid]
                         if ((want is None or topic in want)
                                 and (start_ns is None or t_log >= start_ns)
                                 and (end_ns is None or t_log < end_ns)):
                             push(heap, (t_log, offset, i, LoggedMessage(
                                 topic, msg_type, seq, t_log, t_pub,
-                                data[pos + _MESSAGE_HEAD:pos + length])))
+                                data[pos + n_message:pos + length])))
                     i += 1
                     pos += length
                 if pos != end:

@@ -21,27 +21,29 @@ from __future__ import annotations
 import mmap
 import os
 import struct
-import zlib
 from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
 
-import lz4.frame
-import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, Writer
 
-from recordings.mcap_format import LIBRARY, MCAP_MAGIC, RecordingError
+from recordings.mcap_format import (
+    LIBRARY,
+    MAX_CHUNK_BYTES,
+    MCAP_MAGIC,
+    ChunkDamaged,
+    RecordingError,
+    chunk_records,
+)
 
 __all__ = ["RecoverReport", "recover"]
 
 # Output chunks: the recovered file is written offline, so bigger chunks compress better.
 _OUT_CHUNK_SIZE = 1024 * 1024
-# Refuse to decompress a chunk that claims more than this (a corrupt size field).
-_MAX_CHUNK_BYTES = 1 << 30
 _KNOWN_OPCODES = frozenset(int(op) for op in Opcode)
 # Chunk body: start u64, end u64, uncompressed size u64, crc u32, compression str, len u64.
 _CHUNK_FIXED = struct.Struct("<QQQII")
@@ -158,23 +160,7 @@ def _decode_chunk(body: bytes | memoryview) -> list[object]:
     """Decompress and CRC-check a chunk body; return its records. Raise _Damage."""
     try:
         chunk = Chunk.read(ReadDataStream(BytesIO(body)))
-        if chunk.uncompressed_size > _MAX_CHUNK_BYTES:
-            raise _Damage(f"chunk claims {chunk.uncompressed_size} bytes")
-        if chunk.compression == "zstd":
-            data = zstandard.ZstdDecompressor().decompress(
-                chunk.data, max_output_size=chunk.uncompressed_size
-            )
-        elif chunk.compression == "":
-            data = chunk.data
-        elif chunk.compression == "lz4":
-
-            data = lz4.frame.decompress(chunk.data)
-        else:
-            raise _Damage(f"unknown chunk compression {chunk.compression!r}")
-        if len(data) != chunk.uncompressed_size:
-            raise _Damage("chunk size mismatch")
-        if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
-            raise _Damage("chunk CRC mismatch")
+        data = chunk_records(chunk)
         plain = Chunk(
             compression="",
             data=data,
@@ -184,8 +170,8 @@ def _decode_chunk(body: bytes | memoryview) -> list[object]:
             uncompressed_size=len(data),
         )
         return list(breakup_chunk(plain))
-    except _Damage:
-        raise
+    except ChunkDamaged as e:
+        raise _Damage(str(e)) from e
     except Exception as e:  # anything a corrupt chunk makes the codecs raise
         raise _Damage(f"{type(e).__name__}: {e}") from e
 
@@ -198,7 +184,7 @@ def _plausible_chunk(buf: mmap.mmap, pos: int, size: int) -> bool:
     if pos + 9 + length > size:
         return False
     _, _, usize, _, clen = _CHUNK_FIXED.unpack_from(buf, pos + 9)
-    if clen not in (0, 3, 4) or usize > _MAX_CHUNK_BYTES:
+    if clen not in (0, 3, 4) or usize > MAX_CHUNK_BYTES:
         return False
     comp_at = pos + 9 + _CHUNK_FIXED.size
     if bytes(buf[comp_at : comp_at + clen]) not in (b"", b"lz4", b"zstd"):
