@@ -646,36 +646,33 @@ def main(argv: list[str] | None = None) -> int:
     tls_dir = tempfile.TemporaryDirectory()
     from rths.certs import init_lab
     init_lab(Path(tls_dir.name))
+    # each floor: (results key, what it is, run tag's letter, bare()'s arguments)
+    floors = (("bare", "bare ping-pong", "b", {}),
+              ("fanout", "fan-out ping-pong (2 responders)", "f", {"responders": 2}),
+              ("fanout_tls", "fan-out ping-pong over TLS", "t",
+               {"responders": 2, "tls_dir": tls_dir.name}))
+
+    def halves(rate: float, key: str, half: str) -> dict[str, dict]:
+        """Half of each floor's run at ``rate`` (``half``: "a" before the loop, "b" after)."""
+        out = {}
+        for name, what, letter, kw in floors:
+            print(f"[bench] {key}: {what} {bare_s / 2:.0f} s", file=sys.stderr, flush=True)
+            out[name] = bare(rate, bare_s / 2, f"{letter}{int(rate)}{half}", **kw)
+        return out
+
     for rate in rates:
         key = f"{int(rate)}Hz"
-        print(f"[bench] {key}: bare ping-pong {bare_s / 2:.0f} s", file=sys.stderr, flush=True)
-        b1 = bare(rate, bare_s / 2, f"b{int(rate)}a")
-        print(f"[bench] {key}: fan-out ping-pong (2 responders) {bare_s / 2:.0f} s",
-              file=sys.stderr, flush=True)
-        f1 = bare(rate, bare_s / 2, f"f{int(rate)}a", responders=2)
-        print(f"[bench] {key}: fan-out ping-pong over TLS {bare_s / 2:.0f} s", file=sys.stderr,
-              flush=True)
-        t1 = bare(rate, bare_s / 2, f"t{int(rate)}a", responders=2, tls_dir=tls_dir.name)
+        before = halves(rate, key, "a")
         print(f"[bench] {key}: step loop {loop_s:.0f} s (4 processes)", file=sys.stderr,
               flush=True)
         r["loop"][key] = step_loop(rate, loop_s, out_dir, args.max_miss)
-        print(f"[bench] {key}: bare ping-pong {bare_s / 2:.0f} s", file=sys.stderr, flush=True)
-        b2 = bare(rate, bare_s / 2, f"b{int(rate)}b")
-        print(f"[bench] {key}: fan-out ping-pong (2 responders) {bare_s / 2:.0f} s",
-              file=sys.stderr, flush=True)
-        f2 = bare(rate, bare_s / 2, f"f{int(rate)}b", responders=2)
-        print(f"[bench] {key}: fan-out ping-pong over TLS {bare_s / 2:.0f} s", file=sys.stderr,
-              flush=True)
-        t2 = bare(rate, bare_s / 2, f"t{int(rate)}b", responders=2, tls_dir=tls_dir.name)
-        r["bare"][key] = pool_bare(b1, b2)
-        r["fanout"][key] = pool_bare(f1, f2)
-        r["fanout_tls"][key] = pool_bare(t1, t2)
+        after = halves(rate, key, "b")
+        for name, *_ in floors:
+            r[name][key] = pool_bare(before[name], after[name])
     print("[bench] afap: El Centro run and bare back-to-back round trips", file=sys.stderr,
           flush=True)
-    r["bare"]["afap"] = bare(0, 2.0 if args.quick else 5.0, "bafap")
-    r["fanout"]["afap"] = bare(0, 2.0 if args.quick else 5.0, "fafap", responders=2)
-    r["fanout_tls"]["afap"] = bare(0, 2.0 if args.quick else 5.0, "tafap", responders=2,
-                                   tls_dir=tls_dir.name)
+    for name, _, letter, kw in floors:
+        r[name]["afap"] = bare(0, 2.0 if args.quick else 5.0, f"{letter}afap", **kw)
     tls_dir.cleanup()
     r["afap"] = afap(out_dir, 4.0 if args.quick else None)
     print("[bench] afap per site: 1, 2, 4 actuator sites", file=sys.stderr, flush=True)
