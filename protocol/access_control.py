@@ -40,8 +40,9 @@ CONSOLE = "console"
 OPERATOR_KEYS = tuple(f"rths/*/{CONSOLE}/{a}" for a in ("arm", "start", "stop"))
 RUN = "rths/*"  # every run id: the policy does not depend on the run
 # Largest message a node accepts (Zenoh's defragmentation limit, transport/link/rx); ours are
-# < 2 KiB (a Bundle of one step, a Hello with limits); anything bigger is dropped by Zenoh
-# before it is handed to the application.
+# < 2 KiB (a Hello with limits, a step's messages) except the master's Bundles to the
+# recorder (< 16 KiB + one step: rths_master.exchange.BUNDLE_MAX_BYTES); anything bigger is
+# dropped by Zenoh before it is handed to the application.
 MAX_MESSAGE_BYTES = 65_536
 
 _DECLARE = ["declare_subscriber", "declare_queryable", "liveliness_token",

@@ -114,8 +114,10 @@ class Hello(_Msg):
 
 
 class Bundle(_Msg):
-    """Master -> recorder, one per step: the step's exchange messages, wire bytes verbatim, so
-    the recorder need not subscribe to (and slow down) the hot streams."""
+    """Master -> recorder: the exchange messages of one or more steps (``recording.
+    bundle_period_s``), wire bytes verbatim, so the recorder need not subscribe to (and slow
+    down) the hot streams. ``seq`` is the first step's; each step's items are its targets,
+    its feedbacks (late ones included), then its state."""
 
     TYPE_ID: ClassVar[int] = 6
     seq: int

@@ -1,8 +1,10 @@
 """One run's exchange with the slaves over Zenoh (``Exchange``): per step every site's targets
 out (one ``Targets`` put, or one ``Target`` per site; seq, the send time [ns], the arm's
 nonce), the collector's feedback into the master's arrays (RTT and the slaves' time stamps,
-ns), the step's ``State`` or, in bundle mode, the recorder's ``Bundle`` out; the controls
-(arm, start, end, abort); the counts of what the recorder should log.
+ns), the step's ``State`` out or, in bundle mode, into the recorder's ``Bundle``, sent every
+``bundle_steps`` steps (``recording.bundle_period_s``) or once it holds ``BUNDLE_MAX_BYTES``,
+and before the end or abort; the controls (arm, start, end, abort); the counts of what the
+recorder should log.
 """
 
 from __future__ import annotations
@@ -14,18 +16,28 @@ from protocol.messages import Bundle, State, Target, Targets
 from protocol.pace import arm_reason
 from rths_master.feedback_collector import FB_BASE, FB_END, FB_T_RX, FB_T_TX
 
-__all__ = ["Exchange"]
+__all__ = ["BUNDLE_MAX_BYTES", "Exchange", "bundle_steps"]
 
 _ST = State.TYPE_ID
 _TG = Target.TYPE_ID
 _BUNDLE = Bundle.TYPE_ID
 _TARGETS = Targets.TYPE_ID
+# a Bundle is sent once its messages' bytes reach this: far below the largest message a node
+# accepts (``protocol.access_control.MAX_MESSAGE_BYTES``, 64 KiB), whatever the sites' number
+BUNDLE_MAX_BYTES = 16_384
+
+
+def bundle_steps(bundle_period_s: float, dt_s: float) -> int:
+    """Steps per recorder Bundle: round(bundle_period_s / dt_s), at least one."""
+    return max(1, int(round(bundle_period_s / dt_s)))
 
 
 class Exchange:
     """One run's transport: every site's targets out, its feedback in (into the loop's
     arrays), the step's state or recorder bundle out; counts what the recorder should log.
-    Lists are built once and reused every step; a target's bytes are encoded once.
+    Lists are built once and reused every step; a target's bytes are encoded once. In bundle
+    mode the steps' messages gather in ``items`` (each step's targets, feedbacks, late
+    feedbacks, then its state) until ``publish_state`` or ``flush_bundle`` sends them.
 
     ``loop``: the ``rths_master.loop.MasterLoop`` (not imported here: it imports this
     module) whose step core, collector, publishers, nonce, pace and time-stamp arrays are
@@ -52,7 +64,12 @@ class Exchange:
         self.fbs: list[list] = [[] for _ in range(ns)]
         self.rtt_step = [-1] * ns
         self.enc_t: list[bytes] = [b""] * ns  # the step's Target bytes per site (bundle)
-        self.items: list[list] = []  # the step's bundle items
+        # the Bundle being gathered: its items, their wire bytes, its steps and its first seq
+        self.items: list[list] = []
+        self.items_bytes = 0
+        self.bundled = 0
+        self.bundle_seq = 0
+        self.bundle_steps = bundle_steps(loop.cfg.recording.bundle_period_s, loop.cfg.run.dt_s)
         self.t_send = 0
         # what the recorder should log (bundle mode: the bundles' items and master/state's
         # controls; "all": every put of the master); compared on the receipt
@@ -130,29 +147,41 @@ class Exchange:
 
     def _bundle_items(self, got: list[bool], t_send: int, t_rx: list[int],
                       raws: list[bytes]) -> None:
-        k_t = self.k_target
-        items = [[k_t[i], t_send, self.enc_t[i]] for i in range(self.ns)]
+        k_t, enc = self.k_target, self.enc_t
+        items = self.items
+        n = 0
+        for i in range(self.ns):
+            items.append([k_t[i], t_send, enc[i]])
+            n += len(enc[i])
         for i in range(self.ns):
             if got[i]:
                 items.append([self.k_feedback[i], t_rx[i], raws[i]])
+                n += len(raws[i])
                 self.fb_sent[i] += 1
         col = self.col
         if col.late_items:
-            for it in col.late_items:
-                self.late_sent[it[0]] = self.late_sent.get(it[0], 0) + 1
-            items.extend(col.late_items)
+            self._late(col.late_items)
             col.late_items = []
             col.late_msgs = []
-        self.items = items
+        self.items_bytes += n
 
     def bundle_arrived(self, t_send: int, arrived: list) -> None:
         """Bundle mode, delay-tolerant: this step's targets and the feedbacks ``arrived``
         since the last (counted per stream for the recorder's receipt)."""
-        items = [[self.k_target[i], t_send, self.enc_t[i]] for i in range(self.ns)]
+        items, enc = self.items, self.enc_t
+        for i in range(self.ns):
+            items.append([self.k_target[i], t_send, enc[i]])
+            self.items_bytes += len(enc[i])
+        self._late(arrived)
+
+    def _late(self, arrived: list) -> None:
+        """Feedbacks taken out of the collector's late items into the bundle, counted per
+        stream for the recorder's receipt."""
+        sent = self.late_sent
         for it in arrived:
-            self.late_sent[it[0]] = self.late_sent.get(it[0], 0) + 1
-        items.extend(arrived)
-        self.items = items
+            sent[it[0]] = sent.get(it[0], 0) + 1
+            self.items_bytes += len(it[2])
+        self.items.extend(arrived)
 
     def publish_state(self, seq: int) -> None:
         """The corrected step's State (bundle mode: in the bundle with the exchange). Put after
@@ -162,8 +191,21 @@ class Exchange:
         b_state = encode_fields(_ST, self.core.state_fields(t_st, self.rtt_step,
                                                             self.state_buf))
         if self.put_log is not None:
+            if not self.bundled:
+                self.bundle_seq = seq
             self.items.append(["master/state", t_st, b_state])
-            self.put_log(encode_fields(_BUNDLE, (seq, time.time_ns(), self.items)))
+            self.items_bytes += len(b_state)
+            self.bundled += 1
+            if self.bundled >= self.bundle_steps or self.items_bytes >= BUNDLE_MAX_BYTES:
+                self.flush_bundle()
         else:
             self.put_state(b_state)
         self.n_steps += 1
+
+    def flush_bundle(self) -> None:
+        """Send the Bundle gathered so far (if any): its seq is its first step's."""
+        if self.items and self.put_log is not None:
+            self.put_log(encode_fields(_BUNDLE, (self.bundle_seq, time.time_ns(), self.items)))
+            self.items = []
+        self.items_bytes = 0
+        self.bundled = 0

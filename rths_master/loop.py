@@ -11,8 +11,9 @@ the step core's (``rths_master.core.StepCore``), stepped by the one driver
      ``Targets`` put for all sites by default);
   3. wait for every site's feedback until the deadline (afap: ``afap_timeout_s``; realtime:
      ``deadline_fraction * dt`` after the send); a missing one is a *miss* (held by the core);
-  4. ``core.correct(...)``; 5. publish the recorder's bundle: the step's targets, feedbacks
-     and state (``recording.mode = "all"``: the state on its own key instead);
+  4. ``core.correct(...)``; 5. the step's targets, feedbacks and state into the recorder's
+     bundle, sent every ``recording.bundle_period_s`` of steps and before the end or abort
+     (``recording.mode = "all"``: the state on its own key instead);
   6. ``core.check()``; 7. realtime: sleep to the next tick t0 + (k+1) dt (sleep until
      ``spin_s`` before, then a short spin).
 The delay-tolerant coupling (``DistantSites``, paced by ``driver.Schedule``) never waits:
@@ -318,6 +319,7 @@ class MasterLoop:
         """End (or abort, repeated until every live slave acknowledges it) and fill ``res``."""
         self._running = False
         self._ending = True
+        ex.flush_bundle()  # the steps' record before the end or abort that follows it
         cmd, reason = ("abort", abort) if abort else ("end", "")
         live = [s for s in self.sites if s not in self.dead]
         if abort:

@@ -432,8 +432,10 @@ def test_with_tls_only_the_console_certificate_may_stop_and_a_node_cannot_forge_
         w.close()
 
 
-def test_bundles_as_the_master_sends_them_give_the_same_rows_and_limit_events(rec):
-    """Live, the console reads the master's per-step Bundle (between chart rows only the
+@pytest.mark.parametrize("per_bundle", [1, 7, 10])
+def test_bundles_as_the_master_sends_them_give_the_same_rows_and_limit_events(rec, per_bundle):
+    """Live, the console reads the master's Bundles, ``per_bundle`` steps each, each step's
+    items ending with its state, as the master gathers them (between chart rows only the
     state and the feedbacks' flags and stroke): the same rows as the recording's streams, and
     a limit flag raised between two rows is an event of its own step."""
     from protocol.codec import encode_fields
@@ -454,8 +456,12 @@ def test_bundles_as_the_master_sends_them_give_the_same_rows_and_limit_events(re
                   amd_stroke_m=0.41, amd_vel_mps=0, flags=FLAG_LIMIT_SWITCH)
     by[last - 3].append(["table/feedback", 0, encode_model(fb)])  # (last - 3) % 10 != 0
     by[last - 2].append(["table/feedback", 0, b"\x93\x02\x02\x00"])  # malformed: counted
-    for s in sorted(by):
-        live.ingest("master/log", encode_fields(Bundle.TYPE_ID, (s, 0, by[s])))
+    steps = sorted(by)
+    for s in steps:  # each step's state last (the master's order)
+        by[s].sort(key=lambda it: it[0] == "master/state")
+    for j in range(0, len(steps), per_bundle):
+        items = [it for s in steps[j:j + per_bundle] for it in by[s]]
+        live.ingest("master/log", encode_fields(Bundle.TYPE_ID, (steps[j], 0, items)))
     assert live.rows == played.rows and len(live.rows) == last // 10
     ev = [e for e in live.events if e["kind"] == "limit"]
     assert len(ev) == 1 and ev[0]["step"] == last - 3 and ev[0]["site"] == "table"

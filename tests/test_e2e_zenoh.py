@@ -181,3 +181,25 @@ def test_per_slave_target_puts_give_the_same_states(two_afap_runs, tmp_path):
                               summary=tmp_path / "sep.json", quiet=True)
     assert code == 0 and s["recording"]["lost"] == 0
     assert states(tmp_path / "sep.mcap") == states(two_afap_runs[0][2])
+
+
+def test_bundles_of_several_steps_record_every_step(tmp_path):
+    """recording.bundle_period_s = 0.02 (one Bundle per 10 steps; 3,005 steps, so the last is a
+    partial one, sent before the end): the recorder logs every step's target, feedback and
+    state, in step order, the receipt finds none missing, and the states are those of
+    stepping the code directly."""
+    cfg = short_cfg(tmp_path, "run.duration_s=6.01", "recording.bundle_period_s=0.02")
+    code, s = run_distributed(cfg, pace="afap", out=tmp_path / "b.mcap",
+                              summary=tmp_path / "b.json", quiet=True)
+    assert code == 0 and s["status"] == "completed", s
+    assert s["steps"] == 3005
+    assert s["recording"]["lost"] == 0 and not s["recording"].get("missing"), s["recording"]
+    seqs: dict[str, list[int]] = {}
+    for m in read_messages(tmp_path / "b.mcap"):
+        if m.msg_type in ("Target", "Feedback", "State"):
+            seqs.setdefault(m.topic.split("/", 2)[2], []).append(m.sequence)
+    assert sorted(seqs) == ["actuator/feedback", "actuator/target", "master/state",
+                            "table/feedback", "table/target"]
+    for topic, got in seqs.items():
+        assert got == list(range(1, 3006)), topic
+    assert states(tmp_path / "b.mcap") == direct_states(cfg)

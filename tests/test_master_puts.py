@@ -1,6 +1,7 @@
 """The master's per-step cost on the wire: at most two puts per step (the targets of every
-site in one Targets, and one Bundle carrying the step's targets, feedbacks and state), whatever
-the number of sites; every site's Target/Feedback and the State still reach the recording."""
+site in one Targets, and the recorder's Bundle carrying the steps' targets, feedbacks and
+states, one per ``recording.bundle_period_s``), whatever the number of sites; every site's
+Target/Feedback and the State of every step still reach the recording, in step order."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from rths_master.loop import MasterLoop
 from rths_slave.runtime import SlaveRuntime
 from rths_slave.site_loops import make_loop
 
-STEPS = 300
+STEPS = 305  # not a multiple of 10: the last bundle is a partial one
 
 
 class CountingTransport(MemoryTransport):
@@ -66,6 +67,10 @@ def _run(sets: list[str]):
     return cfg, res, mt
 
 
+@pytest.mark.parametrize("bundle", [
+    ("recording.bundle_period_s=0", 1),  # the default: one bundle per step
+    ("recording.bundle_period_s=0.02", 10),  # one per 10 steps of 2 ms
+], ids=["per step", "per 20 ms"])
 @pytest.mark.parametrize("sites", [
     [],  # the paper's actuator + table
     ['model.kind="shear_building"', "model.masses_kg=[1e5, 1e5, 1e5]",
@@ -74,8 +79,9 @@ def _run(sets: list[str]):
      'sites.a2.kind="actuator"', "sites.a2.story=2", 'sites.a3.kind="actuator"',
      "sites.a3.story=3", "sites.table.floor=3"],
 ], ids=["2 sites", "4 sites"])
-def test_two_master_puts_per_step(sites):
-    cfg, res, mt = _run(sites)
+def test_two_master_puts_per_step(sites, bundle):
+    cfg, res, mt = _run([*sites, bundle[0]])
+    per_bundle = bundle[1]
     assert res.status == "completed" and res.steps == STEPS
     n_sites = len(cfg.sites)
     per_step = Counter()
@@ -83,21 +89,37 @@ def test_two_master_puts_per_step(sites):
         tid = decode(payload)[0]
         if tid in (Targets.TYPE_ID, Bundle.TYPE_ID, State.TYPE_ID):
             per_step[tid] += 1
-    # every step: one Targets and one Bundle; no State put of its own (it is in the bundle)
+    # every step: one Targets; one Bundle per ``per_bundle`` steps (the last a partial one);
+    # no State put of its own (it is in the bundle)
+    n_bundles = -(-STEPS // per_bundle)
     assert per_step[Targets.TYPE_ID] == STEPS
-    assert per_step[Bundle.TYPE_ID] == STEPS
+    assert per_step[Bundle.TYPE_ID] == n_bundles
     assert per_step[State.TYPE_ID] == 0
     # the integrity monitors: one Quality per site at acceptance.sample_rate_hz, a last one
     quality = sum(1 for _key, payload in mt.payloads if decode(payload)[0] == Quality.TYPE_ID)
     due = int(STEPS * cfg.run.dt_s * cfg.acceptance.sample_rate_hz) + 2
     assert n_sites <= quality <= n_sites * due
-    controls = sum(mt.puts.values()) - 2 * STEPS - quality
+    controls = sum(mt.puts.values()) - STEPS - n_bundles - quality
     assert controls <= 2 * (n_sites + 1)  # arm, start, end: not per step
-    # each bundle carries every site's target and feedback and the state
+    # the bundles carry, step after step from 1, every site's target and feedback, then the
+    # state: a bundle's seq is its first step's
+    seq = 1
     for _key, payload in mt.payloads:
         d = decode(payload)
-        if d[0] == Bundle.TYPE_ID:
-            streams = [it[0] for it in d[4]]
-            assert streams.count("master/state") == 1
+        if d[0] != Bundle.TYPE_ID:
+            continue
+        assert d[2] == seq
+        step: list[str] = []
+        n = 0
+        for stream, _t, data in d[4]:
+            step.append(stream)
+            if stream != "master/state":
+                continue
+            assert decode(data)[2] == seq  # the state's own seq
             for s in cfg.site_names():
-                assert f"{s}/target" in streams and f"{s}/feedback" in streams
+                assert f"{s}/target" in step and f"{s}/feedback" in step
+            step = []
+            seq += 1
+            n += 1
+        assert step == [] and n == min(per_bundle, STEPS + 1 - d[2])
+    assert seq == STEPS + 1

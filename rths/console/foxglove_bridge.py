@@ -7,9 +7,10 @@ Bundle unpacked onto the keys of its items, as the recorder stores them), JSON m
 model, ``protocol.messages.json_schema``, plus ``t_s``), schema name = the message type. A lab's
 Foxglove layout therefore works on live data, on ``rths play`` and on exported files alike
 (``rths/console/foxglove_layout_paper.json`` for the paper's test). Log time on the bridge is
-the receive time (wall clock, ns); in the export it is the simulated time. A Foxglove topic
-has one schema, so the lifecycle ``Control`` messages that share a key with a step stream
-(``master/state``, ``<site>/target``) go to ``<key>/control``.
+the receive time (wall clock, ns; a Bundle's items, several steps each: the master's send or
+receive time of each, as the recorder logs them); in the export it is the simulated time. A
+Foxglove topic has one schema, so the lifecycle ``Control`` messages that share a key with a
+step stream (``master/state``, ``<site>/target``) go to ``<key>/control``.
 
 It subscribes like the console (``rths.console.attach``): the master's ``master/**`` and the
 statuses, ring channels, never a live slave's hot streams; every message is forwarded (no
@@ -99,8 +100,8 @@ class FoxgloveBridge:
             self.skipped += 1
             return
         if m[0] == Bundle.TYPE_ID:
-            for key, _t, data in m[4]:
-                self.forward(key, data, t_ns)
+            for key, t_item, data in m[4]:
+                self.forward(key, data, t_item)
             return
         d = to_dict(m)
         if "seq" not in d:  # Hello: nothing to plot (as in the export)

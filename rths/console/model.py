@@ -220,17 +220,22 @@ class ConsoleModel:
         tid = m[0]
         node, _, name = stream.partition("/")
         if tid == Bundle.TYPE_ID:
-            row = m[2] % self.every == 0  # between chart rows only what folds into them:
-            for key, t, data in m[4]:     # the state, a feedback's flags and AMD stroke
-                if not row and key.endswith("/target"):
-                    continue
-                if not row and key.endswith("/feedback"):
-                    self._feedback_flags(key.partition("/")[0], data)
-                    continue
+            # one or more steps, from seq m[2] on: each step's items end with its state.
+            seq, every = m[2], self.every  # between chart rows only what folds into them:
+            for key, t, data in m[4]:      # the state, a feedback's flags and AMD stroke
+                state = key == "master/state"
+                if not state and seq % every:
+                    if key.endswith("/target"):
+                        continue
+                    if key.endswith("/feedback"):
+                        self._feedback_flags(key.partition("/")[0], data)
+                        continue
                 try:
                     self._ingest(key, decode(data), t)
                 except DecodeError:
                     self.rejected += 1
+                if state:
+                    seq += 1
         elif tid == State.TYPE_ID:
             self._state(to_dict(m))
         elif tid == Target.TYPE_ID:
