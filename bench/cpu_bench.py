@@ -13,11 +13,15 @@
        c = (cpu_long - cpu_short) / (steps_long - steps_short)   [us / step]
 
 2. The bare fan-out (``bench.pingpong``: one pinger, two pongers, back to back) for two
-   lengths, the same way: its three processes' CPU per round trip. 1 and 2 in turn,
+   lengths, the same way: its three processes' CPU per round trip, over plain TCP (the
+   issue's floor) and over mutual TLS with the project's access control (``--tls-dir``, the
+   nodes' own transport: the like-for-like floor of the TLS run). 1 and 2 in turn,
    ``--reps`` times (the figures move with the VM's load: 959 to 1,893 us per step of the
    nodes within 10 minutes at a load average of 8 to 15): the measurement of the median
    ratio is shown.
-3. The target: the nodes' total <= ``TARGET`` x the fan-out's total.
+3. The target: the nodes' total <= ``TARGET`` x the fan-out's total (the TLS nodes against
+   the TCP fan-out, the issue's; and like for like: TLS against TLS, ``--insecure`` against
+   TCP).
 4. Profiles (``--no-profile``: none): one more afap run of ``PROFILE_S`` of record with
    ``py-spy record --gil`` attached to every node (it can attach here: root, ptrace
    allowed): the thread holding the GIL, the Python interpreter's time; ``--active-profile``:
@@ -114,12 +118,13 @@ def node_run(duration_s: float, out_dir: Path, profile: str = "",
         return {"steps": int(s["steps"]), "wall_s": s.get("wall_s", 0.0), "procs": read_cpu(d)}
 
 
-def bare_run(duration_s: float) -> dict:
-    """The bare fan-out (one pinger, two pongers) back to back for ``duration_s``."""
+def bare_run(duration_s: float, tls_dir: str = "") -> dict:
+    """The bare fan-out (one pinger, two pongers) back to back for ``duration_s``; over mutual
+    TLS with the certificates in ``tls_dir`` if given."""
     from bench.run_bench import bare
     with tempfile.TemporaryDirectory() as tmp:
-        res = bare(0, duration_s, f"cpu{int(duration_s * 10)}", prefix=_wrap(Path(tmp)),
-                   responders=2)
+        res = bare(0, duration_s, f"cpu{'t' if tls_dir else ''}{int(duration_s * 10)}",
+                   prefix=_wrap(Path(tmp)), responders=2, tls_dir=tls_dir)
         return {"steps": int(res["rounds"]), "wall_s": res["wall_s"], "procs": read_cpu(Path(tmp))}
 
 
@@ -245,15 +250,19 @@ def profile_nodes(out_dir: Path, duration_s: float, dest: Path,
     return out
 
 
-def one_rep(short_s: float, long_s: float, bare_s: tuple[float, float], out_dir: Path) -> dict:
-    """One measurement: the fan-out, the nodes with TLS, the nodes --insecure (each a pair of
-    runs, in turn, so a drift of the VM's load hits them alike); totals and ratios."""
+def one_rep(short_s: float, long_s: float, bare_s: tuple[float, float], out_dir: Path,
+            tls_dir: str) -> dict:
+    """One measurement: the fan-out, the nodes with TLS, the fan-out over TLS (certificates in
+    ``tls_dir``), the nodes --insecure (each a pair of runs, in turn, so a drift of the VM's
+    load hits them alike); totals and ratios."""
     bare = marginal(*(bare_run(s) for s in bare_s))
     nodes = marginal(node_run(short_s, out_dir), node_run(long_s, out_dir))
+    bare_tls = marginal(*(bare_run(s, tls_dir) for s in bare_s))
     plain = marginal(*(node_run(d, out_dir, insecure=True) for d in (short_s, long_s)))
     b = bare["total_us_per_step"]
-    return {"nodes": nodes, "nodes_insecure": plain, "fanout": bare,
+    return {"nodes": nodes, "nodes_insecure": plain, "fanout": bare, "fanout_tls": bare_tls,
             "ratio": nodes["total_us_per_step"] / b,
+            "ratio_tls": nodes["total_us_per_step"] / bare_tls["total_us_per_step"],
             "ratio_insecure": plain["total_us_per_step"] / b,
             "load_avg_1m": round(os.getloadavg()[0], 2)}
 
@@ -269,14 +278,19 @@ def cpu_cost(quick: bool = False, out_dir: Path | None = None,
     short_s, long_s = (3.0, 8.0) if quick else (SHORT_S, LONG_S)
     bare_s = tuple(s / 2 for s in BARE_S) if quick else BARE_S
     load0 = round(os.getloadavg()[0], 2)
-    runs = [one_rep(short_s, long_s, bare_s, out_dir) for _ in range(reps)]
+    from rths.certs import init_lab
+    with tempfile.TemporaryDirectory() as tls_dir:  # the fan-out's certificates
+        init_lab(Path(tls_dir))
+        runs = [one_rep(short_s, long_s, bare_s, out_dir, tls_dir) for _ in range(reps)]
     mid = sorted(runs, key=lambda x: x["ratio"])[(reps - 1) // 2]
     r = {**mid, "target": TARGET, "duration_s": [short_s, long_s],
          "security": "tls (certificates of the run)",
          "reps": [{"nodes_us": x["nodes"]["total_us_per_step"],
                    "insecure_us": x["nodes_insecure"]["total_us_per_step"],
-                   "fanout_us": x["fanout"]["total_us_per_step"], "ratio": x["ratio"],
-                   "ratio_insecure": x["ratio_insecure"], "load_avg_1m": x["load_avg_1m"]}
+                   "fanout_us": x["fanout"]["total_us_per_step"],
+                   "fanout_tls_us": x["fanout_tls"]["total_us_per_step"], "ratio": x["ratio"],
+                   "ratio_tls": x["ratio_tls"], "ratio_insecure": x["ratio_insecure"],
+                   "load_avg_1m": x["load_avg_1m"]}
                   for x in runs],
          "load_avg_1m": [load0]}
     if profile:
@@ -287,11 +301,22 @@ def cpu_cost(quick: bool = False, out_dir: Path | None = None,
 
 
 def evaluate(r: dict) -> list[dict]:
-    """The issue's check, in ``bench.run_bench``'s form."""
+    """The issue's check (the TLS nodes against the TCP fan-out), and like for like (against
+    the fan-out over TLS; ``--insecure`` against TCP), in ``bench.run_bench``'s form."""
     n, b = r["nodes"]["total_us_per_step"], r["fanout"]["total_us_per_step"]
-    return [{"target": f"node CPU per step <= {r['target']:g}x fan-out CPU per round trip",
-             "value": n, "bare": b, "ratio": r["ratio"], "limit": r["target"],
-             "pass": bool(r["ratio"] <= r["target"])}]
+    out = [{"target": f"node CPU per step <= {r['target']:g}x fan-out CPU per round trip",
+            "value": n, "bare": b, "ratio": r["ratio"], "limit": r["target"],
+            "pass": bool(r["ratio"] <= r["target"])}]
+    if "fanout_tls" in r:
+        bt = r["fanout_tls"]["total_us_per_step"]
+        out.append({"target": f"node CPU per step <= {r['target']:g}x fan-out over TLS CPU "
+                              "per round trip", "value": n, "bare": bt, "ratio": r["ratio_tls"],
+                    "limit": r["target"], "pass": bool(r["ratio_tls"] <= r["target"])})
+    out.append({"target": f"--insecure node CPU per step <= {r['target']:g}x fan-out CPU per "
+                          "round trip", "value": r["nodes_insecure"]["total_us_per_step"],
+                "bare": b, "ratio": r["ratio_insecure"], "limit": r["target"],
+                "pass": bool(r["ratio_insecure"] <= r["target"])})
+    return out
 
 
 def print_table(r: dict, console=None) -> None:
@@ -304,7 +329,10 @@ def print_table(r: dict, console=None) -> None:
                     f"load {r['load_avg_1m'][0]} -> {r['load_avg_1m'][-1]})")
     for col in ("process", "us/step", "user", "sys", "by thread [us/step] (sampled: +-)"):
         t.add_column(col, justify="left" if col.startswith(("process", "by")) else "right")
-    for label, sec in (("", nd), ("--insecure ", r["nodes_insecure"]), ("fan-out ", fo)):
+    secs = [("", nd), ("--insecure ", r["nodes_insecure"]), ("fan-out ", fo)]
+    if "fanout_tls" in r:
+        secs.append(("fan-out TLS ", r["fanout_tls"]))
+    for label, sec in secs:
         for name, p in sec["per_process"].items():
             th = ", ".join(f"{k} {v:.0f}" for k, v in p["threads_us_per_step"].items()
                            if abs(v) >= 0.5)
@@ -318,6 +346,12 @@ def print_table(r: dict, console=None) -> None:
             f"{r['target']:g}x: {ok}); --insecure (plain TCP, as the fan-out) "
             f"{r['nodes_insecure']['total_us_per_step']:.0f} us/step: "
             f"{r['ratio_insecure']:.2f}x")
+    if "fanout_tls" in r:
+        ok = "PASS" if r["ratio_tls"] <= r["target"] else "FAIL"
+        c.print(f"like for like: nodes (TLS) vs the fan-out over TLS "
+                f"{r['fanout_tls']['total_us_per_step']:.0f} us/round trip: "
+                f"{r['ratio_tls']:.2f}x ({ok}); --insecure vs the TCP fan-out "
+                f"{r['ratio_insecure']:.2f}x")
     b = fo["total_us_per_step"]
     if b > 0:
         zi = r["nodes_insecure"]["zenoh_us_per_step"]
@@ -326,9 +360,11 @@ def print_table(r: dict, console=None) -> None:
                 f"the fan-out's whole CPU, the ratio with no Python at all (--insecure "
                 f"{zi:.0f} us, {zi / b:.2f}x); in the fan-out {fo['zenoh_us_per_step']:.0f} us")
     if len(r["reps"]) > 1:
-        c.print("every measurement (nodes / --insecure / fan-out us, ratio, load): " + "; ".join(
-            f"{x['nodes_us']:.0f} / {x['insecure_us']:.0f} / {x['fanout_us']:.0f}, "
-            f"{x['ratio']:.2f}x, {x['load_avg_1m']}" for x in r["reps"]))
+        c.print("every measurement (nodes / --insecure / fan-out / fan-out TLS us, ratio, "
+                "ratio TLS, load): " + "; ".join(
+                    f"{x['nodes_us']:.0f} / {x['insecure_us']:.0f} / {x['fanout_us']:.0f} / "
+                    f"{x.get('fanout_tls_us', 0):.0f}, {x['ratio']:.2f}x, "
+                    f"{x.get('ratio_tls', 0):.2f}x, {x['load_avg_1m']}" for x in r["reps"]))
     prof = r.get("profile", {})
     if "skipped" in prof:
         c.print(f"profiles: skipped, {prof['skipped']}")
