@@ -48,7 +48,11 @@ def test_rths_run_console_attaches_to_the_secure_run(tmp_path):
             seen = None
             while time.monotonic() < t_end and p.poll() is None:
                 snap = _snapshot(url)
-                if snap and snap["phase"] == "running" and snap["steps_seen"] > 100:
+                # running, and the actuator's Status (10 Hz) in: a console that attaches
+                # mid-run sees the master's steps before a slave's next Status
+                if (snap and snap["phase"] == "running" and snap["steps_seen"] > 100
+                        and any(v["name"] == "actuator" and v["state"]
+                                for v in snap["nodes"])):
                     seen = snap
                     break
                 time.sleep(0.2)

@@ -210,10 +210,12 @@ def test_the_watchdog_goes_safe_when_targets_stop(bench):
 def _hold_the_gil(s: float) -> None:
     """Hold this process's GIL for about ``s`` seconds in one C call (no thread of the
     process runs Python meanwhile: as if the OS did not run it)."""
-    n = 4_000_000
-    t0 = time.perf_counter()
-    sum(range(n))
-    per = max(time.perf_counter() - t0, 1e-9) / n
+    n = 1_000_000
+    per = 1.0
+    for _ in range(3):  # the fastest of three: a stall while calibrating only slows one, and
+        t0 = time.perf_counter()  # a rate taken from it made the hold too short (0.63 s of 0.9)
+        sum(range(n))
+        per = min(per, max(time.perf_counter() - t0, 1e-9) / n)
     sum(range(n, n + int(s / per)))
 
 
