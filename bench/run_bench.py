@@ -25,8 +25,9 @@
    against a bare loop (target <= 5 %; ``bench.sweep_bench``, alone: ``python -m
    bench.sweep_bench``).
 10. CPU per step of every node process (user + sys, marginal between two afap runs of
-   different length) against the bare fan-out's CPU per round trip measured the same way
-   (target <= 1.5x, issue 22), and a py-spy profile of each node (``bench.cpu_bench``,
+   different length) against the bare fan-out's CPU per round trip measured the same way,
+   over TCP and over TLS (target <= 1.5x, issue 22; three measurements, the median's shown),
+   and a py-spy profile of each node (``bench.cpu_bench``,
    alone: ``python -m bench.cpu_bench``; ``bench/profile_<node>.txt``).
 11. the per-step Python path of each node back to back and after a step's sleep, in process
    (no target: why the realtime round trip stays above the bare fan-out's on a shared VM;
@@ -680,7 +681,8 @@ def main(argv: list[str] | None = None) -> int:
     print("[bench] CPU per step of every node process vs the bare fan-out; py-spy profiles",
           file=sys.stderr, flush=True)
     from bench.cpu_bench import cpu_cost
-    r["cpu"] = cpu_cost(args.quick, out_dir)
+    # three measurements, the median's shown: one pair of runs moved 1.5x-3.6x within minutes
+    r["cpu"] = cpu_cost(args.quick, out_dir, reps=1 if args.quick else 3)
     print("[bench] security: bare ping-pong over TLS + access control vs TCP", file=sys.stderr,
           flush=True)
     r["tls"] = tls_vs_tcp(500.0, 4.0 if args.quick else 16.0)
