@@ -48,8 +48,9 @@ class RecordingConfig(_Frozen):
         "per this many seconds of steps (round(bundle_period_s / dt_s) steps, at least one; "
         "sooner once it holds 16 KiB), each step's messages in it as they were exchanged; 0 "
         "(default): one per step. Measured at 500 Hz on a 2-core machine, 0.02 s halved the "
-        "recorder's CPU per step (about 80 us less) but raised the round trip's p99 by about "
-        "0.1 ms; a master killed outright loses at most this much of the record's end [s]")
+        "recorder's CPU per step (about 80 us less) but raised the round trip's p99 (by 0.08 ms "
+        "at the median of 12 pairs); a master killed outright loses at most this much of the "
+        "record's end [s]")
     required: bool = Field(
         True, description="the recording is part of the test: the recorder's death (or a write "
         "error that ends it) aborts the test safely; false: the test goes on unrecorded")
