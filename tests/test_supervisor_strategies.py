@@ -13,6 +13,7 @@ held, flagged, never executed.
 from __future__ import annotations
 
 import re
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -208,15 +209,20 @@ def test_the_watchdog_goes_safe_when_targets_stop(bench):
 
 
 def _hold_the_gil(s: float) -> None:
-    """Hold this process's GIL for about ``s`` seconds in one C call (no thread of the
-    process runs Python meanwhile: as if the OS did not run it)."""
-    n = 1_000_000
-    per = 1.0
-    for _ in range(3):  # the fastest of three: a stall while calibrating only slows one, and
-        t0 = time.perf_counter()  # a rate taken from it made the hold too short (0.63 s of 0.9)
-        sum(range(n))
-        per = min(per, max(time.perf_counter() - t0, 1e-9) / n)
-    sum(range(n, n + int(s / per)))
+    """Hold this process's GIL for ``s`` seconds (no other thread of the process runs Python
+    meanwhile: as if the OS did not run it): C calls of a few ms each until the deadline, with
+    the interpreter's switch interval beyond it, so a thread that wakes meanwhile (the
+    slave's watchdog) waits for the GIL past the hold instead of asking for it after 5 ms.
+    (A hold of one C call sized by a timed sum came out at 0.63-0.71 s of 0.9 s: a short sum
+    runs slower per term than a long one here.)"""
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(s + 5.0)
+    try:
+        t_end = time.perf_counter() + s
+        while time.perf_counter() < t_end:
+            sum(range(100_000))
+    finally:
+        sys.setswitchinterval(old)
 
 
 def test_a_late_watchdog_says_how_long_the_process_did_not_run(bench):
