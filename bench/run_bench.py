@@ -12,7 +12,8 @@
    recorder as four processes) in realtime for ``--loop-s`` (30 s) per rate: RTT p50/p99/p99.9/
    max (the step's slower exchange), per-slave RTT / processing / one-way estimates, step-period
    jitter (from the recorded states), deadline misses, overruns, recorder losses;
-3. afap throughput: steps per second of the whole El Centro run vs. bare round trips per second;
+3. afap throughput: steps per second of the whole El Centro run vs. bare round trips per second
+   (each floor half before and half after the run, as the paced ones);
 4. the cost of security: the bare ping-pong at 500 Hz over mutual TLS with the project's access
    control against plain TCP, alternating (tcp, tls, tcp, tls; 4 s each);
 5. codec encode+decode time per message; pure numerical steps per second (``rths.simulation``);
@@ -366,17 +367,21 @@ def _ratio(a: float, b: float) -> float:
 # a floor whose two halves (before and after the loop) differ by more than this moved while
 # the loop ran (a slow phase of the VM in one half): a check against it is not judged
 FLOOR_MOVED = {"rtt_p50_ms": 1.5, "rtt_p99_ms": 2.0, "deadline_frac": 5.0}
+# afap's floors (back to back) are judged by their throughput only: the afap checks compare
+# round trips per second, and a back-to-back p99 is a tail those checks do not use
+AFAP_FLOOR_MOVED = {"round_trips_per_s": 1.5}
 FLOOR_LATE_MIN = 0.01  # a late rate below this in both halves is steady whatever its ratio
 
 
-def floor_moved(f: dict) -> str | None:
-    """Why a pooled floor (``pool_bare``) is not one floor, or None: its halves' p50, p99 or
-    late rate differ by more than ``FLOOR_MOVED`` (the late rate only where one half is late
-    more than ``FLOOR_LATE_MIN``)."""
+def floor_moved(f: dict, rules: dict[str, float] = FLOOR_MOVED) -> str | None:
+    """Why a pooled floor (``pool_bare``) is not one floor, or None: its halves' figures
+    differ by more than ``rules`` allow (``FLOOR_MOVED``: p50, p99, the late rate only where
+    one half is late more than ``FLOOR_LATE_MIN``; ``AFAP_FLOOR_MOVED``: round trips per
+    second)."""
     halves = f.get("halves")
     if not halves or len(halves) != 2:
         return None
-    for k, lim in FLOOR_MOVED.items():
+    for k, lim in rules.items():
         a, b = halves[0][k], halves[1][k]
         lo, hi = min(a, b), max(a, b)
         if k == "deadline_frac":
@@ -388,10 +393,11 @@ def floor_moved(f: dict) -> str | None:
     return None
 
 
-def _against(checks: list[dict], floor: dict, name: str) -> list[dict]:
+def _against(checks: list[dict], floor: dict, name: str,
+             rules: dict[str, float] = FLOOR_MOVED) -> list[dict]:
     """``checks`` against ``floor`` (``name``: which one, e.g. "500Hz fan-out"), each told
-    whether that floor moved (``floor_moved``: the floor and why, or None)."""
-    why = floor_moved(floor)
+    whether that floor moved (``floor_moved`` by ``rules``: the floor and why, or None)."""
+    why = floor_moved(floor, rules)
     for ch in checks:
         ch["floor_moved"] = f"{name}: {why}" if why else None
     return checks
@@ -452,17 +458,20 @@ def evaluate(r: dict) -> list[dict]:
              "ratio": float(loop["status"] == "completed"), "limit": None},
         ]
     a, ba, fa = r["afap"], r["bare"]["afap"], r["fanout"]["afap"]
-    checks.append({"target": "afap >= 0.6x fan-out round trips/s", "value": a["steps_per_s"],
-                   "bare": fa["round_trips_per_s"],
-                   "ratio": _ratio(a["steps_per_s"], fa["round_trips_per_s"]), "limit": 0.6})
+    checks += _against([{"target": "afap >= 0.6x fan-out round trips/s",
+                         "value": a["steps_per_s"], "bare": fa["round_trips_per_s"],
+                         "ratio": _ratio(a["steps_per_s"], fa["round_trips_per_s"]),
+                         "limit": 0.6}], fa, "afap fan-out", AFAP_FLOOR_MOVED)
     if "afap" in r.get("fanout_tls", {}):
         ta = r["fanout_tls"]["afap"]
-        checks.append({"target": "afap >= 0.6x fan-out over TLS round trips/s",
-                       "value": a["steps_per_s"], "bare": ta["round_trips_per_s"],
-                       "ratio": _ratio(a["steps_per_s"], ta["round_trips_per_s"]), "limit": 0.6})
-    checks.append({"target": "afap >= 0.6x bare round trips/s", "value": a["steps_per_s"],
-                   "bare": ba["round_trips_per_s"],
-                   "ratio": _ratio(a["steps_per_s"], ba["round_trips_per_s"]), "limit": 0.6})
+        checks += _against([{"target": "afap >= 0.6x fan-out over TLS round trips/s",
+                             "value": a["steps_per_s"], "bare": ta["round_trips_per_s"],
+                             "ratio": _ratio(a["steps_per_s"], ta["round_trips_per_s"]),
+                             "limit": 0.6}], ta, "afap fan-out over TLS", AFAP_FLOOR_MOVED)
+    checks += _against([{"target": "afap >= 0.6x bare round trips/s", "value": a["steps_per_s"],
+                         "bare": ba["round_trips_per_s"],
+                         "ratio": _ratio(a["steps_per_s"], ba["round_trips_per_s"]),
+                         "limit": 0.6}], ba, "afap bare ping-pong", AFAP_FLOOR_MOVED)
     if "console" in r:  # the console adds no more than 10 % to p99 (bench/console_bench.py)
         cw = r["console"]
         checks.append({"target": "500Hz p99 with console + bridge <= 1.1x without",
@@ -672,10 +681,15 @@ def main(argv: list[str] | None = None) -> int:
             r[name][key] = pool_bare(before[name], after[name])
     print("[bench] afap: El Centro run and bare back-to-back round trips", file=sys.stderr,
           flush=True)
-    for name, _, letter, kw in floors:
-        r[name]["afap"] = bare(0, 2.0 if args.quick else 5.0, f"{letter}afap", **kw)
-    tls_dir.cleanup()
+    # the afap floors in halves too, before and after the afap run (one run of each passed a
+    # collapsed floor: 1,661 fan-out round trips/s against ~3,700 in a stall of the VM)
+    half_s = 1.0 if args.quick else 2.5
+    before = {name: bare(0, half_s, f"{letter}afapa", **kw) for name, _, letter, kw in floors}
     r["afap"] = afap(out_dir, 4.0 if args.quick else None)
+    after = {name: bare(0, half_s, f"{letter}afapb", **kw) for name, _, letter, kw in floors}
+    for name, *_ in floors:
+        r[name]["afap"] = pool_bare(before[name], after[name])
+    tls_dir.cleanup()
     print("[bench] afap per site: 1, 2, 4 actuator sites", file=sys.stderr, flush=True)
     r["per_site"] = per_site_cost(out_dir, 4.0 if args.quick else 10.0)
     print("[bench] CPU per step of every node process vs the bare fan-out; py-spy profiles",

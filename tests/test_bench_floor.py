@@ -11,7 +11,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:  # bench/ is not an installed package: from the repository
     sys.path.insert(0, str(ROOT))
-from bench.run_bench import evaluate, floor_moved, pool_bare  # noqa: E402
+from bench.run_bench import AFAP_FLOOR_MOVED, evaluate, floor_moved, pool_bare  # noqa: E402
 
 
 def _half(p50: float, p99: float, late: float, rounds: int = 5_000) -> dict:
@@ -61,3 +61,36 @@ def test_a_check_against_a_moved_floor_is_not_passed():
                 assert c["floor_moved"], target
         assert not (target.endswith("run completed") and c.get("floor_moved"))
     assert stalled["500Hz run completed"]["pass"]
+
+
+def _afap_half(round_trips_per_s: float) -> dict:
+    """One back-to-back half of an afap floor (``bench.pingpong`` at rate 0: no late rate)."""
+    p50 = 1e3 / round_trips_per_s
+    return {"rate_hz": 0.0, "rounds": int(round_trips_per_s * 2.5), "wall_s": 2.5,
+            "round_trips_per_s": round_trips_per_s, "rtt_p50_ms": p50, "rtt_p99_ms": 2 * p50,
+            "rtt_p999_ms": 3 * p50, "rtt_max_ms": 4 * p50}
+
+
+def test_an_afap_check_against_a_collapsed_afap_floor_is_not_passed():
+    """afap's floors are measured in halves too (before and after the afap run): this
+    stop's one-run floor fell to 1,661 round trips/s from ~3,700 in a stall of the VM and
+    passed afap at 0.99x."""
+    results = _results(STEADY)
+    steady = pool_bare(_afap_half(3000.0), _afap_half(3100.0))
+    collapsed = pool_bare(_afap_half(3700.0), _afap_half(1661.0))
+    assert floor_moved(steady, AFAP_FLOOR_MOVED) is None
+    assert "round_trips_per_s 3700 before the loop, 1661 after" in floor_moved(
+        collapsed, AFAP_FLOOR_MOVED)
+    # a back-to-back p99 tail in one half (a quick bench: 1.49 against 0.59 ms) is not a
+    # moved afap floor: its throughput is steady
+    tail = pool_bare(_afap_half(2527.0), _afap_half(3116.0))
+    tail["halves"][0]["rtt_p99_ms"] = 1.486
+    assert floor_moved(tail, AFAP_FLOOR_MOVED) is None
+    target = "afap >= 0.6x fan-out round trips/s"
+    results["fanout"]["afap"] = steady
+    ok = {c["target"]: c for c in evaluate(results)}[target]
+    assert ok["pass"] and ok["floor_moved"] is None  # the canary: 2,000 / 3,050 = 0.66x
+    results["fanout"]["afap"] = collapsed
+    moved = {c["target"]: c for c in evaluate(results)}[target]
+    assert moved["ratio"] > ok["ratio"]  # a better ratio against the collapsed floor
+    assert not moved["pass"] and "afap fan-out" in moved["floor_moved"]
