@@ -23,17 +23,17 @@ from mcap.records import Chunk
 from mcap.writer import LIBRARY_IDENTIFIER
 
 __all__ = [
-    "MAX_CHUNK_BYTES",
-    "ChunkDamaged",
-    "chunk_records",
     "DEFAULT_CHUNK_SIZE",
     "DEFAULT_PROFILE",
     "EXPORT_METADATA",
     "LIBRARY",
+    "MAX_CHUNK_BYTES",
     "MCAP_MAGIC",
     "MESSAGE_ENCODING",
     "SCHEMA_ENCODING",
+    "ChunkDamaged",
     "RecordingError",
+    "chunk_records",
 ]
 
 

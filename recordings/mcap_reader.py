@@ -23,6 +23,7 @@ from typing import BinaryIO
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import Chunk
 from mcap.summary import Summary
@@ -146,7 +147,7 @@ def read_messages(
 
 _RECORD_HEAD = struct.Struct("<BQ")  # a record's opcode and length
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
-_OP_MESSAGE = 0x05
+_OP_MESSAGE = int(Opcode.MESSAGE)
 
 
 def _iter_chunks(
@@ -184,7 +185,7 @@ def _iter_chunks(
                 if message is not None:
                     yield message
                     continue
-                f.seek(offset + 1 + 8)  # past the chunk record's opcode and length
+                f.seek(offset + n_record)  # past the chunk record's opcode and length
                 data = chunk_records(Chunk.read(ReadDataStream(f)))
                 pos, end, i = 0, len(data), 0
                 while pos < end:
