@@ -303,20 +303,18 @@ def cpu_cost(quick: bool = False, out_dir: Path | None = None,
 def evaluate(r: dict) -> list[dict]:
     """The issue's check (the TLS nodes against the TCP fan-out), and like for like (against
     the fan-out over TLS; ``--insecure`` against TCP), in ``bench.run_bench``'s form."""
-    n, b = r["nodes"]["total_us_per_step"], r["fanout"]["total_us_per_step"]
-    out = [{"target": f"node CPU per step <= {r['target']:g}x fan-out CPU per round trip",
-            "value": n, "bare": b, "ratio": r["ratio"], "limit": r["target"],
-            "pass": bool(r["ratio"] <= r["target"])}]
-    if "fanout_tls" in r:
-        bt = r["fanout_tls"]["total_us_per_step"]
-        out.append({"target": f"node CPU per step <= {r['target']:g}x fan-out over TLS CPU "
-                              "per round trip", "value": n, "bare": bt, "ratio": r["ratio_tls"],
-                    "limit": r["target"], "pass": bool(r["ratio_tls"] <= r["target"])})
-    out.append({"target": f"--insecure node CPU per step <= {r['target']:g}x fan-out CPU per "
-                          "round trip", "value": r["nodes_insecure"]["total_us_per_step"],
-                "bare": b, "ratio": r["ratio_insecure"], "limit": r["target"],
-                "pass": bool(r["ratio_insecure"] <= r["target"])})
-    return out
+    lim = r["target"]
+
+    def check(nodes: str, fanout: str, ratio: str, who: str = "", over: str = "") -> dict:
+        """``r[nodes]``'s CPU per step against ``r[fanout]``'s, ``r[ratio]`` their ratio."""
+        return {"target": f"{who}node CPU per step <= {lim:g}x fan-out {over}CPU per round trip",
+                "value": r[nodes]["total_us_per_step"], "bare": r[fanout]["total_us_per_step"],
+                "ratio": r[ratio], "limit": lim, "pass": bool(r[ratio] <= lim)}
+
+    return [check("nodes", "fanout", "ratio"),
+            *([check("nodes", "fanout_tls", "ratio_tls", over="over TLS ")]
+              if "fanout_tls" in r else []),
+            check("nodes_insecure", "fanout", "ratio_insecure", who="--insecure ")]
 
 
 def print_table(r: dict, console=None) -> None:

@@ -662,21 +662,22 @@ def main(argv: list[str] | None = None) -> int:
               ("fanout_tls", "fan-out ping-pong over TLS", "t",
                {"responders": 2, "tls_dir": tls_dir.name}))
 
-    def halves(rate: float, key: str, half: str) -> dict[str, dict]:
-        """Half of each floor's run at ``rate`` (``half``: "a" before the loop, "b" after)."""
+    def halves(rate: float, key: str, half: str, seconds: float) -> dict[str, dict]:
+        """Half of each floor's run at ``rate`` (0: back to back) for ``seconds`` (``half``:
+        "a" before the loop, "b" after)."""
         out = {}
         for name, what, letter, kw in floors:
-            print(f"[bench] {key}: {what} {bare_s / 2:.0f} s", file=sys.stderr, flush=True)
-            out[name] = bare(rate, bare_s / 2, f"{letter}{int(rate)}{half}", **kw)
+            print(f"[bench] {key}: {what} {seconds:.0f} s", file=sys.stderr, flush=True)
+            out[name] = bare(rate, seconds, f"{letter}{key}{half}", **kw)
         return out
 
     for rate in rates:
         key = f"{int(rate)}Hz"
-        before = halves(rate, key, "a")
+        before = halves(rate, key, "a", bare_s / 2)
         print(f"[bench] {key}: step loop {loop_s:.0f} s (4 processes)", file=sys.stderr,
               flush=True)
         r["loop"][key] = step_loop(rate, loop_s, out_dir, args.max_miss)
-        after = halves(rate, key, "b")
+        after = halves(rate, key, "b", bare_s / 2)
         for name, *_ in floors:
             r[name][key] = pool_bare(before[name], after[name])
     print("[bench] afap: El Centro run and bare back-to-back round trips", file=sys.stderr,
@@ -684,9 +685,9 @@ def main(argv: list[str] | None = None) -> int:
     # the afap floors in halves too, before and after the afap run (one run of each passed a
     # collapsed floor: 1,661 fan-out round trips/s against ~3,700 in a stall of the VM)
     half_s = 1.0 if args.quick else 2.5
-    before = {name: bare(0, half_s, f"{letter}afapa", **kw) for name, _, letter, kw in floors}
+    before = halves(0, "afap", "a", half_s)
     r["afap"] = afap(out_dir, 4.0 if args.quick else None)
-    after = {name: bare(0, half_s, f"{letter}afapb", **kw) for name, _, letter, kw in floors}
+    after = halves(0, "afap", "b", half_s)
     for name, *_ in floors:
         r[name]["afap"] = pool_bare(before[name], after[name])
     tls_dir.cleanup()
