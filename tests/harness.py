@@ -276,7 +276,43 @@ def stall_failures(code: int, s: dict) -> list[tuple[str, str | None]]:
     return failed
 
 
-ATTEMPTS = 3  # a realtime run behind this VM's stalls is rerun until one is not, at most
+ATTEMPTS = 4  # a realtime run behind this VM's stalls is rerun until one is not, at most
+# (CI's serial phase once had three attempts in a row at 655, 1709 and 1727 of 7500 due steps
+# skipped, back to back, where a quiet phase skips 6-60: a rerun first waits for the quiet)
+
+
+def lateness(n: int = 250, dt_s: float = 0.002, late_s: float = 0.001) -> tuple[float, float]:
+    """This machine's timing now: ``n`` sleeps of ``dt_s`` (a realtime node's tick); the
+    fraction of them that woke ``late_s`` or more past their time, and the latest (s)."""
+    dt_ns, late_ns = int(dt_s * 1e9), int(late_s * 1e9)
+    worst, n_late = 0, 0
+    for _ in range(n):
+        t = time.monotonic_ns()
+        time.sleep(dt_s)
+        over = time.monotonic_ns() - t - dt_ns
+        n_late += over >= late_ns
+        worst = max(worst, over)
+    return n_late / n, worst * 1e-9
+
+
+def wait_for_quiet(max_wait_s: float = 60.0, late_frac: float = 0.02,
+                   probe: Callable[[], tuple[float, float]] = lateness,
+                   poll_s: float = 2.0) -> str:
+    """Before a rerun: wait (at most ``max_wait_s``) until ``probe`` finds this machine's
+    late wake-ups under ``late_frac``, as a lab lets its hydraulics settle before it reruns.
+    ``probe`` again every ``poll_s``. Returns what it found (for the log); never fails (the
+    rerun's own asserts judge it)."""
+    t0 = time.monotonic()
+    probes = 0
+    while True:
+        frac, worst = probe()
+        probes += 1
+        waited = time.monotonic() - t0
+        if frac < late_frac or waited >= max_wait_s:
+            return (f"{'quiet' if frac < late_frac else 'still not quiet'} after {waited:.1f} s "
+                    f"({probes} probes; last: {frac:.1%} of 2 ms sleeps >= 1 ms late, "
+                    f"latest {worst * 1e3:.1f} ms)")
+        time.sleep(poll_s)
 
 
 def stalled(code: int, s: dict) -> str | None:
@@ -311,10 +347,12 @@ def stalled(code: int, s: dict) -> str | None:
 
 
 def rerun_while_stalled(attempt: Callable[[int], tuple], attempts: int = ATTEMPTS,
-                        judge: Callable[[int, dict], str | None] = stalled) -> tuple:
+                        judge: Callable[[int, dict], str | None] = stalled,
+                        settle: Callable[[], str] = wait_for_quiet) -> tuple:
     """``attempt(i)`` (i = 1, 2, ...) returns ``(code, summary, ...)``; rerun while ``judge``
     (``stalled``: this machine's stalls stopped it or made it invalid) names why, at most
-    ``attempts`` runs, as a lab reruns an invalid test. Returns the last attempt's tuple: the
+    ``attempts`` runs, as a lab reruns an invalid test, each rerun after ``settle`` (waits
+    for the machine's quiet; returns what it found). Returns the last attempt's tuple: the
     test judges that one."""
     for i in range(1, attempts + 1):
         result = attempt(i)
@@ -322,7 +360,7 @@ def rerun_while_stalled(attempt: Callable[[int], tuple], attempts: int = ATTEMPT
         if why is None:
             break
         print(f"attempt {i} of {attempts}: this machine's stalls ({why})"
-              + ("; rerun" if i < attempts else ""))
+              + (f"; rerun, {settle()}" if i < attempts else ""))
     return result
 
 

@@ -103,20 +103,47 @@ def test_rerun_while_stalled_stops_at_the_first_run_the_stalls_left_alone():
     ok = _summary(("stall", None, 0.002), skipped={"actuator": 0})
     runs = []
 
+    def settle():  # before each rerun, never before the first run nor after the last
+        runs.append("settle")
+        return "quiet"
+
     def attempt(i):
         runs.append(i)
         return (2, stopped, i) if i < 2 else (0, ok, i)
 
-    assert rerun_while_stalled(attempt) == (0, ok, 2) and runs == [1, 2]
+    assert rerun_while_stalled(attempt, settle=settle) == (0, ok, 2)
+    assert runs == [1, "settle", 2]
     # every attempt stalled: the last one's result, for the test's own asserts to judge
     runs.clear()
-    assert rerun_while_stalled(lambda i: runs.append(i) or (2, stopped, i), 3)[2] == 3
-    assert runs == [1, 2, 3]
+    assert rerun_while_stalled(lambda i: runs.append(i) or (2, stopped, i), 3,
+                               settle=settle)[2] == 3
+    assert runs == [1, "settle", 2, "settle", 3]
     # a failure that is not the stalls' is not rerun (its asserts fail it at once)
     runs.clear()
     other = _aborted("acceptance monitor energy_error (actuator) at step 9 (abort_on)", {})
-    assert rerun_while_stalled(lambda i: runs.append(i) or (2, other))[1] is other
+    assert rerun_while_stalled(lambda i: runs.append(i) or (2, other), settle=settle)[1] is other
     assert runs == [1]
+
+
+def test_a_rerun_waits_for_the_machines_quiet_within_its_bound():
+    from harness import lateness, wait_for_quiet
+
+    found = iter([(0.20, 0.009), (0.05, 0.004), (0.0, 0.0004)])
+    probes = []
+
+    def probe():
+        probes.append(1)
+        return next(found)
+
+    why = wait_for_quiet(10.0, 0.02, probe, poll_s=0.0)
+    assert why.startswith("quiet") and len(probes) == 3 and "3 probes" in why
+    # never quiet: it gives up at its bound, and says so
+    why = wait_for_quiet(0.0, 0.02, lambda: (0.5, 0.02), poll_s=0.0)
+    assert why.startswith("still not quiet") and "50.0% of 2 ms sleeps" in why
+    # the real probe counts the sleeps past its bound: every one past 0 s, none past 1 s
+    assert lateness(20, 0.001, 0.0)[0] == 1.0
+    frac, worst = lateness(20, 0.001, 1.0)
+    assert frac == 0.0 and 0.0 <= worst < 1.0
 
 
 def test_rerun_while_stalled_takes_the_tests_own_rule():
@@ -128,4 +155,5 @@ def test_rerun_while_stalled_takes_the_tests_own_rule():
     only_aborts = lambda code, s: stalled(code, s) if code == 2 else None  # noqa: E731
     assert rerun_while_stalled(lambda i: runs.append(i) or (4, invalid), judge=only_aborts)
     assert runs == [1]  # the canary: the default rule reruns it
-    assert rerun_while_stalled(lambda i: runs.append(i) or (4, invalid), 2) and runs == [1, 1, 2]
+    assert rerun_while_stalled(lambda i: runs.append(i) or (4, invalid), 2,
+                               settle=lambda: "quiet") and runs == [1, 1, 2]
