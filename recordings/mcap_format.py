@@ -30,6 +30,7 @@ __all__ = [
     "MAX_CHUNK_BYTES",
     "MCAP_MAGIC",
     "MESSAGE_ENCODING",
+    "OWN_LIBRARY",
     "SCHEMA_ENCODING",
     "ChunkDamaged",
     "RecordingError",
@@ -42,7 +43,8 @@ MESSAGE_ENCODING = "msgpack"
 SCHEMA_ENCODING = "jsonschema"
 DEFAULT_CHUNK_SIZE = 64 * 1024
 DEFAULT_PROFILE = "rths"
-LIBRARY = f"rths-recordings; {LIBRARY_IDENTIFIER}"
+OWN_LIBRARY = "rths-recordings"  # the header of the files McapLogWriter writes itself
+LIBRARY = f"{OWN_LIBRARY}; {LIBRARY_IDENTIFIER}"  # of those the mcap library writes
 
 _U32_MASK = 0xFFFF_FFFF
 _U64_MAX = 0xFFFF_FFFF_FFFF_FFFF

@@ -1,11 +1,18 @@
 """The recorder's MCAP writer (``McapLogWriter``): wire bytes written verbatim, schemas,
 metadata and attachments.
 
+Its records are built here (``recordings.mcap_records``), not by the mcap library's
+``Writer``: a message is one ``struct.pack`` and two appends to the chunk in progress plus
+its index entry (the library's ``Writer.add_message`` builds a dataclass and three more
+objects per message; it was 45 % of the recorder's Python time). The files are plain MCAP
+(chunked, indexed, with a summary and CRCs), read by the mcap library as by this project.
+
 Crash safety: chunks are small (64 KiB uncompressed by default) and zstd-compressed, and
-every finished chunk reaches the OS as soon as it is closed. A killed recorder leaves a
-file whose completed chunks are all on disk but which has no summary or footer;
-:func:`recordings.mcap_reader.read_messages` refuses it with a ``RecordingError`` and
-:func:`recordings.recover.recover` (``rths recover``) salvages it into a valid file.
+every finished chunk (with its message indexes) reaches the OS in one write as soon as it
+is closed. A killed recorder leaves a file whose completed chunks are all on disk but which
+has no summary or footer; :func:`recordings.mcap_reader.read_messages` refuses it with a
+``RecordingError`` and :func:`recordings.recover.recover` (``rths recover``) salvages it
+into a valid file.
 
 The writer blocks for milliseconds when it closes a chunk (compression): it belongs in
 the recorder process, never in the master loop.
@@ -16,47 +23,34 @@ from __future__ import annotations
 import io
 import json
 import os
+import zlib
 from pathlib import Path
 from time import time_ns as _time_ns
 from types import TracebackType
 from typing import Any
 
-from mcap.writer import CompressionType, Writer
+import lz4.frame
+import zstandard
 
+from recordings import mcap_records as rec
 from recordings.mcap_format import (
     _U32_MASK,
     _U64_MAX,
     DEFAULT_CHUNK_SIZE,
     DEFAULT_PROFILE,
-    LIBRARY,
+    MCAP_MAGIC,
     MESSAGE_ENCODING,
+    OWN_LIBRARY,
     SCHEMA_ENCODING,
 )
 
 __all__ = ["McapLogWriter"]
 
 
-_COMPRESSIONS = {
-    "zstd": CompressionType.ZSTD,
-    "lz4": CompressionType.LZ4,
-    "none": CompressionType.NONE,
-    "": CompressionType.NONE,
-}
-
-
-class _ChunkFlushingFile(io.BufferedWriter):
-    """Buffered binary file whose every ``write`` is handed to the OS at once.
-
-    mcap's ``Writer`` only writes whole records to its stream: the header, a finished
-    chunk, that chunk's message indexes, a metadata record, the summary. Flushing after
-    each of those writes (a few syscalls per 64 KiB chunk) means a process killed at any
-    instant leaves every completed chunk on disk; nothing sits in a Python buffer.
-    """
-
-    def write(self, data: Any) -> int:  # type: ignore[override]
-        n = super().write(data)
-        self.flush()
-        return n
+_COMPRESSIONS = ("zstd", "lz4", "none", "")
+_MESSAGE_HEAD = rec.MESSAGE_HEAD
+_OP_MESSAGE = rec.OP["message"]
+_MESSAGE_FIELDS = rec.message_length(0)
 
 
 class McapLogWriter:
@@ -100,33 +94,59 @@ class McapLogWriter:
         message_encoding: str = MESSAGE_ENCODING,
         exclusive: bool = False,
     ) -> None:
-        try:
-            compression_type = _COMPRESSIONS[compression]
-        except KeyError:
+        if compression not in _COMPRESSIONS:
             raise ValueError(
                 f"compression must be one of 'zstd', 'lz4', 'none', got {compression!r}"
-            ) from None
+            )
         if chunk_size <= 0:
             raise ValueError(f"chunk_size must be > 0 bytes, got {chunk_size}")
         self.path = Path(path)
         self.message_encoding = message_encoding
         self.messages_written = 0
+        self.chunk_size = int(chunk_size)
+        self._compression = "" if compression == "none" else compression
+        self._zstd = zstandard.ZstdCompressor() if compression == "zstd" else None
         # topic -> (channel id, msg type) of the topic's last message: one dict lookup
         # and one str compare per message on the hot path.
         self._channels: dict[str, tuple[int, str]] = {}
         # (topic, msg type) -> channel id: every channel, consulted on a miss only.
         self._all_channels: dict[tuple[str, str], int] = {}
+        self._channel_records: list[bytes] = []  # for the summary, in id order (ids from 1)
         # msg type -> (schema id, schema text)
         self._schemas: dict[str, tuple[int, str]] = {}
+        self._schema_records: list[bytes] = []
+        # the chunk in progress: its records, per channel its index (log time, offset, ...)
+        self._chunk = bytearray()
+        self._index: dict[int, list[int]] = {}
+        self._chunk_start = self._chunk_end = 0
+        self._chunk_messages = 0
+        # the file so far: offset, data-section CRC, what the summary lists
+        self._offset = 0
+        self._crc = 0
+        self._chunk_indexes: list[bytes] = []
+        self._attachment_indexes: list[bytes] = []
+        self._metadata_indexes: list[bytes] = []
+        self._counts: dict[int, int] = {}  # channel id -> messages
+        self._start_ns: int | None = None  # the messages' first log time
+        self._end_ns = 0
         self._closed = False
         # exclusive: created here or FileExistsError (no check-then-write race)
-        self._file = _ChunkFlushingFile(io.FileIO(self.path, "xb" if exclusive else "wb"))
+        self._file = io.FileIO(self.path, "xb" if exclusive else "wb")
         try:
-            self._writer = Writer(self._file, chunk_size=chunk_size, compression=compression_type)
-            self._writer.start(profile=profile, library=LIBRARY)
+            self._emit(MCAP_MAGIC + rec.header(profile, OWN_LIBRARY))
         except BaseException:
             self._file.close()
             raise
+
+    def _emit(self, data: bytes) -> None:
+        """Write ``data`` to the file now, all of it (to the OS: a process killed at any
+        instant leaves every record written before it on disk)."""
+        view = memoryview(data)
+        while view:
+            n = self._file.write(view)
+            view = view[n:]
+        self._offset += len(data)
+        self._crc = zlib.crc32(data, self._crc)
 
     # -- set-up (off the hot path)
 
@@ -143,28 +163,36 @@ class McapLogWriter:
             if known[1] != text:
                 raise ValueError(f"msg type {msg_type!r} already has a different schema")
             return known[0]
-        schema_id = self._writer.register_schema(
-            name=msg_type, encoding=SCHEMA_ENCODING, data=text.encode()
-        )
+        schema_id = len(self._schemas) + 1
+        record = rec.schema(schema_id, msg_type, SCHEMA_ENCODING, text.encode())
+        self._schema_records.append(record)
+        self._chunk += record  # in the data too, ahead of the channels that use it
         self._schemas[msg_type] = (schema_id, text)
         return schema_id
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Write a metadata record (e.g. ``"config"``, ``"versions"``, ``"host"``) now.
 
-        Metadata records go to disk between chunks at once, so they survive a crash.
+        Metadata records go to disk at once (outside the chunk in progress), so they
+        survive a crash.
         """
         self._check_open()
         if not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
             raise TypeError(f"metadata {name!r}: keys and values must all be str")
-        self._writer.add_metadata(name, dict(data))
+        record = rec.metadata(name, dict(data))
+        self._metadata_indexes.append(rec.metadata_index(self._offset, len(record), name))
+        self._emit(record)
 
     def add_attachment(self, name: str, media_type: str, data: bytes) -> None:
         """Write a file into the recording now (e.g. the ground motion the model used), so the
         recording needs nothing else to be replayed or reported."""
         self._check_open()
         now = _time_ns()
-        self._writer.add_attachment(now, now, name, media_type, bytes(data))
+        blob = bytes(data)
+        record = rec.attachment(now, now, name, media_type, blob, zlib.crc32(blob))
+        self._attachment_indexes.append(rec.attachment_index(
+            self._offset, len(record), now, now, len(blob), name, media_type))
+        self._emit(record)
 
     # -- hot path
 
@@ -202,16 +230,32 @@ class McapLogWriter:
         channel = self._channels.get(topic)
         if channel is None or channel[1] != msg_type:
             channel = self._register_channel(topic, msg_type)
-        # Checked because a bad value would abort mcap half-way through a record and
-        # corrupt the chunk for every other message in it.
+        # Checked because a bad value would make a record no reader can parse.
         if not (0 <= log_time_ns <= _U64_MAX and 0 <= publish_time_ns <= _U64_MAX):
             raise ValueError(
                 f"times must be int ns in [0, 2**64), got {log_time_ns}, {publish_time_ns}"
             )
-        self._writer.add_message(
-            channel[0], log_time_ns, payload, publish_time_ns, sequence & _U32_MASK
-        )
+        cid = channel[0]
+        buf = self._chunk
+        index = self._index.get(cid)
+        if index is None:
+            index = self._index[cid] = []
+        index.append(log_time_ns)
+        index.append(len(buf))
+        buf += _MESSAGE_HEAD.pack(_OP_MESSAGE, _MESSAGE_FIELDS + len(payload), cid,
+                                  sequence & _U32_MASK, log_time_ns, publish_time_ns)
+        buf += payload
+        if self._chunk_messages:
+            if log_time_ns < self._chunk_start:
+                self._chunk_start = log_time_ns
+            elif log_time_ns > self._chunk_end:
+                self._chunk_end = log_time_ns
+        else:
+            self._chunk_start = self._chunk_end = log_time_ns
+        self._chunk_messages += 1
         self.messages_written += 1
+        if len(buf) >= self.chunk_size:
+            self._end_chunk()
 
     def _register_channel(self, topic: str, msg_type: str) -> tuple[int, str]:
         self._check_open()
@@ -222,13 +266,80 @@ class McapLogWriter:
                 raise ValueError(
                     f"unknown msg type {msg_type!r} on topic {topic!r}: call add_schema first"
                 )
-            channel_id = self._writer.register_channel(
-                topic=topic, message_encoding=self.message_encoding, schema_id=schema[0]
-            )
+            channel_id = len(self._all_channels) + 1
+            record = rec.channel(channel_id, schema[0], topic, self.message_encoding)
+            self._channel_records.append(record)
+            self._chunk += record  # ahead of its first message, in the same chunk
             self._all_channels[(topic, msg_type)] = channel_id
         channel = (channel_id, msg_type)
         self._channels[topic] = channel
         return channel
+
+    def _end_chunk(self) -> None:
+        """The chunk in progress (if it holds anything), compressed, and its message indexes,
+        to the file in one write; its index kept for the summary."""
+        records = bytes(self._chunk)
+        if not records:
+            return
+        if self._compression == "zstd":
+            data = self._zstd.compress(records)
+        elif self._compression == "lz4":
+            data = lz4.frame.compress(records)
+        else:
+            data = records
+        start, end = ((self._chunk_start, self._chunk_end) if self._chunk_messages
+                      else (0, 0))
+        chunk = rec.chunk(start, end, len(records), zlib.crc32(records), self._compression,
+                          data)
+        chunk_offset = self._offset
+        at = chunk_offset + len(chunk)
+        offsets, indexes = [], []
+        for cid, flat in self._index.items():
+            record = rec.message_index(cid, flat)
+            offsets.append((cid, at))
+            indexes.append(record)
+            at += len(record)
+            self._counts[cid] = self._counts.get(cid, 0) + len(flat) // 2
+        if self._chunk_messages:
+            self._start_ns = start if self._start_ns is None else min(self._start_ns, start)
+            self._end_ns = max(self._end_ns, end)
+        index_bytes = b"".join(indexes)
+        self._chunk_indexes.append(rec.chunk_index(
+            start, end, chunk_offset, len(chunk), offsets, len(index_bytes),
+            self._compression, len(data), len(records)))
+        self._chunk = bytearray()
+        self._index = {}
+        self._chunk_messages = 0
+        self._emit(chunk + index_bytes)
+
+    def _summary(self) -> bytes:
+        """DataEnd, the summary (schemas, channels, statistics, chunk, attachment and
+        metadata indexes, each group with its summary offset), the footer and the magic."""
+        end = rec.data_end(self._crc)
+        summary_start = self._offset + len(end)
+        stats = rec.statistics(
+            self.messages_written, len(self._schema_records), len(self._channel_records),
+            len(self._attachment_indexes), len(self._metadata_indexes),
+            len(self._chunk_indexes), self._start_ns or 0, self._end_ns, self._counts)
+        groups = [(rec.OP["schema"], self._schema_records),
+                  (rec.OP["channel"], self._channel_records),
+                  (rec.OP["statistics"], [stats]),
+                  (rec.OP["chunk_index"], self._chunk_indexes),
+                  (rec.OP["attachment_index"], self._attachment_indexes),
+                  (rec.OP["metadata_index"], self._metadata_indexes)]
+        summary = bytearray()
+        offsets = bytearray()
+        for op, records in groups:
+            if records:
+                at = summary_start + len(summary)
+                for r in records:
+                    summary += r
+                offsets += rec.summary_offset(op, at, summary_start + len(summary) - at)
+        offset_start = summary_start + len(summary)
+        summary += offsets
+        foot = rec.footer_head(summary_start, offset_start)
+        crc = zlib.crc32(foot, zlib.crc32(summary))
+        return end + bytes(summary) + foot + crc.to_bytes(4, "little") + MCAP_MAGIC
 
     # -- lifecycle
 
@@ -240,7 +351,7 @@ class McapLogWriter:
         (protects against power loss, not only process death).
         """
         self._check_open()
-        self._writer.flush()
+        self._end_chunk()
         if fsync:
             os.fsync(self._file.fileno())
 
@@ -253,9 +364,9 @@ class McapLogWriter:
         # An empty cache sends every later write() to _register_channel, which raises.
         self._channels = {}
         try:
-            self._writer.finish()
+            self._end_chunk()
+            self._emit(self._summary())
             if fsync:
-                self._file.flush()
                 os.fsync(self._file.fileno())
         finally:
             self._file.close()
