@@ -23,6 +23,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import struct
 import zlib
 from pathlib import Path
 from time import time_ns as _time_ns
@@ -35,7 +36,6 @@ import zstandard
 from recordings import mcap_records as rec
 from recordings.mcap_format import (
     _U32_MASK,
-    _U64_MAX,
     DEFAULT_CHUNK_SIZE,
     DEFAULT_PROFILE,
     MCAP_MAGIC,
@@ -118,8 +118,6 @@ class McapLogWriter:
         # the chunk in progress: its records, per channel its index (log time, offset, ...)
         self._chunk = bytearray()
         self._index: dict[int, list[int]] = {}
-        self._chunk_start = self._chunk_end = 0
-        self._chunk_messages = 0
         # the file so far: offset, data-section CRC, what the summary lists
         self._offset = 0
         self._crc = 0
@@ -230,29 +228,22 @@ class McapLogWriter:
         channel = self._channels.get(topic)
         if channel is None or channel[1] != msg_type:
             channel = self._register_channel(topic, msg_type)
-        # Checked because a bad value would make a record no reader can parse.
-        if not (0 <= log_time_ns <= _U64_MAX and 0 <= publish_time_ns <= _U64_MAX):
+        cid = channel[0]
+        try:  # packed before anything is appended: a bad value leaves the chunk whole
+            head = _MESSAGE_HEAD.pack(_OP_MESSAGE, _MESSAGE_FIELDS + len(payload), cid,
+                                      sequence & _U32_MASK, log_time_ns, publish_time_ns)
+        except struct.error:
             raise ValueError(
                 f"times must be int ns in [0, 2**64), got {log_time_ns}, {publish_time_ns}"
-            )
-        cid = channel[0]
+            ) from None
         buf = self._chunk
         index = self._index.get(cid)
         if index is None:
             index = self._index[cid] = []
         index.append(log_time_ns)
         index.append(len(buf))
-        buf += _MESSAGE_HEAD.pack(_OP_MESSAGE, _MESSAGE_FIELDS + len(payload), cid,
-                                  sequence & _U32_MASK, log_time_ns, publish_time_ns)
+        buf += head
         buf += payload
-        if self._chunk_messages:
-            if log_time_ns < self._chunk_start:
-                self._chunk_start = log_time_ns
-            elif log_time_ns > self._chunk_end:
-                self._chunk_end = log_time_ns
-        else:
-            self._chunk_start = self._chunk_end = log_time_ns
-        self._chunk_messages += 1
         self.messages_written += 1
         if len(buf) >= self.chunk_size:
             self._end_chunk()
@@ -287,8 +278,10 @@ class McapLogWriter:
             data = lz4.frame.compress(records)
         else:
             data = records
-        start, end = ((self._chunk_start, self._chunk_end) if self._chunk_messages
-                      else (0, 0))
+        times = [f[0::2] for f in self._index.values()]  # each channel's log times
+        n_messages = sum(len(t) for t in times)
+        start = min(min(t) for t in times) if n_messages else 0
+        end = max(max(t) for t in times) if n_messages else 0
         chunk = rec.chunk(start, end, len(records), zlib.crc32(records), self._compression,
                           data)
         chunk_offset = self._offset
@@ -300,7 +293,7 @@ class McapLogWriter:
             indexes.append(record)
             at += len(record)
             self._counts[cid] = self._counts.get(cid, 0) + len(flat) // 2
-        if self._chunk_messages:
+        if n_messages:
             self._start_ns = start if self._start_ns is None else min(self._start_ns, start)
             self._end_ns = max(self._end_ns, end)
         index_bytes = b"".join(indexes)
@@ -309,7 +302,6 @@ class McapLogWriter:
             self._compression, len(data), len(records)))
         self._chunk = bytearray()
         self._index = {}
-        self._chunk_messages = 0
         self._emit(chunk + index_bytes)
 
     def _summary(self) -> bytes:

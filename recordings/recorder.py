@@ -83,6 +83,7 @@ INVALID_SCHEMA = {"type": "string", "description": "bytes that did not decode as
 # are within a few steps (late feedback a few behind); a recorder that missed this many steps
 # in a row has failed anyway.
 SEQ_WINDOW = 100_000
+_TOPICS_CACHED = 1024  # bundle items' full topics kept (a run has a few per site)
 
 
 @dataclass
@@ -150,6 +151,7 @@ class Recorder:
         self._master_gone = False
         self._run_meta = dict(metadata.get("run", {}))
         self.written: dict[str, int] = {}  # topic under the run's prefix -> messages written
+        self._topics: dict[str, str] = {}  # a bundle item's topic -> the full topic
         # subscribe first, then announce: a hello answer means the subscriber is live
         self._prefix = f"{keys.ROOT}/{run}/"
         # everything of the run (recording.mode = "all"), or the master's streams only, where
@@ -177,20 +179,28 @@ class Recorder:
         if type(items) is not list:
             self._invalid(topic, payload, t_rx)
             return
+        topics = self._topics
         for it in items:
             if (type(it) is not list or len(it) != 3 or type(it[0]) is not str
                     or type(it[1]) is not int or type(it[2]) is not bytes):
                 self._invalid(topic, payload, t_rx)
                 continue
-            self._log(f"{self._prefix}{it[0]}", it[2], it[1])
+            rel = it[0]
+            full = topics.get(rel)
+            if full is None:
+                if len(topics) >= _TOPICS_CACHED:
+                    topics.clear()  # bounded: forged bundles naming new topics
+                full = topics[rel] = self._prefix + rel
+            self._log(full, it[2], it[1], rel)
 
     def _invalid(self, topic: str, payload: bytes, t_rx: int) -> None:
         self.stats.invalid += 1
         self.writer.write(topic, "Invalid", payload, t_rx, t_rx, 0)
         self.stats.messages += 1
 
-    def _log(self, topic: str, payload: bytes, t_rx: int) -> str | None:
-        """Write one message; returns the control command it carries, if any."""
+    def _log(self, topic: str, payload: bytes, t_rx: int, rel: str | None = None) -> str | None:
+        """Write one message; returns the control command it carries, if any. ``rel``: the
+        topic under the run's prefix, when the caller knows it (a bundle's item)."""
         try:
             obj = msgpack.unpackb(payload, raw=False)
             tid = obj[0]
@@ -228,10 +238,13 @@ class Recorder:
                 elif seq > span[1]:
                     span[1] = seq
                 span[2] += 1
-        self.writer.write(topic, name, payload, t_rx, max(t_pub, 0), max(seq, 0))
+        self.writer.write(topic, name, payload, t_rx, t_pub if t_pub > 0 else 0,
+                          seq if seq > 0 else 0)
         self.stats.messages += 1
-        rel = topic[len(self._prefix):] if topic.startswith(self._prefix) else topic
-        self.written[rel] = self.written.get(rel, 0) + 1
+        if rel is None:
+            rel = topic[len(self._prefix):] if topic.startswith(self._prefix) else topic
+        written = self.written
+        written[rel] = written.get(rel, 0) + 1
         if tid == Control.TYPE_ID and topic.endswith("/master/state"):
             return obj[4]
         return None
