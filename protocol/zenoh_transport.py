@@ -60,9 +60,12 @@ def _base_config() -> zenoh.Config:
         raise SecurityError(f"ZENOH_CONFIG={path}: not a usable Zenoh config: {exc}") from None
 
 
-def zenoh_config(listen: list[str], connect: list[str], mode: str = "peer") -> zenoh.Config:
+def zenoh_config(listen: list[str], connect: list[str], mode: str = "peer",
+                 lowlatency: bool = False) -> zenoh.Config:
     """``mode``: "peer" (every node listens and connects to the others), "client" (connects to
-    a router only) or "router" (``Router``)."""
+    a router only) or "router" (``Router``). ``lowlatency``: Zenoh's low-latency unicast
+    transport, QoS off (``NetworkConfig.lowlatency``: a put goes to the link from the calling
+    thread; no priority lanes; ``session.info.links()`` unavailable)."""
     conf = _base_config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("listen/endpoints", json.dumps(listen))
@@ -80,16 +83,19 @@ def zenoh_config(listen: list[str], connect: list[str], mode: str = "peer") -> z
     # 3 KiB threshold, so it never carried our traffic anyway.
     conf.insert_json5("transport/link/rx/max_message_size", str(MAX_MESSAGE_BYTES))
     conf.insert_json5("transport/shared_memory/enabled", "false")
+    if lowlatency:  # Zenoh requires QoS off for it
+        conf.insert_json5("transport/unicast/lowlatency", "true")
+        conf.insert_json5("transport/unicast/qos/enabled", "false")
     return conf
 
 
 def secure_config(node: str, nodes: list[str], listen: list[str], connect: list[str],
                   tls_dir: str, auth_file: str = "", mode: str = "peer",
-                  acl: bool = True) -> zenoh.Config:
+                  acl: bool = True, lowlatency: bool = False) -> zenoh.Config:
     """``zenoh_config`` with mutual TLS (``node``'s certificate in ``tls_dir``), TLS links
     only, access control by certificate common name for ``nodes``, optional user/password."""
     conf = zenoh_config([tls_endpoint(e) for e in listen], [tls_endpoint(e) for e in connect],
-                        mode)
+                        mode, lowlatency)
     for k, v in tls_files(tls_dir, node).items():
         conf.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
     conf.insert_json5("transport/link/tls/enable_mtls", "true")
@@ -214,11 +220,13 @@ class ZenohTransport:
 
     def __init__(self, listen: list[str], connect: list[str],
                  conf: zenoh.Config | None = None, mode: str = "peer",
-                 secure: bool = False) -> None:
+                 secure: bool = False, lowlatency: bool = False) -> None:
         """``secure``: ``conf`` is a ``secure_config`` (mutual TLS); nodes report it in their
-        Hello and Status (``insecure``)."""
-        conf = conf if conf is not None else zenoh_config(listen, connect, mode)
+        Hello and Status (``insecure``). ``lowlatency``: the session's links may be Zenoh's
+        low-latency transport (``zenoh_config``), whose links cannot be listed (``link_to``)."""
+        conf = conf if conf is not None else zenoh_config(listen, connect, mode, lowlatency)
         self.secure = secure
+        self.lowlatency = lowlatency
         try:
             self.session = zenoh.open(conf)
         except zenoh.ZError as exc:
@@ -362,7 +370,11 @@ class ZenohTransport:
     def link_to(self, zid: str) -> dict | None:
         """What this session's transport knows of its direct link to the session ``zid``:
         ``{"locator": "tls/127.0.0.1:7447", "protocol": "tls", "auth": <the certificate's
-        identity, or "">}``; None when there is no direct link (through a router, or gone)."""
+        identity, or "">}``; None when there is no direct link (through a router, or gone)
+        or the session cannot tell (``lowlatency``: Zenoh 1.10's low-latency transport panics
+        when its links are listed)."""
+        if self.lowlatency:
+            return None
         for link in self.session.info.links():
             if str(link.zid) == zid:
                 loc = str(link.dst)
@@ -399,18 +411,20 @@ class ZenohTransport:
 
 
 def open_node(node: str, endpoints: dict[str, str],
-              security: SecuritySettings | None = None) -> ZenohTransport:
+              security: SecuritySettings | None = None,
+              lowlatency: bool = False) -> ZenohTransport:
     """Open ``node``'s session: listen on its own endpoint, connect to all the others; with
-    ``security.tls_dir`` over mutual TLS with access control for the nodes of ``endpoints``."""
+    ``security.tls_dir`` over mutual TLS with access control for the nodes of ``endpoints``;
+    ``lowlatency``: Zenoh's low-latency transport (``zenoh_config``)."""
     if node not in endpoints:
         raise ValueError(f"no endpoint configured for node {node!r}")
     listen = [endpoints[node]]
     others = [ep for n, ep in endpoints.items() if n != node]
     if security is None or not security.tls_dir:
-        return ZenohTransport(listen, others)
+        return ZenohTransport(listen, others, lowlatency=lowlatency)
     conf = secure_config(node, list(endpoints), listen, others, security.tls_dir,
-                         security.auth_file)
-    return ZenohTransport(listen, others, conf, secure=True)
+                         security.auth_file, lowlatency=lowlatency)
+    return ZenohTransport(listen, others, conf, secure=True, lowlatency=lowlatency)
 
 
 class RouterUnreachable(ConnectionError):
@@ -425,17 +439,19 @@ def open_network(node: str, network, wait_s: float = 30.0) -> ZenohTransport:
     connects by mutual TLS; the router then holds the access control (it is the one peer that
     sees every client's certificate)."""
     sec = getattr(network, "security", None)
+    low = bool(getattr(network, "lowlatency", False))
     if network.mode != "client":
-        return open_node(node, network.endpoints, sec)
+        return open_node(node, network.endpoints, sec, low)
     t_end = time.monotonic() + wait_s
     while True:
         conf = None
         if sec is not None and sec.tls_dir:
             conf = secure_config(node, list(network.endpoints), [], list(network.connect),
-                                 sec.tls_dir, sec.auth_file, mode="client", acl=False)
+                                 sec.tls_dir, sec.auth_file, mode="client", acl=False,
+                                 lowlatency=low)
         try:
             return ZenohTransport([], list(network.connect), conf, mode="client",
-                                  secure=conf is not None)
+                                  secure=conf is not None, lowlatency=low)
         except (zenoh.ZError, SecurityError) as exc:
             if time.monotonic() > t_end:
                 raise RouterUnreachable(

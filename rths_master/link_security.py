@@ -28,8 +28,13 @@ def link_security(t: Any, zid: str, claimed_insecure: bool) -> dict[str, Any]:
     ``zid``, from ``t``'s link to it (``ZenohTransport.link_to``)."""
     link = t.link_to(zid) if zid and hasattr(t, "link_to") else None
     if link is None:
-        how = ("no direct link (through a router): its own word" if zid and
-               hasattr(t, "link_to") else "no transport check: its own word")
+        if getattr(t, "lowlatency", False):
+            how = ("no transport check (network.lowlatency: Zenoh cannot list the links of "
+                   "its low-latency transport): its own word")
+        elif zid and hasattr(t, "link_to"):
+            how = "no direct link (through a router): its own word"
+        else:
+            how = "no transport check: its own word"
         return {"insecure": bool(claimed_insecure), "verified": False, "how": how}
     tls = link["protocol"] in SECURE_PROTOCOLS
     how = f"{link['protocol']} link {link['locator']}" + (
