@@ -226,7 +226,13 @@ def test_forged_end_on_the_state_key_closes_nothing(tmp_path, figure):
         eps = cfg["network"]["endpoints"]
         with ZenohTransport([], [eps["recorder"], eps["master"]]) as z:
             pub = z.publisher(keys.state(run_id), block=True)
-            time.sleep(0.3)  # the peers' routes are in place
+            # put once a subscriber's declaration reached this session (was: after a fixed
+            # 0.3 s, which under the low-latency transport lost the put 1 time in 10 here:
+            # the peers' links were still being set up)
+            t_end = time.monotonic() + 10.0
+            while not pub.matching() and time.monotonic() < t_end:
+                time.sleep(0.01)
+            assert pub.matching(), "no subscriber of the state key reached the forger"
             pub.put(encode_control(1, time.time_ns(), "end", "forged"))
             time.sleep(0.2)
     finally:

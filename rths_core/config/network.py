@@ -53,15 +53,17 @@ class NetworkConfig(_Frozen):
         "sites, recorder")
     security: SecurityConfig = SecurityConfig()
     lowlatency: bool = Field(
-        False, description="Zenoh's low-latency unicast transport between the nodes (QoS off): "
-        "a put is written to the link from the publishing thread, no transmit queue and no "
-        "transmit thread. Measured here: afap +12-30 %, 500 Hz round trip p50 -0.01 to -0.09 "
-        "ms, the nodes' CPU per step about -30 %. Costs: no priority lanes (the per-step "
-        "Bundle and logs share the link with the targets), and the master cannot list its "
-        "links (Zenoh 1.10 panics), so a node's TLS is its own word (`unverified` in the "
-        "summary; the secure session still accepts TLS links only). Every node of a run "
-        "should set it alike: a link to a session without it falls back to the default "
-        "transport")
+        True, description="Zenoh's low-latency unicast transport between the nodes (QoS off; "
+        "default): a put is written to the link from the publishing thread, no transmit queue "
+        "and no transmit thread. Measured here against false: afap +12-30 %, 500 Hz round "
+        "trip p50 -0.01 to -0.09 ms, the nodes' CPU per step about -30 %. Its costs: no "
+        "priority lanes (the per-step Bundle and logs share the link with the targets, put "
+        "after the exchange), and the master cannot list its links (Zenoh 1.10 panics), so a "
+        "node's TLS is its own word (`link_security` says so; the secure session accepts TLS "
+        "links only, with the run's certificates). false: Zenoh's default transport, its "
+        "priority lanes and the master's own check of every link. Every node of a run should "
+        "set it alike: a link to a session without it (a router, a console) falls back to the "
+        "default transport")
 
     @field_validator("endpoints")
     @classmethod
