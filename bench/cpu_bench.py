@@ -14,8 +14,9 @@
 
 2. The bare fan-out (``bench.pingpong``: one pinger, two pongers, back to back) for two
    lengths, the same way: its three processes' CPU per round trip, over plain TCP (the
-   issue's floor) and over mutual TLS with the project's access control (``--tls-dir``, the
-   nodes' own transport: the like-for-like floor of the TLS run). 1 and 2 in turn,
+   issue's floor, Zenoh's default transport) and over mutual TLS with the project's access
+   control and the nodes' Zenoh transport (``--tls-dir``, ``--lowlatency`` as the nodes'
+   ``network.lowlatency``: the like-for-like floor of the TLS run). 1 and 2 in turn,
    ``--reps`` times (the figures move with the VM's load: 959 to 1,893 us per step of the
    nodes within 10 minutes at a load average of 8 to 15): the measurement of the median
    ratio is shown.
@@ -121,10 +122,11 @@ def node_run(duration_s: float, out_dir: Path, profile: str = "",
 def bare_run(duration_s: float, tls_dir: str = "") -> dict:
     """The bare fan-out (one pinger, two pongers) back to back for ``duration_s``; over mutual
     TLS with the certificates in ``tls_dir`` if given."""
-    from bench.run_bench import bare
+    from bench.run_bench import NODES_LOWLATENCY, bare
     with tempfile.TemporaryDirectory() as tmp:
         res = bare(0, duration_s, f"cpu{'t' if tls_dir else ''}{int(duration_s * 10)}",
-                   prefix=_wrap(Path(tmp)), responders=2, tls_dir=tls_dir)
+                   prefix=_wrap(Path(tmp)), responders=2, tls_dir=tls_dir,
+                   lowlatency=bool(tls_dir) and NODES_LOWLATENCY)
         return {"steps": int(res["rounds"]), "wall_s": res["wall_s"], "procs": read_cpu(Path(tmp))}
 
 
@@ -346,7 +348,7 @@ def print_table(r: dict, console=None) -> None:
             f"{r['ratio_insecure']:.2f}x")
     if "fanout_tls" in r:
         ok = "PASS" if r["ratio_tls"] <= r["target"] else "FAIL"
-        c.print(f"like for like: nodes (TLS) vs the fan-out over TLS "
+        c.print(f"like for like: nodes (TLS) vs the fan-out over TLS (the nodes' transport) "
                 f"{r['fanout_tls']['total_us_per_step']:.0f} us/round trip: "
                 f"{r['ratio_tls']:.2f}x ({ok}); --insecure vs the TCP fan-out "
                 f"{r['ratio_insecure']:.2f}x")

@@ -16,7 +16,8 @@ master does). ``--rate 0``: back to back (round trips per second, the afap floor
 ``--tls-dir DIR`` (a folder made by ``rths certs init``) runs the same exchange over mutual
 TLS with the project's access control, as a secure run does: the pinger holds the ``master``
 certificate and pings on ``rths/<id>/slaves/target``, the ponger the ``actuator`` certificate
-and answers on its feedback key.
+and answers on its feedback key. ``--lowlatency``: over Zenoh's low-latency transport, QoS off,
+as the nodes by default (``network.lowlatency``).
 
 The pinger prints one JSON line: RTT percentiles [ms], late fractions (RTT > period and
 RTT > ``--deadline-fraction`` * period), send-period jitter, round trips per second.
@@ -42,8 +43,11 @@ PONG_SIZE = 128  # len(encode_fields(Feedback...))
 
 
 def _conf(listen: list[str], connect: list[str], tls_dir: str = "",
-          node: str = "") -> zenoh.Config:
+          node: str = "", lowlatency: bool = False) -> zenoh.Config:
     conf = zenoh.Config()
+    if lowlatency:  # as the nodes' network.lowlatency (protocol.zenoh_transport.zenoh_config)
+        conf.insert_json5("transport/unicast/lowlatency", "true")
+        conf.insert_json5("transport/unicast/qos/enabled", "false")
     conf.insert_json5("mode", '"peer"')
     if tls_dir:
         listen = [tls_endpoint(e) for e in listen]
@@ -73,7 +77,7 @@ def _pub(session: zenoh.Session, key: str) -> zenoh.Publisher:
 
 def pong(args: argparse.Namespace) -> None:
     """Echo every ping (its 8-byte seq first) in a PONG_SIZE payload until the ``-1`` seq."""
-    with zenoh.open(_conf([args.listen], [], args.tls_dir, args.name)) as s:
+    with zenoh.open(_conf([args.listen], [], args.tls_dir, args.name, args.lowlatency)) as s:
         sub = s.declare_subscriber(_ping_key(args.id), zenoh.handlers.FifoChannel(1024))
         pub = _pub(s, _pong_key(args.id, args.name))
         out = bytearray(PONG_SIZE)
@@ -99,7 +103,7 @@ def ping(args: argparse.Namespace) -> dict:
     pack = struct.Struct("<q").pack
     pad = bytes(PING_SIZE - 8)
     n_resp = args.responders
-    with zenoh.open(_conf([], list(args.connect), args.tls_dir, "master")) as s:
+    with zenoh.open(_conf([], list(args.connect), args.tls_dir, "master", args.lowlatency)) as s:
         sub = s.declare_subscriber(_pong_key(args.id, "*"), zenoh.handlers.FifoChannel(1024))
         pub = _pub(s, _ping_key(args.id))
         # warm up: ping every 10 ms until every ponger answers, then let the link settle
@@ -199,6 +203,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--deadline-fraction", type=float, default=0.85)
     ap.add_argument("--tls-dir", default="", help="mutual TLS + access control with the "
                     "certificates of `rths certs init DIR` (endpoints tcp/ become tls/)")
+    ap.add_argument("--lowlatency", action="store_true", help="Zenoh's low-latency unicast "
+                    "transport, QoS off (as the nodes' network.lowlatency)")
     args = ap.parse_args(argv)
     args.connect = args.connect or ["tcp/127.0.0.1:7460"]
     if args.role == "pong":

@@ -92,14 +92,15 @@ def free_port() -> int:
 
 
 def bare(rate: float, duration: float, tag: str, prefix: list[str] | None = None,
-         responders: int = 1, tls_dir: str = "") -> dict:
+         responders: int = 1, tls_dir: str = "", lowlatency: bool = False) -> dict:
     """One bare ping-pong run: one pinger and ``responders`` ponger processes (2: the fan-out
     floor of the master + two slaves topology); returns the pinger's JSON. ``tls_dir``: over
-    mutual TLS with access control (certificates of ``rths certs init``)."""
+    mutual TLS with access control (certificates of ``rths certs init``); ``lowlatency``: over
+    Zenoh's low-latency transport (as the nodes' ``network.lowlatency``)."""
     from rths.orchestrate import free_ports
     eps = [f"tcp/127.0.0.1:{p}" for p in free_ports(responders)]
     pre = prefix or []
-    tls = ["--tls-dir", tls_dir] if tls_dir else []
+    tls = (["--tls-dir", tls_dir] if tls_dir else []) + (["--lowlatency"] if lowlatency else [])
     names = ("actuator", "table", "s3", "s4")
     pongs = [subprocess.Popen([*pre, PY, "-m", "bench.pingpong", "--role", "pong", "--id", tag,
                                "--name", names[i], "--listen", ep, *tls], cwd=ROOT,
@@ -358,6 +359,15 @@ def numerics_bench() -> dict:
     s, _ = simulate(cfg, None)
     wall = time.perf_counter() - t0
     return {"steps": s["steps"], "wall_s": wall, "steps_per_s": s["steps"] / wall}
+
+
+def _nodes_lowlatency() -> bool:
+    """The nodes' transport by default (``network.lowlatency``), for the like-for-like floor."""
+    from rths_core.config import NetworkConfig
+    return bool(NetworkConfig().lowlatency)
+
+
+NODES_LOWLATENCY = _nodes_lowlatency()
 
 
 def _ratio(a: float, b: float) -> float:
@@ -651,16 +661,17 @@ def main(argv: list[str] | None = None) -> int:
                             "nice": os.environ.get("RTHS_NICE", ""),
                             "cpus": os.environ.get("RTHS_CPUS", "")},
                "bare": {}, "fanout": {}, "fanout_tls": {}, "loop": {}}
-    # the fan-out over mutual TLS with access control too: the loop runs with the run's TLS
-    # (``rths run``'s default), so this is its like-for-like floor; the plain TCP one is kept
+    # the fan-out over mutual TLS with access control and the nodes' transport too: the loop
+    # runs with the run's TLS and Zenoh's low-latency transport (``rths run``'s defaults), so
+    # this is its like-for-like floor; the issue's (plain TCP, Zenoh's default transport) kept
     tls_dir = tempfile.TemporaryDirectory()
     from rths.certs import init_lab
     init_lab(Path(tls_dir.name))
     # each floor: (results key, what it is, run tag's letter, bare()'s arguments)
     floors = (("bare", "bare ping-pong", "b", {}),
               ("fanout", "fan-out ping-pong (2 responders)", "f", {"responders": 2}),
-              ("fanout_tls", "fan-out ping-pong over TLS", "t",
-               {"responders": 2, "tls_dir": tls_dir.name}))
+              ("fanout_tls", "fan-out ping-pong over TLS (the nodes' transport)", "t",
+               {"responders": 2, "tls_dir": tls_dir.name, "lowlatency": NODES_LOWLATENCY}))
 
     def halves(rate: float, key: str, half: str, seconds: float) -> dict[str, dict]:
         """Half of each floor's run at ``rate`` (0: back to back) for ``seconds`` (``half``:
