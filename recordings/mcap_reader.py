@@ -29,6 +29,7 @@ from mcap.records import Chunk
 from mcap.summary import Summary
 
 from recordings.mcap_format import _TAIL_SIZE, MCAP_MAGIC, RecordingError, chunk_records
+from recordings.mcap_records import MESSAGE_FIELDS, RECORD_HEAD
 
 __all__ = [
     "Attachment",
@@ -145,8 +146,6 @@ def read_messages(
     return _iter_messages(path, f, reader, topic_filter, start_ns, end_ns)
 
 
-_RECORD_HEAD = struct.Struct("<BQ")  # a record's opcode and length
-_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _OP_MESSAGE = int(Opcode.MESSAGE)
 
 
@@ -163,8 +162,8 @@ def _iter_chunks(
     place in the chunk), so a chunk is read only when its first message is due."""
     want = None if topics is None else set(topics)
     push, pop = heapq.heappush, heapq.heappop
-    unpack_record, unpack_message = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
-    n_record, n_message = _RECORD_HEAD.size, _MESSAGE_HEAD.size
+    unpack_record, unpack_message = RECORD_HEAD.unpack_from, MESSAGE_FIELDS.unpack_from
+    n_record, n_message = RECORD_HEAD.size, MESSAGE_FIELDS.size
     with f:
         try:
             names = {cid: (c.topic, summary.schemas[c.schema_id].name if c.schema_id else "")

@@ -32,6 +32,7 @@ from typing import Any
 
 import lz4.frame
 import zstandard
+from mcap.opcode import Opcode
 
 from recordings import mcap_records as rec
 from recordings.mcap_format import (
@@ -49,8 +50,8 @@ __all__ = ["McapLogWriter"]
 
 _COMPRESSIONS = ("zstd", "lz4", "none", "")
 _MESSAGE_HEAD = rec.MESSAGE_HEAD
-_OP_MESSAGE = rec.OP["message"]
-_MESSAGE_FIELDS = rec.message_length(0)
+_OP_MESSAGE = int(Opcode.MESSAGE)
+_MESSAGE_FIELDS = rec.MESSAGE_FIELDS.size  # a Message's length field: this + its data
 
 
 class McapLogWriter:
@@ -313,12 +314,12 @@ class McapLogWriter:
             self.messages_written, len(self._schema_records), len(self._channel_records),
             len(self._attachment_indexes), len(self._metadata_indexes),
             len(self._chunk_indexes), self._start_ns or 0, self._end_ns, self._counts)
-        groups = [(rec.OP["schema"], self._schema_records),
-                  (rec.OP["channel"], self._channel_records),
-                  (rec.OP["statistics"], [stats]),
-                  (rec.OP["chunk_index"], self._chunk_indexes),
-                  (rec.OP["attachment_index"], self._attachment_indexes),
-                  (rec.OP["metadata_index"], self._metadata_indexes)]
+        groups = [(Opcode.SCHEMA, self._schema_records),
+                  (Opcode.CHANNEL, self._channel_records),
+                  (Opcode.STATISTICS, [stats]),
+                  (Opcode.CHUNK_INDEX, self._chunk_indexes),
+                  (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
+                  (Opcode.METADATA_INDEX, self._metadata_indexes)]
         summary = bytearray()
         offsets = bytearray()
         for op, records in groups:
