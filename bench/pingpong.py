@@ -36,6 +36,7 @@ import numpy as np
 import zenoh
 
 from protocol.access_control import acl_config, tls_endpoint, tls_files
+from protocol.zenoh_transport import set_lowlatency
 from rths_core.process import apply_os_scheduling
 
 PING_SIZE = 53  # len(encode_target(...)) for a typical step
@@ -45,9 +46,8 @@ PONG_SIZE = 128  # len(encode_fields(Feedback...))
 def _conf(listen: list[str], connect: list[str], tls_dir: str = "",
           node: str = "", lowlatency: bool = False) -> zenoh.Config:
     conf = zenoh.Config()
-    if lowlatency:  # as the nodes' network.lowlatency (protocol.zenoh_transport.zenoh_config)
-        conf.insert_json5("transport/unicast/lowlatency", "true")
-        conf.insert_json5("transport/unicast/qos/enabled", "false")
+    if lowlatency:  # as the nodes' network.lowlatency
+        set_lowlatency(conf)
     conf.insert_json5("mode", '"peer"')
     if tls_dir:
         listen = [tls_endpoint(e) for e in listen]

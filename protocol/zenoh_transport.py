@@ -83,10 +83,21 @@ def zenoh_config(listen: list[str], connect: list[str], mode: str = "peer",
     # 3 KiB threshold, so it never carried our traffic anyway.
     conf.insert_json5("transport/link/rx/max_message_size", str(MAX_MESSAGE_BYTES))
     conf.insert_json5("transport/shared_memory/enabled", "false")
-    if lowlatency:  # Zenoh requires QoS off for it
-        conf.insert_json5("transport/unicast/lowlatency", "true")
-        conf.insert_json5("transport/unicast/qos/enabled", "false")
+    if lowlatency:
+        set_lowlatency(conf)
     return conf
+
+
+def set_lowlatency(conf: zenoh.Config) -> zenoh.Config:
+    """``conf`` with Zenoh's low-latency unicast transport, and QoS off (Zenoh requires it)."""
+    conf.insert_json5("transport/unicast/lowlatency", "true")
+    conf.insert_json5("transport/unicast/qos/enabled", "false")
+    return conf
+
+
+def is_lowlatency(conf: zenoh.Config) -> bool:
+    """Whether ``conf`` asks for the low-latency transport (ours, or a ``$ZENOH_CONFIG``'s)."""
+    return json.loads(conf.get_json("transport/unicast/lowlatency")) is True
 
 
 def secure_config(node: str, nodes: list[str], listen: list[str], connect: list[str],
@@ -222,11 +233,12 @@ class ZenohTransport:
                  conf: zenoh.Config | None = None, mode: str = "peer",
                  secure: bool = False, lowlatency: bool = False) -> None:
         """``secure``: ``conf`` is a ``secure_config`` (mutual TLS); nodes report it in their
-        Hello and Status (``insecure``). ``lowlatency``: the session's links may be Zenoh's
-        low-latency transport (``zenoh_config``), whose links cannot be listed (``link_to``)."""
+        Hello and Status (``insecure``). ``lowlatency``: without ``conf``, Zenoh's low-latency
+        transport (``zenoh_config``). ``self.lowlatency`` is read from the config opened (a
+        ``$ZENOH_CONFIG`` may set it too): its links cannot be listed (``link_to``)."""
         conf = conf if conf is not None else zenoh_config(listen, connect, mode, lowlatency)
         self.secure = secure
-        self.lowlatency = lowlatency
+        self.lowlatency = is_lowlatency(conf)
         try:
             self.session = zenoh.open(conf)
         except zenoh.ZError as exc:
@@ -424,7 +436,7 @@ def open_node(node: str, endpoints: dict[str, str],
         return ZenohTransport(listen, others, lowlatency=lowlatency)
     conf = secure_config(node, list(endpoints), listen, others, security.tls_dir,
                          security.auth_file, lowlatency=lowlatency)
-    return ZenohTransport(listen, others, conf, secure=True, lowlatency=lowlatency)
+    return ZenohTransport(listen, others, conf, secure=True)
 
 
 class RouterUnreachable(ConnectionError):

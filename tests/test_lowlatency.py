@@ -91,3 +91,24 @@ def test_the_option_sets_zenohs_low_latency_transport_with_qos_off():
     assert default.get_json("transport/unicast/lowlatency") == "false"
     with pytest.raises(ConfigError):
         load_config(None, ["network.lowlatency='fast'"])
+
+
+def test_a_zenoh_config_file_asking_for_it_is_honoured_without_a_crash(tmp_path, monkeypatch):
+    """A user's ``$ZENOH_CONFIG`` that sets the low-latency transport: the session knows it
+    from the config it opened, so the master's link check says it cannot tell rather than
+    asking Zenoh for the links (which panics under it)."""
+    from protocol.zenoh_transport import ZenohTransport
+    from rths.orchestrate import free_ports
+
+    f = tmp_path / "zenoh.json5"
+    f.write_text("{ transport: { unicast: { lowlatency: true, qos: { enabled: false } } } }")
+    monkeypatch.setenv("ZENOH_CONFIG", str(f))
+    (port,) = free_ports(1)
+    ep = f"tcp/127.0.0.1:{port}"
+    with ZenohTransport([ep], []) as a, ZenohTransport([], [ep]) as b:
+        assert a.lowlatency and b.lowlatency  # from the file, no argument given
+        zid = str(b.session.info.zid())
+        assert a.link_to(zid) is None
+    monkeypatch.delenv("ZENOH_CONFIG")
+    with ZenohTransport([ep], []) as c:  # without the file: the default transport, listed
+        assert not c.lowlatency and c.link_to("0") is None
