@@ -467,21 +467,18 @@ def evaluate(r: dict) -> list[dict]:
             {"target": f"{key} run completed", "value": loop["status"], "bare": "",
              "ratio": float(loop["status"] == "completed"), "limit": None},
         ]
-    a, ba, fa = r["afap"], r["bare"]["afap"], r["fanout"]["afap"]
-    checks += _against([{"target": "afap >= 0.6x fan-out round trips/s",
-                         "value": a["steps_per_s"], "bare": fa["round_trips_per_s"],
-                         "ratio": _ratio(a["steps_per_s"], fa["round_trips_per_s"]),
-                         "limit": 0.6}], fa, "afap fan-out", AFAP_FLOOR_MOVED)
-    if "afap" in r.get("fanout_tls", {}):
-        ta = r["fanout_tls"]["afap"]
-        checks += _against([{"target": "afap >= 0.6x fan-out over TLS round trips/s",
-                             "value": a["steps_per_s"], "bare": ta["round_trips_per_s"],
-                             "ratio": _ratio(a["steps_per_s"], ta["round_trips_per_s"]),
-                             "limit": 0.6}], ta, "afap fan-out over TLS", AFAP_FLOOR_MOVED)
-    checks += _against([{"target": "afap >= 0.6x bare round trips/s", "value": a["steps_per_s"],
-                         "bare": ba["round_trips_per_s"],
-                         "ratio": _ratio(a["steps_per_s"], ba["round_trips_per_s"]),
-                         "limit": 0.6}], ba, "afap bare ping-pong", AFAP_FLOOR_MOVED)
+    steps_per_s = r["afap"]["steps_per_s"]
+    for key, what in (("fanout", "fan-out"), ("fanout_tls", "fan-out over TLS"),
+                      ("bare", "bare")):
+        f = r.get(key, {}).get("afap")
+        if f is None:  # a results file without the TLS floor
+            continue
+        checks += _against([{"target": f"afap >= 0.6x {what} round trips/s",
+                             "value": steps_per_s, "bare": f["round_trips_per_s"],
+                             "ratio": _ratio(steps_per_s, f["round_trips_per_s"]),
+                             "limit": 0.6}], f,
+                           f"afap {'bare ping-pong' if key == 'bare' else what}",
+                           AFAP_FLOOR_MOVED)
     if "console" in r:  # the console adds no more than 10 % to p99 (bench/console_bench.py)
         cw = r["console"]
         checks.append({"target": "500Hz p99 with console + bridge <= 1.1x without",
