@@ -13,7 +13,7 @@ from mcap.reader import make_reader
 from mcap.records import Chunk, DataEnd, Footer, Message, MessageIndex
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from recordings.mcap_format import MCAP_MAGIC
+from recordings.mcap_format import MCAP_MAGIC, chunk_records
 from recordings.mcap_writer import McapLogWriter
 
 TOPICS = ("rths/r/actuator/target", "rths/r/actuator/feedback", "rths/r/master/state")
@@ -84,7 +84,7 @@ def test_the_library_reads_every_record_and_checks_every_crc(tmp_path, compressi
                                   skip_magic=True, emit_chunks=True).records)
         assert isinstance(chunk, Chunk) and chunk.message_start_time == ci.message_start_time
         assert ci.compressed_size == len(chunk.data)
-        data = _records(chunk)
+        data = chunk_records(chunk)  # the project's own decompression, its CRC checked
         n = 0
         for cid, at in ci.message_index_offsets.items():
             mi = next(StreamReader(io.BytesIO(raw[at:]), skip_magic=True).records)
@@ -102,17 +102,6 @@ def test_the_library_reads_every_record_and_checks_every_crc(tmp_path, compressi
     assert att.name == "motion.txt" and att.data == b"0.0 0.1\n" * 30
     assert {m.name: m.metadata for m in reader.iter_metadata()} == \
         {"config": {"a": "1", "b": "two"}, "receipt": {"ok": "yes"}}
-
-
-def _records(chunk: Chunk) -> bytes:
-    if chunk.compression == "zstd":
-        import zstandard
-        return zstandard.ZstdDecompressor().decompress(chunk.data,
-                                                       max_output_size=chunk.uncompressed_size)
-    if chunk.compression == "lz4":
-        import lz4.frame
-        return lz4.frame.decompress(chunk.data)
-    return chunk.data
 
 
 def test_an_empty_recording_is_a_valid_file(tmp_path):
