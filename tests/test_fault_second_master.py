@@ -23,8 +23,10 @@ pytestmark = pytest.mark.fault  # a row of the fault matrix (make faults)
 
 def test_a_second_master_of_the_same_run_is_refused_and_changes_nothing(tmp_path):
     summary = tmp_path / "s.json"
-    # 30 s of record, afap: about 15 s of test here; the second master was refused in 1.6 s
-    p = _start(tmp_path, summary, pace="afap", duration_s=30)
+    # 60 s of record, afap: the first test must outlast the second master's start and refusal
+    # (1.6 s once; 30 s of record, about 8 s of test over the low-latency transport, ended
+    # first in a clean clone's loaded parallel phase)
+    p = _start(tmp_path, summary, pace="afap", duration_s=60)
     try:
         _wait_for(lambda: "handshake ok" in _master_log(tmp_path), 240, "the first test")
         log = next(tmp_path.glob("*/logs/master.log"))
