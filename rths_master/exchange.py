@@ -16,7 +16,8 @@ from protocol.messages import Bundle, State, Target, Targets
 from protocol.pace import arm_reason
 from rths_master.feedback_collector import FB_BASE, FB_END, FB_T_RX, FB_T_TX
 
-__all__ = ["BUNDLE_MAX_BYTES", "Exchange", "bundle_steps"]
+__all__ = ["AFAP_BUNDLE_PERIOD_S", "BUNDLE_MAX_BYTES", "Exchange", "bundle_period_s",
+           "bundle_steps"]
 
 _ST = State.TYPE_ID
 _TG = Target.TYPE_ID
@@ -25,11 +26,24 @@ _TARGETS = Targets.TYPE_ID
 # a Bundle is sent once its messages' bytes reach this: far below the largest message a node
 # accepts (``protocol.access_control.MAX_MESSAGE_BYTES``, 64 KiB), whatever the sites' number
 BUNDLE_MAX_BYTES = 16_384
+# ``recording.bundle_period_s`` unset, afap: one Bundle per this much of the record [s].
+# Measured on this 2-core VM (afap, the paper's test; 3 alternating pairs): the recorder's
+# CPU per step 88-123 -> 24-40 us; in realtime the per-step Bundle is kept: one per 0.02 s
+# raised the misses at 1 kHz in 4 of 4 pairs (170-300 -> 187-541 of 20,000)
+AFAP_BUNDLE_PERIOD_S = 0.02
 
 
-def bundle_steps(bundle_period_s: float, dt_s: float) -> int:
-    """Steps per recorder Bundle: round(bundle_period_s / dt_s), at least one."""
-    return max(1, int(round(bundle_period_s / dt_s)))
+def bundle_period_s(configured_s: float | None, pace: str) -> float:
+    """The run's Bundle period [s]: ``recording.bundle_period_s`` if set, else one per step
+    (0) in realtime and ``AFAP_BUNDLE_PERIOD_S`` otherwise (afap: throughput, not latency)."""
+    if configured_s is not None:
+        return configured_s
+    return 0.0 if pace == "realtime" else AFAP_BUNDLE_PERIOD_S
+
+
+def bundle_steps(period_s: float, dt_s: float) -> int:
+    """Steps per recorder Bundle: round(period_s / dt_s), at least one."""
+    return max(1, int(round(period_s / dt_s)))
 
 
 class Exchange:
@@ -69,7 +83,8 @@ class Exchange:
         self.items_bytes = 0
         self.bundled = 0
         self.bundle_seq = 0
-        self.bundle_steps = bundle_steps(loop.cfg.recording.bundle_period_s, loop.cfg.run.dt_s)
+        self.bundle_steps = bundle_steps(
+            bundle_period_s(loop.cfg.recording.bundle_period_s, loop.pace), loop.cfg.run.dt_s)
         self.t_send = 0
         # what the recorder should log (bundle mode: the bundles' items and master/state's
         # controls; "all": every put of the master); compared on the receipt

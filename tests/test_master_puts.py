@@ -68,9 +68,10 @@ def _run(sets: list[str]):
 
 
 @pytest.mark.parametrize("bundle", [
-    ("recording.bundle_period_s=0", 1),  # the default: one bundle per step
+    ("recording.bundle_period_s=0", 1),  # one bundle per step
     ("recording.bundle_period_s=0.02", 10),  # one per 10 steps of 2 ms
-], ids=["per step", "per 20 ms"])
+    ("run.name=\"unset\"", 10),  # unset, afap: one per AFAP_BUNDLE_PERIOD_S (10 steps)
+], ids=["per step", "per 20 ms", "unset afap"])
 @pytest.mark.parametrize("sites", [
     [],  # the paper's actuator + table
     ['model.kind="shear_building"', "model.masses_kg=[1e5, 1e5, 1e5]",
@@ -123,3 +124,17 @@ def test_two_master_puts_per_step(sites, bundle):
             n += 1
         assert step == [] and n == min(per_bundle, STEPS + 1 - d[2])
     assert seq == STEPS + 1
+
+
+def test_the_bundle_period_unset_is_per_step_in_realtime_and_afap_s_otherwise():
+    """``recording.bundle_period_s`` unset: one Bundle per step in realtime (latency), one
+    per ``AFAP_BUNDLE_PERIOD_S`` in afap (throughput); a set value is kept for both."""
+    from rths_master.exchange import AFAP_BUNDLE_PERIOD_S, bundle_period_s, bundle_steps
+    assert load_config(None, []).recording.bundle_period_s is None
+    assert bundle_period_s(None, "realtime") == 0.0
+    assert bundle_period_s(None, "afap") == AFAP_BUNDLE_PERIOD_S
+    assert bundle_steps(bundle_period_s(None, "afap"), 0.002) == 10
+    assert bundle_steps(bundle_period_s(None, "realtime"), 0.002) == 1
+    for pace in ("realtime", "afap"):
+        assert bundle_period_s(0.0, pace) == 0.0
+        assert bundle_period_s(0.05, pace) == 0.05

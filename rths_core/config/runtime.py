@@ -43,14 +43,15 @@ class RecordingConfig(_Frozen):
         "(wire bytes) in one message after the exchange and the recorder subscribes to "
         "rths/<run>/master/** only, keeping it off the hot streams; all: the recorder subscribes "
         "to rths/<run>/** (every message anyone publishes, at some cost in latency)")
-    bundle_period_s: float = Field(
-        0.0, ge=0, le=1.0, description="bundle mode: the master sends the recorder one Bundle "
+    bundle_period_s: float | None = Field(
+        None, ge=0, le=1.0, description="bundle mode: the master sends the recorder one Bundle "
         "per this many seconds of steps (round(bundle_period_s / dt_s) steps, at least one; "
-        "sooner once it holds 16 KiB), each step's messages in it as they were exchanged; 0 "
-        "(default): one per step. Measured at 500 Hz on a 2-core machine, 0.02 s halved the "
-        "recorder's CPU per step (about 80 us less) but raised the round trip's p99 (by 0.08 ms "
-        "at the median of 12 pairs); a master killed outright loses at most this much of the "
-        "record's end [s]")
+        "sooner once it holds 16 KiB), each step's messages in it as they were exchanged; 0: "
+        "one per step; unset (default): one per step in realtime, one per 0.02 s of steps in "
+        "afap. Measured on a 2-core machine, 0.02 s cut the recorder's CPU per step by about "
+        "70 us in afap (about 1/8 of all nodes' CPU), and in realtime raised the misses at "
+        "1 kHz in 4 of 4 alternating pairs; a master killed outright loses at most this much "
+        "of the record's end [s]")
     required: bool = Field(
         True, description="the recording is part of the test: the recorder's death (or a write "
         "error that ends it) aborts the test safely; false: the test goes on unrecorded")
