@@ -148,53 +148,6 @@ class ActiveMassDamper:
         """Force command from a drive voltage, N (drive_n_per_v · volts)."""
         return volts * self.params.drive_n_per_v
 
-    def _kick(self, f_cmd: float, a_table: float) -> float:
-        """Half-step velocity update; returns the total force on the mass, N (excl. −m ÿ)."""
-        s = self._s
-        v = self._v
-        m = self._m
-        hk = self._hk
-        # stopper: stiff, non-adhesive spring-damper
-        f_st = 0.0
-        if s > self._stop:
-            f_st = -self._ks * (s - self._stop) - self._cs * v
-            if f_st > 0.0:
-                f_st = 0.0
-            self._flags |= FLAG_ON_STOPPER
-        elif s < -self._stop:
-            f_st = self._ks * (-self._stop - s) - self._cs * v
-            if f_st < 0.0:
-                f_st = 0.0
-            self._flags |= FLAG_ON_STOPPER
-        f_other = f_st - self._cv * v - m * a_table
-        # speed limiter: no motor force that would push |v| beyond vmax
-        f_m = f_cmd
-        vmax = self._vmax
-        if f_m > 0.0:
-            f_lim = m * (vmax - v) / hk - f_other
-            if f_m > f_lim:
-                f_m = f_lim if f_lim > 0.0 else 0.0
-                self._flags |= FLAG_VELOCITY_LIMITED
-        elif f_m < 0.0:
-            f_lim = m * (-vmax - v) / hk - f_other
-            if f_m < f_lim:
-                f_m = f_lim if f_lim < 0.0 else 0.0
-                self._flags |= FLAG_VELOCITY_LIMITED
-        f_free = f_m + f_other
-        # implicit Coulomb friction: stops the mass exactly if it can
-        v_free = v + hk * f_free / m
-        fc = self._fc
-        if fc > 0.0:
-            if abs(v_free) * m <= fc * hk:
-                f_c = -m * v_free / hk
-            else:
-                f_c = -fc if v_free > 0.0 else fc
-        else:
-            f_c = 0.0
-        self._v = v_free + hk * f_c / m
-        self._fm = f_m
-        return f_free + m * a_table + f_c
-
     def step(self, force_cmd_n: float, table_accel_mps2: float) -> float:
         """Advance one dt; return the floor reaction q averaged over the step, N.
 
@@ -209,33 +162,81 @@ class ActiveMassDamper:
         -------
         float
             q = −(1/dt)∫(f_motor + f_friction + f_stopper) dt = −m (Δṡ/dt + ÿ).
+
+        Per sub-step: kick (half-step velocity update, below), drift ``s += h v`` (the limit
+        sensor checked), kick. A kick: the stopper's spring-damper (non-adhesive), then the
+        speed limiter (no motor force that would push |v| beyond vmax), then the implicit
+        Coulomb friction (it stops the mass exactly if it can); its total force on the mass
+        (excl. −m ÿ) goes into the step's impulse. The state is kept in locals over the
+        ``2 n_sub`` kicks (the same operations, in the same order, as one method per kick:
+        20 calls per step were most of the table node's emulator time).
         """
-        self._flags = 0
+        flags = 0
         f = force_cmd_n
         fmax = self._fmax
-        self._sat = False
+        sat = False
         if f > fmax:
             f = fmax
-            self._sat = True
+            sat = True
         elif f < -fmax:
             f = -fmax
-            self._sat = True
-        if self._tripped:
+            sat = True
+        tripped = self._tripped
+        if tripped:
             f = 0.0
-        h = self._h
-        lim = self._lim
+        h, lim, hk, m = self._h, self._lim, self._hk, self._m
+        stop, ks, cs, cv = self._stop, self._ks, self._cs, self._cv
+        vmax, fc = self._vmax, self._fc
+        ma = m * table_accel_mps2
+        s, v, f_m = self._s, self._v, self._fm
         impulse = 0.0
-        for _ in range(self._n):
-            impulse += self._kick(f, table_accel_mps2)
-            self._s += h * self._v
-            if not self._tripped and (self._s >= lim or self._s <= -lim):
-                self._tripped = True
-                f = 0.0
-            impulse += self._kick(f, table_accel_mps2)
-        if self._sat:
-            self._flags |= FLAG_FORCE_SATURATED
-        if self._tripped:
-            self._flags |= FLAG_LIMIT_TRIPPED
+        for i in range(2 * self._n):
+            # kick: stopper, speed limiter, implicit Coulomb friction
+            f_st = 0.0
+            if s > stop:
+                f_st = -ks * (s - stop) - cs * v
+                if f_st > 0.0:
+                    f_st = 0.0
+                flags |= FLAG_ON_STOPPER
+            elif s < -stop:
+                f_st = ks * (-stop - s) - cs * v
+                if f_st < 0.0:
+                    f_st = 0.0
+                flags |= FLAG_ON_STOPPER
+            f_other = f_st - cv * v - ma
+            f_m = f
+            if f_m > 0.0:
+                f_lim = m * (vmax - v) / hk - f_other
+                if f_m > f_lim:
+                    f_m = f_lim if f_lim > 0.0 else 0.0
+                    flags |= FLAG_VELOCITY_LIMITED
+            elif f_m < 0.0:
+                f_lim = m * (-vmax - v) / hk - f_other
+                if f_m < f_lim:
+                    f_m = f_lim if f_lim < 0.0 else 0.0
+                    flags |= FLAG_VELOCITY_LIMITED
+            f_free = f_m + f_other
+            v_free = v + hk * f_free / m
+            if fc > 0.0:
+                if abs(v_free) * m <= fc * hk:
+                    f_c = -m * v_free / hk
+                else:
+                    f_c = -fc if v_free > 0.0 else fc
+            else:
+                f_c = 0.0
+            v = v_free + hk * f_c / m
+            impulse += f_free + ma + f_c
+            if not i & 1:  # between the sub-step's two kicks: drift, the limit sensor
+                s += h * v
+                if not tripped and (s >= lim or s <= -lim):
+                    tripped = True
+                    f = 0.0
+        if sat:
+            flags |= FLAG_FORCE_SATURATED
+        if tripped:
+            flags |= FLAG_LIMIT_TRIPPED
+        self._s, self._v, self._fm = s, v, f_m
+        self._tripped, self._sat, self._flags = tripped, sat, flags
         q = -impulse / (2 * self._n)
         self._q = q
         return q
