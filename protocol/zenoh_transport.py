@@ -477,14 +477,20 @@ class Router:
     a test. Multicast scouting off, gossip of its own links only."""
 
     def __init__(self, listen: list[str], connect: list[str] | None = None,
-                 tls_dir: str = "", nodes: list[str] | None = None) -> None:
+                 tls_dir: str = "", nodes: list[str] | None = None,
+                 lowlatency: bool = False) -> None:
         """``tls_dir``: mutual TLS with the ``router`` certificate of that folder (``rths certs
-        add DIR router``) and the access control of ``nodes`` (master, sites, recorder)."""
+        add DIR router``) and the access control of ``nodes`` (master, sites, recorder);
+        ``lowlatency``: Zenoh's low-latency unicast transport, QoS off (as the nodes'
+        ``network.lowlatency``: a link to a client without it falls back to the default)."""
         if tls_dir:
             conf = secure_config("router", list(nodes or []), listen, list(connect or []),
-                                 tls_dir, mode="router")
+                                 tls_dir, mode="router", lowlatency=lowlatency)
         else:
             conf = zenoh_config(listen, list(connect or []), mode="router")
+            if lowlatency:
+                set_lowlatency(conf)
+        self.conf = conf
         self.session = zenoh.open(conf)
 
     def zid(self) -> str:

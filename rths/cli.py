@@ -343,7 +343,8 @@ def cmd_router(args: argparse.Namespace) -> int:
     from rths.router import run_router
     return run_router(args.listen, args.connect, insecure=args.insecure,
                       log_format=args.log_format, tls_dir=args.tls_dir,
-                      nodes=args.nodes.split(",") if args.nodes else None)
+                      nodes=args.nodes.split(",") if args.nodes else None,
+                      lowlatency=not args.no_lowlatency)
 
 
 def cmd_status(args: argparse.Namespace) -> int:
@@ -471,6 +472,9 @@ def _add_router_parser(sub) -> None:
                    "add DIR router) and the access control of --nodes on the router")
     p.add_argument("--nodes", default="", help="the nodes the router admits, comma-separated "
                    "(default master,actuator,table,recorder)")
+    p.add_argument("--no-lowlatency", action="store_true", help="Zenoh's default transport "
+                   "(priority lanes) instead of its low-latency one, the nodes' default "
+                   "([network] lowlatency)")
     _log_format(p)
     p.set_defaults(fn=cmd_router)
 

@@ -12,6 +12,14 @@ control on the router, the one peer that sees every client's certificate; ``--no
 the nodes it admits (master, the sites, recorder; default the paper's four). Clients with
 ``[network.security] tls_dir`` connect by mutual TLS (``protocol.zenoh_transport.
 open_network``).
+
+Like the nodes (``[network] lowlatency``, default true), the router runs Zenoh's low-latency
+unicast transport; ``--no-lowlatency`` keeps Zenoh's default one (its priority lanes). A link
+to a client of the other kind falls back to the default transport and still carries
+everything (``tests/test_router_lowlatency.py``). Measured on loopback, 2,000 round trips of
+60 / 120 bytes between two clients through the router, one run each on a busy machine: 356 us
+each with the default transport everywhere, 204 us with the clients' low-latency transport
+only, 188 us with the router's too.
 """
 
 from __future__ import annotations
@@ -39,7 +47,7 @@ def is_loopback(endpoint: str) -> bool:
 
 def run_router(listen: list[str], connect: list[str], *, insecure: bool = False,
                log_format: str = "text", tls_dir: str = "",
-               nodes: list[str] | None = None) -> int:
+               nodes: list[str] | None = None, lowlatency: bool = True) -> int:
     """Run until SIGINT/SIGTERM (exit 0); 1 on a bad endpoint or a refused listen."""
 
     events = EventLog("router", log_format)  # type: ignore[arg-type]
@@ -53,7 +61,8 @@ def run_router(listen: list[str], connect: list[str], *, insecure: bool = False,
                           f"use --tls-dir DIR (rths certs), or --insecure on a closed network")
     try:
         router = Router(listen, connect, tls_dir=tls_dir,
-                        nodes=nodes or ["master", "actuator", "table", "recorder"])
+                        nodes=nodes or ["master", "actuator", "table", "recorder"],
+                        lowlatency=lowlatency)
     except Exception as exc:
         raise ConfigError(f"router: cannot listen on {listen}: {exc}") from None
     done = threading.Event()
@@ -65,7 +74,8 @@ def run_router(listen: list[str], connect: list[str], *, insecure: bool = False,
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         events.event("router_up", f"Zenoh router {router.zid()} listening on "
-                     f"{', '.join(listen)}", zid=router.zid(), listen=listen, connect=connect)
+                     f"{', '.join(listen)}" + (" (low-latency transport)" if lowlatency else ""),
+                     zid=router.zid(), listen=listen, connect=connect, lowlatency=lowlatency)
         while not done.wait(0.5):
             pass
     finally:
