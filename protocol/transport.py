@@ -73,9 +73,11 @@ class Channel(Protocol):
 @runtime_checkable
 class Transport(Protocol):
     """One node's session. ``secure``: it runs over mutual TLS (nodes report the opposite as
-    ``insecure`` in their Hello and Status)."""
+    ``insecure`` in their Hello and Status). ``lowlatency``: it runs Zenoh's low-latency
+    transport, whose links cannot be listed (``link_to`` is then None)."""
 
     secure: bool
+    lowlatency: bool
 
     def publisher(self, key: str, *, realtime: bool = True, block: bool = False) -> Publisher:
         """Declared once per key. ``realtime``: the express, real-time priority lane (else the
@@ -110,6 +112,16 @@ class Transport(Protocol):
     def query(self, selector: str, timeout_s: float,
               payload: bytes | None = None) -> list[tuple[str, bytes]]:
         """Every (key, payload) answered for ``selector`` within ``timeout_s``."""
+
+    def query_from(self, selector: str, timeout_s: float
+                   ) -> list[tuple[str, bytes, str, int]]:
+        """As ``query``, each answer as (key, payload, the id of the session that gave it,
+        the time it took to come [ns]): the id is "" and the time -1 where the transport
+        cannot tell (the in-process bus)."""
+
+    def link_to(self, zid: str) -> dict | None:
+        """This session's direct link to the session ``zid``: ``{"locator", "protocol",
+        "auth"}``; None when none is known (through a router, in process, ``lowlatency``)."""
 
     def liveliness(self, key: str) -> Token:
         """Declare a liveliness token on ``key`` (withdrawn at ``close()``, or earlier by its
@@ -308,9 +320,11 @@ class _MemToken:
 
 
 class MemoryTransport:
-    """One node on a ``MemoryBus``; never ``secure``."""
+    """One node on a ``MemoryBus``; never ``secure``, no links (``link_to``: None), answers
+    neither identified nor timed (``query_from``)."""
 
     secure = False
+    lowlatency = False
 
     def __init__(self, bus: MemoryBus) -> None:
         self.bus = bus
@@ -372,6 +386,13 @@ class MemoryTransport:
             patterns = [f for _, e, f in self.bus.patterns if key_intersects(e, selector)]
         out = [(k, f(payload or b"") if req else f()) for k, f, req in servers]
         return out + [r for r in (f(selector) for f in patterns) if r is not None]
+
+    def query_from(self, selector: str, timeout_s: float
+                   ) -> list[tuple[str, bytes, str, int]]:
+        return [(k, p, "", -1) for k, p in self.query(selector, timeout_s)]
+
+    def link_to(self, zid: str) -> dict | None:
+        return None
 
     def liveliness(self, key: str) -> _MemToken:
         self._tokens.append(key)

@@ -304,6 +304,7 @@ class ZenohTransport:
         sc = object.__new__(ZenohTransport)
         sc.session = self.session
         sc.secure = self.secure
+        sc.lowlatency = self.lowlatency
         sc._owns_session = False
         sc._entities = []
         sc._channels = []
@@ -450,8 +451,8 @@ def open_network(node: str, network, wait_s: float = 30.0) -> ZenohTransport:
     (nodes and router may start in any order). With ``network.security.tls_dir`` a client
     connects by mutual TLS; the router then holds the access control (it is the one peer that
     sees every client's certificate)."""
-    sec = getattr(network, "security", None)
-    low = bool(getattr(network, "lowlatency", False))
+    sec = network.security
+    low = network.lowlatency
     if network.mode != "client":
         return open_node(node, network.endpoints, sec, low)
     t_end = time.monotonic() + wait_s

@@ -63,7 +63,7 @@ class RunLobby:
         self.bound: str | None = None
         self.session: RunSession | None = None
         self._asked: queue.Queue[str | None] = queue.Queue()
-        self.insecure = not getattr(transport, "secure", False)  # in every Hello
+        self.insecure = not transport.secure  # in every Hello
         transport.serve_pattern(f"{keys.ROOT}/*/{node}/hello", self._on_query)
 
     def _hello(self, info: dict) -> bytes:

@@ -140,7 +140,7 @@ class StepCore:
         for s in self.setups:
             s.reset()
         self.amd_limit_tripped_step = None
-        if getattr(self, "monitors", None) is not None:
+        if self.monitors is not None:
             self.monitors.reset()
 
     @property

@@ -13,24 +13,25 @@ from __future__ import annotations
 from typing import Any
 
 from protocol import keys
+from protocol.transport import Transport
 from rths_core.numerics.link import propose_sizing
 
 
-def measure_rtt(t: Any, run_id: str, sites: list[str], n: int = 16,
+def measure_rtt(t: Transport, run_id: str, sites: list[str], n: int = 16,
                 timeout_s: float = 1.0) -> dict[str, list[float]]:
     """Per site the round trips [s] of ``n`` hello queries (``{}`` on a transport that cannot
-    time its answers: the in-process bus)."""
-    q = getattr(t, "query_from", None)
-    if q is None:
-        return {}
+    time its answers: the in-process bus, whose ``query_from`` times are -1)."""
     out: dict[str, list[float]] = {s: [] for s in sites}
-    for _ in range(n):
-        for key, _payload, _zid, dt_ns in q(keys.hello_all(run_id), timeout_s):
+    for i in range(n):
+        answers = t.query_from(keys.hello_all(run_id), timeout_s)
+        if i == 0 and answers and all(dt_ns < 0 for *_, dt_ns in answers):
+            return {}
+        for key, _payload, _zid, dt_ns in answers:
             try:
                 node = keys.split(key)[1]
             except ValueError:
                 continue
-            if node in out:
+            if node in out and dt_ns >= 0:
                 out[node].append(dt_ns * 1e-9)
     return out
 

@@ -11,27 +11,26 @@ from __future__ import annotations
 
 from typing import Any
 
+from protocol.transport import Transport
+
 SECURE_PROTOCOLS = ("tls", "quic")  # Zenoh locators that are encrypted and authenticated
 
 
-def hello_replies(t: Any, selector: str, timeout_s: float) -> list[tuple[str, bytes, str]]:
+def hello_replies(t: Transport, selector: str, timeout_s: float) -> list[tuple[str, bytes, str]]:
     """(key, payload, replier's Zenoh id) of every answer to ``selector``; the id is "" on a
     transport that cannot tell (the in-process bus)."""
-    q = getattr(t, "query_from", None)
-    if q is None:
-        return [(k, p, "") for k, p in t.query(selector, timeout_s=timeout_s)]
-    return [(k, p, zid) for k, p, zid, _ in q(selector, timeout_s)]
+    return [(k, p, zid) for k, p, zid, _ in t.query_from(selector, timeout_s)]
 
 
-def link_security(t: Any, zid: str, claimed_insecure: bool) -> dict[str, Any]:
+def link_security(t: Transport, zid: str, claimed_insecure: bool) -> dict[str, Any]:
     """``{"insecure": bool, "verified": bool, "how": str}`` of the node whose session is
-    ``zid``, from ``t``'s link to it (``ZenohTransport.link_to``)."""
-    link = t.link_to(zid) if zid and hasattr(t, "link_to") else None
+    ``zid``, from ``t``'s link to it (``Transport.link_to``)."""
+    link = t.link_to(zid) if zid else None
     if link is None:
-        if getattr(t, "lowlatency", False):
+        if t.lowlatency:
             how = ("no transport check (network.lowlatency: Zenoh cannot list the links of "
                    "its low-latency transport): its own word")
-        elif zid and hasattr(t, "link_to"):
+        elif zid:
             how = "no direct link (through a router): its own word"
         else:
             how = "no transport check: its own word"

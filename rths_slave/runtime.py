@@ -155,7 +155,6 @@ class SlaveRuntime:
             raise ValueError(f"site_index {site_index} of {node!r}: must be >= 0")
         self.site_index = site_index
         self._slot = -1 if site_index is None else PER_SITE * site_index
-        self._has_fault = hasattr(loop, "fault")
         self._timing()
         self._fb = [0] * (len(Feedback.model_fields))
         self._sched = (nice, cpus)
@@ -505,7 +504,7 @@ class SlaveRuntime:
         self.steps += 1
         if flags and self.refused == 1:
             self.publish_status()  # the first refusal is news; the rest at 10 Hz
-        if self._has_fault and loop.fault:
+        if loop.fault:
             self.go_safe(f"plant fault: {loop.fault}")
             return True
         return False
@@ -563,9 +562,7 @@ class SlaveRuntime:
             if reason.startswith(ARM_PACE_PREFIX):
                 self.pace = reason[len(ARM_PACE_PREFIX):]
             if self.state == "safe":
-                reset = getattr(self.loop, "reset", None)
-                if reset is not None:
-                    reset()
+                self.loop.reset()
                 self._set("waiting", "re-armed after the safe state")
             self.expected = m[I_CSEQ] + 1
             self.nonce = m[I_CNONCE]
@@ -603,9 +600,8 @@ class SlaveRuntime:
                 elif rem < -dt_ns:
                     t_next = mono()  # re-anchor after a stall: never catch up in a burst
         final |= self._drain()
-        note = getattr(loop, "safe_note", "")
-        if note:
-            self.log(note)
+        if loop.safe_note:
+            self.log(loop.safe_note)
         self._set("safe", self.reason)
         if final:
             self.end_reason = self.reason

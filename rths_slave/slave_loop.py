@@ -14,6 +14,8 @@ class SlaveLoop(Protocol):
 
     dt: float  # step [s]
     out: list  # Feedback fields from disp_m on (see protocol.messages.Feedback), preallocated
+    fault: str  # "" while the plant works; its failure, said (the supervisor then goes safe)
+    safe_note: str  # how the last safe ramp ended ("" when there is nothing to say)
 
     def step(self, disp_m: float, vel_mps: float, accel_mps2: float, force_n: float) -> None:
         """Advance the plant exactly one dt towards the target; fill ``out``."""
@@ -26,5 +28,8 @@ class SlaveLoop(Protocol):
 
     def safe_step(self) -> bool:
         """One step of the ramp to the safe state; True once safe."""
+
+    def reset(self) -> None:
+        """Ready for a new test after the safe state (re-armed): controller cleared."""
 
     def limits(self) -> dict: ...

@@ -41,6 +41,17 @@ class HeldLoop:
     def safe_step(self) -> bool:
         return self.inner.safe_step()
 
+    def reset(self) -> None:
+        self.inner.reset()
+
+    @property
+    def fault(self) -> str:
+        return self.inner.fault
+
+    @property
+    def safe_note(self) -> str:
+        return self.inner.safe_note
+
     def limits(self) -> dict:
         return self.inner.limits()
 

@@ -9,6 +9,7 @@ import time
 
 from protocol.codec import encode_model
 from protocol.messages import Hello
+from protocol.transport import MemoryBus, MemoryTransport
 from protocol.zenoh_transport import ZenohTransport, secure_config
 from rths.orchestrate import free_ports
 from rths_master.link_security import hello_replies, link_security
@@ -64,12 +65,11 @@ def test_a_node_over_mutual_tls_is_secure_and_named_by_its_certificate(tmp_path)
 
 
 def test_without_a_transport_check_the_word_is_taken_and_said():
-    class Bus:  # the in-process bus: no links
-        def query(self, selector, timeout_s):
-            return [("rths/r1/actuator/hello", _hello(True))]
-
-    [(key, _, zid)] = hello_replies(Bus(), "rths/r1/*/hello", 0.1)
-    assert zid == ""
-    sec = link_security(Bus(), zid, claimed_insecure=True)
+    bus = MemoryBus()  # the in-process bus: no links, its answers not identified
+    node, master = MemoryTransport(bus), MemoryTransport(bus)
+    node.serve("rths/r1/actuator/hello", lambda: _hello(True))
+    [(key, _, zid)] = hello_replies(master, "rths/r1/*/hello", 0.1)
+    assert key == "rths/r1/actuator/hello" and zid == ""
+    sec = link_security(master, zid, claimed_insecure=True)
     assert sec["insecure"] and not sec["verified"] and "own word" in sec["how"]
-    assert not link_security(Bus(), zid, claimed_insecure=False)["insecure"]
+    assert not link_security(master, zid, claimed_insecure=False)["insecure"]

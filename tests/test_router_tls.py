@@ -9,7 +9,6 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from types import SimpleNamespace
 
 import pytest
 
@@ -17,14 +16,16 @@ from protocol.access_control import SecurityError
 from protocol.zenoh_transport import RouterUnreachable, ZenohTransport, open_network
 from rths.certs import init_lab, make_node_cert
 from rths.orchestrate import free_ports
+from rths_core.config.network import NetworkConfig, SecurityConfig
 
 ROOT = Path(__file__).resolve().parent.parent
-NODES = {"master": "", "actuator": "", "table": "", "recorder": ""}
+# client mode listens on nothing: the endpoints only name the nodes
+NODES = {n: "tcp/127.0.0.1:1" for n in ("master", "actuator", "table", "recorder")}
 
 
-def _net(ep: str, tls_dir: str) -> SimpleNamespace:
-    return SimpleNamespace(mode="client", connect=[ep], endpoints=NODES,
-                           security=SimpleNamespace(tls_dir=tls_dir, auth_file=""))
+def _net(ep: str, tls_dir: str) -> NetworkConfig:
+    return NetworkConfig(mode="client", connect=[ep], endpoints=NODES,
+                         security=SecurityConfig(tls_dir=tls_dir))
 
 
 @pytest.fixture
