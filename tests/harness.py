@@ -373,3 +373,32 @@ def wait_for_file(path: Path, timeout_s: float = 10.0) -> Path:
         time.sleep(0.1)
     time.sleep(0.1)  # written in one go, but let the writer finish
     return Path(path)
+
+
+class WrappedLoop:
+    """A real slave loop (``rths_slave.slave_loop.SlaveLoop``) wrapped, every member its own:
+    a test overrides ``step`` (to stall it) and keeps the rest."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.out, self.dt, self.refuse, self.hold = inner.out, inner.dt, inner.refuse, inner.hold
+
+    def step(self, *args: float) -> None:
+        self.inner.step(*args)
+
+    def safe_step(self) -> bool:
+        return self.inner.safe_step()
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    @property
+    def fault(self) -> str:
+        return self.inner.fault
+
+    @property
+    def safe_note(self) -> str:
+        return self.inner.safe_note
+
+    def limits(self) -> dict:
+        return self.inner.limits()

@@ -8,6 +8,7 @@ from __future__ import annotations
 import threading
 
 import pytest
+from harness import WrappedLoop
 
 from protocol.transport import MemoryBus, MemoryTransport
 from rths_core.config import config_hash, load_config
@@ -21,39 +22,18 @@ from rths_slave.servo import ServoLoop
 MAX_MISS = 4
 
 
-class HeldLoop:
+class HeldLoop(WrappedLoop):
     """Wraps a real slave loop: each ``step`` first waits for ``release`` (the injected delay)."""
 
     def __init__(self, inner, release: threading.Event) -> None:
-        self.inner = inner
+        super().__init__(inner)
         self.release = release
-        self.out = inner.out
-        self.dt = inner.dt
-        self.refuse = inner.refuse
-        self.hold = inner.hold
         self.steps_started = 0
 
     def step(self, *args: float) -> None:
         self.steps_started += 1
         self.release.wait()
         self.inner.step(*args)
-
-    def safe_step(self) -> bool:
-        return self.inner.safe_step()
-
-    def reset(self) -> None:
-        self.inner.reset()
-
-    @property
-    def fault(self) -> str:
-        return self.inner.fault
-
-    @property
-    def safe_note(self) -> str:
-        return self.inner.safe_note
-
-    def limits(self) -> dict:
-        return self.inner.limits()
 
 
 @pytest.mark.parametrize("pace", ["realtime", "afap"])

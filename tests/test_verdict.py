@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from harness import WrappedLoop
 
 from protocol.transport import MemoryBus, MemoryTransport
 from rths.inprocess import run_inprocess
@@ -160,13 +161,13 @@ def test_injected_stalls_make_a_realtime_test_questionable_or_invalid():
     assert core.monitors.verdict()["verdict"] == "valid"
 
 
-class _HeldFor:
+class _HeldFor(WrappedLoop):
     """A real slave loop whose step ``at`` blocks until the master has passed step
     ``until`` (the master goes on, on deadline misses): an exact stall of the slave."""
 
     def __init__(self, inner, core: StepCore, at: int, until: int) -> None:
-        self.inner, self.core, self.at, self.until = inner, core, at, until
-        self.out, self.dt, self.refuse, self.hold = inner.out, inner.dt, inner.refuse, inner.hold
+        super().__init__(inner)
+        self.core, self.at, self.until = core, at, until
         self.n = 0
 
     def step(self, *args: float) -> None:
@@ -175,23 +176,6 @@ class _HeldFor:
             while self.core.k < self.until:  # a condition, not a duration
                 time.sleep(0.001)
         self.inner.step(*args)
-
-    def safe_step(self) -> bool:
-        return self.inner.safe_step()
-
-    def reset(self) -> None:
-        self.inner.reset()
-
-    @property
-    def fault(self) -> str:
-        return self.inner.fault
-
-    @property
-    def safe_note(self) -> str:
-        return self.inner.safe_note
-
-    def limits(self) -> dict:
-        return self.inner.limits()
 
 
 def test_a_held_slave_in_realtime_is_named_by_the_verdict():
