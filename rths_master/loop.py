@@ -117,6 +117,7 @@ class MasterLoop:
         self.pub_state = transport.publisher(keys.state(run), realtime=False, block=True)
         # recording.mode = "bundle": the exchange's wire bytes go to the recorder in one message
         self.bundle = cfg.recording.mode == "bundle"
+        self.bundle_steps: int | None = None  # steps per Bundle, once the run's Exchange is made
         self.pub_log = (transport.publisher(keys.key(run, "master", "log"), realtime=False,
                                             block=True)
                         if self.bundle else None)
@@ -279,6 +280,7 @@ class MasterLoop:
         res = RunResult(hellos=hellos or {}, misses=self.core.misses)
         pacer = self._make_pacer()
         ex = Exchange(self)
+        self.bundle_steps = ex.bundle_steps if self.bundle else None
         if self.before_start is not None:  # --wait-for-operator: arm, then the operator's
             ex.arm(start=False)              # Start (or a STOP: stop_reason set)
             self._running = True  # a slave that goes safe meanwhile stops the test
@@ -387,7 +389,10 @@ class MasterLoop:
             if isinstance(reply, dict):
                 break
             reply = None
-        return recording_receipt(sent, reply, time.monotonic() - t0, timeout_s)
+        rec = recording_receipt(sent, reply, time.monotonic() - t0, timeout_s)
+        if self.bundle_steps is not None:
+            rec["bundle_steps"] = self.bundle_steps
+        return rec
 
     def _progress_dict(self, seq: int) -> dict:
         dt = self.cfg.run.dt_s

@@ -207,6 +207,9 @@ class Recording(_Open):
     seq_gaps: int | None = _opt("holes in a stream's seqs inside the file")
     unanswered: dict[str, int] | None = _opt("per stream: steps no feedback answered")
     confirm_wait_s: float | None = _opt("how long the receipt took [s]")
+    bundle_steps: int | None = _opt("bundle mode: steps per recorder Bundle (recording."
+                                    "bundle_period_s; unset: 1 in realtime, 0.02 s of "
+                                    "steps in afap)")
     counts_from: str | None = _opt("where the counts come from, if not the receipt")
     error: str | None = _opt("why the recording is not confirmed")
     incomplete: str | None = _opt("an aborted test's unconfirmed recording: why")

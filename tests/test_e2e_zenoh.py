@@ -40,6 +40,7 @@ def test_run_completes_with_no_loss(two_afap_runs):
     assert s["abort_reason"] is None
     assert s["steps"] == 3000
     assert s["recording"]["lost"] == 0
+    assert s["recording"]["bundle_steps"] == 10  # afap, recording.bundle_period_s unset
     assert s["latency"]["deadline_misses"] == 0
     for key in ("peak_drift_m", "peak_abs_floor_accel_mps2", "tracking", "latency", "dt_s"):
         assert key in s

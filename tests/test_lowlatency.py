@@ -77,6 +77,7 @@ def test_the_low_latency_transport_has_no_transmit_thread_at_work(tmp_path):
         ticks[low] = _tx_ticks(pid) - t0
         code, s = run.result(180)
         assert s["status"] == "completed", s.get("abort_reason")
+        assert s["recording"]["bundle_steps"] == 1  # realtime: the recorder's Bundle per step
     print(f"Zenoh tx threads over 4 s at 500 Hz (clock ticks): {ticks}")
     # the default transport's transmit thread sends every put (canary); the low-latency one's
     # puts go out from the publishing thread
