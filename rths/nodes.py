@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -318,19 +319,22 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
     ag, zg = prepare_ground(cfg)
     core = StepCore(cfg, ag, zg)
     need = tuple(need) if need is not None else (*cfg.site_names(), "recorder")
+    def refused(other: dict) -> tuple[int, dict]:
+        why = (f"refused: another master of run {run_id!r} is running (pid {other['pid']} "
+               f"on {other['host']}); a second test under the same run id would take over "
+               "its slaves. Give this test its own --run-id")
+        events.event("refused", why, pid=other["pid"], host=other["host"])
+        summary = build_summary(cfg, core.rec, pace=pace, status="aborted",
+                                abort_reason=why, steps=0, stories=core.stories,
+                                run={"run_id": run_id})
+        summary["refused"] = {"other_master": other}
+        _write(summary_path, summary)
+        return 2, summary
+
     with open_network("master", cfg.network) as t:
         other = other_master(t, run_id)
         if other is not None:  # before our own hello and liveliness token exist
-            why = (f"refused: another master of run {run_id!r} is running (pid {other['pid']} "
-                   f"on {other['host']}); a second test under the same run id would take over "
-                   "its slaves. Give this test its own --run-id")
-            events.event("refused", why, pid=other["pid"], host=other["host"])
-            summary = build_summary(cfg, core.rec, pace=pace, status="aborted",
-                                    abort_reason=why, steps=0, stories=core.stories,
-                                    run={"run_id": run_id})
-            summary["refused"] = {"other_master": other}
-            _write(summary_path, summary)
-            return 2, summary
+            return refused(other)
         loop = MasterLoop(cfg, core, t, run_id, config_hash(cfg), pace=pace, progress=progress)
         if cfg.link.coupling == "delay_tolerant" and pace != "realtime":
             events.event("coupling", "link.coupling = delay_tolerant needs a clock: this "
@@ -370,6 +374,12 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
             _write(summary_path, summary)
             loop.close()
             return 2, summary
+        # asked again before the arm: a session still opening its links (a loaded machine)
+        # can miss the other master's hello above; now that the nodes answered, it cannot
+        other = other_master(t, run_id)
+        if other is not None:
+            loop.close()
+            return refused(other)
         events.event("handshake_ok", f"handshake ok with {', '.join(sorted(hellos))}; running "
                      f"{core.n_steps} steps at dt = {cfg.run.dt_s * 1e3:g} ms, pace {pace}",
                      steps=core.n_steps, pace=pace)
@@ -472,17 +482,21 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
 
 def other_master(t, run_id: str, timeout_s: float = 1.0, tries: int = 2) -> dict | None:
     """The hello (pid, host, ...) of a master of ``run_id`` already answering on ``t``, or
-    None. Asked ``tries`` times (the session's links to its peers may still be opening)."""
+    None; this process's own hello (served once its loop exists) is not another master's.
+    Asked ``tries`` times (the session's links to its peers may still be opening)."""
     from protocol import keys
     from protocol.codec import DecodeError, decode, to_model
     from protocol.messages import Hello
+    me = (os.getpid(), socket.gethostname())
     for i in range(tries):
-        for _key, payload in t.query(keys.hello(run_id, "master"), timeout_s=timeout_s):
+        # every answer, unconsolidated: two masters answer on the same key, and a query's
+        # default consolidation may keep this one's only
+        for _key, payload, _zid, _dt in t.query_from(keys.hello(run_id, "master"), timeout_s):
             try:
                 h = to_model(decode(payload, expect=Hello.TYPE_ID))
             except DecodeError:
                 continue
-            if h.node == "master":
+            if h.node == "master" and (h.pid, h.host) != me:
                 return h.model_dump()
         if i + 1 < tries:
             time.sleep(0.2)

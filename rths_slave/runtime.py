@@ -18,7 +18,9 @@ runtime connects it to a transport:
     by more than dt during a test would show up as lag; NTP keeps drift to microseconds/s);
   - its nonce is the one of the arm the slave is armed for (``Control.nonce``, chosen by the
     master at random per test): a target of another test under the same run id (a replay)
-    is dropped and counted (``dropped_nonce``), never executed.
+    is dropped and counted (``dropped_nonce``), never executed; so is that test's ``end`` or
+    ``abort`` while this one is armed or running (a second master of the run id cannot end
+    the test in progress).
 
   Anything else is dropped and counted, never executed. An out-of-order target sends a
   running slave to safing. A *late* target (fresh by seq, older than ``fresh_steps`` dt) is
@@ -547,6 +549,17 @@ class SlaveRuntime:
         cmd = m[I_CMD]
         reason = m[I_REASON]
         if cmd in ("end", "abort"):
+            if self.state in _LIVE and m[I_CNONCE] != self.nonce:
+                # another test's end or abort (a second master under the same run id, its
+                # own test refused or timed out): an armed or running test never obeys it,
+                # as it never executes that test's targets
+                self.dropped += 1
+                self.dropped_nonce += 1
+                if self.dropped_nonce == 1:
+                    self.log(f"{cmd} of another test (not this arm's nonce) while "
+                             f"{self.state}: ignored")
+                    self.publish_status()
+                return False
             text = f"{cmd}: {reason}" if reason else cmd
             if self.state in _LIVE:
                 self.go_safe(text, final=True)

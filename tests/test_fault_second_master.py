@@ -53,15 +53,60 @@ def test_a_second_master_of_the_same_run_is_refused_and_changes_nothing(tmp_path
         f"refused: another master of run {run_dir.name!r} is running (pid {first_pid} "), second
     assert "died" not in second["abort_reason"]
     assert second["refused"]["other_master"]["pid"] == first_pid
-    # the first test: untouched
+    _first_test_untouched(p, err, summary)
+
+
+def _first_test_untouched(p, err: str, summary) -> None:
+    """The first test completed, its recording confirmed with one test only: every message in
+    the file is one its master sent (the receipt's counts), one start, then the end."""
     assert p.returncode == 0, err
     s = json.loads(summary.read_text())
     assert s["status"] == "completed", s["abort_reason"]
     assert s["dead_nodes"] == [] and s["recording"]["confirmed"] and s["recording"]["lost"] == 0
     msgs = list(read_messages(s["recording"]["path"]))
-    # every message in the file is one the first master sent (the receipt's counts)
     assert len(msgs) == sum(s["recording"]["sent"].values()) == s["recording"]["messages"]
     from protocol.codec import decode
     controls = [decode(m.payload)[4] for m in msgs if m.msg_type == "Control"
                 and m.topic.endswith("/master/state")]
     assert controls.count("start") == 1 and controls[-1] == "end", controls
+
+
+def test_a_second_master_that_missed_the_first_is_refused_before_its_arm(tmp_path, monkeypatch):
+    """A loaded machine can keep the second master's first look from finding the running one
+    (its session still opening its links: 11.7 s to its refusal once in a clean clone). It
+    looks again once the nodes answered its handshake, and is refused there, before any arm.
+    Here its first look is made to miss; the second is the real query. The first test
+    completes, its recording holding one test only."""
+    from rths import nodes
+    from rths_core.config import load_config
+
+    real, calls = nodes.other_master, []
+
+    def first_look_misses(t, run_id, *args, **kw):
+        calls.append(run_id)
+        return None if len(calls) == 1 else real(t, run_id, *args, **kw)
+
+    monkeypatch.setattr(nodes, "other_master", first_look_misses)
+    summary = tmp_path / "s.json"
+    p = _start(tmp_path, summary, pace="afap", duration_s=60)
+    try:
+        _wait_for(lambda: "handshake ok" in _master_log(tmp_path), 240, "the first test")
+        run_dir = next(tmp_path.glob("*/logs/master.log")).parent.parent
+        first_pid = node_pid("master", str(tmp_path))
+        (port,) = free_ports(1)
+        cfg = load_config(str(run_dir / "config.json"), [])
+        eps = {**cfg.network.endpoints, "master": f"tcp/127.0.0.1:{port}"}
+        cfg = cfg.model_copy(update={"network": cfg.network.model_copy(
+            update={"endpoints": eps})})
+        code, second = nodes.run_master_test(cfg, run_dir.name, tmp_path / "second.json")
+        assert p.poll() is None, "the first test ended while the second master was refused"
+        _, err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert calls == [run_dir.name, run_dir.name]  # the missed look, then the one that found it
+    assert code == 2 and second["status"] == "aborted" and second["steps"] == 0, second
+    assert second["abort_reason"].startswith(
+        f"refused: another master of run {run_dir.name!r} is running (pid {first_pid} "), second
+    assert second["refused"]["other_master"]["pid"] == first_pid
+    _first_test_untouched(p, err, summary)

@@ -342,3 +342,27 @@ def test_config_rejects_inf_and_nan(item):
 def test_config_rejects_reversed_ats_range():
     with pytest.raises(ConfigError, match="lower bound"):
         load_config(None, ["actuator.controller.ats_a0_bounds=[2.0, 0.5]"])
+
+
+@pytest.mark.parametrize("bench", [("actuator", "afap")], indirect=True)
+@pytest.mark.parametrize("cmd", ["end", "abort"])
+def test_another_tests_end_or_abort_never_stops_a_live_test(bench, cmd):
+    """A second master under the same run id (its own arm nonce) ends or aborts its test:
+    the test live here goes on, counted (``dropped_nonce``) and said once; this test's own
+    end or abort (the canary) still ends it."""
+    bench.arm("afap")  # nonce 0
+    bench.target(d=1e-4)
+    bench.pub.put(encode_control(1, time.time_ns(), cmd, "a second master's", nonce=7))
+    t_end = time.monotonic() + 10
+    while bench.rt.dropped_nonce == 0:  # taken and dropped (a condition, not a duration)
+        assert time.monotonic() < t_end, "the other test's control was never taken"
+        time.sleep(0.005)
+    assert bench.th.is_alive() and bench.rt.state == "running"
+    for k in range(2, 6):
+        fb = bench.target(d=1e-4 * k)
+        assert fb[FEEDBACK_I["seq"]] == k  # still answered, step after step
+    assert bench.rt.steps == 5 and bench.rt.dropped_nonce == 1
+    assert sum("of another test" in line for line in bench.logs) == 1
+    bench.pub.put(encode_control(5, time.time_ns(), cmd, "its own"))  # this test's nonce
+    bench.th.join(10)
+    assert not bench.th.is_alive() and bench.reason[0].startswith(cmd)
