@@ -375,8 +375,9 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
             loop.close()
             return 2, summary
         # asked again before the arm: a session still opening its links (a loaded machine)
-        # can miss the other master's hello above; now that the nodes answered, it cannot
-        other = other_master(t, run_id)
+        # can miss the other master's hello above; now that the nodes answered, its links
+        # are up (once: this query's own answer comes at once, no retry's 0.2 s per start)
+        other = other_master(t, run_id, tries=1)
         if other is not None:
             loop.close()
             return refused(other)
