@@ -28,7 +28,10 @@ pytestmark = [pytest.mark.fault, pytest.mark.timing]
 
 
 def test_rogue_payloads_change_nothing(tmp_path, figure):
-    cfg = load_config(None, ["run.duration_s=3", "ground_motion.pad_s=0.1",
+    # 20 s of record (10,000 steps, 3.5 s or more afap here): the run must outlast the
+    # observer's connecting and its puts (3 s, 1,500 steps, ended first once afap sent the
+    # recorder one Bundle per 10 steps); the run still going after them is asserted below
+    cfg = load_config(None, ["run.duration_s=20", "ground_motion.pad_s=0.1",
                              f"run.out_dir='{tmp_path}'", "run.name='rogue'"])
     run = BackgroundRun(cfg, pace="afap", out=tmp_path / "r.mcap", quiet=True, insecure=True)
     try:
@@ -45,6 +48,7 @@ def test_rogue_payloads_change_nothing(tmp_path, figure):
                          accel_mps2=0.0, force_n=1e9, cmd_m=0.0, ctrl_p=0.0, ctrl_i=0.0,
                          ctrl_d=0.0, ctrl_ff=0.0, amd_stroke_m=0.0, amd_vel_mps=0.0, flags=0)))
             time.sleep(0.5)
+            assert run.is_alive(), "the run ended before the rogue's puts: it saw none of them"
     finally:
         code, s = run.result(120)
     act_log = (run_dir / "logs" / "actuator.log").read_text()
