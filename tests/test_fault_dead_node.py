@@ -20,7 +20,9 @@ pytestmark = [pytest.mark.fault, pytest.mark.timing]
 
 @pytest.mark.parametrize("pace", ["afap", "realtime"])
 def test_killed_slave_is_noticed_by_liveliness(tmp_path, pace, figure):
-    sets = [f"run.out_dir='{tmp_path}'", "run.duration_s=30",
+    # 60 s of record: the kill ends the run at step 300 or so; the rest only keeps an afap
+    # run (about 2,400 steps/s here) going while a loaded machine's observer connects
+    sets = [f"run.out_dir='{tmp_path}'", "run.duration_s=60",
             # only the liveliness may stop this run (not misses, not the afap timeout)
             "timing.max_consecutive_misses=1000000", "timing.afap_timeout_s=20",
             *(REALTIME_SETS if pace == "realtime" else ())]
