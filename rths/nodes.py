@@ -16,7 +16,7 @@ from pathlib import Path
 
 from rths_core.config import Config, config_hash
 from rths_core.events import EventLog
-from rths_core.process import run_with_signals
+from rths_core.process import run_with_signals, signals_noted
 
 
 def insecure_listen(cfg: Config, node: str) -> str | None:
@@ -353,78 +353,86 @@ def run_master_test(cfg: Config, run_id: str, summary_path: Path | None, *,
                 events.event("busy", f"{node} is busy with another test; waiting", node=node,
                              info=h["info"])
 
-        interrupted: list[str] = []  # a signal during the handshake: its reason
+        interrupted: list[str] = []  # a signal during the handshake, or before the run
 
         def stop_handshake(sig: str) -> None:
             interrupted.append(_signal_reason(sig))
 
-        try:
-            # the handshake, too, answers Ctrl-C with a summary, not a traceback
-            hellos = run_with_signals(
-                lambda: loop.handshake(need, on_event=on_hello,
-                                       cancelled=lambda: interrupted[0] if interrupted else None),
-                stop_handshake)
-        except HandshakeError as exc:
-            from rths_master.handshake import HandshakeCancelled
-            why = str(exc) if isinstance(exc, HandshakeCancelled) else f"handshake failed: {exc}"
-            events.event("handshake_failed", why)
-            summary = build_summary(cfg, core.rec, pace=pace, status="aborted",
-                                    abort_reason=why, steps=0, rtt_ns=loop.rtt,
-                                    stories=core.stories, run={"run_id": run_id})
-            _write(summary_path, summary)
-            loop.close()
-            return 2, summary
-        # asked again before the arm: a session still opening its links (a loaded machine)
-        # can miss the other master's hello above; now that the nodes answered, its links
-        # are up (once: this query's own answer comes at once, no retry's 0.2 s per start)
-        other = other_master(t, run_id, tries=1)
-        if other is not None:
-            loop.close()
-            return refused(other)
-        events.event("handshake_ok", f"handshake ok with {', '.join(sorted(hellos))}; running "
-                     f"{core.n_steps} steps at dt = {cfg.run.dt_s * 1e3:g} ms, pace {pace}",
-                     steps=core.n_steps, pace=pace)
-        link_sizing = None
-        if cfg.link.coupling == "delay_tolerant" and pace == "realtime":
-            # the link measured before the arm: a sizing shorter than it is said at once
-            from rths_master.link_probe import measure_rtt, sizing_report
-            link_sizing = sizing_report(cfg, measure_rtt(t, run_id, cfg.site_names()))
-            for site, rep in link_sizing.items():
-                events.event("link_sizing", rep.get("hint") or (
-                    f"{site}: the measured link (round trip {rep['rtt_min_ms']:.1f}–"
-                    f"{rep['rtt_max_ms']:.1f} ms) is within its sizing"), site=site,
-                    proposed=rep["proposed"], undersized="hint" in rep)
+        # from the handshake to the run's end no signal is unheard: between the phases that
+        # run_with_signals covers (after the handshake: a Ctrl-C there once ended the master
+        # without a summary) it is noted, and the run stops before its first step
+        with signals_noted(stop_handshake):
+            try:
+                # the handshake, too, answers Ctrl-C with a summary, not a traceback
+                hellos = run_with_signals(
+                    lambda: loop.handshake(
+                        need, on_event=on_hello,
+                        cancelled=lambda: interrupted[0] if interrupted else None),
+                    stop_handshake)
+            except HandshakeError as exc:
+                from rths_master.handshake import HandshakeCancelled
+                why = (str(exc) if isinstance(exc, HandshakeCancelled)
+                       else f"handshake failed: {exc}")
+                events.event("handshake_failed", why)
+                summary = build_summary(cfg, core.rec, pace=pace, status="aborted",
+                                        abort_reason=why, steps=0, rtt_ns=loop.rtt,
+                                        stories=core.stories, run={"run_id": run_id})
+                _write(summary_path, summary)
+                loop.close()
+                return 2, summary
+            # asked again before the arm: a session still opening its links (a loaded machine)
+            # can miss the other master's hello above; now that the nodes answered, its links
+            # are up (once: this query's own answer comes at once, no retry's 0.2 s per start)
+            other = other_master(t, run_id, tries=1)
+            if other is not None:
+                loop.close()
+                return refused(other)
+            events.event("handshake_ok", f"handshake ok with {', '.join(sorted(hellos))}; running "
+                         f"{core.n_steps} steps at dt = {cfg.run.dt_s * 1e3:g} ms, pace {pace}",
+                         steps=core.n_steps, pace=pace)
+            link_sizing = None
+            if cfg.link.coupling == "delay_tolerant" and pace == "realtime":
+                # the link measured before the arm: a sizing shorter than it is said at once
+                from rths_master.link_probe import measure_rtt, sizing_report
+                link_sizing = sizing_report(cfg, measure_rtt(t, run_id, cfg.site_names()))
+                for site, rep in link_sizing.items():
+                    events.event("link_sizing", rep.get("hint") or (
+                        f"{site}: the measured link (round trip {rep['rtt_min_ms']:.1f}–"
+                        f"{rep['rtt_max_ms']:.1f} ms) is within its sizing"), site=site,
+                        proposed=rep["proposed"], undersized="hint" in rep)
 
-        def stop(sig: str) -> None:
-            loop.request_stop(_signal_reason(sig))
+            def stop(sig: str) -> None:
+                loop.request_stop(_signal_reason(sig))
 
-        from rths.operator import OperatorWatch
+            from rths.operator import OperatorWatch
 
-        def operator_stop(reason: str) -> None:
-            events.event("operator_stop", reason)
-            loop.request_stop(reason)
+            def operator_stop(reason: str) -> None:
+                events.event("operator_stop", reason)
+                loop.request_stop(reason)
 
-        ops = OperatorWatch(t, run_id, ("arm", "start", "stop") if wait_for_operator
-                            else ("stop",), on_stop=operator_stop)
+            ops = OperatorWatch(t, run_id, ("arm", "start", "stop") if wait_for_operator
+                                else ("stop",), on_stop=operator_stop)
 
-        def operator(action: str, what: str) -> None:
-            events.event("waiting_for_operator", f"waiting for the operator's {what} "
-                         f"(rths console)", action=action)
-            d = ops.wait_for(action, cancelled=lambda: loop.stop_reason is not None)
-            if d is not None:
-                events.event(f"operator_{action}", f"{action} by {d['who']} at {d['where']}",
-                             who=d["who"], where=d["where"])
+            def operator(action: str, what: str) -> None:
+                events.event("waiting_for_operator", f"waiting for the operator's {what} "
+                             f"(rths console)", action=action)
+                d = ops.wait_for(action, cancelled=lambda: loop.stop_reason is not None)
+                if d is not None:
+                    events.event(f"operator_{action}", f"{action} by {d['who']} at {d['where']}",
+                                 who=d["who"], where=d["where"])
 
-        def run() -> object:
-            if wait_for_operator:
-                operator("arm", "Arm")
-                loop.before_start = lambda: operator("start", "Start")
-            return loop.run()
+            def run() -> object:
+                if interrupted:  # a signal between the handshake and here: stop at once
+                    loop.request_stop(interrupted[0])
+                if wait_for_operator:
+                    operator("arm", "Arm")
+                    loop.before_start = lambda: operator("start", "Start")
+                return loop.run()
 
-        try:
-            res = run_with_signals(run, stop)
-        finally:
-            ops.close()
+            try:
+                res = run_with_signals(run, stop)
+            finally:
+                ops.close()
         summary = build_summary(cfg, core.rec, pace=pace, status=res.status,
                                 abort_reason=res.abort_reason, steps=res.steps,
                                 rtt_ns=loop.rtt, misses=sum(res.misses), wall_s=res.wall_s,

@@ -9,8 +9,26 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
+
+
+@contextmanager
+def signals_noted(on_signal: Callable[[str], None]) -> Iterator[None]:
+    """SIGINT / SIGTERM call ``on_signal(name)`` for the block (main thread only): between the
+    phases ``run_with_signals`` covers (it restores this handler after each), a signal is
+    noted for the next phase to act on, never the default's KeyboardInterrupt or death
+    without a summary. The previous handlers after the block."""
+    def handler(signum: int, frame: object) -> None:
+        on_signal(signal.Signals(signum).name)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def run_with_signals(work: Callable[[], Any], on_signal: Callable[[str], None]) -> Any:
