@@ -34,6 +34,7 @@ def test_a_signal_right_after_the_handshake_stops_the_run_with_a_summary(tmp_pat
         return real(t, run_id, *args, **kw)
 
     monkeypatch.setattr(nodes, "other_master", look)
+    before = signal.getsignal(signal.SIGINT)  # pytest's, or a worker's SIG_IGN (xdist)
     with NodeProcs(tmp_path) as p:
         for role in ("recorder", *cfg.site_names()):
             out = ("--out", str(tmp_path / "r.mcap")) if role == "recorder" else ()
@@ -45,4 +46,4 @@ def test_a_signal_right_after_the_handshake_stops_the_run_with_a_summary(tmp_pat
     assert looks == [2, 1]  # both looks ran: the signal came in the gap (the canary)
     assert code == 2 and s["status"] == "aborted" and s["steps"] == 0, s
     assert s["abort_reason"] == "interrupted by the user (Ctrl-C, SIGINT)", s["abort_reason"]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored after
+    assert signal.getsignal(signal.SIGINT) == before  # restored after
