@@ -25,12 +25,12 @@ only, 188 us with the router's too.
 from __future__ import annotations
 
 import ipaddress
-import signal
 import threading
 
 from protocol.zenoh_transport import Router
 from rths_core.config import ConfigError
 from rths_core.events import EventLog
+from rths_core.process import signals_noted
 
 
 def is_loopback(endpoint: str) -> bool:
@@ -67,20 +67,20 @@ def run_router(listen: list[str], connect: list[str], *, insecure: bool = False,
         raise ConfigError(f"router: cannot listen on {listen}: {exc}") from None
     done = threading.Event()
 
-    def handler(signum: int, frame: object) -> None:
-        events.event("signal", signal=signal.Signals(signum).name)
+    def on_signal(name: str) -> None:
+        events.event("signal", signal=name)
         done.set()
 
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        events.event("router_up", f"Zenoh router {router.zid()} listening on "
-                     f"{', '.join(listen)}" + (" (low-latency transport)" if lowlatency else ""),
-                     zid=router.zid(), listen=listen, connect=connect, lowlatency=lowlatency)
-        while not done.wait(0.5):
-            pass
-    finally:
-        router.close()
-        for s, h in old.items():
-            signal.signal(s, h)
+    with signals_noted(on_signal):
+        try:
+            events.event("router_up", f"Zenoh router {router.zid()} listening on "
+                         f"{', '.join(listen)}"
+                         + (" (low-latency transport)" if lowlatency else ""),
+                         zid=router.zid(), listen=listen, connect=connect,
+                         lowlatency=lowlatency)
+            while not done.wait(0.5):
+                pass
+        finally:
+            router.close()
     events.event("stopped")
     return 0

@@ -46,18 +46,10 @@ def run_with_signals(work: Callable[[], Any], on_signal: Callable[[str], None]) 
             result["error"] = exc
 
     th = threading.Thread(target=target, name="node-main", daemon=True)
-
-    def handler(signum: int, frame: object) -> None:
-        on_signal(signal.Signals(signum).name)
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with signals_noted(on_signal):
         th.start()
         while th.is_alive():
             th.join(0.2)
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
     if "error" in result:
         raise result["error"]
     return result.get("value")

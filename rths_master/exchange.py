@@ -83,8 +83,7 @@ class Exchange:
         self.items_bytes = 0
         self.bundled = 0
         self.bundle_seq = 0
-        self.bundle_steps = bundle_steps(
-            bundle_period_s(loop.cfg.recording.bundle_period_s, loop.pace), loop.cfg.run.dt_s)
+        self.bundle_steps = loop.bundle_steps or 1  # (1 in mode "all": no Bundle is sent)
         self.t_send = 0
         # what the recorder should log (bundle mode: the bundles' items and master/state's
         # controls; "all": every put of the master); compared on the receipt

@@ -54,7 +54,7 @@ from rths_core.config import Config
 from rths_core.process import apply_os_scheduling
 from rths_master.core import StepCore
 from rths_master.driver import Driver, Schedule
-from rths_master.exchange import Exchange
+from rths_master.exchange import Exchange, bundle_period_s, bundle_steps
 from rths_master.feedback_collector import FeedbackCollector
 from rths_master.handshake import Handshake
 from rths_master.pacers import PACERS
@@ -117,7 +117,10 @@ class MasterLoop:
         self.pub_state = transport.publisher(keys.state(run), realtime=False, block=True)
         # recording.mode = "bundle": the exchange's wire bytes go to the recorder in one message
         self.bundle = cfg.recording.mode == "bundle"
-        self.bundle_steps: int | None = None  # steps per Bundle, once the run's Exchange is made
+        # steps per recorder Bundle (recording.bundle_period_s by pace; None: mode "all")
+        self.bundle_steps = (bundle_steps(bundle_period_s(cfg.recording.bundle_period_s,
+                                                          self.pace), cfg.run.dt_s)
+                             if self.bundle else None)
         self.pub_log = (transport.publisher(keys.key(run, "master", "log"), realtime=False,
                                             block=True)
                         if self.bundle else None)
@@ -280,7 +283,6 @@ class MasterLoop:
         res = RunResult(hellos=hellos or {}, misses=self.core.misses)
         pacer = self._make_pacer()
         ex = Exchange(self)
-        self.bundle_steps = ex.bundle_steps if self.bundle else None
         if self.before_start is not None:  # --wait-for-operator: arm, then the operator's
             ex.arm(start=False)              # Start (or a STOP: stop_reason set)
             self._running = True  # a slave that goes safe meanwhile stops the test

@@ -431,10 +431,7 @@ class SlaveRuntime:
         if m[I_NONCE if tid == TID else I_TS_NONCE] != self.nonce:
             # another test's target (a replay under the same run id): never executed, and no
             # reason to leave this test either
-            self.dropped += 1
-            self.dropped_nonce += 1
-            if self.dropped_nonce == 1:
-                self.publish_status()
+            self._other_test()
             return SKIP
         seq = m[I_SEQ]
         if gaps:
@@ -450,6 +447,16 @@ class SlaveRuntime:
             self.go_safe(f"target seq {seq} out of order (expected {self.expected})")
             return END
         return GO
+
+    def _other_test(self, note: str = "") -> None:
+        """A message of another test (its arm's nonce is not this one's): dropped, counted in
+        ``dropped_nonce``; the first one is news (``note`` logged, the Status published)."""
+        self.dropped += 1
+        self.dropped_nonce += 1
+        if self.dropped_nonce == 1:
+            if note:
+                self.log(note)
+            self.publish_status()
 
     def values(self, m: list, tid: int) -> tuple[list, int] | None:
         """Where this site's four target values (disp_m, vel_mps, accel_mps2, force_n) start
@@ -553,12 +560,8 @@ class SlaveRuntime:
                 # another test's end or abort (a second master under the same run id, its
                 # own test refused or timed out): an armed or running test never obeys it,
                 # as it never executes that test's targets
-                self.dropped += 1
-                self.dropped_nonce += 1
-                if self.dropped_nonce == 1:
-                    self.log(f"{cmd} of another test (not this arm's nonce) while "
-                             f"{self.state}: ignored")
-                    self.publish_status()
+                self._other_test(f"{cmd} of another test (not this arm's nonce) while "
+                                 f"{self.state}: ignored")
                 return False
             text = f"{cmd}: {reason}" if reason else cmd
             if self.state in _LIVE:
