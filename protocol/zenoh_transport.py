@@ -488,9 +488,8 @@ class Router:
             conf = secure_config("router", list(nodes or []), listen, list(connect or []),
                                  tls_dir, mode="router", lowlatency=lowlatency)
         else:
-            conf = zenoh_config(listen, list(connect or []), mode="router")
-            if lowlatency:
-                set_lowlatency(conf)
+            conf = zenoh_config(listen, list(connect or []), mode="router",
+                                lowlatency=lowlatency)
         self.conf = conf
         self.session = zenoh.open(conf)
 

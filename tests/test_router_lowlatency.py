@@ -11,7 +11,7 @@ import pytest
 import zenoh
 from harness import RTHS, NodeProcs
 
-from protocol.zenoh_transport import Router, is_lowlatency, set_lowlatency, zenoh_config
+from protocol.zenoh_transport import Router, is_lowlatency, zenoh_config
 from rths.orchestrate import free_ports
 
 N = 500  # round trips per case
@@ -28,8 +28,7 @@ def test_the_router_config_follows_its_lowlatency_flag():
 
 
 def _client(ep: str, low: bool) -> zenoh.Session:
-    conf = zenoh_config([], [ep], mode="client")
-    return zenoh.open(set_lowlatency(conf) if low else conf)
+    return zenoh.open(zenoh_config([], [ep], mode="client", lowlatency=low))
 
 
 def _round_trips(ep: str, a_low: bool, b_low: bool) -> tuple[int, float]:
